@@ -1,0 +1,21 @@
+"""The radiation-search environment (SPEC 1-8): PettingZoo ParallelEnv, SB3 vector views, reference policies."""
+
+from envs.config import SCENARIOS, RadiationSearchConfig, make_config
+from envs.radiation_search import OBS_NAMES, RadiationSearchEnv, env, parallel_env, raw_env
+from envs.vec_env import RadiationSearchVecEnv, make_vec_env
+
+ENV_ID = "RadiationSearch-v0"
+
+__all__ = [
+    "ENV_ID",
+    "OBS_NAMES",
+    "SCENARIOS",
+    "RadiationSearchConfig",
+    "RadiationSearchEnv",
+    "RadiationSearchVecEnv",
+    "env",
+    "make_config",
+    "make_vec_env",
+    "parallel_env",
+    "raw_env",
+]

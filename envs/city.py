@@ -1,0 +1,58 @@
+"""Procedural city: axis-aligned rectangular blocks (SPEC 1), or a user mask file."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.config import RadiationSearchConfig, load_obstacle_mask
+
+
+def key_area_mask(config: RadiationSearchConfig) -> np.ndarray:
+    """Bool (Y, X) mask of the cells whose centre lies in a key protection area."""
+    mask = np.zeros((config.map_height, config.map_width), dtype=bool)
+    for area in config.key_areas:
+        rows, cols = area_slices(area, config)
+        mask[rows, cols] = True
+    return mask
+
+
+def area_slices(area, config: RadiationSearchConfig) -> tuple[slice, slice]:
+    """Row and column slices of the cells whose centre lies inside ``area``."""
+    x0, y0, x1, y1 = area
+    c0, c1 = int(np.ceil(x0 - 0.5)), int(np.floor(x1 - 0.5)) + 1
+    r0, r1 = int(np.ceil(y0 - 0.5)), int(np.floor(y1 - 0.5)) + 1
+    return slice(max(r0, 0), min(r1, config.map_height)), slice(max(c0, 0), min(c1, config.map_width))
+
+
+def generate_city(config: RadiationSearchConfig) -> np.ndarray:
+    """Bool (Y, X) obstacle mask for ``config``: the mask file, or seeded random blocks.
+
+    Blocks are drawn with ``city_seed`` until ``obstacle_density`` of the map is covered;
+    key areas are cleared afterwards so no obstacle lies inside one (SPEC 1). One slice
+    assignment per block: a few hundred at most, run once per environment.
+    """
+    shape = (config.map_height, config.map_width)
+    if config.obstacle_mask is not None:
+        mask = load_obstacle_mask(config.obstacle_mask, shape)
+    else:
+        mask = np.zeros(shape, dtype=bool)
+        if config.obstacle_density > 0:
+            rng = np.random.default_rng(config.city_seed)
+            target = config.obstacle_density * mask.size
+            keep_out = key_area_mask(config)
+            lo, hi = config.block_size
+            covered = 0
+            for _ in range(100_000):
+                if covered >= target:
+                    break
+                w, h = rng.integers(lo, hi + 1, size=2)
+                c = int(rng.integers(0, max(config.map_width - w, 0) + 1))
+                r = int(rng.integers(0, max(config.map_height - h, 0) + 1))
+                block = (slice(r, r + h), slice(c, c + w))
+                if keep_out[block].any():
+                    continue
+                covered += int((~mask[block]).sum())
+                mask[block] = True
+    mask = mask.copy()
+    mask[key_area_mask(config)] = False
+    return mask

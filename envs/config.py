@@ -1,0 +1,269 @@
+"""Configuration of the radiation-search environment (SPEC sections 1-7).
+
+Every number of the model lives in :class:`RadiationSearchConfig`, one field each, so a
+scenario is a dataclass value and can be changed from Python, YAML (``env_kwargs``) or
+the command line. :func:`make_config` builds one from a named preset (``scenario=``)
+plus keyword overrides and validates it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# An area is (x_min, y_min, x_max, y_max) in metres.
+Area = tuple[float, float, float, float]
+
+SCENARIOS = ("paper", "easy", "hard")
+
+_warned_small_team = False
+
+
+def centred_square(map_width: float, map_height: float, side: float) -> Area:
+    """The ``side × side`` square centred on the map, as ``(x_min, y_min, x_max, y_max)``."""
+    cx, cy = map_width / 2.0, map_height / 2.0
+    return (cx - side / 2.0, cy - side / 2.0, cx + side / 2.0, cy + side / 2.0)
+
+
+@dataclass(frozen=True)
+class RadiationSearchConfig:
+    """Every number of the radiation-search model. Defaults are the ``paper`` preset.
+
+    Distances are metres, powers dBm, angles radians, times steps.
+    """
+
+    # --- World (SPEC 1) ---
+    map_width: int = 1000
+    """X, the map's extent along x (columns), in 1 m cells."""
+    map_height: int = 1000
+    """Y, the map's extent along y (rows), in 1 m cells."""
+    key_areas: tuple[Area, ...] = (centred_square(1000, 1000, 200),)
+    """Key protection areas ("critical areas") where the source is placed; no obstacles inside."""
+    patrol_zone: Area = centred_square(1000, 1000, 300)
+    """Rectangle in whose free cells the UAVs start (SPEC 5)."""
+    obstacle_density: float = 0.12
+    """Fraction of the map covered by procedural city blocks (ignored when ``obstacle_mask`` is set)."""
+    obstacle_mask: str | None = None
+    """Path of a ``.npy`` bool array or a PNG (dark pixels = obstacle), shape (Y, X), indexed [y, x]."""
+    city_seed: int = 0
+    """Seed of the procedural city: the city is a fixed place, the same in every episode."""
+    block_size: tuple[int, int] = (20, 80)
+    """Range of city-block side lengths in metres."""
+
+    # --- Team (SPEC 3) ---
+    n_uavs: int = 3
+    """m, the number of red UAVs ``uav_0 … uav_{m-1}``."""
+
+    # --- Radio model (SPEC 2) ---
+    transmit_power_dbm: float = 20.0
+    """Pt of the source, eq. (1)."""
+    frequency_hz: float = 2.4e9
+    """f, the carrier frequency, eq. (1)."""
+    path_loss_exponent: float = 2.0
+    """n of the RSSI ranging model, eq. (11)."""
+    d_max: float = 200.0
+    """Maximum detection distance; RSSI_th = Pr(d_max), eqs. (12)-(13); also the beam radius."""
+    shadowing_sigma_db: float = 0.0
+    """Std of the log-normal shadowing added to each RSSI draw (beyond the paper)."""
+    nlos_db_per_cell: float = 0.0
+    """Attenuation per obstacle cell on the line of sight UAV-source (beyond the paper)."""
+
+    # --- Kinematics, sensing and safety (SPEC 3) ---
+    speed: float = 1.0
+    """v, metres per step for a move action, eq. (4)."""
+    beam_half_angle: float = math.pi / 8
+    """Half-angle of the scan sector; π/8 makes the 8 sectors tile 360°."""
+    safe_distance: float = 1.0
+    """D, the minimum distance between two UAVs, eq. (8)."""
+    arc_halfwidth: float = 10.0
+    """ST cells within ±this of d̂ in a detecting sector are marked 5 (SPEC 3)."""
+    track_sensing_table: bool = True
+    """Keep the sensing table ST up to date (costs time; rendering panel (b) needs it)."""
+
+    # --- Episode (SPEC 5) ---
+    max_steps: int = 100
+    """T, steps per episode; the episode is truncated at T."""
+    source_speed: float = 0.0
+    """Random-walk speed of the source in m/step; 0 = the paper's hovering source."""
+
+    # --- Localization (SPEC 4) ---
+    min_detecting: int = 3
+    """|V_M| needed for I(t) = 1, eq. (16)."""
+    gauss_newton_steps: int = 5
+    """Gauss-Newton refinements after the linear least-squares trilateration."""
+    degenerate_condition: float = 1e3
+    """Condition number of the trilateration matrix above which the geometry is flagged degenerate."""
+
+    # --- Rewards (SPEC 7, Table 3) ---
+    r_perception: float = 0.5
+    """r_p, scale of the distance-based detection reward R(d)."""
+    r_first_perception: float = 0.5
+    """r_fp, on a UAV's first detection of the episode."""
+    r_localization: float = 0.5
+    """r_pos, to every UAV when I(t) = 1."""
+    p_no_detection: float = -0.2
+    """p_p, a UAV that does not detect."""
+    p_lost_track: float = -0.2
+    """p_ff, a UAV that detected at t-1 and does not at t."""
+    p_collision: float = -0.2
+    """p_c, a UAV whose move was blocked."""
+    reward_d_min: float = 0.0
+    """d_min^m of R(d)."""
+    reward_d_max: float | None = None
+    """d_max^m of R(d); None = the diagonal of the first key area (SPEC 7)."""
+
+    scenario: str = "paper"
+    """Name of the preset this config was made from (informational)."""
+    extra: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def reward_distance_max(self) -> float:
+        """d_max^m of eq. R(d): explicit value or the first key area's diagonal."""
+        if self.reward_d_max is not None:
+            return float(self.reward_d_max)
+        x0, y0, x1, y1 = self.key_areas[0]
+        return float(math.hypot(x1 - x0, y1 - y0))
+
+    def replace(self, **changes: Any) -> RadiationSearchConfig:
+        """A validated copy with some fields changed."""
+        return make_config(**{**self.to_kwargs(), **changes})
+
+    def to_kwargs(self) -> dict[str, Any]:
+        """The fields as keyword arguments of :func:`make_config` (no ``extra``)."""
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "extra"}
+        return values
+
+    # ------------------------------------------------------------- validation
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the field and what is allowed."""
+        def need(cond: bool, name: str, allowed: str) -> None:
+            if not cond:
+                raise ValueError(f"RadiationSearchConfig.{name}={getattr(self, name)!r} is invalid: {allowed}")
+
+        need(isinstance(self.map_width, int) and self.map_width > 0, "map_width", "a positive integer")
+        need(isinstance(self.map_height, int) and self.map_height > 0, "map_height", "a positive integer")
+        need(isinstance(self.n_uavs, int) and self.n_uavs >= 1, "n_uavs", "an integer >= 1")
+        need(0.0 <= self.obstacle_density < 1.0, "obstacle_density", "a fraction in [0, 1)")
+        need(self.d_max > 1.0, "d_max", "a distance > 1 m")
+        need(self.frequency_hz > 0, "frequency_hz", "a positive frequency in Hz")
+        need(self.path_loss_exponent > 0, "path_loss_exponent", "a positive number")
+        need(self.shadowing_sigma_db >= 0, "shadowing_sigma_db", "a standard deviation >= 0 dB")
+        need(self.nlos_db_per_cell >= 0, "nlos_db_per_cell", "an attenuation >= 0 dB per cell")
+        need(self.speed > 0, "speed", "a positive distance per step")
+        need(0 < self.beam_half_angle <= math.pi, "beam_half_angle", "an angle in (0, π]")
+        need(self.safe_distance >= 0, "safe_distance", "a distance >= 0 m")
+        need(self.arc_halfwidth >= 0, "arc_halfwidth", "a distance >= 0 m")
+        need(isinstance(self.max_steps, int) and self.max_steps >= 1, "max_steps", "an integer >= 1")
+        need(self.source_speed >= 0, "source_speed", "a speed >= 0 m/step")
+        need(isinstance(self.min_detecting, int) and self.min_detecting >= 3, "min_detecting",
+             "an integer >= 3 (trilateration needs three ranges)")
+        need(isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 0, "gauss_newton_steps",
+             "an integer >= 0")
+        need(self.degenerate_condition > 1, "degenerate_condition", "a condition number > 1")
+        need(len(self.block_size) == 2 and 1 <= self.block_size[0] <= self.block_size[1], "block_size",
+             "(min_side, max_side) with 1 <= min_side <= max_side")
+        need(self.scenario in SCENARIOS, "scenario", f"one of {SCENARIOS}")
+        need(len(self.key_areas) >= 1, "key_areas", "at least one (x_min, y_min, x_max, y_max) area")
+        for area in self.key_areas:
+            need(self._area_inside_map(area), "key_areas",
+                 f"areas (x_min, y_min, x_max, y_max) with 0 <= x_min < x_max <= {self.map_width} and "
+                 f"0 <= y_min < y_max <= {self.map_height}; got {area}")
+        need(self._area_inside_map(self.patrol_zone), "patrol_zone",
+             f"an area (x_min, y_min, x_max, y_max) inside the {self.map_width} x {self.map_height} map")
+        if self.reward_d_max is not None:
+            need(self.reward_d_max > self.reward_d_min, "reward_d_max", "a distance > reward_d_min")
+        if self.obstacle_mask is not None:
+            need(Path(self.obstacle_mask).is_file(), "obstacle_mask", "the path of an existing .npy or .png file")
+
+    def _area_inside_map(self, area: Any) -> bool:
+        try:
+            x0, y0, x1, y1 = (float(v) for v in area)
+        except (TypeError, ValueError):
+            return False
+        return 0 <= x0 < x1 <= self.map_width and 0 <= y0 < y1 <= self.map_height
+
+
+def _preset(name: str, map_width: int, map_height: int) -> dict[str, Any]:
+    """The fields a named scenario sets (SPEC 5); sizes scale with an overridden map."""
+    key = centred_square(map_width, map_height, 200)
+    if name == "paper":
+        return {"key_areas": (key,), "patrol_zone": centred_square(map_width, map_height, 300),
+                "obstacle_density": 0.12}
+    if name == "easy":
+        return {"key_areas": (key,), "patrol_zone": key, "obstacle_density": 0.0}
+    if name == "hard":
+        return {"key_areas": (key,), "patrol_zone": centred_square(map_width, map_height, 400),
+                "obstacle_density": 0.12, "shadowing_sigma_db": 4.0, "nlos_db_per_cell": 1.0,
+                "source_speed": 0.5}
+    raise ValueError(f"scenario={name!r} is unknown: allowed scenarios are {SCENARIOS}")
+
+
+def _normalise(name: str, value: Any) -> Any:
+    """Turn YAML/CLI forms (lists) into the dataclass's tuple forms."""
+    if name == "key_areas" and value is not None:
+        value = [value] if len(value) == 4 and not isinstance(value[0], (list, tuple)) else value
+        return tuple(tuple(float(v) for v in area) for area in value)
+    if name in ("patrol_zone",) and value is not None:
+        return tuple(float(v) for v in value)
+    if name == "block_size":
+        return tuple(int(v) for v in value)
+    return value
+
+
+def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchConfig:
+    """Build and validate a config from a preset name and field overrides.
+
+    :param scenario: ``paper`` (default), ``easy`` or ``hard`` (SPEC 5).
+    :param overrides: any field of :class:`RadiationSearchConfig`.
+    :raises ValueError: for an unknown scenario or field, or an invalid value.
+    """
+    global _warned_small_team
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario={scenario!r} is unknown: allowed scenarios are {SCENARIOS}")
+    names = {f.name for f in dataclasses.fields(RadiationSearchConfig)} - {"extra", "scenario"}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(f"unknown RadiationSearchConfig field(s) {unknown}: allowed fields are {sorted(names)}")
+    map_width = overrides.get("map_width", RadiationSearchConfig.map_width)
+    map_height = overrides.get("map_height", RadiationSearchConfig.map_height)
+    values: dict[str, Any] = _preset(scenario, map_width, map_height)
+    values.update({k: _normalise(k, v) for k, v in overrides.items()})
+    config = RadiationSearchConfig(scenario=scenario, **values)
+    config.validate()
+    if config.n_uavs < config.min_detecting and not _warned_small_team:
+        _warned_small_team = True
+        warnings.warn(
+            f"n_uavs={config.n_uavs} < {config.min_detecting}: localization needs |V_M| >= "
+            f"{config.min_detecting} detecting UAVs (eq. 16), so I(t) is always 0 with this team",
+            stacklevel=2,
+        )
+    return config
+
+
+def load_obstacle_mask(path: str, shape: tuple[int, int]) -> np.ndarray:
+    """Read a user obstacle mask: ``.npy`` (non-zero = obstacle) or PNG (dark = obstacle)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".npy":
+        mask = np.load(path, allow_pickle=False).astype(bool)
+    elif suffix == ".png":
+        import imageio.v3 as iio
+
+        image = np.asarray(iio.imread(path), dtype=np.float32)
+        if image.ndim == 3:
+            image = image[..., :3].mean(axis=-1)
+        mask = image < 128.0
+    else:
+        raise ValueError(f"RadiationSearchConfig.obstacle_mask={path!r} is invalid: a .npy or .png file")
+    if mask.shape != shape:
+        raise ValueError(
+            f"RadiationSearchConfig.obstacle_mask={path!r} has shape {mask.shape}: "
+            f"the allowed shape is (map_height, map_width) = {shape}"
+        )
+    return mask

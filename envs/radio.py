@@ -1,0 +1,61 @@
+"""Radio model: Friis received power, RSSI ranging and the detection threshold (SPEC 2).
+
+Plain ``math`` for scalars (one UAV's reading) and ``numpy`` for tables; both evaluate
+the same formulas, so a reading at a cell centre equals that cell's RT entry.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SPEED_OF_LIGHT = 3e8  # c in eq. (1), m/s
+
+
+def free_space_loss_constant(frequency_hz: float) -> float:
+    """``20 log10 f + 20 log10(4π/c)`` of eq. (1), in dB (40.046 dB at 2.4 GHz)."""
+    return 20.0 * math.log10(frequency_hz) + 20.0 * math.log10(4.0 * math.pi / SPEED_OF_LIGHT)
+
+
+def received_power(distance: float | np.ndarray, transmit_power_dbm: float, frequency_hz: float):
+    """Friis received power in dBm, eq. (1): ``Pr = Pt − [20 log10 d + 20 log10 f + 20 log10(4π/c)]``.
+
+    The distance is clipped to at least 1 m (SPEC 2). Works on floats and arrays.
+    """
+    constant = free_space_loss_constant(frequency_hz)
+    if isinstance(distance, np.ndarray):
+        return transmit_power_dbm - (20.0 * np.log10(np.maximum(distance, 1.0)) + constant)
+    return transmit_power_dbm - (20.0 * math.log10(max(float(distance), 1.0)) + constant)
+
+
+def rssi_to_distance(rssi_dbm: float, reference_power_dbm: float, path_loss_exponent: float) -> float:
+    """RSSI ranging, eq. (11): ``d̂ = 10^((P0 − RSSI) / (10 n))`` with ``P0 = Pr(1 m)``."""
+    return 10.0 ** ((reference_power_dbm - rssi_dbm) / (10.0 * path_loss_exponent))
+
+
+class RadioModel:
+    """The numbers of eqs. (1), (11)-(13) for one configuration, precomputed once."""
+
+    def __init__(self, transmit_power_dbm: float, frequency_hz: float, path_loss_exponent: float, d_max: float):
+        self.transmit_power_dbm = float(transmit_power_dbm)
+        self.frequency_hz = float(frequency_hz)
+        self.path_loss_exponent = float(path_loss_exponent)
+        self.d_max = float(d_max)
+        self._constant = free_space_loss_constant(frequency_hz)
+        # P0 = Pr(1 m), the reference power of eq. (11).
+        self.reference_power = self.power_at(1.0)
+        # RSSI_th = Pr(d_max): RSSI > RSSI_th  <=>  d < d_max without noise (eqs. 12-13).
+        self.threshold = self.power_at(self.d_max)
+
+    def power_at(self, distance: float) -> float:
+        """Eq. (1) for one distance (float arithmetic, no numpy overhead)."""
+        return self.transmit_power_dbm - (20.0 * math.log10(max(distance, 1.0)) + self._constant)
+
+    def table(self, distances: np.ndarray) -> np.ndarray:
+        """Eq. (1) for an array of distances, as float32 (the RT table)."""
+        return received_power(distances, self.transmit_power_dbm, self.frequency_hz).astype(np.float32)
+
+    def distance_from_rssi(self, rssi: float) -> float:
+        """Eq. (11)."""
+        return rssi_to_distance(rssi, self.reference_power, self.path_loss_exponent)

@@ -1,0 +1,155 @@
+"""Reference policies with no learning (SPEC 8): the floor and the ceiling of the task.
+
+Each is a callable ``policy(observations) -> actions`` over PettingZoo dicts. ``random``
+and ``sweep`` read only what a UAV can know (its observation and the public scenario:
+map size and key areas); ``oracle`` also reads the environment's privileged state (the
+source position, the obstacles and the other UAVs) and is the bound learned policies are
+measured against. It is greedy (no path planning), so it is an upper reference, not a
+proven optimum.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from envs.geometry import UNIT_VECTORS
+from envs.radiation_search import RadiationSearchEnv
+
+# Observation layout, SPEC 6.
+X, Y, D, DIR = 0, 1, 2, 3
+
+
+def heading_towards(dx: float, dy: float) -> int:
+    """Action 1..8 whose heading (k − 1)·π/4 is nearest to the bearing of (dx, dy)."""
+    return int(round(math.atan2(dy, dx) / (math.pi / 4.0))) % 8 + 1
+
+
+class RandomPolicy:
+    """Uniform random (move, scan) for every UAV."""
+
+    def __init__(self, env: RadiationSearchEnv, seed: int | None = None):
+        self.rng = np.random.default_rng(seed)
+        self.agents = list(env.possible_agents)
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {agent: self.rng.integers(0, 9, size=2) for agent in observations}
+
+
+class SweepPolicy:
+    """Rotate the scanner through the 8 headings, fly to the nearest key area, hold once detecting.
+
+    Uses the observation (position, d̂, scan heading) and the public scenario only. A UAV
+    that did not move after a move action was blocked and turns its heading by 45° until free.
+    """
+
+    def __init__(self, env: RadiationSearchEnv, arrive_radius: float = 30.0):
+        cfg = env.config
+        self.size = np.array([cfg.map_width, cfg.map_height], dtype=np.float64)
+        self.centres = np.array([((a[0] + a[2]) / 2, (a[1] + a[3]) / 2) for a in cfg.key_areas])
+        self.arrive_radius = arrive_radius
+        self._last: dict[str, tuple[np.ndarray, int]] = {}
+        self._turn: dict[str, int] = {}
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        actions = {}
+        for agent, obs in observations.items():
+            scan = int(round(float(obs[DIR]) * 8))
+            position = np.asarray(obs[:2], dtype=np.float64) * self.size
+            if obs[D] < 1.0:  # detecting: hover and keep the beam (SPEC 8 "hold")
+                actions[agent] = np.array([0, scan])
+                continue
+            last = self._last.get(agent)
+            if last is not None and last[1] != 0 and np.allclose(last[0], position):
+                self._turn[agent] = self._turn.get(agent, 0) + 1  # blocked: turn 45°
+            offsets = self.centres - position
+            target = offsets[np.argmin(np.hypot(offsets[:, 0], offsets[:, 1]))]
+            move = 0
+            if math.hypot(*target) > self.arrive_radius:
+                move = (heading_towards(*target) - 1 + self._turn.get(agent, 0)) % 8 + 1
+            actions[agent] = np.array([move, scan % 8 + 1])
+            self._last[agent] = (position, move)
+        return actions
+
+
+class OraclePolicy:
+    """Knows the source: points every beam at it and flies towards it, keeping ``D`` apart.
+
+    Each UAV approaches to within ``approach_distance`` (default d_max / 4, where noise
+    rarely pushes the RSSI under the threshold), taking the free heading that brings it
+    closest (obstacles, map edges and UAVs already moved this step are checked).
+    """
+
+    def __init__(self, env: RadiationSearchEnv, approach_distance: float | None = None):
+        self.env = env
+        cfg = env.config
+        self.approach_distance = cfg.d_max / 4.0 if approach_distance is None else approach_distance
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        env = self.env
+        cfg = env.config
+        sx, sy = env.source_position
+        positions = env.uav_positions.copy()
+        actions = {}
+        for agent in observations:
+            i = env.agent_name_mapping[agent]
+            x, y = positions[i]
+            move = 0
+            if math.hypot(sx - x, sy - y) > self.approach_distance:
+                best = math.hypot(sx - x, sy - y)
+                for k in range(1, 9):
+                    cos_phi, sin_phi = UNIT_VECTORS[k - 1]
+                    nx, ny = x + cfg.speed * cos_phi, y + cfg.speed * sin_phi
+                    if not (0 <= nx < cfg.map_width and 0 <= ny < cfg.map_height):
+                        continue
+                    if env.obstacles[int(ny), int(nx)]:
+                        continue
+                    others = np.delete(positions, i, axis=0)
+                    if len(others) and np.min(np.hypot(others[:, 0] - nx, others[:, 1] - ny)) < cfg.safe_distance:
+                        continue
+                    if any(int(ox) == int(nx) and int(oy) == int(ny) for ox, oy in others):
+                        continue
+                    distance = math.hypot(sx - nx, sy - ny)
+                    if distance < best:
+                        best, move = distance, k
+                if move:
+                    cos_phi, sin_phi = UNIT_VECTORS[move - 1]
+                    positions[i] = (x + cfg.speed * cos_phi, y + cfg.speed * sin_phi)
+            x, y = positions[i]  # the beam is pointed from where the UAV will be after its move
+            scan = heading_towards(sx - x, sy - y) if (sx, sy) != (x, y) else 1
+            actions[agent] = np.array([move, scan])
+        return actions
+
+
+POLICIES = {"random": RandomPolicy, "sweep": SweepPolicy, "oracle": OraclePolicy}
+
+
+def make_reference_policy(name: str, env: RadiationSearchEnv, **kwargs: Any):
+    """``random``, ``sweep`` or ``oracle`` for ``env`` (the oracle keeps a reference to it)."""
+    if name not in POLICIES:
+        raise ValueError(f"reference policy {name!r} is unknown: allowed are {sorted(POLICIES)}")
+    return POLICIES[name](env, **kwargs)
+
+
+def run_episode(env: RadiationSearchEnv, policy, seed: int | None = None, frames: list | None = None
+                ) -> dict[str, Any]:
+    """One episode of ``policy``; returns the team metrics (SPEC 4) and rewards."""
+    observations, infos = env.reset(seed=seed)
+    team_reward = 0.0
+    per_uav = dict.fromkeys(env.possible_agents, 0.0)
+    if frames is not None:
+        frames.append(env.render())
+    while env.agents:
+        observations, rewards, _, _, infos = env.step(policy(observations))
+        for agent, reward in rewards.items():
+            per_uav[agent] += reward
+            team_reward += reward
+        if frames is not None:
+            frames.append(env.render())
+    last = infos[env.possible_agents[0]]
+    return {"localization_rate": last["episode_localization_rate"],
+            "localization_error": last["episode_mean_error"],
+            "first_localized_step": last["first_localized_step"],
+            "team_reward": team_reward, "uav_rewards": per_uav}

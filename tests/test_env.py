@@ -1,0 +1,384 @@
+"""Environment tests: PettingZoo API, hand-computed physics, rewards, errors, pictures."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+import envs
+from envs import config as config_module
+from envs.geometry import in_beam, trilaterate
+from envs.radio import RadioModel, free_space_loss_constant, received_power, rssi_to_distance
+from envs.reference_policies import make_reference_policy, run_episode
+
+SMALL = {"map_width": 200, "map_height": 200}
+
+
+def hover(env, scans=None):
+    scans = scans or {}
+    return {a: np.array([0, scans.get(a, 0)]) for a in env.agents}
+
+
+# ---------------------------------------------------------------- PettingZoo API
+@pytest.mark.parametrize("scenario", envs.SCENARIOS)
+def test_parallel_api(scenario):
+    parallel_api_test(envs.parallel_env(scenario=scenario, max_steps=30), num_cycles=60)
+
+
+@pytest.mark.parametrize("scenario", envs.SCENARIOS)
+def test_parallel_seed(scenario):
+    parallel_seed_test(lambda: envs.parallel_env(scenario=scenario, max_steps=30))
+
+
+def test_aec_form_runs():
+    aec = envs.env(max_steps=5)
+    aec.reset(seed=0)
+    steps = 0
+    for agent in aec.agent_iter():
+        _, _, termination, truncation, _ = aec.last()
+        aec.step(None if termination or truncation else aec.action_space(agent).sample())
+        steps += 1
+    assert steps == 3 * 5 + 3
+
+
+def test_spaces_and_infos():
+    env = envs.parallel_env()
+    assert env.possible_agents == ["uav_0", "uav_1", "uav_2"]
+    assert env.action_space("uav_0") is env.action_space("uav_0")
+    assert env.observation_space("uav_1").shape == (9,)
+    assert tuple(env.action_space("uav_2").nvec) == (9, 9)
+    observations, infos = env.reset(seed=3)
+    keys = {"position", "scan", "rssi", "detected", "distance_est", "collided", "components",
+            "source_position", "localized", "estimate", "error", "degenerate", "n_detecting"}
+    for agent in env.agents:
+        assert keys <= set(infos[agent])
+        assert env.observation_space(agent).contains(observations[agent])
+    assert env.state().shape == (27,)
+    np.testing.assert_array_equal(env.state(), np.concatenate([observations[a] for a in env.possible_agents]))
+    for _ in range(99):
+        _, _, terms, truncs, infos = env.step(hover(env))
+        assert not any(terms.values()) and not any(truncs.values())
+        assert len(env.agents) == 3
+        assert keys <= set(infos["uav_0"])
+    _, _, terms, truncs, _ = env.step(hover(env))
+    assert all(truncs.values()) and not any(terms.values()) and env.agents == []
+
+
+def test_tables_are_read_only_and_typed():
+    env = envs.parallel_env()
+    env.reset(seed=0)
+    assert env.position_table.dtype == np.int16 and env.sensing_table.dtype == np.uint8
+    assert env.radiation_table.dtype == np.float32
+    for table in (env.position_table, env.sensing_table, env.radiation_table):
+        with pytest.raises(ValueError):
+            table[0, 0] = 1
+    pt = env.position_table
+    for i, (x, y) in enumerate(env.uav_positions):
+        assert pt[int(y), int(x)] == i + 1
+    assert (pt == -1).sum() == env.obstacles.sum()
+    assert 0.10 < env.obstacles.mean() < 0.14  # SPEC 1: about 12 % of the area
+
+
+# ------------------------------------------------------------------ physics
+def test_friis_by_hand():
+    # 20 log10(2.4e9) + 20 log10(4π / 3e8) = 40.046 dB (SPEC 2)
+    constant = 20 * math.log10(2.4e9) + 20 * math.log10(4 * math.pi / 3e8)
+    assert free_space_loss_constant(2.4e9) == pytest.approx(40.046, abs=1e-3)
+    assert received_power(1.0, 20.0, 2.4e9) == pytest.approx(20 - constant)
+    assert received_power(100.0, 20.0, 2.4e9) == pytest.approx(20 - 40 - constant)
+    assert received_power(200.0, 20.0, 2.4e9) == pytest.approx(20 - 20 * math.log10(200) - constant)
+    assert received_power(200.0, 20.0, 2.4e9) == pytest.approx(-66.066, abs=1e-3)
+    assert received_power(0.2, 20.0, 2.4e9) == received_power(1.0, 20.0, 2.4e9)  # d clipped at 1 m
+
+
+@pytest.mark.parametrize("distance", [1.0, 7.5, 100.0, 199.0, 350.0])
+def test_rssi_distance_round_trip(distance):
+    radio = RadioModel(20.0, 2.4e9, 2.0, 200.0)
+    assert radio.distance_from_rssi(radio.power_at(distance)) == pytest.approx(distance)
+    assert rssi_to_distance(radio.power_at(distance), radio.reference_power, 2.0) == pytest.approx(distance)
+    assert (radio.power_at(distance) > radio.threshold) == (distance < 200.0)
+
+
+def test_beam_edges():
+    half = math.pi / 8
+    for heading in range(1, 9):
+        psi = (heading - 1) * math.pi / 4
+        inside = (10 * math.cos(psi + half - 1e-4), 10 * math.sin(psi + half - 1e-4))
+        outside = (10 * math.cos(psi + half + 1e-4), 10 * math.sin(psi + half + 1e-4))
+        assert in_beam(0.0, 0.0, heading, *inside, half)
+        assert not in_beam(0.0, 0.0, heading, *outside, half)
+    assert not in_beam(0.0, 0.0, 0, 5.0, 0.0, half)  # sensor off
+
+
+def test_beam_in_env_includes_and_excludes():
+    env = envs.parallel_env(scenario="easy")
+    for delta, expected in ((-1e-3, True), (1e-3, False)):
+        angle = math.pi / 8 + delta
+        source = (500.5 + 100 * math.cos(angle), 500.5 + 100 * math.sin(angle))
+        env.reset(seed=0, options={"uav_positions": [(500.5, 500.5), (400.5, 400.5), (450.5, 450.5)],
+                                   "source_position": source})
+        _, _, _, _, infos = env.step(hover(env, {"uav_0": 1}))
+        assert infos["uav_0"]["detected"] is expected
+        if expected:
+            assert infos["uav_0"]["distance_est"] == pytest.approx(100.0)
+
+
+def test_trilateration_three_and_five():
+    source = np.array([312.0, 207.0])
+    for positions in (np.array([[250.0, 180.0], [330.0, 260.0], [360.0, 150.0]]),
+                      np.array([[250.0, 180.0], [330.0, 260.0], [360.0, 150.0], [300.0, 300.0], [200.0, 220.0]])):
+        distances = np.hypot(*(positions - source).T)
+        result = trilaterate(positions, distances)
+        assert np.allclose(result.estimate, source, atol=1e-6)
+        assert not result.degenerate
+    # noisy ranges: Gauss-Newton refines the linear solution
+    positions = np.array([[250.0, 180.0], [330.0, 260.0], [360.0, 150.0], [300.0, 300.0]])
+    distances = np.hypot(*(positions - source).T) + np.array([1.0, -0.5, 0.7, -1.2])
+    assert np.hypot(*(np.array(trilaterate(positions, distances).estimate) - source)) < 2.0
+
+
+def test_collinear_uavs_flagged_degenerate():
+    positions = np.array([[100.0, 100.0], [150.0, 100.0], [200.0, 100.0]])
+    source = np.array([160.0, 140.0])
+    result = trilaterate(positions, np.hypot(*(positions - source).T))
+    assert result.degenerate
+    nearly = positions + np.array([[0, 0], [0, 1e-3], [0, 0]])
+    assert trilaterate(nearly, np.hypot(*(nearly - source).T)).degenerate
+
+
+def test_localization_in_env_exact_without_noise():
+    env = envs.parallel_env(scenario="easy")
+    uavs = [(450.5, 450.5), (550.5, 450.5), (500.5, 560.5)]
+    source = (505.0, 495.0)
+    env.reset(seed=0, options={"uav_positions": uavs, "source_position": source})
+    scans = {f"uav_{i}": int(round(math.atan2(source[1] - y, source[0] - x) / (math.pi / 4))) % 8 + 1
+             for i, (x, y) in enumerate(uavs)}
+    observations, rewards, _, _, infos = env.step(hover(env, scans))
+    team = infos["uav_0"]
+    assert team["localized"] and team["n_detecting"] == 3 and not team["degenerate"]
+    assert team["error"] == pytest.approx(0.0, abs=1e-6)
+    assert np.allclose(team["estimate"], source, atol=1e-6)
+    assert observations["uav_0"][5] == pytest.approx(1.0)  # n/m
+    assert observations["uav_1"][6] == pytest.approx(source[0] / 1000)  # x_v = team estimate
+    assert env.localization_rate == pytest.approx(0.01)
+
+
+def test_noise_options_change_rssi_draws():
+    uavs = [(450.5, 450.5), (550.5, 450.5), (500.5, 560.5)]
+    source = (505.0, 495.0)
+    readings = {}
+    for sigma in (0.0, 4.0):
+        env = envs.parallel_env(scenario="easy", shadowing_sigma_db=sigma)
+        env.reset(seed=0, options={"uav_positions": uavs, "source_position": source})
+        _, _, _, _, infos = env.step(hover(env, {"uav_0": 2}))  # bearing 39°: sector 2 (45°)
+        readings[sigma] = infos["uav_0"]["rssi"]
+    assert readings[0.0] == pytest.approx(RadioModel(20.0, 2.4e9, 2.0, 200).power_at(math.dist(uavs[0], source)))
+    assert readings[4.0] != pytest.approx(readings[0.0])
+    # NLOS: one wall of obstacle cells between UAV and source costs dB per cell
+    mask = np.zeros((200, 200), dtype=bool)
+    mask[:, 100:110] = True
+    path = "/tmp/_nlos_mask.npy"
+    np.save(path, mask)
+    env = envs.parallel_env(**SMALL, key_areas=[(150, 50, 190, 150)], patrol_zone=(0, 0, 200, 200),
+                            obstacle_mask=path, nlos_db_per_cell=1.0)
+    env.reset(seed=0, options={"uav_positions": [(50.5, 100.5), (20.5, 20.5), (30.5, 30.5)],
+                               "source_position": (160.5, 100.5)})
+    _, _, _, _, infos = env.step(hover(env, {"uav_0": 1}))
+    free_space = env.radio.power_at(110.0)
+    assert infos["uav_0"]["rssi"] == pytest.approx(free_space - 10.0)
+
+
+def test_moving_source_moves_inside_key_area():
+    env = envs.parallel_env(scenario="hard")
+    env.reset(seed=1)
+    start = env.source_position
+    for _ in range(30):
+        env.step(hover(env))
+        x, y = env.source_position
+        x0, y0, x1, y1 = env.config.key_areas[0]
+        assert x0 <= x <= x1 and y0 <= y <= y1
+    assert math.dist(start, env.source_position) > 0.0
+    rt_before = env.radiation_table.copy()
+    env.step(hover(env))
+    assert not np.array_equal(rt_before, env.radiation_table)
+
+
+# ------------------------------------------------------------------ rewards
+def test_reward_first_detection_and_lost_track():
+    env = envs.parallel_env(scenario="easy")
+    env.reset(seed=0, options={"uav_positions": [(500.5, 500.5), (400.5, 400.5), (410.5, 410.5)],
+                               "source_position": (600.5, 500.5)})
+    _, rewards, _, _, infos = env.step(hover(env, {"uav_0": 1}))
+    c = infos["uav_0"]["components"]
+    d = 100.0
+    expected_perception = 0.5 * (1 - math.exp(-3 * (1 - d / math.hypot(200, 200))))
+    assert c["perception"] == pytest.approx(expected_perception)
+    assert c["first_perception"] == 0.5 and c["no_detection"] == 0.0 and c["lost_track"] == 0.0
+    assert rewards["uav_0"] == pytest.approx(expected_perception + 0.5)
+    assert rewards["uav_1"] == pytest.approx(-0.2)  # p_p
+    _, rewards, _, _, infos = env.step(hover(env, {"uav_0": 1}))
+    assert infos["uav_0"]["components"]["first_perception"] == 0.0  # only the first detection
+    _, rewards, _, _, infos = env.step(hover(env, {"uav_0": 5}))  # turned away: lost track
+    c = infos["uav_0"]["components"]
+    assert c["lost_track"] == -0.2 and c["no_detection"] == -0.2
+    assert rewards["uav_0"] == pytest.approx(-0.4)
+
+
+def test_reward_blocked_moves():
+    env = envs.parallel_env(scenario="easy")
+    env.reset(seed=0, options={"uav_positions": [(0.5, 500.5), (400.5, 400.5), (401.5, 400.5)],
+                               "source_position": (500.5, 500.5)})
+    # uav_0 flies west off the map; uav_1 east into uav_2 (closer than D = 1 m)
+    _, rewards, _, _, infos = env.step({"uav_0": np.array([5, 0]), "uav_1": np.array([1, 0]),
+                                        "uav_2": np.array([0, 0])})
+    assert infos["uav_0"]["collided"] and infos["uav_1"]["collided"] and not infos["uav_2"]["collided"]
+    assert infos["uav_0"]["position"] == (0.5, 500.5) and infos["uav_1"]["position"] == (400.5, 400.5)
+    assert rewards["uav_0"] == pytest.approx(-0.4) and rewards["uav_2"] == pytest.approx(-0.2)
+
+
+def test_reward_blocked_by_obstacle():
+    env = envs.parallel_env()
+    rows, cols = np.nonzero(env.obstacles)
+    r, c = rows[0], cols[0]
+    # find a free cell just west of an obstacle cell
+    for r, c in zip(rows, cols):
+        if c > 0 and not env.obstacles[r, c - 1]:
+            break
+    env.reset(seed=0, options={"uav_positions": [(c - 0.5, r + 0.5), (500.5, 500.5), (510.5, 510.5)]})
+    _, _, _, _, infos = env.step({"uav_0": np.array([1, 0]), "uav_1": np.array([0, 0]), "uav_2": np.array([0, 0])})
+    assert infos["uav_0"]["collided"] and infos["uav_0"]["components"]["collision"] == -0.2
+
+
+def test_reward_localization_bonus_to_every_uav():
+    env = envs.parallel_env(scenario="easy", n_uavs=4)
+    uavs = [(450.5, 450.5), (550.5, 450.5), (500.5, 560.5), (405.5, 405.5)]
+    source = (505.0, 495.0)
+    env.reset(seed=0, options={"uav_positions": uavs, "source_position": source})
+    scans = {f"uav_{i}": int(round(math.atan2(source[1] - y, source[0] - x) / (math.pi / 4))) % 8 + 1
+             for i, (x, y) in enumerate(uavs[:3])}
+    _, rewards, _, _, infos = env.step(hover(env, scans))
+    for agent in env.possible_agents:
+        assert infos[agent]["components"]["localization"] == 0.5
+    assert rewards["uav_3"] == pytest.approx(0.5 - 0.2)
+
+
+# --------------------------------------------------------------- sensing table
+def test_sensing_table_marks_sector_and_arc():
+    env = envs.parallel_env(scenario="easy")
+    env.reset(seed=0, options={"uav_positions": [(500.5, 500.5), (400.5, 400.5), (410.5, 410.5)],
+                               "source_position": (600.5, 500.5)})
+    env.step(hover(env, {"uav_0": 1}))
+    st = env.sensing_table
+    assert st[500, 550] == 1 and st[500, 600] == 5 and st[500, 450] == 0 and st[500, 701] == 0
+    assert set(np.unique(st)) == {0, 1, 5}
+    off = envs.parallel_env(scenario="easy", track_sensing_table=False)
+    off.reset(seed=0)
+    off.step(hover(off, {"uav_0": 1}))
+    assert off.sensing_table.max() == 0
+
+
+# ------------------------------------------------------------- configuration
+@pytest.mark.parametrize("kwargs, field", [
+    ({"n_uavs": 0}, "n_uavs"),
+    ({"map_width": -5}, "map_width"),
+    ({"key_areas": [(900, 900, 1100, 1100)]}, "key_areas"),
+    ({"patrol_zone": (0, 0, 2000, 10)}, "patrol_zone"),
+    ({"d_max": -1.0}, "d_max"),
+    ({"obstacle_density": 1.5}, "obstacle_density"),
+    ({"scenario": "medium"}, "scenario"),
+    ({"not_a_field": 1}, "not_a_field"),
+    ({"obstacle_mask": "/nonexistent/mask.npy"}, "obstacle_mask"),
+])
+def test_bad_config_raises_naming_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        envs.parallel_env(**kwargs)
+
+
+def test_mask_of_wrong_shape_and_too_many_uavs(tmp_path):
+    path = tmp_path / "mask.npy"
+    np.save(path, np.zeros((10, 10), dtype=bool))
+    with pytest.raises(ValueError, match="obstacle_mask.*shape"):
+        envs.parallel_env(obstacle_mask=str(path))
+    with pytest.raises(ValueError, match="n_uavs"):
+        envs.parallel_env(**SMALL, key_areas=[(0, 0, 3, 3)], patrol_zone=(0, 0, 2, 2), n_uavs=5,
+                          obstacle_density=0.0)
+
+
+def test_png_mask(tmp_path):
+    import imageio.v3 as iio
+
+    image = np.full((200, 200), 255, dtype=np.uint8)
+    image[10:30, 10:30] = 0
+    path = tmp_path / "city.png"
+    iio.imwrite(path, image)
+    env = envs.parallel_env(**SMALL, key_areas=[(100, 100, 150, 150)], patrol_zone=(100, 100, 150, 150),
+                            obstacle_mask=str(path))
+    assert env.obstacles.sum() == 400 and env.obstacles[15, 15]
+
+
+def test_small_team_warns_once():
+    config_module._warned_small_team = False
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        envs.parallel_env(n_uavs=2)
+        envs.parallel_env(n_uavs=2)
+    assert sum("localization needs" in str(w.message) for w in caught) == 1
+
+
+def test_presets_and_overrides():
+    easy = envs.make_config("easy")
+    assert easy.obstacle_density == 0.0 and easy.patrol_zone == easy.key_areas[0]
+    hard = envs.make_config("hard", n_uavs=5)
+    assert hard.shadowing_sigma_db == 4.0 and hard.source_speed == 0.5 and hard.n_uavs == 5
+    assert envs.make_config().reward_distance_max == pytest.approx(math.hypot(200, 200))
+    assert envs.make_config().replace(d_max=150.0).d_max == 150.0
+
+
+# -------------------------------------------------------------- bad actions
+@pytest.mark.parametrize("action, error", [
+    (np.array([1, 2, 3]), ValueError),
+    (np.array([1.0, 2.0]), TypeError),
+    (np.array([9, 0]), ValueError),
+    (np.array([0, -1]), ValueError),
+])
+def test_bad_actions_raise(action, error):
+    env = envs.parallel_env()
+    env.reset(seed=0)
+    actions = hover(env)
+    actions["uav_1"] = action
+    with pytest.raises(error, match="uav_1"):
+        env.step(actions)
+
+
+def test_missing_agent_raises():
+    env = envs.parallel_env()
+    env.reset(seed=0)
+    actions = hover(env)
+    del actions["uav_2"]
+    with pytest.raises(ValueError, match="uav_2"):
+        env.step(actions)
+
+
+# -------------------------------------------------------- reference policies
+def test_reference_policies_floor_and_ceiling():
+    env = envs.parallel_env(scenario="easy", track_sensing_table=False)
+    rates = {}
+    for name in ("random", "sweep", "oracle"):
+        policy = make_reference_policy(name, env)
+        rates[name] = np.mean([run_episode(env, policy, seed=s)["localization_rate"] for s in range(6)])
+    assert rates["random"] < 0.05
+    assert rates["oracle"] > 0.9
+    assert rates["sweep"] > 0.5
+
+
+def test_render_rgb_array_frame():
+    env = envs.parallel_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    env.step({a: np.array([1, 1]) for a in env.agents})
+    second = env.render()
+    assert second.shape == frame.shape and not np.array_equal(frame, second)
+    env.close()
