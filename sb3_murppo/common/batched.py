@@ -1,0 +1,99 @@
+"""Layers holding one independent set of weights per UAV, evaluated for all UAVs at once.
+
+Inputs are agent-major tensors ``(m, B, features)``. A :class:`BatchedLinear` is ``m``
+separate ``nn.Linear`` layers stacked on a leading agent dimension and applied with one
+``torch.baddbmm`` (SPEC 9: no parameters shared; issue 3 point 2: no Python loop over
+models, so the cost per UAV stays flat as m grows). Because every weight row belongs to
+exactly one UAV and the optimizer (Adam) is elementwise, training the stack is
+training ``m`` networks independently.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch as th
+from torch import nn
+from torch.nn import functional as F
+
+
+class BatchedLinear(nn.Module):
+    """``m`` independent affine maps ``y_i = x_i W_i + b_i``; weight (m, in, out), bias (m, 1, out)."""
+
+    def __init__(self, n_agents: int, in_features: int, out_features: int, gain: float = math.sqrt(2.0)):
+        super().__init__()
+        self.n_agents, self.in_features, self.out_features = n_agents, in_features, out_features
+        self.weight = nn.Parameter(th.empty(n_agents, in_features, out_features))
+        self.bias = nn.Parameter(th.zeros(n_agents, 1, out_features))
+        self.reset_parameters(gain)
+
+    def reset_parameters(self, gain: float) -> None:
+        """Orthogonal init per UAV with ``gain``, zero bias (SB3's ``ortho_init``)."""
+        with th.no_grad():
+            for i in range(self.n_agents):  # once at construction: a loop is fine here
+                weight = th.empty(self.out_features, self.in_features)  # nn.Linear's layout
+                nn.init.orthogonal_(weight, gain=gain)
+                self.weight[i].copy_(weight.T)
+            self.bias.zero_()
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if self.out_features == 1:
+            # A single output column: bmm's backward takes a different (gemv) kernel per batch count,
+            # which changes float rounding with m; a product and sum keeps each UAV's gradient
+            # bit-identical whatever the team size (tests/test_murppo.py checks this).
+            return (x * self.weight.transpose(1, 2)).sum(dim=-1, keepdim=True) + self.bias
+        return th.baddbmm(self.bias, x, self.weight)
+
+    def extra_repr(self) -> str:
+        return f"n_agents={self.n_agents}, in_features={self.in_features}, out_features={self.out_features}"
+
+
+class BatchedLayerNorm(nn.Module):
+    """LayerNorm over the feature dimension with a separate affine transform per UAV."""
+
+    def __init__(self, n_agents: int, features: int, eps: float = 1e-5):
+        super().__init__()
+        self.features, self.eps = features, eps
+        self.weight = nn.Parameter(th.ones(n_agents, 1, features))
+        self.bias = nn.Parameter(th.zeros(n_agents, 1, features))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return F.layer_norm(x, (self.features,), eps=self.eps) * self.weight + self.bias
+
+
+class BatchedTrunk(nn.Module):
+    """``(Linear → LayerNorm → activation) × len(sizes)`` per UAV (Figures 3 and 4 of the paper)."""
+
+    def __init__(self, n_agents: int, in_features: int, sizes: list[int], activation_fn: type[nn.Module]):
+        super().__init__()
+        layers: list[nn.Module] = []
+        last = in_features
+        for size in sizes:
+            layers += [BatchedLinear(n_agents, last, size), BatchedLayerNorm(n_agents, size), activation_fn()]
+            last = size
+        self.layers = nn.Sequential(*layers)
+        self.out_features = last
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return self.layers(x)
+
+
+def clip_grad_norm_per_agent(parameters: list[nn.Parameter], max_norm: float) -> th.Tensor:
+    """``torch.nn.utils.clip_grad_norm_`` applied to each UAV's own parameters separately.
+
+    Each parameter's leading dimension is the agent. UAV i's norm is torch's
+    ``get_total_norm`` of its own gradient slices, so it is bit-identical whatever the team
+    size (a row-wise reduction over a (m, ·) stack rounds differently for different m).
+    One fused call per UAV, not per parameter. Returns the per-UAV norms before clipping.
+    """
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if not grads:
+        return th.zeros(0)
+    n_agents = grads[0].shape[0]
+    norms = []
+    for agent in range(n_agents):
+        own = [g[agent] for g in grads]
+        norm = th.nn.utils.get_total_norm(own)
+        th.nn.utils.clip_grads_with_norm_(own, max_norm, norm)
+        norms.append(norm)
+    return th.stack(norms)

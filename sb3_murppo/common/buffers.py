@@ -1,0 +1,95 @@
+"""Rollout buffer with per-branch log-probabilities and per-UAV minibatches.
+
+SB3's ``RolloutBuffer`` keeps the joint ``log π_old(a|s)`` (the sum over branches); the
+MURPPO loss needs ``log π_old(a_move|s)`` and ``log π_old(a_scan|s)`` separately (eqs.
+23-24, Algorithm 1 line 4), so this subclass also stores them. Returns and advantages are
+SB3's: with ``gae_lambda = 0`` its GAE is exactly the TD(0) advantage of eq. (20),
+``A_t = r_t + γ V(s_{t+1}) − V(s_t)``.
+
+:meth:`DualBranchRolloutBuffer.get_per_agent` regroups the slots (``copy * m + agent``)
+by UAV and yields agent-major minibatches ``(m, B, ...)``, each UAV's rows drawn from its
+own samples by its own random generator (issue 3 point 2: each UAV is trained only on
+its own samples, and its minibatches do not depend on the other UAVs).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from typing import NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+
+
+class AgentMajorSamples(NamedTuple):
+    """One minibatch, every tensor agent-major: (m, B, ...)."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    old_values: th.Tensor
+    old_log_prob_move: th.Tensor
+    old_log_prob_scan: th.Tensor
+    advantages: th.Tensor
+    returns: th.Tensor
+
+
+class DualBranchRolloutBuffer(RolloutBuffer):
+    """``RolloutBuffer`` + per-branch old log-probs + per-UAV minibatches.
+
+    :param n_agents: m; ``n_envs`` must be a multiple of it (slot = copy * m + agent).
+    The other parameters are SB3's ``RolloutBuffer``'s.
+    """
+
+    def __init__(self, buffer_size: int, observation_space: spaces.Space, action_space: spaces.Space,
+                 device: th.device | str = "auto", gae_lambda: float = 1.0, gamma: float = 0.99, n_envs: int = 1,
+                 n_agents: int = 1):
+        if n_envs % n_agents:
+            raise ValueError(f"n_envs={n_envs} slots is not whole copies of a team of n_agents={n_agents}")
+        self.n_agents = n_agents
+        super().__init__(buffer_size, observation_space, action_space, device, gae_lambda, gamma, n_envs)
+
+    def reset(self) -> None:
+        self.log_probs_branches = np.zeros((self.buffer_size, self.n_envs, 2), dtype=np.float32)
+        super().reset()
+
+    def add(self, obs, action, reward, episode_start, value, log_prob, log_prob_branches=None) -> None:
+        """SB3's ``add`` plus ``log_prob_branches`` (n_envs, 2): log π_old of the executed move and scan."""
+        if log_prob_branches is None:
+            raise ValueError("DualBranchRolloutBuffer.add needs log_prob_branches (n_envs, 2) = "
+                             "(log π(a_move|s), log π(a_scan|s))")
+        self.log_probs_branches[self.pos] = np.asarray(log_prob_branches, dtype=np.float32).reshape(self.n_envs, 2)
+        super().add(obs, action, reward, episode_start, value, log_prob)
+
+    def agent_major(self, array: np.ndarray) -> np.ndarray:
+        """(T, copies·m, ...) → (m, T·copies, ...): each UAV's samples in one row."""
+        steps, slots = array.shape[:2]
+        grouped = array.reshape(steps, slots // self.n_agents, self.n_agents, *array.shape[2:])
+        grouped = np.moveaxis(grouped, 2, 0)
+        return grouped.reshape(self.n_agents, steps * (slots // self.n_agents), *array.shape[2:])
+
+    def get_per_agent(self, batch_size: int, generators: list[np.random.Generator]
+                      ) -> Generator[AgentMajorSamples, None, None]:
+        """Agent-major minibatches of ``batch_size`` samples per UAV, one pass over the buffer.
+
+        UAV i's rows are ``generators[i].permutation(S)`` of its own ``S = T · copies`` samples.
+        """
+        assert self.full, "the rollout buffer is not full"
+        if len(generators) != self.n_agents:
+            raise ValueError(f"get_per_agent needs one generator per UAV ({self.n_agents}), got {len(generators)}")
+        fields = {
+            "observations": self.agent_major(self.observations),
+            "actions": self.agent_major(self.actions).astype(np.int64),
+            "old_values": self.agent_major(self.values),
+            "old_log_prob_move": self.agent_major(self.log_probs_branches[..., 0]),
+            "old_log_prob_scan": self.agent_major(self.log_probs_branches[..., 1]),
+            "advantages": self.agent_major(self.advantages),
+            "returns": self.agent_major(self.returns),
+        }
+        samples = fields["advantages"].shape[1]
+        order = np.stack([rng.permutation(samples) for rng in generators])  # (m, S)
+        rows = np.arange(self.n_agents)[:, None]
+        for start in range(0, samples, batch_size):
+            index = order[:, start:start + batch_size]
+            yield AgentMajorSamples(**{name: self.to_torch(value[rows, index]) for name, value in fields.items()})

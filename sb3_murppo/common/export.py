@@ -1,0 +1,84 @@
+"""Per-UAV deployment: one self-contained TorchScript file per UAV (issue 3 point 8).
+
+Each file maps a local observation (9 floats, SPEC 6) to ``(move, scan)`` with plain
+PyTorch (no SB3, no gymnasium): ``torch.jit.load(path)(obs)``. The greedy action of each
+branch is taken, then the detection hold rule if the model uses it (SPEC 9).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch as th
+from torch import nn
+
+
+class UAVActor(nn.Module):
+    """One UAV's actor as ordinary layers: obs (9,) or (B, 9) → int64 actions (2,) or (B, 2)."""
+
+    def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool):
+        super().__init__()
+        self.trunk = trunk
+        self.move = move
+        self.scan = scan
+        self.detection_hold = detection_hold
+        self.obs_distance = 2  # index of d̂/d_max in the observation (SPEC 6)
+        self.obs_scan = 3  # index of s/8
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        single = obs.dim() == 1
+        x = obs.float().unsqueeze(0) if single else obs.float()
+        latent = self.trunk(x)
+        actions = th.stack([self.move(latent).argmax(dim=-1), self.scan(latent).argmax(dim=-1)], dim=-1)
+        if self.detection_hold:
+            detecting = x[:, self.obs_distance] < 1.0
+            held_scan = th.round(x[:, self.obs_scan] * 8.0).long()
+            held = th.stack([th.zeros_like(held_scan), held_scan], dim=-1)
+            actions = th.where(detecting.unsqueeze(-1), held, actions)
+        return actions.squeeze(0) if single else actions
+
+    @classmethod
+    def from_policy(cls, policy, agent: int, detection_hold: bool) -> UAVActor:
+        """Copy UAV ``agent``'s slices out of a batched policy (``actor_trunk``, branches)."""
+        from sb3_murppo.common.batched import BatchedLayerNorm, BatchedLinear
+
+        def linear(batched: BatchedLinear, index: int) -> nn.Linear:
+            layer = nn.Linear(batched.in_features, batched.out_features)
+            with th.no_grad():
+                layer.weight.copy_(batched.weight[index].T)
+                layer.bias.copy_(batched.bias[index, 0])
+            return layer
+
+        index = agent if policy.actor_trunk.layers[0].weight.shape[0] > 1 else 0
+        layers: list[nn.Module] = []
+        for module in policy.actor_trunk.layers:
+            if isinstance(module, BatchedLinear):
+                layers.append(linear(module, index))
+            elif isinstance(module, BatchedLayerNorm):
+                norm = nn.LayerNorm(module.features, eps=module.eps)
+                with th.no_grad():
+                    norm.weight.copy_(module.weight[index, 0])
+                    norm.bias.copy_(module.bias[index, 0])
+                layers.append(norm)
+            else:
+                layers.append(type(module)())
+        return cls(nn.Sequential(*layers), linear(policy.move_branch, index), linear(policy.scan_branch, index),
+                   detection_hold).cpu().eval()
+
+
+def export_uav_policies(policy, folder: str | Path, n_agents: int, metadata: dict | None = None) -> list[Path]:
+    """Write ``uav_<i>.pt`` (TorchScript) for each UAV and ``manifest.json`` into ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for agent in range(n_agents):
+        module = th.jit.script(UAVActor.from_policy(policy, agent, detection_hold=policy.detection_hold))
+        path = folder / f"uav_{agent}.pt"
+        module.save(str(path))
+        paths.append(path)
+    manifest = {"n_agents": n_agents, "files": [p.name for p in paths], "observation_size": 9,
+                "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)", "scan (0 off, 1..8 heading (s-1)*45 deg)"],
+                "detection_hold": bool(policy.detection_hold), **(metadata or {})}
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    return paths

@@ -1,0 +1,415 @@
+"""MURPPO: Multi-UAV Reconnaissance PPO (Chen et al., Drones 2025, 9(3), 216; SPEC 9).
+
+Paper: https://doi.org/10.3390/drones9030216 (sections 5.1-5.2, Algorithms 1-2).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, update_learning_rate
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_murppo.common.batched import clip_grad_norm_per_agent
+from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
+from sb3_murppo.common.multi_agent import MultiAgentMixin, infer_n_agents
+from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy, apply_detection_hold
+
+SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
+
+
+def as_schedule(value: float | str | Schedule, name: str) -> Schedule:
+    """A float, an rl-zoo ``lin_<x>`` string or a callable, as an SB3 schedule."""
+    if isinstance(value, str):
+        if value.startswith("lin_"):
+            from rl_zoo3.utils import linear_schedule
+
+            return linear_schedule(float(value[4:]))
+        try:
+            value = float(value)
+        except ValueError:
+            raise ValueError(f"{name}={value!r} is invalid: a number, 'lin_<number>' or a schedule") from None
+    if callable(value):
+        return value
+    if not isinstance(value, (int, float)) or value < 0:
+        raise ValueError(f"{name}={value!r} is invalid: a number >= 0, 'lin_<number>' or a schedule")
+    return FloatSchedule(float(value))
+
+
+class MURPPO(MultiAgentMixin, PPO):
+    """Multi-UAV Reconnaissance Proximal Policy Optimization.
+
+    Every UAV has its own dual-branch actor and critic (:class:`DualBranchPolicy`, no shared
+    parameters) trained only on its own samples, in one SB3 loop over a per-agent vector
+    env (slot = copy · m + agent, ``envs.make_vec_env``). Per UAV i (eqs. 17-30):
+
+    * TD(0) advantage ``A = r + γ V(s') − V(s)`` (eq. 20; ``gae_lambda = 0``), normalized
+      per UAV over the minibatch with the population std (eq. 22);
+    * one clipped surrogate per branch with its own ratio, ``π_new(a_move|s)/π_old(a_move|s)``
+      and ``π_new(a_scan|s)/π_old(a_scan|s)`` (eqs. 23-24), summed (eq. 25);
+    * entropy ``H_move + H_scan`` (eq. 29) with coefficient 0.01, value loss ``½ δ²`` (eq. 17)
+      with coefficient 1.0 (eq. 30);
+    * actor learning rate α and critic learning rate β (Table 3), each on its own schedule;
+    * ε-greedy on the executed action, ε from 1.0, ×0.99 per finished episode, floor 0.1
+      (eq. 26), and the detection hold (a policy rule, see :mod:`.policies`).
+
+    Minibatches are drawn per UAV (``batch_size`` samples of each UAV's own data), and the
+    gradient norm is clipped per UAV. The per-UAV losses are summed before one backward
+    pass: with disjoint parameters ``∂(Σ_j L_j)/∂θ_i = ∂L_i/∂θ_i``, so this is m separate
+    updates done in one batched pass.
+
+    :param policy: ``"MlpPolicy"`` (= :class:`DualBranchPolicy`) or the class.
+    :param env: a per-agent vec env (``envs.make_vec_env``), or None to load later.
+    :param learning_rate: actor learning rate α (Table 3: 1e-4); float, schedule or ``lin_<x>``.
+    :param critic_learning_rate: critic learning rate β (Table 3: 5e-4); None = same as α
+        (the "separate learning rates" ingredient switched off).
+    :param n_steps: steps per slot per rollout (100 = one episode of T steps).
+    :param batch_size: minibatch size per UAV (M of Algorithm 1).
+    :param n_epochs: passes over the rollout per update (not given by the paper).
+    :param gamma: discount γ (Table 3: 0.9).
+    :param gae_lambda: 0 gives the paper's TD(0) advantage; other values give GAE(λ).
+    :param clip_range: ε_clip (Table 3: 0.2); float or schedule.
+    :param clip_range_vf: optional value clipping, as in SB3's PPO (None: off, the paper's).
+    :param normalize_advantage: eq. (22) per UAV.
+    :param ent_coef: entropy coefficient c2 (eq. 30: 0.01).
+    :param vf_coef: value coefficient c1 (eq. 30: 1.0).
+    :param max_grad_norm: gradient-norm clip, applied to each UAV separately.
+    :param separate_clip: one clip term per branch (eqs. 23-25); False = one joint ratio (PPO).
+    :param epsilon_greedy: use the ε-greedy exploration of eq. (26).
+    :param exploration_initial_eps: ε at the start (Table 3: 1.0).
+    :param exploration_final_eps: ε floor (Table 3: 0.1).
+    :param exploration_decay: factor applied per finished episode (Table 3: 0.99).
+    :param detection_hold: hover and keep the scan heading while detecting (SPEC 9).
+    :param n_agents: m; None = read from ``env.n_agents``.
+    :param stats_window_size: episodes averaged in the rollout logs.
+    :param tensorboard_log: TensorBoard log folder (None: off).
+    :param policy_kwargs: extra policy arguments (``net_arch``, ``activation_fn``, ...).
+    :param verbose: 0 none, 1 info, 2 debug.
+    :param seed: seed of torch, numpy, the env copies and the per-UAV minibatch order.
+    :param device: torch device.
+    :param _init_setup_model: build the networks now.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy,
+                                                            "DualBranchPolicy": DualBranchPolicy}
+    rollout_buffer: DualBranchRolloutBuffer
+    policy: DualBranchPolicy
+
+    def __init__(
+        self,
+        policy: str | type[DualBranchPolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 1e-4,
+        critic_learning_rate: float | Schedule | None = 5e-4,
+        n_steps: int = 100,
+        batch_size: int = 100,
+        n_epochs: int = 10,
+        gamma: float = 0.9,
+        gae_lambda: float = 0.0,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.01,
+        vf_coef: float = 1.0,
+        max_grad_norm: float = 0.5,
+        separate_clip: bool = True,
+        epsilon_greedy: bool = True,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.1,
+        exploration_decay: float = 0.99,
+        detection_hold: bool = True,
+        n_agents: int | None = None,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        if target_kl is not None:
+            raise ValueError(f"target_kl={target_kl!r} is not supported: per-UAV early stopping would couple the "
+                             "UAVs' updates; allowed is None")
+        if not 0.0 <= exploration_final_eps <= exploration_initial_eps <= 1.0:
+            raise ValueError(f"exploration_initial_eps={exploration_initial_eps!r}, exploration_final_eps="
+                             f"{exploration_final_eps!r} are invalid: need 0 <= final <= initial <= 1")
+        if not 0.0 < exploration_decay <= 1.0:
+            raise ValueError(f"exploration_decay={exploration_decay!r} is invalid: a factor in (0, 1]")
+        if not isinstance(batch_size, int) or batch_size < 1:
+            raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= 1 (samples per UAV)")
+        if not isinstance(n_steps, int) or n_steps < 1:
+            raise ValueError(f"n_steps={n_steps!r} is invalid: an integer >= 1")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma={gamma!r} is invalid: a discount in [0, 1]")
+        if not 0.0 <= gae_lambda <= 1.0:
+            raise ValueError(f"gae_lambda={gae_lambda!r} is invalid: in [0, 1] (0 = the paper's TD(0))")
+        self.n_agents = infer_n_agents(env if isinstance(env, VecEnv) else None, n_agents)
+        policy_kwargs = dict(policy_kwargs or {})
+        policy_kwargs.setdefault("detection_hold", detection_hold)
+        self.detection_hold = policy_kwargs["detection_hold"]
+        self.critic_learning_rate = critic_learning_rate
+        self.separate_clip = separate_clip
+        self.epsilon_greedy = epsilon_greedy
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.exploration_decay = exploration_decay
+        self.exploration_rate = exploration_initial_eps if epsilon_greedy else 0.0
+        super().__init__(
+            policy,
+            env,
+            learning_rate=as_schedule(learning_rate, "learning_rate") if isinstance(learning_rate, str)
+            else learning_rate,
+            n_steps=n_steps,
+            batch_size=batch_size,
+            n_epochs=n_epochs,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            clip_range=clip_range,
+            clip_range_vf=clip_range_vf,
+            normalize_advantage=normalize_advantage,
+            ent_coef=ent_coef,
+            vf_coef=vf_coef,
+            max_grad_norm=max_grad_norm,
+            rollout_buffer_class=DualBranchRolloutBuffer,
+            target_kl=None,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ setup
+    def _setup_model(self) -> None:
+        if self.env is not None:
+            self.n_agents = infer_n_agents(self.env, self.n_agents)
+        if self.n_agents is None:
+            raise ValueError("MURPPO needs an env or n_agents to build its per-UAV networks")
+        if not isinstance(self.action_space, spaces.MultiDiscrete):
+            raise ValueError(f"MURPPO needs a MultiDiscrete([9, 9]) action space, got {self.action_space}")
+        self.policy_kwargs["n_agents"] = self.n_agents
+        self.rollout_buffer_kwargs = {"n_agents": self.n_agents}
+        super()._setup_model()
+        self.critic_lr_schedule = (self.lr_schedule if self.critic_learning_rate is None
+                                   else as_schedule(self.critic_learning_rate, "critic_learning_rate"))
+        self._setup_team_stats()
+        self._setup_minibatch_generators()
+
+    def _setup_minibatch_generators(self) -> None:
+        """One generator per UAV: UAV i's minibatch order depends only on (seed, i)."""
+        base = self.seed if self.seed is not None else int(np.random.SeedSequence().entropy % (2**32))
+        self._minibatch_rngs = [np.random.default_rng([base, agent]) for agent in range(self.n_agents)]
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_minibatch_rngs", "critic_lr_schedule"]
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        """Progress clamped at 0: rl-zoo's ``lin_`` schedules go negative past ``total_timesteps``."""
+        super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+        self._current_progress_remaining = max(self._current_progress_remaining, 0.0)
+
+    def _update_learning_rate(self, optimizers) -> None:
+        """Actor group at α(progress), critic group at β(progress) (SB3 sets one rate for all groups)."""
+        progress = self._current_progress_remaining
+        actor_rate, critic_rate = self.lr_schedule(progress), self.critic_lr_schedule(progress)
+        self.logger.record("train/learning_rate", actor_rate)
+        self.logger.record("train/learning_rate_actor", actor_rate)
+        self.logger.record("train/learning_rate_critic", critic_rate)
+        for group in self.policy.optimizer.param_groups:
+            group["lr"] = critic_rate if group.get("name") == "critic" else actor_rate
+        if not isinstance(optimizers, list):
+            optimizers = [optimizers]
+        for optimizer in optimizers:
+            if optimizer is not self.policy.optimizer:
+                update_learning_rate(optimizer, actor_rate)
+
+    # --------------------------------------------------------------- rollouts
+    def _select_actions(self, observations: th.Tensor) -> tuple[np.ndarray, th.Tensor, th.Tensor, th.Tensor]:
+        """Executed actions (N, 2) and, agent-major, V(s) and log π_old of them per branch.
+
+        Policy sample → detection hold (policy rule) → ε-greedy replacement (eq. 26).
+        """
+        policy = self.policy
+        obs = policy.to_agent_major(observations)
+        distribution = policy.agent_distribution(obs)
+        actions = distribution.get_actions().view(self.n_agents, -1, 2)
+        if policy.detection_hold:
+            actions = apply_detection_hold(obs, actions)
+        actions = policy.to_slot_major(actions).cpu().numpy()
+        if self.epsilon_greedy and self.exploration_rate > 0:
+            explore = np.random.random(len(actions)) < self.exploration_rate
+            actions[explore] = np.random.randint(0, [9, 9], size=(int(explore.sum()), 2))
+        executed = policy.to_agent_major(th.as_tensor(actions, device=self.device)).reshape(-1, 2)
+        move, scan = distribution.distribution
+        log_prob_move = move.log_prob(executed[:, 0]).view(self.n_agents, -1)
+        log_prob_scan = scan.log_prob(executed[:, 1]).view(self.n_agents, -1)
+        return actions, policy.agent_values(obs), log_prob_move, log_prob_scan
+
+    def _bootstrap_truncation(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict]) -> None:
+        """r += γ V(s_T) where the episode was truncated at T (SB3 issue #633), batched over slots."""
+        truncated = [i for i, done in enumerate(dones)
+                     if done and infos[i].get("TimeLimit.truncated", False) and
+                     infos[i].get("terminal_observation") is not None]
+        if not truncated:
+            return
+        terminal = np.array(self._last_obs, copy=True)
+        for i in truncated:
+            terminal[i] = infos[i]["terminal_observation"]
+        with th.no_grad():
+            values = self.policy.predict_values(obs_as_tensor(terminal, self.device)).cpu().numpy().ravel()
+        rewards[truncated] += self.gamma * values[truncated]
+
+    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer,
+                         n_rollout_steps: int) -> bool:
+        """SB3's rollout loop with ε-greedy, per-branch old log-probs and team metrics."""
+        assert self._last_obs is not None, "No previous observation was provided"
+        self.policy.set_training_mode(False)
+        n_steps = 0
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        policy = self.policy
+        while n_steps < n_rollout_steps:
+            with th.no_grad():
+                obs_tensor = obs_as_tensor(self._last_obs, self.device)
+                actions, values, log_prob_move, log_prob_scan = self._select_actions(obs_tensor)
+            new_obs, rewards, dones, infos = env.step(actions)
+            self.num_timesteps += env.num_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            finished = self._team_stats.update(infos, dones, self.num_timesteps)
+            if self.epsilon_greedy and finished:
+                self.exploration_rate = max(self.exploration_final_eps,
+                                            self.exploration_rate * self.exploration_decay ** finished)
+            n_steps += 1
+            self._bootstrap_truncation(rewards, dones, infos)
+            branches = th.stack([policy.to_slot_major(log_prob_move), policy.to_slot_major(log_prob_scan)], dim=-1)
+            rollout_buffer.add(self._last_obs, actions, rewards, self._last_episode_starts,
+                               policy.to_slot_major(values), branches.sum(dim=-1),
+                               log_prob_branches=branches.cpu().numpy())
+            self._last_obs = new_obs
+            self._last_episode_starts = dones
+        with th.no_grad():
+            values = self.policy.predict_values(obs_as_tensor(new_obs, self.device))
+        rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    def dump_logs(self, iteration: int = 0) -> None:
+        self.logger.record("rollout/exploration_eps", self.exploration_rate)
+        super().dump_logs(iteration)
+
+    # ------------------------------------------------------------------- loss
+    def loss_terms(self, batch: AgentMajorSamples, clip_range: float, clip_range_vf: float | None = None
+                   ) -> dict[str, th.Tensor]:
+        """Every named term of the MURPPO loss for one agent-major minibatch; each per UAV, shape (m,).
+
+        ``loss = policy_loss + ent_coef * entropy_loss + vf_coef * value_loss`` (eq. 30, minimized).
+        """
+        out = self.policy.evaluate_agent_actions(batch.observations, batch.actions)
+        advantages = batch.advantages
+        if self.normalize_advantage and advantages.shape[1] > 1:
+            # eq. (22): per UAV, population standard deviation, + 1e-8
+            mean = advantages.mean(dim=1, keepdim=True)
+            std = advantages.std(dim=1, unbiased=False, keepdim=True)
+            advantages = (advantages - mean) / (std + 1e-8)
+        log_ratio_move = out["log_prob_move"] - batch.old_log_prob_move
+        log_ratio_scan = out["log_prob_scan"] - batch.old_log_prob_scan
+        ratio_move, ratio_scan = th.exp(log_ratio_move), th.exp(log_ratio_scan)
+        if self.separate_clip:
+            # eqs. (23)-(24): one clipped surrogate per branch; eq. (25): their sum
+            surrogate_move = th.min(ratio_move * advantages,
+                                    th.clamp(ratio_move, 1 - clip_range, 1 + clip_range) * advantages)
+            surrogate_scan = th.min(ratio_scan * advantages,
+                                    th.clamp(ratio_scan, 1 - clip_range, 1 + clip_range) * advantages)
+            policy_loss_move = -surrogate_move.mean(dim=1)
+            policy_loss_scan = -surrogate_scan.mean(dim=1)
+            policy_loss = policy_loss_move + policy_loss_scan
+        else:
+            # standard PPO (eq. 19): one joint ratio π(a_move, a_scan|s) / π_old(a_move, a_scan|s)
+            ratio = th.exp(log_ratio_move + log_ratio_scan)
+            surrogate = th.min(ratio * advantages, th.clamp(ratio, 1 - clip_range, 1 + clip_range) * advantages)
+            policy_loss = -surrogate.mean(dim=1)
+            policy_loss_move = policy_loss_scan = th.full_like(policy_loss, float("nan"))
+        # eq. (29): H_move + H_scan; the loss term is its negative (a bonus)
+        entropy_move, entropy_scan = out["entropy_move"].mean(dim=1), out["entropy_scan"].mean(dim=1)
+        entropy_loss = -(entropy_move + entropy_scan)
+        values = out["values"]
+        if clip_range_vf is not None:
+            values = batch.old_values + th.clamp(values - batch.old_values, -clip_range_vf, clip_range_vf)
+        # eq. (17): L(ω) = ½ δ², δ = (r + γ V(s')) − V(s), the TD target fixed at rollout time
+        value_loss = 0.5 * (batch.returns - values).pow(2).mean(dim=1)
+        loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        with th.no_grad():
+            log_ratio = log_ratio_move + log_ratio_scan
+            approx_kl = ((th.exp(log_ratio) - 1) - log_ratio).mean(dim=1)
+            clip_fraction_move = ((ratio_move - 1).abs() > clip_range).float().mean(dim=1)
+            clip_fraction_scan = ((ratio_scan - 1).abs() > clip_range).float().mean(dim=1)
+            clip_fraction = ((th.exp(log_ratio) - 1).abs() > clip_range).float().mean(dim=1)
+        return {"loss": loss, "policy_loss": policy_loss, "policy_loss_move": policy_loss_move,
+                "policy_loss_scan": policy_loss_scan, "entropy_loss": entropy_loss, "entropy_move": entropy_move,
+                "entropy_scan": entropy_scan, "value_loss": value_loss, "approx_kl": approx_kl,
+                "clip_fraction": clip_fraction, "clip_fraction_move": clip_fraction_move,
+                "clip_fraction_scan": clip_fraction_scan}
+
+    def train(self) -> None:
+        """PPO's update skeleton, per UAV (Algorithm 1)."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)
+        clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
+        logs: dict[str, list[th.Tensor]] = {}
+        parameters = list(self.policy.parameters())
+        for _ in range(self.n_epochs):
+            for batch in self.rollout_buffer.get_per_agent(self.batch_size, self._minibatch_rngs):
+                terms = self.loss_terms(batch, clip_range, clip_range_vf)
+                # Σ over UAVs of per-UAV losses: disjoint parameters, so each UAV gets its own gradient.
+                self.policy.optimizer.zero_grad()
+                terms["loss"].sum().backward()
+                clip_grad_norm_per_agent(parameters, self.max_grad_norm)
+                self.policy.optimizer.step()
+                for name, value in terms.items():
+                    logs.setdefault(name, []).append(value.detach())
+            self._n_updates += 1
+        means = {name: th.stack(values).mean(dim=0).cpu().numpy() for name, values in logs.items()}
+        values = self.rollout_buffer.values.flatten()
+        returns = self.rollout_buffer.returns.flatten()
+        self.logger.record("train/entropy_loss", float(means["entropy_loss"].mean()))
+        self.logger.record("train/policy_gradient_loss", float(means["policy_loss"].mean()))
+        self.logger.record("train/value_loss", float(means["value_loss"].mean()))
+        self.logger.record("train/approx_kl", float(means["approx_kl"].mean()))
+        self.logger.record("train/clip_fraction", float(means["clip_fraction"].mean()))
+        self.logger.record("train/loss", float(means["loss"].mean()))
+        self.logger.record("train/explained_variance", float(explained_variance(values, returns)))
+        for branch in ("move", "scan"):
+            self.logger.record(f"train/clip_fraction_{branch}", float(means[f"clip_fraction_{branch}"].mean()))
+            self.logger.record(f"train/entropy_{branch}", float(means[f"entropy_{branch}"].mean()))
+        for agent in range(self.n_agents):
+            self.logger.record(f"train/approx_kl/uav_{agent}", float(means["approx_kl"][agent]))
+            self.logger.record(f"train/value_loss/uav_{agent}", float(means["value_loss"][agent]))
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def learn(self: SelfMURPPO, total_timesteps: int, callback=None, log_interval: int = 1,
+              tb_log_name: str = "MURPPO", reset_num_timesteps: bool = True, progress_bar: bool = False
+              ) -> SelfMURPPO:
+        return super().learn(total_timesteps=total_timesteps, callback=callback, log_interval=log_interval,
+                             tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
+                             progress_bar=progress_bar)

@@ -1,0 +1,232 @@
+"""MURPPO's policy: one independent dual-branch actor and one critic per UAV (SPEC 9).
+
+The vector env has one slot per UAV per copy, ``slot = copy * m + agent``. The policy
+reshapes a slot batch ``(copies * m, 9)`` to agent-major ``(m, copies, 9)``, evaluates
+all UAVs' networks in one batched pass (:mod:`sb3_murppo.common.batched`) and reshapes
+back, so it plugs into SB3's ``ActorCriticPolicy`` interface unchanged.
+
+Actor (paper Figure 3): trunk ``(Linear → LayerNorm → activation) × 2`` then two branch
+layers with their own parameters: move → 9 logits, scan → 9 logits. Critic (Figure 4):
+``(Linear → LayerNorm → activation) × 2 → value``. The joint action distribution is SB3's
+``MultiCategoricalDistribution`` over the concatenated logits; its ``.distribution`` list
+gives the per-branch log-probabilities and entropies that the MURPPO loss needs.
+
+Detection hold (SPEC 9, domain knowledge after eq. 26): a UAV whose own observation says
+it detected the source (``d̂/d_max < 1``) hovers and keeps its scan heading. It reads
+only that UAV's observation, so it is part of the policy and applies in ``predict``,
+evaluation and exported per-UAV policies alike.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.distributions import MultiCategoricalDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
+
+# Observation layout (envs.OBS_NAMES, SPEC 6): index of d̂/d_max and of the scan heading s/8.
+OBS_DISTANCE = 2
+OBS_SCAN = 3
+N_MOVES = 9
+N_SCANS = 9
+
+
+def apply_detection_hold(observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """Hover (move 0) and keep the scan heading where the observation shows a detection.
+
+    ``observations`` (..., 9), ``actions`` (..., 2) int64; returns a new action tensor.
+    """
+    detecting = observations[..., OBS_DISTANCE] < 1.0
+    held_scan = th.round(observations[..., OBS_SCAN] * 8.0).long()
+    held = th.stack([th.zeros_like(held_scan), held_scan], dim=-1)
+    return th.where(detecting.unsqueeze(-1), held, actions)
+
+
+class DualBranchPolicy(ActorCriticPolicy):
+    """Independent per-UAV dual-branch actor-critics for ``MultiDiscrete([9, 9])``.
+
+    :param observation_space: a per-UAV ``Box`` observation space.
+    :param action_space: ``MultiDiscrete([9, 9])`` (move, scan).
+    :param lr_schedule: actor learning-rate schedule (the algorithm sets both groups' rates).
+    :param n_agents: m, the number of UAVs (slots are ``copy * m + agent``).
+    :param net_arch: hidden sizes: a list for both nets, or ``dict(pi=[...], vf=[...])``.
+    :param activation_fn: activation after each LayerNorm (default ``nn.Tanh``, SB3's default;
+        the paper does not name one).
+    :param ortho_init: orthogonal initialisation (gains √2 hidden, 0.01 logits, 1 value), as SB3.
+    :param detection_hold: apply the detection hold rule (see the module docstring).
+    :param optimizer_class: optimizer; one instance with an actor and a critic param group.
+    :param optimizer_kwargs: extra optimizer arguments (SB3's default Adam ``eps=1e-5``).
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        n_agents: int = 1,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.Tanh,
+        ortho_init: bool = True,
+        detection_hold: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        **kwargs: Any,
+    ):
+        if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != (N_MOVES, N_SCANS):
+            raise ValueError(f"DualBranchPolicy needs action_space MultiDiscrete([9, 9]) (move, scan), "
+                             f"got {action_space}")
+        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+            raise ValueError(f"DualBranchPolicy needs a flat Box observation space, got {observation_space}")
+        if not isinstance(n_agents, int) or n_agents < 1:
+            raise ValueError(f"n_agents={n_agents!r} is invalid: an integer >= 1")
+        unsupported = sorted(k for k, v in kwargs.items() if k in ("use_sde", "share_features_extractor") and v)
+        if unsupported:
+            raise ValueError(f"DualBranchPolicy does not support {unsupported}: the actions are discrete and "
+                             "every UAV has its own networks")
+        kwargs.pop("use_sde", None)
+        kwargs.pop("share_features_extractor", None)
+        self.n_agents = n_agents
+        self.detection_hold = detection_hold
+        if net_arch is None:
+            net_arch = dict(pi=[64, 64], vf=[64, 64])
+        elif isinstance(net_arch, list):
+            net_arch = dict(pi=list(net_arch), vf=list(net_arch))
+        if set(net_arch) != {"pi", "vf"} or not all(isinstance(v, list) and v for v in net_arch.values()):
+            raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes or "
+                             "dict(pi=[...], vf=[...])")
+        if optimizer_kwargs is None:
+            optimizer_kwargs = {"eps": 1e-5} if optimizer_class == th.optim.Adam else {}
+        super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch,
+                         activation_fn=activation_fn, ortho_init=ortho_init, share_features_extractor=True,
+                         optimizer_class=optimizer_class, optimizer_kwargs=optimizer_kwargs, **kwargs)
+
+    # ---------------------------------------------------------------- build
+    def _build(self, lr_schedule: Schedule) -> None:
+        m = self.n_agents
+        obs_dim = int(np.prod(self.observation_space.shape))
+        pi_sizes, vf_sizes = self.net_arch["pi"], self.net_arch["vf"]
+        self.actor_trunk = BatchedTrunk(m, obs_dim, pi_sizes, self.activation_fn)
+        self.move_branch = BatchedLinear(m, self.actor_trunk.out_features, N_MOVES, gain=0.01)
+        self.scan_branch = BatchedLinear(m, self.actor_trunk.out_features, N_SCANS, gain=0.01)
+        self.critic_trunk = BatchedTrunk(m, obs_dim, vf_sizes, self.activation_fn)
+        self.value_head = BatchedLinear(m, self.critic_trunk.out_features, 1, gain=1.0)
+        if not self.ortho_init:
+            for module in self.modules():
+                if isinstance(module, BatchedLinear):
+                    with th.no_grad():
+                        bound = 1.0 / np.sqrt(module.in_features)
+                        module.weight.uniform_(-bound, bound)
+                        module.bias.uniform_(-bound, bound)
+        self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
+        # One optimizer, two param groups: actor (α) and critic (β), Table 3. The algorithm
+        # sets each group's rate from its own schedule before every update.
+        self.optimizer = self.optimizer_class(
+            [{"params": self.actor_parameters(), "name": "actor"},
+             {"params": self.critic_parameters(), "name": "critic"}],
+            lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def actor_parameters(self) -> list[nn.Parameter]:
+        return [*self.actor_trunk.parameters(), *self.move_branch.parameters(), *self.scan_branch.parameters()]
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        return [*self.critic_trunk.parameters(), *self.value_head.parameters()]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(n_agents=self.n_agents, detection_hold=self.detection_hold)
+        for key in ("use_sde", "log_std_init", "squash_output", "full_std", "sde_net_arch", "use_expln",
+                    "share_features_extractor"):
+            data.pop(key, None)
+        return data
+
+    # ------------------------------------------------------------ reshaping
+    def to_agent_major(self, x: th.Tensor) -> th.Tensor:
+        """(copies·m, ...) in slot order → (m, copies, ...)."""
+        if x.shape[0] % self.n_agents:
+            raise ValueError(f"a batch of {x.shape[0]} observations is not whole copies of the team: "
+                             f"expected a multiple of n_agents={self.n_agents} in slot order copy * m + agent")
+        return x.reshape(-1, self.n_agents, *x.shape[1:]).transpose(0, 1)
+
+    def to_slot_major(self, x: th.Tensor) -> th.Tensor:
+        """(m, copies, ...) → (copies·m, ...) in slot order."""
+        return x.transpose(0, 1).reshape(-1, *x.shape[2:])
+
+    # ------------------------------------------------------ agent-major nets
+    def agent_logits(self, observations: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """Move and scan logits, each (m, B, 9), from agent-major observations (m, B, 9)."""
+        latent = self.actor_trunk(observations.float())
+        return self.move_branch(latent), self.scan_branch(latent)
+
+    def agent_values(self, observations: th.Tensor) -> th.Tensor:
+        """V(s), (m, B), from agent-major observations."""
+        return self.value_head(self.critic_trunk(observations.float())).squeeze(-1)
+
+    def agent_distribution(self, observations: th.Tensor) -> MultiCategoricalDistribution:
+        """Joint distribution over (m·B) rows; ``.distribution`` = [move, scan] Categoricals."""
+        move_logits, scan_logits = self.agent_logits(observations)
+        logits = th.cat([move_logits, scan_logits], dim=-1).reshape(-1, N_MOVES + N_SCANS)
+        return self.action_dist.proba_distribution(action_logits=logits)
+
+    def evaluate_agent_actions(self, observations: th.Tensor, actions: th.Tensor) -> dict[str, th.Tensor]:
+        """Per-branch log π(a|s) and entropies and V(s) for agent-major batches, each (m, B)."""
+        m, batch = observations.shape[:2]
+        distribution = self.agent_distribution(observations)
+        move, scan = distribution.distribution
+        flat_actions = actions.reshape(-1, 2).long()
+        return {
+            "values": self.agent_values(observations),
+            "log_prob_move": move.log_prob(flat_actions[:, 0]).view(m, batch),
+            "log_prob_scan": scan.log_prob(flat_actions[:, 1]).view(m, batch),
+            "entropy_move": move.entropy().view(m, batch),
+            "entropy_scan": scan.entropy().view(m, batch),
+        }
+
+    # ---------------------------------------------------- SB3's interface
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        observations = self.to_agent_major(self.extract_features(obs, self.pi_features_extractor))
+        distribution = self.agent_distribution(observations)
+        actions = distribution.get_actions(deterministic=deterministic).view(self.n_agents, -1, 2)
+        if self.detection_hold:
+            actions = apply_detection_hold(observations, actions)
+        log_prob = distribution.log_prob(actions.reshape(-1, 2)).view(self.n_agents, -1)
+        values = self.agent_values(observations)
+        return (self.to_slot_major(actions), self.to_slot_major(values).unsqueeze(-1),
+                self.to_slot_major(log_prob))
+
+    def get_distribution(self, obs: th.Tensor) -> MultiCategoricalDistribution:
+        """Joint distribution with rows in agent-major order (m·copies); see :meth:`to_agent_major`."""
+        return self.agent_distribution(self.to_agent_major(self.extract_features(obs, self.pi_features_extractor)))
+
+    def predict_values(self, obs: th.Tensor) -> th.Tensor:
+        observations = self.to_agent_major(self.extract_features(obs, self.vf_features_extractor))
+        return self.to_slot_major(self.agent_values(observations)).unsqueeze(-1)
+
+    def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """SB3's signature on slot-ordered batches: values (N, 1), joint log-prob (N,), entropy (N,)."""
+        out = self.evaluate_agent_actions(self.to_agent_major(self.extract_features(obs)),
+                                          self.to_agent_major(actions))
+        values = self.to_slot_major(out["values"]).unsqueeze(-1)
+        log_prob = self.to_slot_major(out["log_prob_move"] + out["log_prob_scan"])
+        entropy = self.to_slot_major(out["entropy_move"] + out["entropy_scan"])
+        return values, log_prob, entropy
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        actions, _, _ = self.forward(observation, deterministic=deterministic)
+        return actions
+
+    # --------------------------------------------------------------- export
+    def uav_module(self, agent: int, deterministic: bool = True) -> nn.Module:
+        """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, 9) → actions (B, 2)."""
+        from sb3_murppo.common.export import UAVActor
+
+        return UAVActor.from_policy(self, agent, detection_hold=self.detection_hold)
+
+
+MlpPolicy = DualBranchPolicy

@@ -1,0 +1,391 @@
+"""MURPPO tests in SB3's style: learning, smoke, save/load, independence, hand-computed loss, export."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import torch as th
+from torch import nn
+
+import envs
+from sb3_murppo import MURPPO
+from sb3_murppo.common.buffers import AgentMajorSamples
+from tests.team_identity_env import make_identity_env
+
+TINY_ENV = {"scenario": "easy", "max_steps": 20, "track_sensing_table": False}
+
+
+def tiny_model(env=None, **kwargs):
+    env = env if env is not None else make_identity_env(n_agents=3, n_copies=2)
+    params = {"n_steps": 20, "batch_size": 20, "n_epochs": 2, "seed": 0}
+    params.update(kwargs)
+    return MURPPO("MlpPolicy", env, **params)
+
+
+def evaluate_identity(model, env, steps=30):
+    obs = env.reset()
+    correct = []
+    for _ in range(steps):
+        actions, _ = model.predict(obs, deterministic=True)
+        target = env.unwrapped.targets(obs)
+        correct.append(np.mean(actions == target))
+        obs, _, _, _ = env.step(actions)
+    return float(np.mean(correct))
+
+
+# ----------------------------------------------------------------- learning
+def test_learns_known_answer_team_env():
+    env = make_identity_env(n_agents=3, n_copies=4, seed=1)
+    model = MURPPO("MlpPolicy", env, learning_rate=3e-3, critic_learning_rate=3e-3, n_steps=32, batch_size=64,
+                   n_epochs=4, exploration_decay=0.5, seed=1, policy_kwargs=dict(net_arch=[32, 32]))
+    model.learn(12_000)
+    accuracy = evaluate_identity(model, make_identity_env(n_agents=3, n_copies=4, seed=2))
+    assert accuracy > 0.9, accuracy
+
+
+def test_runs_on_radiation_env_and_logs_team_keys(tmp_path):
+    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV)
+    model = tiny_model(venv, tensorboard_log=str(tmp_path))
+    model.learn(3 * 2 * 20 * 3)
+    keys = set(model.logger.name_to_value) | set(model.logger.name_to_count)
+    stats = model.team_stats
+    assert stats.episodes >= 4 and len(stats.history) == stats.episodes
+    assert all(0.0 <= h["localization_rate"] <= 1.0 for h in stats.history)
+    assert model.exploration_rate == pytest.approx(0.99 ** stats.episodes)
+    assert list(tmp_path.glob("MURPPO_1/events.out.tfevents.*"))
+    assert "rollout/localization_rate" in keys or stats.localization_rates
+
+
+def test_logger_keys(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    model = tiny_model(venv)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(3 * 20 * 3)
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    for key in ["rollout/ep_rew_mean", "rollout/ep_rew_mean/uav_0", "rollout/ep_rew_mean/uav_2",
+                "rollout/localization_rate", "rollout/exploration_eps", "rollout/team_rew_mean",
+                "train/approx_kl", "train/approx_kl/uav_1", "train/clip_fraction_move", "train/clip_fraction_scan",
+                "train/entropy_move", "train/entropy_scan", "train/learning_rate_actor",
+                "train/learning_rate_critic", "train/value_loss", "train/policy_gradient_loss", "time/fps"]:
+        assert key in header, key
+
+
+def test_progress_bar():
+    model = tiny_model()
+    model.learn(240, progress_bar=True)
+
+
+# -------------------------------------------------------------------- smoke
+@pytest.mark.parametrize("policy_kwargs", [
+    {},
+    {"net_arch": [16]},
+    {"net_arch": {"pi": [32, 16], "vf": [8, 8]}},
+    {"activation_fn": nn.ReLU},
+    {"ortho_init": False},
+    {"detection_hold": False},
+])
+def test_policy_kwargs(policy_kwargs):
+    model = tiny_model(policy_kwargs=policy_kwargs)
+    model.learn(240)
+    hidden = policy_kwargs.get("net_arch", [64, 64])
+    hidden = hidden["pi"] if isinstance(hidden, dict) else hidden
+    assert model.policy.actor_trunk.layers[0].weight.shape == (3, 9, hidden[0])
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"separate_clip": False},
+    {"epsilon_greedy": False},
+    {"critic_learning_rate": None},
+    {"learning_rate": "lin_1e-3", "critic_learning_rate": "lin_5e-3"},
+    {"gae_lambda": 0.95},
+    {"clip_range_vf": 0.2},
+])
+def test_ablation_switches_train(kwargs):
+    model = tiny_model(**kwargs)
+    model.learn(240)
+    for group in model.policy.optimizer.param_groups:
+        assert group["lr"] >= 0
+
+
+def test_separate_learning_rates_and_clamped_schedule():
+    model = tiny_model(learning_rate="lin_1e-3", critic_learning_rate="lin_5e-3")
+    model.learn(240)
+    rates = {g["name"]: g["lr"] for g in model.policy.optimizer.param_groups}
+    assert rates["actor"] < 1e-3 and rates["critic"] == pytest.approx(5 * rates["actor"])
+    # overshooting total_timesteps: progress is clamped at 0, never a negative rate
+    model._update_current_progress_remaining(10_000, 240)
+    model._update_learning_rate(model.policy.optimizer)
+    assert all(g["lr"] == 0.0 for g in model.policy.optimizer.param_groups)
+    assert model.logger.name_to_value["train/learning_rate_critic"] == 0.0
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"exploration_final_eps": 2.0}, "exploration"),
+    ({"exploration_decay": 0.0}, "exploration_decay"),
+    ({"batch_size": 0}, "batch_size"),
+    ({"gamma": 1.5}, "gamma"),
+    ({"target_kl": 0.01}, "target_kl"),
+    ({"learning_rate": "fast"}, "learning_rate"),
+    ({"n_agents": 4}, "n_agents"),
+    ({"policy_kwargs": {"net_arch": []}}, "net_arch"),
+])
+def test_bad_constructor_arguments(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        tiny_model(**kwargs)
+
+
+def test_env_without_team_layout_is_rejected():
+    import gymnasium as gym
+    from gymnasium import spaces
+    from stable_baselines3.common.env_util import make_vec_env
+
+    class Single(gym.Env):
+        observation_space = spaces.Box(0, 1, (9,), np.float32)
+        action_space = spaces.MultiDiscrete([9, 9])
+
+        def reset(self, seed=None, options=None):
+            return np.zeros(9, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(9, np.float32), 0.0, False, False, {}
+
+    with pytest.raises(ValueError, match="n_agents"):
+        MURPPO("MlpPolicy", make_vec_env(Single, n_envs=3))
+
+
+# --------------------------------------------------------- rollout contents
+def test_epsilon_one_executes_uniform_actions():
+    model = tiny_model(exploration_initial_eps=1.0, exploration_decay=1.0)
+    model.learn(120)
+    buffer = model.rollout_buffer
+    # with ε = 1 every executed (and stored) action is uniform: both branches cover many values
+    assert len(np.unique(buffer.actions[..., 0])) > 5 and len(np.unique(buffer.actions[..., 1])) > 5
+
+
+def test_rollout_log_probs_match_policy_before_update():
+    model = tiny_model(exploration_initial_eps=0.5, exploration_decay=1.0)
+    _, callback = model._setup_learn(60, None)
+    snapshot = copy.deepcopy(model.policy.state_dict())
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+    buffer = model.rollout_buffer
+    model.policy.load_state_dict(snapshot)
+    obs = th.as_tensor(buffer.observations.reshape(-1, 9))
+    actions = th.as_tensor(buffer.actions.reshape(-1, 2)).long()
+    with th.no_grad():
+        move, scan = model.policy.get_distribution(obs).distribution
+        am = model.policy.to_agent_major(actions).reshape(-1, 2)
+        lp = th.stack([model.policy.to_slot_major(move.log_prob(am[:, 0]).view(3, -1)),
+                       model.policy.to_slot_major(scan.log_prob(am[:, 1]).view(3, -1))], dim=-1)
+    np.testing.assert_allclose(buffer.log_probs_branches.reshape(-1, 2), lp.numpy(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(buffer.log_probs.reshape(-1), lp.sum(-1).numpy(), rtol=1e-5, atol=1e-5)
+
+
+def test_detection_hold_in_predict():
+    model = tiny_model()
+    obs = np.random.default_rng(0).random((6, 9)).astype(np.float32)
+    obs[:, 2] = 1.0
+    obs[1, 2], obs[1, 3] = 0.4, 3 / 8  # slot 1 detects with scan heading 3
+    actions, _ = model.predict(obs, deterministic=False)
+    assert tuple(actions[1]) == (0, 3)
+
+
+def test_epsilon_decays_per_finished_episode():
+    model = tiny_model(exploration_decay=0.9, exploration_final_eps=0.5)
+    model.learn(20 * 6 * 2)  # identity env: episodes of 10 steps, 2 copies -> 4 team episodes
+    assert model.exploration_rate == pytest.approx(max(0.5, 0.9 ** model.team_stats.episodes))
+
+
+# ------------------------------------------------------------- independence
+def fixed_batch(m=3, batch=16, seed=0):
+    g = th.Generator().manual_seed(seed)
+    obs = th.rand((m, batch, 9), generator=g)
+    obs[..., 2] = 1.0
+    return AgentMajorSamples(
+        observations=obs,
+        actions=th.randint(0, 9, (m, batch, 2), generator=g),
+        old_values=th.randn((m, batch), generator=g),
+        old_log_prob_move=-2.2 + 0.3 * th.randn((m, batch), generator=g),
+        old_log_prob_scan=-2.2 + 0.3 * th.randn((m, batch), generator=g),
+        advantages=th.randn((m, batch), generator=g),
+        returns=th.randn((m, batch), generator=g),
+    )
+
+
+@pytest.mark.parametrize("agent", [0, 2])
+def test_gradient_step_on_one_uav_leaves_others_bit_identical(agent):
+    model = tiny_model()
+    before = {n: p.detach().clone() for n, p in model.policy.named_parameters()}
+    terms = model.loss_terms(fixed_batch(), 0.2)
+    model.policy.optimizer.zero_grad()
+    terms["loss"][agent].backward()
+    from sb3_murppo.common.batched import clip_grad_norm_per_agent
+
+    clip_grad_norm_per_agent(list(model.policy.parameters()), 0.5)
+    model.policy.optimizer.step()
+    for name, parameter in model.policy.named_parameters():
+        for j in range(3):
+            same = th.equal(parameter[j], before[name][j])
+            assert same == (j != agent), (name, j)
+
+
+def test_uav0_update_independent_of_other_uavs_samples():
+    big = tiny_model(make_identity_env(n_agents=3, n_copies=2), seed=5)
+    small = tiny_model(make_identity_env(n_agents=1, n_copies=2), seed=5)
+    big.learn(20 * 6)  # fills the buffer with a real rollout (and trains once)
+    # copy UAV 0's networks and optimizer-free state into the one-UAV model
+    with th.no_grad():
+        for p_small, p_big in zip(small.policy.parameters(), big.policy.parameters()):
+            p_small.copy_(p_big[:1])
+    small.policy.optimizer = small.policy.optimizer_class(
+        [{"params": small.policy.actor_parameters(), "name": "actor"},
+         {"params": small.policy.critic_parameters(), "name": "critic"}], lr=1e-4, eps=1e-5)
+    big.policy.optimizer = big.policy.optimizer_class(
+        [{"params": big.policy.actor_parameters(), "name": "actor"},
+         {"params": big.policy.critic_parameters(), "name": "critic"}], lr=1e-4, eps=1e-5)
+    slots_uav0 = np.arange(6) % 3 == 0
+    for name in ("observations", "actions", "rewards", "returns", "episode_starts", "values", "log_probs",
+                 "advantages", "log_probs_branches"):
+        setattr(small.rollout_buffer, name, getattr(big.rollout_buffer, name)[:, slots_uav0].copy())
+    small.rollout_buffer.full = True
+    from stable_baselines3.common.logger import configure
+
+    small.set_logger(configure(None, []))
+    big._setup_minibatch_generators()
+    small._setup_minibatch_generators()
+    big.train()
+    small.train()
+    for (name, p_small), (_, p_big) in zip(small.policy.named_parameters(), big.policy.named_parameters()):
+        assert th.equal(p_small[0], p_big[0]), name
+
+
+# -------------------------------------------------------- hand-computed loss
+def test_loss_matches_hand_computation():
+    model = tiny_model(ent_coef=0.01, vf_coef=1.0)
+    batch = fixed_batch(m=3, batch=8, seed=3)
+    clip = 0.2
+    terms = model.loss_terms(batch, clip)
+    policy = model.policy
+    with th.no_grad():
+        move_logits, scan_logits = policy.agent_logits(batch.observations)
+        values = policy.agent_values(batch.observations).double().numpy()
+    move_logits, scan_logits = move_logits.detach().double().numpy(), scan_logits.detach().double().numpy()
+    actions = batch.actions.numpy()
+
+    def log_softmax(x):
+        x = x - x.max(axis=-1, keepdims=True)
+        return x - np.log(np.exp(x).sum(axis=-1, keepdims=True))
+
+    lp_move_all, lp_scan_all = log_softmax(move_logits), log_softmax(scan_logits)
+    for i in range(3):
+        adv = batch.advantages[i].double().numpy()
+        adv = (adv - adv.mean()) / (np.sqrt(np.mean((adv - adv.mean()) ** 2)) + 1e-8)  # eq. 22
+        lp_move = lp_move_all[i, np.arange(8), actions[i, :, 0]]
+        lp_scan = lp_scan_all[i, np.arange(8), actions[i, :, 1]]
+        r_move = np.exp(lp_move - batch.old_log_prob_move[i].double().numpy())
+        r_scan = np.exp(lp_scan - batch.old_log_prob_scan[i].double().numpy())
+        l_move = -np.mean(np.minimum(r_move * adv, np.clip(r_move, 1 - clip, 1 + clip) * adv))  # eq. 23
+        l_scan = -np.mean(np.minimum(r_scan * adv, np.clip(r_scan, 1 - clip, 1 + clip) * adv))  # eq. 24
+        h_move = -np.sum(np.exp(lp_move_all[i]) * lp_move_all[i], axis=-1).mean()  # eq. 27
+        h_scan = -np.sum(np.exp(lp_scan_all[i]) * lp_scan_all[i], axis=-1).mean()  # eq. 28
+        value_loss = np.mean(0.5 * (batch.returns[i].double().numpy() - values[i]) ** 2)  # eq. 17
+        total = (l_move + l_scan) - 0.01 * (h_move + h_scan) + 1.0 * value_loss  # eq. 30, minimized
+        assert terms["policy_loss_move"][i].item() == pytest.approx(l_move, abs=1e-6)
+        assert terms["policy_loss_scan"][i].item() == pytest.approx(l_scan, abs=1e-6)
+        assert terms["entropy_loss"][i].item() == pytest.approx(-(h_move + h_scan), abs=1e-6)
+        assert terms["value_loss"][i].item() == pytest.approx(value_loss, abs=1e-6)
+        assert terms["loss"][i].item() == pytest.approx(total, abs=1e-6)
+
+
+def test_td0_advantage_with_gae_lambda_zero():
+    model = tiny_model()
+    model.learn(120)
+    buffer = model.rollout_buffer
+    # A_t = r_t + γ V(s_{t+1}) (1 − done_{t+1}) − V(s_t) for all but the last step (eq. 20)
+    r, v, starts = buffer.rewards, buffer.values, buffer.episode_starts
+    expected = r[:-1] + 0.9 * v[1:] * (1 - starts[1:]) - v[:-1]
+    np.testing.assert_allclose(buffer.advantages[:-1], expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(buffer.returns, buffer.advantages + buffer.values, rtol=1e-5, atol=1e-6)
+
+
+# ----------------------------------------------------------- save and load
+def test_save_load_round_trip(tmp_path):
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    model = tiny_model(venv, policy_kwargs={"net_arch": [16, 16], "activation_fn": nn.ReLU})
+    model.learn(120)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    loaded = MURPPO.load(path, env=envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV))
+    assert loaded.n_agents == 3 and loaded.exploration_rate == model.exploration_rate
+    assert loaded.policy_kwargs["net_arch"] == [16, 16] and loaded.policy.activation_fn is nn.ReLU
+    assert loaded.critic_learning_rate == model.critic_learning_rate
+    for p1, p2 in zip(model.policy.parameters(), loaded.policy.parameters()):
+        assert th.allclose(p1, p2)
+    obs = venv.reset()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    loaded.learn(120)  # and it keeps training
+
+
+def test_load_for_another_team_size_or_obs_size_raises(tmp_path):
+    model = tiny_model(envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV))
+    path = tmp_path / "m.zip"
+    model.save(path)
+    with pytest.raises(ValueError, match="n_uavs=3.*n_uavs=5"):
+        MURPPO.load(path, env=envs.make_vec_env(n_envs=1, n_uavs=5, **TINY_ENV))
+    with pytest.raises(ValueError, match="observations of shape"):
+        MURPPO.load(path, env=make_identity_env(n_agents=3, n_copies=1, obs_size=12))
+    with pytest.raises(ValueError, match="n_uavs=3"):
+        model.set_env(envs.make_vec_env(n_envs=1, n_uavs=4, **TINY_ENV))
+
+
+def test_load_missing_or_corrupt_file(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        MURPPO.load(tmp_path / "nope.zip")
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"this is not a zip file")
+    with pytest.raises(ValueError, match="not a readable"):
+        MURPPO.load(bad)
+    model = tiny_model()
+    good = tmp_path / "good.zip"
+    model.save(good)
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(ValueError, match="not a readable"):
+        MURPPO.load(truncated)
+    assert good.exists()  # nothing saved is lost
+
+
+# ------------------------------------------------------------------ export
+def test_export_uav_policies_match_predict(tmp_path):
+    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV)
+    model = tiny_model(venv)
+    model.learn(240)
+    paths = model.export_uav_policies(tmp_path / "export")
+    assert [p.name for p in paths] == ["uav_0.pt", "uav_1.pt", "uav_2.pt"]
+    modules = [th.jit.load(str(p)) for p in paths]
+    obs = venv.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(15):
+        expected, _ = model.predict(obs, deterministic=True)
+        for slot in range(venv.num_envs):
+            exported = modules[slot % 3](th.as_tensor(obs[slot])).numpy()
+            np.testing.assert_array_equal(exported, expected[slot])
+        obs, _, _, _ = venv.step(rng.integers(0, 9, size=(6, 2)))
+    batch = th.as_tensor(obs[::3])  # uav_0's observations of both copies at once
+    np.testing.assert_array_equal(modules[0](batch).numpy(), model.predict(obs, deterministic=True)[0][::3])
+
+
+def test_exported_file_runs_without_sb3(tmp_path):
+    import subprocess
+    import sys
+
+    model = tiny_model()
+    model.export_uav_policies(tmp_path)
+    code = ("import sys, torch; sys.modules['stable_baselines3'] = None; "
+            f"m = torch.jit.load(r'{tmp_path / 'uav_1.pt'}'); "
+            "a = m(torch.full((9,), 0.5)); assert a.shape == (2,) and a.dtype == torch.int64; print(a.tolist())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert math.isfinite(sum(eval(out.stdout)))
