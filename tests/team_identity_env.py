@@ -17,12 +17,12 @@ class TeamIdentityVecEnv(VecEnv):
     def __init__(self, n_agents: int = 3, n_copies: int = 2, episode_length: int = 10, obs_size: int = 9,
                  seed: int = 0):
         self.n_agents, self.n_copies, self.episode_length = n_agents, n_copies, episode_length
+        self.render_mode = None
         super().__init__(n_agents * n_copies, spaces.Box(0.0, 1.0, (obs_size,), np.float32),
                          spaces.MultiDiscrete([9, 9]))
         self.agent_index = np.tile(np.arange(n_agents), n_copies)
         self.rng = np.random.default_rng(seed)
         self.t = 0
-        self.render_mode = None
 
     def targets(self, obs: np.ndarray) -> np.ndarray:
         context = (obs[:, 0] > 0.5).astype(int)

@@ -17,8 +17,11 @@ from torch import nn
 class UAVActor(nn.Module):
     """One UAV's actor as ordinary layers: obs (9,) or (B, 9) → int64 actions (2,) or (B, 2)."""
 
-    def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool):
+    def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool,
+                 id_features: th.Tensor | None = None):
         super().__init__()
+        # A shared actor with agent-id input reads [obs, one-hot id]: the id is fixed per file.
+        self.register_buffer("id_features", th.zeros(0) if id_features is None else id_features.float().clone())
         self.trunk = trunk
         self.move = move
         self.scan = scan
@@ -29,7 +32,10 @@ class UAVActor(nn.Module):
     def forward(self, obs: th.Tensor) -> th.Tensor:
         single = obs.dim() == 1
         x = obs.float().unsqueeze(0) if single else obs.float()
-        latent = self.trunk(x)
+        inputs = x
+        if self.id_features.numel() > 0:
+            inputs = th.cat([x, self.id_features.unsqueeze(0).expand(x.shape[0], -1)], dim=-1)
+        latent = self.trunk(inputs)
         actions = th.stack([self.move(latent).argmax(dim=-1), self.scan(latent).argmax(dim=-1)], dim=-1)
         if self.detection_hold:
             detecting = x[:, self.obs_distance] < 1.0
@@ -63,8 +69,9 @@ class UAVActor(nn.Module):
                 layers.append(norm)
             else:
                 layers.append(type(module)())
+        ids = policy.agent_ids[agent] if getattr(policy, "agent_id_input", False) else None
         return cls(nn.Sequential(*layers), linear(policy.move_branch, index), linear(policy.scan_branch, index),
-                   detection_hold).cpu().eval()
+                   detection_hold, ids).cpu().eval()
 
 
 def export_uav_policies(policy, folder: str | Path, n_agents: int, metadata: dict | None = None) -> list[Path]:

@@ -15,9 +15,34 @@ from collections import deque
 from typing import Any
 
 import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor, safe_mean, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
+
+
+def as_schedule(value: float | str | Schedule, name: str) -> Schedule:
+    """A float, an rl-zoo ``lin_<x>`` string or a callable, as an SB3 schedule."""
+    if isinstance(value, str):
+        if value.startswith("lin_"):
+            from rl_zoo3.utils import linear_schedule
+
+            try:
+                return linear_schedule(float(value[4:]))
+            except ValueError:
+                raise ValueError(f"{name}={value!r} is invalid: a number, 'lin_<number>' or a schedule") from None
+        try:
+            value = float(value)
+        except ValueError:
+            raise ValueError(f"{name}={value!r} is invalid: a number, 'lin_<number>' or a schedule") from None
+    if callable(value):
+        return value
+    if not isinstance(value, (int, float)) or value < 0:
+        raise ValueError(f"{name}={value!r} is invalid: a number >= 0, 'lin_<number>' or a schedule")
+    return FloatSchedule(float(value))
 
 
 def infer_n_agents(env: VecEnv | None, n_agents: int | None) -> int | None:
@@ -101,9 +126,99 @@ class TeamEpisodeStats:
 
 
 class MultiAgentMixin:
-    """Team-aware pieces shared by MURPPO, IPPO, MAPPO and MAA2C (put first in the bases)."""
+    """Team-aware pieces shared by MURPPO, IPPO, MAPPO and MAA2C (put first in the bases).
+
+    The rollout loop is SB3's ``collect_rollouts`` with three hooks: ``_rollout_step``
+    (how actions are chosen and what the buffer stores), a batched truncation bootstrap
+    (the policies evaluate whole teams, never one slot alone) and ``_on_episodes_finished``.
+    Learning rates: the policy's optimizer has an ``actor`` and a ``critic`` param group,
+    set from ``lr_schedule`` and ``critic_lr_schedule``; schedule progress is clamped at 0.
+    """
 
     n_agents: int
+    critic_learning_rate: float | str | Schedule | None = None
+
+    # ------------------------------------------------------------ schedules
+    def _setup_critic_schedule(self) -> None:
+        self.critic_lr_schedule = (self.lr_schedule if self.critic_learning_rate is None
+                                   else as_schedule(self.critic_learning_rate, "critic_learning_rate"))
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        """Progress clamped at 0: rl-zoo's ``lin_`` schedules go negative past ``total_timesteps``."""
+        super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+        self._current_progress_remaining = max(self._current_progress_remaining, 0.0)
+
+    def _update_learning_rate(self, optimizers) -> None:
+        """Actor group at α(progress), critic group at β(progress) (SB3 sets one rate for all groups)."""
+        progress = self._current_progress_remaining
+        actor_rate, critic_rate = self.lr_schedule(progress), self.critic_lr_schedule(progress)
+        self.logger.record("train/learning_rate", actor_rate)
+        self.logger.record("train/learning_rate_actor", actor_rate)
+        self.logger.record("train/learning_rate_critic", critic_rate)
+        for group in self.policy.optimizer.param_groups:
+            group["lr"] = critic_rate if group.get("name") == "critic" else actor_rate
+        if not isinstance(optimizers, list):
+            optimizers = [optimizers]
+        for optimizer in optimizers:
+            if optimizer is not self.policy.optimizer:
+                update_learning_rate(optimizer, actor_rate)
+
+    # -------------------------------------------------------------- rollouts
+    def _rollout_step(self, obs_tensor: th.Tensor) -> tuple[np.ndarray, th.Tensor, th.Tensor, dict[str, Any]]:
+        """Actions (N, 2) to execute, V(s) (N,), joint log π(a|s) (N,), extra buffer ``add`` kwargs."""
+        actions, values, log_probs = self.policy(obs_tensor)
+        return actions.cpu().numpy(), values.flatten(), log_probs, {}
+
+    def _on_episodes_finished(self, n_finished: int) -> None:
+        """Called after a step on which ``n_finished`` team episodes ended."""
+
+    def _bootstrap_truncation(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict]) -> None:
+        """r += γ V(s_T) where the episode was truncated at T (SB3 issue #633), batched over slots."""
+        truncated = [i for i, done in enumerate(dones)
+                     if done and infos[i].get("TimeLimit.truncated", False) and
+                     infos[i].get("terminal_observation") is not None]
+        if not truncated:
+            return
+        terminal = np.array(self._last_obs, copy=True)
+        for i in truncated:
+            terminal[i] = infos[i]["terminal_observation"]
+        with th.no_grad():
+            values = self.policy.predict_values(obs_as_tensor(terminal, self.device)).cpu().numpy().ravel()
+        rewards[truncated] += self.gamma * values[truncated]
+
+    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer,
+                         n_rollout_steps: int) -> bool:
+        """SB3's rollout loop (``OnPolicyAlgorithm.collect_rollouts``) with the hooks above and team metrics."""
+        assert self._last_obs is not None, "No previous observation was provided"
+        self.policy.set_training_mode(False)
+        n_steps = 0
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        while n_steps < n_rollout_steps:
+            with th.no_grad():
+                obs_tensor = obs_as_tensor(self._last_obs, self.device)
+                actions, values, log_probs, extra = self._rollout_step(obs_tensor)
+            new_obs, rewards, dones, infos = env.step(actions)
+            self.num_timesteps += env.num_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            finished = self._team_stats.update(infos, dones, self.num_timesteps)
+            if finished:
+                self._on_episodes_finished(finished)
+            n_steps += 1
+            self._bootstrap_truncation(rewards, dones, infos)
+            rollout_buffer.add(self._last_obs, actions, rewards, self._last_episode_starts, values, log_probs,
+                               **extra)
+            self._last_obs = new_obs
+            self._last_episode_starts = dones
+        with th.no_grad():
+            values = self.policy.predict_values(obs_as_tensor(new_obs, self.device))
+        rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
 
     def _agent_index(self) -> np.ndarray:
         return np.arange(self.n_envs) % self.n_agents
@@ -120,7 +235,7 @@ class MultiAgentMixin:
         super().dump_logs(iteration)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_team_stats"]
+        return [*super()._excluded_save_params(), "_team_stats", "critic_lr_schedule"]
 
     def export_uav_policies(self, folder: str | pathlib.Path) -> list[pathlib.Path]:
         """One TorchScript file per UAV, ``obs (9,) → (move, scan)``, plus ``manifest.json``."""

@@ -11,37 +11,17 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import PPO
-from stable_baselines3.common.buffers import RolloutBuffer
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, update_learning_rate
+from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_murppo.common.batched import clip_grad_norm_per_agent
 from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
-from sb3_murppo.common.multi_agent import MultiAgentMixin, infer_n_agents
+from sb3_murppo.common.multi_agent import MultiAgentMixin, as_schedule, infer_n_agents
 from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy, apply_detection_hold
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
-
-
-def as_schedule(value: float | str | Schedule, name: str) -> Schedule:
-    """A float, an rl-zoo ``lin_<x>`` string or a callable, as an SB3 schedule."""
-    if isinstance(value, str):
-        if value.startswith("lin_"):
-            from rl_zoo3.utils import linear_schedule
-
-            return linear_schedule(float(value[4:]))
-        try:
-            value = float(value)
-        except ValueError:
-            raise ValueError(f"{name}={value!r} is invalid: a number, 'lin_<number>' or a schedule") from None
-    if callable(value):
-        return value
-    if not isinstance(value, (int, float)) or value < 0:
-        raise ValueError(f"{name}={value!r} is invalid: a number >= 0, 'lin_<number>' or a schedule")
-    return FloatSchedule(float(value))
 
 
 class MURPPO(MultiAgentMixin, PPO):
@@ -203,8 +183,7 @@ class MURPPO(MultiAgentMixin, PPO):
         self.policy_kwargs["n_agents"] = self.n_agents
         self.rollout_buffer_kwargs = {"n_agents": self.n_agents}
         super()._setup_model()
-        self.critic_lr_schedule = (self.lr_schedule if self.critic_learning_rate is None
-                                   else as_schedule(self.critic_learning_rate, "critic_learning_rate"))
+        self._setup_critic_schedule()
         self._setup_team_stats()
         self._setup_minibatch_generators()
 
@@ -214,27 +193,7 @@ class MURPPO(MultiAgentMixin, PPO):
         self._minibatch_rngs = [np.random.default_rng([base, agent]) for agent in range(self.n_agents)]
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_minibatch_rngs", "critic_lr_schedule"]
-
-    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
-        """Progress clamped at 0: rl-zoo's ``lin_`` schedules go negative past ``total_timesteps``."""
-        super()._update_current_progress_remaining(num_timesteps, total_timesteps)
-        self._current_progress_remaining = max(self._current_progress_remaining, 0.0)
-
-    def _update_learning_rate(self, optimizers) -> None:
-        """Actor group at α(progress), critic group at β(progress) (SB3 sets one rate for all groups)."""
-        progress = self._current_progress_remaining
-        actor_rate, critic_rate = self.lr_schedule(progress), self.critic_lr_schedule(progress)
-        self.logger.record("train/learning_rate", actor_rate)
-        self.logger.record("train/learning_rate_actor", actor_rate)
-        self.logger.record("train/learning_rate_critic", critic_rate)
-        for group in self.policy.optimizer.param_groups:
-            group["lr"] = critic_rate if group.get("name") == "critic" else actor_rate
-        if not isinstance(optimizers, list):
-            optimizers = [optimizers]
-        for optimizer in optimizers:
-            if optimizer is not self.policy.optimizer:
-                update_learning_rate(optimizer, actor_rate)
+        return [*super()._excluded_save_params(), "_minibatch_rngs"]
 
     # --------------------------------------------------------------- rollouts
     def _select_actions(self, observations: th.Tensor) -> tuple[np.ndarray, th.Tensor, th.Tensor, th.Tensor]:
@@ -258,57 +217,18 @@ class MURPPO(MultiAgentMixin, PPO):
         log_prob_scan = scan.log_prob(executed[:, 1]).view(self.n_agents, -1)
         return actions, policy.agent_values(obs), log_prob_move, log_prob_scan
 
-    def _bootstrap_truncation(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict]) -> None:
-        """r += γ V(s_T) where the episode was truncated at T (SB3 issue #633), batched over slots."""
-        truncated = [i for i, done in enumerate(dones)
-                     if done and infos[i].get("TimeLimit.truncated", False) and
-                     infos[i].get("terminal_observation") is not None]
-        if not truncated:
-            return
-        terminal = np.array(self._last_obs, copy=True)
-        for i in truncated:
-            terminal[i] = infos[i]["terminal_observation"]
-        with th.no_grad():
-            values = self.policy.predict_values(obs_as_tensor(terminal, self.device)).cpu().numpy().ravel()
-        rewards[truncated] += self.gamma * values[truncated]
-
-    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer,
-                         n_rollout_steps: int) -> bool:
-        """SB3's rollout loop with ε-greedy, per-branch old log-probs and team metrics."""
-        assert self._last_obs is not None, "No previous observation was provided"
-        self.policy.set_training_mode(False)
-        n_steps = 0
-        rollout_buffer.reset()
-        callback.on_rollout_start()
+    def _rollout_step(self, obs_tensor: th.Tensor):
+        actions, values, log_prob_move, log_prob_scan = self._select_actions(obs_tensor)
         policy = self.policy
-        while n_steps < n_rollout_steps:
-            with th.no_grad():
-                obs_tensor = obs_as_tensor(self._last_obs, self.device)
-                actions, values, log_prob_move, log_prob_scan = self._select_actions(obs_tensor)
-            new_obs, rewards, dones, infos = env.step(actions)
-            self.num_timesteps += env.num_envs
-            callback.update_locals(locals())
-            if not callback.on_step():
-                return False
-            self._update_info_buffer(infos, dones)
-            finished = self._team_stats.update(infos, dones, self.num_timesteps)
-            if self.epsilon_greedy and finished:
-                self.exploration_rate = max(self.exploration_final_eps,
-                                            self.exploration_rate * self.exploration_decay ** finished)
-            n_steps += 1
-            self._bootstrap_truncation(rewards, dones, infos)
-            branches = th.stack([policy.to_slot_major(log_prob_move), policy.to_slot_major(log_prob_scan)], dim=-1)
-            rollout_buffer.add(self._last_obs, actions, rewards, self._last_episode_starts,
-                               policy.to_slot_major(values), branches.sum(dim=-1),
-                               log_prob_branches=branches.cpu().numpy())
-            self._last_obs = new_obs
-            self._last_episode_starts = dones
-        with th.no_grad():
-            values = self.policy.predict_values(obs_as_tensor(new_obs, self.device))
-        rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
-        callback.update_locals(locals())
-        callback.on_rollout_end()
-        return True
+        branches = th.stack([policy.to_slot_major(log_prob_move), policy.to_slot_major(log_prob_scan)], dim=-1)
+        return (actions, policy.to_slot_major(values), branches.sum(dim=-1),
+                {"log_prob_branches": branches.cpu().numpy()})
+
+    def _on_episodes_finished(self, n_finished: int) -> None:
+        """ε ← max(ε_min, ε · decay) per finished episode (Table 3)."""
+        if self.epsilon_greedy:
+            self.exploration_rate = max(self.exploration_final_eps,
+                                        self.exploration_rate * self.exploration_decay ** n_finished)
 
     def dump_logs(self, iteration: int = 0) -> None:
         self.logger.record("rollout/exploration_eps", self.exploration_rate)

@@ -1,0 +1,6 @@
+from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
+from sb3_murppo.mappo.mappo import MAPPO
+
+MlpPolicy = SharedActorCentralCriticPolicy
+
+__all__ = ["MAPPO", "MlpPolicy", "SharedActorCentralCriticPolicy"]
