@@ -35,7 +35,7 @@ def view_window(config) -> tuple[int, int, int, int]:
 class Renderer:
     """Draws one environment; ``draw()`` returns an (H, W, 3) uint8 frame."""
 
-    def __init__(self, env, interactive: bool = False, max_pixels: int = 350, dpi: int = 80):
+    def __init__(self, env, interactive: bool = False, max_pixels: int = 320, dpi: int = 64):
         from matplotlib.figure import Figure
         from matplotlib.patches import Rectangle
 

@@ -1,0 +1,167 @@
+"""The paper's Figures 5-8 from a ``benchmarks/compare.py`` output folder, without retraining.
+
+    python benchmarks/plot.py results/paper
+
+Reads ``curves.csv``, ``kl.csv`` and ``final_eval.csv`` (and ``murppo_seed0.zip`` for the
+Figure 5-style snapshot); writes the PNGs next to them. Curves are moving averages over
+``--window`` episodes; bands are 95 % confidence intervals over seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    if len(values) < window or window <= 1:
+        return values
+    kernel = np.ones(window) / window
+    return np.convolve(values, kernel, mode="valid")
+
+
+def by_run(rows: list[dict], key: str) -> dict[str, dict[int, np.ndarray]]:
+    grouped: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for row in rows:
+        grouped[row["run"]][int(row["seed"])].append(float(row[key]))
+    return {run: {seed: np.array(v) for seed, v in seeds.items()} for run, seeds in grouped.items()}
+
+
+def plot_curves(ax, per_seed: dict[int, np.ndarray], window: int, label: str, **style) -> None:
+    curves = [smooth(v, window) for v in per_seed.values()]
+    n = min(len(c) for c in curves)
+    stacked = np.stack([c[:n] for c in curves])
+    from sb3_murppo.common.stats import mean_confidence_interval
+
+    stats = [mean_confidence_interval(stacked[:, i]) for i in range(n)]
+    mean = np.array([s[0] for s in stats])
+    half = np.nan_to_num(np.array([s[1] for s in stats]))
+    x = np.arange(n) + (window - 1 if n < max(len(v) for v in per_seed.values()) else 0)
+    line = ax.plot(x, mean, label=label, **style)[0]
+    if len(curves) > 1:
+        ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+
+
+def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str = "paper", window: int = 20) -> list[Path]:
+    folder = Path(folder)
+    curves = read_csv(folder / "curves.csv")
+    written = []
+    n_uavs = len([k for k in curves[0] if k.startswith("reward_uav_")])
+    if oracle_rate is None and (folder / "final_eval.csv").is_file():
+        for row in read_csv(folder / "final_eval.csv"):
+            if row["run"] == "oracle":
+                oracle_rate = float(row["localization_rate"])
+    runs = list(dict.fromkeys(row["run"] for row in curves))
+
+    # Figure 6: reward per UAV and total, MURPPO (or the first run).
+    focus = "murppo" if "murppo" in runs else runs[0]
+    fig, axes = plt.subplots(1, n_uavs + 1, figsize=(4 * (n_uavs + 1), 3.4), sharey=False)
+    for i in range(n_uavs):
+        plot_curves(axes[i], by_run(curves, f"reward_uav_{i}")[focus], window, focus)
+        axes[i].set_title(f"UAV {i + 1}")
+    plot_curves(axes[-1], by_run(curves, "team_reward")[focus], window, focus, color="k")
+    axes[-1].set_title("team total")
+    for ax in axes:
+        ax.set_xlabel("episode")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("episode reward")
+    fig.suptitle(f"Figure 6: {focus} rewards per episode ({scenario}; mean and 95 % CI over seeds)")
+    fig.tight_layout()
+    path = folder / "figure6_rewards.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    written.append(path)
+
+    # Figure 7: localization rate of every run, oracle dashed.
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    rates = by_run(curves, "localization_rate")
+    for run in runs:
+        plot_curves(ax, rates[run], window, run, linestyle="-" if "-" not in run else ":")
+    if oracle_rate is not None:
+        ax.axhline(oracle_rate, color="k", linestyle="--", label=f"oracle ({oracle_rate:.2f})")
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("localization rate (1/T) Σ I(t)")
+    ax.set_title(f"Figure 7: localization rate per episode ({scenario}; moving average {window})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = folder / "figure7_localization_rate.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    written.append(path)
+
+    # Figure 8: KL per UAV (MURPPO).
+    if (folder / "kl.csv").is_file():
+        kl = read_csv(folder / "kl.csv")
+        fig, axes = plt.subplots(1, n_uavs, figsize=(4 * n_uavs, 3.2), sharey=True)
+        for i in range(n_uavs):
+            per_seed = by_run([r for r in kl if r[f"approx_kl_uav_{i}"] not in ("", "nan")], f"approx_kl_uav_{i}")
+            if focus in per_seed:
+                plot_curves(axes[i], per_seed[focus], 5, focus)
+            axes[i].set_title(f"UAV {i + 1}")
+            axes[i].set_xlabel("update")
+            axes[i].grid(alpha=0.3)
+        axes[0].set_ylabel("approx. KL(π_old ‖ π_new)")
+        fig.suptitle(f"Figure 8: {focus} KL divergence per update ({scenario})")
+        fig.tight_layout()
+        path = folder / "figure8_kl.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        written.append(path)
+
+    # Figure 5-style snapshot of the trained team.
+    snapshot = folder / "murppo_seed0.zip"
+    if snapshot.is_file():
+        import imageio.v3 as iio
+
+        import envs
+        from sb3_murppo import MURPPO
+        from sb3_murppo.common.evaluation import model_policy
+
+        model = MURPPO.load(snapshot, device="cpu")
+        env = envs.RadiationSearchEnv(scenario=scenario, render_mode="rgb_array")
+        policy = model_policy(model, env, deterministic=False)
+        observations, _ = env.reset(seed=10_000)
+        best = None
+        while env.agents:
+            observations, _, _, _, infos = env.step(policy(observations))
+            if infos["uav_0"]["localized"] or env.time_step == 60:
+                best = env.render()
+                if infos["uav_0"]["localized"] and env.time_step >= 30:
+                    break
+        path = folder / "figure5_snapshot.png"
+        iio.imwrite(path, best if best is not None else env.render())
+        written.append(path)
+    return written
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder", type=str)
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--window", type=int, default=20)
+    args = parser.parse_args()
+    for path in make_figures(Path(args.folder), scenario=args.scenario, window=args.window):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,192 @@
+"""rl-zoo3 integration: our algorithms in ``rl_zoo3.ALGOS``, our env in its experiment manager.
+
+``TeamExperimentManager`` is rl-zoo3's ``ExperimentManager`` (YAML parsing, schedules,
+``logs/<algo>/<env>_<n>/`` layout, saving, checkpoints, continuing, Optuna) with the
+parts that must know about teams replaced:
+
+* ``create_envs`` builds ``envs.make_vec_env`` (n_envs copies × m UAV slots);
+* callback frequencies are given in timesteps and SB3 counts ``n_envs × m`` timesteps per
+  vec-env step, so they are divided by ``n_envs × m`` (rl-zoo divides by ``n_envs``);
+* evaluation is :class:`~sb3_murppo.common.callbacks.TeamEvalCallback`: localization rate
+  and team reward, and ``best_model.zip`` chosen by localization rate;
+* ``env_kwargs`` from the command line update the YAML's (rl-zoo replaces them whole);
+* ``-optimize`` maximizes the evaluation localization rate with our samplers.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import optuna
+import rl_zoo3
+from rl_zoo3 import hyperparams_opt
+from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
+
+import envs
+from sb3_murppo import ALGOS
+from sb3_murppo.common.callbacks import TeamEvalCallback
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
+
+
+def register() -> None:
+    """Put our algorithms, env id and samplers where rl-zoo3 looks them up (idempotent)."""
+    rl_zoo3.ALGOS.update(ALGOS)  # the same dict object as rl_zoo3.utils.ALGOS / exp_manager's
+    hyperparams_opt.HYPERPARAMS_SAMPLER.update(SAMPLERS)
+    if envs.ENV_ID not in gym.envs.registry:
+        # Registered so rl-zoo3's env-id checks pass; the env is built by envs.make_vec_env, not gym.make.
+        gym.register(envs.ENV_ID, entry_point="envs.radiation_search:RadiationSearchEnv")
+
+
+# ------------------------------------------------------------------ Optuna samplers
+def sample_murppo_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 3e-5, 1e-3, log=True),
+        "critic_learning_rate": trial.suggest_float("critic_learning_rate", 1e-4, 3e-3, log=True),
+        "n_epochs": trial.suggest_categorical("n_epochs", [4, 10, 20]),
+        "batch_size": trial.suggest_categorical("batch_size", [50, 100, 200]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
+        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+    }
+
+
+def sample_mappo_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 2e-3, log=True),
+        "n_epochs": trial.suggest_categorical("n_epochs", [5, 10, 15]),
+        "batch_size": trial.suggest_categorical("batch_size", [50, 100, 200]),
+        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.99]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
+    }
+
+
+def sample_maa2c_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 2e-3, log=True),
+        "n_steps": trial.suggest_categorical("n_steps", [5, 10, 20]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
+    }
+
+
+SAMPLERS = {"murppo": sample_murppo_params, "ippo": sample_murppo_params, "mappo": sample_mappo_params,
+            "maa2c": sample_maa2c_params}
+
+
+class TeamTrialEvalCallback(TeamEvalCallback):
+    """Reports the evaluation localization rate to an Optuna trial and prunes (rl-zoo's TrialEvalCallback)."""
+
+    def __init__(self, eval_env, trial: optuna.Trial, **kwargs: Any):
+        super().__init__(eval_env, verbose=0, **kwargs)
+        self.trial, self.eval_idx, self.is_pruned = trial, 0, False
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.eval_freq == 0:
+            metrics = self.evaluate()
+            self.eval_idx += 1
+            self.trial.report(metrics["localization_rate"], self.eval_idx)
+            if self.trial.should_prune():
+                self.is_pruned = True
+                return False
+        return True
+
+
+class TeamExperimentManager(ExperimentManager):
+    """rl-zoo3's ExperimentManager for the per-agent radiation-search vec env (module docstring)."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        register()
+        algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
+        kwargs.setdefault("config", str(HYPERPARAMS_DIR / f"{algo}.yml"))
+        super().__init__(*args, **kwargs)
+        self._cli_env_kwargs = dict(self.env_kwargs)  # the command line's, before the YAML is read
+
+    # ------------------------------------------------------------- config
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        cli = self._cli_env_kwargs
+        self.env_kwargs = {}  # keep rl-zoo from replacing the YAML's env_kwargs wholesale
+        hyperparams, saved = super().read_hyperparameters()
+        merged = {**(hyperparams.get("env_kwargs") or {}), **cli}
+        envs.make_config(**merged)  # an unknown scenario or field fails here, naming it
+        hyperparams["env_kwargs"] = merged
+        saved["env_kwargs"] = merged
+        if self._eval_env_kwargs_args is None:
+            self.eval_env_kwargs = merged
+        self.env_kwargs = merged
+        return hyperparams, saved
+
+    @property
+    def n_agents(self) -> int:
+        return envs.make_config(**self.env_kwargs).n_uavs
+
+    # --------------------------------------------------------------- envs
+    def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False):
+        env_kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
+        venv = envs.make_vec_env(n_envs=n_envs, seed=self.seed + (1_000 if eval_env else 0), monitor=False,
+                                 **env_kwargs)
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        log_dir = None if eval_env or no_log else self.save_path
+        filename = None if log_dir is None else os.path.join(log_dir, "monitor.csv")
+        if filename is not None:
+            os.makedirs(log_dir, exist_ok=True)
+        return VecMonitor(venv, filename=filename)
+
+    def _eval_env(self) -> envs.RadiationSearchEnv:
+        return envs.RadiationSearchEnv(**self.eval_env_kwargs)
+
+    def create_callbacks(self) -> None:
+        per_step = self.n_envs * self.n_agents  # SB3 timesteps per vec-env step
+        if self.show_progress:
+            self.callbacks.append(ProgressBarCallback())
+        if self.save_freq > 0:
+            self.save_freq = max(self.save_freq // per_step, 1)
+            self.callbacks.append(CheckpointCallback(save_freq=self.save_freq, save_path=self.save_path,
+                                                     name_prefix="rl_model", verbose=1))
+        if self.eval_freq > 0 and not self.optimize_hyperparameters:
+            self.eval_freq = max(self.eval_freq // per_step, 1)
+            if self.verbose > 0:
+                print("Creating test environment")
+            self.callbacks.append(TeamEvalCallback(self._eval_env(), eval_freq=self.eval_freq,
+                                                   n_eval_episodes=self.n_eval_episodes,
+                                                   best_model_save_path=self.save_path, log_path=self.save_path,
+                                                   deterministic=True, verbose=self.verbose))
+
+    # ------------------------------------------------------------- Optuna
+    def objective(self, trial: optuna.Trial) -> float:
+        """rl-zoo3's objective with the team evaluation: maximize the evaluation localization rate."""
+        kwargs = self._hyperparams.copy()
+        kwargs.update(SAMPLERS[self.algo](trial, self.n_actions, self.n_envs, {}))
+        env = self.create_envs(self.n_envs, no_log=True)
+        model = ALGOS[self.algo](env=env, tensorboard_log=None, seed=None, verbose=0, device=self.device, **kwargs)
+        per_step = self.n_envs * self.n_agents
+        eval_freq = max(int(self.n_timesteps / self.n_evaluations) // per_step, 1)
+        callback = TeamTrialEvalCallback(self._eval_env(), trial, eval_freq=eval_freq,
+                                         n_eval_episodes=self.n_eval_episodes)
+        try:
+            model.learn(self.n_timesteps, callback=callback)
+        except (AssertionError, ValueError) as error:
+            print(error)
+            raise optuna.exceptions.TrialPruned() from error
+        finally:
+            env.close()
+        if callback.is_pruned:
+            raise optuna.exceptions.TrialPruned()
+        if callback.last_metrics is None:  # the budget ended before the first evaluation
+            callback.evaluate()
+        return float(callback.last_metrics["localization_rate"])
+
+
+def latest_run_folder(log_folder: str, algo: str, env_id: str = envs.ENV_ID) -> str | None:
+    """``logs/<algo>/<env>_<n>`` with the largest n, or None."""
+    from rl_zoo3.utils import get_latest_run_id
+
+    run_id = get_latest_run_id(os.path.join(log_folder, algo), env_id)
+    return None if run_id == 0 else os.path.join(log_folder, algo, f"{env_id}_{run_id}")
+
+
+__all__ = ["SAMPLERS", "TeamExperimentManager", "latest_run_folder", "register"]

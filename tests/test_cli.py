@@ -1,0 +1,150 @@
+"""train.py and enjoy.py as a user runs them, in subprocesses (rl-zoo3's tests/test_train.py style).
+
+The two regression runs guard learning in CI; their thresholds were measured with the
+commands in the README ("CI regression runs") on the development machine (2 cores).
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"}
+
+
+def run(script: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / script), *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, env=ENV)
+
+
+def run_ok(script: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    result = run(script, *args, timeout=timeout)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return result
+
+
+def enjoy_json(tmp_path: Path, *args: str) -> dict:
+    out = tmp_path / f"metrics_{len(list(tmp_path.glob('metrics_*')))}.json"
+    run_ok("enjoy.py", "--no-render", "--json", str(out), *args)
+    return json.loads(out.read_text())
+
+
+# ------------------------------------------------------------ regression runs
+def test_regression_murppo_beats_random_on_easy(tmp_path):
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "60000", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0")
+    learned = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "20", "--seed", "100",
+                         "--stochastic")
+    random = enjoy_json(tmp_path, "--algo", "random", "--scenario", "easy", "--n-episodes", "20", "--seed", "100")
+    # measured: learned 0.63, random 0.002 (README, "CI regression runs")
+    assert learned["localization_rate"] > random["localization_rate"] + 0.3, (learned["localization_rate"],
+                                                                              random["localization_rate"])
+
+
+def test_regression_mappo_beats_random_on_easy(tmp_path):
+    run_ok("train.py", "--algo", "mappo", "--scenario", "easy", "-n", "60000", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0")
+    learned = enjoy_json(tmp_path, "--algo", "mappo", "-f", str(tmp_path), "--n-episodes", "20", "--seed", "100")
+    random = enjoy_json(tmp_path, "--algo", "random", "--scenario", "easy", "--n-episodes", "20", "--seed", "100")
+    # measured: learned 0.089 (greedy), random 0.002; an untrained MAPPO scores 0.002 too
+    assert learned["localization_rate"] > random["localization_rate"] + 0.04, (learned["localization_rate"],
+                                                                               random["localization_rate"])
+
+
+# ------------------------------------------------------------------- train.py
+@pytest.mark.parametrize("algo", ["murppo", "ippo", "mappo", "maa2c"])
+def test_train_layout_and_eval(algo, tmp_path):
+    run_ok("train.py", "--algo", algo, "--scenario", "easy", "-n", "1800", "--seed", "1", "-f", str(tmp_path),
+           "--eval-freq", "1200", "--eval-episodes", "1", "--save-freq", "1200", "--verbose", "0",
+           "--env-kwargs", "max_steps:50")
+    run_dir = tmp_path / algo / "RadiationSearch-v0_1"
+    assert (run_dir / "RadiationSearch-v0.zip").is_file()
+    assert (run_dir / "best_model.zip").is_file()
+    assert (run_dir / "evaluations.npz").is_file()
+    assert list(run_dir.glob("rl_model_*_steps.zip"))
+    config = (run_dir / "RadiationSearch-v0" / "config.yml").read_text()
+    assert "scenario: easy" in config and "max_steps: 50" in config
+    assert (run_dir / "RadiationSearch-v0" / "args.yml").is_file()
+
+
+def test_train_continue_with_i(tmp_path):
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "1200", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0")
+    first = tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip"
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "-i", str(first), "--verbose", "0")
+    assert (tmp_path / "murppo" / "RadiationSearch-v0_2" / "RadiationSearch-v0.zip").is_file()
+    assert first.is_file()
+
+
+def test_optimize_two_tiny_trials(tmp_path):
+    result = run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "1200", "--seed", "0", "-f",
+                    str(tmp_path), "-optimize", "--n-trials", "2", "--n-evaluations", "1", "--eval-episodes", "1",
+                    "--n-startup-trials", "1", "--verbose", "1", "--env-kwargs", "max_steps:20")
+    assert "Number of finished trials:  2" in result.stdout  # rl-zoo3 prints two spaces
+    assert list((tmp_path / "murppo").glob("report_*.csv"))
+
+
+def test_train_progress_and_tensorboard(tmp_path):
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--progress", "-tb", str(tmp_path / "tb"), "--verbose", "0")
+    assert list((tmp_path / "tb").rglob("events.out.tfevents.*"))
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--algo", "dqn"], "invalid choice: 'dqn'"),
+    (["--scenario", "medium"], "invalid choice: 'medium'"),
+    (["--env-kwargs", "n_drones:4"], "n_drones"),
+    (["--env-kwargs", "n_uavs:0"], "n_uavs"),
+])
+def test_train_errors(args, message, tmp_path):
+    result = run("train.py", "-f", str(tmp_path), *args)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert not (tmp_path / "murppo").exists()
+
+
+# ------------------------------------------------------------------- enjoy.py
+def test_enjoy_reference_policies(tmp_path):
+    oracle = enjoy_json(tmp_path, "--algo", "oracle", "--scenario", "easy", "--n-episodes", "3")
+    random = enjoy_json(tmp_path, "--algo", "random", "--scenario", "easy", "--n-episodes", "3")
+    assert oracle["localization_rate"] > 0.9 > random["localization_rate"]
+    for key in ("localization_rate_per_episode", "localization_error", "first_localization_step", "team_reward",
+                "uav_rewards"):
+        assert key in oracle
+    assert len(oracle["localization_rate_per_episode"]) == 3 and set(oracle["uav_rewards"]) == {
+        "uav_0", "uav_1", "uav_2"}
+
+
+def test_enjoy_record_gif(tmp_path):
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0")
+    gif = tmp_path / "replay.gif"
+    run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "1", "--record", str(gif),
+           "--env-kwargs", "max_steps:10")
+    import imageio.v3 as iio
+
+    frames = iio.imread(gif, index=None)
+    assert frames.shape[0] == 11 and frames.shape[-1] in (3, 4)
+
+
+def test_enjoy_missing_and_corrupt_model(tmp_path):
+    result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path / "nothing"), "--no-render")
+    assert result.returncode == 2 and "no trained murppo model found" in result.stderr
+    run_dir = tmp_path / "murppo" / "RadiationSearch-v0_1"
+    run_dir.mkdir(parents=True)
+    (run_dir / "RadiationSearch-v0.zip").write_bytes(b"not a model")
+    result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--no-render")
+    assert result.returncode == 2 and "not a readable MURPPO model file" in result.stderr
+    assert (run_dir / "RadiationSearch-v0.zip").read_bytes() == b"not a model"  # nothing saved is lost
+
+
+def test_enjoy_team_size_mismatch(tmp_path):
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0")
+    result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--no-render", "--env-kwargs", "n_uavs:4")
+    assert result.returncode == 2 and "n_uavs=3" in result.stderr and "n_uavs=4" in result.stderr
