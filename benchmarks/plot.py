@@ -59,7 +59,8 @@ def plot_curves(ax, per_seed: dict[int, np.ndarray], window: int, label: str, **
         ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
 
 
-def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str = "paper", window: int = 20) -> list[Path]:
+def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str = "paper",
+                 window: int = 20) -> list[Path]:
     folder = Path(folder)
     curves = read_csv(folder / "curves.csv")
     written = []

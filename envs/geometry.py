@@ -93,12 +93,17 @@ class Trilateration:
 
 
 def trilaterate(positions: np.ndarray, distances: np.ndarray, gauss_newton_steps: int = 5,
-                degenerate_condition: float = 1e3) -> Trilateration:
+                degenerate_condition: float = 1e3,
+                bounds: tuple[tuple[float, float], tuple[float, float]] | None = None) -> Trilateration:
     """Source position from ≥ 3 UAV positions and ranged distances (SPEC 4).
 
     1. Linear least squares on the circle equations: subtracting circle 0 from circle k gives
        ``2 (p_k − p_0) · p = d_0² − d_k² + |p_k|² − |p_0|²`` for k = 1..K−1.
-    2. Gauss-Newton on ``Σ_k (|p − p_k| − d_k)²`` from that start.
+    2. Gauss-Newton on ``Σ_k (|p − p_k| − d_k)²`` from that start, each step backtracked
+       until the cost falls (plain Gauss-Newton diverges on noisy ranges from near-collinear UAVs).
+
+    ``bounds = ((x_min, y_min), (x_max, y_max))`` keeps the estimate inside the map (the
+    source is known to be there); exact ranges from a proper geometry are unaffected.
 
     ``degenerate`` is True when the linear system's condition number exceeds
     ``degenerate_condition`` (near-collinear UAVs, where the mirror image fits too).
@@ -117,17 +122,37 @@ def trilaterate(positions: np.ndarray, distances: np.ndarray, gauss_newton_steps
         estimate = np.linalg.lstsq(a, b, rcond=None)[0]
     else:  # all UAVs on one point or exactly collinear: start from their centroid
         estimate = positions.mean(axis=0)
+    if bounds is not None:
+        estimate = np.clip(estimate, bounds[0], bounds[1])
+
+    def cost(point: np.ndarray) -> float:
+        d = point - positions
+        return float(np.sum((np.hypot(d[:, 0], d[:, 1]) - distances) ** 2))
+
+    best = cost(estimate)
     for _ in range(gauss_newton_steps):
         diff = estimate - positions
         ranges = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-9)
-        residual = ranges - distances
         jacobian = diff / ranges[:, None]
-        step, *_ = np.linalg.lstsq(jacobian, residual, rcond=None)
-        estimate = estimate - step
-        if float(np.hypot(step[0], step[1])) < 1e-9:
+        step, *_ = np.linalg.lstsq(jacobian, ranges - distances, rcond=None)
+        # Backtracking: take the largest of 1, 1/2, 1/4, ... that lowers the cost, so noisy ranges
+        # with near-collinear UAVs cannot make the refinement diverge.
+        scale = 1.0
+        while scale > 1e-3:
+            candidate = estimate - scale * step
+            if bounds is not None:
+                candidate = np.clip(candidate, bounds[0], bounds[1])
+            candidate_cost = cost(candidate)
+            if candidate_cost < best:
+                break
+            scale *= 0.5
+        else:
             break
-    diff = estimate - positions
-    residual = float(np.sqrt(np.mean((np.hypot(diff[:, 0], diff[:, 1]) - distances) ** 2)))
+        moved = float(np.hypot(*(candidate - estimate)))
+        estimate, best = candidate, candidate_cost
+        if moved < 1e-9:
+            break
+    residual = float(np.sqrt(best / len(distances)))
     return Trilateration(
         estimate=(float(estimate[0]), float(estimate[1])),
         condition_number=condition,

@@ -17,6 +17,9 @@ Choices SPEC leaves open, made here and documented in the README:
 * ``rssi`` in infos is None while the sensor is off or the source is outside the beam;
   ``distance_est``, ``estimate``, ``error`` and ``episode_mean_error`` are None while
   undefined (None rather than NaN so that equal episodes have equal infos).
+* The trilateration estimate is kept inside the map and its Gauss-Newton steps are
+  backtracked (SPEC 4 says neither): with noisy ranges and near-collinear UAVs the plain
+  method can put the estimate kilometres away.
 * The team link shares ``n = |V_M|`` and, when the team trilaterates, the estimate: every
   UAV's ``(x_v, y_v)`` becomes the trilateration; a detecting UAV outside a localized step
   uses its own ``p + d̂·[cos ψ, sin ψ]`` (SPEC 6).
@@ -312,7 +315,8 @@ class RadiationSearchEnv(ParallelEnv):
             idx = [i for i in range(m) if detected[i]]
             result = trilaterate(np.array([(self._x[i], self._y[i]) for i in idx]),
                                  np.array([self._distance_est[i] for i in idx]),
-                                 cfg.gauss_newton_steps, cfg.degenerate_condition)
+                                 cfg.gauss_newton_steps, cfg.degenerate_condition,
+                                 bounds=((0.0, 0.0), (float(cfg.map_width), float(cfg.map_height))))
         rewards = self._rewards(detected, previously, localized)
         self._update_estimates(detected, result)
         self._detected = detected

@@ -382,3 +382,16 @@ def test_render_rgb_array_frame():
     second = env.render()
     assert second.shape == frame.shape and not np.array_equal(frame, second)
     env.close()
+
+
+def test_trilateration_stays_bounded_with_noisy_near_collinear_ranges():
+    rng = np.random.default_rng(0)
+    source = np.array([500.0, 500.0])
+    worst = 0.0
+    for _ in range(200):
+        positions = source + rng.normal(0, 1, size=(3, 2)) * np.array([20.0, 0.5]) + np.array([30.0, 0.0])
+        distances = np.hypot(*(positions - source).T) * 10 ** (rng.normal(0, 4, size=3) / 20)
+        result = trilaterate(positions, distances, bounds=((0, 0), (1000, 1000)))
+        assert 0 <= result.estimate[0] <= 1000 and 0 <= result.estimate[1] <= 1000
+        worst = max(worst, result.residual)
+    assert np.isfinite(worst)

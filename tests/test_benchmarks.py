@@ -1,0 +1,67 @@
+"""The experiment scripts end to end on tiny budgets, and the statistics by hand."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_murppo.common.stats import mean_confidence_interval, paired_difference
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_confidence_interval_by_hand():
+    values = np.array([0.2, 0.4, 0.6])
+    # mean 0.4; s = 0.2; sem = 0.2 / sqrt(3); t_{0.975, 2} = 4.302652729911275
+    mean, half = mean_confidence_interval(values)
+    assert mean == pytest.approx(0.4)
+    assert half == pytest.approx(4.302652729911275 * 0.2 / math.sqrt(3))
+    mean, half = mean_confidence_interval(np.array([1.0, 1.0]))
+    assert mean == 1.0 and half == 0.0
+    assert math.isnan(mean_confidence_interval(np.array([0.5]))[1])
+    diff, half = paired_difference(np.array([0.5, 0.7]), np.array([0.4, 0.4]))
+    # differences 0.1, 0.3: mean 0.2, s = 0.1414, t_{0.975, 1} = 12.706204736174707
+    assert diff == pytest.approx(0.2) and half == pytest.approx(12.706204736174707 * 0.1414213562 / math.sqrt(2))
+
+
+def test_compare_end_to_end(tmp_path):
+    out = tmp_path / "cmp"
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--seeds", "2", "--episodes", "4",
+                             "--eval-episodes", "2", "--workers", "2", "--scenario", "easy", "--out", str(out)],
+                            capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    for name in ("curves.csv", "kl.csv", "final_eval.csv", "results.md", "figure6_rewards.png",
+                 "figure7_localization_rate.png", "figure8_kl.png", "figure5_snapshot.png"):
+        assert (out / name).is_file(), name
+    results = (out / "results.md").read_text()
+    for run in ("murppo", "ippo", "mappo", "maa2c", "random", "sweep", "oracle"):
+        assert f"| {run}" in results
+    curves = (out / "curves.csv").read_text().splitlines()
+    assert curves[0].startswith("run,algo,seed,episode,localization_rate,team_reward,reward_uav_0")
+    assert len(curves) >= 1 + 4 * 2 * 4
+    # plot.py remakes the figures from the CSVs alone
+    for png in out.glob("figure*.png"):
+        png.unlink()
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "plot.py"), str(out), "--scenario", "easy"],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert len(list(out.glob("figure*.png"))) == 4
+
+
+def test_bench_train_end_to_end():
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_train.py"), "--teams", "3", "6",
+                             "--iterations", "1", "--n-steps", "20", "--n-epochs", "1"],
+                            capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "a/b =" in result.stdout and "a/c =" in result.stdout
+    assert result.stdout.count("(a) MURPPO") == 2
+
+
+def test_bench_env_runs():
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_env.py"), "--steps", "600"],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "raw ParallelEnv" in result.stdout and "make_vec_env(n_envs=8)" in result.stdout
