@@ -4,7 +4,9 @@
 
 Prints the raw ParallelEnv and ``make_vec_env`` with 1 and 8 copies, with the sensing
 table on and off, all measured in this one run on this machine. Random actions, fixed
-seed; episodes of T = 100 steps with automatic resets (their cost included).
+seed; episodes of T = 100 steps with automatic resets (their cost included). Last, the
+time per sample of MURPPO training (``hyperparams/murppo.yml``'s settings, 4 copies,
+sensing table off) and the share of it that the env step takes.
 """
 
 from __future__ import annotations
@@ -49,6 +51,20 @@ def bench_vec(scenario: str, track: bool, n_envs: int, agent_steps: int) -> floa
     return rate
 
 
+def bench_murppo(scenario: str, agent_steps: int) -> float:
+    """Agent-samples per second of MURPPO's ``learn`` (rollouts and updates)."""
+    import torch as th
+
+    from sb3_murppo import MURPPO
+
+    th.set_num_threads(1)
+    venv = envs.make_vec_env(n_envs=4, seed=0, scenario=scenario, track_sensing_table=False)
+    model = MURPPO("MlpPolicy", venv, n_steps=100, batch_size=100, n_epochs=10, seed=0)
+    start = time.perf_counter()
+    model.learn(agent_steps)
+    return model.num_timesteps / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="paper", choices=envs.SCENARIOS)
@@ -62,6 +78,12 @@ def main() -> None:
         for n_envs in (1, 8):
             rate = bench_vec(args.scenario, track, n_envs, args.steps)
             print(f"{f'make_vec_env(n_envs={n_envs})':<28}{label:>15}{rate:>16,.0f}")
+            if n_envs == 8 and not track:
+                vec_rate = rate
+    train_rate = bench_murppo(args.scenario, max(args.steps, 2400))
+    print(f"{'MURPPO learn (n_envs=4)':<28}{'off':>15}{train_rate:>16,.0f}")
+    print(f"env step share of a MURPPO training step per sample (vec env, 8 copies): "
+          f"{100 * train_rate / vec_rate:.1f} %")
 
 
 if __name__ == "__main__":

@@ -395,3 +395,14 @@ def test_trilateration_stays_bounded_with_noisy_near_collinear_ranges():
         assert 0 <= result.estimate[0] <= 1000 and 0 <= result.estimate[1] <= 1000
         worst = max(worst, result.residual)
     assert np.isfinite(worst)
+
+
+def test_render_human_mode_headless(monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    env = envs.parallel_env(render_mode="human", max_steps=3)
+    env.reset(seed=0)
+    assert env.render() is None
+    env.step({a: np.array([1, 1]) for a in env.agents})
+    env.close()

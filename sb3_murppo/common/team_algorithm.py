@@ -16,6 +16,11 @@ class TeamAlgorithmMixin(MultiAgentMixin):
 
     policy: SharedActorCentralCriticPolicy
 
+    def _setup_model(self) -> None:
+        self._setup_team_model()
+        super()._setup_model()
+        self._finish_team_setup()
+
     def _setup_team_model(self) -> None:
         if self.env is not None:
             self.n_agents = infer_n_agents(self.env, self.n_agents)

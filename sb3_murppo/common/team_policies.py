@@ -28,10 +28,11 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
+from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
 from sb3_murppo.murppo.policies import N_MOVES, N_SCANS
 
 
-class SharedActorCentralCriticPolicy(ActorCriticPolicy):
+class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     """Parameter-shared dual-branch actor + centralized critic on the team's global state.
 
     :param n_agents: m (slots are ``copy * m + agent``; batches are whole teams).
@@ -57,15 +58,8 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
         self.agent_id_input = agent_id_input
         self.value_normalization = value_normalization
         self.detection_hold = False  # the baselines have no domain-knowledge rule
-        if net_arch is None:
-            net_arch = dict(pi=[64, 64], vf=[64, 64])
-        elif isinstance(net_arch, list):
-            net_arch = dict(pi=list(net_arch), vf=list(net_arch))
-        if set(net_arch) != {"pi", "vf"} or not all(isinstance(v, list) and v for v in net_arch.values()):
-            raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes or "
-                             "dict(pi=[...], vf=[...])")
-        if optimizer_kwargs is None:
-            optimizer_kwargs = {"eps": 1e-5} if optimizer_class == th.optim.Adam else {}
+        net_arch = normalize_net_arch(net_arch)
+        optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
         super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch, activation_fn=activation_fn,
                          ortho_init=ortho_init, share_features_extractor=True, optimizer_class=optimizer_class,
                          optimizer_kwargs=optimizer_kwargs, **kwargs)
@@ -85,25 +79,11 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
         self.register_buffer("value_std", th.ones(()))
         self.register_buffer("agent_ids", th.eye(m))
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
-        self.optimizer = self.optimizer_class(
-            [{"params": self.actor_parameters(), "name": "actor"},
-             {"params": self.critic_parameters(), "name": "critic"}],
-            lr=lr_schedule(1), **self.optimizer_kwargs)
-
-    def actor_parameters(self) -> list[nn.Parameter]:
-        return [*self.actor_trunk.parameters(), *self.move_branch.parameters(), *self.scan_branch.parameters()]
-
-    def critic_parameters(self) -> list[nn.Parameter]:
-        return [*self.critic_trunk.parameters(), *self.value_head.parameters()]
+        self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(n_agents=self.n_agents, agent_id_input=self.agent_id_input,
-                    value_normalization=self.value_normalization)
-        for key in ("use_sde", "log_std_init", "squash_output", "full_std", "sde_net_arch", "use_expln",
-                    "share_features_extractor"):
-            data.pop(key, None)
-        return data
+        return self._constructor_parameters_with(n_agents=self.n_agents, agent_id_input=self.agent_id_input,
+                                                 value_normalization=self.value_normalization)
 
     # ---------------------------------------------------------------- pieces
     def _check_teams(self, obs: th.Tensor) -> None:

@@ -72,11 +72,6 @@ class MAA2C(TeamAlgorithmMixin, A2C):
         if _init_setup_model:
             self._setup_model()
 
-    def _setup_model(self) -> None:
-        self._setup_team_model()
-        super()._setup_model()
-        self._finish_team_setup()
-
     def train(self) -> None:
         """A2C's single gradient step over the whole rollout, rows grouped by team-step."""
         self.policy.set_training_mode(True)

@@ -73,11 +73,6 @@ class MAPPO(TeamAlgorithmMixin, PPO):
         if _init_setup_model:
             self._setup_model()
 
-    def _setup_model(self) -> None:
-        self._setup_team_model()
-        super()._setup_model()
-        self._finish_team_setup()
-
     def train(self) -> None:
         """PPO's update skeleton over shuffled minibatches of whole team-steps."""
         self.policy.set_training_mode(True)

@@ -30,6 +30,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
+from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
 
 # Observation layout (envs.OBS_NAMES, SPEC 6): index of d̂/d_max and of the scan heading s/8.
 OBS_DISTANCE = 2
@@ -49,7 +50,7 @@ def apply_detection_hold(observations: th.Tensor, actions: th.Tensor) -> th.Tens
     return th.where(detecting.unsqueeze(-1), held, actions)
 
 
-class DualBranchPolicy(ActorCriticPolicy):
+class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     """Independent per-UAV dual-branch actor-critics for ``MultiDiscrete([9, 9])``.
 
     :param observation_space: a per-UAV ``Box`` observation space.
@@ -94,15 +95,8 @@ class DualBranchPolicy(ActorCriticPolicy):
         kwargs.pop("share_features_extractor", None)
         self.n_agents = n_agents
         self.detection_hold = detection_hold
-        if net_arch is None:
-            net_arch = dict(pi=[64, 64], vf=[64, 64])
-        elif isinstance(net_arch, list):
-            net_arch = dict(pi=list(net_arch), vf=list(net_arch))
-        if set(net_arch) != {"pi", "vf"} or not all(isinstance(v, list) and v for v in net_arch.values()):
-            raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes or "
-                             "dict(pi=[...], vf=[...])")
-        if optimizer_kwargs is None:
-            optimizer_kwargs = {"eps": 1e-5} if optimizer_class == th.optim.Adam else {}
+        net_arch = normalize_net_arch(net_arch)
+        optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
         super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch,
                          activation_fn=activation_fn, ortho_init=ortho_init, share_features_extractor=True,
                          optimizer_class=optimizer_class, optimizer_kwargs=optimizer_kwargs, **kwargs)
@@ -117,34 +111,11 @@ class DualBranchPolicy(ActorCriticPolicy):
         self.scan_branch = BatchedLinear(m, self.actor_trunk.out_features, N_SCANS, gain=0.01)
         self.critic_trunk = BatchedTrunk(m, obs_dim, vf_sizes, self.activation_fn)
         self.value_head = BatchedLinear(m, self.critic_trunk.out_features, 1, gain=1.0)
-        if not self.ortho_init:
-            for module in self.modules():
-                if isinstance(module, BatchedLinear):
-                    with th.no_grad():
-                        bound = 1.0 / np.sqrt(module.in_features)
-                        module.weight.uniform_(-bound, bound)
-                        module.bias.uniform_(-bound, bound)
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
-        # One optimizer, two param groups: actor (α) and critic (β), Table 3. The algorithm
-        # sets each group's rate from its own schedule before every update.
-        self.optimizer = self.optimizer_class(
-            [{"params": self.actor_parameters(), "name": "actor"},
-             {"params": self.critic_parameters(), "name": "critic"}],
-            lr=lr_schedule(1), **self.optimizer_kwargs)
-
-    def actor_parameters(self) -> list[nn.Parameter]:
-        return [*self.actor_trunk.parameters(), *self.move_branch.parameters(), *self.scan_branch.parameters()]
-
-    def critic_parameters(self) -> list[nn.Parameter]:
-        return [*self.critic_trunk.parameters(), *self.value_head.parameters()]
+        self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(n_agents=self.n_agents, detection_hold=self.detection_hold)
-        for key in ("use_sde", "log_std_init", "squash_output", "full_std", "sde_net_arch", "use_expln",
-                    "share_features_extractor"):
-            data.pop(key, None)
-        return data
+        return self._constructor_parameters_with(n_agents=self.n_agents, detection_hold=self.detection_hold)
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:

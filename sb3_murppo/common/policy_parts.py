@@ -1,0 +1,73 @@
+"""Pieces both policy families share: net_arch parsing, init, the two-group optimizer."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from sb3_murppo.common.batched import BatchedLinear
+
+# ActorCriticPolicy constructor arguments that mean nothing for these discrete, batched policies.
+UNUSED_SB3_PARAMETERS = ("use_sde", "log_std_init", "squash_output", "full_std", "sde_net_arch", "use_expln",
+                         "share_features_extractor")
+
+
+def normalize_net_arch(net_arch: list[int] | dict[str, list[int]] | None) -> dict[str, list[int]]:
+    """``None`` → 64-64 for both; a list → the same sizes for actor and critic; a dict is checked."""
+    if net_arch is None:
+        net_arch = dict(pi=[64, 64], vf=[64, 64])
+    elif isinstance(net_arch, list):
+        net_arch = dict(pi=list(net_arch), vf=list(net_arch))
+    if (not isinstance(net_arch, dict) or set(net_arch) != {"pi", "vf"}
+            or not all(isinstance(v, list) and v for v in net_arch.values())):
+        raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes or "
+                         "dict(pi=[...], vf=[...])")
+    return net_arch
+
+
+class TwoGroupPolicyMixin:
+    """Actor and critic parameter groups in one optimizer; used by both policy families.
+
+    The policy defines ``actor_trunk``, ``move_branch``, ``scan_branch``, ``critic_trunk``
+    and ``value_head``; the algorithm sets each group's rate from its own schedule
+    (actor α and critic β, Table 3) before every update.
+    """
+
+    def actor_parameters(self) -> list[nn.Parameter]:
+        return [*self.actor_trunk.parameters(), *self.move_branch.parameters(), *self.scan_branch.parameters()]
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        return [*self.critic_trunk.parameters(), *self.value_head.parameters()]
+
+    def _finish_build(self, lr_schedule: Schedule) -> None:
+        """PyTorch's default init instead of SB3's orthogonal one if ``ortho_init=False``; the optimizer."""
+        if not self.ortho_init:
+            for module in self.modules():
+                if isinstance(module, BatchedLinear):
+                    with th.no_grad():
+                        bound = 1.0 / np.sqrt(module.in_features)
+                        module.weight.uniform_(-bound, bound)
+                        module.bias.uniform_(-bound, bound)
+        self.optimizer = self.optimizer_class(
+            [{"params": self.actor_parameters(), "name": "actor"},
+             {"params": self.critic_parameters(), "name": "critic"}],
+            lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def _constructor_parameters_with(self, **ours: Any) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(ours)
+        for key in UNUSED_SB3_PARAMETERS:
+            data.pop(key, None)
+        return data
+
+
+def default_optimizer_kwargs(optimizer_class: type[th.optim.Optimizer],
+                             optimizer_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+    """SB3's default for Adam (``eps=1e-5``) unless given."""
+    if optimizer_kwargs is not None:
+        return optimizer_kwargs
+    return {"eps": 1e-5} if optimizer_class == th.optim.Adam else {}
