@@ -61,17 +61,22 @@ def load_hyperparams(algo: str) -> dict:
     return params
 
 
-class _MemoryWriter:
-    """An SB3 logger output that keeps every dumped row (for the KL curves)."""
+def _memory_writer():
+    """An SB3 logger output (a ``KVWriter``, which SB3's ``Logger.dump`` requires) keeping every row."""
+    from stable_baselines3.common.logger import KVWriter
 
-    def __init__(self):
-        self.rows: list[dict] = []
+    class MemoryWriter(KVWriter):
+        def __init__(self):
+            self.rows: list[dict] = []
 
-    def write(self, key_values, key_excluded, step=0):
-        self.rows.append({"timesteps": step, **{k: v for k, v in key_values.items() if isinstance(v, (int, float))}})
+        def write(self, key_values, key_excluded, step=0):
+            self.rows.append({"timesteps": step,
+                              **{k: v for k, v in key_values.items() if isinstance(v, (int, float))}})
 
-    def close(self):
-        pass
+        def close(self):
+            pass
+
+    return MemoryWriter()
 
 
 def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int,
@@ -93,11 +98,12 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
     config = envs.make_config(**env_kwargs)
     venv = envs.make_vec_env(n_envs=n_envs, seed=seed, **env_kwargs)
     model = CLASSES[algo](env=venv, seed=seed, verbose=0, **params)
-    writer = _MemoryWriter()
+    writer = _memory_writer()
     model.set_logger(Logger(folder=None, output_formats=[writer]))
     start = time.perf_counter()
     model.learn(episodes * config.max_steps * config.n_uavs)
     train_seconds = time.perf_counter() - start
+    model.logger.dump(model.num_timesteps)  # the last update's records (SB3 dumps them at the next rollout)
     venv.close()
     history = model.team_stats.history[:episodes]
     eval_env = envs.RadiationSearchEnv(**env_kwargs)

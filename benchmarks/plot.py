@@ -109,8 +109,8 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     written.append(path)
 
     # Figure 8: KL per UAV (MURPPO).
-    if (folder / "kl.csv").is_file():
-        kl = read_csv(folder / "kl.csv")
+    kl = read_csv(folder / "kl.csv") if (folder / "kl.csv").is_file() else []
+    if kl:
         fig, axes = plt.subplots(1, n_uavs, figsize=(4 * n_uavs, 3.2), sharey=True)
         for i in range(n_uavs):
             per_seed = by_run([r for r in kl if r[f"approx_kl_uav_{i}"] not in ("", "nan")], f"approx_kl_uav_{i}")

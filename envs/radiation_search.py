@@ -206,6 +206,8 @@ class RadiationSearchEnv(ParallelEnv):
         self._radiation_table = None
         # UAVs: distinct free cells of the patrol zone, at cell centres, so >= 1 m apart (SPEC 5).
         picks = rng.choice(len(self._start_cells), size=cfg.n_uavs, replace=False)
+        if cfg.safe_distance > 1.0:  # distinct cells are >= 1 m apart; a larger D needs redraws
+            picks = self._spread_picks(picks, rng)
         starts = [(float(c) + 0.5, float(r) + 0.5) for c, r in self._start_cells[picks]]
         options = options or {}
         if options.get("source_position") is not None:
@@ -226,6 +228,22 @@ class RadiationSearchEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return observations, infos
+
+    def _spread_picks(self, picks: np.ndarray, rng: np.random.Generator, tries: int = 10_000) -> np.ndarray:
+        """Redraw start cells until every pair of UAVs is at least ``safe_distance`` apart (SPEC 5)."""
+        cells = self._start_cells
+        d2 = self.config.safe_distance ** 2
+        picks = picks.copy()
+        for _ in range(tries):
+            points = cells[picks].astype(np.float64)
+            gaps = ((points[:, None, :] - points[None, :, :]) ** 2).sum(-1)
+            np.fill_diagonal(gaps, np.inf)
+            close = np.flatnonzero((gaps < d2).any(axis=1))
+            if len(close) == 0:
+                return picks
+            picks[close[-1]] = rng.integers(len(cells))  # a duplicate cell counts as too close: redrawn too
+        raise ValueError(f"RadiationSearchConfig.safe_distance={self.config.safe_distance} is invalid for this "
+                         f"patrol zone: could not place n_uavs={self.config.n_uavs} UAVs that far apart")
 
     def _checked_point(self, point, name: str) -> tuple[float, float]:
         cfg = self.config

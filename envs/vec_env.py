@@ -75,6 +75,15 @@ class _SeededConcatVecEnv(ConcatVecEnv):
 class _NestResetInfos(BaseParallelWrapper):
     """Puts reset infos under ``reset_info`` so SuperSuit's auto-reset cannot overwrite a final step's."""
 
+    # Direct attributes: SuperSuit reads these every step, and PettingZoo's __getattr__ forwarding costs ~5 %.
+    @property
+    def agents(self):
+        return self.env.agents
+
+    @property
+    def possible_agents(self):
+        return self.env.possible_agents
+
     def reset(self, seed=None, options=None):
         observations, infos = self.env.reset(seed=seed, options=options)
         return observations, {agent: {"reset_info": info} for agent, info in infos.items()}

@@ -42,6 +42,8 @@ def test_compare_end_to_end(tmp_path):
     curves = (out / "curves.csv").read_text().splitlines()
     assert curves[0].startswith("run,algo,seed,episode,localization_rate,team_reward,reward_uav_0")
     assert len(curves) >= 1 + 4 * 2 * 4
+    kl = (out / "kl.csv").read_text().splitlines()
+    assert len(kl) > 1 and kl[0].startswith("run,algo,seed,update,timesteps,approx_kl_uav_0")
     # plot.py remakes the figures from the CSVs alone
     for png in out.glob("figure*.png"):
         png.unlink()

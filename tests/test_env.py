@@ -406,3 +406,14 @@ def test_render_human_mode_headless(monkeypatch):
     assert env.render() is None
     env.step({a: np.array([1, 1]) for a in env.agents})
     env.close()
+
+
+def test_start_positions_respect_safe_distance():
+    env = envs.parallel_env(**SMALL, key_areas=[(90, 90, 110, 110)], patrol_zone=(90, 90, 110, 110), n_uavs=6,
+                            safe_distance=4.0, obstacle_density=0.0)
+    for seed in range(30):
+        env.reset(seed=seed)
+        positions = env.uav_positions
+        gaps = np.hypot(*(positions[:, None, :] - positions[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(gaps, np.inf)
+        assert gaps.min() >= 4.0

@@ -203,18 +203,22 @@ class MURPPO(MultiAgentMixin, PPO):
         """
         policy = self.policy
         obs = policy.to_agent_major(observations)
-        distribution = policy.agent_distribution(obs)
-        actions = distribution.get_actions().view(self.n_agents, -1, 2)
+        # Normalized log-probabilities per branch, sampled exactly as torch's Categorical does
+        # (multinomial on softmax of the normalized logits: the same draws as SB3's distribution,
+        # without building distribution objects on the rollout's hot path).
+        log_probs = [logits - logits.logsumexp(dim=-1, keepdim=True) for logits in policy.agent_logits(obs)]
+        sampled = [th.multinomial(th.softmax(lp.reshape(-1, lp.shape[-1]), dim=-1), 1, True).T.reshape(lp.shape[:-1])
+                   for lp in log_probs]
+        actions = th.stack(sampled, dim=-1)
         if policy.detection_hold:
             actions = apply_detection_hold(obs, actions)
         actions = policy.to_slot_major(actions).cpu().numpy()
         if self.epsilon_greedy and self.exploration_rate > 0:
             explore = np.random.random(len(actions)) < self.exploration_rate
             actions[explore] = np.random.randint(0, [9, 9], size=(int(explore.sum()), 2))
-        executed = policy.to_agent_major(th.as_tensor(actions, device=self.device)).reshape(-1, 2)
-        move, scan = distribution.distribution
-        log_prob_move = move.log_prob(executed[:, 0]).view(self.n_agents, -1)
-        log_prob_scan = scan.log_prob(executed[:, 1]).view(self.n_agents, -1)
+        executed = policy.to_agent_major(th.as_tensor(actions, device=self.device))
+        log_prob_move = log_probs[0].gather(-1, executed[..., :1]).squeeze(-1)
+        log_prob_scan = log_probs[1].gather(-1, executed[..., 1:]).squeeze(-1)
         return actions, policy.agent_values(obs), log_prob_move, log_prob_scan
 
     def _rollout_step(self, obs_tensor: th.Tensor):
