@@ -181,12 +181,4 @@ class TeamExperimentManager(ExperimentManager):
         return float(callback.last_metrics["localization_rate"])
 
 
-def latest_run_folder(log_folder: str, algo: str, env_id: str = envs.ENV_ID) -> str | None:
-    """``logs/<algo>/<env>_<n>`` with the largest n, or None."""
-    from rl_zoo3.utils import get_latest_run_id
-
-    run_id = get_latest_run_id(os.path.join(log_folder, algo), env_id)
-    return None if run_id == 0 else os.path.join(log_folder, algo, f"{env_id}_{run_id}")
-
-
-__all__ = ["SAMPLERS", "TeamExperimentManager", "latest_run_folder", "register"]
+__all__ = ["SAMPLERS", "TeamExperimentManager", "register"]
