@@ -6,6 +6,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.utils import explained_variance
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_murppo.common.multi_agent import MultiAgentMixin, infer_n_agents
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
@@ -15,6 +16,15 @@ class TeamAlgorithmMixin(MultiAgentMixin):
     """Set-up shared by the centralized-critic baselines (MAPPO, MAA2C)."""
 
     policy: SharedActorCentralCriticPolicy
+
+    def _init_team(self, env, n_agents: int | None, critic_learning_rate, value_normalization: bool,
+                   agent_id_input: bool) -> None:
+        """Constructor attributes both baselines set before SB3's constructor runs."""
+        self.n_agents = infer_n_agents(env if isinstance(env, VecEnv) else None, n_agents)
+        self.critic_learning_rate = critic_learning_rate
+        self.value_normalization = value_normalization
+        self.agent_id_input = agent_id_input
+        self.return_rms = None
 
     def _setup_model(self) -> None:
         self._setup_team_model()

@@ -14,9 +14,8 @@ import torch as th
 from stable_baselines3 import A2C
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_murppo.common.multi_agent import as_schedule, infer_n_agents
+from sb3_murppo.common.multi_agent import as_schedule
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
@@ -57,11 +56,7 @@ class MAA2C(TeamAlgorithmMixin, A2C):
                  tensorboard_log: str | None = None, policy_kwargs: dict[str, Any] | None = None,
                  verbose: int = 0, seed: int | None = None, device: th.device | str = "auto",
                  _init_setup_model: bool = True):
-        self.n_agents = infer_n_agents(env if isinstance(env, VecEnv) else None, n_agents)
-        self.critic_learning_rate = critic_learning_rate
-        self.value_normalization = value_normalization
-        self.agent_id_input = agent_id_input
-        self.return_rms = None
+        self._init_team(env, n_agents, critic_learning_rate, value_normalization, agent_id_input)
         super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps, gamma=gamma,
                          gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
