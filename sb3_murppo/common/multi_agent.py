@@ -138,6 +138,18 @@ class MultiAgentMixin:
     n_agents: int
     critic_learning_rate: float | str | Schedule | None = None
 
+    def _resolve_team_size(self) -> None:
+        """m from the env (or the saved value), passed to the policy; raises if neither is known."""
+        if self.env is not None:
+            self.n_agents = infer_n_agents(self.env, self.n_agents)
+        if self.n_agents is None:
+            raise ValueError(f"{type(self).__name__} needs an env or n_agents to build its networks")
+        self.policy_kwargs["n_agents"] = self.n_agents
+
+    def _minibatch_seed(self) -> int:
+        """Seed of the minibatch order: the run seed, or fresh entropy when unseeded."""
+        return self.seed if self.seed is not None else int(np.random.SeedSequence().entropy % (2**32))
+
     # ------------------------------------------------------------ schedules
     def _setup_critic_schedule(self) -> None:
         self.critic_lr_schedule = (self.lr_schedule if self.critic_learning_rate is None

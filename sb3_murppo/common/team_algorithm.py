@@ -32,19 +32,14 @@ class TeamAlgorithmMixin(MultiAgentMixin):
         self._finish_team_setup()
 
     def _setup_team_model(self) -> None:
-        if self.env is not None:
-            self.n_agents = infer_n_agents(self.env, self.n_agents)
-        if self.n_agents is None:
-            raise ValueError(f"{type(self).__name__} needs an env or n_agents to build its networks")
-        self.policy_kwargs["n_agents"] = self.n_agents
+        self._resolve_team_size()
         self.policy_kwargs.setdefault("value_normalization", self.value_normalization)
         self.policy_kwargs.setdefault("agent_id_input", self.agent_id_input)
 
     def _finish_team_setup(self) -> None:
         self._setup_critic_schedule()
         self._setup_team_stats()
-        base = self.seed if self.seed is not None else int(np.random.SeedSequence().entropy % (2**32))
-        self._minibatch_rng = np.random.default_rng([base, 1_000_003])
+        self._minibatch_rng = np.random.default_rng([self._minibatch_seed(), 1_000_003])
         if not hasattr(self, "return_rms") or self.return_rms is None:
             self.return_rms = RunningMeanStd(shape=())
 

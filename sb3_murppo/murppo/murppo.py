@@ -174,13 +174,9 @@ class MURPPO(MultiAgentMixin, PPO):
 
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
-        if self.env is not None:
-            self.n_agents = infer_n_agents(self.env, self.n_agents)
-        if self.n_agents is None:
-            raise ValueError("MURPPO needs an env or n_agents to build its per-UAV networks")
+        self._resolve_team_size()
         if not isinstance(self.action_space, spaces.MultiDiscrete):
             raise ValueError(f"MURPPO needs a MultiDiscrete([9, 9]) action space, got {self.action_space}")
-        self.policy_kwargs["n_agents"] = self.n_agents
         self.rollout_buffer_kwargs = {"n_agents": self.n_agents}
         super()._setup_model()
         self._setup_critic_schedule()
@@ -189,7 +185,7 @@ class MURPPO(MultiAgentMixin, PPO):
 
     def _setup_minibatch_generators(self) -> None:
         """One generator per UAV: UAV i's minibatch order depends only on (seed, i)."""
-        base = self.seed if self.seed is not None else int(np.random.SeedSequence().entropy % (2**32))
+        base = self._minibatch_seed()
         self._minibatch_rngs = [np.random.default_rng([base, agent]) for agent in range(self.n_agents)]
 
     def _excluded_save_params(self) -> list[str]:
