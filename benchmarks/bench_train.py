@@ -1,6 +1,6 @@
 """Training throughput: MURPPO vs the plain SB3 ways of training a UAV team (issue 6, point 3).
 
-    python benchmarks/bench_train.py [--teams 3 6 12 24] [--copies 2] [--iterations 3]
+    python benchmarks/bench_train.py [--teams 3 6 12 24] [--copies 2] [--iterations 3] [--repeats 3]
 
 For each team size m, on the same per-agent vec env (``envs.make_vec_env``, ``paper``
 scenario, sensing table off) and the same sample budget (``iterations × n_steps × copies × m``
@@ -11,7 +11,9 @@ agent-samples), with 64-64 networks and the same epochs and minibatch size per U
 (c) one SB3 ``PPO`` model per UAV, stepped in lockstep on the de-interleaved slots.
 
 Prints agent-samples per second, rollout and update seconds, and the time-per-sample
-ratios a/b and a/c; all rows measured in this one run, one torch thread.
+ratios a/b and a/c; all rows measured in this one run, one torch thread. Shared machines
+are noisy, so each method is measured ``--repeats`` times, the methods taking turns
+(a, b, c, a, b, c, ...), and every figure printed is the median over the repeats.
 """
 
 from __future__ import annotations
@@ -159,19 +161,32 @@ def main() -> None:
     parser.add_argument("--n-epochs", type=int, default=4)
     parser.add_argument("--batch-size", type=int, default=100, help="minibatch samples per UAV")
     parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3, help="measurements per method; medians are printed")
     args = parser.parse_args()
+    for flag in ("copies", "n_steps", "n_epochs", "batch_size", "iterations", "repeats"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag.replace('_', '-')}={getattr(args, flag)} is invalid: an integer >= 1")
+    if any(m < 1 for m in args.teams):
+        parser.error(f"--teams {args.teams} is invalid: team sizes are integers >= 1")
     th.set_num_threads(1)
     print(f"copies={args.copies} n_steps={args.n_steps} n_epochs={args.n_epochs} batch/UAV={args.batch_size} "
-          f"iterations={args.iterations}; one torch thread")
+          f"iterations={args.iterations} repeats={args.repeats} (medians); one torch thread")
     print(f"{'m':>3} {'method':<22}{'samples':>9}{'rollout s':>11}{'update s':>10}{'samples/s':>11}"
           f"{'µs/sample':>11}")
     per_sample = {}
+    methods = (("(a) MURPPO", bench_murppo), ("(b) PPO, shared", bench_shared_ppo),
+               ("(c) PPO per UAV", bench_separate_ppo))
     for m in args.teams:
         samples = args.iterations * args.n_steps * args.copies * m
-        for name, fn in (("(a) MURPPO", bench_murppo), ("(b) PPO, shared", bench_shared_ppo),
-                         ("(c) PPO per UAV", bench_separate_ppo)):
-            rollout, update = fn(m, args.copies, args.n_steps, args.n_epochs, args.batch_size, args.iterations)
-            total = rollout + update
+        timings: dict[str, list[tuple[float, float]]] = {name: [] for name, _ in methods}
+        for _ in range(args.repeats):  # the methods take turns, so a slow spell of the machine hits all of them
+            for name, fn in methods:
+                timings[name].append(fn(m, args.copies, args.n_steps, args.n_epochs, args.batch_size,
+                                        args.iterations))
+        for name, _ in methods:
+            rollout = float(np.median([r for r, _ in timings[name]]))
+            update = float(np.median([u for _, u in timings[name]]))
+            total = float(np.median([r + u for r, u in timings[name]]))
             per_sample[(m, name[:3])] = total / samples
             print(f"{m:>3} {name:<22}{samples:>9}{rollout:>11.2f}{update:>10.2f}{samples / total:>11,.0f}"
                   f"{1e6 * total / samples:>11.1f}")

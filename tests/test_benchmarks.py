@@ -55,7 +55,7 @@ def test_compare_end_to_end(tmp_path):
 
 def test_bench_train_end_to_end():
     result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_train.py"), "--teams", "3", "6",
-                             "--iterations", "1", "--n-steps", "20", "--n-epochs", "1"],
+                             "--iterations", "1", "--n-steps", "20", "--n-epochs", "1", "--repeats", "1"],
                             capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "a/b =" in result.stdout and "a/c =" in result.stdout

@@ -183,6 +183,35 @@ def test_rollout_log_probs_match_policy_before_update():
     np.testing.assert_allclose(buffer.log_probs.reshape(-1), lp.sum(-1).numpy(), rtol=1e-5, atol=1e-5)
 
 
+def test_rollout_sampling_follows_the_policy_probabilities():
+    """The rollout's inverse-CDF sampler draws each category with its probability, never a zero one."""
+    from sb3_murppo.murppo.policies import sample_categorical
+
+    probabilities = th.tensor([[0.5, 0.0, 0.2, 0.3], [0.0, 0.0, 0.0, 1.0]])
+    th.manual_seed(0)
+    draws = sample_categorical(th.log(probabilities).expand(50_000, 2, 4))
+    frequencies = th.stack([th.bincount(draws[:, row], minlength=4) for row in range(2)]).float() / 50_000
+    assert th.allclose(frequencies, probabilities, atol=0.01), frequencies
+    assert (draws[:, 0] != 1).all() and (draws[:, 1] == 3).all()
+
+
+def test_epsilon_greedy_replaces_actions_with_uniform_ones():
+    model = tiny_model(detection_hold=False)
+    obs = th.as_tensor(np.random.default_rng(0).random((6, 9)).astype(np.float32))
+    obs[:, 2] = 1.0  # nobody detects
+    th.manual_seed(0)
+    model.exploration_rate = 1.0
+    with th.no_grad():
+        explored = th.cat([model._select_actions(obs)[0].reshape(-1, 2) for _ in range(3000)])
+    counts = th.stack([th.bincount(explored[:, branch], minlength=9) for branch in range(2)]).float()
+    assert th.allclose(counts / len(explored), th.full((2, 9), 1 / 9), atol=0.01)
+    model.exploration_rate = 0.0
+    with th.no_grad():
+        actions, _, log_probs = model._select_actions(obs)
+        out = model.policy.evaluate_agent_actions(model.policy.to_agent_major(obs), actions)
+    assert th.equal(log_probs[..., 0], out["log_prob_move"]) and th.equal(log_probs[..., 1], out["log_prob_scan"])
+
+
 def test_detection_hold_in_predict():
     model = tiny_model()
     obs = np.random.default_rng(0).random((6, 9)).astype(np.float32)
@@ -229,6 +258,32 @@ def test_gradient_step_on_one_uav_leaves_others_bit_identical(agent):
         for j in range(3):
             same = th.equal(parameter[j], before[name][j])
             assert same == (j != agent), (name, j)
+
+
+def test_per_uav_gradient_clipping_matches_torch_clip_on_each_uav():
+    """Each UAV's gradients are clipped as ``clip_grad_norm_`` clips that UAV's own network, bit for bit."""
+    from sb3_murppo.common.batched import clip_grad_norm_per_agent
+
+    model = tiny_model()
+    terms = model.loss_terms(fixed_batch(), 0.2)
+    model.policy.optimizer.zero_grad()
+    (terms["loss"] * th.tensor([1.0, 1e-6, 50.0])).sum().backward()  # UAV 1's norm stays under the limit
+    parameters = list(model.policy.parameters())
+    own = [[th.nn.Parameter(p[agent].detach().clone()) for p in parameters] for agent in range(3)]
+    for agent, copies in enumerate(own):
+        for own_parameter, p in zip(copies, parameters):
+            own_parameter.grad = p.grad[agent].clone()
+    unclipped_uav_1 = [p.grad[1].clone() for p in parameters]
+    norms = clip_grad_norm_per_agent(parameters, 0.5)
+    for agent, copies in enumerate(own):
+        expected_norm = th.nn.utils.clip_grad_norm_(copies, 0.5)
+        assert th.equal(norms[agent], expected_norm)
+        for own_parameter, p in zip(copies, parameters):
+            assert th.equal(p.grad[agent], own_parameter.grad)
+    assert norms[0] > 0.5 and norms[2] > 0.5 and norms[1] < 0.5
+    clipped = th.linalg.vector_norm(th.stack([th.linalg.vector_norm(p.grad[2]) for p in parameters]))
+    assert clipped == pytest.approx(0.5, rel=1e-5)
+    assert all(th.equal(p.grad[1], before) for p, before in zip(parameters, unclipped_uav_1))
 
 
 def test_uav0_update_independent_of_other_uavs_samples():

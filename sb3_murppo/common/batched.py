@@ -58,7 +58,8 @@ class BatchedLayerNorm(nn.Module):
         self.bias = nn.Parameter(th.zeros(n_agents, 1, features))
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        return F.layer_norm(x, (self.features,), eps=self.eps) * self.weight + self.bias
+        # bias + normalized · weight in one kernel (``F.layer_norm`` takes only one affine shared by the batch)
+        return th.addcmul(self.bias, F.layer_norm(x, (self.features,), eps=self.eps), self.weight)
 
 
 class BatchedTrunk(nn.Module):
@@ -81,19 +82,23 @@ class BatchedTrunk(nn.Module):
 def clip_grad_norm_per_agent(parameters: list[nn.Parameter], max_norm: float) -> th.Tensor:
     """``torch.nn.utils.clip_grad_norm_`` applied to each UAV's own parameters separately.
 
-    Each parameter's leading dimension is the agent. UAV i's norm is torch's
-    ``get_total_norm`` of its own gradient slices, so it is bit-identical whatever the team
-    size (a row-wise reduction over a (m, ·) stack rounds differently for different m).
-    One fused call per UAV, not per parameter. Returns the per-UAV norms before clipping.
+    Each parameter's leading dimension is the agent. UAV i's norm is computed the way
+    ``torch.nn.utils.get_total_norm`` does it (the 2-norm of the per-tensor 2-norms of its own
+    gradient slices), so it is bit-identical whatever the team size: a single norm over a
+    whole (m, ·) row would be a long reduction whose rounding depends on m. The per-slice
+    norms of all UAVs come from one ``torch._foreach_norm`` call (the kernel ``get_total_norm``
+    uses), the per-UAV totals from one row-wise norm of the short (m, n_tensors) table, and
+    the clip is one broadcast multiply per parameter, ``g · min(max_norm / (norm + 1e-6), 1)``
+    as in ``clip_grads_with_norm_``. Returns the per-UAV norms before clipping.
     """
     grads = [p.grad for p in parameters if p.grad is not None]
     if not grads:
         return th.zeros(0)
     n_agents = grads[0].shape[0]
-    norms = []
-    for agent in range(n_agents):
-        own = [g[agent] for g in grads]
-        norm = th.nn.utils.get_total_norm(own)
-        th.nn.utils.clip_grads_with_norm_(own, max_norm, norm)
-        norms.append(norm)
-    return th.stack(norms)
+    slice_norms = th._foreach_norm([g[agent] for agent in range(n_agents) for g in grads], 2.0)
+    norms = th.linalg.vector_norm(th.stack(slice_norms).view(n_agents, len(grads)), 2.0, dim=1)
+    clip_coef = th.clamp(max_norm / (norms + 1e-6), max=1.0)
+    with th.no_grad():
+        for g in grads:
+            g.mul_(clip_coef.view(n_agents, *([1] * (g.dim() - 1))))
+    return norms

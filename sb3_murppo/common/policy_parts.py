@@ -67,7 +67,13 @@ class TwoGroupPolicyMixin:
 
 def default_optimizer_kwargs(optimizer_class: type[th.optim.Optimizer],
                              optimizer_kwargs: dict[str, Any] | None) -> dict[str, Any]:
-    """SB3's default for Adam (``eps=1e-5``) unless given."""
+    """Unless given: for Adam, SB3's ``eps=1e-5`` and torch's fused (one-kernel) implementation.
+
+    ``fused=True`` is the same Adam update rule as SB3's default for-loop implementation in
+    a single kernel per parameter; it roughly halves the optimizer step of these many-small-
+    tensor policies on CPU (``benchmarks/bench_train.py``). Pass ``optimizer_kwargs`` to
+    choose otherwise (for example ``dict(eps=1e-5)`` for torch's default implementation).
+    """
     if optimizer_kwargs is not None:
         return optimizer_kwargs
-    return {"eps": 1e-5} if optimizer_class == th.optim.Adam else {}
+    return {"eps": 1e-5, "fused": True} if optimizer_class == th.optim.Adam else {}

@@ -19,7 +19,14 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_murppo.common.batched import clip_grad_norm_per_agent
 from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
 from sb3_murppo.common.multi_agent import MultiAgentMixin, as_schedule, infer_n_agents
-from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy, apply_detection_hold
+from sb3_murppo.murppo.policies import (
+    N_MOVES,
+    DualBranchPolicy,
+    MlpPolicy,
+    apply_detection_hold,
+    normalized_log_probs,
+    sample_categorical,
+)
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
 
@@ -192,37 +199,36 @@ class MURPPO(MultiAgentMixin, PPO):
         return [*super()._excluded_save_params(), "_minibatch_rngs"]
 
     # --------------------------------------------------------------- rollouts
-    def _select_actions(self, observations: th.Tensor) -> tuple[np.ndarray, th.Tensor, th.Tensor, th.Tensor]:
-        """Executed actions (N, 2) and, agent-major, V(s) and log π_old of them per branch.
+    def _select_actions(self, observations: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """Executed actions, V(s) and log π_old of the executed action per branch, all agent-major.
 
-        Policy sample → detection hold (policy rule) → ε-greedy replacement (eq. 26).
+        Policy sample → detection hold (policy rule) → ε-greedy replacement (eq. 26). Shapes:
+        actions (m, copies, 2), values (m, copies), log-probabilities (m, copies, 2).
+
+        The rollout's hot path, so it works on plain tensors: both branches' logits are
+        normalized and sampled in one (m, copies, 2, 9) tensor, by inverse-CDF sampling from
+        torch's generator (the same law as ``Categorical.sample``, without building and
+        validating SB3's distribution objects every step), and ε-greedy draws from torch too.
         """
         policy = self.policy
-        obs = policy.to_agent_major(observations)
-        # Normalized log-probabilities per branch, sampled exactly as torch's Categorical does
-        # (multinomial on softmax of the normalized logits: the same draws as SB3's distribution,
-        # without building distribution objects on the rollout's hot path).
-        log_probs = [logits - logits.logsumexp(dim=-1, keepdim=True) for logits in policy.agent_logits(obs)]
-        sampled = [th.multinomial(th.softmax(lp.reshape(-1, lp.shape[-1]), dim=-1), 1, True).T.reshape(lp.shape[:-1])
-                   for lp in log_probs]
-        actions = th.stack(sampled, dim=-1)
+        obs = policy.to_agent_major(observations).float()
+        log_probs = normalized_log_probs(th.stack(policy.agent_logits(obs), dim=-2))  # (m, copies, 2, 9)
+        actions = sample_categorical(log_probs)
         if policy.detection_hold:
             actions = apply_detection_hold(obs, actions)
-        actions = policy.to_slot_major(actions).cpu().numpy()
         if self.epsilon_greedy and self.exploration_rate > 0:
-            explore = np.random.random(len(actions)) < self.exploration_rate
-            actions[explore] = np.random.randint(0, [9, 9], size=(int(explore.sum()), 2))
-        executed = policy.to_agent_major(th.as_tensor(actions, device=self.device))
-        log_prob_move = log_probs[0].gather(-1, executed[..., :1]).squeeze(-1)
-        log_prob_scan = log_probs[1].gather(-1, executed[..., 1:]).squeeze(-1)
-        return actions, policy.agent_values(obs), log_prob_move, log_prob_scan
+            explore = th.rand(actions.shape[:-1], device=actions.device) < self.exploration_rate
+            uniform = th.randint(0, N_MOVES, actions.shape, device=actions.device)  # N_MOVES == N_SCANS == 9
+            actions = th.where(explore.unsqueeze(-1), uniform, actions)
+        executed_log_probs = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+        return actions, policy.agent_values(obs), executed_log_probs
 
     def _rollout_step(self, obs_tensor: th.Tensor):
-        actions, values, log_prob_move, log_prob_scan = self._select_actions(obs_tensor)
+        actions, values, log_prob_branches = self._select_actions(obs_tensor)
         policy = self.policy
-        branches = th.stack([policy.to_slot_major(log_prob_move), policy.to_slot_major(log_prob_scan)], dim=-1)
-        return (actions, policy.to_slot_major(values), branches.sum(dim=-1),
-                {"log_prob_branches": branches.cpu().numpy()})
+        log_prob_branches = policy.to_slot_major(log_prob_branches)
+        return (policy.to_slot_major(actions).cpu().numpy(), policy.to_slot_major(values),
+                log_prob_branches.sum(dim=-1), {"log_prob_branches": log_prob_branches.cpu().numpy()})
 
     def _on_episodes_finished(self, n_finished: int) -> None:
         """ε ← max(ε_min, ε · decay) per finished episode (Table 3)."""

@@ -7,9 +7,11 @@ back, so it plugs into SB3's ``ActorCriticPolicy`` interface unchanged.
 
 Actor (paper Figure 3): trunk ``(Linear → LayerNorm → activation) × 2`` then two branch
 layers with their own parameters: move → 9 logits, scan → 9 logits. Critic (Figure 4):
-``(Linear → LayerNorm → activation) × 2 → value``. The joint action distribution is SB3's
-``MultiCategoricalDistribution`` over the concatenated logits; its ``.distribution`` list
-gives the per-branch log-probabilities and entropies that the MURPPO loss needs.
+``(Linear → LayerNorm → activation) × 2 → value``. For SB3's interface (``forward``,
+``get_distribution``, ``predict``) the joint action distribution is SB3's
+``MultiCategoricalDistribution`` over the concatenated logits. The MURPPO loss and the
+rollout work on the per-branch ``log_softmax`` of the logits directly (the same law, see
+:func:`normalized_log_probs`), which saves building two distribution objects per call.
 
 Detection hold (SPEC 9, domain knowledge after eq. 26): a UAV whose own observation says
 it detected the source (``d̂/d_max < 1``) hovers and keeps its scan heading. It reads
@@ -39,6 +41,28 @@ N_MOVES = 9
 N_SCANS = 9
 
 
+def normalized_log_probs(logits: th.Tensor) -> th.Tensor:
+    """Normalized log-probabilities ``log softmax`` over the last dimension (one fused kernel;
+    ``Categorical``'s ``logits - logsumexp`` is the same function in six kernels)."""
+    return th.log_softmax(logits, dim=-1)
+
+
+def categorical_entropy(log_probs: th.Tensor) -> th.Tensor:
+    """Entropy ``−Σ_k p_k log p_k`` of each row of normalized log-probabilities (eq. 29's H per branch)."""
+    return -(log_probs.exp() * log_probs).sum(dim=-1)
+
+
+def sample_categorical(log_probs: th.Tensor) -> th.Tensor:
+    """One draw per row from normalized log-probabilities (..., K) by inverse-CDF sampling, int64 (...,).
+
+    ``index = #{k : CDF_k < u}`` with ``u ~ U[0, 1)`` from torch's generator; a zero-probability
+    category is never drawn, and the clamp guards a last CDF entry that rounds below u.
+    """
+    cdf = log_probs.exp().cumsum(dim=-1)
+    uniform = th.rand((*log_probs.shape[:-1], 1), device=log_probs.device, dtype=cdf.dtype)
+    return (cdf < uniform).sum(dim=-1).clamp_(max=log_probs.shape[-1] - 1)
+
+
 def apply_detection_hold(observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
     """Hover (move 0) and keep the scan heading where the observation shows a detection.
 
@@ -63,7 +87,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     :param ortho_init: orthogonal initialisation (gains √2 hidden, 0.01 logits, 1 value), as SB3.
     :param detection_hold: apply the detection hold rule (see the module docstring).
     :param optimizer_class: optimizer; one instance with an actor and a critic param group.
-    :param optimizer_kwargs: extra optimizer arguments (SB3's default Adam ``eps=1e-5``).
+    :param optimizer_kwargs: extra optimizer arguments (default for Adam: SB3's ``eps=1e-5``, fused).
     """
 
     def __init__(
@@ -146,18 +170,19 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         return self.action_dist.proba_distribution(action_logits=logits)
 
     def evaluate_agent_actions(self, observations: th.Tensor, actions: th.Tensor) -> dict[str, th.Tensor]:
-        """Per-branch log π(a|s) and entropies and V(s) for agent-major batches, each (m, B)."""
-        m, batch = observations.shape[:2]
-        distribution = self.agent_distribution(observations)
-        move, scan = distribution.distribution
-        flat_actions = actions.reshape(-1, 2).long()
-        return {
-            "values": self.agent_values(observations),
-            "log_prob_move": move.log_prob(flat_actions[:, 0]).view(m, batch),
-            "log_prob_scan": scan.log_prob(flat_actions[:, 1]).view(m, batch),
-            "entropy_move": move.entropy().view(m, batch),
-            "entropy_scan": scan.entropy().view(m, batch),
-        }
+        """Per-branch log π(a|s) and entropies and V(s) for agent-major batches, each (m, B).
+
+        Computed from the normalized logits directly rather than through SB3's distribution
+        objects (the same operations as ``torch.distributions.Categorical``, so the same bits,
+        without building and validating two distributions per minibatch).
+        """
+        actions = actions.long()
+        out = {"values": self.agent_values(observations)}
+        for column, (branch, logits) in enumerate(zip(("move", "scan"), self.agent_logits(observations))):
+            log_probs = normalized_log_probs(logits)
+            out[f"log_prob_{branch}"] = log_probs.gather(-1, actions[..., column:column + 1]).squeeze(-1)
+            out[f"entropy_{branch}"] = categorical_entropy(log_probs)
+        return out
 
     # ---------------------------------------------------- SB3's interface
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
