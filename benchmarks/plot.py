@@ -59,6 +59,26 @@ def plot_curves(ax, per_seed: dict[int, np.ndarray], window: int, label: str, **
         ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
 
 
+def per_uav_panels(n_uavs: int, extra: int, height: float, xlabel: str, sharey: bool):
+    """One row of panels titled "UAV 1".."UAV m" (plus ``extra`` untitled ones), grid and x label set."""
+    fig, axes = plt.subplots(1, n_uavs + extra, figsize=(4 * (n_uavs + extra), height), sharey=sharey,
+                             squeeze=False)
+    axes = axes[0]
+    for i, ax in enumerate(axes):
+        if i < n_uavs:
+            ax.set_title(f"UAV {i + 1}")
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3)
+    return fig, axes
+
+
+def save_figure(fig, path: Path, written: list[Path]) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    written.append(path)
+
+
 def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str = "paper",
                  window: int = 20) -> list[Path]:
     folder = Path(folder)
@@ -73,22 +93,14 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 
     # Figure 6: reward per UAV and total, MURPPO (or the first run).
     focus = "murppo" if "murppo" in runs else runs[0]
-    fig, axes = plt.subplots(1, n_uavs + 1, figsize=(4 * (n_uavs + 1), 3.4), sharey=False)
+    fig, axes = per_uav_panels(n_uavs, 1, 3.4, "episode", sharey=False)
     for i in range(n_uavs):
         plot_curves(axes[i], by_run(curves, f"reward_uav_{i}")[focus], window, focus)
-        axes[i].set_title(f"UAV {i + 1}")
     plot_curves(axes[-1], by_run(curves, "team_reward")[focus], window, focus, color="k")
     axes[-1].set_title("team total")
-    for ax in axes:
-        ax.set_xlabel("episode")
-        ax.grid(alpha=0.3)
     axes[0].set_ylabel("episode reward")
     fig.suptitle(f"Figure 6: {focus} rewards per episode ({scenario}; mean and 95 % CI over seeds)")
-    fig.tight_layout()
-    path = folder / "figure6_rewards.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    written.append(path)
+    save_figure(fig, folder / "figure6_rewards.png", written)
 
     # Figure 7: localization rate of every run, oracle dashed.
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -102,30 +114,19 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     ax.set_title(f"Figure 7: localization rate per episode ({scenario}; moving average {window})")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = folder / "figure7_localization_rate.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    written.append(path)
+    save_figure(fig, folder / "figure7_localization_rate.png", written)
 
     # Figure 8: KL per UAV (MURPPO).
     kl = read_csv(folder / "kl.csv") if (folder / "kl.csv").is_file() else []
     if kl:
-        fig, axes = plt.subplots(1, n_uavs, figsize=(4 * n_uavs, 3.2), sharey=True)
+        fig, axes = per_uav_panels(n_uavs, 0, 3.2, "update", sharey=True)
         for i in range(n_uavs):
             per_seed = by_run([r for r in kl if r[f"approx_kl_uav_{i}"] not in ("", "nan")], f"approx_kl_uav_{i}")
             if focus in per_seed:
                 plot_curves(axes[i], per_seed[focus], 5, focus)
-            axes[i].set_title(f"UAV {i + 1}")
-            axes[i].set_xlabel("update")
-            axes[i].grid(alpha=0.3)
         axes[0].set_ylabel("approx. KL(π_old ‖ π_new)")
         fig.suptitle(f"Figure 8: {focus} KL divergence per update ({scenario})")
-        fig.tight_layout()
-        path = folder / "figure8_kl.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        written.append(path)
+        save_figure(fig, folder / "figure8_kl.png", written)
 
     # Figure 5-style snapshot of the trained team.
     snapshot = folder / "murppo_seed0.zip"
