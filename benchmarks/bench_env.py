@@ -6,7 +6,8 @@ Prints the raw ParallelEnv and ``make_vec_env`` with 1 and 8 copies, with the se
 table on and off, all measured in this one run on this machine. Random actions, fixed
 seed; episodes of T = 100 steps with automatic resets (their cost included). Last, the
 time per sample of MURPPO training (``hyperparams/murppo.yml``'s settings, 4 copies,
-sensing table off) and the share of it that the env step takes.
+sensing table off) and the share of that time spent in the vec env's ``step``, timed inside
+the same training run.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import argparse
 import time
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import envs
 
@@ -51,18 +53,43 @@ def bench_vec(scenario: str, track: bool, n_envs: int, agent_steps: int) -> floa
     return rate
 
 
-def bench_murppo(scenario: str, agent_steps: int) -> float:
-    """Agent-samples per second of MURPPO's ``learn`` (rollouts and updates)."""
+class StepTimer(VecEnvWrapper):
+    """Seconds spent inside the wrapped vec env's ``step`` (SuperSuit, the adapter and the env)."""
+
+    def __init__(self, venv):
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_async(self, actions):
+        start = time.perf_counter()
+        self.venv.step_async(actions)
+        self.seconds += time.perf_counter() - start
+
+    def step_wait(self):
+        start = time.perf_counter()
+        result = self.venv.step_wait()
+        self.seconds += time.perf_counter() - start
+        return result
+
+
+def bench_murppo(scenario: str, agent_steps: int) -> tuple[float, float]:
+    """Agent-samples per second of MURPPO's ``learn`` (rollouts and updates), and the share of that
+    time spent in the vec env's ``step``, both from the same run (so a slow spell of a shared machine
+    moves the two together)."""
     import torch as th
 
     from sb3_murppo import MURPPO
 
     th.set_num_threads(1)
-    venv = envs.make_vec_env(n_envs=4, seed=0, scenario=scenario, track_sensing_table=False)
+    venv = StepTimer(envs.make_vec_env(n_envs=4, seed=0, scenario=scenario, track_sensing_table=False))
     model = MURPPO("MlpPolicy", venv, n_steps=100, batch_size=100, n_epochs=10, seed=0)
     start = time.perf_counter()
     model.learn(agent_steps)
-    return model.num_timesteps / (time.perf_counter() - start)
+    total = time.perf_counter() - start
+    return model.num_timesteps / total, venv.seconds / total
 
 
 def main() -> None:
@@ -78,12 +105,9 @@ def main() -> None:
         for n_envs in (1, 8):
             rate = bench_vec(args.scenario, track, n_envs, args.steps)
             print(f"{f'make_vec_env(n_envs={n_envs})':<28}{label:>15}{rate:>16,.0f}")
-            if n_envs == 8 and not track:
-                vec_rate = rate
-    train_rate = bench_murppo(args.scenario, max(args.steps, 2400))
+    train_rate, env_share = bench_murppo(args.scenario, max(args.steps, 2400))
     print(f"{'MURPPO learn (n_envs=4)':<28}{'off':>15}{train_rate:>16,.0f}")
-    print(f"env step share of a MURPPO training step per sample (vec env, 8 copies): "
-          f"{100 * train_rate / vec_rate:.1f} %")
+    print(f"share of MURPPO's learn time spent in the vec env's step (same run): {100 * env_share:.1f} %")
 
 
 if __name__ == "__main__":

@@ -67,3 +67,4 @@ def test_bench_env_runs():
                             capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "raw ParallelEnv" in result.stdout and "make_vec_env(n_envs=8)" in result.stdout
+    assert "spent in the vec env's step (same run)" in result.stdout
