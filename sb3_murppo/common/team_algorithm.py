@@ -60,6 +60,13 @@ class TeamAlgorithmMixin(MultiAgentMixin):
             return (returns - self.policy.value_mean) / self.policy.value_std
         return returns
 
+    def _gradient_step(self, loss: th.Tensor) -> None:
+        """One optimizer step on ``loss`` with the whole-network gradient-norm clip (SB3's PPO/A2C order)."""
+        self.policy.optimizer.zero_grad()
+        loss.backward()
+        th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+        self.policy.optimizer.step()
+
     def _record_common(self, logs: dict[str, list[th.Tensor]]) -> None:
         means = {name: th.stack(values).mean(dim=0).cpu().numpy() for name, values in logs.items()}
         self.logger.record("train/entropy_loss", float(means["entropy_loss"]))

@@ -83,10 +83,7 @@ class MAA2C(TeamAlgorithmMixin, A2C):
             value_loss = 0.5 * (self._value_targets(batch.returns) - values).pow(2).mean()
             entropy_loss = -entropy.mean()
             loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-            self.policy.optimizer.zero_grad()
-            loss.backward()
-            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            self.policy.optimizer.step()
+            self._gradient_step(loss)
             with th.no_grad():  # KL(π_before ‖ π_after) on the rollout, per UAV (Figure 8)
                 new_log_prob = self.policy.get_distribution(batch.observations).log_prob(batch.actions)
                 log_ratio = new_log_prob - log_prob.detach()

@@ -90,10 +90,7 @@ class MAPPO(TeamAlgorithmMixin, PPO):
                 entropy_loss = -entropy.mean()
                 value_loss = 0.5 * (self._value_targets(batch.returns) - values).pow(2).mean()
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-                self.policy.optimizer.zero_grad()
-                loss.backward()
-                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-                self.policy.optimizer.step()
+                self._gradient_step(loss)
                 with th.no_grad():
                     approx_kl = per_agent_mean((th.exp(log_ratio) - 1) - log_ratio, m)
                     clip_fraction = ((ratio - 1).abs() > clip_range).float().mean()

@@ -173,8 +173,9 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         """Per-branch log π(a|s) and entropies and V(s) for agent-major batches, each (m, B).
 
         Computed from the normalized logits directly rather than through SB3's distribution
-        objects (the same operations as ``torch.distributions.Categorical``, so the same bits,
-        without building and validating two distributions per minibatch).
+        objects (the same law, without building and validating two distributions per
+        minibatch), with the functions the rollout samples with, so the first epoch's
+        ratio π/π_old is exactly 1.
         """
         actions = actions.long()
         out = {"values": self.agent_values(observations)}
