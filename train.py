@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 import uuid
+from pathlib import Path
 
 import numpy as np
 import torch as th
@@ -36,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
                         type=int)
     parser.add_argument("--eval-episodes", help="episodes per evaluation", default=10, type=int)
     parser.add_argument("--save-freq", help="save a checkpoint every n timesteps (-1: never)", default=-1, type=int)
+    parser.add_argument("-conf", "--conf-file", type=str, default=None,
+                        help="hyperparameter YAML file (default: hyperparams/<algo>.yml, the paper's setting; "
+                             "hyperparams/learned/<algo>.yml holds the learned configurations)")
     parser.add_argument("-params", "--hyperparams", type=str, nargs="+", action=StoreDict,
                         help="overwrite hyperparameters (e.g. learning_rate:0.001 n_epochs:4)")
     parser.add_argument("--env-kwargs", type=str, nargs="+", action=StoreDict,
@@ -91,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     set_random_seed(args.seed)
     if args.num_threads > 0:
         th.set_num_threads(args.num_threads)
+    if args.conf_file is not None and not Path(args.conf_file).is_file():
+        print(f"train.py: error: -conf/--conf-file {args.conf_file}: no such YAML file", file=sys.stderr)
+        return 2
     print("=" * 10, args.env, "=" * 10)
     print(f"Seed: {args.seed}")
     manager = TeamExperimentManager(
@@ -101,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         n_startup_trials=args.n_startup_trials, n_evaluations=args.n_evaluations,
         uuid_str=f"_{uuid.uuid4()}" if args.uuid else "", seed=args.seed, log_interval=args.log_interval,
         verbose=args.verbose, no_optim_plots=not args.optim_plots, device=args.device,
-        show_progress=args.progress, trial_id=args.trial_id,
+        show_progress=args.progress, trial_id=args.trial_id, config=args.conf_file,
     )
     try:
         results = manager.setup_experiment()

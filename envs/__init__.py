@@ -1,7 +1,8 @@
 """The radiation-search environment (SPEC 1-8): PettingZoo ParallelEnv, SB3 vector views, reference policies."""
 
 from envs.config import SCENARIOS, RadiationSearchConfig, make_config
-from envs.radiation_search import OBS_NAMES, RadiationSearchEnv, env, parallel_env, raw_env
+from envs.contract import OBS_NAMES
+from envs.radiation_search import RadiationSearchEnv, env, parallel_env, raw_env
 from envs.vec_env import RadiationSearchVecEnv, make_vec_env
 
 ENV_ID = "RadiationSearch-v0"

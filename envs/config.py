@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from envs.contract import SECTOR_HALF_ANGLE
+
 # An area is (x_min, y_min, x_max, y_max) in metres.
 Area = tuple[float, float, float, float]
 
@@ -77,7 +79,7 @@ class RadiationSearchConfig:
     # --- Kinematics, sensing and safety (SPEC 3) ---
     speed: float = 1.0
     """v, metres per step for a move action, eq. (4)."""
-    beam_half_angle: float = math.pi / 8
+    beam_half_angle: float = SECTOR_HALF_ANGLE
     """Half-angle of the scan sector; π/8 makes the 8 sectors tile 360°."""
     safe_distance: float = 1.0
     """D, the minimum distance between two UAVs, eq. (8)."""
@@ -117,6 +119,11 @@ class RadiationSearchConfig:
     """d_min^m of R(d)."""
     reward_d_max: float | None = None
     """d_max^m of R(d); None = the diagonal of the first key area (SPEC 7)."""
+    approach_shaping: float = 0.0
+    """k of the potential-based approach shaping ``F = γ_s Φ(s') − Φ(s)``, ``Φ = −k · d / d_max`` with d the
+    UAV's distance to the nearest key-area centre (``docs/model.md`` §7.2); 0 = the paper's reward."""
+    shaping_gamma: float = 0.9
+    """γ_s of the approach shaping; set it to the learner's discount γ so the optimal policy is unchanged."""
 
     scenario: str = "paper"
     """Name of the preset this config was made from (informational)."""
@@ -177,6 +184,8 @@ class RadiationSearchConfig:
                  f"0 <= y_min < y_max <= {self.map_height}; got {area}")
         need(self._area_inside_map(self.patrol_zone), "patrol_zone",
              f"an area (x_min, y_min, x_max, y_max) inside the {self.map_width} x {self.map_height} map")
+        need(self.approach_shaping >= 0, "approach_shaping", "a coefficient >= 0 (0 = off)")
+        need(0.0 <= self.shaping_gamma <= 1.0, "shaping_gamma", "a discount in [0, 1]")
         if self.reward_d_max is not None:
             need(self.reward_d_max > self.reward_d_min, "reward_d_max", "a distance > reward_d_min")
         if self.obstacle_mask is not None:

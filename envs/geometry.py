@@ -11,8 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.contract import HEADING_ANGLES, N_HEADINGS, SENSOR_OFF
+
 TWO_PI = 2.0 * math.pi
-HEADINGS = tuple((k * math.pi / 4.0) for k in range(8))  # φ and ψ for actions 1..8 (eqs. 4, 14)
+HEADINGS = HEADING_ANGLES  # φ and ψ for actions 1..8 (eqs. 4, 14)
 UNIT_VECTORS = tuple((math.cos(a), math.sin(a)) for a in HEADINGS)
 
 
@@ -28,7 +30,7 @@ def in_beam(ux: float, uy: float, scan: int, sx: float, sy: float, half_angle: f
     radius is enforced by the RSSI threshold, not here. ``scan = 0`` (sensor off) sees nothing.
     A point at the UAV's own position is inside every active sector.
     """
-    if scan == 0:
+    if scan == SENSOR_OFF:
         return False
     dx, dy = sx - ux, sy - uy
     if dx == 0.0 and dy == 0.0:
@@ -51,7 +53,7 @@ class SectorMasks:
         self.distance = np.hypot(dx, dy).astype(np.float32)
         bearing = np.arctan2(dy, dx)
         inside = self.distance <= radius
-        self.masks = np.zeros((8, 2 * r + 1, 2 * r + 1), dtype=bool)
+        self.masks = np.zeros((N_HEADINGS, 2 * r + 1, 2 * r + 1), dtype=bool)
         for k, heading in enumerate(HEADINGS):
             diff = np.abs((bearing - heading + np.pi) % TWO_PI - np.pi)
             self.masks[k] = inside & ((diff <= half_angle + 1e-9) | (self.distance == 0))

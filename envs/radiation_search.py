@@ -38,14 +38,13 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig, make_config
+from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, NOT_DETECTING, OBS_SIZE, scan_feature
 from envs.geometry import HEADINGS, UNIT_VECTORS, SectorMasks, in_beam, line_of_sight_cells, trilaterate
 from envs.radio import RadioModel
+from envs.rewards import approach_potential, key_area_centres, potential_shaping
 
-N_MOVES = 9
-N_SCANS = 9
-OBS_SIZE = 9
-OBS_NAMES = ("x", "y", "d", "dir", "t", "n", "x_v", "y_v", "d_v")  # SPEC 6, the paper's state order
-REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detection", "lost_track", "collision")
+REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detection", "lost_track", "collision",
+                     "approach")
 
 EMPTY = 0
 OBSTACLE = -1
@@ -81,7 +80,7 @@ class RadiationSearchEnv(ParallelEnv):
         self.agent_name_mapping = {name: i for i, name in enumerate(self.possible_agents)}
         self._obs_space = spaces.Box(0.0, 1.0, (OBS_SIZE,), np.float32)
         self._observation_spaces = {a: self._obs_space for a in self.possible_agents}
-        self._action_spaces = {a: spaces.MultiDiscrete([N_MOVES, N_SCANS]) for a in self.possible_agents}
+        self._action_spaces = {a: spaces.MultiDiscrete(list(ACTION_NVEC)) for a in self.possible_agents}
         self.state_space = spaces.Box(0.0, 1.0, (OBS_SIZE * m,), np.float32)
 
         self.radio = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent,
@@ -95,6 +94,7 @@ class RadiationSearchEnv(ParallelEnv):
                              f"{len(self._start_cells)} free cells; allowed is n_uavs <= {len(self._start_cells)}")
         self._sectors = SectorMasks(config.d_max, config.beam_half_angle) if config.track_sensing_table else None
         self._sector_u8 = None if self._sectors is None else self._sectors.masks.astype(np.uint8)
+        self._key_centres = key_area_centres(config.key_areas)
 
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._position_table = self._base_table.copy()
@@ -302,6 +302,7 @@ class RadiationSearchEnv(ParallelEnv):
         m = cfg.n_uavs
         if cfg.source_speed > 0:
             self._move_source()
+        potentials_before = self._approach_potentials()
         self._resolve_moves(parsed)
         sx, sy = self._source
         radio = self.radio
@@ -335,7 +336,7 @@ class RadiationSearchEnv(ParallelEnv):
                                  np.array([self._distance_est[i] for i in idx]),
                                  cfg.gauss_newton_steps, cfg.degenerate_condition,
                                  bounds=((0.0, 0.0), (float(cfg.map_width), float(cfg.map_height))))
-        rewards = self._rewards(detected, previously, localized)
+        rewards = self._rewards(detected, previously, localized, potentials_before)
         self._update_estimates(detected, result)
         self._detected = detected
         self._n_detecting = n_detecting
@@ -404,9 +405,19 @@ class RadiationSearchEnv(ParallelEnv):
         for i in range(m):
             self._trajectories[i].append((xs[i], ys[i]))
 
-    def _rewards(self, detected: list[bool], previously: list[bool], localized: bool) -> dict[str, float]:
-        """Per-UAV reward, SPEC 7 / Table 3, with named components."""
+    def _approach_potentials(self) -> list[float] | None:
+        """Φ of every UAV for the approach shaping (docs/model.md §7.2), None while it is off."""
         cfg = self.config
+        if cfg.approach_shaping == 0:
+            return None
+        return [approach_potential(x, y, self._key_centres, cfg.approach_shaping, cfg.d_max)
+                for x, y in zip(self._x, self._y)]
+
+    def _rewards(self, detected: list[bool], previously: list[bool], localized: bool,
+                 potentials_before: list[float] | None = None) -> dict[str, float]:
+        """Per-UAV reward, SPEC 7 / Table 3, with named components, plus the optional shaping (§7.2)."""
+        cfg = self.config
+        potentials_after = self._approach_potentials()
         d_min, d_span = cfg.reward_d_min, cfg.reward_distance_max - cfg.reward_d_min
         rewards = {}
         for i, agent in enumerate(self.agents):
@@ -423,6 +434,8 @@ class RadiationSearchEnv(ParallelEnv):
             c["localization"] = cfg.r_localization if localized else 0.0
             c["lost_track"] = cfg.p_lost_track if previously[i] and not detected[i] else 0.0
             c["collision"] = cfg.p_collision if self._collided[i] else 0.0
+            c["approach"] = (0.0 if potentials_after is None else
+                             potential_shaping(potentials_before[i], potentials_after[i], cfg.shaping_gamma))
             self._ever_detected[i] = self._ever_detected[i] or detected[i]
             rewards[agent] = float(sum(c.values()))
         return rewards
@@ -471,8 +484,8 @@ class RadiationSearchEnv(ParallelEnv):
         for i in range(m):
             x, y = self._x[i], self._y[i]
             ex, ey = self._estimate_x[i], self._estimate_y[i]
-            d_hat = self._distance_est[i] / d_max if self._detected[i] else 1.0
-            obs[i] = (x / width, y / height, min(d_hat, 1.0), self._scan[i] / 8.0, t_frac, n_frac,
+            d_hat = self._distance_est[i] / d_max if self._detected[i] else NOT_DETECTING
+            obs[i] = (x / width, y / height, min(d_hat, 1.0), scan_feature(self._scan[i]), t_frac, n_frac,
                       ex / width, ey / height, min(math.hypot(ex - x, ey - y) / d_max, 1.0))
         return obs
 

@@ -15,16 +15,22 @@ from typing import Any
 
 import numpy as np
 
+from envs.contract import (
+    HOVER,
+    N_HEADINGS,
+    N_MOVES,
+    N_SCANS,
+    OBS_SCAN,
+    OBS_X,
+    OBS_Y,
+    heading_towards,
+    held_action,
+    is_detecting,
+    next_heading,
+    scan_from_feature,
+)
 from envs.geometry import UNIT_VECTORS
 from envs.radiation_search import RadiationSearchEnv
-
-# Observation layout, SPEC 6.
-X, Y, D, DIR = 0, 1, 2, 3
-
-
-def heading_towards(dx: float, dy: float) -> int:
-    """Action 1..8 whose heading (k − 1)·π/4 is nearest to the bearing of (dx, dy)."""
-    return int(round(math.atan2(dy, dx) / (math.pi / 4.0))) % 8 + 1
 
 
 class RandomPolicy:
@@ -35,7 +41,7 @@ class RandomPolicy:
         self.agents = list(env.possible_agents)
 
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {agent: self.rng.integers(0, 9, size=2) for agent in observations}
+        return {agent: self.rng.integers(0, (N_MOVES, N_SCANS)) for agent in observations}
 
 
 class SweepPolicy:
@@ -56,20 +62,20 @@ class SweepPolicy:
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         actions = {}
         for agent, obs in observations.items():
-            scan = int(round(float(obs[DIR]) * 8))
-            position = np.asarray(obs[:2], dtype=np.float64) * self.size
-            if obs[D] < 1.0:  # detecting: hover and keep the beam (SPEC 8 "hold")
-                actions[agent] = np.array([0, scan])
+            scan = scan_from_feature(obs[OBS_SCAN])
+            position = np.asarray(obs[[OBS_X, OBS_Y]], dtype=np.float64) * self.size
+            if is_detecting(obs):  # hover and keep the beam (the detection hold)
+                actions[agent] = held_action(obs)
                 continue
             last = self._last.get(agent)
             if last is not None and last[1] != 0 and np.allclose(last[0], position):
                 self._turn[agent] = self._turn.get(agent, 0) + 1  # blocked: turn 45°
             offsets = self.centres - position
             target = offsets[np.argmin(np.hypot(offsets[:, 0], offsets[:, 1]))]
-            move = 0
+            move = HOVER
             if math.hypot(*target) > self.arrive_radius:
-                move = (heading_towards(*target) - 1 + self._turn.get(agent, 0)) % 8 + 1
-            actions[agent] = np.array([move, scan % 8 + 1])
+                move = next_heading(heading_towards(*target), self._turn.get(agent, 0))
+            actions[agent] = np.array([move, scan % N_HEADINGS + 1])
             self._last[agent] = (position, move)
         return actions
 
@@ -96,10 +102,10 @@ class OraclePolicy:
         for agent in observations:
             i = env.agent_name_mapping[agent]
             x, y = positions[i]
-            move = 0
+            move = HOVER
             if math.hypot(sx - x, sy - y) > self.approach_distance:
                 best = math.hypot(sx - x, sy - y)
-                for k in range(1, 9):
+                for k in range(1, N_MOVES):
                     cos_phi, sin_phi = UNIT_VECTORS[k - 1]
                     nx, ny = x + cfg.speed * cos_phi, y + cfg.speed * sin_phi
                     if not (0 <= nx < cfg.map_width and 0 <= ny < cfg.map_height):

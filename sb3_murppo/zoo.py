@@ -101,7 +101,8 @@ class TeamExperimentManager(ExperimentManager):
     def __init__(self, *args: Any, **kwargs: Any):
         register()
         algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
-        kwargs.setdefault("config", str(HYPERPARAMS_DIR / f"{algo}.yml"))
+        if kwargs.get("config") is None:
+            kwargs["config"] = str(HYPERPARAMS_DIR / f"{algo}.yml")
         super().__init__(*args, **kwargs)
         self._cli_env_kwargs = dict(self.env_kwargs)  # the command line's, before the YAML is read
 

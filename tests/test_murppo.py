@@ -185,7 +185,7 @@ def test_rollout_log_probs_match_policy_before_update():
 
 def test_rollout_sampling_follows_the_policy_probabilities():
     """The rollout's inverse-CDF sampler draws each category with its probability, never a zero one."""
-    from sb3_murppo.murppo.policies import sample_categorical
+    from sb3_murppo.common.action_rules import sample_categorical
 
     probabilities = th.tensor([[0.5, 0.0, 0.2, 0.3], [0.0, 0.0, 0.0, 1.0]])
     th.manual_seed(0)
@@ -207,7 +207,7 @@ def test_epsilon_greedy_replaces_actions_with_uniform_ones():
     assert th.allclose(counts / len(explored), th.full((2, 9), 1 / 9), atol=0.01)
     model.exploration_rate = 0.0
     with th.no_grad():
-        actions, _, log_probs = model._select_actions(obs)
+        actions, _, log_probs, _ = model._select_actions(obs)
         out = model.policy.evaluate_agent_actions(model.policy.to_agent_major(obs), actions)
     assert th.equal(log_probs[..., 0], out["log_prob_move"]) and th.equal(log_probs[..., 1], out["log_prob_scan"])
 
@@ -228,7 +228,7 @@ def test_epsilon_decays_per_finished_episode():
 
 
 # ------------------------------------------------------------- independence
-def fixed_batch(m=3, batch=16, seed=0):
+def fixed_batch(m=3, batch=16, seed=0, policy_chosen=None):
     g = th.Generator().manual_seed(seed)
     obs = th.rand((m, batch, 9), generator=g)
     obs[..., 2] = 1.0
@@ -240,6 +240,7 @@ def fixed_batch(m=3, batch=16, seed=0):
         old_log_prob_scan=-2.2 + 0.3 * th.randn((m, batch), generator=g),
         advantages=th.randn((m, batch), generator=g),
         returns=th.randn((m, batch), generator=g),
+        policy_chosen=th.ones((m, batch), dtype=th.bool) if policy_chosen is None else policy_chosen,
     )
 
 
@@ -302,7 +303,7 @@ def test_uav0_update_independent_of_other_uavs_samples():
          {"params": big.policy.critic_parameters(), "name": "critic"}], lr=1e-4, eps=1e-5)
     slots_uav0 = np.arange(6) % 3 == 0
     for name in ("observations", "actions", "rewards", "returns", "episode_starts", "values", "log_probs",
-                 "advantages", "log_probs_branches"):
+                 "advantages", "log_probs_branches", "policy_chosen"):
         setattr(small.rollout_buffer, name, getattr(big.rollout_buffer, name)[:, slots_uav0].copy())
     small.rollout_buffer.full = True
     from stable_baselines3.common.logger import configure
@@ -352,6 +353,77 @@ def test_loss_matches_hand_computation():
         assert terms["entropy_loss"][i].item() == pytest.approx(-(h_move + h_scan), abs=1e-6)
         assert terms["value_loss"][i].item() == pytest.approx(value_loss, abs=1e-6)
         assert terms["loss"][i].item() == pytest.approx(total, abs=1e-6)
+
+
+def test_masked_actor_loss_matches_hand_computation():
+    """actor_samples="chosen" (docs/model.md §9.4): the policy and entropy terms and the advantage
+    normalization average over the policy-chosen samples only; the value loss over all of them."""
+    model = tiny_model(ent_coef=0.01, vf_coef=1.0)
+    chosen = th.tensor([[1, 1, 0, 1, 0, 1],      # UAV 0: held / ε steps at 2 and 4
+                        [0, 0, 0, 0, 0, 0],      # UAV 1: nothing chosen (ε = 1): no actor term at all
+                        [1, 1, 1, 1, 1, 0]], dtype=th.bool)
+    batch = fixed_batch(m=3, batch=6, seed=5, policy_chosen=chosen)
+    clip = 0.2
+    terms = model.loss_terms(batch, clip)
+    with th.no_grad():
+        move_logits, scan_logits = model.policy.agent_logits(batch.observations)
+        values = model.policy.agent_values(batch.observations).double().numpy()
+    actions = batch.actions.numpy()
+
+    def log_softmax(x):
+        x = x.double().numpy()
+        x = x - x.max(axis=-1, keepdims=True)
+        return x - np.log(np.exp(x).sum(axis=-1, keepdims=True))
+
+    lp_move_all, lp_scan_all = log_softmax(move_logits), log_softmax(scan_logits)
+    for i in range(3):
+        keep = chosen[i].numpy()
+        value_loss = np.mean(0.5 * (batch.returns[i].double().numpy() - values[i]) ** 2)  # every sample
+        assert terms["value_loss"][i].item() == pytest.approx(value_loss, abs=1e-6)
+        if not keep.any():
+            assert terms["policy_loss"][i].item() == 0.0 and terms["entropy_loss"][i].item() == 0.0
+            assert terms["loss"][i].item() == pytest.approx(value_loss, abs=1e-6)
+            continue
+        rows = np.flatnonzero(keep)
+        adv = batch.advantages[i].double().numpy()[rows]
+        adv = (adv - adv.mean()) / (np.sqrt(np.mean((adv - adv.mean()) ** 2)) + 1e-8)  # eq. 22 over chosen
+        lp_move = lp_move_all[i, rows, actions[i, rows, 0]]
+        lp_scan = lp_scan_all[i, rows, actions[i, rows, 1]]
+        r_move = np.exp(lp_move - batch.old_log_prob_move[i].double().numpy()[rows])
+        r_scan = np.exp(lp_scan - batch.old_log_prob_scan[i].double().numpy()[rows])
+        l_move = -np.mean(np.minimum(r_move * adv, np.clip(r_move, 1 - clip, 1 + clip) * adv))
+        l_scan = -np.mean(np.minimum(r_scan * adv, np.clip(r_scan, 1 - clip, 1 + clip) * adv))
+        h_move = -np.sum(np.exp(lp_move_all[i, rows]) * lp_move_all[i, rows], axis=-1).mean()
+        h_scan = -np.sum(np.exp(lp_scan_all[i, rows]) * lp_scan_all[i, rows], axis=-1).mean()
+        total = (l_move + l_scan) - 0.01 * (h_move + h_scan) + value_loss
+        assert terms["policy_loss_move"][i].item() == pytest.approx(l_move, abs=1e-6)
+        assert terms["policy_loss_scan"][i].item() == pytest.approx(l_scan, abs=1e-6)
+        assert terms["entropy_loss"][i].item() == pytest.approx(-(h_move + h_scan), abs=1e-6)
+        assert terms["loss"][i].item() == pytest.approx(total, abs=1e-6)
+    # The held samples give the actor no gradient: changing their actions changes nothing but the value term.
+    altered = batch._replace(actions=th.where(chosen.unsqueeze(-1), batch.actions, (batch.actions + 1) % 9))
+    assert th.equal(model.loss_terms(altered, clip)["policy_loss"], terms["policy_loss"])
+    # The legacy switch averages over every executed sample, as the unmasked hand computation.
+    legacy = tiny_model(ent_coef=0.01, vf_coef=1.0, actor_samples="executed")
+    assert th.equal(legacy.loss_terms(batch, clip)["loss"], legacy.loss_terms(batch._replace(
+        policy_chosen=th.ones_like(chosen)), clip)["loss"])
+
+
+def test_rollout_marks_held_and_epsilon_steps_as_not_chosen():
+    model = tiny_model(exploration_initial_eps=0.5, exploration_final_eps=0.5)
+    obs = th.rand((12, 9))
+    obs[:, 2] = th.tensor([0.5, 1.0] * 6)  # even slots detect: the hold decides their action
+    th.manual_seed(0)
+    actions, _, log_probs, chosen = model._select_actions(obs)
+    held = model.policy.to_agent_major(obs)[..., 2] < 1.0
+    assert not chosen[held].any()
+    # ε: the draws that replaced an unheld action are not chosen either; the rest are the policy's
+    assert 0 < chosen.sum() < (~held).sum()
+    keep_hold = tiny_model(exploration_initial_eps=1.0, epsilon_breaks_hold=False)
+    actions, _, _, chosen = keep_hold._select_actions(obs)
+    scans = th.round(model.policy.to_agent_major(obs)[..., 3] * 8).long()
+    assert th.equal(actions[held], th.stack([th.zeros_like(scans[held]), scans[held]], dim=-1))
+    assert not chosen.any()  # ε = 1 replaces every unheld action
 
 
 def test_td0_advantage_with_gae_lambda_zero():

@@ -33,6 +33,8 @@ class AgentMajorSamples(NamedTuple):
     old_log_prob_scan: th.Tensor
     advantages: th.Tensor
     returns: th.Tensor
+    policy_chosen: th.Tensor
+    """bool (m, B): the executed action was the policy's own draw (not the hold's or an ε draw's)."""
 
 
 class DualBranchRolloutBuffer(RolloutBuffer):
@@ -52,14 +54,18 @@ class DualBranchRolloutBuffer(RolloutBuffer):
 
     def reset(self) -> None:
         self.log_probs_branches = np.zeros((self.buffer_size, self.n_envs, 2), dtype=np.float32)
+        self.policy_chosen = np.ones((self.buffer_size, self.n_envs), dtype=bool)
         super().reset()
 
-    def add(self, obs, action, reward, episode_start, value, log_prob, log_prob_branches=None) -> None:
-        """SB3's ``add`` plus ``log_prob_branches`` (n_envs, 2): log π_old of the executed move and scan."""
+    def add(self, obs, action, reward, episode_start, value, log_prob, log_prob_branches=None,
+            policy_chosen=None) -> None:
+        """SB3's ``add`` plus ``log_prob_branches`` (n_envs, 2): log π_old of the executed move and scan,
+        and ``policy_chosen`` (n_envs,) bool: the policy drew the executed action (default: all True)."""
         if log_prob_branches is None:
             raise ValueError("DualBranchRolloutBuffer.add needs log_prob_branches (n_envs, 2) = "
                              "(log π(a_move|s), log π(a_scan|s))")
         self.log_probs_branches[self.pos] = np.asarray(log_prob_branches, dtype=np.float32).reshape(self.n_envs, 2)
+        self.policy_chosen[self.pos] = True if policy_chosen is None else np.asarray(policy_chosen, dtype=bool)
         super().add(obs, action, reward, episode_start, value, log_prob)
 
     def agent_major(self, array: np.ndarray) -> np.ndarray:
@@ -86,6 +92,7 @@ class DualBranchRolloutBuffer(RolloutBuffer):
             "old_log_prob_scan": self.agent_major(self.log_probs_branches[..., 1]),
             "advantages": self.agent_major(self.advantages),
             "returns": self.agent_major(self.returns),
+            "policy_chosen": self.agent_major(self.policy_chosen),
         }
         samples = fields["advantages"].shape[1]
         order = np.stack([rng.permutation(samples) for rng in generators])  # (m, S)

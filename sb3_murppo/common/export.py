@@ -13,12 +13,15 @@ from pathlib import Path
 import torch as th
 from torch import nn
 
+from envs.contract import ACTION_NVEC, OBS_SIZE
+from sb3_murppo.common.action_rules import apply_detection_hold, relative_scan_index
+
 
 class UAVActor(nn.Module):
     """One UAV's actor as ordinary layers: obs (9,) or (B, 9) → int64 actions (2,) or (B, 2)."""
 
     def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool,
-                 id_features: th.Tensor | None = None):
+                 id_features: th.Tensor | None = None, relative_scan: bool = False):
         super().__init__()
         # A shared actor with agent-id input reads [obs, one-hot id]: the id is fixed per file.
         self.register_buffer("id_features", th.zeros(0) if id_features is None else id_features.float().clone())
@@ -26,8 +29,7 @@ class UAVActor(nn.Module):
         self.move = move
         self.scan = scan
         self.detection_hold = detection_hold
-        self.obs_distance = 2  # index of d̂/d_max in the observation (SPEC 6)
-        self.obs_scan = 3  # index of s/8
+        self.relative_scan = relative_scan
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         single = obs.dim() == 1
@@ -36,12 +38,12 @@ class UAVActor(nn.Module):
         if self.id_features.numel() > 0:
             inputs = th.cat([x, self.id_features.unsqueeze(0).expand(x.shape[0], -1)], dim=-1)
         latent = self.trunk(inputs)
-        actions = th.stack([self.move(latent).argmax(dim=-1), self.scan(latent).argmax(dim=-1)], dim=-1)
+        scan_logits = self.scan(latent)
+        if self.relative_scan:
+            scan_logits = scan_logits.gather(-1, relative_scan_index(x))
+        actions = th.stack([self.move(latent).argmax(dim=-1), scan_logits.argmax(dim=-1)], dim=-1)
         if self.detection_hold:
-            detecting = x[:, self.obs_distance] < 1.0
-            held_scan = th.round(x[:, self.obs_scan] * 8.0).long()
-            held = th.stack([th.zeros_like(held_scan), held_scan], dim=-1)
-            actions = th.where(detecting.unsqueeze(-1), held, actions)
+            actions = apply_detection_hold(x, actions)
         return actions.squeeze(0) if single else actions
 
     @classmethod
@@ -71,7 +73,7 @@ class UAVActor(nn.Module):
                 layers.append(type(module)())
         ids = policy.agent_ids[agent] if getattr(policy, "agent_id_input", False) else None
         return cls(nn.Sequential(*layers), linear(policy.move_branch, index), linear(policy.scan_branch, index),
-                   detection_hold, ids).cpu().eval()
+                   detection_hold, ids, relative_scan=getattr(policy, "relative_scan", False)).cpu().eval()
 
 
 def export_uav_policies(policy, folder: str | Path, n_agents: int, metadata: dict | None = None) -> list[Path]:
@@ -84,8 +86,10 @@ def export_uav_policies(policy, folder: str | Path, n_agents: int, metadata: dic
         path = folder / f"uav_{agent}.pt"
         module.save(str(path))
         paths.append(path)
-    manifest = {"n_agents": n_agents, "files": [p.name for p in paths], "observation_size": 9,
+    manifest = {"n_agents": n_agents, "files": [p.name for p in paths], "observation_size": OBS_SIZE,
+                "action_nvec": list(ACTION_NVEC),
                 "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)", "scan (0 off, 1..8 heading (s-1)*45 deg)"],
-                "detection_hold": bool(policy.detection_hold), **(metadata or {})}
+                "detection_hold": bool(policy.detection_hold),
+                "relative_scan": bool(getattr(policy, "relative_scan", False)), **(metadata or {})}
     (folder / "manifest.json").write_text(json.dumps(manifest, indent=2))
     return paths

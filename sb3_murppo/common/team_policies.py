@@ -27,9 +27,9 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
-from sb3_murppo.murppo.policies import N_MOVES, N_SCANS
 
 
 class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
@@ -48,7 +48,7 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
                  activation_fn: type[nn.Module] = nn.Tanh, ortho_init: bool = True, agent_id_input: bool = False,
                  value_normalization: bool = False, optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
                  optimizer_kwargs: dict[str, Any] | None = None, **kwargs: Any):
-        if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != (N_MOVES, N_SCANS):
+        if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != ACTION_NVEC:
             raise ValueError(f"the team policy needs action_space MultiDiscrete([9, 9]), got {action_space}")
         if not isinstance(n_agents, int) or n_agents < 1:
             raise ValueError(f"n_agents={n_agents!r} is invalid: an integer >= 1")

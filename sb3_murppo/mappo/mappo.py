@@ -12,6 +12,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
+from sb3_murppo.common.losses import clipped_surrogate
 from sb3_murppo.common.multi_agent import as_schedule
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
@@ -85,8 +86,7 @@ class MAPPO(TeamAlgorithmMixin, PPO):
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
                 log_ratio = log_prob - batch.old_log_prob  # joint: log π(a_move) + log π(a_scan)
                 ratio = th.exp(log_ratio)
-                surrogate = th.min(ratio * advantages, th.clamp(ratio, 1 - clip_range, 1 + clip_range) * advantages)
-                policy_loss = -surrogate.mean()
+                policy_loss = -clipped_surrogate(ratio, advantages, clip_range).mean()
                 entropy_loss = -entropy.mean()
                 value_loss = 0.5 * (self._value_targets(batch.returns) - values).pow(2).mean()
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss

@@ -16,19 +16,24 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_murppo.common.batched import clip_grad_norm_per_agent
-from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
-from sb3_murppo.common.multi_agent import MultiAgentMixin, as_schedule, infer_n_agents
-from sb3_murppo.murppo.policies import (
-    N_MOVES,
-    DualBranchPolicy,
-    MlpPolicy,
+from envs.contract import N_MOVES
+from sb3_murppo.common.action_rules import (
     apply_detection_hold,
+    detection_held,
     normalized_log_probs,
     sample_categorical,
 )
+from sb3_murppo.common.batched import clip_grad_norm_per_agent
+from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
+from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
+from sb3_murppo.common.multi_agent import MultiAgentMixin, as_schedule, infer_n_agents
+from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
+
+# Which rollout samples the actor loss uses (docs/model.md §9.4): only those whose action the
+# policy drew, or every executed action (the behaviour before the SPEC §9 revision).
+ACTOR_SAMPLES = ("chosen", "executed")
 
 
 class MURPPO(MultiAgentMixin, PPO):
@@ -75,6 +80,14 @@ class MURPPO(MultiAgentMixin, PPO):
     :param exploration_final_eps: ε floor (Table 3: 0.1).
     :param exploration_decay: factor applied per finished episode (Table 3: 0.99).
     :param detection_hold: hover and keep the scan heading while detecting (SPEC 9).
+    :param actor_samples: which samples the actor loss learns from (``docs/model.md`` §9.4).
+        ``"chosen"`` (default): only the steps whose executed action the policy drew itself; steps
+        the detection hold or an ε draw decided are left out of the policy and entropy terms (the
+        critic still learns from every step). ``"executed"``: every step, with log π_old of the
+        executed action, as before the SPEC §9 revision (the actor then learns "hover" from the
+        hold's actions); kept to reproduce those results.
+    :param epsilon_breaks_hold: the ε draw of eq. (26) may also replace a held action (True, the
+        paper's rule); False leaves a detecting UAV on its hold.
     :param n_agents: m; None = read from ``env.n_agents``.
     :param stats_window_size: episodes averaged in the rollout logs.
     :param tensorboard_log: TensorBoard log folder (None: off).
@@ -113,6 +126,8 @@ class MURPPO(MultiAgentMixin, PPO):
         exploration_final_eps: float = 0.1,
         exploration_decay: float = 0.99,
         detection_hold: bool = True,
+        actor_samples: str = "chosen",
+        epsilon_breaks_hold: bool = True,
         n_agents: int | None = None,
         target_kl: float | None = None,
         stats_window_size: int = 100,
@@ -133,6 +148,8 @@ class MURPPO(MultiAgentMixin, PPO):
             raise ValueError(f"exploration_decay={exploration_decay!r} is invalid: a factor in (0, 1]")
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= 1 (samples per UAV)")
+        if actor_samples not in ACTOR_SAMPLES:
+            raise ValueError(f"actor_samples={actor_samples!r} is invalid: allowed are {ACTOR_SAMPLES}")
         if not isinstance(n_steps, int) or n_steps < 1:
             raise ValueError(f"n_steps={n_steps!r} is invalid: an integer >= 1")
         if not 0.0 <= gamma <= 1.0:
@@ -145,6 +162,8 @@ class MURPPO(MultiAgentMixin, PPO):
         self.detection_hold = policy_kwargs["detection_hold"]
         self.critic_learning_rate = critic_learning_rate
         self.separate_clip = separate_clip
+        self.actor_samples = actor_samples
+        self.epsilon_breaks_hold = epsilon_breaks_hold
         self.epsilon_greedy = epsilon_greedy
         self.exploration_initial_eps = exploration_initial_eps
         self.exploration_final_eps = exploration_final_eps
@@ -199,11 +218,14 @@ class MURPPO(MultiAgentMixin, PPO):
         return [*super()._excluded_save_params(), "_minibatch_rngs"]
 
     # --------------------------------------------------------------- rollouts
-    def _select_actions(self, observations: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """Executed actions, V(s) and log π_old of the executed action per branch, all agent-major.
+    def _select_actions(self, observations: th.Tensor
+                        ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """Executed actions, V(s), log π_old of the executed action per branch and the policy-chosen mask.
 
         Policy sample → detection hold (policy rule) → ε-greedy replacement (eq. 26). Shapes:
-        actions (m, copies, 2), values (m, copies), log-probabilities (m, copies, 2).
+        actions (m, copies, 2), values (m, copies), log-probabilities (m, copies, 2), chosen
+        (m, copies) bool: True where the executed action is the policy's own draw, False where
+        the hold or an ε draw decided it (``docs/model.md`` §9.4).
 
         The rollout's hot path, so it works on plain tensors: both branches' logits are
         normalized and sampled in one (m, copies, 2, 9) tensor, by inverse-CDF sampling from
@@ -214,21 +236,28 @@ class MURPPO(MultiAgentMixin, PPO):
         obs = policy.to_agent_major(observations).float()
         log_probs = normalized_log_probs(th.stack(policy.agent_logits(obs), dim=-2))  # (m, copies, 2, 9)
         actions = sample_categorical(log_probs)
+        held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
         if policy.detection_hold:
+            held = detection_held(obs)
             actions = apply_detection_hold(obs, actions)
+        chosen = ~held
         if self.epsilon_greedy and self.exploration_rate > 0:
             explore = th.rand(actions.shape[:-1], device=actions.device) < self.exploration_rate
+            if not self.epsilon_breaks_hold:
+                explore &= ~held
             uniform = th.randint(0, N_MOVES, actions.shape, device=actions.device)  # N_MOVES == N_SCANS == 9
             actions = th.where(explore.unsqueeze(-1), uniform, actions)
+            chosen &= ~explore
         executed_log_probs = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
-        return actions, policy.agent_values(obs), executed_log_probs
+        return actions, policy.agent_values(obs), executed_log_probs, chosen
 
     def _rollout_step(self, obs_tensor: th.Tensor):
-        actions, values, log_prob_branches = self._select_actions(obs_tensor)
+        actions, values, log_prob_branches, chosen = self._select_actions(obs_tensor)
         policy = self.policy
         log_prob_branches = policy.to_slot_major(log_prob_branches)
         return (policy.to_slot_major(actions).cpu().numpy(), policy.to_slot_major(values),
-                log_prob_branches.sum(dim=-1), {"log_prob_branches": log_prob_branches.cpu().numpy()})
+                log_prob_branches.sum(dim=-1), {"log_prob_branches": log_prob_branches.cpu().numpy(),
+                                                "policy_chosen": policy.to_slot_major(chosen).cpu().numpy()})
 
     def _on_episodes_finished(self, n_finished: int) -> None:
         """ε ← max(ε_min, ε · decay) per finished episode (Table 3)."""
@@ -246,34 +275,45 @@ class MURPPO(MultiAgentMixin, PPO):
         """Every named term of the MURPPO loss for one agent-major minibatch; each per UAV, shape (m,).
 
         ``loss = policy_loss + ent_coef * entropy_loss + vf_coef * value_loss`` (eq. 30, minimized).
+        With ``actor_samples="chosen"`` the advantage normalization, the surrogates, the entropy
+        and the actor diagnostics average over the policy-chosen samples only; the value loss
+        always averages over every sample (``docs/model.md`` §9.4).
         """
         out = self.policy.evaluate_agent_actions(batch.observations, batch.actions)
+        # Without the hold and ε every sample is the policy's own: the plain mean is the same average.
+        overridden = self.policy.detection_hold or self.epsilon_greedy
+        actor_mask = batch.policy_chosen if self.actor_samples == "chosen" and overridden else None
+
+        def actor_mean(x: th.Tensor) -> th.Tensor:
+            return masked_agent_mean(x, actor_mask)
+
         advantages = batch.advantages
         if self.normalize_advantage and advantages.shape[1] > 1:
             # eq. (22): per UAV, population standard deviation, + 1e-8
-            mean = advantages.mean(dim=1, keepdim=True)
-            std = advantages.std(dim=1, unbiased=False, keepdim=True)
+            if actor_mask is None:
+                mean = advantages.mean(dim=1, keepdim=True)
+                std = advantages.std(dim=1, unbiased=False, keepdim=True)
+            else:
+                mean = actor_mean(advantages).unsqueeze(1)
+                std = actor_mean((advantages - mean).pow(2)).sqrt().unsqueeze(1)
             advantages = (advantages - mean) / (std + 1e-8)
         log_ratio_move = out["log_prob_move"] - batch.old_log_prob_move
         log_ratio_scan = out["log_prob_scan"] - batch.old_log_prob_scan
         ratio_move, ratio_scan = th.exp(log_ratio_move), th.exp(log_ratio_scan)
         if self.separate_clip:
             # eqs. (23)-(24): one clipped surrogate per branch; eq. (25): their sum
-            surrogate_move = th.min(ratio_move * advantages,
-                                    th.clamp(ratio_move, 1 - clip_range, 1 + clip_range) * advantages)
-            surrogate_scan = th.min(ratio_scan * advantages,
-                                    th.clamp(ratio_scan, 1 - clip_range, 1 + clip_range) * advantages)
-            policy_loss_move = -surrogate_move.mean(dim=1)
-            policy_loss_scan = -surrogate_scan.mean(dim=1)
+            surrogate_move = clipped_surrogate(ratio_move, advantages, clip_range)
+            surrogate_scan = clipped_surrogate(ratio_scan, advantages, clip_range)
+            policy_loss_move = -actor_mean(surrogate_move)
+            policy_loss_scan = -actor_mean(surrogate_scan)
             policy_loss = policy_loss_move + policy_loss_scan
         else:
             # standard PPO (eq. 19): one joint ratio π(a_move, a_scan|s) / π_old(a_move, a_scan|s)
             ratio = th.exp(log_ratio_move + log_ratio_scan)
-            surrogate = th.min(ratio * advantages, th.clamp(ratio, 1 - clip_range, 1 + clip_range) * advantages)
-            policy_loss = -surrogate.mean(dim=1)
+            policy_loss = -actor_mean(clipped_surrogate(ratio, advantages, clip_range))
             policy_loss_move = policy_loss_scan = th.full_like(policy_loss, float("nan"))
         # eq. (29): H_move + H_scan; the loss term is its negative (a bonus)
-        entropy_move, entropy_scan = out["entropy_move"].mean(dim=1), out["entropy_scan"].mean(dim=1)
+        entropy_move, entropy_scan = actor_mean(out["entropy_move"]), actor_mean(out["entropy_scan"])
         entropy_loss = -(entropy_move + entropy_scan)
         values = out["values"]
         if clip_range_vf is not None:
@@ -283,15 +323,16 @@ class MURPPO(MultiAgentMixin, PPO):
         loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
         with th.no_grad():
             log_ratio = log_ratio_move + log_ratio_scan
-            approx_kl = ((th.exp(log_ratio) - 1) - log_ratio).mean(dim=1)
-            clip_fraction_move = ((ratio_move - 1).abs() > clip_range).float().mean(dim=1)
-            clip_fraction_scan = ((ratio_scan - 1).abs() > clip_range).float().mean(dim=1)
-            clip_fraction = ((th.exp(log_ratio) - 1).abs() > clip_range).float().mean(dim=1)
+            approx_kl = actor_mean((th.exp(log_ratio) - 1) - log_ratio)
+            clip_fraction_move = actor_mean(((ratio_move - 1).abs() > clip_range).float())
+            clip_fraction_scan = actor_mean(((ratio_scan - 1).abs() > clip_range).float())
+            clip_fraction = actor_mean(((th.exp(log_ratio) - 1).abs() > clip_range).float())
+            chosen_fraction = batch.policy_chosen.float().mean(dim=1)
         return {"loss": loss, "policy_loss": policy_loss, "policy_loss_move": policy_loss_move,
                 "policy_loss_scan": policy_loss_scan, "entropy_loss": entropy_loss, "entropy_move": entropy_move,
                 "entropy_scan": entropy_scan, "value_loss": value_loss, "approx_kl": approx_kl,
                 "clip_fraction": clip_fraction, "clip_fraction_move": clip_fraction_move,
-                "clip_fraction_scan": clip_fraction_scan}
+                "clip_fraction_scan": clip_fraction_scan, "policy_chosen_fraction": chosen_fraction}
 
     def train(self) -> None:
         """PPO's update skeleton, per UAV (Algorithm 1)."""
@@ -322,6 +363,7 @@ class MURPPO(MultiAgentMixin, PPO):
         self.logger.record("train/clip_fraction", float(means["clip_fraction"].mean()))
         self.logger.record("train/loss", float(means["loss"].mean()))
         self.logger.record("train/explained_variance", float(explained_variance(values, returns)))
+        self.logger.record("train/policy_chosen_fraction", float(means["policy_chosen_fraction"].mean()))
         for branch in ("move", "scan"):
             self.logger.record(f"train/clip_fraction_{branch}", float(means[f"clip_fraction_{branch}"].mean()))
             self.logger.record(f"train/entropy_{branch}", float(means[f"entropy_{branch}"].mean()))

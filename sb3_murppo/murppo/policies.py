@@ -31,47 +31,15 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS
+from sb3_murppo.common.action_rules import (
+    apply_detection_hold,
+    categorical_entropy,
+    normalized_log_probs,
+    relative_scan_index,
+)
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
-
-# Observation layout (envs.OBS_NAMES, SPEC 6): index of d̂/d_max and of the scan heading s/8.
-OBS_DISTANCE = 2
-OBS_SCAN = 3
-N_MOVES = 9
-N_SCANS = 9
-
-
-def normalized_log_probs(logits: th.Tensor) -> th.Tensor:
-    """Normalized log-probabilities ``log softmax`` over the last dimension (one fused kernel;
-    ``Categorical``'s ``logits - logsumexp`` is the same function in six kernels)."""
-    return th.log_softmax(logits, dim=-1)
-
-
-def categorical_entropy(log_probs: th.Tensor) -> th.Tensor:
-    """Entropy ``−Σ_k p_k log p_k`` of each row of normalized log-probabilities (eq. 29's H per branch)."""
-    return -(log_probs.exp() * log_probs).sum(dim=-1)
-
-
-def sample_categorical(log_probs: th.Tensor) -> th.Tensor:
-    """One draw per row from normalized log-probabilities (..., K) by inverse-CDF sampling, int64 (...,).
-
-    ``index = #{k : CDF_k < u}`` with ``u ~ U[0, 1)`` from torch's generator; a zero-probability
-    category is never drawn, and the clamp guards a last CDF entry that rounds below u.
-    """
-    cdf = log_probs.exp().cumsum(dim=-1)
-    uniform = th.rand((*log_probs.shape[:-1], 1), device=log_probs.device, dtype=cdf.dtype)
-    return (cdf < uniform).sum(dim=-1).clamp_(max=log_probs.shape[-1] - 1)
-
-
-def apply_detection_hold(observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
-    """Hover (move 0) and keep the scan heading where the observation shows a detection.
-
-    ``observations`` (..., 9), ``actions`` (..., 2) int64; returns a new action tensor.
-    """
-    detecting = observations[..., OBS_DISTANCE] < 1.0
-    held_scan = th.round(observations[..., OBS_SCAN] * 8.0).long()
-    held = th.stack([th.zeros_like(held_scan), held_scan], dim=-1)
-    return th.where(detecting.unsqueeze(-1), held, actions)
 
 
 class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
@@ -86,6 +54,8 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         the paper does not name one).
     :param ortho_init: orthogonal initialisation (gains √2 hidden, 0.01 logits, 1 value), as SB3.
     :param detection_hold: apply the detection hold rule (see the module docstring).
+    :param relative_scan: the scan branch scores turns of the beam relative to its current heading
+        instead of absolute headings (``docs/model.md`` §9.5); the actions stay absolute.
     :param optimizer_class: optimizer; one instance with an actor and a critic param group.
     :param optimizer_kwargs: extra optimizer arguments (default for Adam: SB3's ``eps=1e-5``, fused).
     """
@@ -100,11 +70,12 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         activation_fn: type[nn.Module] = nn.Tanh,
         ortho_init: bool = True,
         detection_hold: bool = True,
+        relative_scan: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
-        if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != (N_MOVES, N_SCANS):
+        if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != ACTION_NVEC:
             raise ValueError(f"DualBranchPolicy needs action_space MultiDiscrete([9, 9]) (move, scan), "
                              f"got {action_space}")
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
@@ -119,6 +90,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         kwargs.pop("share_features_extractor", None)
         self.n_agents = n_agents
         self.detection_hold = detection_hold
+        self.relative_scan = relative_scan
         net_arch = normalize_net_arch(net_arch)
         optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
         super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch,
@@ -139,7 +111,8 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return self._constructor_parameters_with(n_agents=self.n_agents, detection_hold=self.detection_hold)
+        return self._constructor_parameters_with(n_agents=self.n_agents, detection_hold=self.detection_hold,
+                                                 relative_scan=self.relative_scan)
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:
@@ -156,8 +129,12 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     # ------------------------------------------------------ agent-major nets
     def agent_logits(self, observations: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Move and scan logits, each (m, B, 9), from agent-major observations (m, B, 9)."""
-        latent = self.actor_trunk(observations.float())
-        return self.move_branch(latent), self.scan_branch(latent)
+        observations = observations.float()
+        latent = self.actor_trunk(observations)
+        scan_logits = self.scan_branch(latent)
+        if self.relative_scan:
+            scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
+        return self.move_branch(latent), scan_logits
 
     def agent_values(self, observations: th.Tensor) -> th.Tensor:
         """V(s), (m, B), from agent-major observations."""
