@@ -54,7 +54,9 @@ def load_hyperparams(algo: str) -> dict:
     """The YAML's ``RadiationSearch-v0`` block with rl-zoo's string forms turned into objects."""
     from torch import nn  # noqa: F401  (policy_kwargs strings name nn.*)
 
-    with open(ROOT / "hyperparams" / f"{algo}.yml") as f:
+    from sb3_murppo.zoo import hyperparams_path
+
+    with open(hyperparams_path(algo)) as f:
         params = dict(yaml.safe_load(f)["RadiationSearch-v0"])
     if isinstance(params.get("policy_kwargs"), str):
         params["policy_kwargs"] = eval(params["policy_kwargs"])  # rl-zoo3 does the same

@@ -1,4 +1,4 @@
-"""Localization rate of the reference policies on every preset (SPEC 5 and 8).
+"""Localization rate of the reference policies on every preset (docs/model.md §5 and 8).
 
     python benchmarks/reference_rates.py [--episodes 200] [--markdown]
 

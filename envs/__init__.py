@@ -1,4 +1,4 @@
-"""The radiation-search environment (SPEC 1-8): PettingZoo ParallelEnv, SB3 vector views, reference policies."""
+"""The radiation-search environment (docs/model.md §1-8): ParallelEnv, SB3 vector views, reference policies."""
 
 from envs.config import SCENARIOS, RadiationSearchConfig, make_config
 from envs.contract import OBS_NAMES

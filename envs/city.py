@@ -1,4 +1,4 @@
-"""Procedural city: axis-aligned rectangular blocks (SPEC 1), or a user mask file."""
+"""Procedural city: axis-aligned rectangular blocks (docs/model.md §1), or a user mask file."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def generate_city(config: RadiationSearchConfig) -> np.ndarray:
     """Bool (Y, X) obstacle mask for ``config``: the mask file, or seeded random blocks.
 
     Blocks are drawn with ``city_seed`` until ``obstacle_density`` of the map is covered;
-    key areas are cleared afterwards so no obstacle lies inside one (SPEC 1). One slice
+    key areas are cleared afterwards so no obstacle lies inside one (docs/model.md §1). One slice
     assignment per block: a few hundred at most, run once per environment.
     """
     shape = (config.map_height, config.map_width)

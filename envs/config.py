@@ -1,4 +1,4 @@
-"""Configuration of the radiation-search environment (SPEC sections 1-7).
+"""Configuration of the radiation-search environment (docs/model.md §1-7).
 
 Every number of the model lives in :class:`RadiationSearchConfig`, one field each, so a
 scenario is a dataclass value and can be changed from Python, YAML (``env_kwargs``) or
@@ -40,7 +40,7 @@ class RadiationSearchConfig:
     Distances are metres, powers dBm, angles radians, times steps.
     """
 
-    # --- World (SPEC 1) ---
+    # --- World (docs/model.md §1) ---
     map_width: int = 1000
     """X, the map's extent along x (columns), in 1 m cells."""
     map_height: int = 1000
@@ -48,7 +48,7 @@ class RadiationSearchConfig:
     key_areas: tuple[Area, ...] = (centred_square(1000, 1000, 200),)
     """Key protection areas ("critical areas") where the source is placed; no obstacles inside."""
     patrol_zone: Area = centred_square(1000, 1000, 300)
-    """Rectangle in whose free cells the UAVs start (SPEC 5)."""
+    """Rectangle in whose free cells the UAVs start (docs/model.md §5)."""
     obstacle_density: float = 0.12
     """Fraction of the map covered by procedural city blocks (ignored when ``obstacle_mask`` is set)."""
     obstacle_mask: str | None = None
@@ -58,11 +58,11 @@ class RadiationSearchConfig:
     block_size: tuple[int, int] = (20, 80)
     """Range of city-block side lengths in metres."""
 
-    # --- Team (SPEC 3) ---
+    # --- Team (docs/model.md §3) ---
     n_uavs: int = 3
     """m, the number of red UAVs ``uav_0 … uav_{m-1}``."""
 
-    # --- Radio model (SPEC 2) ---
+    # --- Radio model (docs/model.md §2) ---
     transmit_power_dbm: float = 20.0
     """Pt of the source, eq. (1)."""
     frequency_hz: float = 2.4e9
@@ -76,7 +76,7 @@ class RadiationSearchConfig:
     nlos_db_per_cell: float = 0.0
     """Attenuation per obstacle cell on the line of sight UAV-source (beyond the paper)."""
 
-    # --- Kinematics, sensing and safety (SPEC 3) ---
+    # --- Kinematics, sensing and safety (docs/model.md §3) ---
     speed: float = 1.0
     """v, metres per step for a move action, eq. (4)."""
     beam_half_angle: float = SECTOR_HALF_ANGLE
@@ -84,17 +84,17 @@ class RadiationSearchConfig:
     safe_distance: float = 1.0
     """D, the minimum distance between two UAVs, eq. (8)."""
     arc_halfwidth: float = 10.0
-    """ST cells within ±this of d̂ in a detecting sector are marked 5 (SPEC 3)."""
+    """ST cells within ±this of d̂ in a detecting sector are marked 5 (docs/model.md §3)."""
     track_sensing_table: bool = True
     """Keep the sensing table ST up to date (costs time; rendering panel (b) needs it)."""
 
-    # --- Episode (SPEC 5) ---
+    # --- Episode (docs/model.md §5) ---
     max_steps: int = 100
     """T, steps per episode; the episode is truncated at T."""
     source_speed: float = 0.0
     """Random-walk speed of the source in m/step; 0 = the paper's hovering source."""
 
-    # --- Localization (SPEC 4) ---
+    # --- Localization (docs/model.md §4) ---
     min_detecting: int = 3
     """|V_M| needed for I(t) = 1, eq. (16)."""
     gauss_newton_steps: int = 5
@@ -102,7 +102,7 @@ class RadiationSearchConfig:
     degenerate_condition: float = 1e3
     """Condition number of the trilateration matrix above which the geometry is flagged degenerate."""
 
-    # --- Rewards (SPEC 7, Table 3) ---
+    # --- Rewards (docs/model.md §7, Table 3) ---
     r_perception: float = 0.5
     """r_p, scale of the distance-based detection reward R(d)."""
     r_first_perception: float = 0.5
@@ -118,7 +118,7 @@ class RadiationSearchConfig:
     reward_d_min: float = 0.0
     """d_min^m of R(d)."""
     reward_d_max: float | None = None
-    """d_max^m of R(d); None = the diagonal of the first key area (SPEC 7)."""
+    """d_max^m of R(d); None = the diagonal of the first key area (docs/model.md §7)."""
     approach_shaping: float = 0.0
     """k of the potential-based approach shaping ``F = γ_s Φ(s') − Φ(s)``, ``Φ = −k · d / d_max`` with d the
     UAV's distance to the nearest key-area centre (``docs/model.md`` §7.2); 0 = the paper's reward."""
@@ -200,7 +200,7 @@ class RadiationSearchConfig:
 
 
 def _preset(name: str, map_width: int, map_height: int) -> dict[str, Any]:
-    """The fields a named scenario sets (SPEC 5); sizes scale with an overridden map."""
+    """The fields a named scenario sets (docs/model.md §5); sizes scale with an overridden map."""
     key = centred_square(map_width, map_height, 200)
     if name == "paper":
         return {"key_areas": (key,), "patrol_zone": centred_square(map_width, map_height, 300),
@@ -229,7 +229,7 @@ def _normalise(name: str, value: Any) -> Any:
 def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchConfig:
     """Build and validate a config from a preset name and field overrides.
 
-    :param scenario: ``paper`` (default), ``easy`` or ``hard`` (SPEC 5).
+    :param scenario: ``paper`` (default), ``easy`` or ``hard`` (docs/model.md §5).
     :param overrides: any field of :class:`RadiationSearchConfig`.
     :raises ValueError: for an unknown scenario or field, or an invalid value.
     """

@@ -1,4 +1,4 @@
-"""Geometry: scan sectors, line-of-sight sampling and trilateration (SPEC 3-4).
+"""Geometry: scan sectors, line-of-sight sampling and trilateration (docs/model.md §3-4).
 
 numpy/scipy do the linear algebra; the beam test is a few float operations because it
 runs for every UAV at every step.
@@ -26,7 +26,7 @@ def angle_difference(a: float, b: float) -> float:
 def in_beam(ux: float, uy: float, scan: int, sx: float, sy: float, half_angle: float) -> bool:
     """Is the point (sx, sy) inside the sector of scan action ``scan`` (1..8) at (ux, uy)?
 
-    The sector is centred on ψ = (scan − 1)·π/4 with half-angle ``half_angle`` (SPEC 3); its
+    The sector is centred on ψ = (scan − 1)·π/4 with half-angle ``half_angle`` (docs/model.md §3); its
     radius is enforced by the RSSI threshold, not here. ``scan = 0`` (sensor off) sees nothing.
     A point at the UAV's own position is inside every active sector.
     """
@@ -97,7 +97,7 @@ class Trilateration:
 def trilaterate(positions: np.ndarray, distances: np.ndarray, gauss_newton_steps: int = 5,
                 degenerate_condition: float = 1e3,
                 bounds: tuple[tuple[float, float], tuple[float, float]] | None = None) -> Trilateration:
-    """Source position from ≥ 3 UAV positions and ranged distances (SPEC 4).
+    """Source position from ≥ 3 UAV positions and ranged distances (docs/model.md §4).
 
     1. Linear least squares on the circle equations: subtracting circle 0 from circle k gives
        ``2 (p_k − p_0) · p = d_0² − d_k² + |p_k|² − |p_0|²`` for k = 1..K−1.

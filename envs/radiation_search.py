@@ -3,10 +3,10 @@
 A team of ``m`` red UAVs searches a city for one blue radio source hovering (or walking)
 in a key protection area. Each step every UAV picks ``(move, scan)`` from
 ``MultiDiscrete([9, 9])``; when three or more UAVs detect the source at once it is
-trilaterated and the step counts as localized, ``I(t) = 1`` (eq. 16). SPEC sections 1-7
-are the model; every formula below cites its equation or SPEC section.
+trilaterated and the step counts as localized, ``I(t) = 1`` (eq. 16). docs/model.md §1-7
+are the model; every formula below cites its equation or section of docs/model.md.
 
-Choices SPEC leaves open, made here and documented in the README:
+Choices the paper leaves open, made here and documented in the README:
 
 * A UAV's RSSI is eq. (1) at its exact (continuous) position; RT holds the same function
   at cell centres. Noise-free ranging is therefore exact and the localization error is 0.
@@ -18,11 +18,11 @@ Choices SPEC leaves open, made here and documented in the README:
   ``distance_est``, ``estimate``, ``error`` and ``episode_mean_error`` are None while
   undefined (None rather than NaN so that equal episodes have equal infos).
 * The trilateration estimate is kept inside the map and its Gauss-Newton steps are
-  backtracked (SPEC 4 says neither): with noisy ranges and near-collinear UAVs the plain
+  backtracked (docs/model.md §4 says neither): with noisy ranges and near-collinear UAVs the plain
   method can put the estimate kilometres away.
 * The team link shares ``n = |V_M|`` and, when the team trilaterates, the estimate: every
   UAV's ``(x_v, y_v)`` becomes the trilateration; a detecting UAV outside a localized step
-  uses its own ``p + d̂·[cos ψ, sin ψ]`` (SPEC 6).
+  uses its own ``p + d̂·[cos ψ, sin ψ]`` (docs/model.md §6).
 """
 
 from __future__ import annotations
@@ -113,14 +113,14 @@ class RadiationSearchEnv(ParallelEnv):
     # ------------------------------------------------------------------ tables
     @property
     def position_table(self) -> np.ndarray:
-        """PT (int16, read-only view): 0 free, −1 obstacle, i + 1 the cell of UAV i (SPEC 1)."""
+        """PT (int16, read-only view): 0 free, −1 obstacle, i + 1 the cell of UAV i (docs/model.md §1)."""
         view = self._position_table.view()
         view.setflags(write=False)
         return view
 
     @property
     def sensing_table(self) -> np.ndarray:
-        """ST (uint8, read-only view): 0 never scanned, 1 scanned, 5 source signal there (SPEC 1, 3)."""
+        """ST (uint8, read-only view): 0 never scanned, 1 scanned, 5 source signal there (docs/model.md §1, 3)."""
         view = self._sensing_table.view()
         view.setflags(write=False)
         return view
@@ -154,7 +154,7 @@ class RadiationSearchEnv(ParallelEnv):
         return self._t
 
     def state(self) -> np.ndarray:
-        """Global state for centralized critics: all local observations concatenated (SPEC 6)."""
+        """Global state for centralized critics: all local observations concatenated (docs/model.md §6)."""
         return self._observations_array().reshape(-1)
 
     # ---------------------------------------------------------------- episode
@@ -197,14 +197,14 @@ class RadiationSearchEnv(ParallelEnv):
         rng = self.np_random
         self.agents = list(self.possible_agents)
         self._reset_state()
-        # Source: a key area uniformly by area, then a uniform point in it (SPEC 5).
+        # Source: a key area uniformly by area, then a uniform point in it (docs/model.md §5).
         areas = np.asarray(cfg.key_areas, dtype=np.float64)
         sizes = (areas[:, 2] - areas[:, 0]) * (areas[:, 3] - areas[:, 1])
         area = areas[rng.choice(len(areas), p=sizes / sizes.sum())]
         self._source_area = tuple(area)
         self._source = (float(rng.uniform(area[0], area[2])), float(rng.uniform(area[1], area[3])))
         self._radiation_table = None
-        # UAVs: distinct free cells of the patrol zone, at cell centres, so >= 1 m apart (SPEC 5).
+        # UAVs: distinct free cells of the patrol zone, at cell centres, so >= 1 m apart (docs/model.md §5).
         picks = rng.choice(len(self._start_cells), size=cfg.n_uavs, replace=False)
         if cfg.safe_distance > 1.0:  # distinct cells are >= 1 m apart; a larger D needs redraws
             picks = self._spread_picks(picks, rng)
@@ -219,7 +219,7 @@ class RadiationSearchEnv(ParallelEnv):
             self._x[i], self._y[i] = x, y
             self._position_table[int(y), int(x)] = i + 1
             self._trajectories[i].append((x, y))
-        self._estimate_x = list(self._x)  # SPEC 6: the UAV's own position before any scan
+        self._estimate_x = list(self._x)  # docs/model.md §6: the UAV's own position before any scan
         self._estimate_y = list(self._y)
         self._sensing_table = np.zeros(self.obstacles.shape, dtype=np.uint8)
         self._team = {**self._team_info(None), **self._episode_info()}
@@ -230,7 +230,7 @@ class RadiationSearchEnv(ParallelEnv):
         return observations, infos
 
     def _spread_picks(self, picks: np.ndarray, rng: np.random.Generator, tries: int = 10_000) -> np.ndarray:
-        """Redraw start cells until every pair of UAVs is at least ``safe_distance`` apart (SPEC 5)."""
+        """Redraw start cells until every pair of UAVs is at least ``safe_distance`` apart (docs/model.md §5)."""
         cells = self._start_cells
         d2 = self.config.safe_distance ** 2
         picks = picks.copy()
@@ -316,7 +316,7 @@ class RadiationSearchEnv(ParallelEnv):
             rssi = None
             d_hat = None
             if in_beam(ux, uy, scan, sx, sy, cfg.beam_half_angle):
-                # RSSI_i: eq. (1) at the UAV, plus NLOS and shadowing when enabled (SPEC 2).
+                # RSSI_i: eq. (1) at the UAV, plus NLOS and shadowing when enabled (docs/model.md §2).
                 rssi = radio.power_at(math.hypot(sx - ux, sy - uy))
                 if cfg.nlos_db_per_cell > 0:
                     rssi -= cfg.nlos_db_per_cell * line_of_sight_cells(ux, uy, sx, sy, self.obstacles)
@@ -362,7 +362,7 @@ class RadiationSearchEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def _move_source(self) -> None:
-        """Random walk at ``source_speed`` m/step, reflected back inside its key area (SPEC 5)."""
+        """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5)."""
         x0, y0, x1, y1 = self._source_area
         heading = float(self.np_random.uniform(0.0, 2.0 * math.pi))
         x = self._source[0] + self.config.source_speed * math.cos(heading)
@@ -373,7 +373,7 @@ class RadiationSearchEnv(ParallelEnv):
         self._radiation_table = None
 
     def _resolve_moves(self, parsed: list[tuple[int, int]]) -> None:
-        """Kinematics, eq. (4), and the safety rule, eqs. (8)-(10), in agent order (SPEC 3)."""
+        """Kinematics, eq. (4), and the safety rule, eqs. (8)-(10), in agent order (docs/model.md §3)."""
         cfg = self.config
         width, height = cfg.map_width, cfg.map_height
         d2 = cfg.safe_distance ** 2
@@ -415,7 +415,7 @@ class RadiationSearchEnv(ParallelEnv):
 
     def _rewards(self, detected: list[bool], previously: list[bool], localized: bool,
                  potentials_before: list[float] | None = None) -> dict[str, float]:
-        """Per-UAV reward, SPEC 7 / Table 3, with named components, plus the optional shaping (§7.2)."""
+        """Per-UAV reward, docs/model.md §7 / Table 3, with named components, plus the optional shaping (§7.2)."""
         cfg = self.config
         potentials_after = self._approach_potentials()
         d_min, d_span = cfg.reward_d_min, cfg.reward_distance_max - cfg.reward_d_min
@@ -423,7 +423,7 @@ class RadiationSearchEnv(ParallelEnv):
         for i, agent in enumerate(self.agents):
             c = self._components[i]
             if detected[i]:
-                # R(d) = r_p (1 − exp(−3 (1 − (d − d_min) / (d_max^m − d_min)))), SPEC 7.
+                # R(d) = r_p (1 − exp(−3 (1 − (d − d_min) / (d_max^m − d_min)))), docs/model.md §7.
                 c["perception"] = cfg.r_perception * (
                     1.0 - math.exp(-3.0 * (1.0 - (self._distance_est[i] - d_min) / d_span)))
                 c["no_detection"] = 0.0
@@ -441,7 +441,7 @@ class RadiationSearchEnv(ParallelEnv):
         return rewards
 
     def _update_estimates(self, detected: list[bool], result) -> None:
-        """(x_v, y_v) of each UAV's most recent effective scan (SPEC 6)."""
+        """(x_v, y_v) of each UAV's most recent effective scan (docs/model.md §6)."""
         cfg = self.config
         for i in range(cfg.n_uavs):
             if result is not None:
@@ -456,7 +456,7 @@ class RadiationSearchEnv(ParallelEnv):
             self._estimate_y[i] = min(max(ey, 0.0), float(cfg.map_height))
 
     def _update_sensing_table(self, detected: list[bool]) -> None:
-        """ST: active sectors become >= 1; a detecting sector's arc at d̂ ± 10 m becomes 5 (SPEC 3)."""
+        """ST: active sectors become >= 1; a detecting sector's arc at d̂ ± 10 m becomes 5 (docs/model.md §3)."""
         cfg = self.config
         table = self._sensing_table
         sectors = self._sectors
@@ -505,7 +505,7 @@ class RadiationSearchEnv(ParallelEnv):
                 "n_detecting": self._n_detecting}
 
     def _episode_info(self) -> dict[str, Any]:
-        """Episode metrics so far (SPEC 4): rate (1/T) Σ I(t), mean error, first localized step."""
+        """Episode metrics so far (docs/model.md §4): rate (1/T) Σ I(t), mean error, first localized step."""
         n = self._localized_steps
         return {"episode_localization_rate": n / self.config.max_steps,
                 "episode_mean_error": self._error_sum / n if n else None,
@@ -529,7 +529,7 @@ class RadiationSearchEnv(ParallelEnv):
 
     @property
     def localization_rate(self) -> float:
-        """(1/T) Σ_t I(t) over the steps taken so far in this episode (SPEC 4)."""
+        """(1/T) Σ_t I(t) over the steps taken so far in this episode (docs/model.md §4)."""
         return self._localized_steps / self.config.max_steps
 
     @property

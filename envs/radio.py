@@ -1,4 +1,4 @@
-"""Radio model: Friis received power, RSSI ranging and the detection threshold (SPEC 2).
+"""Radio model: Friis received power, RSSI ranging and the detection threshold (docs/model.md §2).
 
 Plain ``math`` for scalars (one UAV's reading) and ``numpy`` for tables; both evaluate
 the same formulas, so a reading at a cell centre equals that cell's RT entry.
@@ -21,7 +21,7 @@ def free_space_loss_constant(frequency_hz: float) -> float:
 def received_power(distance: float | np.ndarray, transmit_power_dbm: float, frequency_hz: float):
     """Friis received power in dBm, eq. (1): ``Pr = Pt − [20 log10 d + 20 log10 f + 20 log10(4π/c)]``.
 
-    The distance is clipped to at least 1 m (SPEC 2). Works on floats and arrays.
+    The distance is clipped to at least 1 m (docs/model.md §2). Works on floats and arrays.
     """
     constant = free_space_loss_constant(frequency_hz)
     if isinstance(distance, np.ndarray):

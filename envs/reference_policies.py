@@ -1,6 +1,7 @@
-"""Reference policies with no learning (SPEC 8): the floor and the ceiling of the task.
+"""Reference policies with no learning (docs/model.md §8): the floor and the ceiling of the task.
 
-Each is a callable ``policy(observations) -> actions`` over PettingZoo dicts. ``random``
+Each is a callable ``policy(observations) -> actions`` over PettingZoo dicts; a policy with
+memory has ``reset()``, which the episode loop calls at the start of every episode. ``random``
 and ``sweep`` read only what a UAV can know (its observation and the public scenario:
 map size and key areas); ``oracle`` also reads the environment's privileged state (the
 source position, the obstacles and the other UAVs) and is the bound learned policies are
@@ -56,6 +57,10 @@ class SweepPolicy:
         self.size = np.array([cfg.map_width, cfg.map_height], dtype=np.float64)
         self.centres = np.array([((a[0] + a[2]) / 2, (a[1] + a[3]) / 2) for a in cfg.key_areas])
         self.arrive_radius = arrive_radius
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last episode's positions and turns (the episode loop calls it at every reset)."""
         self._last: dict[str, tuple[np.ndarray, int]] = {}
         self._turn: dict[str, int] = {}
 
@@ -137,25 +142,3 @@ def make_reference_policy(name: str, env: RadiationSearchEnv, **kwargs: Any):
     if name not in POLICIES:
         raise ValueError(f"reference policy {name!r} is unknown: allowed are {sorted(POLICIES)}")
     return POLICIES[name](env, **kwargs)
-
-
-def run_episode(env: RadiationSearchEnv, policy, seed: int | None = None, frames: list | None = None
-                ) -> dict[str, Any]:
-    """One episode of ``policy``; returns the team metrics (SPEC 4) and rewards."""
-    observations, infos = env.reset(seed=seed)
-    team_reward = 0.0
-    per_uav = dict.fromkeys(env.possible_agents, 0.0)
-    if frames is not None:
-        frames.append(env.render())
-    while env.agents:
-        observations, rewards, _, _, infos = env.step(policy(observations))
-        for agent, reward in rewards.items():
-            per_uav[agent] += reward
-            team_reward += reward
-        if frames is not None:
-            frames.append(env.render())
-    last = infos[env.possible_agents[0]]
-    return {"localization_rate": last["episode_localization_rate"],
-            "localization_error": last["episode_mean_error"],
-            "first_localized_step": last["first_localized_step"],
-            "team_reward": team_reward, "uav_rewards": per_uav}

@@ -16,6 +16,7 @@ parts that must know about teams replaced:
 from __future__ import annotations
 
 import os
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +31,22 @@ import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.callbacks import TeamEvalCallback
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
+
+def hyperparams_path(algo: str, learned: bool = False) -> Path:
+    """The shipped ``hyperparams/<algo>.yml`` (the paper's setting) or ``hyperparams/learned/<algo>.yml``.
+
+    Installed, they are package data (``sb3_murppo.hyperparams``); run from a source checkout
+    (``python train.py`` puts the checkout first on ``sys.path``), the top-level ``hyperparams/`` folder.
+    """
+    try:
+        folder = Path(str(resources.files("sb3_murppo.hyperparams")))
+    except ModuleNotFoundError:
+        folder = Path(__file__).resolve().parent.parent / "hyperparams"
+    path = folder / "learned" / f"{algo}.yml" if learned else folder / f"{algo}.yml"
+    if not path.is_file():
+        kind = "learned configuration" if learned else "hyperparameter file"
+        raise FileNotFoundError(f"no {kind} for --algo {algo} ({path})")
+    return path
 
 
 def register() -> None:
@@ -102,7 +117,7 @@ class TeamExperimentManager(ExperimentManager):
         register()
         algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
         if kwargs.get("config") is None:
-            kwargs["config"] = str(HYPERPARAMS_DIR / f"{algo}.yml")
+            kwargs["config"] = str(hyperparams_path(algo))
         super().__init__(*args, **kwargs)
         self._cli_env_kwargs = dict(self.env_kwargs)  # the command line's, before the YAML is read
 
@@ -182,4 +197,4 @@ class TeamExperimentManager(ExperimentManager):
         return float(callback.last_metrics["localization_rate"])
 
 
-__all__ = ["SAMPLERS", "TeamExperimentManager", "register"]
+__all__ = ["SAMPLERS", "TeamExperimentManager", "hyperparams_path", "register"]

@@ -8,10 +8,8 @@ import torch as th
 
 import envs
 from sb3_murppo import ALGOS, IPPO, MAA2C, MAPPO, MURPPO
+from tests.conftest import TINY_ENV, evaluate_identity
 from tests.team_identity_env import make_identity_env
-from tests.test_murppo import evaluate_identity
-
-TINY_ENV = {"scenario": "easy", "max_steps": 20, "track_sensing_table": False}
 
 
 def test_algorithm_registry():

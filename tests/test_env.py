@@ -11,7 +11,8 @@ import envs
 from envs import config as config_module
 from envs.geometry import in_beam, trilaterate
 from envs.radio import RadioModel, free_space_loss_constant, received_power, rssi_to_distance
-from envs.reference_policies import make_reference_policy, run_episode
+from envs.reference_policies import make_reference_policy
+from sb3_murppo.common.evaluation import run_episode
 
 SMALL = {"map_width": 200, "map_height": 200}
 
@@ -78,12 +79,12 @@ def test_tables_are_read_only_and_typed():
     for i, (x, y) in enumerate(env.uav_positions):
         assert pt[int(y), int(x)] == i + 1
     assert (pt == -1).sum() == env.obstacles.sum()
-    assert 0.10 < env.obstacles.mean() < 0.14  # SPEC 1: about 12 % of the area
+    assert 0.10 < env.obstacles.mean() < 0.14  # docs/model.md §1: about 12 % of the area
 
 
 # ------------------------------------------------------------------ physics
 def test_friis_by_hand():
-    # 20 log10(2.4e9) + 20 log10(4π / 3e8) = 40.046 dB (SPEC 2)
+    # 20 log10(2.4e9) + 20 log10(4π / 3e8) = 40.046 dB (docs/model.md §2)
     constant = 20 * math.log10(2.4e9) + 20 * math.log10(4 * math.pi / 3e8)
     assert free_space_loss_constant(2.4e9) == pytest.approx(40.046, abs=1e-3)
     assert received_power(1.0, 20.0, 2.4e9) == pytest.approx(20 - constant)

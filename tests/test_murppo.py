@@ -11,9 +11,8 @@ from torch import nn
 import envs
 from sb3_murppo import MURPPO
 from sb3_murppo.common.buffers import AgentMajorSamples
+from tests.conftest import TINY_ENV, evaluate_identity
 from tests.team_identity_env import make_identity_env
-
-TINY_ENV = {"scenario": "easy", "max_steps": 20, "track_sensing_table": False}
 
 
 def tiny_model(env=None, **kwargs):
@@ -21,17 +20,6 @@ def tiny_model(env=None, **kwargs):
     params = {"n_steps": 20, "batch_size": 20, "n_epochs": 2, "seed": 0}
     params.update(kwargs)
     return MURPPO("MlpPolicy", env, **params)
-
-
-def evaluate_identity(model, env, steps=30):
-    obs = env.reset()
-    correct = []
-    for _ in range(steps):
-        actions, _ = model.predict(obs, deterministic=True)
-        target = env.unwrapped.targets(obs)
-        correct.append(np.mean(actions == target))
-        obs, _, _, _ = env.step(actions)
-    return float(np.mean(correct))
 
 
 # ----------------------------------------------------------------- learning
@@ -48,13 +36,13 @@ def test_runs_on_radiation_env_and_logs_team_keys(tmp_path):
     venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV)
     model = tiny_model(venv, tensorboard_log=str(tmp_path))
     model.learn(3 * 2 * 20 * 3)
-    keys = set(model.logger.name_to_value) | set(model.logger.name_to_count)
     stats = model.team_stats
     assert stats.episodes >= 4 and len(stats.history) == stats.episodes
     assert all(0.0 <= h["localization_rate"] <= 1.0 for h in stats.history)
     assert model.exploration_rate == pytest.approx(0.99 ** stats.episodes)
     assert list(tmp_path.glob("MURPPO_1/events.out.tfevents.*"))
-    assert "rollout/localization_rate" in keys or stats.localization_rates
+    # the logged window holds every finished episode's rate (the key itself: test_logger_keys)
+    assert list(stats.localization_rates) == [h["localization_rate"] for h in stats.history][-stats.window:]
 
 
 def test_logger_keys(tmp_path):
@@ -73,9 +61,12 @@ def test_logger_keys(tmp_path):
         assert key in header, key
 
 
-def test_progress_bar():
+def test_progress_bar(capsys):
     model = tiny_model()
     model.learn(240, progress_bar=True)
+    assert model.num_timesteps == 240
+    shown = capsys.readouterr()
+    assert "240/240" in shown.out + shown.err  # the bar reached the whole budget
 
 
 # -------------------------------------------------------------------- smoke
@@ -105,9 +96,12 @@ def test_policy_kwargs(policy_kwargs):
 ])
 def test_ablation_switches_train(kwargs):
     model = tiny_model(**kwargs)
+    before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(240)
-    for group in model.policy.optimizer.param_groups:
-        assert group["lr"] >= 0
+    assert model._n_updates > 0
+    # every switch still trains the actor and the critic (no parameter group stays frozen)
+    moved = [not th.equal(b, p) for b, p in zip(before, model.policy.parameters())]
+    assert all(moved), [n for (n, _), m in zip(model.policy.named_parameters(), moved) if not m]
 
 
 def test_separate_learning_rates_and_clamped_schedule():

@@ -1,7 +1,7 @@
 """Training-time team evaluation, the rl-zoo ``EvalCallback`` of this plugin.
 
 SB3's ``EvalCallback`` scores one slot at a time by episode return; a team is scored by
-its localization rate (SPEC 4, the paper's Figure 7), and ``best_model.zip`` is the model
+its localization rate (docs/model.md §4, the paper's Figure 7), and ``best_model.zip`` is the model
 with the best evaluation localization rate (ties broken by team reward).
 """
 

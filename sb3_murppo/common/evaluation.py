@@ -1,8 +1,15 @@
-"""Team evaluation: localization rate, error, first localized step and rewards (SPEC 4).
+"""Team evaluation: the one episode loop for trained models and reference policies (docs/model.md §4).
 
-One loop for trained models and reference policies alike, on a plain ParallelEnv (one
-copy), so ``enjoy.py``, the training-time evaluation and the benchmarks report the same
-numbers the same way.
+Every score in the package comes from :func:`run_episode` on a plain ParallelEnv (one
+copy): ``enjoy.py``, the training-time evaluation, the comparison and the evaluation
+protocol (:mod:`sb3_murppo.protocol`) report the same per-episode fields with the same names:
+
+* ``localization_rate``: fraction of the episode's T steps with I(t) = 1;
+* ``localized``: whether the episode had at least one localized step;
+* ``first_localization_step``: the first step t (1..T) with I(t) = 1, None if none;
+* ``localization_error``: mean trilateration error over the localized steps (m), None if none;
+* ``collisions``: blocked moves summed over the UAVs;
+* ``team_reward`` and ``uav_rewards``: episode returns.
 """
 
 from __future__ import annotations
@@ -13,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from envs.radiation_search import RadiationSearchEnv
-from envs.reference_policies import run_episode
 
 Policy = Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]
+EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "localization_error", "collisions",
+                  "team_reward", "uav_rewards")
 
 
 def model_policy(model, env: RadiationSearchEnv, deterministic: bool = True) -> Policy:
@@ -30,38 +38,60 @@ def model_policy(model, env: RadiationSearchEnv, deterministic: bool = True) -> 
     return act
 
 
-def evaluate_team(env: RadiationSearchEnv, policy: Policy, n_episodes: int, seed: int | None = 0,
-                  frames: list | None = None, progress: bool = False) -> dict[str, Any]:
-    """Run ``n_episodes`` episodes (episode k seeded ``seed + k``) and summarize them.
+def run_episode(env: RadiationSearchEnv, policy: Policy, seed: int | None = None, frames: list | None = None
+                ) -> dict[str, Any]:
+    """One episode of ``policy``; returns the per-episode fields of the module docstring."""
+    observations, infos = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()  # a policy with memory starts every episode afresh
+    per_uav = dict.fromkeys(env.possible_agents, 0.0)
+    collisions = 0
+    if frames is not None:
+        frames.append(env.render())
+    while env.agents:
+        observations, rewards, _, _, infos = env.step(policy(observations))
+        for agent, reward in rewards.items():
+            per_uav[agent] += reward
+        collisions += sum(bool(infos[agent]["collided"]) for agent in env.possible_agents)
+        if frames is not None:
+            frames.append(env.render())
+    last = infos[env.possible_agents[0]]
+    first = last["first_localized_step"]
+    return {"localization_rate": last["episode_localization_rate"], "localized": first is not None,
+            "first_localization_step": first, "localization_error": last["episode_mean_error"],
+            "collisions": collisions, "team_reward": float(sum(per_uav.values())), "uav_rewards": per_uav}
 
-    :returns: means (``localization_rate``, ``localization_error`` over episodes that
-        localized, ``first_localization_step`` over those, ``team_reward``, ``uav_rewards``)
-        and the per-episode lists under ``episodes``.
-    """
-    if n_episodes < 1:
-        raise ValueError(f"n_episodes={n_episodes!r} is invalid: an integer >= 1")
-    episodes = []
-    iterator = range(n_episodes)
-    if progress:
-        from tqdm.auto import tqdm
 
-        iterator = tqdm(iterator, desc="episodes", unit="ep")
-    for k in iterator:
-        episode_seed = None if seed is None else seed + k
-        episodes.append(run_episode(env, policy, seed=episode_seed, frames=frames))
+def summarize_episodes(episodes: list[dict[str, Any]], agents: list[str]) -> dict[str, Any]:
+    """Means over episodes; the first-localization step and the error over the episodes that localized."""
     rates = [e["localization_rate"] for e in episodes]
     errors = [e["localization_error"] for e in episodes if e["localization_error"] is not None]
-    firsts = [e["first_localized_step"] for e in episodes if e["first_localized_step"] is not None]
-    agents = list(env.possible_agents)
+    firsts = [e["first_localization_step"] for e in episodes if e["first_localization_step"] is not None]
     return {
-        "n_episodes": n_episodes,
+        "n_episodes": len(episodes),
         "localization_rate": float(np.mean(rates)),
         "localization_rate_per_episode": rates,
-        "localization_error": float(np.mean(errors)) if errors else None,
-        "first_localization_step": float(np.mean(firsts)) if firsts else None,
         "episodes_localized": len(firsts),
+        "localized_episode_fraction": len(firsts) / len(episodes),
+        "first_localization_step": float(np.mean(firsts)) if firsts else None,
+        "first_localization_step_median": float(np.median(firsts)) if firsts else None,
+        "localization_error": float(np.mean(errors)) if errors else None,
+        "collisions": float(np.mean([e["collisions"] for e in episodes])),
         "team_reward": float(np.mean([e["team_reward"] for e in episodes])),
         "uav_rewards": {a: float(np.mean([e["uav_rewards"][a] for e in episodes])) for a in agents},
         "episodes": episodes,
     }
 
+
+def evaluate_team(env: RadiationSearchEnv, policy: Policy, n_episodes: int, seed: int | None = 0,
+                  frames: list | None = None, progress: bool = False) -> dict[str, Any]:
+    """Run ``n_episodes`` episodes (episode k seeded ``seed + k``) and summarize them (:func:`summarize_episodes`)."""
+    if not isinstance(n_episodes, int) or n_episodes < 1:
+        raise ValueError(f"n_episodes={n_episodes!r} is invalid: an integer >= 1")
+    iterator = range(n_episodes)
+    if progress:
+        from tqdm.auto import tqdm
+
+        iterator = tqdm(iterator, desc="episodes", unit="ep")
+    episodes = [run_episode(env, policy, seed=None if seed is None else seed + k, frames=frames) for k in iterator]
+    return summarize_episodes(episodes, list(env.possible_agents))

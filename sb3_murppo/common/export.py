@@ -1,8 +1,8 @@
 """Per-UAV deployment: one self-contained TorchScript file per UAV (issue 3 point 8).
 
-Each file maps a local observation (9 floats, SPEC 6) to ``(move, scan)`` with plain
+Each file maps a local observation (9 floats, docs/model.md §6) to ``(move, scan)`` with plain
 PyTorch (no SB3, no gymnasium): ``torch.jit.load(path)(obs)``. The greedy action of each
-branch is taken, then the detection hold rule if the model uses it (SPEC 9).
+branch is taken, then the detection hold rule if the model uses it (docs/model.md §9).
 """
 
 from __future__ import annotations

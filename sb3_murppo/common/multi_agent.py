@@ -2,7 +2,7 @@
 
 Slots of the vector env are ``copy * m + agent`` (``envs.make_vec_env``). The team
 metrics answer the paper's figures: per-UAV episode reward (Figure 6), localization
-rate (Figure 7), plus the localization error and first localized step (SPEC 4).
+rate (Figure 7), plus the localization error and first localized step (docs/model.md §4).
 """
 
 from __future__ import annotations
@@ -139,7 +139,10 @@ class MultiAgentMixin:
     critic_learning_rate: float | str | Schedule | None = None
 
     def _resolve_team_size(self) -> None:
-        """m from the env (or the saved value), passed to the policy; raises if neither is known."""
+        """m from the env (or the saved value), passed to the policy; raises if neither is known.
+
+        Also records the algorithm's name, saved with the model (``sb3_murppo.protocol`` reads it)."""
+        self.algorithm = type(self).__name__.lower()
         if self.env is not None:
             self.n_agents = infer_n_agents(self.env, self.n_agents)
         if self.n_agents is None:

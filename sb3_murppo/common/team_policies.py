@@ -1,9 +1,9 @@
-"""Shared-actor, centralized-critic policy for the MAPPO and MAA2C baselines (SPEC 10).
+"""Shared-actor, centralized-critic policy for the MAPPO and MAA2C baselines (docs/model.md §10).
 
 * Actor: one dual-branch network (the same Figure 3 shape as MURPPO's) whose parameters
   are shared by all UAVs (parameter sharing over the per-agent slots), optionally with
   a one-hot agent id appended to its input.
-* Critic: centralized. It reads the global state, which SPEC 6 defines as the
+* Critic: centralized. It reads the global state, which docs/model.md §6 defines as the
   concatenation of all local observations, and outputs one value per UAV. The state
   reaches the policy through the per-agent view itself: batches are whole teams in slot
   order (``copy * m + agent``), so the policy rebuilds ``state()`` by concatenating each
@@ -101,7 +101,7 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         return x.unsqueeze(0)
 
     def global_state(self, obs: th.Tensor) -> th.Tensor:
-        """(N, obs) in slot order → (N / m, m · obs): each team's state(), SPEC 6."""
+        """(N, obs) in slot order → (N / m, m · obs): each team's state(), docs/model.md §6."""
         self._check_teams(obs)
         return obs.float().reshape(-1, self.state_dim)
 

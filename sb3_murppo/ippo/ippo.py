@@ -1,4 +1,4 @@
-"""IPPO: MURPPO's independent dual-branch per-UAV networks with the standard PPO loss (SPEC 10).
+"""IPPO: MURPPO's independent dual-branch per-UAV networks with the standard PPO loss (docs/model.md §10).
 
 The ablation that shows what MURPPO's own ingredients add. Compared with MURPPO, IPPO
 switches off all four of them: separate clip terms per branch (one joint ratio over both

@@ -1,4 +1,4 @@
-"""MURPPO: Multi-UAV Reconnaissance PPO (Chen et al., Drones 2025, 9(3), 216; SPEC 9).
+"""MURPPO: Multi-UAV Reconnaissance PPO (Chen et al., Drones 2025, 9(3), 216; docs/model.md §9).
 
 Paper: https://doi.org/10.3390/drones9030216 (sections 5.1-5.2, Algorithms 1-2).
 """
@@ -25,6 +25,7 @@ from sb3_murppo.common.action_rules import (
 )
 from sb3_murppo.common.batched import clip_grad_norm_per_agent
 from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
+from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
 from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
 from sb3_murppo.common.multi_agent import MultiAgentMixin, as_schedule, infer_n_agents
 from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
@@ -32,7 +33,7 @@ from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
 
 # Which rollout samples the actor loss uses (docs/model.md §9.4): only those whose action the
-# policy drew, or every executed action (the behaviour before the SPEC §9 revision).
+# policy drew, or every executed action (the behaviour before the revision of docs/model.md §9.4).
 ACTOR_SAMPLES = ("chosen", "executed")
 
 
@@ -79,15 +80,19 @@ class MURPPO(MultiAgentMixin, PPO):
     :param exploration_initial_eps: ε at the start (Table 3: 1.0).
     :param exploration_final_eps: ε floor (Table 3: 0.1).
     :param exploration_decay: factor applied per finished episode (Table 3: 0.99).
-    :param detection_hold: hover and keep the scan heading while detecting (SPEC 9).
+    :param detection_hold: hover and keep the scan heading while detecting (docs/model.md §9).
     :param actor_samples: which samples the actor loss learns from (``docs/model.md`` §9.4).
         ``"chosen"`` (default): only the steps whose executed action the policy drew itself; steps
         the detection hold or an ε draw decided are left out of the policy and entropy terms (the
         critic still learns from every step). ``"executed"``: every step, with log π_old of the
-        executed action, as before the SPEC §9 revision (the actor then learns "hover" from the
+        executed action, as before the revision of docs/model.md §9.4 (the actor then learns "hover" from the
         hold's actions); kept to reproduce those results.
     :param epsilon_breaks_hold: the ε draw of eq. (26) may also replace a held action (True, the
         paper's rule); False leaves a detecting UAV on its hold.
+    :param warm_start: None (the paper: learn from scratch) or a dict of
+        :class:`~sb3_murppo.common.imitation.WarmStart` fields: before the first rollout, every UAV's
+        actor is cloned from a reference policy and its critic fitted to that policy's returns
+        (``docs/model.md`` §9.6).
     :param n_agents: m; None = read from ``env.n_agents``.
     :param stats_window_size: episodes averaged in the rollout logs.
     :param tensorboard_log: TensorBoard log folder (None: off).
@@ -128,6 +133,7 @@ class MURPPO(MultiAgentMixin, PPO):
         detection_hold: bool = True,
         actor_samples: str = "chosen",
         epsilon_breaks_hold: bool = True,
+        warm_start: dict[str, Any] | None = None,
         n_agents: int | None = None,
         target_kl: float | None = None,
         stats_window_size: int = 100,
@@ -163,6 +169,9 @@ class MURPPO(MultiAgentMixin, PPO):
         self.critic_learning_rate = critic_learning_rate
         self.separate_clip = separate_clip
         self.actor_samples = actor_samples
+        self.warm_start = warm_start
+        self._warm_start = WarmStart.from_kwargs(warm_start)
+        self.warm_start_metrics: dict[str, float] | None = None
         self.epsilon_breaks_hold = epsilon_breaks_hold
         self.epsilon_greedy = epsilon_greedy
         self.exploration_initial_eps = exploration_initial_eps
@@ -375,9 +384,23 @@ class MURPPO(MultiAgentMixin, PPO):
         if clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
 
+    def run_warm_start(self) -> dict[str, float]:
+        """Clone every UAV's actor from the ``warm_start`` teacher and fit its critic (docs/model.md §9.6)."""
+        config = getattr(self.env, "config", None)
+        if config is None:
+            raise ValueError("warm_start needs the per-agent vec env of envs.make_vec_env (it has a config)")
+        demonstrations = collect_demonstrations(config, self._warm_start.teacher, self._warm_start.episodes,
+                                                self.gamma)
+        self.warm_start_metrics = behaviour_clone(self.policy, demonstrations, self._warm_start, seed=self.seed)
+        if self.verbose:
+            print(f"Warm start from {self._warm_start.teacher}: {self.warm_start_metrics}")
+        return self.warm_start_metrics
+
     def learn(self: SelfMURPPO, total_timesteps: int, callback=None, log_interval: int = 1,
               tb_log_name: str = "MURPPO", reset_num_timesteps: bool = True, progress_bar: bool = False
               ) -> SelfMURPPO:
+        if self._warm_start is not None and self.warm_start_metrics is None and self.num_timesteps == 0:
+            self.run_warm_start()
         return super().learn(total_timesteps=total_timesteps, callback=callback, log_interval=log_interval,
                              tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
                              progress_bar=progress_bar)

@@ -1,4 +1,4 @@
-"""MURPPO's policy: one independent dual-branch actor and one critic per UAV (SPEC 9).
+"""MURPPO's policy: one independent dual-branch actor and one critic per UAV (docs/model.md §9).
 
 The vector env has one slot per UAV per copy, ``slot = copy * m + agent``. The policy
 reshapes a slot batch ``(copies * m, 9)`` to agent-major ``(m, copies, 9)``, evaluates
@@ -13,7 +13,7 @@ layers with their own parameters: move → 9 logits, scan → 9 logits. Critic (
 rollout work on the per-branch ``log_softmax`` of the logits directly (the same law, see
 :func:`normalized_log_probs`), which saves building two distribution objects per call.
 
-Detection hold (SPEC 9, domain knowledge after eq. 26): a UAV whose own observation says
+Detection hold (docs/model.md §9, domain knowledge after eq. 26): a UAV whose own observation says
 it detected the source (``d̂/d_max < 1``) hovers and keeps its scan heading. It reads
 only that UAV's observation, so it is part of the policy and applies in ``predict``,
 evaluation and exported per-UAV policies alike.

@@ -1,0 +1,65 @@
+"""Evaluate policies on the frozen test grid (sb3_murppo.protocol): scores.json, summary.md, figures.
+
+    python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full --episodes N --out DIR [--workers N]
+
+POLICY: ``random``, ``sweep``, ``oracle``, a model ``.zip``, a run folder, or ``NAME=PATH[,PATH...]``
+(several seeds' models as the runs of one policy). random and oracle always run: they are the
+normalization's floor and ceiling.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def main(argv: list[str] | None = None) -> int:
+    from sb3_murppo import protocol
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("policies", nargs="+", metavar="POLICY")
+    parser.add_argument("--grid", default="smoke", choices=sorted(protocol.GRIDS))
+    parser.add_argument("--episodes", type=int, default=50, help="fixed episodes per cell")
+    parser.add_argument("--out", type=str, required=True, help="output folder")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--no-plots", action="store_true")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes {args.episodes}: an integer >= 1")
+    if args.workers < 1:
+        parser.error(f"--workers {args.workers}: an integer >= 1")
+    try:
+        policies = [protocol.parse_policy(p) for p in args.policies]
+        for spec in policies:
+            for path in spec.paths:
+                protocol.saved_algorithm(path)
+    except ValueError as error:
+        parser.error(str(error))
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        parser.error(f"--out {args.out}: cannot write there ({error.strerror})")
+    start = time.perf_counter()
+    evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers)
+    command = "python benchmarks/evaluate.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    result = protocol.write_outputs(evaluation, out, command=command, elapsed=time.perf_counter() - start,
+                                    plots=not args.no_plots)
+    for label, values in result["aggregates"].items():
+        iqm = values["iqm"]
+        print(f"{label}: IQM normalized score {iqm['point']:.3f} [{iqm['ci'][0]:.3f}, {iqm['ci'][1]:.3f}]")
+    print(f"Wrote {out / 'scores.json'}, {out / 'summary.md'} in {(time.perf_counter() - start) / 60:.1f} min")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Learned configurations: ``hyperparams/learned/<algo>.yml``, selected with ``train.py -conf``."""

@@ -1,0 +1,427 @@
+"""One evaluation protocol for every policy: a frozen test grid, normalized scores, robust statistics.
+
+``python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full --episodes N --out DIR``
+runs every policy on the same fixed episodes of every grid cell and writes
+
+* ``DIR/scores.json``: per-episode metrics in marl-eval's raw-data layout
+  (``env → cell → policy → run → step_1 / absolute_metrics → metric → [one value per episode]``);
+* ``DIR/summary.md``: per-cell tables and the aggregates;
+* ``DIR/*.png``: IQM with CIs, the performance profile, first-localization curves, the error CDF.
+
+A cell is one environment configuration: scenario preset × shadowing σ × obstacle density ×
+team size × city (the training city and two others). A POLICY is ``random``, ``sweep``,
+``oracle``, a saved model (``.zip``) or a run folder (``logs/<algo>/<env>_<n>``); ``NAME=PATH[,PATH]``
+names a policy and groups several seeds' models as its runs. Learned policies are scored
+greedy and sampled (ε = 0 always: ε-greedy is a training-time rule).
+
+Normalized score per cell and episode set: ``(rate − random's rate) / (oracle's rate − random's
+rate)`` on the same episodes, so 0 is the floor and 1 the ceiling by construction. Aggregates
+over cells use rliable (stratified bootstrap over runs × episodes, the cells as tasks): IQM,
+mean, optimality gap, probability of improvement, performance profiles.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ENV_NAME = "RadiationSearch-v0"
+REFERENCE_POLICIES = ("random", "sweep", "oracle")
+EPISODE_SEED = 500_000
+"""Episode k of every cell is seeded EPISODE_SEED + k: apart from training (0..) and evaluation (10000..) seeds."""
+OTHER_CITIES = (1_000, 2_000)
+"""Offsets of the two unseen cities' ``city_seed`` from the training city's."""
+METRICS = ("localization_rate", "localized", "first_localization_step", "collisions", "team_reward")
+"""Per-episode metrics written for every episode (``first_localization_step`` is T + 1 when never localized)."""
+BOOTSTRAP_REPS = 2000
+GRIDS: dict[str, dict[str, tuple]] = {
+    "full": {"scenario": ("paper", "easy", "hard"), "shadowing_sigma_db": (0.0, 2.0, 4.0),
+             "obstacle_density": (0.0, 0.12, 0.25), "n_uavs": (3, 5), "city": (0, 1, 2)},
+    "smoke": {"scenario": ("paper",), "shadowing_sigma_db": (0.0, 4.0), "obstacle_density": (0.12,),
+              "n_uavs": (3,), "city": (0, 1)},
+}
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One configuration of the grid; ``city`` 0 is the training city, 1 and 2 unseen ones."""
+
+    scenario: str
+    shadowing_sigma_db: float
+    obstacle_density: float
+    n_uavs: int
+    city: int
+
+    @property
+    def name(self) -> str:
+        return (f"{self.scenario},sigma={self.shadowing_sigma_db:g},density={self.obstacle_density:g},"
+                f"m={self.n_uavs},city={self.city}")
+
+    def env_kwargs(self, base: dict[str, Any]) -> dict[str, Any]:
+        """The env config of this cell over the policy's training kwargs ``base`` (its city, its options)."""
+        kwargs = {k: v for k, v in base.items() if k not in ("scenario", "shadowing_sigma_db", "obstacle_density",
+                                                             "n_uavs", "city_seed", "track_sensing_table")}
+        city_seed = int(base.get("city_seed", 0)) + (0 if self.city == 0 else OTHER_CITIES[self.city - 1])
+        return {**kwargs, "scenario": self.scenario, "shadowing_sigma_db": self.shadowing_sigma_db,
+                "obstacle_density": self.obstacle_density, "n_uavs": self.n_uavs, "city_seed": city_seed,
+                "track_sensing_table": False}
+
+
+def grid_cells(grid: str) -> list[Cell]:
+    if grid not in GRIDS:
+        raise ValueError(f"--grid {grid!r} is unknown: allowed are {sorted(GRIDS)}")
+    axes = GRIDS[grid]
+    return [Cell(*values) for values in itertools.product(*axes.values())]
+
+
+# ------------------------------------------------------------------ policies
+@dataclass(frozen=True)
+class PolicySpec:
+    """A named policy: a reference policy, or one or more saved models (its runs)."""
+
+    name: str
+    paths: tuple[str, ...] = ()
+
+    @property
+    def learned(self) -> bool:
+        return bool(self.paths)
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        return ("greedy", "sampled") if self.learned else ("policy",)
+
+
+def model_file(path: str) -> Path:
+    """A model zip from a zip path or a run folder (its ``<env>.zip``); a clear error otherwise."""
+    candidate = Path(path)
+    if candidate.is_dir():
+        found = sorted(candidate.glob(f"{ENV_NAME}.zip")) or sorted(candidate.glob("*.zip"))
+        if not found:
+            raise ValueError(f"POLICY {path}: the run folder holds no model .zip")
+        candidate = found[0]
+    if candidate.suffix != ".zip" or not candidate.is_file():
+        raise ValueError(f"POLICY {path}: not {'/'.join(REFERENCE_POLICIES)}, a model .zip or a run folder")
+    return candidate
+
+
+def parse_policy(text: str) -> PolicySpec:
+    """``random`` | ``sweep`` | ``oracle`` | ``PATH`` | ``NAME=PATH[,PATH...]``; paths are checked now."""
+    if text in REFERENCE_POLICIES:
+        return PolicySpec(text)
+    name, _, rest = text.partition("=") if "=" in text else ("", "", text)
+    paths = tuple(str(model_file(p)) for p in rest.split(",") if p)
+    if not paths:
+        raise ValueError(f"POLICY {text!r}: no model path given")
+    return PolicySpec(name or Path(paths[0]).parent.name or Path(paths[0]).stem, paths)
+
+
+def model_env_kwargs(path: str) -> dict[str, Any]:
+    """The env kwargs the model was trained with: its run folder's ``config.yml``, else {}."""
+    import yaml
+
+    config = Path(path).parent / ENV_NAME / "config.yml"
+    if not config.is_file():
+        return {}
+    saved = dict(yaml.load(config.read_text(), Loader=yaml.UnsafeLoader) or {})
+    return dict(saved.get("env_kwargs") or {})
+
+
+_MODELS: dict[str, Any] = {}
+
+
+def saved_algorithm(path: str) -> str:
+    """Which of the plugin's algorithms saved ``path``: its ``algorithm`` entry, else its run folder's name."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    from sb3_murppo import ALGOS
+
+    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+    name = (data or {}).get("algorithm")
+    if name is None:  # saved before models recorded it: logs/<algo>/<env>_<n>/<file>.zip, else the policy class
+        parts = [p for p in Path(path).resolve().parts if p in ALGOS]
+        policy_class = getattr((data or {}).get("policy_class"), "__name__", "")
+        if parts:
+            name = parts[-1]
+        elif policy_class == "DualBranchPolicy":
+            name = "murppo"  # IPPO's networks and predict are MURPPO's
+        elif policy_class == "SharedActorCentralCriticPolicy":
+            name = "mappo" if "n_epochs" in data else "maa2c"
+    if name not in ALGOS:
+        raise ValueError(f"POLICY {path}: cannot tell which algorithm saved it; allowed are {sorted(ALGOS)}")
+    return name
+
+
+def load_model(path: str):
+    """Load a model of any of the plugin's algorithms (cached per process)."""
+    if path not in _MODELS:
+        from sb3_murppo import ALGOS
+
+        _MODELS[path] = ALGOS[saved_algorithm(path)].load(path, device="cpu")
+    return _MODELS[path]
+
+
+# ---------------------------------------------------------------- episodes
+def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | None:
+    """Worker: the fixed episodes of one (cell, policy, run, mode); None where the model cannot act."""
+    import torch as th
+
+    import envs
+    from envs.reference_policies import make_reference_policy
+    from sb3_murppo.common.evaluation import model_policy, run_episode
+
+    th.set_num_threads(1)
+    cell, policy_name, path, mode, episodes = task
+    base = model_env_kwargs(path) if path else {}
+    env = envs.RadiationSearchEnv(**cell.env_kwargs(base))
+    if path is None:
+        policy = make_reference_policy(policy_name, env, **({"seed": 0} if policy_name == "random" else {}))
+    else:
+        model = load_model(path)
+        if model.n_agents != cell.n_uavs:
+            return None  # a model has one network per UAV of its training team
+        policy = model_policy(model, env, deterministic=mode == "greedy")
+    rows = []
+    for k in range(episodes):
+        row = run_episode(env, policy, seed=EPISODE_SEED + k)
+        row.pop("uav_rewards")
+        rows.append(row)
+    return rows
+
+
+@dataclass
+class Evaluation:
+    """Everything one protocol run measured: ``rows[cell][label][run] = episodes``, labels ``policy/mode``."""
+
+    cells: list[Cell]
+    episodes: int
+    max_steps: int
+    rows: dict[str, dict[str, dict[int, list[dict]]]]
+
+    def labels(self) -> list[str]:
+        return list(dict.fromkeys(label for per_cell in self.rows.values() for label in per_cell))
+
+    def rate_matrix(self, label: str, cells: list[str] | None = None) -> np.ndarray:
+        """Per-episode localization rates, shape (runs × episodes, cells)."""
+        cells = cells or [c.name for c in self.cells]
+        columns = []
+        for name in cells:
+            runs = self.rows[name][label]
+            columns.append(np.concatenate([[e["localization_rate"] for e in runs[r]] for r in sorted(runs)]))
+        return np.stack(columns, axis=1)
+
+    def normalized_matrix(self, label: str) -> tuple[np.ndarray, list[str]]:
+        """(rate − random) / (oracle − random) per episode, with the cell means of random and oracle on the same
+        episodes; cells where the oracle is no better than random (no scale) are left out and listed."""
+        usable = [c for c in self.scored_cells(label)]
+        rates = self.rate_matrix(label, usable)
+        floor = self.rate_matrix("random/policy", usable).mean(axis=0)
+        ceiling = self.rate_matrix("oracle/policy", usable).mean(axis=0)
+        return (rates - floor) / (ceiling - floor), usable
+
+    def scored_cells(self, label: str) -> list[str]:
+        """Cells where ``label`` ran and where the oracle beats random (the normalization is defined)."""
+        names = []
+        for cell in self.cells:
+            per = self.rows[cell.name]
+            if label not in per or not all(per[label].values()):
+                continue
+            floor = np.mean([e["localization_rate"] for e in per["random/policy"][0]])
+            ceiling = np.mean([e["localization_rate"] for e in per["oracle/policy"][0]])
+            if ceiling - floor > 1e-9:
+                names.append(cell.name)
+        return names
+
+
+def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50, workers: int | None = None,
+             progress: bool = True) -> Evaluation:
+    """Run every policy (and random and oracle, for the normalization) on every cell of ``grid``."""
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"--episodes {episodes!r} is invalid: an integer >= 1")
+    cells = grid_cells(grid)
+    import envs
+
+    max_steps = envs.make_config().max_steps
+    specs = {p.name: p for p in [PolicySpec("random"), PolicySpec("oracle"), *policies]}
+    tasks = []
+    for cell in cells:
+        for spec in specs.values():
+            for mode in spec.modes:
+                for run, path in enumerate(spec.paths or (None,)):
+                    tasks.append(((cell, spec.name, path, mode, episodes), run))
+    rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in cells}
+    workers = workers or os.cpu_count() or 1
+    iterator: Iterable
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        iterator = pool.map(_episode_rows, [t for t, _ in tasks], chunksize=1)
+        if progress:
+            from tqdm.auto import tqdm
+
+            iterator = tqdm(iterator, total=len(tasks), desc="cells x policies", unit="task")
+        for ((cell, name, _, mode, _), run), result in zip(tasks, iterator):
+            if result is not None:
+                rows[cell.name].setdefault(f"{name}/{mode}", {})[run] = result
+    return Evaluation(cells, episodes, max_steps, rows)
+
+
+# ----------------------------------------------------------------- aggregates
+def aggregate(evaluation: Evaluation, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, Any]:
+    """rliable aggregates of the normalized scores of every label over the cells it was scored on."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    def aggregates(x: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_optimality_gap(x)])
+
+    matrices = {}
+    for label in evaluation.labels():
+        if label in ("random/policy", "oracle/policy"):
+            continue
+        matrix, cells = evaluation.normalized_matrix(label)
+        if cells:
+            matrices[label] = matrix
+    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
+    points, intervals = rly.get_interval_estimates(matrices, aggregates, reps=reps) if matrices else ({}, {})
+    result: dict[str, Any] = {"aggregates": {}, "probability_of_improvement": {}}
+    for label, point in points.items():
+        result["aggregates"][label] = {name: {"point": float(point[i]), "ci": [float(intervals[label][0, i]),
+                                                                                float(intervals[label][1, i])]}
+                                       for i, name in enumerate(("iqm", "mean", "optimality_gap"))}
+    for x, y in itertools.permutations(matrices, 2):
+        if matrices[x].shape == matrices[y].shape:
+            result["probability_of_improvement"][f"{x} > {y}"] = float(
+                metrics.probability_of_improvement(matrices[x], matrices[y]))
+    thresholds = np.linspace(0.0, 1.2, 61)
+    if matrices:
+        profiles, profile_cis = rly.create_performance_profile(matrices, thresholds)
+        result["performance_profile"] = {"thresholds": thresholds.tolist(),
+                                         **{k: v.tolist() for k, v in profiles.items()}}
+        result["performance_profile_ci"] = {k: v.tolist() for k, v in profile_cis.items()}
+    result["_matrices"] = matrices
+    return result
+
+
+def cell_statistics(episodes: list[dict], max_steps: int) -> dict[str, Any]:
+    """Per cell and label: rate, localized episodes, steps to first localization, error, collisions."""
+    firsts = np.array([e["first_localization_step"] if e["localized"] else max_steps + 1 for e in episodes])
+    errors = np.array([e["localization_error"] for e in episodes if e["localization_error"] is not None])
+    localized = firsts <= max_steps
+    return {
+        "localization_rate": float(np.mean([e["localization_rate"] for e in episodes])),
+        "localized_episode_fraction": float(np.mean(localized)),
+        "first_localization_step_median": float(np.median(firsts)),
+        "first_localization_step_p2_5": float(np.percentile(firsts, 2.5)),
+        "first_localization_step_p97_5": float(np.percentile(firsts, 97.5)),
+        "localization_error_mean": float(errors.mean()) if len(errors) else None,
+        "localization_error_median": float(np.median(errors)) if len(errors) else None,
+        "collisions_per_episode": float(np.mean([e["collisions"] for e in episodes])),
+    }
+
+
+# -------------------------------------------------------------------- outputs
+def marl_eval_scores(evaluation: Evaluation) -> dict[str, Any]:
+    """marl-eval's raw-data layout; ``first_localization_step`` of a never-localized episode is T + 1."""
+    out: dict[str, Any] = {ENV_NAME: {}}
+    for cell in evaluation.cells:
+        task = out[ENV_NAME].setdefault(cell.name, {})
+        for label, runs in evaluation.rows[cell.name].items():
+            algo = task.setdefault(label, {})
+            for run, episodes in sorted(runs.items()):
+                metrics = {name: [float(_episode_value(e, name, evaluation.max_steps)) for e in episodes]
+                           for name in METRICS}
+                metrics["localization_error"] = [float(e["localization_error"]) for e in episodes
+                                                 if e["localization_error"] is not None]
+                algo[f"run_{run + 1}"] = {"step_1": {"step_count": len(episodes) * evaluation.max_steps, **metrics},
+                                          "absolute_metrics": metrics}
+    return out
+
+
+def _episode_value(episode: dict, name: str, max_steps: int) -> float:
+    value = episode[name]
+    if name == "first_localization_step" and value is None:
+        return max_steps + 1
+    return float(value)
+
+
+def validate_marl_eval(data: dict[str, Any]) -> None:
+    """Raise ``ValueError`` unless ``data`` has the layout marl-eval's ``data_process_pipeline`` reads."""
+    for env_name, tasks in data.items():
+        for task, algos in tasks.items():
+            for algo, runs in algos.items():
+                for run, steps in runs.items():
+                    where = f"{env_name}/{task}/{algo}/{run}"
+                    if not run.startswith("run_") or "absolute_metrics" not in steps:
+                        raise ValueError(f"{where}: runs are named run_<i> and hold absolute_metrics")
+                    for step, values in steps.items():
+                        if step != "absolute_metrics" and not (step.startswith("step_")
+                                                               and isinstance(values.get("step_count"), int)):
+                            raise ValueError(f"{where}/{step}: steps are step_<k> with an int step_count")
+                        for metric, series in values.items():
+                            if metric == "step_count":
+                                continue
+                            if not isinstance(series, list) or not all(isinstance(v, (int, float)) and
+                                                                       math.isfinite(v) for v in series):
+                                raise ValueError(f"{where}/{step}/{metric}: a list of finite numbers")
+
+
+def write_outputs(evaluation: Evaluation, out: str | Path, command: str = "", elapsed: float | None = None,
+                  plots: bool = True) -> dict[str, Any]:
+    """scores.json, summary.md and the figures into ``out``; returns the aggregates."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    scores = marl_eval_scores(evaluation)
+    validate_marl_eval(scores)
+    (out / "scores.json").write_text(json.dumps(scores))
+    result = aggregate(evaluation)
+    matrices = result.pop("_matrices")
+    per_cell = {cell.name: {label: cell_statistics([e for run in runs.values() for e in run], evaluation.max_steps)
+                            for label, runs in evaluation.rows[cell.name].items()} for cell in evaluation.cells}
+    (out / "aggregates.json").write_text(json.dumps({**result, "cells": per_cell}, indent=1))
+    (out / "summary.md").write_text(summary_markdown(evaluation, result, per_cell, command, elapsed))
+    if plots:
+        from sb3_murppo.protocol_plots import make_protocol_figures
+
+        make_protocol_figures(evaluation, result, matrices, out)
+    return result
+
+
+def summary_markdown(evaluation: Evaluation, result: dict[str, Any], per_cell: dict[str, dict], command: str,
+                     elapsed: float | None) -> str:
+    lines = ["# Evaluation protocol", ""]
+    if command:
+        lines.append(f"Command: `{command}`" + (f" ({elapsed / 60:.1f} min)" if elapsed is not None else ""))
+        lines.append("")
+    lines += [f"{len(evaluation.cells)} cells, {evaluation.episodes} fixed episodes each (seeds {EPISODE_SEED}.."
+              f"{EPISODE_SEED + evaluation.episodes - 1}); ε = 0 for every policy; `greedy` = argmax actions, "
+              "`sampled` = actions drawn from the policy. Rates are the **fraction of steps localized** (I(t) = 1); "
+              "\"localized episodes\" is the fraction of episodes localized at least once.", "",
+              "## Aggregates over cells (normalized score: 0 = random, 1 = oracle; rliable, 95 % stratified "
+              f"bootstrap CIs, {BOOTSTRAP_REPS} reps)", "",
+              "| policy / mode | IQM | mean | optimality gap |", "|---|---|---|---|"]
+    for label, values in result["aggregates"].items():
+        cells = " | ".join(f"{values[k]['point']:.3f} [{values[k]['ci'][0]:.3f}, {values[k]['ci'][1]:.3f}]"
+                           for k in ("iqm", "mean", "optimality_gap"))
+        lines.append(f"| {label} | {cells} |")
+    if result["probability_of_improvement"]:
+        lines += ["", "Probability of improvement (normalized scores):", "", "| X > Y | P |", "|---|---|"]
+        lines += [f"| {pair} | {p:.3f} |" for pair, p in result["probability_of_improvement"].items()]
+    lines += ["", "## Per cell", "",
+              "| cell | policy / mode | rate (fraction of steps) | localized episodes | first localization: median "
+              "[2.5, 97.5 %] | error mean / median (m) | collisions per episode |", "|---|---|---|---|---|---|---|"]
+    for cell, labels in per_cell.items():
+        for label, s in labels.items():
+            error = ("–" if s["localization_error_mean"] is None else
+                     f"{s['localization_error_mean']:.1f} / {s['localization_error_median']:.1f}")
+            lines.append(f"| {cell} | {label} | {s['localization_rate']:.3f} | {s['localized_episode_fraction']:.2f} | "
+                         f"{s['first_localization_step_median']:.0f} [{s['first_localization_step_p2_5']:.0f}, "
+                         f"{s['first_localization_step_p97_5']:.0f}] | {error} | {s['collisions_per_episode']:.1f} |")
+    lines += ["", f"A first-localization step of {evaluation.max_steps + 1} means never localized (censored)."]
+    return "\n".join(lines) + "\n"

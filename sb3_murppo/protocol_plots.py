@@ -1,0 +1,83 @@
+"""Figures of the evaluation protocol (:mod:`sb3_murppo.protocol`), with matplotlib.
+
+IQM of the normalized score with its 95 % CI per policy, the performance profile, the
+fraction of episodes localized by step t, and the CDF of the per-episode localization error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FONT_SIZE = 12
+
+
+def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str, np.ndarray], out: Path
+                          ) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"font.size": FONT_SIZE})
+    paths = []
+    labels = list(result["aggregates"])
+    if labels:
+        fig, ax = plt.subplots(figsize=(7, 0.6 * len(labels) + 1.8))
+        points = [result["aggregates"][k]["iqm"]["point"] for k in labels]
+        low = [result["aggregates"][k]["iqm"]["ci"][0] for k in labels]
+        high = [result["aggregates"][k]["iqm"]["ci"][1] for k in labels]
+        y = np.arange(len(labels))
+        ax.errorbar(points, y, xerr=[np.subtract(points, low), np.subtract(high, points)], fmt="o", capsize=4)
+        ax.set_yticks(y, labels)
+        ax.axvline(0.0, color="grey", lw=0.8, ls="--")
+        ax.axvline(1.0, color="grey", lw=0.8, ls="--")
+        ax.set_xlabel("IQM of the normalized score (0 = random, 1 = oracle), 95 % CI")
+        ax.set_title("Aggregate over grid cells")
+        fig.tight_layout()
+        paths.append(_save(fig, out / "iqm.png"))
+        profile = result.get("performance_profile")
+        if profile:
+            fig, ax = plt.subplots(figsize=(7, 4.5))
+            thresholds = np.asarray(profile["thresholds"])
+            for label in labels:
+                ax.plot(thresholds, profile[label], label=label)
+                band = np.asarray(result["performance_profile_ci"][label])
+                ax.fill_between(thresholds, band[0], band[1], alpha=0.2)
+            ax.set_xlabel("normalized score τ")
+            ax.set_ylabel("fraction of episodes with score > τ")
+            ax.set_title("Performance profile")
+            ax.legend(fontsize=FONT_SIZE - 2)
+            fig.tight_layout()
+            paths.append(_save(fig, out / "performance_profile.png"))
+    steps = np.arange(1, evaluation.max_steps + 1)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for label in evaluation.labels():
+        episodes = [e for cell in evaluation.rows.values() for run in cell.get(label, {}).values() for e in run]
+        if not episodes:
+            continue
+        firsts = np.array([e["first_localization_step"] if e["localized"] else np.inf for e in episodes])
+        left.plot(steps, [(firsts <= t).mean() for t in steps], label=label)
+        errors = np.sort([e["localization_error"] for e in episodes if e["localization_error"] is not None])
+        if len(errors):
+            right.step(errors, np.arange(1, len(errors) + 1) / len(errors), where="post", label=label)
+    left.set_xlabel("step t")
+    left.set_ylabel("fraction of episodes localized by t")
+    left.set_title("Steps to first localization")
+    right.set_xlabel("mean localization error of an episode (m)")
+    right.set_ylabel("cumulative fraction of localized episodes")
+    right.set_title("Localization error CDF")
+    left.legend(fontsize=FONT_SIZE - 3)
+    fig.tight_layout()
+    paths.append(_save(fig, out / "localization_curves.png"))
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,137 @@
+"""Watch and score a trained team (or a reference policy): ``python enjoy.py --algo murppo``.
+
+The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenario``,
+``--record PATH.gif|.mp4`` and ``--json PATH``. ``--algo random|sweep|oracle`` runs the
+reference policies (docs/model.md §8) with no model, so the floor and the ceiling come from the
+same command. rl-zoo3's own ``enjoy()`` steps one slot at a time and breaks on
+multi-agent dones, so this script has its own loop (:func:`sb3_murppo.common.evaluation.evaluate_team`);
+it reuses rl-zoo3's ``get_model_path`` and the run's saved ``config.yml`` (its ``env_kwargs``).
+
+Episode k is seeded ``--seed + k``, so two commands with the same seed score the same episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import yaml
+from rl_zoo3.utils import StoreDict, get_model_path
+
+import envs
+from sb3_murppo import ALGOS
+
+REFERENCE = ("random", "sweep", "oracle")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algo", default="murppo", type=str, choices=[*ALGOS, *REFERENCE],
+                        help="trained algorithm, or a reference policy")
+    parser.add_argument("--env", type=str, default=envs.ENV_ID, choices=[envs.ENV_ID])
+    parser.add_argument("-f", "--folder", type=str, default="logs", help="log folder")
+    parser.add_argument("--exp-id", type=int, default=0, help="experiment id (0: latest, -1: no id)")
+    parser.add_argument("--load-best", action="store_true", default=False, help="load best_model.zip")
+    parser.add_argument("--load-checkpoint", type=int, default=None, help="load rl_model_<N>_steps.zip")
+    parser.add_argument("--load-last-checkpoint", action="store_true", default=False)
+    parser.add_argument("--deterministic", action="store_true", default=False,
+                        help="greedy actions (the default; kept for rl-zoo3 compatibility)")
+    parser.add_argument("--stochastic", action="store_true", default=False, help="sample actions")
+    parser.add_argument("--no-render", action="store_true", default=False, help="do not show a window")
+    parser.add_argument("--seed", type=int, default=0, help="episode k is seeded seed + k")
+    parser.add_argument("--n-episodes", type=int, default=10, help="episodes to run")
+    parser.add_argument("--scenario", type=str, default=None, choices=list(envs.SCENARIOS))
+    parser.add_argument("--env-kwargs", type=str, nargs="+", action=StoreDict, help="config fields to override")
+    parser.add_argument("--record", type=str, default=None, help="write the episodes to PATH.gif or PATH.mp4")
+    parser.add_argument("--json", type=str, default=None, help="write the metrics to this JSON file")
+    parser.add_argument("--device", type=str, default="cpu")
+    parser.add_argument("--progress", action="store_true", default=False, help="progress bar over episodes")
+    return parser
+
+
+def fail(message: str) -> int:
+    print(f"enjoy.py: error: {message}", file=sys.stderr)
+    return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
+        return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
+    if args.n_episodes < 1:
+        return fail(f"--n-episodes {args.n_episodes}: an integer >= 1")
+    env_kwargs: dict = {}
+    model = None
+    model_path = None
+    if args.algo not in REFERENCE:
+        try:
+            _, model_path, log_path = get_model_path(args.exp_id, args.folder, args.algo, args.env, args.load_best,
+                                                     None if args.load_checkpoint is None
+                                                     else str(args.load_checkpoint), args.load_last_checkpoint)
+        except (AssertionError, ValueError) as error:
+            return fail(f"no trained {args.algo} model found ({error}); train one with "
+                        f"`python train.py --algo {args.algo}`")
+        config_path = Path(log_path) / args.env / "config.yml"
+        if config_path.is_file():
+            saved = yaml.load(config_path.read_text(), Loader=yaml.UnsafeLoader) or {}
+            saved = dict(saved)
+            env_kwargs.update(saved.get("env_kwargs") or {})
+    env_kwargs.update(args.env_kwargs or {})
+    if args.scenario is not None:
+        env_kwargs["scenario"] = args.scenario
+    if args.record:
+        env_kwargs["track_sensing_table"] = True  # panel (b) of the pictures shows the sensing table
+    render_mode = "rgb_array" if args.record else (None if args.no_render else "human")
+    try:
+        env = envs.RadiationSearchEnv(render_mode=render_mode, **env_kwargs)
+    except ValueError as error:
+        return fail(f"--env-kwargs/--scenario: {error}")
+
+    from envs.reference_policies import make_reference_policy
+    from sb3_murppo.common.evaluation import evaluate_team, model_policy
+
+    if model_path is not None:
+        try:
+            model = ALGOS[args.algo].load(model_path, device=args.device)
+        except (ValueError, FileNotFoundError) as error:
+            return fail(str(error))
+        if model.n_agents != env.config.n_uavs:
+            return fail(f"{model_path} is a model for a team of n_uavs={model.n_agents} UAVs; the env has "
+                        f"n_uavs={env.config.n_uavs}")
+        policy = model_policy(model, env, deterministic=not args.stochastic)
+        print(f"Loaded {model_path}")
+    elif args.algo == "random":
+        policy = make_reference_policy("random", env, seed=args.seed)
+    else:
+        policy = make_reference_policy(args.algo, env)
+
+    frames: list | None = [] if args.record else None
+    metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, frames=frames, progress=args.progress)
+    env.close()
+    if args.record:
+        import imageio.v3 as iio
+
+        os.makedirs(os.path.dirname(os.path.abspath(args.record)), exist_ok=True)
+        fps = env.metadata["render_fps"]
+        if args.record.lower().endswith(".gif"):
+            iio.imwrite(args.record, frames, duration=1000 / fps, loop=0)
+        else:
+            iio.imwrite(args.record, frames, fps=fps)
+        print(f"Recorded {len(frames)} frames to {args.record}")
+    summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
+               "deterministic": not args.stochastic, **metrics}
+    print(f"{args.algo}: mean localization rate {metrics['localization_rate']:.3f} over {args.n_episodes} episodes; "
+          f"team reward {metrics['team_reward']:.2f}; localized in {metrics['episodes_localized']} episodes"
+          + (f", mean error {metrics['localization_error']:.2f} m" if metrics["localization_error"] is not None
+             else ""))
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        Path(args.json).write_text(json.dumps(summary, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,20 @@
+"""Helpers shared by the test modules: the tiny radiation-search config and the identity-env scorer."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# A short, obstacle-free episode: fast enough for smoke tests of every algorithm.
+TINY_ENV = {"scenario": "easy", "max_steps": 20, "track_sensing_table": False}
+
+
+def evaluate_identity(model, env, steps: int = 30) -> float:
+    """Fraction of greedy actions equal to the identity env's targets over ``steps`` vec-env steps."""
+    obs = env.reset()
+    correct = []
+    for _ in range(steps):
+        actions, _ = model.predict(obs, deterministic=True)
+        target = env.unwrapped.targets(obs)
+        correct.append(np.mean(actions == target))
+        obs, _, _, _ = env.step(actions)
+    return float(np.mean(correct))

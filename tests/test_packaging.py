@@ -1,0 +1,51 @@
+"""The package installed from its wheel, away from the source tree, finds its configs and trains."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_wheel_ships_configs_and_trains_outside_the_source_tree(tmp_path):
+    dist = tmp_path / "dist"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(dist),
+                    str(ROOT)], check=True, cwd=tmp_path)
+    wheel = next(dist.glob("sb3_murppo-*.whl"))
+    names = zipfile.ZipFile(wheel).namelist()
+    for algo in ("murppo", "ippo", "mappo", "maa2c"):
+        assert f"sb3_murppo/hyperparams/{algo}.yml" in names
+    assert "sb3_murppo/hyperparams/learned/murppo.yml" in names
+    # A fresh virtual environment: the wheel installed into it, the heavy dependencies (torch, SB3, ...)
+    # borrowed from this interpreter's site-packages through a .pth line (a .pth file inside a path
+    # added that way is not run, so this environment's editable install of the source tree stays out).
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    ask = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+    site = Path(subprocess.check_output([str(python), "-c", ask], text=True).strip())
+    (site / "borrowed.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    # --ignore-installed: pip must not uninstall this environment's own (editable) copy first
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index", "--ignore-installed",
+                    "--prefix", str(venv),
+                    str(wheel)], check=True)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    where = subprocess.check_output([str(python), "-c", "import sb3_murppo, envs; print(sb3_murppo.__file__)"],
+                                    text=True, cwd=work, env=env).strip()
+    assert where.startswith(str(venv)), where
+    script = venv / "bin" / "sb3-murppo-train"
+    assert script.is_file()
+    result = subprocess.run([str(python), str(script), "--algo", "murppo", "-n", "1200", "--eval-freq", "-1",
+                             "--seed", "0", "-f", str(work / "logs"), "--env-kwargs", "max_steps:20", "--verbose", "0"],
+                            cwd=work, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert (work / "logs" / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip").is_file()
+    config = (work / "logs" / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0" / "config.yml").read_text()
+    assert "critic_learning_rate" in config  # the shipped hyperparams/murppo.yml was read

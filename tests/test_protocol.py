@@ -1,0 +1,74 @@
+"""The evaluation protocol: normalization by construction, repeatability, rliable agreement, marl-eval layout."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sb3_murppo import protocol
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("protocol")
+    evaluation = protocol.evaluate([protocol.parse_policy("sweep")], grid="smoke", episodes=3, workers=1,
+                                   progress=False)
+    result = protocol.write_outputs(evaluation, out, plots=True)
+    return evaluation, result, out
+
+
+def test_oracle_scores_one_and_random_zero_in_every_cell(smoke):
+    evaluation, _, _ = smoke
+    for label, expected in (("oracle/policy", 1.0), ("random/policy", 0.0)):
+        matrix, cells = evaluation.normalized_matrix(label)
+        assert cells == [c.name for c in protocol.grid_cells("smoke")]  # the oracle beats random everywhere
+        np.testing.assert_allclose(matrix.mean(axis=0), expected, atol=1e-12)
+
+
+def test_a_policy_evaluated_twice_scores_the_same(smoke):
+    evaluation, _, _ = smoke
+    again = protocol.evaluate([protocol.parse_policy("sweep")], grid="smoke", episodes=3, workers=2, progress=False)
+    assert again.rows == evaluation.rows
+
+
+def test_aggregates_match_rliable_on_the_same_matrix(smoke):
+    from rliable import library as rly
+    from rliable import metrics
+
+    evaluation, result, _ = smoke
+    matrix, _ = evaluation.normalized_matrix("sweep/policy")
+    assert result["aggregates"]["sweep/policy"]["iqm"]["point"] == pytest.approx(metrics.aggregate_iqm(matrix))
+    assert result["aggregates"]["sweep/policy"]["mean"]["point"] == pytest.approx(metrics.aggregate_mean(matrix))
+    assert result["aggregates"]["sweep/policy"]["optimality_gap"]["point"] == pytest.approx(
+        metrics.aggregate_optimality_gap(matrix))
+    np.random.seed(0)
+    _, intervals = rly.get_interval_estimates({"sweep": matrix}, lambda x: np.array(
+        [metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_optimality_gap(x)]),
+        reps=protocol.BOOTSTRAP_REPS)
+    assert result["aggregates"]["sweep/policy"]["iqm"]["ci"] == pytest.approx(list(intervals["sweep"][:, 0]))
+
+
+def test_scores_json_has_marl_eval_layout_and_outputs_exist(smoke):
+    evaluation, _, out = smoke
+    data = json.loads((out / "scores.json").read_text())
+    protocol.validate_marl_eval(data)
+    cells = data[protocol.ENV_NAME]
+    assert set(cells) == {c.name for c in protocol.grid_cells("smoke")}
+    run = next(iter(cells.values()))["sweep/policy"]["run_1"]
+    assert run["step_1"]["step_count"] == 3 * evaluation.max_steps
+    assert len(run["absolute_metrics"]["localization_rate"]) == 3
+    for name in ("summary.md", "aggregates.json", "iqm.png", "performance_profile.png", "localization_curves.png"):
+        assert (out / name).stat().st_size > 0, name
+    with pytest.raises(ValueError, match="run_<i>"):
+        protocol.validate_marl_eval({"env": {"task": {"algo": {"seed0": {"step_1": {"step_count": 1}}}}}})
+    with pytest.raises(ValueError, match="finite numbers"):
+        protocol.validate_marl_eval({"env": {"task": {"algo": {"run_1": {"absolute_metrics": {"x": [None]}}}}}})
+
+
+def test_bad_policy_and_grid_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="POLICY"):
+        protocol.parse_policy(str(tmp_path / "missing.zip"))
+    with pytest.raises(ValueError, match="--grid"):
+        protocol.grid_cells("huge")
