@@ -1,7 +1,7 @@
 """The paper's comparison (Figure 7): MURPPO vs IPPO, MAPPO, MAA2C, over seeds, with error bars.
 
     python benchmarks/compare.py [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
-                                 [--out results/paper] [--ablation]
+                                 [--out results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
 
 Every run trains one algorithm from its ``hyperparams/<algo>.yml`` (key ``RadiationSearch-v0``)
 for ``--episodes`` training episodes of T steps (``n_timesteps = episodes × T × m``), with
@@ -10,8 +10,10 @@ core count, one torch thread each). Written to ``--out``:
 
 * ``curves.csv``: per training episode of every run: localization rate, team and per-UAV reward;
 * ``kl.csv``: per update of every run: approx KL per UAV (Figure 8);
-* ``final_eval.csv``: the final model on 200 fixed evaluation episodes (seeds 10000..), greedy
-  and sampled actions; the reference policies on the same episodes;
+* ``final_eval.csv``: the final model on ``--eval-episodes`` fixed episodes of the preset's cell of
+  the evaluation protocol (``sb3_murppo.protocol``, seeds 500000..), greedy and sampled, at ε = 0,
+  with its normalized score (0 = random, 1 = oracle on the same episodes); the reference policies
+  on the same episodes;
 * ``results.md``: mean ± 95 % CI over seeds of the rate over the last 300 training episodes,
   of the final greedy and sampled evaluation, of the mean localization error, and the episodes
   to reach half the final rate; a paired (same seed) comparison against MURPPO;
@@ -19,7 +21,13 @@ core count, one torch thread each). Written to ``--out``:
   ``figure5_snapshot.png`` (made by ``benchmarks/plot.py``, which can remake them from the CSVs).
 
 ``--ablation`` adds MURPPO with each of its ingredients switched off (separate clip terms,
-ε-greedy, detection hold, separate learning rates).
+ε-greedy, detection hold, separate learning rates). ``--legacy`` adds ``murppo-executed``, MURPPO
+as it was before ``docs/model.md`` §9.4 (the actor also learns from the hold's and ε's actions).
+``--learned`` adds the learned configurations of ``hyperparams/learned/`` (each with its own
+training budget, its YAML's ``n_timesteps``). ``--runs`` picks runs by name.
+
+Every rate is the fraction of steps localized. The training rate is measured with the run's own
+exploration in force (the ε column); the final evaluation is always at ε = 0.
 """
 
 from __future__ import annotations
@@ -46,17 +54,32 @@ ABLATIONS = {
     "murppo-no_hold": ("murppo", {"detection_hold": False}),
     "murppo-no_separate_lr": ("murppo", {"critic_learning_rate": None}),
 }
-EVAL_SEED = 10_000
+LEGACY = {"murppo-executed": ("murppo", {"actor_samples": "executed"})}
 LAST_EPISODES = 300
 
 
-def load_hyperparams(algo: str) -> dict:
-    """The YAML's ``RadiationSearch-v0`` block with rl-zoo's string forms turned into objects."""
+def learned_runs() -> dict[str, tuple[str, str]]:
+    """Run name → (algorithm, file stem) of every learned configuration ``hyperparams/learned/<algo>[-<name>].yml``:
+    ``<algo>.yml`` runs as ``<algo>-learned``, ``<algo>-<name>.yml`` as ``<algo>-<name>``."""
+    from sb3_murppo import ALGOS as CLASSES
+    from sb3_murppo.zoo import hyperparams_path
+
+    folder = hyperparams_path("murppo", learned=True).parent
+    runs = {}
+    for path in sorted(folder.glob("*.yml")):
+        algo = path.stem.split("-")[0]
+        if algo in CLASSES:
+            runs[f"{algo}-learned" if path.stem == algo else path.stem] = (algo, path.stem)
+    return runs
+
+
+def load_hyperparams(name: str, learned: bool = False) -> dict:
+    """The ``RadiationSearch-v0`` block of ``hyperparams/[learned/]<name>.yml``, rl-zoo's string forms as objects."""
     from torch import nn  # noqa: F401  (policy_kwargs strings name nn.*)
 
     from sb3_murppo.zoo import hyperparams_path
 
-    with open(hyperparams_path(algo)) as f:
+    with open(hyperparams_path(name, learned=learned)) as f:
         params = dict(yaml.safe_load(f)["RadiationSearch-v0"])
     if isinstance(params.get("policy_kwargs"), str):
         params["policy_kwargs"] = eval(params["policy_kwargs"])  # rl-zoo3 does the same
@@ -81,58 +104,73 @@ def _memory_writer():
     return MemoryWriter()
 
 
-def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int,
-              eval_episodes: int) -> dict:
-    """Train one (algorithm, seed), evaluate it, return its curves and metrics."""
+def exploration_label(algo: str, params: dict) -> str:
+    """The ε in force during training, as the results tables print it."""
+    from sb3_murppo import ALGOS as CLASSES
+
+    if not issubclass(CLASSES[algo], CLASSES["murppo"]):
+        return "none"
+    defaults = {"murppo": True, "ippo": False}
+    if not params.get("epsilon_greedy", defaults[algo]):
+        return "none"
+    floor = params.get("exploration_final_eps", 0.1)
+    return f"1.0→{floor:g}" + ("" if params.get("epsilon_breaks_hold", True) else ", holds kept")
+
+
+def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
+              learned_key: str | None, out: str) -> dict:
+    """Train one (run, seed), save the final model under ``out/models/``; return its curves."""
     import torch as th
     from stable_baselines3.common.logger import Logger
 
     import envs
     from sb3_murppo import ALGOS as CLASSES
-    from sb3_murppo.common.evaluation import evaluate_team, model_policy
 
     th.set_num_threads(1)
-    params = load_hyperparams(algo)
+    params = load_hyperparams(learned_key or algo, learned=learned_key is not None)
     params.update(overrides)
     env_kwargs = {**params.pop("env_kwargs", {}), "scenario": scenario}
     n_envs = params.pop("n_envs", 1)
-    params.pop("n_timesteps", None)
+    n_timesteps = params.pop("n_timesteps", None)
     config = envs.make_config(**env_kwargs)
+    per_episode = config.max_steps * config.n_uavs
+    if episodes is None:
+        episodes = int(n_timesteps // per_episode)
+    exploration = exploration_label(algo, params)
     venv = envs.make_vec_env(n_envs=n_envs, seed=seed, **env_kwargs)
     model = CLASSES[algo](env=venv, seed=seed, verbose=0, **params)
     writer = _memory_writer()
     model.set_logger(Logger(folder=None, output_formats=[writer]))
     start = time.perf_counter()
-    model.learn(episodes * config.max_steps * config.n_uavs)
+    model.learn(episodes * per_episode)
     train_seconds = time.perf_counter() - start
     model.logger.dump(model.num_timesteps)  # the last update's records (SB3 dumps them at the next rollout)
     venv.close()
     history = model.team_stats.history[:episodes]
-    eval_env = envs.RadiationSearchEnv(**env_kwargs)
-    greedy = evaluate_team(eval_env, model_policy(model, eval_env, deterministic=True), eval_episodes, EVAL_SEED)
-    sampled = evaluate_team(eval_env, model_policy(model, eval_env, deterministic=False), eval_episodes, EVAL_SEED)
     kl = [{"update": i, "timesteps": row["timesteps"],
            **{f"approx_kl_uav_{a}": row.get(f"train/approx_kl/uav_{a}", math.nan) for a in range(config.n_uavs)}}
           for i, row in enumerate(r for r in writer.rows if "train/approx_kl" in r)]
-    snapshot = None
-    if seed == 0 and algo == "murppo" and not overrides:
-        snapshot = str(Path(os.environ.get("COMPARE_OUT", ".")) / "murppo_seed0.zip")
-        model.save(snapshot)
+    models = Path(out) / "models"
+    models.mkdir(parents=True, exist_ok=True)
+    path = models / f"{run}_seed{seed}.zip"
+    model.save(path)
     return {"run": run, "algo": algo, "seed": seed, "history": history, "kl": kl, "n_uavs": config.n_uavs,
-            "greedy": greedy, "sampled": sampled, "train_seconds": train_seconds, "snapshot": snapshot}
+            "train_seconds": train_seconds, "model": str(path), "episodes": episodes, "exploration": exploration,
+            "env_kwargs": env_kwargs, "warm_start": model.warm_start_metrics if hasattr(model, "warm_start_metrics")
+            else None}
 
 
-def reference_rows(scenario: str, eval_episodes: int) -> list[dict]:
-    import envs
-    from envs.reference_policies import make_reference_policy
-    from sb3_murppo.common.evaluation import evaluate_team
+def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, workers: int):
+    """Every final model greedy and sampled, with random, sweep and oracle, on the preset's protocol cell."""
+    from sb3_murppo import protocol
 
-    env = envs.RadiationSearchEnv(scenario=scenario, track_sensing_table=False)
-    rows = []
-    for name in ("random", "sweep", "oracle"):
-        policy = make_reference_policy(name, env, **({"seed": 0} if name == "random" else {}))
-        rows.append({"run": name, "metrics": evaluate_team(env, policy, eval_episodes, EVAL_SEED)})
-    return rows
+    runs = list(dict.fromkeys(r["run"] for r in results))
+    specs = [protocol.PolicySpec("sweep")]
+    specs += [protocol.PolicySpec(run, tuple(r["model"] for r in sorted(results, key=lambda r: r["seed"])
+                                             if r["run"] == run)) for run in runs]
+    cell = protocol.preset_cell(scenario, results[0]["n_uavs"])
+    evaluation = protocol.evaluate(specs, episodes=eval_episodes, workers=workers, cells=[cell])
+    return evaluation, cell
 
 
 def episodes_to_half(rates: np.ndarray, final: float, window: int = 50) -> float:
@@ -144,9 +182,37 @@ def episodes_to_half(rates: np.ndarray, final: float, window: int = 50) -> float
     return float(hits[0] + (window - 1 if len(rates) >= window else 0)) if len(hits) else math.nan
 
 
-def write_outputs(out: Path, results: list[dict], references: list[dict], scenario: str, seeds: int,
-                  episodes: int, eval_episodes: int, command: str, elapsed: float) -> None:
+def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Per (run, seed, mode) and per reference policy: rate, normalized score, error, team reward."""
+    per = evaluation.rows[cell.name]
+    floor = np.mean([e["localization_rate"] for e in per["random/policy"][0]])
+    ceiling = np.mean([e["localization_rate"] for e in per["oracle/policy"][0]])
+
+    def row(episodes: list[dict]) -> dict:
+        rate = float(np.mean([e["localization_rate"] for e in episodes]))
+        errors = [e["localization_error"] for e in episodes if e["localization_error"] is not None]
+        return {"localization_rate": rate, "normalized_score": (rate - floor) / (ceiling - floor),
+                "localization_error": float(np.mean(errors)) if errors else None,
+                "team_reward": float(np.mean([e["team_reward"] for e in episodes])),
+                "rates": [e["localization_rate"] for e in episodes]}
+
+    seeds = {}
+    for r in results:
+        seeds.setdefault(r["run"], []).append(r["seed"])
+    learned = []
+    for run, run_seeds in seeds.items():
+        for mode in ("greedy", "sampled"):
+            for index, seed in enumerate(sorted(run_seeds)):
+                learned.append({"run": run, "seed": seed, "mode": mode, **row(per[f"{run}/{mode}"][index])})
+    references = [{"run": name, "seed": "", "mode": "policy", **row(per[f"{name}/policy"][0])}
+                  for name in ("random", "sweep", "oracle")]
+    return learned, references
+
+
+def write_outputs(out: Path, results: list[dict], finals: list[dict], references: list[dict], scenario: str,
+                  seeds: int, eval_episodes: int, command: str, elapsed: float) -> None:
     from sb3_murppo.common.stats import mean_confidence_interval, paired_difference
+    from sb3_murppo.protocol import EPISODE_SEED
 
     out.mkdir(parents=True, exist_ok=True)
     m = results[0]["n_uavs"]
@@ -167,15 +233,11 @@ def write_outputs(out: Path, results: list[dict], references: list[dict], scenar
                 w.writerow({"run": r["run"], "algo": r["algo"], "seed": r["seed"], **row})
     with open(out / "final_eval.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["run", "seed", "mode", "localization_rate", "localization_error", "team_reward"])
-        for r in results:
-            for mode in ("greedy", "sampled"):
-                e = r[mode]
-                w.writerow([r["run"], r["seed"], mode, e["localization_rate"], e["localization_error"],
-                            e["team_reward"]])
-        for ref in references:
-            e = ref["metrics"]
-            w.writerow([ref["run"], "", "policy", e["localization_rate"], e["localization_error"], e["team_reward"]])
+        w.writerow(["run", "seed", "mode", "localization_rate", "normalized_score", "localization_error",
+                    "team_reward"])
+        for e in [*finals, *references]:
+            w.writerow([e["run"], e["seed"], e["mode"], e["localization_rate"], e["normalized_score"],
+                        e["localization_error"], e["team_reward"]])
 
     def fmt(values) -> str:
         mean, half = mean_confidence_interval(np.asarray(values, dtype=np.float64))
@@ -187,36 +249,51 @@ def write_outputs(out: Path, results: list[dict], references: list[dict], scenar
     per_run = {run: sorted((r for r in results if r["run"] == run), key=lambda r: r["seed"]) for run in runs}
     last = {run: [np.mean([h["localization_rate"] for h in r["history"][-LAST_EPISODES:]]) for r in rs]
             for run, rs in per_run.items()}
+
+    def final(run: str, mode: str, key: str) -> list:
+        return [e[key] for e in finals if e["run"] == run and e["mode"] == mode and e[key] is not None]
+
     lines = [f"# Comparison on the `{scenario}` scenario", "",
-             f"Command: `{command}`  ", f"{seeds} seeds, {episodes} training episodes per run, final evaluation on "
-             f"{eval_episodes} fixed episodes (seeds {EVAL_SEED}..{EVAL_SEED + eval_episodes - 1}); "
-             f"wall time {elapsed / 60:.1f} min. Mean ± 95 % CI over seeds (t distribution).", "",
-             f"| run | rate, last {LAST_EPISODES} training episodes | final eval, greedy | final eval, sampled | "
-             "mean error (m), sampled | episodes to half the final rate | train time (s) |",
-             "|---|---|---|---|---|---|---|"]
+             f"Command: `{command}`  ", f"{seeds} seeds per run; final evaluation on {eval_episodes} fixed episodes "
+             f"of the evaluation protocol's `{scenario}` cell (seeds {EPISODE_SEED}.."
+             f"{EPISODE_SEED + eval_episodes - 1}) at ε = 0; wall time {elapsed / 60:.1f} min. "
+             "Mean ± 95 % CI over seeds (t distribution). Every rate is the fraction of steps localized; "
+             "the training rate is measured with the run's own exploration "
+             "(column ε) in force; normalized = (rate − random) / (oracle − random) on the evaluation episodes.", "",
+             f"| run | ε in training | training episodes | training rate, last {LAST_EPISODES} episodes | "
+             "final greedy rate (ε = 0) | final sampled rate (ε = 0) | normalized, greedy | normalized, sampled | "
+             "mean error (m), greedy | episodes to half the final rate | train time (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for run, rs in per_run.items():
-        errors = [r["sampled"]["localization_error"] for r in rs if r["sampled"]["localization_error"] is not None]
-        halves = [episodes_to_half(np.array([h["localization_rate"] for h in r["history"]]), final)
-                  for r, final in zip(rs, last[run])]
-        lines.append(f"| {run} | {fmt(last[run])} | {fmt([r['greedy']['localization_rate'] for r in rs])} | "
-                     f"{fmt([r['sampled']['localization_rate'] for r in rs])} | {fmt(errors)} | {fmt(halves)} | "
+        halves = [episodes_to_half(np.array([h["localization_rate"] for h in r["history"]]), value)
+                  for r, value in zip(rs, last[run])]
+        lines.append(f"| {run} | {rs[0]['exploration']} | {rs[0]['episodes']} | {fmt(last[run])} | "
+                     f"{fmt(final(run, 'greedy', 'localization_rate'))} | "
+                     f"{fmt(final(run, 'sampled', 'localization_rate'))} | "
+                     f"{fmt(final(run, 'greedy', 'normalized_score'))} | "
+                     f"{fmt(final(run, 'sampled', 'normalized_score'))} | "
+                     f"{fmt(final(run, 'greedy', 'localization_error'))} | {fmt(halves)} | "
                      f"{fmt([r['train_seconds'] for r in rs])} |")
-    for ref in references:
-        e = ref["metrics"]
-        mean, half = mean_confidence_interval(np.array(e["localization_rate_per_episode"]))
-        err = "–" if e["localization_error"] is None else f"{e['localization_error']:.3f}"
-        lines.append(f"| {ref['run']} (reference policy; CI over episodes) | – | {mean:.3f} ± {half:.3f} | – | "
-                     f"{err} | – | – |")
+    for e in references:
+        mean, half = mean_confidence_interval(np.array(e["rates"]))
+        err = "–" if e["localization_error"] is None else f"{e['localization_error']:.1f}"
+        lines.append(f"| {e['run']} (reference policy; CI over episodes) | – | – | – | {mean:.3f} ± {half:.3f} | – | "
+                     f"{e['normalized_score']:.3f} | – | {err} | – | – |")
+    warm = [(run, rs[0]["warm_start"]) for run, rs in per_run.items() if rs[0].get("warm_start")]
+    if warm:
+        lines += ["", "Warm starts (behaviour cloning, first seed): " + "; ".join(
+            f"{run}: move accuracy {w['accuracy_move']:.2f}, scan accuracy {w['accuracy_scan']:.2f}"
+            for run, w in warm)]
     if "murppo" in per_run:
-        lines += ["", f"Paired by seed, MURPPO minus each run (rate over the last {LAST_EPISODES} training episodes; "
-                  "sampled final evaluation):", "", "| run | Δ last-300 rate | Δ final sampled rate |", "|---|---|---|"]
+        lines += ["", f"Paired by seed, MURPPO minus each run (training rate over the last {LAST_EPISODES} episodes; "
+                  "final greedy evaluation):", "", "| run | Δ training rate | Δ final greedy rate |", "|---|---|---|"]
         base = per_run["murppo"]
         for run, rs in per_run.items():
             if run == "murppo" or len(rs) != len(base):
                 continue
             d_last = paired_difference(last["murppo"], last[run])
-            d_eval = paired_difference([r["sampled"]["localization_rate"] for r in base],
-                                       [r["sampled"]["localization_rate"] for r in rs])
+            d_eval = paired_difference(final("murppo", "greedy", "localization_rate"),
+                                       final(run, "greedy", "localization_rate"))
             lines.append(f"| {run} | {d_last[0]:+.3f} ± {d_last[1]:.3f} | {d_eval[0]:+.3f} ± {d_eval[1]:.3f} |")
     (out / "results.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
@@ -226,43 +303,59 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
     parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--episodes", type=int, default=1000, help="training episodes per run")
+    parser.add_argument("--episodes", type=int, default=1000,
+                        help="training episodes per run (learned configurations: their YAML's budget)")
     parser.add_argument("--eval-episodes", type=int, default=200)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
     parser.add_argument("--ablation", action="store_true", help="also MURPPO with each ingredient off")
+    parser.add_argument("--legacy", action="store_true", help="also MURPPO as before docs/model.md §9.4")
+    parser.add_argument("--learned", action="store_true", help="also the learned configurations")
+    parser.add_argument("--runs", nargs="+", default=None, help="only these runs (by name)")
     parser.add_argument("--out", type=str, default=None, help="output folder (default results/<scenario>)")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.episodes < 1 or args.eval_episodes < 1 or args.workers < 1:
         parser.error("--seeds, --episodes, --eval-episodes and --workers must be >= 1")
+    jobs = [(algo, algo, {}, None) for algo in args.algos]
+    if args.ablation:
+        jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]
+    if args.legacy:
+        jobs += [(name, algo, overrides, None) for name, (algo, overrides) in LEGACY.items()]
+    if args.learned:
+        jobs += [(name, algo, {}, key) for name, (algo, key) in learned_runs().items()]
+    if args.runs is not None:
+        unknown = sorted(set(args.runs) - {name for name, *_ in jobs})
+        if unknown:
+            parser.error(f"--runs {unknown}: allowed with these flags are {[name for name, *_ in jobs]}")
+        jobs = [job for job in jobs if job[0] in args.runs]
     out = Path(args.out or ROOT / "results" / args.scenario)
     out.mkdir(parents=True, exist_ok=True)
-    os.environ["COMPARE_OUT"] = str(out)
-    jobs = [(algo, algo, {}) for algo in args.algos]
-    if args.ablation:
-        jobs += [(name, algo, overrides) for name, (algo, overrides) in ABLATIONS.items()]
-    tasks = [(run, algo, overrides, seed) for run, algo, overrides in jobs for seed in range(args.seeds)]
+    episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
+    tasks = [(run, algo, overrides, seed, key) for run, algo, overrides, key in jobs for seed in range(args.seeds)]
     command = "python benchmarks/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
     start = time.perf_counter()
     results = []
     from tqdm.auto import tqdm
 
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [pool.submit(train_one, run, algo, overrides, seed, args.scenario, args.episodes,
-                               args.eval_episodes) for run, algo, overrides, seed in tasks]
+        futures = [pool.submit(train_one, run, algo, overrides, seed, args.scenario,
+                               None if key is not None and not episodes_given else args.episodes, key, str(out))
+                   for run, algo, overrides, seed, key in tasks]
         for future in tqdm(as_completed(futures), total=len(futures), desc="runs", unit="run"):
             results.append(future.result())
-    references = reference_rows(args.scenario, args.eval_episodes)
-    order = {run: i for i, (run, _, _) in enumerate(jobs)}
+    order = {run: i for i, (run, *_) in enumerate(jobs)}
     results.sort(key=lambda r: (order[r["run"]], r["seed"]))
-    write_outputs(out, results, references, args.scenario, args.seeds, args.episodes, args.eval_episodes, command,
+    evaluation, cell = final_evaluation(results, args.scenario, args.eval_episodes, args.workers)
+    finals, references = final_rows(evaluation, cell, results)
+    write_outputs(out, results, finals, references, args.scenario, args.seeds, args.eval_episodes, command,
                   time.perf_counter() - start)
     if not args.no_plots:
         from benchmarks.plot import make_figures
 
-        oracle = next(r["metrics"]["localization_rate"] for r in references if r["run"] == "oracle")
-        make_figures(out, oracle_rate=oracle, scenario=args.scenario)
+        oracle = next(e["localization_rate"] for e in references if e["run"] == "oracle")
+        snapshot = next((r["model"] for r in results if r["run"] == "murppo" and r["seed"] == 0), None)
+        make_figures(out, oracle_rate=oracle, scenario=args.scenario, snapshot=snapshot)
     return 0
 
 

@@ -80,7 +80,7 @@ def save_figure(fig, path: Path, written: list[Path]) -> None:
 
 
 def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str = "paper",
-                 window: int = 20) -> list[Path]:
+                 window: int = 20, snapshot: str | Path | None = None) -> list[Path]:
     folder = Path(folder)
     curves = read_csv(folder / "curves.csv")
     written = []
@@ -129,7 +129,10 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
         save_figure(fig, folder / "figure8_kl.png", written)
 
     # Figure 5-style snapshot of the trained team.
-    snapshot = folder / "murppo_seed0.zip"
+    if snapshot is None:
+        candidates = [folder / "models" / "murppo_seed0.zip", folder / "murppo_seed0.zip"]
+        snapshot = next((c for c in candidates if c.is_file()), candidates[0])
+    snapshot = Path(snapshot)
     if snapshot.is_file():
         import imageio.v3 as iio
 

@@ -76,6 +76,14 @@ class Cell:
                 "track_sensing_table": False}
 
 
+def preset_cell(scenario: str, n_uavs: int | None = None) -> Cell:
+    """The cell of a preset exactly as it is (its own noise and obstacles), on the training city."""
+    import envs
+
+    config = envs.make_config(scenario=scenario, **({} if n_uavs is None else {"n_uavs": n_uavs}))
+    return Cell(scenario, config.shadowing_sigma_db, config.obstacle_density, config.n_uavs, 0)
+
+
 def grid_cells(grid: str) -> list[Cell]:
     if grid not in GRIDS:
         raise ValueError(f"--grid {grid!r} is unknown: allowed are {sorted(GRIDS)}")
@@ -242,11 +250,11 @@ class Evaluation:
 
 
 def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50, workers: int | None = None,
-             progress: bool = True) -> Evaluation:
-    """Run every policy (and random and oracle, for the normalization) on every cell of ``grid``."""
+             progress: bool = True, cells: list[Cell] | None = None) -> Evaluation:
+    """Run every policy (and random and oracle, for the normalization) on every cell of ``grid`` (or ``cells``)."""
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"--episodes {episodes!r} is invalid: an integer >= 1")
-    cells = grid_cells(grid)
+    cells = grid_cells(grid) if cells is None else cells
     import envs
 
     max_steps = envs.make_config().max_steps

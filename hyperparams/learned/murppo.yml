@@ -1,18 +1,22 @@
-# MURPPO, learned configuration (README "Learned configurations"): measured against
-# hyperparams/murppo.yml (the paper's setting) with benchmarks/compare.py.
+# MURPPO, learned configuration (README "Learned configurations", docs/model.md §9.4-9.6), measured
+# against hyperparams/murppo.yml (the paper's setting) with
+#   python benchmarks/compare.py --scenario <preset> --seeds 5 --legacy --learned
+# Warm start: every UAV's actor cloned from the sweep policy and its critic fitted to the sweep's
+# returns; then PPO with a small actor step, no entropy bonus and no epsilon-greedy (the actor learns
+# only from its own draws, docs/model.md §9.4). The scan branch scores turns (relative_scan).
 default: &murppo_learned
   policy: MlpPolicy
   n_envs: 4
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 3e5            # 1000 episodes x T=100 x m=3
   env_kwargs:
     scenario: paper
     track_sensing_table: false
-  learning_rate: !!float 1e-4
+  learning_rate: !!float 3e-5         # actor; 1e-4 drifted away from the warm start (README)
   critic_learning_rate: !!float 5e-4
-  gamma: 0.9
-  gae_lambda: 0.0
+  gamma: 0.99
+  gae_lambda: 0.95
   clip_range: 0.2
-  ent_coef: 0.01
+  ent_coef: 0.0
   vf_coef: 1.0
   n_steps: 100
   batch_size: 100

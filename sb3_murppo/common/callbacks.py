@@ -63,15 +63,16 @@ class TeamEvalCallback(BaseCallback):
             np.savez(os.path.join(self.log_path, "evaluations"), timesteps=np.array(self.timesteps),
                      results=np.array(self.results), localization_rate=np.array(self.localization_rates))
         if self.verbose:
-            print(f"Eval num_timesteps={self.num_timesteps}, localization_rate={rate:.3f}, "
-                  f"team_reward={team_reward:.2f}")
+            print(f"Eval num_timesteps={self.num_timesteps}, localization_rate={rate:.3f} (fraction of steps, "
+                  f"ε = 0, {'greedy' if self.deterministic else 'sampled'}), team_reward={team_reward:.2f}")
         if (rate, team_reward) > self.best_score:
             self.best_score = (rate, team_reward)
             if self.best_model_save_path is not None:
                 os.makedirs(self.best_model_save_path, exist_ok=True)
                 self.model.save(os.path.join(self.best_model_save_path, "best_model"))
-                if self.verbose:
-                    print(f"New best localization rate {rate:.3f}: saved best_model.zip")
+                if self.verbose and rate > 0:  # a "best" of 0 is no news
+                    print(f"New best evaluation localization rate {rate:.3f} (ε = 0, "
+                          f"{'greedy' if self.deterministic else 'sampled'}): saved best_model.zip")
         self.logger.dump(self.num_timesteps)
         return metrics
 

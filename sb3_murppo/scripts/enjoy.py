@@ -121,10 +121,12 @@ def main(argv: list[str] | None = None) -> int:
         else:
             iio.imwrite(args.record, frames, fps=fps)
         print(f"Recorded {len(frames)} frames to {args.record}")
+    mode = "policy" if model is None else ("sampled" if args.stochastic else "greedy")
     summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
-               "deterministic": not args.stochastic, **metrics}
-    print(f"{args.algo}: mean localization rate {metrics['localization_rate']:.3f} over {args.n_episodes} episodes; "
-          f"team reward {metrics['team_reward']:.2f}; localized in {metrics['episodes_localized']} episodes"
+               "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0, **metrics}
+    print(f"{args.algo}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
+          f"{mode} actions) over {args.n_episodes} episodes; team reward {metrics['team_reward']:.2f}; "
+          f"localized in {metrics['episodes_localized']} of {args.n_episodes} episodes"
           + (f", mean error {metrics['localization_error']:.2f} m" if metrics["localization_error"] is not None
              else ""))
     if args.json:

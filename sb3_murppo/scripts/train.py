@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -119,9 +120,35 @@ def main(argv: list[str] | None = None) -> int:
         manager.hyperparameters_optimization()
         return 0
     model, _ = results
+    start = time.perf_counter()
     manager.learn(model)
     manager.save_trained_model(model)
+    print_summary(manager, model, time.perf_counter() - start)
     return 0
+
+
+def print_summary(manager, model, seconds: float) -> None:
+    """Where the model went, its training rate (with the ε in force) and its evaluation rate (ε = 0)."""
+    from sb3_murppo.common.callbacks import TeamEvalCallback
+    from sb3_murppo.common.evaluation import evaluate_team, model_policy
+
+    stats = model.team_stats
+    epsilon = getattr(model, "exploration_rate", 0.0) if getattr(model, "epsilon_greedy", False) else 0.0
+    training = (f"{np.mean(stats.localization_rates):.3f} (fraction of steps, mean of the last "
+                f"{len(stats.localization_rates)} training episodes, ε = {epsilon:.3g} at the end, sampled actions)"
+                if stats.localization_rates else "no training episode finished")
+    evaluations = [c for c in manager.callbacks if isinstance(c, TeamEvalCallback) and c.last_metrics is not None]
+    if evaluations:
+        metrics, episodes = evaluations[-1].last_metrics, evaluations[-1].n_eval_episodes
+    else:
+        env = manager._eval_env()
+        episodes = max(manager.n_eval_episodes, 1)
+        metrics = evaluate_team(env, model_policy(model, env, deterministic=True), episodes, seed=10_000)
+    print(f"Saved the model to {manager.save_path}/{manager.env_name}.zip")
+    print(f"Training localization rate: {training}")
+    print(f"Evaluation localization rate: {metrics['localization_rate']:.3f} (fraction of steps, {episodes} episodes, "
+          f"ε = 0, greedy actions, as enjoy.py replays it)")
+    print(f"Wall time: {seconds / 60:.1f} min")
 
 
 if __name__ == "__main__":
