@@ -25,6 +25,7 @@ import optuna
 import rl_zoo3
 from rl_zoo3 import hyperparams_opt
 from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.utils import SimpleLinearSchedule
 from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
 
 import envs
@@ -134,6 +135,21 @@ class TeamExperimentManager(ExperimentManager):
             self.eval_env_kwargs = merged
         self.env_kwargs = merged
         return hyperparams, saved
+
+    @staticmethod
+    def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
+        """rl-zoo3's schedule preprocessing (``lin_<x>`` strings, constants), also for the critic's β."""
+        hyperparams = ExperimentManager._preprocess_schedules(hyperparams)
+        value = hyperparams.get("critic_learning_rate")
+        if isinstance(value, str):
+            kind, _, initial = value.partition("_")
+            try:
+                hyperparams["critic_learning_rate"] = SimpleLinearSchedule(float(initial))
+            except ValueError:
+                kind = ""
+            if kind != "lin":
+                raise ValueError(f"critic_learning_rate={value!r} is invalid: a number or 'lin_<number>'")
+        return hyperparams
 
     @property
     def n_agents(self) -> int:

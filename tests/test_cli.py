@@ -34,15 +34,24 @@ def enjoy_json(tmp_path: Path, *args: str) -> dict:
 
 
 # ------------------------------------------------------------ regression runs
-def test_regression_murppo_beats_random_on_easy(tmp_path):
-    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "60000", "--seed", "0", "-f", str(tmp_path),
-           "--eval-freq", "-1", "--verbose", "0")
-    learned = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "20", "--seed", "100",
-                         "--stochastic")
-    random = enjoy_json(tmp_path, "--algo", "random", "--scenario", "easy", "--n-episodes", "20", "--seed", "100")
-    # measured: learned 0.58, random 0.002 (README, "CI regression runs")
-    assert learned["localization_rate"] > random["localization_rate"] + 0.3, (learned["localization_rate"],
-                                                                              random["localization_rate"])
+def test_regression_murppo_learns_on_easy(tmp_path):
+    """A learning guard: the trained team against its own untrained policy on the same episodes.
+
+    Two train.py runs with the same seed and budget (easy, 200 episodes, the learned from-scratch
+    configuration with 4 copies): one learns, one has its learning rates at 0, so its networks stay
+    the untrained ones. Greedy actions (enjoy.py's default) on the same 20 episodes. A broken update
+    cannot pass: with learning disabled the two policies are the same and the margin is exactly 0.
+    Measured on the development machine: trained 0.932, learning disabled 0.371 (README, "CI
+    regression runs"); asserted margin 0.3.
+    """
+    common = ("--algo", "murppo", "--scenario", "easy", "-n", "60000", "--seed", "0", "--eval-freq", "-1",
+              "--verbose", "0", "-conf", str(ROOT / "hyperparams" / "learned" / "murppo-scratch.yml"),
+              "-params", "n_envs:4", "batch_size:100")
+    run_ok("train.py", *common, "-f", str(tmp_path / "trained"))
+    run_ok("train.py", *common, "learning_rate:0.0", "critic_learning_rate:0.0", "-f", str(tmp_path / "frozen"))
+    scores = {name: enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path / name), "--n-episodes", "20",
+                               "--seed", "100")["localization_rate"] for name in ("trained", "frozen")}
+    assert scores["trained"] > scores["frozen"] + 0.3, scores
 
 
 def test_regression_mappo_beats_random_on_easy(tmp_path):

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 import torch as th
+from rl_zoo3.utils import SimpleLinearSchedule
 from torch import nn
 
 import envs
@@ -90,7 +91,7 @@ def test_policy_kwargs(policy_kwargs):
     {"separate_clip": False},
     {"epsilon_greedy": False},
     {"critic_learning_rate": None},
-    {"learning_rate": "lin_1e-3", "critic_learning_rate": "lin_5e-3"},
+    {"learning_rate": SimpleLinearSchedule(1e-3), "critic_learning_rate": SimpleLinearSchedule(5e-3)},
     {"gae_lambda": 0.95},
     {"clip_range_vf": 0.2},
 ])
@@ -105,7 +106,7 @@ def test_ablation_switches_train(kwargs):
 
 
 def test_separate_learning_rates_and_clamped_schedule():
-    model = tiny_model(learning_rate="lin_1e-3", critic_learning_rate="lin_5e-3")
+    model = tiny_model(learning_rate=SimpleLinearSchedule(1e-3), critic_learning_rate=SimpleLinearSchedule(5e-3))
     model.learn(240)
     rates = {g["name"]: g["lr"] for g in model.policy.optimizer.param_groups}
     assert rates["actor"] < 1e-3 and rates["critic"] == pytest.approx(5 * rates["actor"])

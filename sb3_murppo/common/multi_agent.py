@@ -24,24 +24,18 @@ from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor, safe_me
 from stable_baselines3.common.vec_env import VecEnv
 
 
-def as_schedule(value: float | str | Schedule, name: str) -> Schedule:
-    """A float, an rl-zoo ``lin_<x>`` string or a callable, as an SB3 schedule."""
-    if isinstance(value, str):
-        if value.startswith("lin_"):
-            from rl_zoo3.utils import linear_schedule
+def as_schedule(value: float | Schedule, name: str) -> Schedule:
+    """A number >= 0 or a callable of the remaining progress, as an SB3 schedule.
 
-            try:
-                return linear_schedule(float(value[4:]))
-            except ValueError:
-                raise ValueError(f"{name}={value!r} is invalid: a number, 'lin_<number>' or a schedule") from None
-        try:
-            value = float(value)
-        except ValueError:
-            raise ValueError(f"{name}={value!r} is invalid: a number, 'lin_<number>' or a schedule") from None
+    rl-zoo3 style strings (``lin_<x>``) are read where YAML is read, by the rl-zoo integration
+    (:meth:`sb3_murppo.zoo.TeamExperimentManager._preprocess_schedules`), not by the algorithms.
+    """
     if callable(value):
         return value
-    if not isinstance(value, (int, float)) or value < 0:
-        raise ValueError(f"{name}={value!r} is invalid: a number >= 0, 'lin_<number>' or a schedule")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+        raise ValueError(f"{name}={value!r} is invalid: a number >= 0 or a schedule (a callable of the remaining "
+                         "progress, e.g. stable_baselines3.common.utils.LinearSchedule; 'lin_<x>' strings are "
+                         "for rl-zoo3 YAML files)")
     return FloatSchedule(float(value))
 
 
