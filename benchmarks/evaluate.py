@@ -1,6 +1,6 @@
 """Evaluate policies on the frozen test grid (sb3_murppo.protocol): scores.json, summary.md, figures.
 
-    python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full --episodes N --out DIR [--workers N]
+    python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full|presets --episodes N --out DIR [--workers N]
 
 POLICY: ``random``, ``sweep``, ``oracle``, a model ``.zip``, a run folder, or ``NAME=PATH[,PATH...]``
 (several seeds' models as the runs of one policy). random and oracle always run: they are the
@@ -24,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policies", nargs="+", metavar="POLICY")
-    parser.add_argument("--grid", default="smoke", choices=sorted(protocol.GRIDS))
+    parser.add_argument("--grid", default="smoke", choices=sorted([*protocol.GRIDS, protocol.PRESET_GRID]),
+                        help="full: the whole grid; smoke: 4 paper cells; presets: each preset on 3 cities")
     parser.add_argument("--episodes", type=int, default=50, help="fixed episodes per cell")
     parser.add_argument("--out", type=str, required=True, help="output folder")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)

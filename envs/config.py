@@ -129,6 +129,9 @@ class RadiationSearchConfig:
     """Name of the preset this config was made from (informational)."""
     extra: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
+    def __post_init__(self) -> None:
+        self.validate()  # a config built directly is checked too, not only one from make_config
+
     # ---------------------------------------------------------------- derived
     @property
     def reward_distance_max(self) -> float:
@@ -244,8 +247,7 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
     map_height = overrides.get("map_height", RadiationSearchConfig.map_height)
     values: dict[str, Any] = _preset(scenario, map_width, map_height)
     values.update({k: _normalise(k, v) for k, v in overrides.items()})
-    config = RadiationSearchConfig(scenario=scenario, **values)
-    config.validate()
+    config = RadiationSearchConfig(scenario=scenario, **values)  # validated in __post_init__
     if config.n_uavs < config.min_detecting and not _warned_small_team:
         _warned_small_team = True
         warnings.warn(

@@ -27,9 +27,11 @@ Choices the paper leaves open, made here and documented in the README:
 
 from __future__ import annotations
 
+import difflib
 import math
 from typing import Any
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -45,6 +47,8 @@ from envs.rewards import approach_potential, key_area_centres, potential_shaping
 
 REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detection", "lost_track", "collision",
                      "approach")
+
+RESET_OPTIONS = ("uav_positions", "source_position")
 
 EMPTY = 0
 OBSTACLE = -1
@@ -210,8 +214,17 @@ class RadiationSearchEnv(ParallelEnv):
             picks = self._spread_picks(picks, rng)
         starts = [(float(c) + 0.5, float(r) + 0.5) for c, r in self._start_cells[picks]]
         options = options or {}
+        for key in sorted(set(options) - set(RESET_OPTIONS)):
+            close = difflib.get_close_matches(key, RESET_OPTIONS, n=1, cutoff=0.8)
+            if close:  # a misspelling of an option this env reads: refused, not silently ignored
+                raise ValueError(f"reset option {key!r} is unknown: did you mean {close[0]!r}? allowed are "
+                                 f"{list(RESET_OPTIONS)}")
+            gymnasium.logger.warn(f"reset option {key!r} is not one this env reads ({list(RESET_OPTIONS)}); ignored")
         if options.get("source_position") is not None:
             self._source = self._checked_point(options["source_position"], "source_position")
+            if self.obstacles[int(self._source[1]), int(self._source[0])]:
+                raise ValueError(f"reset option source_position={self._source} is inside a building: the source "
+                                 "must be in a free cell")
         if options.get("uav_positions") is not None:
             starts = self._checked_uav_positions(options["uav_positions"])
         self._position_table = self._base_table.copy()
@@ -260,12 +273,15 @@ class RadiationSearchEnv(ParallelEnv):
         if len(points) != cfg.n_uavs:
             raise ValueError(f"reset option uav_positions has {len(points)} positions: n_uavs={cfg.n_uavs} needed")
         cells = {(int(x), int(y)) for x, y in points}
-        if len(cells) != len(points) or any(self.obstacles[int(y), int(x)] for x, y in points):
-            raise ValueError("reset option uav_positions must put every UAV in its own obstacle-free cell")
+        for i, (x, y) in enumerate(points):
+            if self.obstacles[int(y), int(x)]:
+                raise ValueError(f"reset option uav_positions puts uav_{i} at {(x, y)} inside a building")
+        if len(cells) != len(points):
+            raise ValueError("reset option uav_positions must put every UAV in its own cell")
         for i in range(len(points)):
             for j in range(i):
                 if math.dist(points[i], points[j]) < cfg.safe_distance:
-                    raise ValueError(f"reset option uav_positions puts UAVs {j} and {i} closer than "
+                    raise ValueError(f"reset option uav_positions puts uav_{j} and uav_{i} closer than "
                                      f"safe_distance={cfg.safe_distance}")
         return points
 
@@ -539,8 +555,6 @@ class RadiationSearchEnv(ParallelEnv):
     # -------------------------------------------------------------- render
     def render(self):
         if self.render_mode is None:
-            import gymnasium
-
             gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array' or 'human'")
             return None
         if self._renderer is None:

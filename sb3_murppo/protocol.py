@@ -22,6 +22,7 @@ mean, optimality gap, probability of improvement, performance profiles.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -84,9 +85,18 @@ def preset_cell(scenario: str, n_uavs: int | None = None) -> Cell:
     return Cell(scenario, config.shadowing_sigma_db, config.obstacle_density, config.n_uavs, 0)
 
 
+PRESET_GRID = "presets"
+"""Each preset exactly as it is (its own noise and obstacles) on the training city and the two others."""
+
+
 def grid_cells(grid: str) -> list[Cell]:
+    if grid == PRESET_GRID:
+        import envs
+
+        return [dataclasses.replace(preset_cell(scenario), city=city) for scenario in envs.SCENARIOS
+                for city in (0, 1, 2)]
     if grid not in GRIDS:
-        raise ValueError(f"--grid {grid!r} is unknown: allowed are {sorted(GRIDS)}")
+        raise ValueError(f"--grid {grid!r} is unknown: allowed are {sorted([*GRIDS, PRESET_GRID])}")
     axes = GRIDS[grid]
     return [Cell(*values) for values in itertools.product(*axes.values())]
 

@@ -15,7 +15,10 @@ parts that must know about teams replaced:
 
 from __future__ import annotations
 
+import functools
+import inspect
 import os
+import signal
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -25,8 +28,9 @@ import optuna
 import rl_zoo3
 from rl_zoo3 import hyperparams_opt
 from rl_zoo3.exp_manager import ExperimentManager
-from rl_zoo3.utils import SimpleLinearSchedule
+from rl_zoo3.utils import SimpleLinearSchedule, StoreDict
 from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
+from torch import nn
 
 import envs
 from sb3_murppo import ALGOS
@@ -54,9 +58,44 @@ def register() -> None:
     """Put our algorithms, env id and samplers where rl-zoo3 looks them up (idempotent)."""
     rl_zoo3.ALGOS.update(ALGOS)  # the same dict object as rl_zoo3.utils.ALGOS / exp_manager's
     hyperparams_opt.HYPERPARAMS_SAMPLER.update(SAMPLERS)
+    # our samplers suggest constructor arguments directly, so a stored trial's params need no conversion
+    hyperparams_opt.HYPERPARAMS_CONVERTER.update({algo: dict for algo in SAMPLERS})
     if envs.ENV_ID not in gym.envs.registry:
-        # Registered so rl-zoo3's env-id checks pass; the env is built by envs.make_vec_env, not gym.make.
-        gym.register(envs.ENV_ID, entry_point="envs.radiation_search:RadiationSearchEnv")
+        # Registered so rl-zoo3's env-id checks pass; the env is multi-agent, so gym.make says how to build it.
+        gym.register(envs.ENV_ID, entry_point="sb3_murppo.zoo:refuse_gym_make")
+
+
+def constructor_arguments(cls: type) -> set[str]:
+    """Every keyword ``cls(...)`` takes: the named parameters up the MRO while a constructor passes ``**kwargs`` on."""
+    names: set[str] = set()
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        parameters = inspect.signature(klass.__init__).parameters.values()
+        names |= {p.name for p in parameters if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
+        if not any(p.kind == p.VAR_KEYWORD for p in parameters):
+            break
+    return names
+
+
+class CheckedStoreDict(StoreDict):
+    """rl-zoo3's ``key:value`` argparse action; a value that is not a Python expression is a one-line usage error."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        for argument in values:
+            if ":" not in argument:
+                parser.error(f"{option_string} {argument}: expected key:value")
+        try:
+            super().__call__(parser, namespace, values, option_string)
+        except Exception as error:
+            parser.error(f"{option_string} {' '.join(values)}: each value must be a Python literal, e.g. 0.001, "
+                         f"'paper' or \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})")
+
+
+def refuse_gym_make(**kwargs: Any):
+    """What ``gym.make("RadiationSearch-v0")`` runs: a clear error, the env being a multi-agent one."""
+    raise ValueError(f"{envs.ENV_ID} is a multi-agent PettingZoo env, not a single-agent gymnasium one: build it "
+                     "with envs.parallel_env(...) (PettingZoo) or envs.make_vec_env(...) (the per-UAV SB3 view)")
 
 
 # ------------------------------------------------------------------ Optuna samplers
@@ -127,12 +166,21 @@ class TeamExperimentManager(ExperimentManager):
         cli = self._cli_env_kwargs
         self.env_kwargs = {}  # keep rl-zoo from replacing the YAML's env_kwargs wholesale
         hyperparams, saved = super().read_hyperparameters()
+        if self.trial_id is not None and self.trial_id == 0 and self.storage and self.study_name:
+            # rl-zoo3 tests the trial id for truth, so trial 0 would be ignored
+            hyperparams.update({**self.load_trial(self.storage, self.study_name, 0), **(self.custom_hyperparams or {})})
+            saved = type(saved)(sorted({**saved, **hyperparams}.items()))
         merged = {**(hyperparams.get("env_kwargs") or {}), **cli}
         envs.make_config(**merged)  # an unknown scenario or field fails here, naming it
         hyperparams["env_kwargs"] = merged
         saved["env_kwargs"] = merged
-        if self._eval_env_kwargs_args is None:
-            self.eval_env_kwargs = merged
+        # --eval-env-kwargs override the training env's settings field by field (rl-zoo3 replaces them whole)
+        self.eval_env_kwargs = {**merged, **(self._eval_env_kwargs_args or {})}
+        evaluated = envs.make_config(**self.eval_env_kwargs)
+        trained = envs.make_config(**merged)
+        if evaluated.n_uavs != trained.n_uavs:
+            raise ValueError(f"--eval-env-kwargs n_uavs:{evaluated.n_uavs} cannot evaluate a team trained with "
+                             f"n_uavs={trained.n_uavs}: a model acts for the team size it was trained with")
         self.env_kwargs = merged
         return hyperparams, saved
 
@@ -151,9 +199,54 @@ class TeamExperimentManager(ExperimentManager):
                 raise ValueError(f"critic_learning_rate={value!r} is invalid: a number or 'lin_<number>'")
         return hyperparams
 
+    def load_trial(self, storage: str, study_name: str, trial_id: int | None = None, convert: bool = True
+                   ) -> dict[str, Any]:
+        """rl-zoo3's trial loading, with a clear error for a trial the study does not have."""
+        try:
+            return super().load_trial(storage, study_name, trial_id, convert)
+        except (IndexError, KeyError) as error:
+            raise ValueError(f"--trial-id {trial_id}: study {study_name!r} in {storage} has no such trial") from error
+
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]):
+        """rl-zoo3's preprocessing, then every key checked against the algorithm's constructor (a typo such as
+        ``lerning_rate`` is named with the allowed keys before any work starts)."""
+        if isinstance(hyperparams.get("policy_kwargs"), str):
+            try:
+                eval(hyperparams["policy_kwargs"], {"nn": nn, "dict": dict})  # rl-zoo3 evaluates it the same way
+            except Exception as error:
+                raise ValueError(f"policy_kwargs={hyperparams['policy_kwargs']!r} is invalid: a Python expression "
+                                 f"such as \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})") from None
+        processed, *rest = super()._preprocess_hyperparams(hyperparams)
+        allowed = constructor_arguments(ALGOS[self.algo]) - {"self", "env"}
+        unknown = sorted(set(processed) - allowed)
+        if unknown:
+            raise ValueError(f"unknown hyperparameter(s) {unknown} for --algo {self.algo}: allowed are "
+                             f"{sorted(allowed | {'n_envs', 'n_timesteps', 'env_kwargs'})}")
+        return (processed, *rest)
+
     @property
     def n_agents(self) -> int:
         return envs.make_config(**self.env_kwargs).n_uavs
+
+    # ------------------------------------------------------------ training
+    def learn(self, model) -> None:
+        """rl-zoo3's ``learn`` with SIGTERM handled like Ctrl-C (the model is then saved) and, for ``-i``,
+        the run's counters continued (``reset_num_timesteps=False``: timesteps, ε and schedules go on)."""
+        continuing = bool(self.trained_agent)
+        self.target_timesteps = (model.num_timesteps if continuing else 0) + self.n_timesteps
+
+        def interrupt(signum, frame):
+            raise KeyboardInterrupt
+
+        previous_handler = signal.signal(signal.SIGTERM, interrupt)
+        if continuing:
+            model.learn = functools.partial(type(model).learn, model, reset_num_timesteps=False)
+        try:
+            super().learn(model)
+        finally:
+            signal.signal(signal.SIGTERM, previous_handler)
+            model.__dict__.pop("learn", None)
+        self.interrupted = model.num_timesteps < self.target_timesteps
 
     # --------------------------------------------------------------- envs
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False):
@@ -213,4 +306,4 @@ class TeamExperimentManager(ExperimentManager):
         return float(callback.last_metrics["localization_rate"])
 
 
-__all__ = ["SAMPLERS", "TeamExperimentManager", "hyperparams_path", "register"]
+__all__ = ["SAMPLERS", "CheckedStoreDict", "TeamExperimentManager", "hyperparams_path", "register"]

@@ -157,3 +157,27 @@ def test_enjoy_team_size_mismatch(tmp_path):
            "--eval-freq", "-1", "--verbose", "0")
     result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--no-render", "--env-kwargs", "n_uavs:4")
     assert result.returncode == 2 and "n_uavs=3" in result.stderr and "n_uavs=4" in result.stderr
+
+
+@pytest.mark.parametrize("trial, learning_rate, n_epochs", [(0, 3e-4, 4), (1, 5e-5, 10)])
+def test_trial_id_retrains_a_stored_trial(trial, learning_rate, n_epochs, tmp_path):
+    """``--trial-id N`` trains with trial N's parameters of a shared Optuna study (trial 0 included)."""
+    import optuna
+
+    from sb3_murppo import MURPPO
+
+    journal = str(tmp_path / "study.log")
+    study = optuna.create_study(storage=optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(journal)), study_name="tuning", direction="maximize")
+    distributions = {"learning_rate": optuna.distributions.FloatDistribution(1e-5, 1e-3, log=True),
+                     "n_epochs": optuna.distributions.CategoricalDistribution([4, 10])}
+    for params in ({"learning_rate": 3e-4, "n_epochs": 4}, {"learning_rate": 5e-5, "n_epochs": 10}):
+        study.add_trial(optuna.trial.create_trial(params=params, distributions=distributions, value=0.5))
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0", "--storage", journal, "--study-name", "tuning",
+           "--trial-id", str(trial), "--env-kwargs", "max_steps:20")
+    model = MURPPO.load(tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip")
+    assert model.lr_schedule(1.0) == pytest.approx(learning_rate) and model.n_epochs == n_epochs
+    result = run("train.py", "--algo", "murppo", "-f", str(tmp_path), "--storage", journal, "--study-name",
+                 "tuning", "--trial-id", "7")
+    assert result.returncode == 2 and "--trial-id 7" in result.stderr.strip().splitlines()[-1]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import math
 import pathlib
+import sys
 import zipfile
 from collections import deque
 from typing import Any
@@ -18,10 +19,13 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor, safe_mean, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_murppo.common.files import atomic_write
 
 
 def as_schedule(value: float | Schedule, name: str) -> Schedule:
@@ -37,6 +41,18 @@ def as_schedule(value: float | Schedule, name: str) -> Schedule:
                          "progress, e.g. stable_baselines3.common.utils.LinearSchedule; 'lin_<x>' strings are "
                          "for rl-zoo3 YAML files)")
     return FloatSchedule(float(value))
+
+
+def check_positive_int(value: Any, name: str) -> None:
+    """``name`` must be an integer >= 1 (a bool is not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
+
+
+def check_clip_range(value: Any, name: str = "clip_range") -> None:
+    """A PPO clip range: a number > 0 or a schedule."""
+    if not callable(value) and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
+        raise ValueError(f"{name}={value!r} is invalid: a number > 0 or a schedule")
 
 
 def infer_n_agents(env: VecEnv | None, n_agents: int | None) -> int | None:
@@ -229,6 +245,14 @@ class MultiAgentMixin:
         callback.on_rollout_end()
         return True
 
+    def _setup_learn(self, *args: Any, **kwargs: Any):
+        """SB3's set-up, without the empty ``tempdir/SB3-<time>`` folder its logger makes on every run that
+        writes no log files: the same stdout-or-nothing logger, with no folder."""
+        if not self._custom_logger and self.tensorboard_log is None:
+            formats = [HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else []
+            self.set_logger(Logger(folder=None, output_formats=formats))
+        return super()._setup_learn(*args, **kwargs)
+
     def _agent_index(self) -> np.ndarray:
         return np.arange(self.n_envs) % self.n_agents
 
@@ -245,6 +269,17 @@ class MultiAgentMixin:
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_team_stats", "critic_lr_schedule"]
+
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude=None, include=None) -> None:
+        """SB3's ``save``, atomic for a path: written to a temporary file in the same folder, then moved
+        over the target with ``os.replace``, so a failed save (a full disk) leaves the old file whole."""
+        if not isinstance(path, (str, pathlib.Path)):
+            return super().save(path, exclude=exclude, include=include)
+        target = pathlib.Path(path)
+        if target.suffix == "":
+            target = target.with_suffix(".zip")  # SB3's own rule
+        atomic_write(target, lambda partial: super(MultiAgentMixin, self).save(partial, exclude=exclude,
+                                                                               include=include))
 
     def export_uav_policies(self, folder: str | pathlib.Path) -> list[pathlib.Path]:
         """One TorchScript file per UAV, ``obs (9,) → (move, scan)``, plus ``manifest.json``."""
@@ -276,6 +311,16 @@ class MultiAgentMixin:
                              f"zip): {error}") from error
         if data is None or "n_agents" not in data:
             raise ValueError(f"{path} is not a {cls.__name__} model file of this plugin (no n_agents saved)")
+        saved_algorithm = data.get("algorithm")
+        if saved_algorithm is not None and saved_algorithm != cls.__name__.lower():
+            raise ValueError(f"{path} holds a {saved_algorithm.upper()} model; load it with "
+                             f"{saved_algorithm.upper()}.load, not {cls.__name__}.load")
+        saved_policy = data.get("policy_class")
+        expected = cls.policy_aliases.get("MlpPolicy")
+        if isinstance(saved_policy, type) and expected is not None and not issubclass(saved_policy, expected):
+            saved = data.get("algorithm", saved_policy.__name__)
+            raise ValueError(f"{path} holds a {saved} model ({saved_policy.__name__}); {cls.__name__}.load reads "
+                             f"{expected.__name__} models: load it with the algorithm that saved it")
         if env is not None:
             env_agents = getattr(env, "n_agents", data["n_agents"])
             if env_agents != data["n_agents"]:

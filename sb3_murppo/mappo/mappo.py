@@ -13,7 +13,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_murppo.common.losses import clipped_surrogate
-from sb3_murppo.common.multi_agent import as_schedule
+from sb3_murppo.common.multi_agent import as_schedule, check_clip_range, check_positive_int
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
@@ -58,6 +58,9 @@ class MAPPO(TeamAlgorithmMixin, PPO):
                  device: th.device | str = "auto", _init_setup_model: bool = True):
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= 1 (team-steps per minibatch)")
+        check_positive_int(n_steps, "n_steps")
+        check_positive_int(n_epochs, "n_epochs")
+        check_clip_range(clip_range)
         self._init_team(env, n_agents, critic_learning_rate, value_normalization, agent_id_input)
         super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps,

@@ -27,7 +27,13 @@ from sb3_murppo.common.batched import clip_grad_norm_per_agent
 from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
 from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
 from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
-from sb3_murppo.common.multi_agent import MultiAgentMixin, as_schedule, infer_n_agents
+from sb3_murppo.common.multi_agent import (
+    MultiAgentMixin,
+    as_schedule,
+    check_clip_range,
+    check_positive_int,
+    infer_n_agents,
+)
 from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
@@ -156,8 +162,9 @@ class MURPPO(MultiAgentMixin, PPO):
             raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= 1 (samples per UAV)")
         if actor_samples not in ACTOR_SAMPLES:
             raise ValueError(f"actor_samples={actor_samples!r} is invalid: allowed are {ACTOR_SAMPLES}")
-        if not isinstance(n_steps, int) or n_steps < 1:
-            raise ValueError(f"n_steps={n_steps!r} is invalid: an integer >= 1")
+        check_positive_int(n_steps, "n_steps")
+        check_positive_int(n_epochs, "n_epochs")
+        check_clip_range(clip_range)
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma={gamma!r} is invalid: a discount in [0, 1]")
         if not 0.0 <= gae_lambda <= 1.0:

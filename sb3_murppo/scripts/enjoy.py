@@ -16,13 +16,15 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import yaml
-from rl_zoo3.utils import StoreDict, get_model_path
+from rl_zoo3.utils import get_model_path
 
 import envs
 from sb3_murppo import ALGOS
+from sb3_murppo.zoo import CheckedStoreDict
 
 REFERENCE = ("random", "sweep", "oracle")
 
@@ -44,12 +46,33 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="episode k is seeded seed + k")
     parser.add_argument("--n-episodes", type=int, default=10, help="episodes to run")
     parser.add_argument("--scenario", type=str, default=None, choices=list(envs.SCENARIOS))
-    parser.add_argument("--env-kwargs", type=str, nargs="+", action=StoreDict, help="config fields to override")
+    parser.add_argument("--env-kwargs", type=str, nargs="+", action=CheckedStoreDict, help="config fields to override")
     parser.add_argument("--record", type=str, default=None, help="write the episodes to PATH.gif or PATH.mp4")
     parser.add_argument("--json", type=str, default=None, help="write the metrics to this JSON file")
     parser.add_argument("--device", type=str, default="cpu")
     parser.add_argument("--progress", action="store_true", default=False, help="progress bar over episodes")
     return parser
+
+
+def _writable(folder: Path) -> bool:
+    """Can files be written into ``folder`` (made if missing)? Checked before any episode runs."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder):
+            pass
+    except OSError:
+        return False
+    return True
+
+
+def latest_run_with_model(folder: Path, env_id: str) -> int:
+    """The largest n of ``folder/<env_id>_<n>`` that holds a model zip (0: none)."""
+    found = []
+    for run in folder.glob(f"{env_id}_*"):
+        suffix = run.name[len(env_id) + 1:]
+        if suffix.isdigit() and run.is_dir() and any(run.glob("*.zip")):
+            found.append(int(suffix))
+    return max(found, default=0)
 
 
 def fail(message: str) -> int:
@@ -63,10 +86,21 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
     if args.n_episodes < 1:
         return fail(f"--n-episodes {args.n_episodes}: an integer >= 1")
+    if args.deterministic and args.stochastic:
+        return fail("--deterministic and --stochastic: choose one (greedy is the default)")
+    for flag, target in (("--record", args.record), ("--json", args.json)):
+        if target is not None:
+            folder = Path(target).resolve().parent
+            if not _writable(folder):
+                return fail(f"{flag} {target}: the folder {folder} cannot be written")
     env_kwargs: dict = {}
     model = None
     model_path = None
     if args.algo not in REFERENCE:
+        if args.exp_id == 0:  # the latest run folder that holds a model (a failed run's empty folder is skipped)
+            args.exp_id = latest_run_with_model(Path(args.folder) / args.algo, args.env)
+            if args.exp_id > 0:
+                print(f"Using run folder {Path(args.folder) / args.algo / f'{args.env}_{args.exp_id}'}")
         try:
             _, model_path, log_path = get_model_path(args.exp_id, args.folder, args.algo, args.env, args.load_best,
                                                      None if args.load_checkpoint is None
@@ -85,6 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.record:
         env_kwargs["track_sensing_table"] = True  # panel (b) of the pictures shows the sensing table
     render_mode = "rgb_array" if args.record else (None if args.no_render else "human")
+    if render_mode == "human" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        print("enjoy.py: no display found: not opening a window (use --record PATH.gif to see the episodes)",
+              file=sys.stderr)
+        render_mode = None
     try:
         env = envs.RadiationSearchEnv(render_mode=render_mode, **env_kwargs)
     except ValueError as error:

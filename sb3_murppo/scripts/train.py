@@ -10,6 +10,7 @@ Runs land in ``logs/<algo>/RadiationSearch-v0_<n>/``.
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 import uuid
@@ -17,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import torch as th
-from rl_zoo3.utils import StoreDict
 from stable_baselines3.common.utils import set_random_seed
 
 import envs
 from sb3_murppo import ALGOS
+from sb3_murppo.zoo import CheckedStoreDict
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,11 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-conf", "--conf-file", type=str, default=None,
                         help="hyperparameter YAML file (default: hyperparams/<algo>.yml, the paper's setting; "
                              "hyperparams/learned/<algo>.yml holds the learned configurations)")
-    parser.add_argument("-params", "--hyperparams", type=str, nargs="+", action=StoreDict,
+    parser.add_argument("-params", "--hyperparams", type=str, nargs="+", action=CheckedStoreDict,
                         help="overwrite hyperparameters (e.g. learning_rate:0.001 n_epochs:4)")
-    parser.add_argument("--env-kwargs", type=str, nargs="+", action=StoreDict,
+    parser.add_argument("--env-kwargs", type=str, nargs="+", action=CheckedStoreDict,
                         help="environment config fields (e.g. scenario:hard n_uavs:5)")
-    parser.add_argument("--eval-env-kwargs", type=str, nargs="+", action=StoreDict,
+    parser.add_argument("--eval-env-kwargs", type=str, nargs="+", action=CheckedStoreDict,
                         help="config fields of the evaluation env (default: --env-kwargs)")
     parser.add_argument("-tb", "--tensorboard-log", help="TensorBoard log dir", default="", type=str)
     parser.add_argument("-i", "--trained-agent", help="path to a .zip model to continue training", default="",
@@ -55,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--n-trials", help="Optuna trials", type=int, default=500)
     parser.add_argument("--max-total-trials", type=int, default=None)
     parser.add_argument("--n-jobs", help="parallel Optuna jobs", type=int, default=1)
-    parser.add_argument("--sampler", type=str, default="tpe", choices=["random", "tpe", "skopt"])
+    parser.add_argument("--sampler", type=str, default="tpe", choices=["random", "tpe", "auto"],
+                        help="Optuna sampler (auto: OptunaHub's AutoSampler, needs optunahub and network access)")
     parser.add_argument("--pruner", type=str, default="median", choices=["halving", "median", "none"])
     parser.add_argument("--n-startup-trials", type=int, default=10)
     parser.add_argument("--n-evaluations", type=int, default=None, help="evaluations per trial for pruning")
@@ -75,9 +77,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def check_arguments(args: argparse.Namespace) -> str | None:
+    """The first bad flag as a one-line message naming it and what is allowed, or None (before any work)."""
+    if args.n_timesteps == 0 or args.n_timesteps < -1:
+        return f"-n/--n-timesteps {args.n_timesteps}: a number of timesteps >= 1 (-1: the YAML's n_timesteps)"
+    if args.eval_freq == 0 or args.eval_freq < -1:
+        return f"--eval-freq {args.eval_freq}: a number of timesteps >= 1, or -1 for no evaluation"
+    if args.save_freq == 0 or args.save_freq < -1:
+        return f"--save-freq {args.save_freq}: a number of timesteps >= 1, or -1 for no checkpoints"
+    if args.eval_episodes < 1:
+        return f"--eval-episodes {args.eval_episodes}: an integer >= 1"
+    if args.trained_agent:
+        if not args.trained_agent.endswith(".zip"):
+            return f"-i/--trained-agent {args.trained_agent}: must be a .zip model file"
+        if not Path(args.trained_agent).is_file():
+            return f"-i/--trained-agent {args.trained_agent}: no such model file"
+    if args.conf_file is not None and not Path(args.conf_file).is_file():
+        return f"-conf/--conf-file {args.conf_file}: no such YAML file"
+    if args.n_trials < 1:
+        return f"--n-trials {args.n_trials}: an integer >= 1"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from sb3_murppo.zoo import TeamExperimentManager
+
+    problem = check_arguments(args)
+    if problem is not None:
+        print(f"train.py: error: {problem}", file=sys.stderr)
+        return 2
+    if args.device.startswith("cuda") and not th.cuda.is_available():
+        print(f"train.py: warning: --device {args.device}: no CUDA GPU is available; training on the CPU",
+              file=sys.stderr)
+        args.device = "cpu"
 
     env_kwargs = dict(args.env_kwargs or {})
     if args.scenario is not None:
@@ -87,18 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"train.py: error: --env-kwargs/--scenario: {error}", file=sys.stderr)
         return 2
-    if args.trained_agent and not (args.trained_agent.endswith(".zip")):
-        print(f"train.py: error: -i/--trained-agent must be a .zip model file, got {args.trained_agent}",
-              file=sys.stderr)
-        return 2
     if args.seed < 0:
         args.seed = int(np.random.randint(2**32 - 1, dtype="int64"))
     set_random_seed(args.seed)
     if args.num_threads > 0:
         th.set_num_threads(args.num_threads)
-    if args.conf_file is not None and not Path(args.conf_file).is_file():
-        print(f"train.py: error: -conf/--conf-file {args.conf_file}: no such YAML file", file=sys.stderr)
-        return 2
     print("=" * 10, args.env, "=" * 10)
     print(f"Seed: {args.seed}")
     manager = TeamExperimentManager(
@@ -114,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         results = manager.setup_experiment()
     except (ValueError, FileNotFoundError) as error:
+        discard_empty_run(manager)
         print(f"train.py: error: {error}", file=sys.stderr)
         return 2
     if results is None:
@@ -121,10 +148,27 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     model, _ = results
     start = time.perf_counter()
-    manager.learn(model)
-    manager.save_trained_model(model)
+    try:
+        manager.learn(model)
+        manager.save_trained_model(model)
+    except Exception:
+        discard_empty_run(manager)
+        raise
+    path = f"{manager.save_path}/{manager.env_name}.zip"
+    if manager.interrupted:
+        print(f"train.py: interrupted at {model.num_timesteps} of {manager.target_timesteps} timesteps, "
+              f"saved to {path}", file=sys.stderr)
+        return 130
+    print(f"Finished {model.num_timesteps} timesteps.")
     print_summary(manager, model, time.perf_counter() - start)
     return 0
+
+
+def discard_empty_run(manager) -> None:
+    """Remove the run folder of a run that failed before saving any model (enjoy.py would pick it up)."""
+    folder = Path(manager.save_path)
+    if folder.is_dir() and not any(folder.glob("*.zip")):
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def print_summary(manager, model, seconds: float) -> None:

@@ -1,0 +1,218 @@
+"""Bad input gets one clear line naming the bad value, before any work starts, and changes no file.
+
+Table-driven: every case is (where, input, text the message must contain). Command-line cases run
+``train.py``'s and ``enjoy.py``'s ``main`` in-process (the same code as the scripts; an uncaught
+exception would be a traceback and fails the test), a few also as real subprocesses; library
+cases must raise ``ValueError`` (or ``TypeError``) with a one-line message. A folder holding a
+saved run is checksummed before and after each case: nothing in it may change, and no run folder
+may be added.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import envs
+from sb3_murppo import MAPPO, MURPPO
+from sb3_murppo.scripts import enjoy, train
+from tests.conftest import TINY_ENV
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def saved_run(tmp_path_factory):
+    """logs/murppo/RadiationSearch-v0_1 with a model, plus a MAPPO file, a corrupt file and a plain file."""
+    logs = tmp_path_factory.mktemp("bad_inputs") / "logs"
+    assert train.main(["--algo", "murppo", "--scenario", "easy", "-n", "120", "--seed", "0", "-f", str(logs),
+                       "--eval-freq", "-1", "--verbose", "0", "--env-kwargs", "max_steps:20"]) == 0
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    MAPPO("MlpPolicy", venv, n_steps=20, batch_size=20).save(logs / "mappo.zip")
+    (logs / "corrupt.zip").write_bytes(b"not a zip at all")
+    (logs / "plain.txt").write_text("a file, not a folder")
+    return logs
+
+
+def checksums(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def model_path(logs: Path) -> str:
+    return str(logs / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip")
+
+
+# (script, arguments, text that the one-line error must contain); "{logs}" is the saved run's log folder
+CLI_CASES = [
+    ("train", ["-n", "0"], "-n/--n-timesteps 0"),
+    ("train", ["-n", "-5"], "-n/--n-timesteps -5"),
+    ("train", ["--eval-freq", "0"], "--eval-freq 0"),
+    ("train", ["--save-freq", "-3"], "--save-freq -3"),
+    ("train", ["--eval-episodes", "0"], "--eval-episodes 0"),
+    ("train", ["-i", "/missing/model.zip"], "/missing/model.zip"),
+    ("train", ["-i", "{logs}/plain.txt"], "plain.txt"),
+    ("train", ["-conf", "/missing/conf.yml"], "/missing/conf.yml"),
+    ("train", ["--n-trials", "0", "-optimize"], "--n-trials 0"),
+    ("train", ["--env-kwargs", "n_uavs:abc"], "n_uavs:abc"),
+    ("train", ["--env-kwargs", "n_uavs"], "n_uavs"),
+    ("train", ["--env-kwargs", "n_uavs:0"], "n_uavs=0"),
+    ("train", ["--env-kwargs", "obstacle_density:2.0"], "obstacle_density=2.0"),
+    ("train", ["--env-kwargs", "bogus_field:1"], "bogus_field"),
+    ("train", ["--env-kwargs", "scenario:'moon'"], "moon"),
+    ("train", ["--env-kwargs", "approach_shaping:-1.0"], "approach_shaping=-1.0"),
+    ("train", ["-params", "lerning_rate:0.1"], "lerning_rate"),
+    ("train", ["-params", "policy_kwargs:'dict(net_arch=[64'"], "policy_kwargs"),
+    ("train", ["-params", "n_epochs:0"], "n_epochs=0"),
+    ("train", ["-params", "clip_range:-1"], "clip_range=-1"),
+    ("train", ["-params", "batch_size:0"], "batch_size=0"),
+    ("train", ["-params", "gamma:1.5"], "gamma=1.5"),
+    ("train", ["-params", "actor_samples:'mine'"], "actor_samples='mine'"),
+    ("train", ["-params", "warm_start:dict(teachr='sweep')"], "teachr"),
+    ("train", ["-params", "critic_learning_rate:'fast'"], "critic_learning_rate='fast'"),
+    ("train", ["--scenario", "moon"], "moon"),
+    ("train", ["--algo", "dqn"], "dqn"),
+    ("train", ["--sampler", "skopt"], "skopt"),
+    ("train", ["--scenario", "easy", "--eval-env-kwargs", "n_uavs:5"], "n_uavs:5"),
+    ("train", ["--eval-env-kwargs", "max_steps:0"], "max_steps=0"),
+    ("enjoy", ["--n-episodes", "0"], "--n-episodes 0"),
+    ("enjoy", ["--deterministic", "--stochastic"], "--deterministic and --stochastic"),
+    ("enjoy", ["--algo", "sweep", "--record", "replay.avi"], "replay.avi"),
+    ("enjoy", ["--algo", "sweep", "--record", "{logs}/plain.txt/replay.gif"], "plain.txt"),
+    ("enjoy", ["--algo", "sweep", "--json", "{logs}/plain.txt/metrics.json"], "plain.txt"),
+    ("enjoy", ["--algo", "ippo", "-f", "{logs}"], "no trained ippo model"),
+    ("enjoy", ["--algo", "sweep", "--env-kwargs", "n_uavs:0"], "n_uavs=0"),
+    ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--env-kwargs", "n_uavs:5"], "n_uavs=3"),
+    ("enjoy", ["--algo", "sweep", "--scenario", "moon"], "moon"),
+]
+
+
+@pytest.mark.parametrize("script, arguments, expected", CLI_CASES, ids=[" ".join(c[1]) for c in CLI_CASES])
+def test_cli_refuses_bad_input(script, arguments, expected, saved_run, capsys):
+    logs = saved_run
+    before = checksums(logs)
+    arguments = [a.replace("{logs}", str(logs)) for a in arguments]
+    main = {"train": train.main, "enjoy": enjoy.main}[script]
+    defaults = ["-f", str(logs), "--verbose", "0"] if script == "train" else ["--no-render"]
+    if script == "enjoy" and "-f" not in arguments:
+        defaults += ["-f", str(logs)]
+    try:
+        code = main([*defaults, *arguments])
+    except SystemExit as exit_:  # argparse's usage errors
+        code = exit_.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code not in (0, None), (code, err)
+    assert err and expected in err[-1], err
+    assert "Traceback" not in "\n".join(err)
+    assert checksums(logs) == before  # nothing saved was touched, no run folder added
+
+
+@pytest.mark.parametrize("arguments, expected", [
+    (["train.py", "-n", "0"], "-n/--n-timesteps 0"),
+    (["train.py", "--env-kwargs", "n_uavs:abc"], "n_uavs:abc"),
+    (["enjoy.py", "--n-episodes", "0"], "--n-episodes 0"),
+])
+def test_cli_errors_in_a_real_process(arguments, expected, tmp_path):
+    result = subprocess.run([sys.executable, str(ROOT / arguments[0]), *arguments[1:], "-f" if
+                             arguments[0] == "train.py" else "--no-render", *([str(tmp_path)] if
+                                                                            arguments[0] == "train.py" else [])],
+                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert expected in lines[-1] and "Traceback" not in result.stderr, result.stderr
+    assert not list(tmp_path.iterdir())  # no run folder was made
+
+
+def _env():
+    return envs.RadiationSearchEnv(scenario="paper", track_sensing_table=False)
+
+
+def _building_cell():
+    env = _env()
+    ys, xs = np.nonzero(env.obstacles)
+    return float(xs[0]) + 0.5, float(ys[0]) + 0.5
+
+
+def _reset(options):
+    _env().reset(seed=0, options=options)
+
+
+def _step(action):
+    env = _env()
+    env.reset(seed=0)
+    env.step({agent: action for agent in env.agents})
+
+
+def _tiny_model(**kwargs):
+    return MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20, **kwargs)
+
+
+LIBRARY_CASES = [
+    ("config built directly, key area off the map",
+     lambda: envs.RadiationSearchConfig(key_areas=((900.0, 900.0, 1200.0, 1200.0),)), "key_areas"),
+    ("config: n_uavs=0", lambda: envs.make_config(n_uavs=0), "n_uavs=0"),
+    ("config: unknown scenario", lambda: envs.make_config(scenario="moon"), "moon"),
+    ("config: unknown field", lambda: envs.make_config(speeed=2.0), "speeed"),
+    ("config: shaping_gamma", lambda: envs.make_config(shaping_gamma=1.5), "shaping_gamma=1.5"),
+    ("reset: misspelled option", lambda: _reset({"source_positon": (500.0, 500.0)}), "did you mean"),
+    ("reset: source in a building", lambda: _reset({"source_position": _building_cell()}), "inside a building"),
+    ("reset: UAV in a building", lambda: _reset({"uav_positions": [_building_cell(), (500.5, 500.5),
+                                                                    (510.5, 510.5)]}), "uav_0"),
+    ("reset: source off the map", lambda: _reset({"source_position": (-5.0, 10.0)}), "-5.0"),
+    ("step: wrong action shape", lambda: _step(np.array([1, 2, 3])), "shape"),
+    ("step: action out of range", lambda: _step(np.array([9, 0])), "(9, 0)"),
+    ("env: render mode", lambda: envs.RadiationSearchEnv(render_mode="vr"), "'vr'"),
+    ("vec env: n_envs=0", lambda: envs.make_vec_env(n_envs=0), "n_envs=0"),
+    ("vec env: num_cpus=-1", lambda: envs.make_vec_env(n_envs=1, num_cpus=-1), "num_cpus=-1"),
+    ("MURPPO: n_epochs=0", lambda: _tiny_model(n_epochs=0), "n_epochs=0"),
+    ("MURPPO: actor_samples", lambda: _tiny_model(actor_samples="mine"), "actor_samples='mine'"),
+    ("MURPPO: warm_start key", lambda: _tiny_model(warm_start={"teachr": "sweep"}), "teachr"),
+    ("MURPPO: warm_start teacher", lambda: _tiny_model(warm_start={"teacher": "random"}), "'random'"),
+    ("MURPPO: clip_range", lambda: _tiny_model(clip_range=0.0), "clip_range=0.0"),
+    ("MURPPO: learning_rate string", lambda: _tiny_model(learning_rate="lin_1e-3"), "learning_rate='lin_1e-3'"),
+]
+
+
+@pytest.mark.parametrize("name, call, expected", LIBRARY_CASES, ids=[c[0] for c in LIBRARY_CASES])
+def test_library_refuses_bad_input(name, call, expected):
+    with pytest.raises((ValueError, TypeError)) as error:
+        call()
+    message = str(error.value)
+    assert expected in message and "\n" not in message, message
+
+
+def test_loading_and_exporting_refuse_what_does_not_fit(saved_run, tmp_path):
+    logs = saved_run
+    before = checksums(logs)
+    with pytest.raises(ValueError, match="MAPPO model; load it with MAPPO.load"):
+        MURPPO.load(logs / "mappo.zip")
+    with pytest.raises(ValueError, match="corrupt"):
+        MURPPO.load(logs / "corrupt.zip")
+    model = MURPPO.load(model_path(logs))
+    with pytest.raises(ValueError, match="plain.txt is a file"):
+        model.export_uav_policies(logs / "plain.txt")
+    assert checksums(logs) == before
+
+
+def test_a_failed_save_leaves_the_old_model_loadable(saved_run, tmp_path, monkeypatch):
+    """A full disk simulated by a failing zip writer: the old file survives whole, and no partial file stays."""
+    target = tmp_path / "model.zip"
+    model = MURPPO.load(model_path(saved_run))
+    model.save(target)
+    before = target.read_bytes()
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("zipfile.ZipFile.writestr", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        model.save(target)
+    monkeypatch.undo()
+    assert target.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["model.zip"]
+    MURPPO.load(target)
