@@ -110,8 +110,9 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     if oracle_rate is not None:
         ax.axhline(oracle_rate, color="k", linestyle="--", label=f"oracle ({oracle_rate:.2f})")
     ax.set_xlabel("training episode")
-    ax.set_ylabel("localization rate (1/T) Σ I(t)")
-    ax.set_title(f"Figure 7: localization rate per episode ({scenario}; moving average {window})")
+    ax.set_ylabel("training localization rate (1/T) Σ I(t)")
+    ax.set_title(f"Figure 7: localization rate per training episode, each run's own ε ({scenario}; "
+                 f"moving average {window})", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     save_figure(fig, folder / "figure7_localization_rate.png", written)
