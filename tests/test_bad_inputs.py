@@ -186,6 +186,23 @@ def test_library_refuses_bad_input(name, call, expected):
     assert expected in message and "\n" not in message, message
 
 
+def test_gym_make_explains_how_to_build_the_env():
+    import gymnasium as gym
+
+    from sb3_murppo.zoo import register
+
+    register()
+    with pytest.raises(ValueError, match="multi-agent PettingZoo env"):
+        gym.make(envs.ENV_ID)
+
+
+def test_training_leaves_no_sb3_temp_folder(tmp_path, monkeypatch):
+    """SB3's logger makes an empty ``tempdir/SB3-<time>`` folder per run that writes no log files; ours does not."""
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    _tiny_model().learn(40)
+    assert not list(tmp_path.glob("SB3-*"))
+
+
 def test_loading_and_exporting_refuse_what_does_not_fit(saved_run, tmp_path):
     logs = saved_run
     before = checksums(logs)

@@ -181,3 +181,51 @@ def test_trial_id_retrains_a_stored_trial(trial, learning_rate, n_epochs, tmp_pa
     result = run("train.py", "--algo", "murppo", "-f", str(tmp_path), "--storage", journal, "--study-name",
                  "tuning", "--trial-id", "7")
     assert result.returncode == 2 and "--trial-id 7" in result.stderr.strip().splitlines()[-1]
+
+
+def test_sigterm_saves_like_ctrl_c_and_exits_non_zero(tmp_path):
+    process = subprocess.Popen([sys.executable, str(ROOT / "train.py"), "--algo", "murppo", "--scenario", "easy",
+                                "-n", "30000000", "--seed", "0", "-f", str(tmp_path), "--eval-freq", "-1",
+                                "--verbose", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               cwd=ROOT, env=ENV)
+    for line in process.stdout:  # wait until training runs
+        if "Log path" in line:
+            break
+    import signal
+    import time
+
+    time.sleep(3)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err[-2000:]
+    model = tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip"
+    assert f"saved to {model}" in err.strip().splitlines()[-1] and "interrupted at" in err
+    assert model.is_file()
+
+
+def test_continued_run_continues_its_counters_and_enjoy_skips_empty_runs(tmp_path):
+    from sb3_murppo import MURPPO
+
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "1200", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0")
+    first = tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip"
+    before = MURPPO.load(first)
+    result = run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "1200", "--seed", "0", "-f",
+                    str(tmp_path), "--eval-freq", "-1", "-i", str(first), "--verbose", "0")
+    assert "Finished" in result.stdout
+    after = MURPPO.load(tmp_path / "murppo" / "RadiationSearch-v0_2" / "RadiationSearch-v0.zip")
+    assert after.num_timesteps == before.num_timesteps + 1200  # -n counts extra timesteps
+    assert after.exploration_rate < before.exploration_rate  # ε went on decaying
+    (tmp_path / "murppo" / "RadiationSearch-v0_7").mkdir()  # a run folder without a model
+    result = run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "1", "--no-render")
+    assert "RadiationSearch-v0_2" in result.stdout
+
+
+def test_cuda_without_a_gpu_warns_and_trains_on_cpu(tmp_path):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    result = run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f",
+                    str(tmp_path), "--eval-freq", "-1", "--verbose", "0", "--device", "cuda")
+    assert "--device cuda: no CUDA GPU is available; training on the CPU" in result.stderr
