@@ -12,7 +12,8 @@ A cell is one environment configuration: scenario preset × shadowing σ × obst
 team size × city (the training city and two others). A POLICY is ``random``, ``sweep``,
 ``oracle``, a saved model (``.zip``) or a run folder (``logs/<algo>/<env>_<n>``); ``NAME=PATH[,PATH]``
 names a policy and groups several seeds' models as its runs. Learned policies are scored
-greedy and sampled (ε = 0 always: ε-greedy is a training-time rule).
+greedy and sampled (ε = 0 always: ε-greedy is a training-time rule). A model plays only the cells
+of its own team size; a cell none of the asked-for policies can play is skipped.
 
 Normalized score per cell and episode set: ``(rate − random's rate) / (oracle's rate − random's
 rate)`` on the same episodes, so 0 is the floor and 1 the ceiling by construction. Aggregates
@@ -178,6 +179,14 @@ def saved_algorithm(path: str) -> str:
     return name
 
 
+def saved_team_size(path: str) -> int:
+    """The team size a saved model acts for (read from the zip, without building the model)."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+    return int(data["n_agents"])
+
+
 def load_model(path: str):
     """Load a model of any of the plugin's algorithms (cached per process)."""
     if path not in _MODELS:
@@ -269,9 +278,20 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
 
     max_steps = envs.make_config().max_steps
     specs = {p.name: p for p in [PolicySpec("random"), PolicySpec("oracle"), *policies]}
+    team_sizes = {path: saved_team_size(path) for spec in policies for path in spec.paths}
+
+    def plays(spec: PolicySpec, cell: Cell) -> bool:
+        """A reference policy plays every cell; a model only those of its own team size."""
+        return all(team_sizes[path] == cell.n_uavs for path in spec.paths)
+
+    # A cell where none of the asked-for policies can play is skipped whole: its random and
+    # oracle episodes (the normalization) would serve nothing.
+    cells = [cell for cell in cells if any(plays(spec, cell) for spec in policies)] if policies else cells
     tasks = []
     for cell in cells:
         for spec in specs.values():
+            if not plays(spec, cell):
+                continue
             for mode in spec.modes:
                 for run, path in enumerate(spec.paths or (None,)):
                     tasks.append(((cell, spec.name, path, mode, episodes), run))
@@ -417,7 +437,8 @@ def summary_markdown(evaluation: Evaluation, result: dict[str, Any], per_cell: d
     if command:
         lines.append(f"Command: `{command}`" + (f" ({elapsed / 60:.1f} min)" if elapsed is not None else ""))
         lines.append("")
-    lines += [f"{len(evaluation.cells)} cells, {evaluation.episodes} fixed episodes each (seeds {EPISODE_SEED}.."
+    lines += [f"{len(evaluation.cells)} cells (those the policies asked for can play: a model plays the cells of its "
+              f"own team size), {evaluation.episodes} fixed episodes each (seeds {EPISODE_SEED}.."
               f"{EPISODE_SEED + evaluation.episodes - 1}); ε = 0 for every policy; `greedy` = argmax actions, "
               "`sampled` = actions drawn from the policy. Rates are the **fraction of steps localized** (I(t) = 1); "
               "\"localized episodes\" is the fraction of episodes localized at least once.", "",

@@ -72,3 +72,17 @@ def test_bad_policy_and_grid_are_refused(tmp_path):
         protocol.parse_policy(str(tmp_path / "missing.zip"))
     with pytest.raises(ValueError, match="--grid"):
         protocol.grid_cells("huge")
+
+
+def test_a_model_plays_only_cells_of_its_team_size(tmp_path):
+    import envs
+    from sb3_murppo import MURPPO
+    from tests.conftest import TINY_ENV
+
+    path = tmp_path / "murppo.zip"
+    MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20).save(path)
+    spec = protocol.parse_policy(f"tiny={path}")
+    cells = [protocol.Cell("easy", 0.0, 0.0, 3, 0), protocol.Cell("easy", 0.0, 0.0, 5, 0)]
+    evaluation = protocol.evaluate([spec], episodes=1, workers=1, progress=False, cells=cells)
+    assert [c.name for c in evaluation.cells] == [cells[0].name]  # the 5-UAV cell is skipped, references too
+    assert set(evaluation.rows[cells[0].name]) == {"random/policy", "oracle/policy", "tiny/greedy", "tiny/sampled"}
