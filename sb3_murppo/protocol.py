@@ -206,7 +206,11 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | 
     from sb3_murppo.common.evaluation import model_policy, run_episode
 
     th.set_num_threads(1)
+    # SB3's predict builds torch Categoricals from normalized logits at every step; checking their
+    # arguments took about a third of a learned policy's step here, and changes no result.
+    th.distributions.Distribution.set_default_validate_args(False)
     cell, policy_name, path, mode, episodes = task
+    th.manual_seed(EPISODE_SEED)  # sampled actions: the same draws whichever worker runs the task
     base = model_env_kwargs(path) if path else {}
     env = envs.RadiationSearchEnv(**cell.env_kwargs(base))
     if path is None:
