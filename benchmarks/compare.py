@@ -34,11 +34,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -160,7 +160,8 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
             else None}
 
 
-def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, workers: int):
+def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, workers: int, engine: str = "local",
+                     address: str | None = None, num_gpus: float = 0.0):
     """Every final model greedy and sampled, with random, sweep and oracle, on the preset's protocol cell."""
     from sb3_murppo import protocol
 
@@ -169,7 +170,8 @@ def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, wor
     specs += [protocol.PolicySpec(run, tuple(r["model"] for r in sorted(results, key=lambda r: r["seed"])
                                              if r["run"] == run)) for run in runs]
     cell = protocol.preset_cell(scenario, results[0]["n_uavs"])
-    evaluation = protocol.evaluate(specs, episodes=eval_episodes, workers=workers, cells=[cell])
+    evaluation = protocol.evaluate(specs, episodes=eval_episodes, workers=workers, cells=[cell], engine=engine,
+                                   address=address, num_gpus=num_gpus)
     return evaluation, cell
 
 
@@ -210,7 +212,7 @@ def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[
 
 
 def write_outputs(out: Path, results: list[dict], finals: list[dict], references: list[dict], scenario: str,
-                  seeds: int, eval_episodes: int, command: str, elapsed: float) -> None:
+                  seeds: int, eval_episodes: int, command: str, elapsed: float, failed: list[str] = ()) -> None:
     from sb3_murppo.common.stats import mean_confidence_interval, paired_difference
     from sb3_murppo.protocol import EPISODE_SEED
 
@@ -295,28 +297,81 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
             d_eval = paired_difference(final("murppo", "greedy", "localization_rate"),
                                        final(run, "greedy", "localization_rate"))
             lines.append(f"| {run} | {d_last[0]:+.3f} ± {d_last[1]:.3f} | {d_eval[0]:+.3f} ± {d_eval[1]:.3f} |")
+    if failed:
+        lines += ["", f"Missing ({len(failed)} run(s) failed after a retry; rerun the same command to train them):", "",
+                  *[f"- {failure}" for failure in failed]]
     (out / "results.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
+def run_key(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
+            learned_key: str | None) -> dict:
+    """What makes a training run what it is: a finished run in ``--out`` is reused only when this matches."""
+    return {"run": run, "algo": algo, "overrides": overrides, "seed": seed, "scenario": scenario,
+            "episodes": episodes, "learned_key": learned_key}
+
+
+def run_record(out: Path, run: str, seed: int) -> Path:
+    """Where a finished training run's curves and settings are kept (its model is in ``models/``)."""
+    return out / "runs" / f"{run}_seed{seed}.json"
+
+
+def as_json(value):
+    """Plain JSON values (numpy scalars to floats and ints), so that a fresh and a reused run write the same."""
+    return json.loads(json.dumps(value, default=lambda v: v.item() if hasattr(v, "item") else str(v)))
+
+
+def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
+    """The runs of ``keys`` that ``--out`` already holds, trained with the same settings; a clash is an error."""
+    found = {}
+    for key in keys:
+        path = run_record(out, key["run"], key["seed"])
+        if not path.exists():
+            continue
+        record = json.loads(path.read_text())
+        if record["key"] != as_json(key):
+            changed = sorted(k for k in key if as_json(key)[k] != record["key"].get(k))
+            raise ValueError(f"--out {out}: run {key['run']} seed {key['seed']} there was trained with other "
+                             f"settings ({', '.join(changed)}); use another --out or remove {path}")
+        if Path(record["result"]["model"]).exists():
+            found[key["run"], key["seed"]] = record["result"]
+    return found
+
+
 def main(argv: list[str] | None = None) -> int:
+    from sb3_murppo.common.files import atomic_write
+    from sb3_murppo.engines import ENGINES, Task, check_engine, run_tasks
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--episodes", type=int, default=1000,
                         help="training episodes per run (learned configurations: their YAML's budget)")
     parser.add_argument("--eval-episodes", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="local processes (engine local), CPUs of the local Ray instance (engine ray, no address)")
+    parser.add_argument("--engine", default="local", choices=ENGINES,
+                        help="local: a process pool (default); ray: one Ray task per run and per evaluation")
+    parser.add_argument("--address", default=None,
+                        help="engine ray: the cluster to join (default $RAY_ADDRESS; neither: a local Ray instance)")
+    parser.add_argument("--num-gpus", type=float, default=0.0, help="engine ray: GPUs per task (default 0)")
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
     parser.add_argument("--ablation", action="store_true", help="also MURPPO with each ingredient off")
     parser.add_argument("--legacy", action="store_true", help="also MURPPO as before docs/model.md §9.4")
     parser.add_argument("--learned", action="store_true", help="also the learned configurations")
     parser.add_argument("--runs", nargs="+", default=None, help="only these runs (by name)")
-    parser.add_argument("--out", type=str, default=None, help="output folder (default results/<scenario>)")
+    parser.add_argument("--out", type=str, default=None,
+                        help="output folder (default results/<scenario>); runs it already holds are not retrained")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.episodes < 1 or args.eval_episodes < 1 or args.workers < 1:
         parser.error("--seeds, --episodes, --eval-episodes and --workers must be >= 1")
+    if args.address is not None and args.engine != "ray":
+        parser.error("--address: only the ray engine joins a cluster; add --engine ray")
+    try:
+        check_engine(args.engine, args.num_gpus)
+    except ValueError as error:
+        parser.error(str(error))
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]
@@ -329,33 +384,62 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             parser.error(f"--runs {unknown}: allowed with these flags are {[name for name, *_ in jobs]}")
         jobs = [job for job in jobs if job[0] in args.runs]
-    out = Path(args.out or ROOT / "results" / args.scenario)
-    out.mkdir(parents=True, exist_ok=True)
+    # absolute: a Ray worker does not run in this folder
+    out = Path(args.out or ROOT / "results" / args.scenario).resolve()
     episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
-    tasks = [(run, algo, overrides, seed, key) for run, algo, overrides, key in jobs for seed in range(args.seeds)]
+    keys = [run_key(run, algo, overrides, seed, args.scenario,
+                    None if key is not None and not episodes_given else args.episodes, key)
+            for run, algo, overrides, key in jobs for seed in range(args.seeds)]
+    try:
+        done = finished_runs(out, keys)
+    except ValueError as error:
+        parser.error(str(error))
+    out.mkdir(parents=True, exist_ok=True)
     command = "python benchmarks/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
     start = time.perf_counter()
-    results = []
-    from tqdm.auto import tqdm
-
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [pool.submit(train_one, run, algo, overrides, seed, args.scenario,
-                               None if key is not None and not episodes_given else args.episodes, key, str(out))
-                   for run, algo, overrides, seed, key in tasks]
-        for future in tqdm(as_completed(futures), total=len(futures), desc="runs", unit="run"):
-            results.append(future.result())
+    results = list(done.values())
+    if done:
+        print(f"Reusing {len(done)} finished run(s) in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
+    tasks = [Task(f"train {k['run']} seed {k['seed']}", train_one,
+                  (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"], k["episodes"], k["learned_key"],
+                   str(out)))
+             for k in keys if (k["run"], k["seed"]) not in done]
+    key_of = {task.name: key for task, key in zip(tasks, [k for k in keys if (k["run"], k["seed"]) not in done])}
+    failed = []
+    for outcome in run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,
+                             num_gpus=args.num_gpus, desc="runs"):
+        if outcome.ok and not Path(outcome.result["model"]).exists():
+            outcome.error = (f"its model {outcome.result['model']} is not on this machine: with a multi-node Ray "
+                             "cluster, --out must be a folder that every node mounts")
+        if not outcome.ok:
+            failed.append(f"{outcome.task.name}: {outcome.error}")
+            print(f"compare.py: {outcome.task.name} failed after a retry: {outcome.error}", file=sys.stderr)
+            continue
+        result = as_json(outcome.result)
+        record = {"key": as_json(key_of[outcome.task.name]), "result": result}
+        atomic_write(run_record(out, result["run"], result["seed"]),
+                     lambda path, record=record: path.write_text(json.dumps(record)))
+        results.append(result)
+    if not results:
+        print("compare.py: error: no run finished", file=sys.stderr)
+        return 1
     order = {run: i for i, (run, *_) in enumerate(jobs)}
     results.sort(key=lambda r: (order[r["run"]], r["seed"]))
-    evaluation, cell = final_evaluation(results, args.scenario, args.eval_episodes, args.workers)
+    evaluation, cell = final_evaluation(results, args.scenario, args.eval_episodes, args.workers, args.engine,
+                                        args.address, args.num_gpus)
     finals, references = final_rows(evaluation, cell, results)
     write_outputs(out, results, finals, references, args.scenario, args.seeds, args.eval_episodes, command,
-                  time.perf_counter() - start)
+                  time.perf_counter() - start, failed)
     if not args.no_plots:
         from benchmarks.plot import make_figures
 
         oracle = next(e["localization_rate"] for e in references if e["run"] == "oracle")
         snapshot = next((r["model"] for r in results if r["run"] == "murppo" and r["seed"] == 0), None)
         make_figures(out, oracle_rate=oracle, scenario=args.scenario, snapshot=snapshot)
+    if failed:
+        print(f"compare.py: {len(failed)} run(s) failed; the results of the others are in {out}; rerun the same "
+              "command to train only the missing runs", file=sys.stderr)
+        return 1
     return 0
 
 

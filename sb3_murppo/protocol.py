@@ -27,9 +27,6 @@ import dataclasses
 import itertools
 import json
 import math
-import os
-from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -210,7 +207,6 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | 
     # arguments took about a third of a learned policy's step here, and changes no result.
     th.distributions.Distribution.set_default_validate_args(False)
     cell, policy_name, path, mode, episodes = task
-    th.manual_seed(EPISODE_SEED)  # sampled actions: the same draws whichever worker runs the task
     base = model_env_kwargs(path) if path else {}
     env = envs.RadiationSearchEnv(**cell.env_kwargs(base))
     if path is None:
@@ -220,6 +216,10 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | 
         if model.n_agents != cell.n_uavs:
             return None  # a model has one network per UAV of its training team
         policy = model_policy(model, env, deterministic=mode == "greedy")
+    # Sampled actions: the same draws whichever worker runs the task and whatever it ran before. Seeded
+    # after the model is built: SB3's load reseeds torch with the model's training seed, and a model this
+    # worker already loaded (the cache) is not loaded again.
+    th.manual_seed(EPISODE_SEED)
     rows = []
     for k in range(episodes):
         row = run_episode(env, policy, seed=EPISODE_SEED + k)
@@ -273,10 +273,18 @@ class Evaluation:
 
 
 def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50, workers: int | None = None,
-             progress: bool = True, cells: list[Cell] | None = None) -> Evaluation:
-    """Run every policy (and random and oracle, for the normalization) on every cell of ``grid`` (or ``cells``)."""
+             progress: bool = True, cells: list[Cell] | None = None, engine: str = "local",
+             address: str | None = None, num_gpus: float = 0.0) -> Evaluation:
+    """Run every policy (and random and oracle, for the normalization) on every cell of ``grid`` (or ``cells``).
+
+    Each (cell, policy, run, mode) is one task on ``engine`` (``sb3_murppo.engines``: ``local`` or ``ray``,
+    with ``address`` and ``num_gpus``); the scores do not depend on the engine. A task that still fails
+    after its retry raises a ``RuntimeError`` naming it, once the others have finished.
+    """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"--episodes {episodes!r} is invalid: an integer >= 1")
+    from sb3_murppo.engines import Task, run_tasks
+
     cells = grid_cells(grid) if cells is None else cells
     import envs
 
@@ -291,26 +299,31 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
     # A cell where none of the asked-for policies can play is skipped whole: its random and
     # oracle episodes (the normalization) would serve nothing.
     cells = [cell for cell in cells if any(plays(spec, cell) for spec in policies)] if policies else cells
-    tasks = []
+    tasks, keys = [], {}
     for cell in cells:
         for spec in specs.values():
             if not plays(spec, cell):
                 continue
             for mode in spec.modes:
                 for run, path in enumerate(spec.paths or (None,)):
-                    tasks.append(((cell, spec.name, path, mode, episodes), run))
+                    task = Task(f"evaluate {spec.name}/{mode} run {run} on {cell.name}", _episode_rows,
+                                ((cell, spec.name, path, mode, episodes),))
+                    tasks.append(task)
+                    keys[task.name] = (cell.name, f"{spec.name}/{mode}", run)
     rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in cells}
-    workers = workers or os.cpu_count() or 1
-    iterator: Iterable
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        iterator = pool.map(_episode_rows, [t for t, _ in tasks], chunksize=1)
-        if progress:
-            from tqdm.auto import tqdm
-
-            iterator = tqdm(iterator, total=len(tasks), desc="cells x policies", unit="task")
-        for ((cell, name, _, mode, _), run), result in zip(tasks, iterator):
-            if result is not None:
-                rows[cell.name].setdefault(f"{name}/{mode}", {})[run] = result
+    results, failed = {}, []
+    for outcome in run_tasks(tasks, engine=engine, workers=workers, address=address, num_gpus=num_gpus,
+                             progress=progress, desc="cells x policies"):
+        if outcome.ok:
+            results[outcome.task.name] = outcome.result
+        else:
+            failed.append(f"{outcome.task.name}: {outcome.error}")
+    if failed:
+        raise RuntimeError(f"{len(failed)} evaluation task(s) failed after a retry: " + "; ".join(failed))
+    for task in tasks:  # in task order, whatever order they finished in
+        cell_name, label, run = keys[task.name]
+        if results[task.name] is not None:
+            rows[cell_name].setdefault(label, {})[run] = results[task.name]
     return Evaluation(cells, episodes, max_steps, rows)
 
 

@@ -1,0 +1,166 @@
+"""Where a batch of independent tasks runs: a local process pool (the default) or a Ray cluster.
+
+``benchmarks/compare.py`` (every training run and every final evaluation) and ``benchmarks/evaluate.py``
+(every cell × policy of the protocol) hand their work here as :class:`Task` objects: a picklable
+function, its arguments and a name to report it by. Both engines run the same functions on the same
+arguments, and each task seeds its own random generators, so the results do not depend on the engine
+or on which worker ran a task; only timings do.
+
+* ``local``: a ``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes; needs nothing extra.
+* ``ray``: one Ray task per :class:`Task`, declaring one CPU (and ``num_gpus``); ``address`` (or the
+  ``RAY_ADDRESS`` variable) joins a running cluster, ``ray start --head`` style; without either a local
+  Ray instance with ``workers`` CPUs is started and shut down at the end. Where the caller already
+  called ``ray.init`` (a notebook, a test), that instance is used and left running. Ray is an optional
+  dependency: ``pip install "sb3-murppo[distributed]"``.
+
+We write no scheduler: retries are the engines' own (Ray's ``max_retries`` and ``retry_exceptions``;
+for the pool, a resubmission, on a fresh pool where a worker process died). A task that failed
+``1 + retries`` times is reported by name (:attr:`Outcome.error`) and the others go on.
+"""
+
+from __future__ import annotations
+
+import os
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any
+
+ENGINES = ("local", "ray")
+RAY_INSTALL_HINT = 'the ray engine needs Ray: pip install "sb3-murppo[distributed]" (or pip install "ray[default]")'
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: ``function(*args)``, reported as ``name``."""
+
+    name: str
+    function: Callable[..., Any]
+    args: tuple = ()
+
+
+@dataclass
+class Outcome:
+    """What became of a task: its ``result``, or the ``error`` (one line) of its last attempt."""
+
+    task: Task
+    result: Any = None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def check_engine(engine: str, num_gpus: float = 0.0) -> None:
+    """One-line errors for an unknown engine, a GPU request the local pool cannot honour, or a missing Ray."""
+    if engine not in ENGINES:
+        raise ValueError(f"--engine {engine!r}: allowed values are {', '.join(ENGINES)}")
+    if not num_gpus >= 0:
+        raise ValueError(f"--num-gpus {num_gpus!r}: a number >= 0 (GPUs per task)")
+    if engine == "local" and num_gpus > 0:
+        raise ValueError("--num-gpus: only the ray engine places tasks on GPUs; add --engine ray")
+    if engine == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ValueError(f"--engine ray: {RAY_INSTALL_HINT}") from None
+
+
+def run_tasks(tasks: Sequence[Task], engine: str = "local", workers: int | None = None, address: str | None = None,
+              num_gpus: float = 0.0, retries: int = 1, progress: bool = True, desc: str = "tasks"
+              ) -> Iterator[Outcome]:
+    """Run every task on ``engine``; yield an :class:`Outcome` per task as it finishes (in no set order)."""
+    check_engine(engine, num_gpus)
+    workers = workers or os.cpu_count() or 1
+    outcomes = (_run_local(tasks, workers, retries) if engine == "local"
+                else _run_ray(tasks, workers, address, num_gpus, retries))
+    if progress:
+        from tqdm.auto import tqdm
+
+        outcomes = tqdm(outcomes, total=len(tasks), desc=desc, unit="task")
+    yield from outcomes
+
+
+def _describe(error: BaseException) -> str:
+    """The last line of an error's traceback: its type and message."""
+    return traceback.format_exception_only(type(error), error)[-1].strip()
+
+
+def _run_local(tasks: Sequence[Task], workers: int, retries: int) -> Iterator[Outcome]:
+    attempts = [0] * len(tasks)
+    pending = list(range(len(tasks)))
+    while pending:
+        again = []
+        # A worker that dies (killed, out of memory) breaks the whole pool: every task it had in flight
+        # fails with BrokenProcessPool and is resubmitted, within its retries, on a fresh pool.
+        with ProcessPoolExecutor(max_workers=min(workers, len(pending))) as pool:
+            futures = {pool.submit(tasks[i].function, *tasks[i].args): i for i in pending}
+            for future in as_completed(futures):
+                i = futures[future]
+                try:
+                    result = future.result()
+                except Exception as error:  # BrokenProcessPool too
+                    attempts[i] += 1
+                    if attempts[i] <= retries:
+                        again.append(i)
+                    else:
+                        yield Outcome(tasks[i], error=_describe(error))
+                    continue
+                yield Outcome(tasks[i], result)
+        pending = again
+
+
+def _run_ray(tasks: Sequence[Task], workers: int, address: str | None, num_gpus: float,
+             retries: int) -> Iterator[Outcome]:
+    import ray
+
+    started = False
+    if not ray.is_initialized():
+        address = address or os.environ.get("RAY_ADDRESS")
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        started = True
+    _ship_by_value({task.function for task in tasks})
+    try:
+        # max_retries: a lost task (its worker or node died); retry_exceptions: a task that raised.
+        remotes = {function: ray.remote(num_cpus=1, num_gpus=num_gpus, max_retries=retries, retry_exceptions=True)(
+            function) for function in {task.function for task in tasks}}
+        refs = {remotes[task.function].options(name=task.name).remote(*task.args): task for task in tasks}
+        while refs:
+            done, _ = ray.wait(list(refs), num_returns=1)
+            for ref in done:
+                task = refs.pop(ref)
+                try:
+                    yield Outcome(task, ray.get(ref))
+                except ray.exceptions.RayTaskError as error:
+                    yield Outcome(task, error=_describe(error.as_instanceof_cause()))
+                except ray.exceptions.RayError as error:  # lost worker or node, after its retries
+                    yield Outcome(task, error=_describe(error).splitlines()[0])
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _ship_by_value(functions: set[Callable[..., Any]]) -> None:
+    """Functions from scripts (``benchmarks/*.py``, not installed) travel to Ray workers by value.
+
+    Ray pickles a function by reference to its module, which a worker on another node (or one started
+    outside this source tree) cannot import unless that module is installed; ``sb3_murppo`` and ``envs``
+    are (every node needs ``pip install sb3-murppo``), the scripts are not.
+    """
+    import sys
+
+    from ray import cloudpickle
+
+    for function in functions:
+        module = sys.modules.get(function.__module__)
+        if module is not None and function.__module__ != "__main__" and not function.__module__.startswith(
+                ("sb3_murppo", "envs")):
+            cloudpickle.register_pickle_by_value(module)
+
+
+__all__ = ["ENGINES", "RAY_INSTALL_HINT", "Outcome", "Task", "check_engine", "run_tasks"]
