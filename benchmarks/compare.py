@@ -2,11 +2,19 @@
 
     python benchmarks/compare.py [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
                                  [--out results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
+                                 [--engine local|ray [--address ADDRESS] [--num-gpus G]]
 
 Every run trains one algorithm from its ``hyperparams/<algo>.yml`` (key ``RadiationSearch-v0``)
 for ``--episodes`` training episodes of T steps (``n_timesteps = episodes × T × m``), with
-seed s for s in 0..seeds-1; runs execute in parallel processes (``--workers``, default the
-core count, one torch thread each). Written to ``--out``:
+seed s for s in 0..seeds-1. Every training run and every final evaluation is one task of
+``--engine`` (``sb3_murppo.engines``): ``local``, parallel processes (``--workers``, default the
+core count, one torch thread each), or ``ray``, one Ray task each (one CPU, ``--num-gpus``) on
+the cluster at ``--address`` / ``$RAY_ADDRESS`` or on a local Ray instance. Both give the same
+numbers for the same seeds. A task that fails is retried once, then reported by name; the other
+runs go on, their results are written, and the exit status is 1. Every finished run is kept in
+``--out`` (``runs/<run>_seed<s>.json`` and ``models/<run>_seed<s>.zip``): rerunning the same
+command trains only the runs that are missing (a run there with other settings is an error).
+Written to ``--out``:
 
 * ``curves.csv``: per training episode of every run: localization rate, team and per-UAV reward;
 * ``kl.csv``: per update of every run: approx KL per UAV (Figure 8);
@@ -340,7 +348,7 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
 
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import atomic_write
-    from sb3_murppo.engines import ENGINES, Task, check_engine, run_tasks
+    from sb3_murppo.engines import Task, add_engine_arguments, check_engine_arguments, run_tasks
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
@@ -350,11 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=200)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="local processes (engine local), CPUs of the local Ray instance (engine ray, no address)")
-    parser.add_argument("--engine", default="local", choices=ENGINES,
-                        help="local: a process pool (default); ray: one Ray task per run and per evaluation")
-    parser.add_argument("--address", default=None,
-                        help="engine ray: the cluster to join (default $RAY_ADDRESS; neither: a local Ray instance)")
-    parser.add_argument("--num-gpus", type=float, default=0.0, help="engine ray: GPUs per task (default 0)")
+    add_engine_arguments(parser)
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
     parser.add_argument("--ablation", action="store_true", help="also MURPPO with each ingredient off")
     parser.add_argument("--legacy", action="store_true", help="also MURPPO as before docs/model.md §9.4")
@@ -366,12 +370,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.episodes < 1 or args.eval_episodes < 1 or args.workers < 1:
         parser.error("--seeds, --episodes, --eval-episodes and --workers must be >= 1")
-    if args.address is not None and args.engine != "ray":
-        parser.error("--address: only the ray engine joins a cluster; add --engine ray")
-    try:
-        check_engine(args.engine, args.num_gpus)
-    except ValueError as error:
-        parser.error(str(error))
+    check_engine_arguments(parser, args)
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]

@@ -1,10 +1,12 @@
 """Evaluate policies on the frozen test grid (sb3_murppo.protocol): scores.json, summary.md, figures.
 
     python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full|presets --episodes N --out DIR [--workers N]
+                                  [--engine local|ray [--address ADDRESS] [--num-gpus G]]
 
 POLICY: ``random``, ``sweep``, ``oracle``, a model ``.zip``, a run folder, or ``NAME=PATH[,PATH...]``
 (several seeds' models as the runs of one policy). random and oracle always run: they are the
-normalization's floor and ceiling.
+normalization's floor and ceiling. Every (cell, policy, run, mode) is one task on ``--engine``
+(``sb3_murppo.engines``): a local process pool by default, or Ray tasks on a cluster.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo import protocol
+    from sb3_murppo.engines import add_engine_arguments, check_engine_arguments
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policies", nargs="+", metavar="POLICY")
@@ -29,12 +32,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=50, help="fixed episodes per cell")
     parser.add_argument("--out", type=str, required=True, help="output folder")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    add_engine_arguments(parser)
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes {args.episodes}: an integer >= 1")
     if args.workers < 1:
         parser.error(f"--workers {args.workers}: an integer >= 1")
+    check_engine_arguments(parser, args)
     try:
         policies = [protocol.parse_policy(p) for p in args.policies]
         for spec in policies:
@@ -51,7 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as error:
         parser.error(f"--out {args.out}: cannot write there ({error.strerror})")
     start = time.perf_counter()
-    evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers)
+    evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
+                                   engine=args.engine, address=args.address, num_gpus=args.num_gpus)
     command = "python benchmarks/evaluate.py " + " ".join(argv if argv is not None else sys.argv[1:])
     result = protocol.write_outputs(evaluation, out, command=command, elapsed=time.perf_counter() - start,
                                     plots=not args.no_plots)

@@ -68,6 +68,26 @@ def check_engine(engine: str, num_gpus: float = 0.0) -> None:
             raise ValueError(f"--engine ray: {RAY_INSTALL_HINT}") from None
 
 
+def add_engine_arguments(parser) -> None:
+    """``--engine``, ``--address`` and ``--num-gpus``, as every script with a batch of tasks takes them."""
+    parser.add_argument("--engine", default="local", choices=ENGINES,
+                        help="local: a process pool of --workers (default); ray: one Ray task per unit of work")
+    parser.add_argument("--address", default=None,
+                        help="engine ray: the cluster to join (default $RAY_ADDRESS; neither: a local Ray instance "
+                             "with --workers CPUs)")
+    parser.add_argument("--num-gpus", type=float, default=0.0, help="engine ray: GPUs per task (default 0)")
+
+
+def check_engine_arguments(parser, args) -> None:
+    """``parser.error`` (one line, exit 2) for engine flags that cannot work, before any work starts."""
+    if args.address is not None and args.engine != "ray":
+        parser.error("--address: only the ray engine joins a cluster; add --engine ray")
+    try:
+        check_engine(args.engine, args.num_gpus)
+    except ValueError as error:
+        parser.error(str(error))
+
+
 def run_tasks(tasks: Sequence[Task], engine: str = "local", workers: int | None = None, address: str | None = None,
               num_gpus: float = 0.0, retries: int = 1, progress: bool = True, desc: str = "tasks"
               ) -> Iterator[Outcome]:
@@ -163,4 +183,5 @@ def _ship_by_value(functions: set[Callable[..., Any]]) -> None:
             cloudpickle.register_pickle_by_value(module)
 
 
-__all__ = ["ENGINES", "RAY_INSTALL_HINT", "Outcome", "Task", "check_engine", "run_tasks"]
+__all__ = ["ENGINES", "RAY_INSTALL_HINT", "Outcome", "Task", "add_engine_arguments", "check_engine",
+           "check_engine_arguments", "run_tasks"]

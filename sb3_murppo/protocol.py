@@ -306,8 +306,9 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
                 continue
             for mode in spec.modes:
                 for run, path in enumerate(spec.paths or (None,)):
+                    # an absolute model path: a Ray worker does not run in this folder
                     task = Task(f"evaluate {spec.name}/{mode} run {run} on {cell.name}", _episode_rows,
-                                ((cell, spec.name, path, mode, episodes),))
+                                ((cell, spec.name, path and str(Path(path).resolve()), mode, episodes),))
                     tasks.append(task)
                     keys[task.name] = (cell.name, f"{spec.name}/{mode}", run)
     rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in cells}

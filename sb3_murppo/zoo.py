@@ -16,14 +16,17 @@ parts that must know about teams replaced:
 from __future__ import annotations
 
 import functools
+import hashlib
 import inspect
 import os
 import signal
+import socket
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import optuna
 import rl_zoo3
 from rl_zoo3 import hyperparams_opt
@@ -35,6 +38,7 @@ from torch import nn
 import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.callbacks import TeamEvalCallback
+from sb3_murppo.common.evaluation import evaluate_team, model_policy
 
 
 def hyperparams_path(algo: str, learned: bool = False) -> Path:
@@ -150,16 +154,35 @@ class TeamTrialEvalCallback(TeamEvalCallback):
         return True
 
 
+OBJECTIVE_BATCHES = 3
+"""Evaluation batches (of ``--eval-episodes`` episodes) that a finished trial's objective averages."""
+
+
+def worker_sampler_seed(seed: int) -> int:
+    """A sampler seed of this worker's own: the training seed mixed with the host name and process id.
+
+    Several ``train.py -optimize`` workers on one study then draw different parameters even with the same
+    ``--seed``; ``--sampler-seed`` gives a fixed one instead (one worker, reproducible).
+    """
+    digest = hashlib.sha256(f"{seed}:{socket.gethostname()}:{os.getpid()}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
 class TeamExperimentManager(ExperimentManager):
     """rl-zoo3's ExperimentManager for the per-agent radiation-search vec env (module docstring)."""
 
-    def __init__(self, *args: Any, **kwargs: Any):
+    def __init__(self, *args: Any, sampler_seed: int | None = None, objective_batches: int = OBJECTIVE_BATCHES,
+                 **kwargs: Any):
         register()
         algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
         if kwargs.get("config") is None:
             kwargs["config"] = str(hyperparams_path(algo))
+        if not isinstance(objective_batches, int) or objective_batches < 1:
+            raise ValueError(f"--objective-batches {objective_batches!r}: an integer >= 1")
         super().__init__(*args, **kwargs)
         self._cli_env_kwargs = dict(self.env_kwargs)  # the command line's, before the YAML is read
+        self.sampler_seed = worker_sampler_seed(self.seed) if sampler_seed is None else sampler_seed
+        self.objective_batches = objective_batches
 
     # ------------------------------------------------------------- config
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -282,8 +305,32 @@ class TeamExperimentManager(ExperimentManager):
                                                    deterministic=True, verbose=self.verbose))
 
     # ------------------------------------------------------------- Optuna
+    def _create_sampler(self, sampler_method: str) -> optuna.samplers.BaseSampler:
+        """rl-zoo3's sampler, seeded with this worker's ``sampler_seed`` instead of the training ``--seed``.
+
+        Workers of one study that share ``--seed`` would otherwise draw the same parameters (TPE's start-up
+        trials and the random sampler are seeded draws) and spend the study's trials on duplicates.
+        """
+        seed, self.seed = self.seed, self.sampler_seed
+        try:
+            sampler = super()._create_sampler(sampler_method)
+        finally:
+            self.seed = seed
+        if self.verbose > 0:
+            print(f"Sampler seed: {self.sampler_seed} (this worker's; --sampler-seed fixes it)")
+        return sampler
+
     def objective(self, trial: optuna.Trial) -> float:
-        """rl-zoo3's objective with the team evaluation: maximize the evaluation localization rate."""
+        """rl-zoo3's objective with the team evaluation: maximize the evaluation localization rate.
+
+        Intermediate evaluations (``--n-evaluations``, ``--eval-episodes`` each) feed the pruner; the value
+        of a trial that ran to the end is the final model's mean greedy localization rate over
+        ``objective_batches`` batches of ``--eval-episodes`` episodes, each batch on its own episode seeds,
+        so that one lucky batch does not pick the winner. The batch rates, the sampler seed and the worker
+        are stored as the trial's user attributes.
+        """
+        trial.set_user_attr("sampler_seed", self.sampler_seed)
+        trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
         kwargs = self._hyperparams.copy()
         kwargs.update(SAMPLERS[self.algo](trial, self.n_actions, self.n_envs, {}))
         env = self.create_envs(self.n_envs, no_log=True)
@@ -301,9 +348,15 @@ class TeamExperimentManager(ExperimentManager):
             env.close()
         if callback.is_pruned:
             raise optuna.exceptions.TrialPruned()
-        if callback.last_metrics is None:  # the budget ended before the first evaluation
-            callback.evaluate()
-        return float(callback.last_metrics["localization_rate"])
+        eval_env = self._eval_env()
+        metrics = evaluate_team(eval_env, model_policy(model, eval_env, deterministic=True),
+                                self.n_eval_episodes * self.objective_batches, seed=callback.eval_seed)
+        rates = [e["localization_rate"] for e in metrics["episodes"]]
+        batches = [float(np.mean(rates[b * self.n_eval_episodes:(b + 1) * self.n_eval_episodes]))
+                   for b in range(self.objective_batches)]
+        trial.set_user_attr("objective_batch_rates", batches)
+        return float(np.mean(batches))
 
 
-__all__ = ["SAMPLERS", "CheckedStoreDict", "TeamExperimentManager", "hyperparams_path", "register"]
+__all__ = ["OBJECTIVE_BATCHES", "SAMPLERS", "CheckedStoreDict", "TeamExperimentManager", "hyperparams_path", "register",
+           "worker_sampler_seed"]

@@ -98,6 +98,34 @@ def test_optimize_two_tiny_trials(tmp_path):
     assert list((tmp_path / "murppo").glob("report_*.csv"))
 
 
+def test_two_workers_share_one_journal_study(tmp_path):
+    """Two ``train.py -optimize`` workers with the same ``--seed`` on one journal file: four distinct trials,
+    two sampler seeds, and each value the mean of its objective batches."""
+    import optuna
+
+    journal = str(tmp_path / "study.log")
+    command = ["--algo", "murppo", "--scenario", "easy", "-n", "1200", "--seed", "0", "-optimize", "--n-trials",
+               "2", "--n-evaluations", "1", "--eval-episodes", "2", "--sampler", "random", "--verbose", "1",
+               "--env-kwargs", "max_steps:20", "--storage", journal, "--study-name", "shared"]
+    workers = [subprocess.Popen([sys.executable, str(ROOT / "train.py"), *command, "-f", str(tmp_path / f"w{i}")],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=ENV)
+               for i in range(2)]
+    for worker in workers:
+        out, err = worker.communicate(timeout=600)
+        assert worker.returncode == 0, out[-2000:] + err[-2000:]
+    study = optuna.load_study(study_name="shared", storage=optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(journal)))
+    trials = study.trials
+    assert sorted(t.number for t in trials) == [0, 1, 2, 3]
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+    assert len({tuple(sorted(t.params.items())) for t in trials}) == 4  # no trial drawn twice
+    assert len({t.user_attrs["sampler_seed"] for t in trials}) == 2  # one sampler seed per worker
+    assert len({t.user_attrs["worker"] for t in trials}) == 2
+    for t in trials:
+        batches = t.user_attrs["objective_batch_rates"]
+        assert len(batches) == 3 and t.value == pytest.approx(sum(batches) / 3)
+
+
 def test_train_progress_and_tensorboard(tmp_path):
     run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
            "--eval-freq", "-1", "--progress", "-tb", str(tmp_path / "tb"), "--verbose", "0")

@@ -22,7 +22,7 @@ from stable_baselines3.common.utils import set_random_seed
 
 import envs
 from sb3_murppo import ALGOS
-from sb3_murppo.zoo import CheckedStoreDict
+from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,8 +61,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pruner", type=str, default="median", choices=["halving", "median", "none"])
     parser.add_argument("--n-startup-trials", type=int, default=10)
     parser.add_argument("--n-evaluations", type=int, default=None, help="evaluations per trial for pruning")
-    parser.add_argument("--storage", type=str, default=None)
+    parser.add_argument("--storage", type=str, default=None,
+                        help="shared Optuna storage: a journal file (*.log) or an RDB URL (sqlite:///..., "
+                             "postgresql://...); several -optimize workers on one --study-name share its trials")
     parser.add_argument("--study-name", type=str, default=None)
+    parser.add_argument("--sampler-seed", type=int, default=None,
+                        help="seed of this worker's Optuna sampler (default: from --seed, the host and the "
+                             "process id, so that workers of one study draw different trials)")
+    parser.add_argument("--objective-batches", type=int, default=None,
+                        help=f"evaluation batches of --eval-episodes episodes averaged into a trial's value "
+                             f"(default {OBJECTIVE_BATCHES})")
     parser.add_argument("--optimization-log-path", type=str, default=None)
     parser.add_argument("--optim-plots", action="store_true", default=False,
                         help="write Optuna's plots (needs plotly)")
@@ -96,6 +104,12 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"-conf/--conf-file {args.conf_file}: no such YAML file"
     if args.n_trials < 1:
         return f"--n-trials {args.n_trials}: an integer >= 1"
+    if args.objective_batches is not None and args.objective_batches < 1:
+        return f"--objective-batches {args.objective_batches}: an integer >= 1"
+    if args.storage is not None and args.study_name is None:
+        return f"--storage {args.storage}: a shared study needs --study-name"
+    if args.sampler_seed is not None and not 0 <= args.sampler_seed < 2**32:
+        return f"--sampler-seed {args.sampler_seed}: an integer in [0, 2**32)"
     return None
 
 
@@ -136,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         uuid_str=f"_{uuid.uuid4()}" if args.uuid else "", seed=args.seed, log_interval=args.log_interval,
         verbose=args.verbose, no_optim_plots=not args.optim_plots, device=args.device,
         show_progress=args.progress, trial_id=args.trial_id, config=args.conf_file,
+        sampler_seed=args.sampler_seed, objective_batches=args.objective_batches or OBJECTIVE_BATCHES,
     )
     try:
         results = manager.setup_experiment()

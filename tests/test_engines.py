@@ -1,0 +1,158 @@
+"""The task engines (``sb3_murppo.engines``): local pool and Ray give the same results, retry once, report
+failures by name; ``benchmarks/compare.py`` on Ray equals the local engine, keeps partial results and resumes."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from benchmarks import compare as compare_script
+from sb3_murppo.engines import Task, check_engine, run_tasks
+
+ROOT = Path(__file__).resolve().parent.parent
+TRAIN_ONE = compare_script.train_one  # before any test replaces it
+# A tiny comparison: two algorithms, two seeds, two training and two evaluation episodes.
+TINY_COMPARE = ["--seeds", "2", "--episodes", "2", "--eval-episodes", "2", "--workers", "2", "--scenario", "easy",
+                "--algos", "murppo", "mappo"]
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def fail_always(marker: str) -> None:
+    """Raises on every attempt; each attempt leaves a line in ``marker``."""
+    with open(marker, "a") as f:
+        f.write("attempt\n")
+    raise RuntimeError("the emitter is on fire")
+
+
+def die_once(marker: str) -> str:
+    """The first attempt kills its worker process (a lost task); the retry succeeds."""
+    if not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    return "survived"
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray instance started by the test; the engine uses it and leaves it running."""
+    ray = pytest.importorskip("ray", reason='the ray engine needs pip install "sb3-murppo[distributed]"')
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def outcomes(tasks, engine):
+    return {o.task.name: o for o in run_tasks(tasks, engine=engine, workers=2, progress=False)}
+
+
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_engines_run_retry_and_report_by_name(engine, tmp_path, request):
+    if engine == "ray":
+        request.getfixturevalue("local_ray")
+    tasks = [Task(f"square {x}", square, (x,)) for x in range(4)]
+    tasks.append(Task("doomed", fail_always, (str(tmp_path / "doomed"),)))
+    done = outcomes(tasks, engine)
+    assert {name: o.result for name, o in done.items() if name.startswith("square")} == {
+        f"square {x}": x * x for x in range(4)}
+    # a task that raises: tried twice (one retry), then reported by name with its error, the others unharmed
+    assert not done["doomed"].ok and "RuntimeError: the emitter is on fire" in done["doomed"].error
+    assert (tmp_path / "doomed").read_text().count("attempt") == 2
+    # a task whose worker died is run again and succeeds (alone: a dead worker breaks the local pool)
+    done = outcomes([Task("lost once", die_once, (str(tmp_path / "lost"),))], engine)
+    assert done["lost once"].ok and done["lost once"].result == "survived"
+
+
+def test_engine_arguments_are_checked():
+    with pytest.raises(ValueError, match="--engine 'dask': allowed values are local, ray"):
+        check_engine("dask")
+    with pytest.raises(ValueError, match="--num-gpus: only the ray engine"):
+        check_engine("local", num_gpus=1)
+    with pytest.raises(ValueError, match="--num-gpus -1"):
+        check_engine("ray", num_gpus=-1)
+
+
+def compare(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare.py"), *args], capture_output=True,
+                          text=True, timeout=600, cwd=ROOT)
+
+
+def without_timings(results_md: str) -> str:
+    """results.md less what depends on the machine's speed: the command line, the wall and train times."""
+    lines = [line for line in results_md.splitlines() if not line.startswith("Command:")]
+    lines = [re.sub(r"wall time [0-9.]+ min", "wall time", line) for line in lines]
+    return "\n".join(line.rsplit("|", 2)[0] if line.startswith("| murppo") or line.startswith("| mappo") else line
+                     for line in lines)
+
+
+def test_compare_on_ray_equals_local_and_resumes(local_ray, tmp_path):
+    """Same seeds, same numbers: every CSV and figure byte for byte, results.md but for its timings."""
+    local = tmp_path / "local"
+    result = compare(*TINY_COMPARE, "--out", str(local))
+    assert result.returncode == 0, result.stderr[-3000:]
+    on_ray = tmp_path / "ray"
+    assert compare_script.main([*TINY_COMPARE, "--out", str(on_ray), "--engine", "ray"]) == 0
+    for name in ("curves.csv", "kl.csv", "final_eval.csv", "figure6_rewards.png", "figure7_localization_rate.png",
+                 "figure8_kl.png", "figure5_snapshot.png"):
+        assert (local / name).read_bytes() == (on_ray / name).read_bytes(), name
+    assert without_timings((local / "results.md").read_text()) == without_timings((on_ray / "results.md").read_text())
+
+    # rerunning with the same --out trains nothing and writes the same results
+    models = {p.name: p.stat().st_mtime_ns for p in (on_ray / "models").glob("*.zip")}
+    assert len(models) == 4
+    final_eval = (on_ray / "final_eval.csv").read_bytes()
+    assert compare_script.main([*TINY_COMPARE, "--out", str(on_ray), "--engine", "ray", "--no-plots"]) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in (on_ray / "models").glob("*.zip")} == models
+    assert (on_ray / "final_eval.csv").read_bytes() == final_eval
+
+
+def train_or_fail(run, algo, overrides, seed, *rest):
+    """compare.py's training task, failing for MAPPO seed 1 while ``FAIL_MARKER`` exists."""
+    if algo == "mappo" and seed == 1 and os.path.exists(os.environ["FAIL_MARKER"]):
+        raise RuntimeError("node lost its disk")
+    return TRAIN_ONE(run, algo, overrides, seed, *rest)
+
+
+def test_compare_keeps_partial_results_and_trains_only_the_missing_run(tmp_path, monkeypatch, capsys):
+    marker = tmp_path / "fail"
+    marker.touch()
+    monkeypatch.setenv("FAIL_MARKER", str(marker))
+    monkeypatch.setattr(compare_script, "train_one", train_or_fail)
+    out = tmp_path / "out"
+    assert compare_script.main([*TINY_COMPARE, "--out", str(out), "--no-plots"]) == 1
+    err = capsys.readouterr().err
+    assert "train mappo seed 1 failed after a retry: RuntimeError: node lost its disk" in err
+    results = (out / "results.md").read_text()
+    assert "- train mappo seed 1: RuntimeError: node lost its disk" in results
+    assert sorted(p.name for p in (out / "runs").glob("*.json")) == [
+        "mappo_seed0.json", "murppo_seed0.json", "murppo_seed1.json"]
+    kept = {p.name: p.stat().st_mtime_ns for p in (out / "models").glob("*.zip")}
+
+    marker.unlink()  # the cause is gone: the rerun trains the missing run only
+    assert compare_script.main([*TINY_COMPARE, "--out", str(out), "--no-plots"]) == 0
+    assert "Reusing 3 finished run(s)" in capsys.readouterr().out
+    now = {p.name: p.stat().st_mtime_ns for p in (out / "models").glob("*.zip")}
+    assert {name: now[name] for name in kept} == kept and "mappo_seed1.zip" in now
+    assert "Missing" not in (out / "results.md").read_text()
+
+    # the same --out with other settings is refused before any work, naming what changed
+    with pytest.raises(SystemExit):
+        compare_script.main([*TINY_COMPARE[:3], "3", *TINY_COMPARE[4:], "--out", str(out)])
+    assert "trained with other settings (episodes)" in capsys.readouterr().err
+
+
+def test_compare_rejects_engine_flags_before_any_work(tmp_path):
+    out = tmp_path / "never"
+    for args, message in ((["--engine", "spark"], "invalid choice: 'spark'"),
+                          (["--address", "auto"], "--address: only the ray engine"),
+                          (["--num-gpus", "1"], "--num-gpus: only the ray engine")):
+        result = compare(*TINY_COMPARE, "--out", str(out), *args)
+        assert result.returncode == 2 and message in result.stderr.strip().splitlines()[-1]
+    assert not out.exists()
