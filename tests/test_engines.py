@@ -156,3 +156,15 @@ def test_compare_rejects_engine_flags_before_any_work(tmp_path):
         result = compare(*TINY_COMPARE, "--out", str(out), *args)
         assert result.returncode == 2 and message in result.stderr.strip().splitlines()[-1]
     assert not out.exists()
+
+
+def test_ray_engine_without_ray_says_how_to_install_it(tmp_path):
+    """With Ray missing (hidden from the import system here), --engine ray names the extra to install."""
+    hide_ray = ("import runpy, sys; sys.modules['ray'] = None; sys.argv = sys.argv[1:]; "
+                "runpy.run_path(sys.argv[0], run_name='__main__')")
+    result = subprocess.run([sys.executable, "-c", hide_ray, str(ROOT / "benchmarks" / "compare.py"), *TINY_COMPARE,
+                             "--engine", "ray", "--out", str(tmp_path / "never")], capture_output=True, text=True,
+                            timeout=300, cwd=ROOT)
+    assert result.returncode == 2
+    assert 'pip install "sb3-murppo[distributed]"' in result.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "never").exists()
