@@ -221,7 +221,7 @@ def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[
 
 def write_outputs(out: Path, results: list[dict], finals: list[dict], references: list[dict], scenario: str,
                   seeds: int, eval_episodes: int, command: str, elapsed: float, failed: list[str] = ()) -> None:
-    from sb3_murppo.common.stats import mean_confidence_interval, paired_difference
+    from benchmarks.stats import mean_confidence_interval, paired_difference
     from sb3_murppo.protocol import EPISODE_SEED
 
     out.mkdir(parents=True, exist_ok=True)

@@ -48,7 +48,7 @@ def plot_curves(ax, per_seed: dict[int, np.ndarray], window: int, label: str, **
     curves = [smooth(v, window) for v in per_seed.values()]
     n = min(len(c) for c in curves)
     stacked = np.stack([c[:n] for c in curves])
-    from sb3_murppo.common.stats import mean_confidence_interval
+    from benchmarks.stats import mean_confidence_interval
 
     stats = [mean_confidence_interval(stacked[:, i]) for i in range(n)]
     mean = np.array([s[0] for s in stats])

@@ -9,13 +9,17 @@ scores. Prints mean ± 95 % confidence interval (t distribution over episodes).
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import numpy as np
 
-import envs
-from envs.reference_policies import make_reference_policy
-from sb3_murppo.common.evaluation import evaluate_team
-from sb3_murppo.common.stats import mean_confidence_interval
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # benchmarks/ is not installed
+
+import envs  # noqa: E402
+from benchmarks.stats import mean_confidence_interval  # noqa: E402
+from envs.reference_policies import make_reference_policy  # noqa: E402
+from sb3_murppo.common.evaluation import evaluate_team  # noqa: E402
 
 
 def main() -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.contract import SECTOR_HALF_ANGLE
+from envs.contract import SECTOR_HALF_ANGLE, TEAM_SIZE_ALLOWED, is_team_size
 
 # An area is (x_min, y_min, x_max, y_max) in metres.
 Area = tuple[float, float, float, float]
@@ -159,7 +159,7 @@ class RadiationSearchConfig:
 
         need(isinstance(self.map_width, int) and self.map_width > 0, "map_width", "a positive integer")
         need(isinstance(self.map_height, int) and self.map_height > 0, "map_height", "a positive integer")
-        need(isinstance(self.n_uavs, int) and self.n_uavs >= 1, "n_uavs", "an integer >= 1")
+        need(is_team_size(self.n_uavs), "n_uavs", TEAM_SIZE_ALLOWED)
         need(0.0 <= self.obstacle_density < 1.0, "obstacle_density", "a fraction in [0, 1)")
         need(self.d_max > 1.0, "d_max", "a distance > 1 m")
         need(self.frequency_hz > 0, "frequency_hz", "a positive frequency in Hz")

@@ -15,6 +15,22 @@ import math
 
 import numpy as np
 
+# --- The team (docs/model.md §2): m UAVs, one name everywhere: n_uavs ---
+TEAM_SIZE_ALLOWED = "an integer >= 1"
+
+
+def is_team_size(n_uavs: object) -> bool:
+    """Whether ``n_uavs`` is a valid team size m (env config, vec env, algorithms and policies use this)."""
+    return isinstance(n_uavs, (int, np.integer)) and not isinstance(n_uavs, bool) and n_uavs >= 1
+
+
+def check_team_size(n_uavs: object) -> int:
+    """``n_uavs`` as an int, or a ``ValueError`` naming it and what is allowed."""
+    if not is_team_size(n_uavs):
+        raise ValueError(f"n_uavs={n_uavs!r} is invalid: {TEAM_SIZE_ALLOWED}")
+    return int(n_uavs)
+
+
 # --- Actions (docs/model.md §3): MultiDiscrete([N_MOVES, N_SCANS]) = (move, scan) ---
 N_HEADINGS = 8
 """Compass headings of the moves and of the scan sectors: k = 1..8 is (k − 1) · 360° / 8, counter-clockwise from +x."""

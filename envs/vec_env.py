@@ -124,7 +124,7 @@ class RadiationSearchVecEnv(VecEnv):
             raise ValueError(f"num_cpus={num_cpus!r} is invalid: an integer >= 0")
         probe = RadiationSearchEnv(render_mode=render_mode, **env_kwargs)  # validates kwargs here, once
         self.config = probe.config
-        self.n_agents = probe.config.n_uavs
+        self.n_uavs = probe.config.n_uavs
         self.n_copies = n_envs
         self.possible_agents = list(probe.possible_agents)
         self.state_space = probe.state_space
@@ -138,14 +138,14 @@ class RadiationSearchVecEnv(VecEnv):
             chunks = [_ChunkFactory(kwargs, min(per_cpu, n_envs - start), start)
                       for start in range(0, n_envs, per_cpu)]
             self.venv = ProcConcatVec(chunks, probe.observation_space(probe.possible_agents[0]),
-                                      probe.action_space(probe.possible_agents[0]), n_envs * self.n_agents,
+                                      probe.action_space(probe.possible_agents[0]), n_envs * self.n_uavs,
                                       probe.metadata)
             self._local = False
         self.render_mode = render_mode
-        super().__init__(n_envs * self.n_agents, probe.observation_space(self.possible_agents[0]),
+        super().__init__(n_envs * self.n_uavs, probe.observation_space(self.possible_agents[0]),
                          probe.action_space(self.possible_agents[0]))
-        self.agent_index = np.tile(np.arange(self.n_agents), n_envs)
-        self.copy_index = np.repeat(np.arange(n_envs), self.n_agents)
+        self.agent_index = np.tile(np.arange(self.n_uavs), n_envs)
+        self.copy_index = np.repeat(np.arange(n_envs), self.n_uavs)
         self._copy_seed: int | None = None
         self._pending_seed = False
         self._was_reset = False
@@ -180,7 +180,7 @@ class RadiationSearchVecEnv(VecEnv):
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape (num_envs, 2) = ({self.num_envs}, 2) for "
-                             f"{self.n_copies} copies x {self.n_agents} UAVs, got {actions.shape}")
+                             f"{self.n_copies} copies x {self.n_uavs} UAVs, got {actions.shape}")
         if actions.dtype.kind not in "iu":
             raise TypeError(f"actions must be integers (MultiDiscrete([9, 9])), got dtype {actions.dtype}")
         self.venv.step_async(actions)
@@ -241,7 +241,7 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
     :param num_cpus: worker processes for the copies (0 or 1: in-process).
     :param monitor: wrap in SB3's ``VecMonitor`` (episode return/length in infos).
     :param env_kwargs: ``scenario=``, ``render_mode=`` and any :class:`RadiationSearchConfig` field.
-    :returns: the vector env; ``venv.agent_index``, ``venv.copy_index``, ``venv.n_agents`` describe the slots.
+    :returns: the vector env; ``venv.agent_index``, ``venv.copy_index``, ``venv.n_uavs`` describe the slots.
     """
     venv = RadiationSearchVecEnv(n_envs=n_envs, num_cpus=num_cpus, **env_kwargs)
     if seed is not None:

@@ -180,8 +180,10 @@ def saved_team_size(path: str) -> int:
     """The team size a saved model acts for (read from the zip, without building the model)."""
     from stable_baselines3.common.save_util import load_from_zip_file
 
+    from sb3_murppo.common.model_files import saved_team_size as team_size_of
+
     data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
-    return int(data["n_agents"])
+    return team_size_of(data)
 
 
 def load_model(path: str):
@@ -213,7 +215,7 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | 
         policy = make_reference_policy(policy_name, env, **({"seed": 0} if policy_name == "random" else {}))
     else:
         model = load_model(path)
-        if model.n_agents != cell.n_uavs:
+        if model.n_uavs != cell.n_uavs:
             return None  # a model has one network per UAV of its training team
         policy = model_policy(model, env, deterministic=mode == "greedy")
     # Sampled actions: the same draws whichever worker runs the task and whatever it ran before. Seeded

@@ -248,7 +248,7 @@ class TeamExperimentManager(ExperimentManager):
         return (processed, *rest)
 
     @property
-    def n_agents(self) -> int:
+    def n_uavs(self) -> int:
         return envs.make_config(**self.env_kwargs).n_uavs
 
     # ------------------------------------------------------------ training
@@ -288,7 +288,7 @@ class TeamExperimentManager(ExperimentManager):
         return envs.RadiationSearchEnv(**self.eval_env_kwargs)
 
     def create_callbacks(self) -> None:
-        per_step = self.n_envs * self.n_agents  # SB3 timesteps per vec-env step
+        per_step = self.n_envs * self.n_uavs  # SB3 timesteps per vec-env step
         if self.show_progress:
             self.callbacks.append(ProgressBarCallback())
         if self.save_freq > 0:
@@ -335,7 +335,7 @@ class TeamExperimentManager(ExperimentManager):
         kwargs.update(SAMPLERS[self.algo](trial, self.n_actions, self.n_envs, {}))
         env = self.create_envs(self.n_envs, no_log=True)
         model = ALGOS[self.algo](env=env, tensorboard_log=None, seed=None, verbose=0, device=self.device, **kwargs)
-        per_step = self.n_envs * self.n_agents
+        per_step = self.n_envs * self.n_uavs
         eval_freq = max(int(self.n_timesteps / self.n_evaluations) // per_step, 1)
         callback = TeamTrialEvalCallback(self._eval_env(), trial, eval_freq=eval_freq,
                                          n_eval_episodes=self.n_eval_episodes)

@@ -14,13 +14,13 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 
 class TeamIdentityVecEnv(VecEnv):
-    def __init__(self, n_agents: int = 3, n_copies: int = 2, episode_length: int = 10, obs_size: int = 9,
+    def __init__(self, n_uavs: int = 3, n_copies: int = 2, episode_length: int = 10, obs_size: int = 9,
                  seed: int = 0):
-        self.n_agents, self.n_copies, self.episode_length = n_agents, n_copies, episode_length
+        self.n_uavs, self.n_copies, self.episode_length = n_uavs, n_copies, episode_length
         self.render_mode = None
-        super().__init__(n_agents * n_copies, spaces.Box(0.0, 1.0, (obs_size,), np.float32),
+        super().__init__(n_uavs * n_copies, spaces.Box(0.0, 1.0, (obs_size,), np.float32),
                          spaces.MultiDiscrete([9, 9]))
-        self.agent_index = np.tile(np.arange(n_agents), n_copies)
+        self.agent_index = np.tile(np.arange(n_uavs), n_copies)
         self.rng = np.random.default_rng(seed)
         self.t = 0
 

@@ -17,10 +17,10 @@ def test_algorithm_registry():
 
 
 def test_ippo_is_murppo_without_its_ingredients():
-    model = IPPO("MlpPolicy", make_identity_env(n_agents=3, n_copies=1), n_steps=20, batch_size=20)
+    model = IPPO("MlpPolicy", make_identity_env(n_uavs=3, n_copies=1), n_steps=20, batch_size=20)
     assert not model.separate_clip and not model.epsilon_greedy and not model.policy.detection_hold
     assert model.critic_learning_rate is None and model.exploration_rate == 0.0
-    switched = IPPO("MlpPolicy", make_identity_env(n_agents=3, n_copies=1), separate_clip=True, n_steps=20,
+    switched = IPPO("MlpPolicy", make_identity_env(n_uavs=3, n_copies=1), separate_clip=True, n_steps=20,
                     batch_size=20)
     assert switched.separate_clip
 
@@ -33,10 +33,10 @@ def test_ippo_is_murppo_without_its_ingredients():
                  use_rms_prop=False, normalize_advantage=True), 30_000),
 ])
 def test_baselines_learn_known_answer_env(cls, kwargs, steps):
-    env = make_identity_env(n_agents=3, n_copies=4, seed=1)
+    env = make_identity_env(n_uavs=3, n_copies=4, seed=1)
     model = cls("MlpPolicy", env, seed=1, policy_kwargs=dict(net_arch=[32, 32]), **kwargs)
     model.learn(steps)
-    accuracy = evaluate_identity(model, make_identity_env(n_agents=3, n_copies=4, seed=2))
+    accuracy = evaluate_identity(model, make_identity_env(n_uavs=3, n_copies=4, seed=2))
     assert accuracy > 0.9, (cls.__name__, accuracy)
 
 

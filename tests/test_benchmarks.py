@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_murppo.common.stats import mean_confidence_interval, paired_difference
+from benchmarks.stats import mean_confidence_interval, paired_difference
 
 ROOT = Path(__file__).resolve().parent.parent
 

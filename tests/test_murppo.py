@@ -17,7 +17,7 @@ from tests.team_identity_env import make_identity_env
 
 
 def tiny_model(env=None, **kwargs):
-    env = env if env is not None else make_identity_env(n_agents=3, n_copies=2)
+    env = env if env is not None else make_identity_env(n_uavs=3, n_copies=2)
     params = {"n_steps": 20, "batch_size": 20, "n_epochs": 2, "seed": 0}
     params.update(kwargs)
     return MURPPO("MlpPolicy", env, **params)
@@ -25,11 +25,11 @@ def tiny_model(env=None, **kwargs):
 
 # ----------------------------------------------------------------- learning
 def test_learns_known_answer_team_env():
-    env = make_identity_env(n_agents=3, n_copies=4, seed=1)
+    env = make_identity_env(n_uavs=3, n_copies=4, seed=1)
     model = MURPPO("MlpPolicy", env, learning_rate=3e-3, critic_learning_rate=3e-3, n_steps=32, batch_size=64,
                    n_epochs=4, exploration_decay=0.5, seed=1, policy_kwargs=dict(net_arch=[32, 32]))
     model.learn(12_000)
-    accuracy = evaluate_identity(model, make_identity_env(n_agents=3, n_copies=4, seed=2))
+    accuracy = evaluate_identity(model, make_identity_env(n_uavs=3, n_copies=4, seed=2))
     assert accuracy > 0.9, accuracy
 
 
@@ -124,7 +124,7 @@ def test_separate_learning_rates_and_clamped_schedule():
     ({"gamma": 1.5}, "gamma"),
     ({"target_kl": 0.01}, "target_kl"),
     ({"learning_rate": "fast"}, "learning_rate"),
-    ({"n_agents": 4}, "n_agents"),
+    ({"n_uavs": 4}, "n_uavs"),
     ({"policy_kwargs": {"net_arch": []}}, "net_arch"),
 ])
 def test_bad_constructor_arguments(kwargs, field):
@@ -147,7 +147,7 @@ def test_env_without_team_layout_is_rejected():
         def step(self, action):
             return np.zeros(9, np.float32), 0.0, False, False, {}
 
-    with pytest.raises(ValueError, match="n_agents"):
+    with pytest.raises(ValueError, match="n_uavs"):
         MURPPO("MlpPolicy", make_vec_env(Single, n_envs=3))
 
 
@@ -283,8 +283,8 @@ def test_per_uav_gradient_clipping_matches_torch_clip_on_each_uav():
 
 
 def test_uav0_update_independent_of_other_uavs_samples():
-    big = tiny_model(make_identity_env(n_agents=3, n_copies=2), seed=5)
-    small = tiny_model(make_identity_env(n_agents=1, n_copies=2), seed=5)
+    big = tiny_model(make_identity_env(n_uavs=3, n_copies=2), seed=5)
+    small = tiny_model(make_identity_env(n_uavs=1, n_copies=2), seed=5)
     big.learn(20 * 6)  # fills the buffer with a real rollout (and trains once)
     # copy UAV 0's networks and optimizer-free state into the one-UAV model
     with th.no_grad():
@@ -440,7 +440,7 @@ def test_save_load_round_trip(tmp_path):
     path = tmp_path / "model.zip"
     model.save(path)
     loaded = MURPPO.load(path, env=envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV))
-    assert loaded.n_agents == 3 and loaded.exploration_rate == model.exploration_rate
+    assert loaded.n_uavs == 3 and loaded.exploration_rate == model.exploration_rate
     assert loaded.policy_kwargs["net_arch"] == [16, 16] and loaded.policy.activation_fn is nn.ReLU
     assert loaded.critic_learning_rate == model.critic_learning_rate
     for p1, p2 in zip(model.policy.parameters(), loaded.policy.parameters()):
@@ -450,6 +450,36 @@ def test_save_load_round_trip(tmp_path):
     loaded.learn(120)  # and it keeps training
 
 
+def test_model_saved_with_the_old_team_size_name_loads(tmp_path):
+    """Files of sb3-murppo 0.1.0 stored the team size as ``n_agents`` (also in ``policy_kwargs``)."""
+    import json
+    import zipfile
+
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    model = tiny_model(venv)
+    model.save(tmp_path / "new.zip")
+    with zipfile.ZipFile(tmp_path / "new.zip") as new, zipfile.ZipFile(tmp_path / "old.zip", "w") as old:
+        for item in new.infolist():
+            content = new.read(item)
+            if item.filename == "data":
+                data = json.loads(content)
+                data["n_agents"] = data.pop("n_uavs")
+                plain = model.policy_kwargs.copy()
+                plain["n_agents"] = plain.pop("n_uavs")
+                from stable_baselines3.common.save_util import data_to_json
+
+                data["policy_kwargs"] = json.loads(data_to_json({"policy_kwargs": plain}))["policy_kwargs"]
+                content = json.dumps(data).encode()
+            old.writestr(item, content)
+    loaded = MURPPO.load(tmp_path / "old.zip", env=venv)
+    assert loaded.n_uavs == 3 and loaded.policy.n_uavs == 3
+    obs = venv.reset()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    from sb3_murppo import protocol
+
+    assert protocol.saved_team_size(str(tmp_path / "old.zip")) == 3
+
+
 def test_load_for_another_team_size_or_obs_size_raises(tmp_path):
     model = tiny_model(envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV))
     path = tmp_path / "m.zip"
@@ -457,7 +487,7 @@ def test_load_for_another_team_size_or_obs_size_raises(tmp_path):
     with pytest.raises(ValueError, match="n_uavs=3.*n_uavs=5"):
         MURPPO.load(path, env=envs.make_vec_env(n_envs=1, n_uavs=5, **TINY_ENV))
     with pytest.raises(ValueError, match="observations of shape"):
-        MURPPO.load(path, env=make_identity_env(n_agents=3, n_copies=1, obs_size=12))
+        MURPPO.load(path, env=make_identity_env(n_uavs=3, n_copies=1, obs_size=12))
     with pytest.raises(ValueError, match="n_uavs=3"):
         model.set_env(envs.make_vec_env(n_envs=1, n_uavs=4, **TINY_ENV))
 

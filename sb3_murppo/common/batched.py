@@ -20,17 +20,17 @@ from torch.nn import functional as F
 class BatchedLinear(nn.Module):
     """``m`` independent affine maps ``y_i = x_i W_i + b_i``; weight (m, in, out), bias (m, 1, out)."""
 
-    def __init__(self, n_agents: int, in_features: int, out_features: int, gain: float = math.sqrt(2.0)):
+    def __init__(self, n_uavs: int, in_features: int, out_features: int, gain: float = math.sqrt(2.0)):
         super().__init__()
-        self.n_agents, self.in_features, self.out_features = n_agents, in_features, out_features
-        self.weight = nn.Parameter(th.empty(n_agents, in_features, out_features))
-        self.bias = nn.Parameter(th.zeros(n_agents, 1, out_features))
+        self.n_uavs, self.in_features, self.out_features = n_uavs, in_features, out_features
+        self.weight = nn.Parameter(th.empty(n_uavs, in_features, out_features))
+        self.bias = nn.Parameter(th.zeros(n_uavs, 1, out_features))
         self.reset_parameters(gain)
 
     def reset_parameters(self, gain: float) -> None:
         """Orthogonal init per UAV with ``gain``, zero bias (SB3's ``ortho_init``)."""
         with th.no_grad():
-            for i in range(self.n_agents):  # once at construction: a loop is fine here
+            for i in range(self.n_uavs):  # once at construction: a loop is fine here
                 weight = th.empty(self.out_features, self.in_features)  # nn.Linear's layout
                 nn.init.orthogonal_(weight, gain=gain)
                 self.weight[i].copy_(weight.T)
@@ -45,17 +45,17 @@ class BatchedLinear(nn.Module):
         return th.baddbmm(self.bias, x, self.weight)
 
     def extra_repr(self) -> str:
-        return f"n_agents={self.n_agents}, in_features={self.in_features}, out_features={self.out_features}"
+        return f"n_uavs={self.n_uavs}, in_features={self.in_features}, out_features={self.out_features}"
 
 
 class BatchedLayerNorm(nn.Module):
     """LayerNorm over the feature dimension with a separate affine transform per UAV."""
 
-    def __init__(self, n_agents: int, features: int, eps: float = 1e-5):
+    def __init__(self, n_uavs: int, features: int, eps: float = 1e-5):
         super().__init__()
         self.features, self.eps = features, eps
-        self.weight = nn.Parameter(th.ones(n_agents, 1, features))
-        self.bias = nn.Parameter(th.zeros(n_agents, 1, features))
+        self.weight = nn.Parameter(th.ones(n_uavs, 1, features))
+        self.bias = nn.Parameter(th.zeros(n_uavs, 1, features))
 
     def forward(self, x: th.Tensor) -> th.Tensor:
         # bias + normalized · weight in one kernel (``F.layer_norm`` takes only one affine shared by the batch)
@@ -65,12 +65,12 @@ class BatchedLayerNorm(nn.Module):
 class BatchedTrunk(nn.Module):
     """``(Linear → LayerNorm → activation) × len(sizes)`` per UAV (Figures 3 and 4 of the paper)."""
 
-    def __init__(self, n_agents: int, in_features: int, sizes: list[int], activation_fn: type[nn.Module]):
+    def __init__(self, n_uavs: int, in_features: int, sizes: list[int], activation_fn: type[nn.Module]):
         super().__init__()
         layers: list[nn.Module] = []
         last = in_features
         for size in sizes:
-            layers += [BatchedLinear(n_agents, last, size), BatchedLayerNorm(n_agents, size), activation_fn()]
+            layers += [BatchedLinear(n_uavs, last, size), BatchedLayerNorm(n_uavs, size), activation_fn()]
             last = size
         self.layers = nn.Sequential(*layers)
         self.out_features = last
@@ -94,11 +94,11 @@ def clip_grad_norm_per_agent(parameters: list[nn.Parameter], max_norm: float) ->
     grads = [p.grad for p in parameters if p.grad is not None]
     if not grads:
         return th.zeros(0)
-    n_agents = grads[0].shape[0]
-    slice_norms = th._foreach_norm([g[agent] for agent in range(n_agents) for g in grads], 2.0)
-    norms = th.linalg.vector_norm(th.stack(slice_norms).view(n_agents, len(grads)), 2.0, dim=1)
+    n_uavs = grads[0].shape[0]
+    slice_norms = th._foreach_norm([g[agent] for agent in range(n_uavs) for g in grads], 2.0)
+    norms = th.linalg.vector_norm(th.stack(slice_norms).view(n_uavs, len(grads)), 2.0, dim=1)
     clip_coef = th.clamp(max_norm / (norms + 1e-6), max=1.0)
     with th.no_grad():
         for g in grads:
-            g.mul_(clip_coef.view(n_agents, *([1] * (g.dim() - 1))))
+            g.mul_(clip_coef.view(n_uavs, *([1] * (g.dim() - 1))))
     return norms

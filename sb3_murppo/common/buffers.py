@@ -40,16 +40,16 @@ class AgentMajorSamples(NamedTuple):
 class DualBranchRolloutBuffer(RolloutBuffer):
     """``RolloutBuffer`` + per-branch old log-probs + per-UAV minibatches.
 
-    :param n_agents: m; ``n_envs`` must be a multiple of it (slot = copy * m + agent).
+    :param n_uavs: m; ``n_envs`` must be a multiple of it (slot = copy * m + agent).
     The other parameters are SB3's ``RolloutBuffer``'s.
     """
 
     def __init__(self, buffer_size: int, observation_space: spaces.Space, action_space: spaces.Space,
                  device: th.device | str = "auto", gae_lambda: float = 1.0, gamma: float = 0.99, n_envs: int = 1,
-                 n_agents: int = 1):
-        if n_envs % n_agents:
-            raise ValueError(f"n_envs={n_envs} slots is not whole copies of a team of n_agents={n_agents}")
-        self.n_agents = n_agents
+                 n_uavs: int = 1):
+        if n_envs % n_uavs:
+            raise ValueError(f"n_envs={n_envs} slots is not whole copies of a team of n_uavs={n_uavs}")
+        self.n_uavs = n_uavs
         super().__init__(buffer_size, observation_space, action_space, device, gae_lambda, gamma, n_envs)
 
     def reset(self) -> None:
@@ -71,9 +71,9 @@ class DualBranchRolloutBuffer(RolloutBuffer):
     def agent_major(self, array: np.ndarray) -> np.ndarray:
         """(T, copies·m, ...) → (m, T·copies, ...): each UAV's samples in one row."""
         steps, slots = array.shape[:2]
-        grouped = array.reshape(steps, slots // self.n_agents, self.n_agents, *array.shape[2:])
+        grouped = array.reshape(steps, slots // self.n_uavs, self.n_uavs, *array.shape[2:])
         grouped = np.moveaxis(grouped, 2, 0)
-        return grouped.reshape(self.n_agents, steps * (slots // self.n_agents), *array.shape[2:])
+        return grouped.reshape(self.n_uavs, steps * (slots // self.n_uavs), *array.shape[2:])
 
     def get_per_agent(self, batch_size: int, generators: list[np.random.Generator]
                       ) -> Generator[AgentMajorSamples, None, None]:
@@ -82,8 +82,8 @@ class DualBranchRolloutBuffer(RolloutBuffer):
         UAV i's rows are ``generators[i].permutation(S)`` of its own ``S = T · copies`` samples.
         """
         assert self.full, "the rollout buffer is not full"
-        if len(generators) != self.n_agents:
-            raise ValueError(f"get_per_agent needs one generator per UAV ({self.n_agents}), got {len(generators)}")
+        if len(generators) != self.n_uavs:
+            raise ValueError(f"get_per_agent needs one generator per UAV ({self.n_uavs}), got {len(generators)}")
         fields = {
             "observations": self.agent_major(self.observations),
             "actions": self.agent_major(self.actions).astype(np.int64),
@@ -96,7 +96,7 @@ class DualBranchRolloutBuffer(RolloutBuffer):
         }
         samples = fields["advantages"].shape[1]
         order = np.stack([rng.permutation(samples) for rng in generators])  # (m, S)
-        rows = np.arange(self.n_agents)[:, None]
+        rows = np.arange(self.n_uavs)[:, None]
         for start in range(0, samples, batch_size):
             index = order[:, start:start + batch_size]
             yield AgentMajorSamples(**{name: self.to_torch(value[rows, index]) for name, value in fields.items()})

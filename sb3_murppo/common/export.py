@@ -77,19 +77,19 @@ class UAVActor(nn.Module):
                    detection_hold, ids, relative_scan=getattr(policy, "relative_scan", False)).cpu().eval()
 
 
-def export_uav_policies(policy, folder: str | Path, n_agents: int, metadata: dict | None = None) -> list[Path]:
+def export_uav_policies(policy, folder: str | Path, n_uavs: int, metadata: dict | None = None) -> list[Path]:
     """Write ``uav_<i>.pt`` (TorchScript) for each UAV and ``manifest.json`` into ``folder``."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"export folder {folder} is a file: give a folder (it is made if missing)")
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    for agent in range(n_agents):
+    for agent in range(n_uavs):
         module = th.jit.script(UAVActor.from_policy(policy, agent, detection_hold=policy.detection_hold))
         path = folder / f"uav_{agent}.pt"
         atomic_write(path, lambda partial, module=module: module.save(str(partial)))
         paths.append(path)
-    manifest = {"n_agents": n_agents, "files": [p.name for p in paths], "observation_size": OBS_SIZE,
+    manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths], "observation_size": OBS_SIZE,
                 "action_nvec": list(ACTION_NVEC),
                 "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)", "scan (0 off, 1..8 heading (s-1)*45 deg)"],
                 "detection_hold": bool(policy.detection_hold),

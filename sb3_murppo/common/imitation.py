@@ -118,8 +118,8 @@ def behaviour_clone(policy, demonstrations: dict[str, np.ndarray], warm: WarmSta
     returns = th.as_tensor(demonstrations["returns"], device=device)
     chosen = th.as_tensor(demonstrations["policy_chosen"], device=device)
     m, samples = observations.shape[:2]
-    if m != policy.n_agents:
-        raise ValueError(f"demonstrations are for n_uavs={m} UAVs; the policy has n_agents={policy.n_agents}")
+    if m != policy.n_uavs:
+        raise ValueError(f"demonstrations are for n_uavs={m} UAVs; the policy has n_uavs={policy.n_uavs}")
     optimizer = th.optim.Adam([*policy.actor_parameters(), *policy.critic_parameters()], lr=warm.learning_rate)
     generator = th.Generator(device="cpu").manual_seed(0 if seed is None else int(seed))
     rows = th.arange(m, device=device)[:, None]

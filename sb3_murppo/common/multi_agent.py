@@ -1,18 +1,12 @@
-"""What every algorithm of the plugin shares: team layout, team metrics, load checks, export.
+"""What every algorithm of the plugin shares while it trains: team size, learning-rate groups, the rollout loop.
 
-Slots of the vector env are ``copy * m + agent`` (``envs.make_vec_env``). The team
-metrics answer the paper's figures: per-UAV episode reward (Figure 6), localization
-rate (Figure 7), plus the localization error and first localized step (docs/model.md §4).
+Slots of the vector env are ``copy * m + agent`` (``envs.make_vec_env``). Argument checks live in
+``validation``, the team metrics in ``team_stats``, saving and loading in ``model_files``.
 """
 
 from __future__ import annotations
 
-import io
-import math
-import pathlib
 import sys
-import zipfile
-from collections import deque
 from typing import Any
 
 import numpy as np
@@ -20,122 +14,16 @@ import torch as th
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HumanOutputFormat, Logger
-from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import Schedule
-from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor, safe_mean, update_learning_rate
+from stable_baselines3.common.utils import obs_as_tensor, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_murppo.common.files import atomic_write
+from sb3_murppo.common.model_files import TeamModelFilesMixin
+from sb3_murppo.common.team_stats import TeamEpisodeStats
+from sb3_murppo.common.validation import as_schedule, infer_n_uavs
 
 
-def as_schedule(value: float | Schedule, name: str) -> Schedule:
-    """A number >= 0 or a callable of the remaining progress, as an SB3 schedule.
-
-    rl-zoo3 style strings (``lin_<x>``) are read where YAML is read, by the rl-zoo integration
-    (:meth:`sb3_murppo.zoo.TeamExperimentManager._preprocess_schedules`), not by the algorithms.
-    """
-    if callable(value):
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
-        raise ValueError(f"{name}={value!r} is invalid: a number >= 0 or a schedule (a callable of the remaining "
-                         "progress, e.g. stable_baselines3.common.utils.LinearSchedule; 'lin_<x>' strings are "
-                         "for rl-zoo3 YAML files)")
-    return FloatSchedule(float(value))
-
-
-def check_positive_int(value: Any, name: str) -> None:
-    """``name`` must be an integer >= 1 (a bool is not)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
-
-
-def check_clip_range(value: Any, name: str = "clip_range") -> None:
-    """A PPO clip range: a number > 0 or a schedule."""
-    if not callable(value) and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
-        raise ValueError(f"{name}={value!r} is invalid: a number > 0 or a schedule")
-
-
-def infer_n_agents(env: VecEnv | None, n_agents: int | None) -> int | None:
-    """m from the argument or the env's ``n_agents`` attribute (``envs.make_vec_env`` sets it)."""
-    found = getattr(env, "n_agents", None) if env is not None else None
-    if n_agents is not None and found is not None and n_agents != found:
-        raise ValueError(f"n_agents={n_agents} does not match the env's team of n_agents={found} UAVs")
-    m = n_agents if n_agents is not None else found
-    if env is not None and m is None:
-        raise ValueError("cannot tell the team size: pass n_agents= or use a per-agent vec env from "
-                         "envs.make_vec_env (it has an n_agents attribute)")
-    if m is not None and (not isinstance(m, (int, np.integer)) or m < 1):
-        raise ValueError(f"n_agents={m!r} is invalid: an integer >= 1")
-    if env is not None and env.num_envs % m:
-        raise ValueError(f"the env has {env.num_envs} slots, not whole copies of a team of n_agents={m}: "
-                         "slots must be ordered copy * m + agent")
-    return None if m is None else int(m)
-
-
-class TeamEpisodeStats:
-    """Per-UAV and team episode metrics from the vec env's final-step infos.
-
-    Reads SB3's ``VecMonitor`` ``episode`` info (per-slot return) and the env's
-    ``episode_localization_rate`` / ``episode_mean_error`` / ``first_localized_step``.
-    Keeps the last ``window`` episodes for logging and the whole ``history`` for analysis.
-    """
-
-    def __init__(self, n_agents: int, window: int = 100):
-        self.n_agents = n_agents
-        self.window = window
-        self.uav_rewards = [deque(maxlen=window) for _ in range(n_agents)]
-        self.team_rewards: deque = deque(maxlen=window)
-        self.localization_rates: deque = deque(maxlen=window)
-        self.localization_errors: deque = deque(maxlen=window)
-        self.first_localized: deque = deque(maxlen=window)
-        self.history: list[dict[str, Any]] = []
-        self.episodes = 0
-
-    def update(self, infos: list[dict], dones: np.ndarray, num_timesteps: int) -> int:
-        """Record every team whose episode ended this step; returns how many ended."""
-        m = self.n_agents
-        finished = 0
-        for start in range(0, len(dones), m):
-            if not dones[start]:
-                continue
-            team = infos[start : start + m]
-            rewards = [float(info["episode"]["r"]) if "episode" in info else math.nan for info in team]
-            rate = team[0].get("episode_localization_rate")
-            error = team[0].get("episode_mean_error")
-            first = team[0].get("first_localized_step")
-            for agent, reward in enumerate(rewards):
-                self.uav_rewards[agent].append(reward)
-            self.team_rewards.append(sum(rewards))
-            if rate is not None:
-                self.localization_rates.append(rate)
-            if error is not None:
-                self.localization_errors.append(error)
-            self.first_localized.append(first if first is not None else math.nan)
-            self.history.append({"episode": self.episodes, "timesteps": num_timesteps, "localization_rate": rate,
-                                 "localization_error": error, "first_localized_step": first,
-                                 "team_reward": sum(rewards), **{f"reward_uav_{i}": r for i, r in enumerate(rewards)}})
-            self.episodes += 1
-            finished += 1
-        return finished
-
-    def record(self, logger) -> None:
-        """Log the window means with SB3's key grammar."""
-        if not self.team_rewards:
-            return
-        for agent, rewards in enumerate(self.uav_rewards):
-            logger.record(f"rollout/ep_rew_mean/uav_{agent}", safe_mean(list(rewards)))
-        logger.record("rollout/team_rew_mean", safe_mean(list(self.team_rewards)))
-        if self.localization_rates:
-            logger.record("rollout/localization_rate", safe_mean(list(self.localization_rates)))
-        if self.localization_errors:
-            logger.record("rollout/localization_error", safe_mean(list(self.localization_errors)))
-        first = [f for f in self.first_localized if not math.isnan(f)]
-        if first:
-            logger.record("rollout/first_localized_step", safe_mean(first))
-        logger.record("rollout/episodes", self.episodes)
-
-
-class MultiAgentMixin:
+class MultiAgentMixin(TeamModelFilesMixin):
     """Team-aware pieces shared by MURPPO, IPPO, MAPPO and MAA2C (put first in the bases).
 
     The rollout loop is SB3's ``collect_rollouts`` with three hooks: ``_rollout_step``
@@ -145,7 +33,7 @@ class MultiAgentMixin:
     set from ``lr_schedule`` and ``critic_lr_schedule``; schedule progress is clamped at 0.
     """
 
-    n_agents: int
+    n_uavs: int
     critic_learning_rate: float | str | Schedule | None = None
 
     def _resolve_team_size(self) -> None:
@@ -154,10 +42,10 @@ class MultiAgentMixin:
         Also records the algorithm's name, saved with the model (``sb3_murppo.protocol`` reads it)."""
         self.algorithm = type(self).__name__.lower()
         if self.env is not None:
-            self.n_agents = infer_n_agents(self.env, self.n_agents)
-        if self.n_agents is None:
-            raise ValueError(f"{type(self).__name__} needs an env or n_agents to build its networks")
-        self.policy_kwargs["n_agents"] = self.n_agents
+            self.n_uavs = infer_n_uavs(self.env, self.n_uavs)
+        if self.n_uavs is None:
+            raise ValueError(f"{type(self).__name__} needs an env or n_uavs to build its networks")
+        self.policy_kwargs["n_uavs"] = self.n_uavs
 
     def _minibatch_seed(self) -> int:
         """Seed of the minibatch order: the run seed, or fresh entropy when unseeded."""
@@ -254,10 +142,10 @@ class MultiAgentMixin:
         return super()._setup_learn(*args, **kwargs)
 
     def _agent_index(self) -> np.ndarray:
-        return np.arange(self.n_envs) % self.n_agents
+        return np.arange(self.n_envs) % self.n_uavs
 
     def _setup_team_stats(self) -> None:
-        self._team_stats = TeamEpisodeStats(self.n_agents, window=self._stats_window_size)
+        self._team_stats = TeamEpisodeStats(self.n_uavs, window=self._stats_window_size)
 
     @property
     def team_stats(self) -> TeamEpisodeStats:
@@ -266,73 +154,3 @@ class MultiAgentMixin:
     def dump_logs(self, iteration: int = 0) -> None:
         self._team_stats.record(self.logger)
         super().dump_logs(iteration)
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_team_stats", "critic_lr_schedule"]
-
-    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude=None, include=None) -> None:
-        """SB3's ``save``, atomic for a path: written to a temporary file in the same folder, then moved
-        over the target with ``os.replace``, so a failed save (a full disk) leaves the old file whole."""
-        if not isinstance(path, (str, pathlib.Path)):
-            return super().save(path, exclude=exclude, include=include)
-        target = pathlib.Path(path)
-        if target.suffix == "":
-            target = target.with_suffix(".zip")  # SB3's own rule
-        atomic_write(target, lambda partial: super(MultiAgentMixin, self).save(partial, exclude=exclude,
-                                                                               include=include))
-
-    def export_uav_policies(self, folder: str | pathlib.Path) -> list[pathlib.Path]:
-        """One TorchScript file per UAV, ``obs (9,) → (move, scan)``, plus ``manifest.json``."""
-        from sb3_murppo.common.export import export_uav_policies
-
-        return export_uav_policies(self.policy, folder, self.n_agents,
-                                   metadata={"algorithm": type(self).__name__})
-
-    def set_env(self, env, force_reset: bool = True) -> None:
-        if getattr(env, "n_agents", self.n_agents) != self.n_agents:
-            raise ValueError(f"this {type(self).__name__} model is for a team of n_uavs={self.n_agents} UAVs; "
-                             f"the env has n_uavs={env.n_agents}")
-        super().set_env(env, force_reset=force_reset)
-
-    @classmethod
-    def load(cls, path: str | pathlib.Path | io.BufferedIOBase, env: VecEnv | None = None, **kwargs: Any):
-        """SB3's ``load`` with clear errors for a missing or corrupt file and a team/observation mismatch."""
-        if isinstance(path, (str, pathlib.Path)):
-            candidate = pathlib.Path(path)
-            if not candidate.exists() and candidate.with_suffix(".zip").exists():
-                candidate = candidate.with_suffix(".zip")
-            if not candidate.exists():
-                raise FileNotFoundError(f"no {cls.__name__} model file at {path}")
-            path = candidate
-        try:
-            data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
-        except (ValueError, zipfile.BadZipFile, EOFError, KeyError, RuntimeError) as error:
-            raise ValueError(f"{path} is not a readable {cls.__name__} model file (corrupt or not an SB3 "
-                             f"zip): {error}") from error
-        if data is None or "n_agents" not in data:
-            raise ValueError(f"{path} is not a {cls.__name__} model file of this plugin (no n_agents saved)")
-        saved_algorithm = data.get("algorithm")
-        if saved_algorithm is not None and saved_algorithm != cls.__name__.lower():
-            raise ValueError(f"{path} holds a {saved_algorithm.upper()} model; load it with "
-                             f"{saved_algorithm.upper()}.load, not {cls.__name__}.load")
-        saved_policy = data.get("policy_class")
-        expected = cls.policy_aliases.get("MlpPolicy")
-        if isinstance(saved_policy, type) and expected is not None and not issubclass(saved_policy, expected):
-            saved = data.get("algorithm", saved_policy.__name__)
-            raise ValueError(f"{path} holds a {saved} model ({saved_policy.__name__}); {cls.__name__}.load reads "
-                             f"{expected.__name__} models: load it with the algorithm that saved it")
-        if env is not None:
-            env_agents = getattr(env, "n_agents", data["n_agents"])
-            if env_agents != data["n_agents"]:
-                raise ValueError(f"{path} holds a model for a team of n_uavs={data['n_agents']} UAVs; "
-                                 f"the env has n_uavs={env_agents}")
-            saved, given = data["observation_space"].shape, env.observation_space.shape
-            if saved != given:
-                raise ValueError(f"{path} holds a model for observations of shape {saved}; the env's observations "
-                                 f"have shape {given}")
-        if isinstance(path, io.BufferedIOBase):
-            path.seek(0)
-        try:
-            return super().load(path, env=env, **kwargs)
-        except (zipfile.BadZipFile, EOFError, RuntimeError) as error:
-            raise ValueError(f"{path} is not a readable {cls.__name__} model file (corrupt): {error}") from error

@@ -8,8 +8,9 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_murppo.common.multi_agent import MultiAgentMixin, infer_n_agents
+from sb3_murppo.common.multi_agent import MultiAgentMixin
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.validation import infer_n_uavs
 
 
 class TeamAlgorithmMixin(MultiAgentMixin):
@@ -17,10 +18,10 @@ class TeamAlgorithmMixin(MultiAgentMixin):
 
     policy: SharedActorCentralCriticPolicy
 
-    def _init_team(self, env, n_agents: int | None, critic_learning_rate, value_normalization: bool,
+    def _init_team(self, env, n_uavs: int | None, critic_learning_rate, value_normalization: bool,
                    agent_id_input: bool) -> None:
         """Constructor attributes both baselines set before SB3's constructor runs."""
-        self.n_agents = infer_n_agents(env if isinstance(env, VecEnv) else None, n_agents)
+        self.n_uavs = infer_n_uavs(env if isinstance(env, VecEnv) else None, n_uavs)
         self.critic_learning_rate = critic_learning_rate
         self.value_normalization = value_normalization
         self.agent_id_input = agent_id_input
@@ -74,7 +75,7 @@ class TeamAlgorithmMixin(MultiAgentMixin):
         self.logger.record("train/value_loss", float(means["value_loss"]))
         self.logger.record("train/loss", float(means["loss"]))
         self.logger.record("train/approx_kl", float(means["approx_kl"].mean()))
-        for agent in range(self.n_agents):
+        for agent in range(self.n_uavs):
             self.logger.record(f"train/approx_kl/uav_{agent}", float(means["approx_kl"][agent]))
         values = self.rollout_buffer.values.flatten()
         returns = self.rollout_buffer.returns.flatten()

@@ -15,13 +15,13 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
 
 
-def team_major(array: np.ndarray, n_agents: int) -> np.ndarray:
+def team_major(array: np.ndarray, n_uavs: int) -> np.ndarray:
     """(T, copies·m, ...) → (T·copies, m, ...): one row per team-step."""
     steps, slots = array.shape[:2]
-    return array.reshape(steps * (slots // n_agents), n_agents, *array.shape[2:])
+    return array.reshape(steps * (slots // n_uavs), n_uavs, *array.shape[2:])
 
 
-def team_minibatches(buffer: RolloutBuffer, n_agents: int, teams_per_batch: int | None,
+def team_minibatches(buffer: RolloutBuffer, n_uavs: int, teams_per_batch: int | None,
                      rng: np.random.Generator | None) -> Generator[RolloutBufferSamples, None, None]:
     """SB3 ``RolloutBufferSamples`` whose rows are whole teams in slot order.
 
@@ -32,13 +32,13 @@ def team_minibatches(buffer: RolloutBuffer, n_agents: int, teams_per_batch: int 
         "observations": buffer.observations, "actions": buffer.actions, "old_values": buffer.values,
         "old_log_prob": buffer.log_probs, "advantages": buffer.advantages, "returns": buffer.returns,
     }
-    fields = {name: team_major(value, n_agents) for name, value in fields.items()}
+    fields = {name: team_major(value, n_uavs) for name, value in fields.items()}
     n_teams = fields["returns"].shape[0]
     order = np.arange(n_teams) if rng is None else rng.permutation(n_teams)
     size = n_teams if teams_per_batch is None else teams_per_batch
     for start in range(0, n_teams, size):
         index = order[start:start + size]
-        data = {name: value[index].reshape(len(index) * n_agents, *value.shape[2:]) for name, value in fields.items()}
+        data = {name: value[index].reshape(len(index) * n_uavs, *value.shape[2:]) for name, value in fields.items()}
         yield RolloutBufferSamples(
             observations=buffer.to_torch(data["observations"]),
             actions=buffer.to_torch(data["actions"]).long(),
@@ -49,6 +49,6 @@ def team_minibatches(buffer: RolloutBuffer, n_agents: int, teams_per_batch: int 
         )
 
 
-def per_agent_mean(values: th.Tensor, n_agents: int) -> th.Tensor:
+def per_agent_mean(values: th.Tensor, n_uavs: int) -> th.Tensor:
     """Mean over rows of each UAV, for slot-ordered rows of whole teams: (K·m,) → (m,)."""
-    return values.reshape(-1, n_agents).mean(dim=0)
+    return values.reshape(-1, n_uavs).mean(dim=0)

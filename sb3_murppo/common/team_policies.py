@@ -27,7 +27,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS
+from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
 
@@ -35,7 +35,7 @@ from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimize
 class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     """Parameter-shared dual-branch actor + centralized critic on the team's global state.
 
-    :param n_agents: m (slots are ``copy * m + agent``; batches are whole teams).
+    :param n_uavs: m (slots are ``copy * m + agent``; batches are whole teams).
     :param net_arch: hidden sizes, a list for both or ``dict(pi=[...], vf=[...])``.
     :param activation_fn: activation after each LayerNorm (default ``nn.Tanh``).
     :param ortho_init: SB3's orthogonal initialisation.
@@ -44,17 +44,16 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     """
 
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, lr_schedule: Schedule,
-                 n_agents: int = 1, net_arch: list[int] | dict[str, list[int]] | None = None,
+                 n_uavs: int = 1, net_arch: list[int] | dict[str, list[int]] | None = None,
                  activation_fn: type[nn.Module] = nn.Tanh, ortho_init: bool = True, agent_id_input: bool = False,
                  value_normalization: bool = False, optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
                  optimizer_kwargs: dict[str, Any] | None = None, **kwargs: Any):
         if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != ACTION_NVEC:
             raise ValueError(f"the team policy needs action_space MultiDiscrete([9, 9]), got {action_space}")
-        if not isinstance(n_agents, int) or n_agents < 1:
-            raise ValueError(f"n_agents={n_agents!r} is invalid: an integer >= 1")
+        n_uavs = check_team_size(n_uavs)
         kwargs.pop("use_sde", None)
         kwargs.pop("share_features_extractor", None)
-        self.n_agents = n_agents
+        self.n_uavs = n_uavs
         self.agent_id_input = agent_id_input
         self.value_normalization = value_normalization
         self.detection_hold = False  # the baselines have no domain-knowledge rule
@@ -65,11 +64,11 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
                          optimizer_kwargs=optimizer_kwargs, **kwargs)
 
     def _build(self, lr_schedule: Schedule) -> None:
-        m = self.n_agents
+        m = self.n_uavs
         obs_dim = int(np.prod(self.observation_space.shape))
         self.state_dim = obs_dim * m
         actor_in = obs_dim + (m if self.agent_id_input else 0)
-        # n_agents=1 in the batched layers: one parameter set, shared by every UAV.
+        # n_uavs=1 in the batched layers: one parameter set, shared by every UAV.
         self.actor_trunk = BatchedTrunk(1, actor_in, self.net_arch["pi"], self.activation_fn)
         self.move_branch = BatchedLinear(1, self.actor_trunk.out_features, N_MOVES, gain=0.01)
         self.scan_branch = BatchedLinear(1, self.actor_trunk.out_features, N_SCANS, gain=0.01)
@@ -82,21 +81,21 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return self._constructor_parameters_with(n_agents=self.n_agents, agent_id_input=self.agent_id_input,
+        return self._constructor_parameters_with(n_uavs=self.n_uavs, agent_id_input=self.agent_id_input,
                                                  value_normalization=self.value_normalization)
 
     # ---------------------------------------------------------------- pieces
     def _check_teams(self, obs: th.Tensor) -> None:
-        if obs.shape[0] % self.n_agents:
+        if obs.shape[0] % self.n_uavs:
             raise ValueError(f"a batch of {obs.shape[0]} observations is not whole teams: expected a multiple of "
-                             f"n_agents={self.n_agents} in slot order copy * m + agent")
+                             f"n_uavs={self.n_uavs} in slot order copy * m + agent")
 
     def actor_input(self, obs: th.Tensor) -> th.Tensor:
         """(N, obs) → (1, N, obs [+ m]): local observation, plus the one-hot id if enabled."""
         self._check_teams(obs)
         x = obs.float()
         if self.agent_id_input:
-            ids = self.agent_ids.repeat(obs.shape[0] // self.n_agents, 1)
+            ids = self.agent_ids.repeat(obs.shape[0] // self.n_uavs, 1)
             x = th.cat([x, ids], dim=-1)
         return x.unsqueeze(0)
 

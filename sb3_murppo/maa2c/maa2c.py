@@ -15,10 +15,10 @@ from stable_baselines3 import A2C
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_murppo.common.multi_agent import as_schedule
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.validation import as_schedule
 
 
 class MAA2C(TeamAlgorithmMixin, A2C):
@@ -41,7 +41,7 @@ class MAA2C(TeamAlgorithmMixin, A2C):
     :param use_rms_prop: RMSprop (SB3's A2C default) or Adam.
     :param value_normalization: standardize value targets by running statistics (off by default).
     :param agent_id_input: append a one-hot agent id to the shared actor's input.
-    :param n_agents: m; None = read from ``env.n_agents``.
+    :param n_uavs: m; None = read from ``env.n_uavs``.
     The remaining parameters are SB3's ``A2C``'s.
     """
 
@@ -52,11 +52,11 @@ class MAA2C(TeamAlgorithmMixin, A2C):
                  n_steps: int = 5, gamma: float = 0.9, gae_lambda: float = 1.0, ent_coef: float = 0.01,
                  vf_coef: float = 0.5, max_grad_norm: float = 10.0, rms_prop_eps: float = 1e-5,
                  use_rms_prop: bool = True, normalize_advantage: bool = False, value_normalization: bool = False,
-                 agent_id_input: bool = False, n_agents: int | None = None, stats_window_size: int = 100,
+                 agent_id_input: bool = False, n_uavs: int | None = None, stats_window_size: int = 100,
                  tensorboard_log: str | None = None, policy_kwargs: dict[str, Any] | None = None,
                  verbose: int = 0, seed: int | None = None, device: th.device | str = "auto",
                  _init_setup_model: bool = True):
-        self._init_team(env, n_agents, critic_learning_rate, value_normalization, agent_id_input)
+        self._init_team(env, n_uavs, critic_learning_rate, value_normalization, agent_id_input)
         super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps, gamma=gamma,
                          gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
@@ -73,7 +73,7 @@ class MAA2C(TeamAlgorithmMixin, A2C):
         self._update_learning_rate(self.policy.optimizer)
         self._update_value_normalizer()
         logs: dict[str, list[th.Tensor]] = {}
-        for batch in team_minibatches(self.rollout_buffer, self.n_agents, None, None):
+        for batch in team_minibatches(self.rollout_buffer, self.n_uavs, None, None):
             values, log_prob, entropy = self.policy.evaluate_actions(batch.observations, batch.actions)
             values = values.flatten()
             advantages = batch.advantages
@@ -87,7 +87,7 @@ class MAA2C(TeamAlgorithmMixin, A2C):
             with th.no_grad():  # KL(π_before ‖ π_after) on the rollout, per UAV (Figure 8)
                 new_log_prob = self.policy.get_distribution(batch.observations).log_prob(batch.actions)
                 log_ratio = new_log_prob - log_prob.detach()
-                approx_kl = per_agent_mean((th.exp(log_ratio) - 1) - log_ratio, self.n_agents)
+                approx_kl = per_agent_mean((th.exp(log_ratio) - 1) - log_ratio, self.n_uavs)
             for name, value in (("loss", loss), ("policy_loss", policy_loss), ("entropy_loss", entropy_loss),
                                 ("value_loss", value_loss), ("approx_kl", approx_kl)):
                 logs.setdefault(name, []).append(value.detach())

@@ -13,10 +13,10 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_murppo.common.losses import clipped_surrogate
-from sb3_murppo.common.multi_agent import as_schedule, check_clip_range, check_positive_int
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.validation import as_schedule, check_clip_range, check_positive_int
 
 
 class MAPPO(TeamAlgorithmMixin, PPO):
@@ -41,7 +41,7 @@ class MAPPO(TeamAlgorithmMixin, PPO):
     :param max_grad_norm: gradient-norm clip (10, as the reference).
     :param value_normalization: standardize value targets by running statistics.
     :param agent_id_input: append a one-hot agent id to the shared actor's input.
-    :param n_agents: m; None = read from ``env.n_agents``.
+    :param n_uavs: m; None = read from ``env.n_uavs``.
     The remaining parameters are SB3's ``PPO``'s.
     """
 
@@ -52,7 +52,7 @@ class MAPPO(TeamAlgorithmMixin, PPO):
                  n_steps: int = 100, batch_size: int = 100, n_epochs: int = 10, gamma: float = 0.9,
                  gae_lambda: float = 0.95, clip_range: float | Schedule = 0.2, ent_coef: float = 0.01,
                  vf_coef: float = 1.0, max_grad_norm: float = 10.0, value_normalization: bool = True,
-                 agent_id_input: bool = False, n_agents: int | None = None, normalize_advantage: bool = True,
+                 agent_id_input: bool = False, n_uavs: int | None = None, normalize_advantage: bool = True,
                  stats_window_size: int = 100, tensorboard_log: str | None = None,
                  policy_kwargs: dict[str, Any] | None = None, verbose: int = 0, seed: int | None = None,
                  device: th.device | str = "auto", _init_setup_model: bool = True):
@@ -61,7 +61,7 @@ class MAPPO(TeamAlgorithmMixin, PPO):
         check_positive_int(n_steps, "n_steps")
         check_positive_int(n_epochs, "n_epochs")
         check_clip_range(clip_range)
-        self._init_team(env, n_agents, critic_learning_rate, value_normalization, agent_id_input)
+        self._init_team(env, n_uavs, critic_learning_rate, value_normalization, agent_id_input)
         super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps,
                          batch_size=batch_size, n_epochs=n_epochs, gamma=gamma, gae_lambda=gae_lambda,
@@ -79,7 +79,7 @@ class MAPPO(TeamAlgorithmMixin, PPO):
         self._update_value_normalizer()
         clip_range = self.clip_range(self._current_progress_remaining)
         logs: dict[str, list[th.Tensor]] = {}
-        m = self.n_agents
+        m = self.n_uavs
         for _ in range(self.n_epochs):
             for batch in team_minibatches(self.rollout_buffer, m, self.batch_size, self._minibatch_rng):
                 values, log_prob, entropy = self.policy.evaluate_actions(batch.observations, batch.actions)

@@ -27,13 +27,8 @@ from sb3_murppo.common.batched import clip_grad_norm_per_agent
 from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
 from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
 from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
-from sb3_murppo.common.multi_agent import (
-    MultiAgentMixin,
-    as_schedule,
-    check_clip_range,
-    check_positive_int,
-    infer_n_agents,
-)
+from sb3_murppo.common.multi_agent import MultiAgentMixin
+from sb3_murppo.common.validation import as_schedule, check_clip_range, check_positive_int, infer_n_uavs
 from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
@@ -99,7 +94,7 @@ class MURPPO(MultiAgentMixin, PPO):
         :class:`~sb3_murppo.common.imitation.WarmStart` fields: before the first rollout, every UAV's
         actor is cloned from a reference policy and its critic fitted to that policy's returns
         (``docs/model.md`` §9.6).
-    :param n_agents: m; None = read from ``env.n_agents``.
+    :param n_uavs: m; None = read from ``env.n_uavs``.
     :param stats_window_size: episodes averaged in the rollout logs.
     :param tensorboard_log: TensorBoard log folder (None: off).
     :param policy_kwargs: extra policy arguments (``net_arch``, ``activation_fn``, ...).
@@ -140,7 +135,7 @@ class MURPPO(MultiAgentMixin, PPO):
         actor_samples: str = "chosen",
         epsilon_breaks_hold: bool = True,
         warm_start: dict[str, Any] | None = None,
-        n_agents: int | None = None,
+        n_uavs: int | None = None,
         target_kl: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -169,7 +164,7 @@ class MURPPO(MultiAgentMixin, PPO):
             raise ValueError(f"gamma={gamma!r} is invalid: a discount in [0, 1]")
         if not 0.0 <= gae_lambda <= 1.0:
             raise ValueError(f"gae_lambda={gae_lambda!r} is invalid: in [0, 1] (0 = the paper's TD(0))")
-        self.n_agents = infer_n_agents(env if isinstance(env, VecEnv) else None, n_agents)
+        self.n_uavs = infer_n_uavs(env if isinstance(env, VecEnv) else None, n_uavs)
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs.setdefault("detection_hold", detection_hold)
         self.detection_hold = policy_kwargs["detection_hold"]
@@ -219,7 +214,7 @@ class MURPPO(MultiAgentMixin, PPO):
         self._resolve_team_size()
         if not isinstance(self.action_space, spaces.MultiDiscrete):
             raise ValueError(f"MURPPO needs a MultiDiscrete([9, 9]) action space, got {self.action_space}")
-        self.rollout_buffer_kwargs = {"n_agents": self.n_agents}
+        self.rollout_buffer_kwargs = {"n_uavs": self.n_uavs}
         super()._setup_model()
         self._setup_critic_schedule()
         self._setup_team_stats()
@@ -228,7 +223,7 @@ class MURPPO(MultiAgentMixin, PPO):
     def _setup_minibatch_generators(self) -> None:
         """One generator per UAV: UAV i's minibatch order depends only on (seed, i)."""
         base = self._minibatch_seed()
-        self._minibatch_rngs = [np.random.default_rng([base, agent]) for agent in range(self.n_agents)]
+        self._minibatch_rngs = [np.random.default_rng([base, agent]) for agent in range(self.n_uavs)]
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_minibatch_rngs"]
@@ -383,7 +378,7 @@ class MURPPO(MultiAgentMixin, PPO):
         for branch in ("move", "scan"):
             self.logger.record(f"train/clip_fraction_{branch}", float(means[f"clip_fraction_{branch}"].mean()))
             self.logger.record(f"train/entropy_{branch}", float(means[f"entropy_{branch}"].mean()))
-        for agent in range(self.n_agents):
+        for agent in range(self.n_uavs):
             self.logger.record(f"train/approx_kl/uav_{agent}", float(means["approx_kl"][agent]))
             self.logger.record(f"train/value_loss/uav_{agent}", float(means["value_loss"][agent]))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")

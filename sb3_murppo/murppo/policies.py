@@ -31,7 +31,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS
+from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
 from sb3_murppo.common.action_rules import (
     apply_detection_hold,
     categorical_entropy,
@@ -48,7 +48,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     :param observation_space: a per-UAV ``Box`` observation space.
     :param action_space: ``MultiDiscrete([9, 9])`` (move, scan).
     :param lr_schedule: actor learning-rate schedule (the algorithm sets both groups' rates).
-    :param n_agents: m, the number of UAVs (slots are ``copy * m + agent``).
+    :param n_uavs: m, the number of UAVs (slots are ``copy * m + agent``).
     :param net_arch: hidden sizes: a list for both nets, or ``dict(pi=[...], vf=[...])``.
     :param activation_fn: activation after each LayerNorm (default ``nn.Tanh``, SB3's default;
         the paper does not name one).
@@ -65,7 +65,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         observation_space: spaces.Space,
         action_space: spaces.Space,
         lr_schedule: Schedule,
-        n_agents: int = 1,
+        n_uavs: int = 1,
         net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.Tanh,
         ortho_init: bool = True,
@@ -80,15 +80,14 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
                              f"got {action_space}")
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"DualBranchPolicy needs a flat Box observation space, got {observation_space}")
-        if not isinstance(n_agents, int) or n_agents < 1:
-            raise ValueError(f"n_agents={n_agents!r} is invalid: an integer >= 1")
+        n_uavs = check_team_size(n_uavs)
         unsupported = sorted(k for k, v in kwargs.items() if k in ("use_sde", "share_features_extractor") and v)
         if unsupported:
             raise ValueError(f"DualBranchPolicy does not support {unsupported}: the actions are discrete and "
                              "every UAV has its own networks")
         kwargs.pop("use_sde", None)
         kwargs.pop("share_features_extractor", None)
-        self.n_agents = n_agents
+        self.n_uavs = n_uavs
         self.detection_hold = detection_hold
         self.relative_scan = relative_scan
         net_arch = normalize_net_arch(net_arch)
@@ -99,7 +98,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
 
     # ---------------------------------------------------------------- build
     def _build(self, lr_schedule: Schedule) -> None:
-        m = self.n_agents
+        m = self.n_uavs
         obs_dim = int(np.prod(self.observation_space.shape))
         pi_sizes, vf_sizes = self.net_arch["pi"], self.net_arch["vf"]
         self.actor_trunk = BatchedTrunk(m, obs_dim, pi_sizes, self.activation_fn)
@@ -111,16 +110,16 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return self._constructor_parameters_with(n_agents=self.n_agents, detection_hold=self.detection_hold,
+        return self._constructor_parameters_with(n_uavs=self.n_uavs, detection_hold=self.detection_hold,
                                                  relative_scan=self.relative_scan)
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:
         """(copies·m, ...) in slot order → (m, copies, ...)."""
-        if x.shape[0] % self.n_agents:
+        if x.shape[0] % self.n_uavs:
             raise ValueError(f"a batch of {x.shape[0]} observations is not whole copies of the team: "
-                             f"expected a multiple of n_agents={self.n_agents} in slot order copy * m + agent")
-        return x.reshape(-1, self.n_agents, *x.shape[1:]).transpose(0, 1)
+                             f"expected a multiple of n_uavs={self.n_uavs} in slot order copy * m + agent")
+        return x.reshape(-1, self.n_uavs, *x.shape[1:]).transpose(0, 1)
 
     def to_slot_major(self, x: th.Tensor) -> th.Tensor:
         """(m, copies, ...) → (copies·m, ...) in slot order."""
@@ -166,10 +165,10 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         observations = self.to_agent_major(self.extract_features(obs, self.pi_features_extractor))
         distribution = self.agent_distribution(observations)
-        actions = distribution.get_actions(deterministic=deterministic).view(self.n_agents, -1, 2)
+        actions = distribution.get_actions(deterministic=deterministic).view(self.n_uavs, -1, 2)
         if self.detection_hold:
             actions = apply_detection_hold(observations, actions)
-        log_prob = distribution.log_prob(actions.reshape(-1, 2)).view(self.n_agents, -1)
+        log_prob = distribution.log_prob(actions.reshape(-1, 2)).view(self.n_uavs, -1)
         values = self.agent_values(observations)
         return (self.to_slot_major(actions), self.to_slot_major(values).unsqueeze(-1),
                 self.to_slot_major(log_prob))

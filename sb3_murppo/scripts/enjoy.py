@@ -136,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
             model = ALGOS[args.algo].load(model_path, device=args.device)
         except (ValueError, FileNotFoundError) as error:
             return fail(str(error))
-        if model.n_agents != env.config.n_uavs:
-            return fail(f"{model_path} is a model for a team of n_uavs={model.n_agents} UAVs; the env has "
+        if model.n_uavs != env.config.n_uavs:
+            return fail(f"{model_path} is a model for a team of n_uavs={model.n_uavs} UAVs; the env has "
                         f"n_uavs={env.config.n_uavs}")
         policy = model_policy(model, env, deterministic=not args.stochastic)
         print(f"Loaded {model_path}")

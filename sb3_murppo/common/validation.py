@@ -1,0 +1,60 @@
+"""Argument checks and conversions shared by the algorithms' constructors (one place for each rule).
+
+Each raises a one-line ``ValueError`` naming the argument and what is allowed, before any work starts.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.utils import FloatSchedule
+from stable_baselines3.common.vec_env import VecEnv
+
+from envs.contract import check_team_size
+
+
+def as_schedule(value: float | Schedule, name: str) -> Schedule:
+    """A number >= 0 or a callable of the remaining progress, as an SB3 schedule.
+
+    rl-zoo3 style strings (``lin_<x>``) are read where YAML is read, by the rl-zoo integration
+    (:meth:`sb3_murppo.zoo.TeamExperimentManager._preprocess_schedules`), not by the algorithms.
+    """
+    if callable(value):
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+        raise ValueError(f"{name}={value!r} is invalid: a number >= 0 or a schedule (a callable of the remaining "
+                         "progress, e.g. stable_baselines3.common.utils.LinearSchedule; 'lin_<x>' strings are "
+                         "for rl-zoo3 YAML files)")
+    return FloatSchedule(float(value))
+
+
+def check_positive_int(value: Any, name: str) -> None:
+    """``name`` must be an integer >= 1 (a bool is not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
+
+
+def check_clip_range(value: Any, name: str = "clip_range") -> None:
+    """A PPO clip range: a number > 0 or a schedule."""
+    if not callable(value) and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
+        raise ValueError(f"{name}={value!r} is invalid: a number > 0 or a schedule")
+
+
+def infer_n_uavs(env: VecEnv | None, n_uavs: int | None) -> int | None:
+    """m from the argument or the env's ``n_uavs`` attribute (``envs.make_vec_env`` sets it)."""
+    found = getattr(env, "n_uavs", None) if env is not None else None
+    if n_uavs is not None and found is not None and n_uavs != found:
+        raise ValueError(f"n_uavs={n_uavs} does not match the env's team of n_uavs={found} UAVs")
+    m = n_uavs if n_uavs is not None else found
+    if env is not None and m is None:
+        raise ValueError("cannot tell the team size: pass n_uavs= or use a per-agent vec env from "
+                         "envs.make_vec_env (it has an n_uavs attribute)")
+    if m is None:
+        return None
+    m = check_team_size(m)
+    if env is not None and env.num_envs % m:
+        raise ValueError(f"the env has {env.num_envs} slots, not whole copies of a team of n_uavs={m}: "
+                         "slots must be ordered copy * m + agent")
+    return m
