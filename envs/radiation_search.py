@@ -40,13 +40,12 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig, make_config
-from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, NOT_DETECTING, OBS_SIZE, scan_feature
-from envs.geometry import HEADINGS, UNIT_VECTORS, SectorMasks, in_beam, line_of_sight_cells, trilaterate
+from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, OBS_SIZE
+from envs.geometry import HEADINGS, UNIT_VECTORS, SectorMasks, trilaterate
+from envs.observation import uav_observation
 from envs.radio import RadioModel
-from envs.rewards import approach_potential, key_area_centres, potential_shaping
-
-REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detection", "lost_track", "collision",
-                     "approach")
+from envs.rewards import REWARD_COMPONENTS, approach_potential, key_area_centres, potential_shaping, reward_components
+from envs.sensing import scan_reading
 
 RESET_OPTIONS = ("uav_positions", "source_position")
 
@@ -328,21 +327,9 @@ class RadiationSearchEnv(ParallelEnv):
         for i in range(m):
             scan = parsed[i][1]
             self._scan[i] = scan
-            ux, uy = self._x[i], self._y[i]
-            rssi = None
-            d_hat = None
-            if in_beam(ux, uy, scan, sx, sy, cfg.beam_half_angle):
-                # RSSI_i: eq. (1) at the UAV, plus NLOS and shadowing when enabled (docs/model.md §2).
-                rssi = radio.power_at(math.hypot(sx - ux, sy - uy))
-                if cfg.nlos_db_per_cell > 0:
-                    rssi -= cfg.nlos_db_per_cell * line_of_sight_cells(ux, uy, sx, sy, self.obstacles)
-                if cfg.shadowing_sigma_db > 0:
-                    rssi += float(rng.normal(0.0, cfg.shadowing_sigma_db))
-                if rssi > radio.threshold:  # i in V_M(t), eq. (13)
-                    detected[i] = True
-                    d_hat = radio.distance_from_rssi(rssi)  # eq. (11)
-            self._rssi[i] = rssi
-            self._distance_est[i] = d_hat
+            self._rssi[i], self._distance_est[i] = scan_reading(self._x[i], self._y[i], scan, sx, sy, radio, cfg,
+                                                                self.obstacles, rng)
+            detected[i] = self._distance_est[i] is not None  # i in V_M(t), eq. (13)
         n_detecting = sum(detected)
         localized = n_detecting >= cfg.min_detecting  # I(t), eq. (16)
         result = None
@@ -434,26 +421,15 @@ class RadiationSearchEnv(ParallelEnv):
         """Per-UAV reward, docs/model.md §7 / Table 3, with named components, plus the optional shaping (§7.2)."""
         cfg = self.config
         potentials_after = self._approach_potentials()
-        d_min, d_span = cfg.reward_d_min, cfg.reward_distance_max - cfg.reward_d_min
         rewards = {}
         for i, agent in enumerate(self.agents):
-            c = self._components[i]
-            if detected[i]:
-                # R(d) = r_p (1 − exp(−3 (1 − (d − d_min) / (d_max^m − d_min)))), docs/model.md §7.
-                c["perception"] = cfg.r_perception * (
-                    1.0 - math.exp(-3.0 * (1.0 - (self._distance_est[i] - d_min) / d_span)))
-                c["no_detection"] = 0.0
-            else:
-                c["perception"] = 0.0
-                c["no_detection"] = cfg.p_no_detection
-            c["first_perception"] = cfg.r_first_perception if detected[i] and not self._ever_detected[i] else 0.0
-            c["localization"] = cfg.r_localization if localized else 0.0
-            c["lost_track"] = cfg.p_lost_track if previously[i] and not detected[i] else 0.0
-            c["collision"] = cfg.p_collision if self._collided[i] else 0.0
-            c["approach"] = (0.0 if potentials_after is None else
-                             potential_shaping(potentials_before[i], potentials_after[i], cfg.shaping_gamma))
+            approach = (0.0 if potentials_after is None else
+                        potential_shaping(potentials_before[i], potentials_after[i], cfg.shaping_gamma))
+            components = reward_components(detected[i], previously[i], self._ever_detected[i], localized,
+                                           self._collided[i], self._distance_est[i], cfg, approach)
+            self._components[i] = components
             self._ever_detected[i] = self._ever_detected[i] or detected[i]
-            rewards[agent] = float(sum(c.values()))
+            rewards[agent] = float(sum(components.values()))
         return rewards
 
     def _update_estimates(self, detected: list[bool], result) -> None:
@@ -491,18 +467,12 @@ class RadiationSearchEnv(ParallelEnv):
 
     # --------------------------------------------------------- observations
     def _observations_array(self) -> np.ndarray:
-        cfg = self.config
-        m = cfg.n_uavs
+        m = self.config.n_uavs
         obs = np.empty((m, OBS_SIZE), dtype=np.float32)
-        width, height, d_max = float(cfg.map_width), float(cfg.map_height), cfg.d_max
-        t_frac = self._t / cfg.max_steps
-        n_frac = self._n_detecting / m
         for i in range(m):
-            x, y = self._x[i], self._y[i]
-            ex, ey = self._estimate_x[i], self._estimate_y[i]
-            d_hat = self._distance_est[i] / d_max if self._detected[i] else NOT_DETECTING
-            obs[i] = (x / width, y / height, min(d_hat, 1.0), scan_feature(self._scan[i]), t_frac, n_frac,
-                      ex / width, ey / height, min(math.hypot(ex - x, ey - y) / d_max, 1.0))
+            obs[i] = uav_observation(self._x[i], self._y[i], self._scan[i], self._detected[i], self._distance_est[i],
+                                     self._estimate_x[i], self._estimate_y[i], self._t, self._n_detecting,
+                                     self.config)
         return obs
 
     def _observations(self) -> dict[str, np.ndarray]:

@@ -191,6 +191,59 @@ def test_noise_options_change_rssi_draws():
     assert infos["uav_0"]["rssi"] == pytest.approx(free_space - 10.0)
 
 
+def test_scan_reading_pure_function():
+    """Outside the beam: no reading; inside: eq. (1), NLOS loss per obstacle cell, detection iff above threshold."""
+    from envs.sensing import scan_reading
+
+    config = envs.make_config(scenario="easy")
+    radio = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent, config.d_max)
+    free = np.zeros((config.map_height, config.map_width), dtype=bool)
+    rng = np.random.default_rng(0)
+    assert scan_reading(100.0, 100.0, 0, 150.0, 100.0, radio, config, free, rng) == (None, None)  # sensor off
+    assert scan_reading(100.0, 100.0, 5, 150.0, 100.0, radio, config, free, rng) == (None, None)  # facing away
+    rssi, d_hat = scan_reading(100.0, 100.0, 1, 150.0, 100.0, radio, config, free, rng)  # heading 1 is +x
+    assert rssi == pytest.approx(radio.power_at(50.0)) and d_hat == pytest.approx(50.0)
+    far = config.d_max + 10.0
+    rssi, d_hat = scan_reading(100.0, 100.0, 1, 100.0 + far, 100.0, radio, config, free, rng)
+    assert rssi == pytest.approx(radio.power_at(far)) and rssi < radio.threshold and d_hat is None
+    walls = free.copy()
+    walls[100, 110:120] = True  # ten obstacle cells on the line of sight
+    nlos = envs.make_config(scenario="easy", nlos_db_per_cell=1.0)
+    rssi, _ = scan_reading(100.5, 100.5, 1, 150.5, 100.5, radio, nlos, walls, rng)
+    assert rssi == pytest.approx(radio.power_at(50.0) - 10.0)
+
+
+def test_reward_components_by_hand():
+    """Table 3's terms for one UAV (docs/model.md §7.1), by name, in summation order."""
+    from envs.rewards import REWARD_COMPONENTS, perception_reward, reward_components
+
+    config = envs.make_config()
+    first = reward_components(True, False, False, True, False, config.reward_d_min, config)
+    assert tuple(first) == REWARD_COMPONENTS
+    # R(d_min) = r_p (1 − e^−3)
+    assert first["perception"] == pytest.approx(config.r_perception * (1 - math.exp(-3.0)))
+    assert first["first_perception"] == config.r_first_perception and first["localization"] == config.r_localization
+    assert first["no_detection"] == first["lost_track"] == first["collision"] == first["approach"] == 0.0
+    assert perception_reward(config.reward_distance_max, config) == pytest.approx(0.0)
+    lost = reward_components(False, True, True, False, True, None, config, approach=0.25)
+    assert lost == {"perception": 0.0, "first_perception": 0.0, "localization": 0.0,
+                    "no_detection": config.p_no_detection, "lost_track": config.p_lost_track,
+                    "collision": config.p_collision, "approach": 0.25}
+
+
+def test_uav_observation_scaling():
+    from envs.contract import NOT_DETECTING, OBS_SIZE, scan_feature
+    from envs.observation import uav_observation
+
+    config = envs.make_config(n_uavs=4)
+    obs = uav_observation(50.0, 100.0, 3, True, config.d_max / 2, 80.0, 140.0, 20, 2, config)
+    assert len(obs) == OBS_SIZE
+    assert obs == pytest.approx((50.0 / config.map_width, 100.0 / config.map_height, 0.5, scan_feature(3),
+                                 20 / config.max_steps, 0.5, 80.0 / config.map_width, 140.0 / config.map_height,
+                                 min(50.0 / config.d_max, 1.0)))
+    assert uav_observation(50.0, 100.0, 0, False, None, 50.0, 100.0, 0, 0, config)[2] == NOT_DETECTING
+
+
 def test_moving_source_moves_inside_key_area():
     env = envs.parallel_env(scenario="hard")
     env.reset(seed=1)
