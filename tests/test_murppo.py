@@ -190,6 +190,30 @@ def test_rollout_sampling_follows_the_policy_probabilities():
     assert (draws[:, 0] != 1).all() and (draws[:, 1] == 3).all()
 
 
+def test_predict_and_rollout_draw_with_one_sampler():
+    """``predict`` and the rollout use the same sampler: the same torch seed gives the same actions and
+    log-probabilities (ε off), and greedy ``predict`` is the argmax of each branch."""
+    model = tiny_model(epsilon_greedy=False)
+    obs = th.as_tensor(np.random.default_rng(0).random((6, 9)).astype(np.float32))
+    obs[::2, 2] = 1.0  # half the UAVs do not detect: the policy decides there, the hold elsewhere
+    with th.no_grad():
+        th.manual_seed(7)
+        actions, _, log_prob = model.policy(obs)
+        th.manual_seed(7)
+        executed, _, log_prob_branches, _ = model._select_actions(obs)
+        np.testing.assert_array_equal(actions.numpy(), model.policy.to_slot_major(executed).numpy())
+        np.testing.assert_allclose(log_prob.numpy(), model.policy.to_slot_major(log_prob_branches).sum(-1).numpy(),
+                                   rtol=1e-6)
+        th.manual_seed(7)
+        np.testing.assert_array_equal(model.predict(obs.numpy())[0], actions.numpy())
+        move_logits, scan_logits = model.policy.agent_logits(model.policy.to_agent_major(obs))
+        greedy = th.stack([move_logits.argmax(-1), scan_logits.argmax(-1)], dim=-1)
+        greedy = model.policy.to_slot_major(greedy).numpy()
+        free = obs.numpy()[:, 2] == 1.0
+        assert free.sum() == 3
+        np.testing.assert_array_equal(model.predict(obs.numpy(), deterministic=True)[0][free], greedy[free])
+
+
 def test_epsilon_greedy_replaces_actions_with_uniform_ones():
     model = tiny_model(detection_hold=False)
     obs = th.as_tensor(np.random.default_rng(0).random((6, 9)).astype(np.float32))

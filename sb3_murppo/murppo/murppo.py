@@ -17,12 +17,6 @@ from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.contract import N_MOVES
-from sb3_murppo.common.action_rules import (
-    apply_detection_hold,
-    detection_held,
-    normalized_log_probs,
-    sample_categorical,
-)
 from sb3_murppo.common.batched import clip_grad_norm_per_agent
 from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
 from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
@@ -238,19 +232,12 @@ class MURPPO(MultiAgentMixin, PPO):
         (m, copies) bool: True where the executed action is the policy's own draw, False where
         the hold or an ε draw decided it (``docs/model.md`` §9.4).
 
-        The rollout's hot path, so it works on plain tensors: both branches' logits are
-        normalized and sampled in one (m, copies, 2, 9) tensor, by inverse-CDF sampling from
-        torch's generator (the same law as ``Categorical.sample``, without building and
-        validating SB3's distribution objects every step), and ε-greedy draws from torch too.
+        The policy's draw is :meth:`DualBranchPolicy.agent_actions`, the sampler ``predict`` uses too;
+        ε-greedy draws from torch's generator as well.
         """
         policy = self.policy
         obs = policy.to_agent_major(observations).float()
-        log_probs = normalized_log_probs(th.stack(policy.agent_logits(obs), dim=-2))  # (m, copies, 2, 9)
-        actions = sample_categorical(log_probs)
-        held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
-        if policy.detection_hold:
-            held = detection_held(obs)
-            actions = apply_detection_hold(obs, actions)
+        actions, log_probs, held = policy.agent_actions(obs)  # log_probs (m, copies, 2, 9)
         chosen = ~held
         if self.epsilon_greedy and self.exploration_rate > 0:
             explore = th.rand(actions.shape[:-1], device=actions.device) < self.exploration_rate

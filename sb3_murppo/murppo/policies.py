@@ -35,8 +35,10 @@ from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
 from sb3_murppo.common.action_rules import (
     apply_detection_hold,
     categorical_entropy,
+    detection_held,
     normalized_log_probs,
     relative_scan_index,
+    sample_categorical,
 )
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
@@ -161,14 +163,30 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
             out[f"entropy_{branch}"] = categorical_entropy(log_probs)
         return out
 
+    def agent_actions(self, observations: th.Tensor, deterministic: bool = False
+                      ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """The one action sampler, for the rollout and for ``predict``: actions (m, B, 2), the normalized
+        log-probabilities of both branches (m, B, 2, 9) and where the detection hold decided (m, B).
+
+        Both branches' logits are normalized in one (m, B, 2, 9) tensor and drawn by inverse-CDF
+        sampling from torch's generator (``sample_categorical``: the law of ``Categorical.sample``,
+        without building and validating SB3's distribution objects every step), or their argmax when
+        ``deterministic``; then the detection hold (docs/model.md §9.3).
+        """
+        log_probs = normalized_log_probs(th.stack(self.agent_logits(observations), dim=-2))
+        actions = log_probs.argmax(dim=-1) if deterministic else sample_categorical(log_probs)
+        if self.detection_hold:
+            held = detection_held(observations)
+            actions = apply_detection_hold(observations, actions)
+        else:
+            held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
+        return actions, log_probs, held
+
     # ---------------------------------------------------- SB3's interface
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         observations = self.to_agent_major(self.extract_features(obs, self.pi_features_extractor))
-        distribution = self.agent_distribution(observations)
-        actions = distribution.get_actions(deterministic=deterministic).view(self.n_uavs, -1, 2)
-        if self.detection_hold:
-            actions = apply_detection_hold(observations, actions)
-        log_prob = distribution.log_prob(actions.reshape(-1, 2)).view(self.n_uavs, -1)
+        actions, log_probs, _ = self.agent_actions(observations, deterministic=deterministic)
+        log_prob = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1).sum(dim=-1)  # joint: move + scan
         values = self.agent_values(observations)
         return (self.to_slot_major(actions), self.to_slot_major(values).unsqueeze(-1),
                 self.to_slot_major(log_prob))
