@@ -2,7 +2,7 @@
 
     python benchmarks/compare.py [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
                                  [--out results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
-                                 [--engine local|ray [--address ADDRESS] [--num-gpus G]]
+                                 [--engine local|ray [--address ADDRESS] [--num-gpus G]] [--n-uavs M]
 
 Every run trains one algorithm from its ``hyperparams/<algo>.yml`` (key ``RadiationSearch-v0``)
 for ``--episodes`` training episodes of T steps (``n_timesteps = episodes × T × m``), with
@@ -126,7 +126,7 @@ def exploration_label(algo: str, params: dict) -> str:
 
 
 def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
-              learned_key: str | None, out: str) -> dict:
+              learned_key: str | None, out: str, n_uavs: int | None = None) -> dict:
     """Train one (run, seed), save the final model under ``out/models/``; return its curves."""
     import torch as th
     from stable_baselines3.common.logger import Logger
@@ -138,6 +138,8 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
     params = load_hyperparams(learned_key or algo, learned=learned_key is not None)
     params.update(overrides)
     env_kwargs = {**params.pop("env_kwargs", {}), "scenario": scenario}
+    if n_uavs is not None:
+        env_kwargs["n_uavs"] = n_uavs
     n_envs = params.pop("n_envs", 1)
     n_timesteps = params.pop("n_timesteps", None)
     config = envs.make_config(**env_kwargs)
@@ -263,7 +265,7 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
     def final(run: str, mode: str, key: str) -> list:
         return [e[key] for e in finals if e["run"] == run and e["mode"] == mode and e[key] is not None]
 
-    lines = [f"# Comparison on the `{scenario}` scenario", "",
+    lines = [f"# Comparison on the `{scenario}` scenario, m = {m} UAVs", "",
              f"Command: `{command}`  ", f"{seeds} seeds per run; final evaluation on {eval_episodes} fixed episodes "
              f"of the evaluation protocol's `{scenario}` cell (seeds {EPISODE_SEED}.."
              f"{EPISODE_SEED + eval_episodes - 1}) at ε = 0; wall time {elapsed / 60:.1f} min. "
@@ -313,10 +315,10 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
 
 
 def run_key(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
-            learned_key: str | None) -> dict:
+            learned_key: str | None, n_uavs: int | None = None) -> dict:
     """What makes a training run what it is: a finished run in ``--out`` is reused only when this matches."""
     return {"run": run, "algo": algo, "overrides": overrides, "seed": seed, "scenario": scenario,
-            "episodes": episodes, "learned_key": learned_key}
+            "episodes": episodes, "learned_key": learned_key, **({} if n_uavs is None else {"n_uavs": n_uavs})}
 
 
 def run_record(out: Path, run: str, seed: int) -> Path:
@@ -352,6 +354,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
+    parser.add_argument("--n-uavs", type=int, default=None, help="team size m (default: the preset's, 3)")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--episodes", type=int, default=1000,
                         help="training episodes per run (learned configurations: their YAML's budget)")
@@ -371,6 +374,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds < 1 or args.episodes < 1 or args.eval_episodes < 1 or args.workers < 1:
         parser.error("--seeds, --episodes, --eval-episodes and --workers must be >= 1")
     check_engine_arguments(parser, args)
+    if args.n_uavs is not None:
+        from envs.contract import check_team_size
+
+        try:
+            check_team_size(args.n_uavs)
+        except ValueError as error:
+            parser.error(f"--n-uavs {args.n_uavs}: {str(error).split(': ', 1)[1]}")
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]
@@ -387,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or ROOT / "results" / args.scenario).resolve()
     episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
     keys = [run_key(run, algo, overrides, seed, args.scenario,
-                    None if key is not None and not episodes_given else args.episodes, key)
+                    None if key is not None and not episodes_given else args.episodes, key, args.n_uavs)
             for run, algo, overrides, key in jobs for seed in range(args.seeds)]
     try:
         done = finished_runs(out, keys)
@@ -401,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Reusing {len(done)} finished run(s) in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
     tasks = [Task(f"train {k['run']} seed {k['seed']}", train_one,
                   (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"], k["episodes"], k["learned_key"],
-                   str(out)))
+                   str(out), k.get("n_uavs")))
              for k in keys if (k["run"], k["seed"]) not in done]
     key_of = {task.name: key for task, key in zip(tasks, [k for k in keys if (k["run"], k["seed"]) not in done])}
     failed = []
