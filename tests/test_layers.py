@@ -1,0 +1,68 @@
+"""The layers import one way (README "Where each piece lives"):
+envs (world) → envs/vec_env.py (SB3 view) → sb3_murppo/common → sb3_murppo/<algo> → sb3_murppo/zoo.py →
+scripts and benchmarks. Checked on the source, every import statement (also those inside functions)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ALGORITHM_PACKAGES = ("sb3_murppo.murppo", "sb3_murppo.ippo", "sb3_murppo.mappo", "sb3_murppo.maa2c")
+ABOVE_ALGORITHMS = ("sb3_murppo.zoo", "sb3_murppo.scripts", "rl_zoo3", "benchmarks", "train", "enjoy")
+
+
+def imported_modules(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module)
+    return names
+
+
+def offending(paths, forbidden: tuple[str, ...]) -> dict[str, list[str]]:
+    found = {}
+    for path in paths:
+        bad = sorted(name for name in imported_modules(path)
+                     if any(name == f or name.startswith(f + ".") for f in forbidden))
+        if bad:
+            found[str(path.relative_to(ROOT))] = bad
+    return found
+
+
+def test_the_world_imports_no_rl_framework():
+    world = [p for p in (ROOT / "envs").glob("*.py") if p.name not in ("vec_env.py", "__init__.py")]
+    assert offending(world, ("stable_baselines3", "supersuit", "torch", "sb3_murppo", "rl_zoo3")) == {}
+    # the package's __init__ reaches the SB3 view lazily only
+    assert offending([ROOT / "envs" / "__init__.py"], ("stable_baselines3", "supersuit", "torch")) == {}
+
+
+def test_common_parts_know_no_algorithm_and_no_rl_zoo():
+    common = list((ROOT / "sb3_murppo" / "common").glob("*.py"))
+    assert offending(common, (*ALGORITHM_PACKAGES, *ABOVE_ALGORITHMS, "sb3_murppo.protocol",
+                              "sb3_murppo.engines")) == {}
+
+
+def test_algorithms_import_nothing_above_them():
+    algorithms = [p for name in ALGORITHM_PACKAGES for p in (ROOT / name.replace(".", "/")).glob("*.py")]
+    assert algorithms
+    assert offending(algorithms, ABOVE_ALGORITHMS) == {}
+
+
+@pytest.mark.parametrize("module", ["sb3_murppo/zoo.py", "sb3_murppo/protocol.py", "sb3_murppo/engines.py"])
+def test_integration_layers_import_no_scripts(module):
+    assert offending([ROOT / module], ("sb3_murppo.scripts", "benchmarks", "train", "enjoy")) == {}
+
+
+def test_import_envs_loads_no_rl_framework():
+    code = ("import sys, envs; env = envs.RadiationSearchEnv(); env.reset(seed=0); "
+            "print(sorted(m for m in ('stable_baselines3', 'supersuit', 'torch', 'sb3_murppo') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.strip() == "[]"
