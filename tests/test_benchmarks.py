@@ -68,3 +68,13 @@ def test_bench_env_runs():
     assert result.returncode == 0, result.stderr[-3000:]
     assert "raw ParallelEnv" in result.stdout and "make_vec_env(n_envs=8)" in result.stdout
     assert "spent in the vec env's step (same run)" in result.stdout
+
+
+def test_bench_engines_end_to_end():
+    pytest.importorskip("ray", reason='needs pip install "sb3-murppo[distributed]"')
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_engines.py"), "--seeds", "1",
+                             "--episodes", "1", "--eval-episodes", "1", "--workers", "2"],
+                            capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
+    assert "local pool:" in result.stdout and "ray overhead:" in result.stdout
+    assert "same results (curves.csv, kl.csv, final_eval.csv byte for byte): True" in result.stdout
