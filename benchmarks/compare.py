@@ -81,14 +81,19 @@ def learned_runs() -> dict[str, tuple[str, str]]:
     return runs
 
 
+def yaml_hyperparams(name: str, learned: bool = False) -> dict:
+    """The ``RadiationSearch-v0`` block of ``hyperparams/[learned/]<name>.yml`` as written (plain YAML values)."""
+    from sb3_murppo.zoo import hyperparams_path
+
+    with open(hyperparams_path(name, learned=learned)) as f:
+        return dict(yaml.safe_load(f)["RadiationSearch-v0"])
+
+
 def load_hyperparams(name: str, learned: bool = False) -> dict:
     """The ``RadiationSearch-v0`` block of ``hyperparams/[learned/]<name>.yml``, rl-zoo's string forms as objects."""
     from torch import nn  # noqa: F401  (policy_kwargs strings name nn.*)
 
-    from sb3_murppo.zoo import hyperparams_path
-
-    with open(hyperparams_path(name, learned=learned)) as f:
-        params = dict(yaml.safe_load(f)["RadiationSearch-v0"])
+    params = yaml_hyperparams(name, learned)
     if isinstance(params.get("policy_kwargs"), str):
         params["policy_kwargs"] = eval(params["policy_kwargs"])  # rl-zoo3 does the same
     return params
@@ -316,9 +321,11 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
 
 def run_key(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
             learned_key: str | None, n_uavs: int | None = None) -> dict:
-    """What makes a training run what it is: a finished run in ``--out`` is reused only when this matches."""
+    """What makes a training run what it is: a finished run in ``--out`` is reused only when this matches
+    (its YAML block included, so an edited ``hyperparams/`` file is not mistaken for the one a run used)."""
     return {"run": run, "algo": algo, "overrides": overrides, "seed": seed, "scenario": scenario,
-            "episodes": episodes, "learned_key": learned_key, **({} if n_uavs is None else {"n_uavs": n_uavs})}
+            "episodes": episodes, "learned_key": learned_key, **({} if n_uavs is None else {"n_uavs": n_uavs}),
+            "hyperparams": yaml_hyperparams(learned_key or algo, learned=learned_key is not None)}
 
 
 def run_record(out: Path, run: str, seed: int) -> Path:
@@ -343,8 +350,9 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
             changed = sorted(k for k in key if as_json(key)[k] != record["key"].get(k))
             raise ValueError(f"--out {out}: run {key['run']} seed {key['seed']} there was trained with other "
                              f"settings ({', '.join(changed)}); use another --out or remove {path}")
-        if Path(record["result"]["model"]).exists():
-            found[key["run"], key["seed"]] = record["result"]
+        model = out / "models" / Path(record["result"]["model"]).name  # stored relative to --out
+        if model.exists():
+            found[key["run"], key["seed"]] = {**record["result"], "model": str(model)}
     return found
 
 
@@ -425,7 +433,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"compare.py: {outcome.task.name} failed after a retry: {outcome.error}", file=sys.stderr)
             continue
         result = as_json(outcome.result)
-        record = {"key": as_json(key_of[outcome.task.name]), "result": result}
+        record = {"key": as_json(key_of[outcome.task.name]),
+                  "result": {**result, "model": f"models/{Path(result['model']).name}"}}  # --out can move
         atomic_write(run_record(out, result["run"], result["seed"]),
                      lambda path, record=record: path.write_text(json.dumps(record)))
         results.append(result)
