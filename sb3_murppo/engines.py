@@ -93,6 +93,8 @@ def run_tasks(tasks: Sequence[Task], engine: str = "local", workers: int | None 
               ) -> Iterator[Outcome]:
     """Run every task on ``engine``; yield an :class:`Outcome` per task as it finishes (in no set order)."""
     check_engine(engine, num_gpus)
+    if not tasks:  # nothing to run (every run already finished): start no pool and no Ray instance
+        return
     workers = workers or os.cpu_count() or 1
     outcomes = (_run_local(tasks, workers, retries) if engine == "local"
                 else _run_ray(tasks, workers, address, num_gpus, retries))
