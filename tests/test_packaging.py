@@ -9,6 +9,8 @@ import sysconfig
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -49,3 +51,30 @@ def test_wheel_ships_configs_and_trains_outside_the_source_tree(tmp_path):
     assert (work / "logs" / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip").is_file()
     config = (work / "logs" / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0" / "config.yml").read_text()
     assert "critic_learning_rate" in config  # the shipped hyperparams/murppo.yml was read
+
+
+CONFIGS = sorted([*ROOT.glob("hyperparams/*.yml"), *ROOT.glob("hyperparams/learned/*.yml")])
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[str(p.relative_to(ROOT / "hyperparams")) for p in CONFIGS])
+def test_every_shipped_config_builds_its_algorithm(path):
+    """Each YAML names only its algorithm's constructor arguments and valid env fields, and the model builds."""
+    import yaml
+    from torch import nn
+
+    import envs
+    from sb3_murppo import ALGOS
+    from sb3_murppo.zoo import constructor_arguments
+
+    algo = path.stem.split("-")[0]
+    with open(path) as f:
+        params = dict(yaml.safe_load(f)["RadiationSearch-v0"])
+    env_kwargs = params.pop("env_kwargs", {})
+    params.pop("n_timesteps"), params.pop("n_envs")
+    assert set(params) <= constructor_arguments(ALGOS[algo]) - {"self", "env"}
+    params["policy_kwargs"] = eval(params.get("policy_kwargs", "dict()"), {"nn": nn, "dict": dict})
+    params.pop("warm_start", None)  # cloning runs hundreds of sweep episodes: tested in test_murppo
+    config = envs.make_config(**env_kwargs)
+    model = ALGOS[algo](env=envs.make_vec_env(n_envs=1, seed=0, **{**env_kwargs, "max_steps": 20}), seed=0,
+                        **params)
+    assert model.n_uavs == config.n_uavs
