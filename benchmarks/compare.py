@@ -3,6 +3,7 @@
     python benchmarks/compare.py [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
                                  [--out results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
                                  [--engine local|ray [--address ADDRESS] [--num-gpus G]] [--n-uavs M]
+                                 [--params KEY:VALUE ...]
 
 Every run trains one algorithm from its ``hyperparams/<algo>.yml`` (key ``RadiationSearch-v0``)
 for ``--episodes`` training episodes of T steps (``n_timesteps = episodes × T × m``), with
@@ -32,7 +33,8 @@ Written to ``--out``:
 ε-greedy, detection hold, separate learning rates). ``--legacy`` adds ``murppo-executed``, MURPPO
 as it was before ``docs/model.md`` §9.4 (the actor also learns from the hold's and ε's actions).
 ``--learned`` adds the learned configurations of ``hyperparams/learned/`` (each with its own
-training budget, its YAML's ``n_timesteps``). ``--runs`` picks runs by name.
+training budget, its YAML's ``n_timesteps``). ``--runs`` picks runs by name. ``--params`` overrides
+constructor arguments of every run (rl-zoo3's ``key:value`` form) and renames the runs ``<run>+key=value``.
 
 Every rate is the fraction of steps localized. The training rate is measured with the run's own
 exploration in force (the ε column); the final evaluation is always at ε = 0.
@@ -359,6 +361,7 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import atomic_write
     from sb3_murppo.engines import Task, add_engine_arguments, check_engine_arguments, run_tasks
+    from sb3_murppo.zoo import CheckedStoreDict
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
@@ -375,6 +378,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--legacy", action="store_true", help="also MURPPO as before docs/model.md §9.4")
     parser.add_argument("--learned", action="store_true", help="also the learned configurations")
     parser.add_argument("--runs", nargs="+", default=None, help="only these runs (by name)")
+    parser.add_argument("-params", "--params", nargs="+", action=CheckedStoreDict, default=None,
+                        help="constructor overrides for every run, rl-zoo3's key:value form (e.g. "
+                             "exploration_final_eps:0.02); each run's name gets +key=value")
     parser.add_argument("--out", type=str, default=None,
                         help="output folder (default results/<scenario>); runs it already holds are not retrained")
     parser.add_argument("--no-plots", action="store_true")
@@ -401,6 +407,16 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             parser.error(f"--runs {unknown}: allowed with these flags are {[name for name, *_ in jobs]}")
         jobs = [job for job in jobs if job[0] in args.runs]
+    if args.params:
+        from sb3_murppo import ALGOS as CLASSES
+        from sb3_murppo.zoo import constructor_arguments
+
+        for name, algo, _, _ in jobs:
+            unknown = sorted(set(args.params) - (constructor_arguments(CLASSES[algo]) - {"self", "env"}))
+            if unknown:
+                parser.error(f"--params {unknown}: not a constructor argument of {algo} (run {name})")
+        suffix = "+" + ",".join(f"{k}={v}" for k, v in sorted(args.params.items()))
+        jobs = [(name + suffix, algo, {**overrides, **args.params}, key) for name, algo, overrides, key in jobs]
     # absolute: a Ray worker does not run in this folder
     out = Path(args.out or ROOT / "results" / args.scenario).resolve()
     episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
