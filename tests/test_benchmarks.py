@@ -78,3 +78,17 @@ def test_bench_engines_end_to_end():
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
     assert "local pool:" in result.stdout and "ray overhead:" in result.stdout
     assert "same results (curves.csv, kl.csv, final_eval.csv byte for byte): True" in result.stdout
+
+
+def test_compare_params_override_every_run(tmp_path):
+    import json
+
+    out = tmp_path / "cmp"
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--seeds", "1", "--episodes", "1",
+                             "--eval-episodes", "1", "--workers", "1", "--scenario", "easy", "--algos", "murppo",
+                             "--params", "n_epochs:1", "--no-plots", "--out", str(out)],
+                            capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "| murppo+n_epochs=1 |" in (out / "results.md").read_text()
+    record = json.loads((out / "runs" / "murppo+n_epochs=1_seed0.json").read_text())
+    assert record["key"]["overrides"] == {"n_epochs": 1}

@@ -153,7 +153,8 @@ def test_compare_rejects_engine_flags_before_any_work(tmp_path):
     for args, message in ((["--engine", "spark"], "invalid choice: 'spark'"),
                           (["--address", "auto"], "--address: only the ray engine"),
                           (["--num-gpus", "1"], "--num-gpus: only the ray engine"),
-                          (["--n-uavs", "0"], "--n-uavs 0: an integer >= 1")):
+                          (["--n-uavs", "0"], "--n-uavs 0: an integer >= 1"),
+                          (["--params", "lerning_rate:0.1"], "--params ['lerning_rate']: not a constructor argument")):
         result = compare(*TINY_COMPARE, "--out", str(out), *args)
         assert result.returncode == 2 and message in result.stderr.strip().splitlines()[-1]
     assert not out.exists()
