@@ -92,3 +92,11 @@ def test_compare_params_override_every_run(tmp_path):
     assert "| murppo+n_epochs=1 |" in (out / "results.md").read_text()
     record = json.loads((out / "runs" / "murppo+n_epochs=1_seed0.json").read_text())
     assert record["key"]["overrides"] == {"n_epochs": 1}
+
+
+def test_bench_tuning_end_to_end():
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_tuning.py"), "--trials", "2",
+                             "--timesteps", "600"], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    for line in ("in memory, 1 worker", "journal file, 1 worker", "journal file, 2 workers", "per trial"):
+        assert line in result.stdout
