@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo import protocol
+    from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.engines import add_engine_arguments, check_engine_arguments
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -47,12 +48,8 @@ def main(argv: list[str] | None = None) -> int:
                 protocol.saved_algorithm(path)
     except ValueError as error:
         parser.error(str(error))
-    out = Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write_test"
-        probe.write_text("")
-        probe.unlink()
+        out = ensure_writable(args.out)
     except OSError as error:
         parser.error(f"--out {args.out}: cannot write there ({error.strerror})")
     start = time.perf_counter()

@@ -74,6 +74,18 @@ def test_bad_policy_and_grid_are_refused(tmp_path):
         protocol.grid_cells("huge")
 
 
+def test_evaluate_refuses_an_out_folder_it_cannot_write(tmp_path, capsys):
+    from benchmarks import evaluate
+
+    blocker = tmp_path / "plain.txt"
+    blocker.write_text("a file, not a folder")
+    with pytest.raises(SystemExit) as exit_:
+        evaluate.main(["random", "--out", str(blocker / "eval"), "--no-plots"])
+    assert exit_.value.code == 2
+    assert f"--out {blocker / 'eval'}: cannot write there" in capsys.readouterr().err.strip().splitlines()[-1]
+    assert blocker.read_text() == "a file, not a folder"
+
+
 def test_a_model_plays_only_cells_of_its_team_size(tmp_path):
     import envs
     from sb3_murppo import MURPPO

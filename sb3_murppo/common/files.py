@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -22,3 +23,15 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     finally:
         partial.unlink(missing_ok=True)
     return path
+
+
+def ensure_writable(folder: str | Path) -> Path:
+    """Make ``folder`` if missing and check that a file can be written there; ``OSError`` if not.
+
+    For the scripts' output flags, checked before any work starts.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=folder):
+        pass
+    return folder

@@ -16,7 +16,6 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import yaml
@@ -24,6 +23,7 @@ from rl_zoo3.utils import get_model_path
 
 import envs
 from sb3_murppo import ALGOS
+from sb3_murppo.common.files import ensure_writable
 from sb3_murppo.zoo import CheckedStoreDict
 
 REFERENCE = ("random", "sweep", "oracle")
@@ -54,17 +54,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _writable(folder: Path) -> bool:
-    """Can files be written into ``folder`` (made if missing)? Checked before any episode runs."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder):
-            pass
-    except OSError:
-        return False
-    return True
-
-
 def latest_run_with_model(folder: Path, env_id: str) -> int:
     """The largest n of ``folder/<env_id>_<n>`` that holds a model zip (0: none)."""
     found = []
@@ -91,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     for flag, target in (("--record", args.record), ("--json", args.json)):
         if target is not None:
             folder = Path(target).resolve().parent
-            if not _writable(folder):
+            try:
+                ensure_writable(folder)
+            except OSError:
                 return fail(f"{flag} {target}: the folder {folder} cannot be written")
     env_kwargs: dict = {}
     model = None
