@@ -322,12 +322,13 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
 
 
 def run_key(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
-            learned_key: str | None, n_uavs: int | None = None) -> dict:
+            learned_key: str | None, hyperparams: dict, n_uavs: int | None = None) -> dict:
     """What makes a training run what it is: a finished run in ``--out`` is reused only when this matches
-    (its YAML block included, so an edited ``hyperparams/`` file is not mistaken for the one a run used)."""
+    (its YAML block ``hyperparams`` included, so an edited ``hyperparams/`` file is not mistaken for the one
+    a run used)."""
     return {"run": run, "algo": algo, "overrides": overrides, "seed": seed, "scenario": scenario,
             "episodes": episodes, "learned_key": learned_key, **({} if n_uavs is None else {"n_uavs": n_uavs}),
-            "hyperparams": yaml_hyperparams(learned_key or algo, learned=learned_key is not None)}
+            "hyperparams": hyperparams}
 
 
 def run_record(out: Path, run: str, seed: int) -> Path:
@@ -347,9 +348,9 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
         path = run_record(out, key["run"], key["seed"])
         if not path.exists():
             continue
-        record = json.loads(path.read_text())
-        if record["key"] != as_json(key):
-            changed = sorted(k for k in key if as_json(key)[k] != record["key"].get(k))
+        record, expected = json.loads(path.read_text()), as_json(key)
+        if record["key"] != expected:
+            changed = sorted(k for k in expected if expected[k] != record["key"].get(k))
             raise ValueError(f"--out {out}: run {key['run']} seed {key['seed']} there was trained with other "
                              f"settings ({', '.join(changed)}); use another --out or remove {path}")
         model = out / "models" / Path(record["result"]["model"]).name  # stored relative to --out
@@ -389,12 +390,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--seeds, --episodes, --eval-episodes and --workers must be >= 1")
     check_engine_arguments(parser, args)
     if args.n_uavs is not None:
-        from envs.contract import check_team_size
+        from envs.contract import TEAM_SIZE_ALLOWED, is_team_size
 
-        try:
-            check_team_size(args.n_uavs)
-        except ValueError as error:
-            parser.error(f"--n-uavs {args.n_uavs}: {str(error).split(': ', 1)[1]}")
+        if not is_team_size(args.n_uavs):
+            parser.error(f"--n-uavs {args.n_uavs}: {TEAM_SIZE_ALLOWED}")
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]
@@ -420,9 +419,12 @@ def main(argv: list[str] | None = None) -> int:
     # absolute: a Ray worker does not run in this folder
     out = Path(args.out or ROOT / "results" / args.scenario).resolve()
     episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
-    keys = [run_key(run, algo, overrides, seed, args.scenario,
-                    None if key is not None and not episodes_given else args.episodes, key, args.n_uavs)
-            for run, algo, overrides, key in jobs for seed in range(args.seeds)]
+    keys = []
+    for run, algo, overrides, key in jobs:
+        block = yaml_hyperparams(key or algo, learned=key is not None)  # read once per run, not per seed
+        episodes = None if key is not None and not episodes_given else args.episodes
+        keys += [run_key(run, algo, overrides, seed, args.scenario, episodes, key, block, args.n_uavs)
+                 for seed in range(args.seeds)]
     try:
         done = finished_runs(out, keys)
     except ValueError as error:
@@ -433,11 +435,10 @@ def main(argv: list[str] | None = None) -> int:
     results = list(done.values())
     if done:
         print(f"Reusing {len(done)} finished run(s) in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
-    tasks = [Task(f"train {k['run']} seed {k['seed']}", train_one,
-                  (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"], k["episodes"], k["learned_key"],
-                   str(out), k.get("n_uavs")))
-             for k in keys if (k["run"], k["seed"]) not in done]
-    key_of = {task.name: key for task, key in zip(tasks, [k for k in keys if (k["run"], k["seed"]) not in done])}
+    key_of = {f"train {k['run']} seed {k['seed']}": k for k in keys if (k["run"], k["seed"]) not in done}
+    tasks = [Task(name, train_one, (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"], k["episodes"],
+                                    k["learned_key"], str(out), k.get("n_uavs")))
+             for name, k in key_of.items()]
     failed = []
     for outcome in run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,
                              num_gpus=args.num_gpus, desc="runs"):

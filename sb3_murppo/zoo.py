@@ -39,6 +39,7 @@ import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.callbacks import TeamEvalCallback
 from sb3_murppo.common.evaluation import evaluate_team, model_policy
+from sb3_murppo.common.validation import check_positive_int
 
 
 def hyperparams_path(algo: str, learned: bool = False) -> Path:
@@ -177,8 +178,7 @@ class TeamExperimentManager(ExperimentManager):
         algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
         if kwargs.get("config") is None:
             kwargs["config"] = str(hyperparams_path(algo))
-        if not isinstance(objective_batches, int) or objective_batches < 1:
-            raise ValueError(f"--objective-batches {objective_batches!r}: an integer >= 1")
+        check_positive_int(objective_batches, "objective_batches")
         super().__init__(*args, **kwargs)
         self._cli_env_kwargs = dict(self.env_kwargs)  # the command line's, before the YAML is read
         self.sampler_seed = worker_sampler_seed(self.seed) if sampler_seed is None else sampler_seed

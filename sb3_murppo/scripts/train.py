@@ -68,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sampler-seed", type=int, default=None,
                         help="seed of this worker's Optuna sampler (default: from --seed, the host and the "
                              "process id, so that workers of one study draw different trials)")
-    parser.add_argument("--objective-batches", type=int, default=None,
+    parser.add_argument("--objective-batches", type=int, default=OBJECTIVE_BATCHES,
                         help=f"evaluation batches of --eval-episodes episodes averaged into a trial's value "
                              f"(default {OBJECTIVE_BATCHES})")
     parser.add_argument("--optimization-log-path", type=str, default=None)
@@ -104,7 +104,7 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"-conf/--conf-file {args.conf_file}: no such YAML file"
     if args.n_trials < 1:
         return f"--n-trials {args.n_trials}: an integer >= 1"
-    if args.objective_batches is not None and args.objective_batches < 1:
+    if args.objective_batches < 1:
         return f"--objective-batches {args.objective_batches}: an integer >= 1"
     if args.storage is not None and args.study_name is None:
         return f"--storage {args.storage}: a shared study needs --study-name"
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         uuid_str=f"_{uuid.uuid4()}" if args.uuid else "", seed=args.seed, log_interval=args.log_interval,
         verbose=args.verbose, no_optim_plots=not args.optim_plots, device=args.device,
         show_progress=args.progress, trial_id=args.trial_id, config=args.conf_file,
-        sampler_seed=args.sampler_seed, objective_batches=args.objective_batches or OBJECTIVE_BATCHES,
+        sampler_seed=args.sampler_seed, objective_batches=args.objective_batches,
     )
     try:
         results = manager.setup_experiment()
