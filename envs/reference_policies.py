@@ -32,6 +32,7 @@ from envs.contract import (
 )
 from envs.geometry import UNIT_VECTORS
 from envs.radiation_search import RadiationSearchEnv
+from envs.rewards import key_area_centres
 
 
 class RandomPolicy:
@@ -55,7 +56,7 @@ class SweepPolicy:
     def __init__(self, env: RadiationSearchEnv, arrive_radius: float = 30.0):
         cfg = env.config
         self.size = np.array([cfg.map_width, cfg.map_height], dtype=np.float64)
-        self.centres = np.array([((a[0] + a[2]) / 2, (a[1] + a[3]) / 2) for a in cfg.key_areas])
+        self.centres = np.array(key_area_centres(cfg.key_areas))
         self.arrive_radius = arrive_radius
         self.reset()
 

@@ -6,7 +6,13 @@ import numpy as np
 import torch as th
 
 from envs import contract
-from sb3_murppo.common.action_rules import apply_detection_hold, relative_scan_index, scan_heading
+from sb3_murppo.common.action_rules import (
+    apply_detection_hold,
+    approach_heading,
+    relative_move_index,
+    relative_scan_index,
+    scan_heading,
+)
 
 
 def random_batch(seed: int = 0, rows: int = 500):
@@ -40,3 +46,22 @@ def test_relative_scan_index_is_a_permutation_anchored_at_the_current_heading():
         assert index[row, 0] == 0  # "off" stays "off"
         assert index[row, current] == 1  # turn by 0 keeps the heading
         assert index[row, contract.next_heading(current)] == 2  # one sector counter-clockwise
+
+
+def test_relative_move_index_is_a_permutation_anchored_at_the_nearest_key_area_centre():
+    obs, _ = random_batch(2)
+    centres, size = [(250.0, 300.0), (800.0, 700.0)], (1000.0, 800.0)
+    index = relative_move_index(th.as_tensor(obs), th.tensor(centres), th.tensor(size)).numpy()
+    reference = approach_heading(th.as_tensor(obs), th.tensor(centres), th.tensor(size)).numpy()
+    assert (np.sort(index, axis=1) == np.arange(contract.N_MOVES)).all()
+    for row in range(len(obs)):
+        x, y = obs[row, contract.OBS_X] * size[0], obs[row, contract.OBS_Y] * size[1]
+        cx, cy = min(centres, key=lambda c: np.hypot(c[0] - x, c[1] - y))
+        towards = contract.heading_towards(cx - x, cy - y)  # the numpy rule the sweep policy flies by
+        assert reference[row] == towards
+        assert index[row, contract.HOVER] == 0  # "hover" stays "hover"
+        assert index[row, towards] == 1  # offset 0 flies towards the centre
+        assert index[row, contract.next_heading(towards)] == 2  # one sector counter-clockwise of it
+    at_centre = th.zeros(1, contract.OBS_SIZE)
+    at_centre[0, contract.OBS_X], at_centre[0, contract.OBS_Y] = 0.25, 0.375
+    assert approach_heading(at_centre, th.tensor(centres), th.tensor(size)).item() == 1

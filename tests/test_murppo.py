@@ -533,10 +533,48 @@ def test_load_missing_or_corrupt_file(tmp_path):
     assert good.exists()  # nothing saved is lost
 
 
+# ------------------------------------------------------------ relative move
+def test_relative_move_frame_comes_from_the_env_and_is_saved(tmp_path):
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    config = venv.config
+    model = tiny_model(venv, policy_kwargs={"relative_move": True})
+    x0, y0, x1, y1 = config.key_areas[0]
+    assert model.policy.key_area_centres == [((x0 + x1) / 2, (y0 + y1) / 2)]
+    assert model.policy.map_size == (config.map_width, config.map_height)
+    obs = venv.reset()
+    observations = model.policy.to_agent_major(th.as_tensor(obs))
+    plain = copy.deepcopy(model.policy)
+    plain.relative_move = False
+    relative, _ = model.policy.agent_logits(observations)
+    absolute, _ = plain.agent_logits(observations)
+    # The relative law is the network's law relabelled: relative logit 1 (offset 0) scores the heading
+    # towards the key-area centre, hover stays hover.
+    for agent in range(3):
+        position = obs[agent, :2] * (config.map_width, config.map_height)
+        towards = envs.contract.heading_towards((x0 + x1) / 2 - position[0], (y0 + y1) / 2 - position[1])
+        assert relative[agent, 0, towards] == absolute[agent, 0, 1]
+        assert relative[agent, 0, 0] == absolute[agent, 0, 0]
+    model.save(tmp_path / "model.zip")
+    loaded = MURPPO.load(tmp_path / "model.zip")  # no env: the frame comes from the file
+    assert loaded.policy.key_area_centres == model.policy.key_area_centres
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("policy_kwargs, field", [
+    ({"relative_move": True}, "key_area_centres"),  # the identity env has no config to read them from
+    ({"relative_move": True, "key_area_centres": [], "map_size": (10, 10)}, "key_area_centres"),
+    ({"relative_move": True, "key_area_centres": [(1, 2)], "map_size": "big"}, "map_size"),
+])
+def test_relative_move_without_a_frame_is_refused(policy_kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        tiny_model(policy_kwargs=policy_kwargs)
+
+
 # ------------------------------------------------------------------ export
-def test_export_uav_policies_match_predict(tmp_path):
+@pytest.mark.parametrize("policy_kwargs", [{}, {"relative_scan": True, "relative_move": True}])
+def test_export_uav_policies_match_predict(tmp_path, policy_kwargs):
     venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV)
-    model = tiny_model(venv)
+    model = tiny_model(venv, policy_kwargs=policy_kwargs)
     model.learn(240)
     paths = model.export_uav_policies(tmp_path / "export")
     assert [p.name for p in paths] == ["uav_0.pt", "uav_1.pt", "uav_2.pt"]

@@ -1,4 +1,4 @@
-"""The policy side of the env–policy contract on torch tensors: one sampler, the hold, the relative scan.
+"""The policy side of the env–policy contract on torch tensors: one sampler, the hold, the relative actions.
 
 The constants come from :mod:`envs.contract`, which states the rules; this module applies
 them to batched tensors for the rollout, ``predict``, the loss and the exported TorchScript
@@ -8,9 +8,11 @@ files (every function here is TorchScript-compatible), so each rule has one torc
 
 from __future__ import annotations
 
+import math
+
 import torch as th
 
-from envs.contract import HOVER, N_HEADINGS, NOT_DETECTING, OBS_DISTANCE, OBS_SCAN
+from envs.contract import HOVER, N_HEADINGS, NOT_DETECTING, OBS_DISTANCE, OBS_SCAN, OBS_X, OBS_Y
 
 
 def normalized_log_probs(logits: th.Tensor) -> th.Tensor:
@@ -73,4 +75,38 @@ def relative_scan_index(observations: th.Tensor, n_headings: int = N_HEADINGS) -
     current = scan_heading(observations).clamp(min=1)
     headings = th.arange(1, n_headings + 1, device=observations.device)
     turn = 1 + (headings - current.unsqueeze(-1)) % n_headings
+    return th.cat([th.zeros_like(turn[..., :1]), turn], dim=-1)
+
+
+def approach_heading(observations: th.Tensor, key_area_centres: th.Tensor, map_size: th.Tensor,
+                     n_headings: int = N_HEADINGS, obs_x: int = OBS_X, obs_y: int = OBS_Y) -> th.Tensor:
+    """The move heading 1..N_HEADINGS nearest to the bearing from each UAV to its nearest key-area centre
+    (``docs/model.md`` §9.5), int64 (...,); 1 for a UAV within half a metre of the centre.
+
+    ``key_area_centres`` (K, 2) and ``map_size`` (2,) in metres: the position is the observation's
+    (x, y) times the map size. The same rounding as ``envs.contract.heading_towards``.
+    """
+    position = th.stack([observations[..., obs_x], observations[..., obs_y]], dim=-1) * map_size
+    offsets = key_area_centres - position.unsqueeze(-2)  # (..., K, 2)
+    distances = th.linalg.vector_norm(offsets, dim=-1)
+    closest = th.nn.functional.one_hot(distances.argmin(dim=-1), distances.shape[-1]).to(offsets.dtype)
+    nearest = (offsets * closest.unsqueeze(-1)).sum(dim=-2)
+    sector = 2.0 * math.pi / n_headings
+    heading = th.remainder(th.round(th.atan2(nearest[..., 1], nearest[..., 0]) / sector).long(), n_headings) + 1
+    arrived = distances.min(dim=-1).values < 0.5
+    return th.where(arrived, th.ones_like(heading), heading)
+
+
+def relative_move_index(observations: th.Tensor, key_area_centres: th.Tensor, map_size: th.Tensor,
+                        n_headings: int = N_HEADINGS) -> th.Tensor:
+    """For each absolute move action a (0 hover, 1..8 headings), the index of the relative-move logit
+    that scores it (``docs/model.md`` §9.5), shape (..., 1 + N_HEADINGS), int64.
+
+    Relative logit 0 is "hover"; relative logit 1 + o flies o sectors counter-clockwise of the heading
+    towards the nearest key-area centre (:func:`approach_heading`). A permutation per row, like
+    :func:`relative_scan_index`: the absolute distribution is the relative one relabelled.
+    """
+    reference = approach_heading(observations, key_area_centres, map_size, n_headings)
+    headings = th.arange(1, n_headings + 1, device=observations.device)
+    turn = 1 + (headings - reference.unsqueeze(-1)) % n_headings
     return th.cat([th.zeros_like(turn[..., :1]), turn], dim=-1)

@@ -14,7 +14,7 @@ import torch as th
 from torch import nn
 
 from envs.contract import ACTION_NVEC, OBS_SIZE
-from sb3_murppo.common.action_rules import apply_detection_hold, relative_scan_index
+from sb3_murppo.common.action_rules import apply_detection_hold, relative_move_index, relative_scan_index
 from sb3_murppo.common.files import atomic_write
 
 
@@ -22,7 +22,8 @@ class UAVActor(nn.Module):
     """One UAV's actor as ordinary layers: obs (9,) or (B, 9) → int64 actions (2,) or (B, 2)."""
 
     def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool,
-                 id_features: th.Tensor | None = None, relative_scan: bool = False):
+                 id_features: th.Tensor | None = None, relative_scan: bool = False,
+                 move_frame: tuple[th.Tensor, th.Tensor] | None = None):
         super().__init__()
         # A shared actor with agent-id input reads [obs, one-hot id]: the id is fixed per file.
         self.register_buffer("id_features", th.zeros(0) if id_features is None else id_features.float().clone())
@@ -31,6 +32,10 @@ class UAVActor(nn.Module):
         self.scan = scan
         self.detection_hold = detection_hold
         self.relative_scan = relative_scan
+        # relative_move (docs/model.md §9.5): the key-area centres and map size travel inside the file.
+        self.relative_move = move_frame is not None
+        self.register_buffer("move_frame_centres", th.zeros(1, 2) if move_frame is None else move_frame[0].clone())
+        self.register_buffer("move_frame_size", th.ones(2) if move_frame is None else move_frame[1].clone())
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         single = obs.dim() == 1
@@ -42,7 +47,10 @@ class UAVActor(nn.Module):
         scan_logits = self.scan(latent)
         if self.relative_scan:
             scan_logits = scan_logits.gather(-1, relative_scan_index(x))
-        actions = th.stack([self.move(latent).argmax(dim=-1), scan_logits.argmax(dim=-1)], dim=-1)
+        move_logits = self.move(latent)
+        if self.relative_move:
+            move_logits = move_logits.gather(-1, relative_move_index(x, self.move_frame_centres, self.move_frame_size))
+        actions = th.stack([move_logits.argmax(dim=-1), scan_logits.argmax(dim=-1)], dim=-1)
         if self.detection_hold:
             actions = apply_detection_hold(x, actions)
         return actions.squeeze(0) if single else actions
@@ -73,8 +81,11 @@ class UAVActor(nn.Module):
             else:
                 layers.append(type(module)())
         ids = policy.agent_ids[agent] if getattr(policy, "agent_id_input", False) else None
+        move_frame = ((policy.move_frame_centres.cpu(), policy.move_frame_size.cpu())
+                      if getattr(policy, "relative_move", False) else None)
         return cls(nn.Sequential(*layers), linear(policy.move_branch, index), linear(policy.scan_branch, index),
-                   detection_hold, ids, relative_scan=getattr(policy, "relative_scan", False)).cpu().eval()
+                   detection_hold, ids, relative_scan=getattr(policy, "relative_scan", False),
+                   move_frame=move_frame).cpu().eval()
 
 
 def export_uav_policies(policy, folder: str | Path, n_uavs: int, metadata: dict | None = None) -> list[Path]:
@@ -93,6 +104,9 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, metadata: dict 
                 "action_nvec": list(ACTION_NVEC),
                 "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)", "scan (0 off, 1..8 heading (s-1)*45 deg)"],
                 "detection_hold": bool(policy.detection_hold),
-                "relative_scan": bool(getattr(policy, "relative_scan", False)), **(metadata or {})}
+                "relative_scan": bool(getattr(policy, "relative_scan", False)),
+                "relative_move": bool(getattr(policy, "relative_move", False)),
+                **({"key_area_centres": policy.key_area_centres, "map_size": list(policy.map_size)}
+                   if getattr(policy, "relative_move", False) else {}), **(metadata or {})}
     atomic_write(folder / "manifest.json", lambda partial: partial.write_text(json.dumps(manifest, indent=2)))
     return paths

@@ -37,11 +37,30 @@ from sb3_murppo.common.action_rules import (
     categorical_entropy,
     detection_held,
     normalized_log_probs,
+    relative_move_index,
     relative_scan_index,
     sample_categorical,
 )
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
+
+
+def check_move_frame(relative_move: bool, key_area_centres, map_size
+                     ) -> tuple[list[tuple[float, float]] | None, tuple[float, float] | None]:
+    """The relative-move frame as plain floats, or a ``ValueError`` naming the missing or bad field."""
+    if not relative_move:
+        return None, None
+    try:
+        centres = [(float(x), float(y)) for x, y in key_area_centres]
+        size = (float(map_size[0]), float(map_size[1]))
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(f"relative_move=True needs key_area_centres=[(x, y), ...] and map_size=(width, height) in "
+                         f"metres, got key_area_centres={key_area_centres!r}, map_size={map_size!r} (MURPPO and "
+                         "IPPO fill both from an env made by envs.make_vec_env)") from None
+    if not centres or min(size) <= 0:
+        raise ValueError(f"relative_move=True needs at least one key-area centre and a positive map size, got "
+                         f"key_area_centres={key_area_centres!r}, map_size={map_size!r}")
+    return centres, size
 
 
 class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
@@ -58,6 +77,11 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     :param detection_hold: apply the detection hold rule (see the module docstring).
     :param relative_scan: the scan branch scores turns of the beam relative to its current heading
         instead of absolute headings (``docs/model.md`` §9.5); the actions stay absolute.
+    :param relative_move: the move branch scores headings relative to the bearing towards the nearest
+        key-area centre instead of compass headings (``docs/model.md`` §9.5); the actions stay absolute.
+    :param key_area_centres: the key-area centres in metres, ``[(x, y), ...]``, for ``relative_move``
+        (MURPPO and IPPO fill them from their env's config; saved with the model).
+    :param map_size: ``(map_width, map_height)`` in metres, for ``relative_move`` (filled likewise).
     :param optimizer_class: optimizer; one instance with an actor and a critic param group.
     :param optimizer_kwargs: extra optimizer arguments (default for Adam: SB3's ``eps=1e-5``, fused).
     """
@@ -73,6 +97,9 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         ortho_init: bool = True,
         detection_hold: bool = True,
         relative_scan: bool = False,
+        relative_move: bool = False,
+        key_area_centres: list[tuple[float, float]] | None = None,
+        map_size: tuple[float, float] | None = None,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
@@ -92,6 +119,8 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self.n_uavs = n_uavs
         self.detection_hold = detection_hold
         self.relative_scan = relative_scan
+        self.relative_move = relative_move
+        self.key_area_centres, self.map_size = check_move_frame(relative_move, key_area_centres, map_size)
         net_arch = normalize_net_arch(net_arch)
         optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
         super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch,
@@ -109,11 +138,16 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self.critic_trunk = BatchedTrunk(m, obs_dim, vf_sizes, self.activation_fn)
         self.value_head = BatchedLinear(m, self.critic_trunk.out_features, 1, gain=1.0)
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
+        if self.relative_move:  # not in the state dict: the frame is a constructor parameter
+            self.register_buffer("move_frame_centres", th.tensor(self.key_area_centres, dtype=th.float32),
+                                 persistent=False)
+            self.register_buffer("move_frame_size", th.tensor(self.map_size, dtype=th.float32), persistent=False)
         self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return self._constructor_parameters_with(n_uavs=self.n_uavs, detection_hold=self.detection_hold,
-                                                 relative_scan=self.relative_scan)
+                                                 relative_scan=self.relative_scan, relative_move=self.relative_move,
+                                                 key_area_centres=self.key_area_centres, map_size=self.map_size)
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:
@@ -135,7 +169,11 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         scan_logits = self.scan_branch(latent)
         if self.relative_scan:
             scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
-        return self.move_branch(latent), scan_logits
+        move_logits = self.move_branch(latent)
+        if self.relative_move:
+            move_logits = move_logits.gather(-1, relative_move_index(observations, self.move_frame_centres,
+                                                                     self.move_frame_size))
+        return move_logits, scan_logits
 
     def agent_values(self, observations: th.Tensor) -> th.Tensor:
         """V(s), (m, B), from agent-major observations."""
