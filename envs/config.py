@@ -17,12 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from envs.contract import SECTOR_HALF_ANGLE, TEAM_SIZE_ALLOWED, is_team_size
+from envs.contract import SECTOR_HALF_ANGLE, TEAM_SIZE_ALLOWED, is_team_size, observation_names
 
 # An area is (x_min, y_min, x_max, y_max) in metres.
 Area = tuple[float, float, float, float]
 
 SCENARIOS = ("paper", "easy", "hard")
+OBSERVATION_FIELDS = ("scan_memory",)
+"""The config fields that change what a UAV observes: every model saves them, and a replay applies them."""
 
 _warned_small_team = False
 
@@ -124,6 +126,9 @@ class RadiationSearchConfig:
     UAV's distance to the nearest key-area centre (``docs/model.md`` §7.2); 0 = the paper's reward."""
     shaping_gamma: float = 0.9
     """γ_s of the approach shaping; set it to the learner's discount γ so the optimal policy is unchanged."""
+    scan_memory: float = 0.0
+    """Decay per step of the scan memory appended to each observation (``docs/model.md`` §6): 8 more floats,
+    one trace per heading; 0 = off, the paper's 9 floats."""
 
     scenario: str = "paper"
     """Name of the preset this config was made from (informational)."""
@@ -140,6 +145,15 @@ class RadiationSearchConfig:
             return float(self.reward_d_max)
         x0, y0, x1, y1 = self.key_areas[0]
         return float(math.hypot(x1 - x0, y1 - y0))
+
+    @property
+    def observation_size(self) -> int:
+        """Floats in one UAV's observation: the paper's 9, plus 8 with the scan memory (docs/model.md §6)."""
+        return len(observation_names(self.scan_memory))
+
+    def observation_kwargs(self) -> dict[str, Any]:
+        """The fields of :data:`OBSERVATION_FIELDS` as keyword arguments."""
+        return {name: getattr(self, name) for name in OBSERVATION_FIELDS}
 
     def replace(self, **changes: Any) -> RadiationSearchConfig:
         """A validated copy with some fields changed."""
@@ -189,6 +203,7 @@ class RadiationSearchConfig:
              f"an area (x_min, y_min, x_max, y_max) inside the {self.map_width} x {self.map_height} map")
         need(self.approach_shaping >= 0, "approach_shaping", "a coefficient >= 0 (0 = off)")
         need(0.0 <= self.shaping_gamma <= 1.0, "shaping_gamma", "a discount in [0, 1]")
+        need(0.0 <= self.scan_memory < 1.0, "scan_memory", "a decay in [0, 1) (0 = off)")
         if self.reward_d_max is not None:
             need(self.reward_d_max > self.reward_d_min, "reward_d_max", "a distance > reward_d_min")
         if self.obstacle_mask is not None:

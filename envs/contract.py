@@ -53,6 +53,15 @@ OBS_X, OBS_Y, OBS_DISTANCE, OBS_SCAN, OBS_TIME, OBS_TEAM, OBS_ESTIMATE_X, OBS_ES
     range(OBS_SIZE))
 NOT_DETECTING = 1.0
 """Value of d̂/d_max while the UAV does not detect; a detecting UAV observes d̂/d_max < 1."""
+SCAN_MEMORY_NAMES = tuple(f"scanned_{offset}" for offset in range(N_HEADINGS))
+"""The optional tail of the observation (env option ``scan_memory`` > 0, docs/model.md §6): slot o is the
+trace of the heading o sectors counter-clockwise of the current one (1 = scanned at this step, × the decay
+per step since, 0 = not scanned this episode); the paper's 9 floats come first, unchanged."""
+
+
+def observation_names(scan_memory: float = 0.0) -> tuple[str, ...]:
+    """The names of a UAV's observation floats, in order: the paper's 9, then the scan memory if it is on."""
+    return OBS_NAMES + (SCAN_MEMORY_NAMES if scan_memory > 0 else ())
 
 
 def scan_feature(scan: int) -> float:

@@ -1,4 +1,4 @@
-"""One UAV's observation as a pure function of the world state (docs/model.md §6).
+"""One UAV's observation as a pure function of the world state (docs/model.md §6), and its optional scan memory.
 
 The layout and scaling of the 9 floats are the env–policy contract (``envs.contract``: ``OBS_NAMES``,
 ``NOT_DETECTING``, ``scan_feature``); this module fills them from positions, readings and the team link.
@@ -7,6 +7,8 @@ The layout and scaling of the 9 floats are the env–policy contract (``envs.con
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from envs.config import RadiationSearchConfig
 from envs.contract import NOT_DETECTING, scan_feature
@@ -26,3 +28,18 @@ def uav_observation(x: float, y: float, scan: int, detected: bool, distance_esti
     return (x / width, y / height, min(d_hat, 1.0), scan_feature(scan), time_step / config.max_steps,
             n_detecting / config.n_uavs, estimate_x / width, estimate_y / height,
             min(math.hypot(estimate_x - x, estimate_y - y) / d_max, 1.0))
+
+
+def update_scan_trace(trace: np.ndarray, scan: int, decay: float) -> None:
+    """One step of a UAV's scan memory (docs/model.md §6), in place: every heading's trace times ``decay``,
+    then 1 for the heading scanned now (``trace[s − 1]`` is heading s; an idle sensor scans nothing)."""
+    trace *= decay
+    if scan > 0:
+        trace[scan - 1] = 1.0
+
+
+def scan_memory_features(trace: np.ndarray, scan: int) -> np.ndarray:
+    """The scan memory as the observation shows it: rotated so that slot o is the heading o sectors
+    counter-clockwise of the current one (an idle sensor counts as heading 1), the frame of the relative scan
+    (docs/model.md §9.5)."""
+    return np.roll(trace, -(max(scan, 1) - 1))

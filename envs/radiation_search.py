@@ -40,9 +40,9 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig, make_config
-from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, OBS_SIZE
+from envs.contract import ACTION_NVEC, N_HEADINGS, N_MOVES, N_SCANS, OBS_SIZE
 from envs.geometry import HEADINGS, UNIT_VECTORS, SectorMasks, trilaterate
-from envs.observation import uav_observation
+from envs.observation import scan_memory_features, uav_observation, update_scan_trace
 from envs.radio import RadioModel
 from envs.rewards import REWARD_COMPONENTS, approach_potential, key_area_centres, potential_shaping, reward_components
 from envs.sensing import scan_reading
@@ -81,10 +81,10 @@ class RadiationSearchEnv(ParallelEnv):
         self.possible_agents = [f"uav_{i}" for i in range(m)]
         self.agents: list[str] = []
         self.agent_name_mapping = {name: i for i, name in enumerate(self.possible_agents)}
-        self._obs_space = spaces.Box(0.0, 1.0, (OBS_SIZE,), np.float32)
+        self._obs_space = spaces.Box(0.0, 1.0, (config.observation_size,), np.float32)
         self._observation_spaces = {a: self._obs_space for a in self.possible_agents}
         self._action_spaces = {a: spaces.MultiDiscrete(list(ACTION_NVEC)) for a in self.possible_agents}
-        self.state_space = spaces.Box(0.0, 1.0, (OBS_SIZE * m,), np.float32)
+        self.state_space = spaces.Box(0.0, 1.0, (config.observation_size * m,), np.float32)
 
         self.radio = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent,
                                 config.d_max)
@@ -174,6 +174,7 @@ class RadiationSearchEnv(ParallelEnv):
         self._x = [0.5] * m
         self._y = [0.5] * m
         self._scan = [0] * m
+        self._scan_trace = np.zeros((m, N_HEADINGS))  # docs/model.md §6: the optional scan memory
         self._detected = [False] * m
         self._ever_detected = [False] * m
         self._collided = [False] * m
@@ -327,6 +328,8 @@ class RadiationSearchEnv(ParallelEnv):
         for i in range(m):
             scan = parsed[i][1]
             self._scan[i] = scan
+            if cfg.scan_memory > 0:
+                update_scan_trace(self._scan_trace[i], scan, cfg.scan_memory)
             self._rssi[i], self._distance_est[i] = scan_reading(self._x[i], self._y[i], scan, sx, sy, radio, cfg,
                                                                 self.obstacles, rng)
             detected[i] = self._distance_est[i] is not None  # i in V_M(t), eq. (13)
@@ -468,11 +471,13 @@ class RadiationSearchEnv(ParallelEnv):
     # --------------------------------------------------------- observations
     def _observations_array(self) -> np.ndarray:
         m = self.config.n_uavs
-        obs = np.empty((m, OBS_SIZE), dtype=np.float32)
+        obs = np.empty((m, self.config.observation_size), dtype=np.float32)
         for i in range(m):
-            obs[i] = uav_observation(self._x[i], self._y[i], self._scan[i], self._detected[i], self._distance_est[i],
-                                     self._estimate_x[i], self._estimate_y[i], self._t, self._n_detecting,
-                                     self.config)
+            if self.config.scan_memory > 0:
+                obs[i, OBS_SIZE:] = scan_memory_features(self._scan_trace[i], self._scan[i])
+            obs[i, :OBS_SIZE] = uav_observation(self._x[i], self._y[i], self._scan[i], self._detected[i],
+                                                self._distance_est[i], self._estimate_x[i], self._estimate_y[i],
+                                                self._t, self._n_detecting, self.config)
         return obs
 
     def _observations(self) -> dict[str, np.ndarray]:

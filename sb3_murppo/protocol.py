@@ -141,14 +141,18 @@ def parse_policy(text: str) -> PolicySpec:
 
 
 def model_env_kwargs(path: str) -> dict[str, Any]:
-    """The env kwargs the model was trained with: its run folder's ``config.yml``, else {}."""
+    """The env kwargs the model was trained with: its run folder's ``config.yml`` (else {}), with the
+    observation options saved in the model file itself (``scan_memory``), which a bare model file carries too."""
     import yaml
 
+    from sb3_murppo.common.model_files import saved_observation_kwargs
+
+    kwargs = {}
     config = Path(path).parent / ENV_NAME / "config.yml"
-    if not config.is_file():
-        return {}
-    saved = dict(yaml.load(config.read_text(), Loader=yaml.UnsafeLoader) or {})
-    return dict(saved.get("env_kwargs") or {})
+    if config.is_file():
+        saved = dict(yaml.load(config.read_text(), Loader=yaml.UnsafeLoader) or {})
+        kwargs = dict(saved.get("env_kwargs") or {})
+    return {**kwargs, **saved_observation_kwargs(path)}
 
 
 _MODELS: dict[str, Any] = {}

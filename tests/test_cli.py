@@ -187,6 +187,16 @@ def test_enjoy_team_size_mismatch(tmp_path):
     assert result.returncode == 2 and "n_uavs=3" in result.stderr and "n_uavs=4" in result.stderr
 
 
+def test_enjoy_replays_a_scan_memory_model_and_refuses_an_env_without_it(tmp_path):
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0", "--env-kwargs", "scan_memory:0.9",
+           "--hyperparams", "policy_kwargs:dict(relative_scan=True, relative_move=True)")
+    metrics = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "2")
+    assert metrics["n_episodes"] == 2
+    result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--no-render", "--env-kwargs", "scan_memory:0")
+    assert result.returncode == 2 and "scan_memory" in result.stderr.strip().splitlines()[-1]
+
+
 @pytest.mark.parametrize("trial, learning_rate, n_epochs", [(0, 3e-4, 4), (1, 5e-5, 10)])
 def test_trial_id_retrains_a_stored_trial(trial, learning_rate, n_epochs, tmp_path):
     """``--trial-id N`` trains with trial N's parameters of a shared Optuna study (trial 0 included)."""

@@ -244,6 +244,31 @@ def test_uav_observation_scaling():
     assert uav_observation(50.0, 100.0, 0, False, None, 50.0, 100.0, 0, 0, config)[2] == NOT_DETECTING
 
 
+def test_scan_memory_traces_by_hand():
+    from envs.contract import OBS_SIZE, SCAN_MEMORY_NAMES, observation_names
+
+    plain = envs.RadiationSearchEnv(scenario="easy")
+    assert plain.observation_space("uav_0").shape == (OBS_SIZE,)  # off by default: the paper's 9 floats
+    env = envs.RadiationSearchEnv(scenario="easy", scan_memory=0.5)
+    assert env.observation_space("uav_0").shape == (OBS_SIZE + 8,) == (env.config.observation_size,)
+    assert env.state_space.shape == (3 * (OBS_SIZE + 8),)
+    assert observation_names(0.5) == observation_names() + SCAN_MEMORY_NAMES
+    obs, _ = env.reset(seed=0)
+    assert (obs["uav_0"][OBS_SIZE:] == 0).all()  # nothing scanned yet
+    for scan in (2, 3, 0, 7):  # headings 2, 3, sensor off, 7
+        obs, *_ = env.step(hover(env, {"uav_0": scan}))
+    memory = obs["uav_0"][OBS_SIZE:]
+    # Traces by heading: 7 scanned now (1), 3 three steps ago (0.5^2 = 0.25), 2 before that (0.125); the
+    # observation rotates them so that slot o is heading 7 + o: slot 0 = heading 7, slot 3 = heading 2.
+    expected = np.zeros(8)
+    expected[0], expected[3], expected[4] = 1.0, 0.125, 0.25
+    np.testing.assert_allclose(memory, expected)
+    assert (obs["uav_1"][OBS_SIZE:] == 0).all()  # every UAV has its own memory
+    obs, _ = env.reset(seed=1)
+    assert (obs["uav_0"][OBS_SIZE:] == 0).all()  # and a new episode forgets it
+    parallel_api_test(envs.RadiationSearchEnv(scenario="easy", scan_memory=0.9), num_cycles=30)
+
+
 def test_moving_source_moves_inside_key_area():
     env = envs.parallel_env(scenario="hard")
     env.reset(seed=1)

@@ -1,6 +1,6 @@
 """Per-UAV deployment: one self-contained TorchScript file per UAV (issue 3 point 8).
 
-Each file maps a local observation (9 floats, docs/model.md §6) to ``(move, scan)`` with plain
+Each file maps a local observation (9 floats, 17 with the scan memory, docs/model.md §6) to ``(move, scan)`` with plain
 PyTorch (no SB3, no gymnasium): ``torch.jit.load(path)(obs)``. The greedy action of each
 branch is taken, then the detection hold rule if the model uses it (docs/model.md §9).
 """
@@ -13,13 +13,13 @@ from pathlib import Path
 import torch as th
 from torch import nn
 
-from envs.contract import ACTION_NVEC, OBS_SIZE
+from envs.contract import ACTION_NVEC, observation_names
 from sb3_murppo.common.action_rules import apply_detection_hold, relative_move_index, relative_scan_index
 from sb3_murppo.common.files import atomic_write
 
 
 class UAVActor(nn.Module):
-    """One UAV's actor as ordinary layers: obs (9,) or (B, 9) → int64 actions (2,) or (B, 2)."""
+    """One UAV's actor as ordinary layers: obs (n,) or (B, n) → int64 actions (2,) or (B, 2), n = 9 or 17."""
 
     def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool,
                  id_features: th.Tensor | None = None, relative_scan: bool = False,
@@ -88,8 +88,12 @@ class UAVActor(nn.Module):
                    move_frame=move_frame).cpu().eval()
 
 
-def export_uav_policies(policy, folder: str | Path, n_uavs: int, metadata: dict | None = None) -> list[Path]:
-    """Write ``uav_<i>.pt`` (TorchScript) for each UAV and ``manifest.json`` into ``folder``."""
+def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwargs: dict | None = None,
+                        metadata: dict | None = None) -> list[Path]:
+    """Write ``uav_<i>.pt`` (TorchScript) for each UAV and ``manifest.json`` into ``folder``.
+
+    ``observation_kwargs`` (the env options that shaped the observation, ``scan_memory``) go into the manifest
+    with the names of the observation floats, so a deployment knows what to feed each file."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"export folder {folder} is a file: give a folder (it is made if missing)")
@@ -100,7 +104,11 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, metadata: dict 
         path = folder / f"uav_{agent}.pt"
         atomic_write(path, lambda partial, module=module: module.save(str(partial)))
         paths.append(path)
-    manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths], "observation_size": OBS_SIZE,
+    observation_kwargs = dict(observation_kwargs or {})
+    manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths],
+                "observation_size": int(policy.observation_space.shape[0]),
+                "observation": list(observation_names(observation_kwargs.get("scan_memory", 0.0))),
+                "observation_kwargs": observation_kwargs,
                 "action_nvec": list(ACTION_NVEC),
                 "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)", "scan (0 off, 1..8 heading (s-1)*45 deg)"],
                 "detection_hold": bool(policy.detection_hold),

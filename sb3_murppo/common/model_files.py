@@ -26,10 +26,27 @@ def saved_team_size(data: dict[str, Any] | None) -> int | None:
     return None if value is None else int(value)
 
 
+def saved_observation_kwargs(path: str | pathlib.Path) -> dict[str, Any]:
+    """The env options that shaped the observations of the model saved at ``path`` (``scan_memory``), to
+    build an env it can act in; {} for a file saved before they were recorded (the paper's observation)."""
+    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+    return dict((data or {}).get("observation_kwargs") or {})
+
+
+def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any] | None, env_shape) -> None:
+    """A ``ValueError`` where a model's observations (``saved_shape``, trained with ``observation_kwargs``)
+    do not have the env's shape: one line naming the option that decides it."""
+    if tuple(saved_shape) != tuple(env_shape):
+        raise ValueError(f"{path} holds a model for observations of shape {tuple(saved_shape)} (trained with "
+                         f"{observation_kwargs or {'scan_memory': 0.0}}); the env's observations have shape "
+                         f"{tuple(env_shape)}: make the env with the model's scan_memory")
+
+
 class TeamModelFilesMixin:
     """``save``, ``load``, ``set_env`` and ``export_uav_policies`` of every algorithm (a base of MultiAgentMixin)."""
 
     n_uavs: int
+    observation_kwargs: dict[str, Any] | None
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_team_stats", "critic_lr_schedule"]
@@ -46,10 +63,11 @@ class TeamModelFilesMixin:
                                                                                include=include))
 
     def export_uav_policies(self, folder: str | pathlib.Path) -> list[pathlib.Path]:
-        """One TorchScript file per UAV, ``obs (9,) → (move, scan)``, plus ``manifest.json``."""
+        """One TorchScript file per UAV, ``obs (9,) → (move, scan)`` (17 floats with the scan memory), plus
+        ``manifest.json``."""
         from sb3_murppo.common.export import export_uav_policies
 
-        return export_uav_policies(self.policy, folder, self.n_uavs,
+        return export_uav_policies(self.policy, folder, self.n_uavs, observation_kwargs=self.observation_kwargs,
                                    metadata={"algorithm": type(self).__name__})
 
     def set_env(self, env, force_reset: bool = True) -> None:
@@ -91,10 +109,8 @@ class TeamModelFilesMixin:
             if env_agents != team_size:
                 raise ValueError(f"{path} holds a model for a team of n_uavs={team_size} UAVs; "
                                  f"the env has n_uavs={env_agents}")
-            saved, given = data["observation_space"].shape, env.observation_space.shape
-            if saved != given:
-                raise ValueError(f"{path} holds a model for observations of shape {saved}; the env's observations "
-                                 f"have shape {given}")
+            check_observation_shape(path, data["observation_space"].shape, data.get("observation_kwargs"),
+                                    env.observation_space.shape)
         if isinstance(path, io.BufferedIOBase):
             path.seek(0)
         if "n_uavs" not in data:  # saved before the team size had one name: n_agents, also in policy_kwargs

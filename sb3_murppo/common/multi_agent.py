@@ -35,12 +35,17 @@ class MultiAgentMixin(TeamModelFilesMixin):
 
     n_uavs: int
     critic_learning_rate: float | str | Schedule | None = None
+    observation_kwargs: dict[str, Any] | None = None
 
     def _resolve_team_size(self) -> None:
         """m from the env (or the saved value), passed to the policy; raises if neither is known.
 
-        Also records the algorithm's name, saved with the model (``sb3_murppo.protocol`` reads it)."""
+        Also records the algorithm's name and the env options that shape the observation (``scan_memory``),
+        both saved with the model: ``sb3_murppo.protocol`` and ``enjoy.py`` read them to build a matching env."""
         self.algorithm = type(self).__name__.lower()
+        config = getattr(self.env, "config", None)
+        if config is not None:
+            self.observation_kwargs = config.observation_kwargs()
         if self.env is not None:
             self.n_uavs = infer_n_uavs(self.env, self.n_uavs)
         if self.n_uavs is None:

@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import sys
+import zipfile
 from pathlib import Path
 
 import yaml
@@ -24,6 +25,7 @@ from rl_zoo3.utils import get_model_path
 import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
+from sb3_murppo.common.model_files import check_observation_shape, saved_observation_kwargs
 from sb3_murppo.zoo import CheckedStoreDict
 
 REFERENCE = ("random", "sweep", "oracle")
@@ -104,6 +106,10 @@ def main(argv: list[str] | None = None) -> int:
             saved = yaml.load(config_path.read_text(), Loader=yaml.UnsafeLoader) or {}
             saved = dict(saved)
             env_kwargs.update(saved.get("env_kwargs") or {})
+        try:  # what the model observes (scan_memory) is saved in the model file itself
+            env_kwargs.update(saved_observation_kwargs(model_path))
+        except (ValueError, OSError, zipfile.BadZipFile, EOFError, KeyError):
+            pass  # a corrupt file: loading it below says so, in the algorithm's words
     env_kwargs.update(args.env_kwargs or {})
     if args.scenario is not None:
         env_kwargs["scenario"] = args.scenario
@@ -130,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
         if model.n_uavs != env.config.n_uavs:
             return fail(f"{model_path} is a model for a team of n_uavs={model.n_uavs} UAVs; the env has "
                         f"n_uavs={env.config.n_uavs}")
+        try:
+            check_observation_shape(model_path, model.observation_space.shape, model.observation_kwargs,
+                                    env.observation_space(env.possible_agents[0]).shape)
+        except ValueError as error:
+            return fail(str(error))
         policy = model_policy(model, env, deterministic=not args.stochastic)
         print(f"Loaded {model_path}")
     elif args.algo == "random":

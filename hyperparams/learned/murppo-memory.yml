@@ -1,0 +1,33 @@
+# MURPPO learned from scratch with a scan memory and relative actions: README "Learned configurations",
+# docs/model.md §6 (scan memory), §7.2 (approach shaping), §9.3-9.5. No warm start: every UAV learns from
+# its own draws only. Measured with python benchmarks/compare.py --scenario <preset> --seeds 5 --learned.
+# Train it: python train.py --algo murppo -conf hyperparams/learned/murppo-memory.yml --seed 0
+default: &murppo_memory
+  policy: MlpPolicy
+  n_envs: 16                          # 1600 samples per UAV per update: less noisy advantages
+  n_timesteps: !!float 9e5            # 3000 episodes x T=100 x m=3
+  env_kwargs:
+    scenario: paper
+    track_sensing_table: false
+    scan_memory: 0.97                 # docs/model.md §6: 8 traces of what this UAV scanned (a replay needs it)
+    approach_shaping: 30.0            # docs/model.md §7.2: flying towards the key area pays at once
+    shaping_gamma: 1.0                # a plain difference of the potential
+  learning_rate: !!float 3e-4         # actor
+  critic_learning_rate: !!float 5e-4
+  gamma: 0.9
+  gae_lambda: 0.0
+  clip_range: 0.2
+  ent_coef: 0.01
+  vf_coef: 1.0
+  n_steps: 100
+  batch_size: 400
+  n_epochs: 10
+  max_grad_norm: 0.5
+  exploration_initial_eps: 1.0
+  exploration_final_eps: 0.1
+  exploration_decay: 0.99
+  epsilon_breaks_hold: false          # ε never breaks a detection hold
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, relative_scan=True, relative_move=True)"
+
+RadiationSearch-v0:
+  <<: *murppo_memory
