@@ -1,10 +1,13 @@
 """The paper's Figures 5-8 from a ``benchmarks/compare.py`` output folder, without retraining.
 
-    python benchmarks/plot.py results/paper
+    python benchmarks/plot.py results/paper [--add results/paper-memory ...]
+        [--snapshot MODEL.zip] [--snapshot-mode sampled|greedy]
 
 Reads ``curves.csv``, ``kl.csv`` and ``final_eval.csv`` (and ``murppo_seed0.zip`` for the
-Figure 5-style snapshot); writes the PNGs next to them. Curves are moving averages over
-``--window`` episodes; bands are 95 % confidence intervals over seeds.
+Figure 5-style snapshot, or ``--snapshot``); writes the PNGs next to them. ``--add`` draws the
+runs of other output folders of the same scenario into Figure 7 too (a run name may appear in
+one folder only). Curves are moving averages over ``--window`` episodes; bands are 95 %
+confidence intervals over seeds.
 """
 
 from __future__ import annotations
@@ -80,9 +83,17 @@ def save_figure(fig, path: Path, written: list[Path]) -> None:
 
 
 def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str = "paper",
-                 window: int = 20, snapshot: str | Path | None = None) -> list[Path]:
+                 window: int = 20, snapshot: str | Path | None = None, add: tuple[Path, ...] = (),
+                 snapshot_mode: str = "sampled") -> list[Path]:
     folder = Path(folder)
     curves = read_csv(folder / "curves.csv")
+    added = []
+    for other in add:
+        rows = read_csv(Path(other) / "curves.csv")
+        clash = sorted({r["run"] for r in rows} & {r["run"] for r in curves + added})
+        if clash:
+            raise ValueError(f"--add {other}: runs {clash} are already drawn from another folder")
+        added += rows
     written = []
     n_uavs = len([k for k in curves[0] if k.startswith("reward_uav_")])
     if oracle_rate is None and (folder / "final_eval.csv").is_file():
@@ -104,8 +115,8 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 
     # Figure 7: localization rate of every run, oracle dashed.
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    rates = by_run(curves, "localization_rate")
-    for run in runs:
+    rates = by_run(curves + added, "localization_rate")
+    for run in list(dict.fromkeys(row["run"] for row in curves + added)):
         plot_curves(ax, rates[run], window, run, linestyle="-" if "-" not in run else ":")
     if oracle_rate is not None:
         ax.axhline(oracle_rate, color="k", linestyle="--", label=f"oracle ({oracle_rate:.2f})")
@@ -140,10 +151,11 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
         import envs
         from sb3_murppo import MURPPO
         from sb3_murppo.common.evaluation import model_policy
+        from sb3_murppo.common.model_files import saved_observation_kwargs
 
         model = MURPPO.load(snapshot, device="cpu")
-        env = envs.RadiationSearchEnv(scenario=scenario, render_mode="rgb_array")
-        policy = model_policy(model, env, deterministic=False)
+        env = envs.RadiationSearchEnv(scenario=scenario, render_mode="rgb_array", **saved_observation_kwargs(snapshot))
+        policy = model_policy(model, env, deterministic=snapshot_mode == "greedy")
         observations, _ = env.reset(seed=10_000)
         best = None
         while env.agents:
@@ -163,8 +175,22 @@ def main() -> int:
     parser.add_argument("folder", type=str)
     parser.add_argument("--scenario", default="paper")
     parser.add_argument("--window", type=int, default=20)
+    parser.add_argument("--add", nargs="+", default=[], metavar="FOLDER",
+                        help="other compare.py output folders whose runs Figure 7 draws too")
+    parser.add_argument("--snapshot", default=None, help="the model of the Figure 5-style snapshot")
+    parser.add_argument("--snapshot-mode", default="sampled", choices=["sampled", "greedy"])
     args = parser.parse_args()
-    for path in make_figures(Path(args.folder), scenario=args.scenario, window=args.window):
+    for folder in [args.folder, *args.add]:
+        if not (Path(folder) / "curves.csv").is_file():
+            parser.error(f"{folder}: no curves.csv there (give a benchmarks/compare.py output folder)")
+    if args.snapshot is not None and not Path(args.snapshot).is_file():
+        parser.error(f"--snapshot {args.snapshot}: no such model file")
+    try:
+        written = make_figures(Path(args.folder), scenario=args.scenario, window=args.window, snapshot=args.snapshot,
+                               add=tuple(Path(f) for f in args.add), snapshot_mode=args.snapshot_mode)
+    except ValueError as error:
+        parser.error(str(error))
+    for path in written:
         print(f"wrote {path}")
     return 0
 

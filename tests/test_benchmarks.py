@@ -51,6 +51,18 @@ def test_compare_end_to_end(tmp_path):
                             capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
     assert len(list(out.glob("figure*.png"))) == 4
+    # --add draws another folder's runs into Figure 7; a run drawn twice is refused
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "curves.csv").write_text("\n".join([curves[0]] + [line.replace("murppo,", "murppo-copy,", 1)
+                                                              for line in curves[1:] if line.startswith("murppo,")]))
+    plot = [sys.executable, str(ROOT / "benchmarks" / "plot.py"), str(out), "--scenario", "easy"]
+    snapshot = ["--snapshot", str(next(out.glob("**/murppo_seed0.zip"))), "--snapshot-mode", "greedy"]
+    result = subprocess.run([*plot, "--add", str(other), *snapshot], capture_output=True, text=True, timeout=300,
+                            cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    result = subprocess.run([*plot, "--add", str(out)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 2 and "already drawn" in result.stderr.strip().splitlines()[-1]
 
 
 def test_bench_train_end_to_end():
@@ -100,3 +112,17 @@ def test_bench_tuning_end_to_end():
     assert result.returncode == 0, result.stderr[-3000:]
     for line in ("in memory, 1 worker", "journal file, 1 worker", "journal file, 2 workers", "per trial"):
         assert line in result.stdout
+
+
+def test_diagnose_prints_the_figures_of_each_policy():
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "diagnose.py"), "sweep", "oracle",
+                             "--scenario", "easy", "--episodes", "2"], capture_output=True, text=True, timeout=300,
+                            cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in result.stdout.splitlines()[1:]}
+    assert set(rows) == {"sweep", "oracle"}
+    rate, first, never, hover, headings = rows["oracle"]
+    assert rate > 0.9 and never == 0.0 and 0 < first < 10 and 0 <= hover <= 1 and 1 <= headings <= 8
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "diagnose.py"), "nonsense.zip"],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 2 and "nonsense.zip" in result.stderr.strip().splitlines()[-1]

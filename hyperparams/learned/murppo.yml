@@ -1,33 +1,34 @@
-# MURPPO, learned configuration (README "Learned configurations", docs/model.md §9.4-9.6), measured
-# against hyperparams/murppo.yml (the paper's setting) with
-#   python benchmarks/compare.py --scenario <preset> --seeds 5 --legacy --learned
-# Warm start: every UAV's actor cloned from the sweep policy and its critic fitted to the sweep's
-# returns; then PPO with a small actor step, no entropy bonus and no epsilon-greedy (the actor learns
-# only from its own draws, docs/model.md §9.4). The scan branch scores turns (relative_scan).
+# MURPPO, learned configuration: from scratch, with a scan memory and relative actions (README "Learned
+# configurations"; docs/model.md §6 scan memory, §7.2 approach shaping, §9.3-9.5). No warm start: every UAV
+# learns from its own draws only. Measured against hyperparams/murppo.yml (the paper's setting) with
+#   python benchmarks/compare.py --scenario <preset> --seeds 5 --learned
+# Train it: python train.py --algo murppo -conf hyperparams/learned/murppo.yml --seed 0
 default: &murppo_learned
   policy: MlpPolicy
-  n_envs: 4
-  n_timesteps: !!float 3e5            # 1000 episodes x T=100 x m=3
+  n_envs: 16                          # 1600 samples per UAV per update: less noisy advantages
+  n_timesteps: !!float 9e5            # 3000 episodes x T=100 x m=3
   env_kwargs:
     scenario: paper
     track_sensing_table: false
-  learning_rate: !!float 3e-5         # actor; 1e-4 drifted away from the warm start (README)
+    scan_memory: 0.97                 # docs/model.md §6: 8 traces of what this UAV scanned (a replay needs it)
+    approach_shaping: 30.0            # docs/model.md §7.2: flying towards the key area pays at once
+    shaping_gamma: 1.0                # a plain difference of the potential
+  learning_rate: !!float 3e-4         # actor
   critic_learning_rate: !!float 5e-4
-  gamma: 0.99
-  gae_lambda: 0.95
+  gamma: 0.9
+  gae_lambda: 0.0
   clip_range: 0.2
-  ent_coef: 0.0
+  ent_coef: 0.01
   vf_coef: 1.0
   n_steps: 100
-  batch_size: 100
+  batch_size: 400
   n_epochs: 10
   max_grad_norm: 0.5
-  epsilon_greedy: false
-  warm_start:
-    teacher: sweep
-    episodes: 300
-    gradient_steps: 3000
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, relative_scan=True)"
+  exploration_initial_eps: 1.0
+  exploration_final_eps: 0.1
+  exploration_decay: 0.99
+  epsilon_breaks_hold: false          # ε never breaks a detection hold
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, relative_scan=True, relative_move=True)"
 
 RadiationSearch-v0:
   <<: *murppo_learned
