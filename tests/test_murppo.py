@@ -1,6 +1,7 @@
 """MURPPO tests in SB3's style: learning, smoke, save/load, independence, hand-computed loss, export."""
 
 import copy
+import json
 import math
 
 import numpy as np
@@ -571,9 +572,12 @@ def test_relative_move_without_a_frame_is_refused(policy_kwargs, field):
 
 
 # ------------------------------------------------------------------ export
-@pytest.mark.parametrize("policy_kwargs", [{}, {"relative_scan": True, "relative_move": True}])
-def test_export_uav_policies_match_predict(tmp_path, policy_kwargs):
-    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV)
+@pytest.mark.parametrize("policy_kwargs, env_kwargs", [
+    ({}, {}),
+    ({"relative_scan": True, "relative_move": True}, {"scan_memory": 0.9}),  # 17 floats, the frame in the file
+])
+def test_export_uav_policies_match_predict(tmp_path, policy_kwargs, env_kwargs):
+    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV, **env_kwargs)
     model = tiny_model(venv, policy_kwargs=policy_kwargs)
     model.learn(240)
     paths = model.export_uav_policies(tmp_path / "export")
@@ -589,6 +593,9 @@ def test_export_uav_policies_match_predict(tmp_path, policy_kwargs):
         obs, _, _, _ = venv.step(rng.integers(0, 9, size=(6, 2)))
     batch = th.as_tensor(obs[::3])  # uav_0's observations of both copies at once
     np.testing.assert_array_equal(modules[0](batch).numpy(), model.predict(obs, deterministic=True)[0][::3])
+    manifest = json.loads((tmp_path / "export" / "manifest.json").read_text())
+    assert manifest["observation_size"] == len(manifest["observation"]) == obs.shape[1]
+    assert manifest["observation_kwargs"] == {"scan_memory": env_kwargs.get("scan_memory", 0.0)}
 
 
 def test_exported_file_runs_without_sb3(tmp_path):
