@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         parser.error(str(error))
     th.set_num_threads(1)
-    print(f"{'policy':<34}{'rate':>7}{'first detection':>17}{'never detect':>14}{'hover':>8}{'headings':>10}")
+    print(f"{'policy':<40}{'rate':>7}{'first detection':>17}{'never detect':>14}{'hover':>8}{'headings':>10}")
     for spec in specs:
         for path in spec.paths or (None,):
             if path is None:
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
                 th.manual_seed(0)
                 label = f"{spec.name}:{Path(path).stem} ({args.mode})"
             row = diagnose(env, policy, args.episodes, args.seed)
-            print(f"{label:<34}{row['localization_rate']:>7.3f}{row['first_detection_step']:>17.1f}"
+            print(f"{label:<40}{row['localization_rate']:>7.3f}{row['first_detection_step']:>17.1f}"
                   f"{row['never_detecting_uavs']:>14.3f}{row['hover_fraction']:>8.3f}"
                   f"{row['headings_before_first_detection']:>10.2f}")
     return 0

@@ -116,8 +116,11 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     # Figure 7: localization rate of every run, oracle dashed.
     fig, ax = plt.subplots(figsize=(8, 4.5))
     rates = by_run(curves + added, "localization_rate")
+    added_runs = {row["run"] for row in added}
     for run in list(dict.fromkeys(row["run"] for row in curves + added)):
-        plot_curves(ax, rates[run], window, run, linestyle="-" if "-" not in run else ":")
+        style = ({"linestyle": "-", "linewidth": 2.2} if run in added_runs  # the runs asked for with --add
+                 else {"linestyle": "-" if "-" not in run else ":"})
+        plot_curves(ax, rates[run], window, run, **style)
     if oracle_rate is not None:
         ax.axhline(oracle_rate, color="k", linestyle="--", label=f"oracle ({oracle_rate:.2f})")
     ax.set_xlabel("training episode")
