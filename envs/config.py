@@ -171,6 +171,14 @@ class RadiationSearchConfig:
             if not cond:
                 raise ValueError(f"RadiationSearchConfig.{name}={getattr(self, name)!r} is invalid: {allowed}")
 
+        # Numbers first, so that the range checks below compare numbers (a string from YAML or the command
+        # line would otherwise fail with a TypeError that names no field).
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("float", "int", "float | None") and not (value is None and f.type == "float | None"):
+                need(isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool),
+                     f.name, "an integer" if f.type == "int" else "a number")
+
         need(isinstance(self.map_width, int) and self.map_width > 0, "map_width", "a positive integer")
         need(isinstance(self.map_height, int) and self.map_height > 0, "map_height", "a positive integer")
         need(is_team_size(self.n_uavs), "n_uavs", TEAM_SIZE_ALLOWED)

@@ -369,6 +369,10 @@ def test_sensing_table_marks_sector_and_arc():
     ({"scenario": "medium"}, "scenario"),
     ({"not_a_field": 1}, "not_a_field"),
     ({"obstacle_mask": "/nonexistent/mask.npy"}, "obstacle_mask"),
+    ({"scan_memory": 1.0}, "scan_memory"),
+    ({"scan_memory": -0.5}, "scan_memory"),
+    ({"scan_memory": "high"}, "scan_memory"),  # not a number: a ValueError naming the field, not a TypeError
+    ({"d_max": "far"}, "d_max"),
 ])
 def test_bad_config_raises_naming_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
