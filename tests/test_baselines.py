@@ -89,13 +89,17 @@ def test_finite_losses_on_real_env_and_team_logs(cls, tmp_path):
 
 
 @pytest.mark.parametrize("cls", [MAPPO, MAA2C, IPPO])
-def test_save_load_predict_and_export(cls, tmp_path):
-    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV)
+@pytest.mark.parametrize("env_kwargs", [{}, {"scan_memory": 0.9}])  # 9 or 17 floats, the critic's state too
+def test_save_load_predict_and_export(cls, env_kwargs, tmp_path):
+    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV, **env_kwargs)
     kwargs = dict(n_steps=20, batch_size=20) if cls is not MAA2C else dict(n_steps=10)
     model = cls("MlpPolicy", venv, seed=0, **kwargs)
     model.learn(240)
     model.save(tmp_path / "model.zip")
-    loaded = cls.load(tmp_path / "model.zip", env=envs.make_vec_env(n_envs=1, seed=1, **TINY_ENV))
+    from sb3_murppo.protocol import model_env_kwargs
+
+    assert model_env_kwargs(str(tmp_path / "model.zip")) == {"scan_memory": env_kwargs.get("scan_memory", 0.0)}
+    loaded = cls.load(tmp_path / "model.zip", env=envs.make_vec_env(n_envs=1, seed=1, **TINY_ENV, **env_kwargs))
     for p1, p2 in zip(model.policy.state_dict().values(), loaded.policy.state_dict().values()):
         assert th.allclose(p1, p2)
     obs = venv.reset()
@@ -106,7 +110,7 @@ def test_save_load_predict_and_export(cls, tmp_path):
         exported = th.jit.load(str(paths[slot % 3]))(th.as_tensor(obs[slot])).numpy()
         np.testing.assert_array_equal(exported, expected[slot])
     with pytest.raises(ValueError, match="n_uavs=3"):
-        cls.load(tmp_path / "model.zip", env=envs.make_vec_env(n_envs=1, n_uavs=4, **TINY_ENV))
+        cls.load(tmp_path / "model.zip", env=envs.make_vec_env(n_envs=1, n_uavs=4, **TINY_ENV, **env_kwargs))
 
 
 def test_mappo_agent_id_export_matches_predict(tmp_path):
