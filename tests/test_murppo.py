@@ -513,6 +513,12 @@ def test_load_for_another_team_size_or_obs_size_raises(tmp_path):
         MURPPO.load(path, env=envs.make_vec_env(n_envs=1, n_uavs=5, **TINY_ENV))
     with pytest.raises(ValueError, match="observations of shape"):
         MURPPO.load(path, env=make_identity_env(n_uavs=3, n_copies=1, obs_size=12))
+    remembering = tmp_path / "memory.zip"
+    tiny_model(envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, scan_memory=0.9)).save(remembering)
+    with pytest.raises(ValueError, match="scan_memory"):  # the same 17 floats, other traces
+        MURPPO.load(remembering, env=envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, scan_memory=0.5))
+    with pytest.raises(ValueError, match="scan_memory"):  # 9 floats
+        MURPPO.load(remembering, env=envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV))
     with pytest.raises(ValueError, match="n_uavs=3"):
         model.set_env(envs.make_vec_env(n_envs=1, n_uavs=4, **TINY_ENV))
 

@@ -33,13 +33,19 @@ def saved_observation_kwargs(path: str | pathlib.Path) -> dict[str, Any]:
     return dict((data or {}).get("observation_kwargs") or {})
 
 
-def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any] | None, env_shape) -> None:
+def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any] | None, env_shape,
+                            env_observation_kwargs: dict[str, Any] | None = None) -> None:
     """A ``ValueError`` where a model's observations (``saved_shape``, trained with ``observation_kwargs``)
-    do not have the env's shape: one line naming the option that decides it."""
+    do not match the env's: another shape, or (where both are known) another ``scan_memory`` decay, which
+    has the same shape but other traces. One line naming the option that decides it."""
+    trained = observation_kwargs or {"scan_memory": 0.0}
     if tuple(saved_shape) != tuple(env_shape):
         raise ValueError(f"{path} holds a model for observations of shape {tuple(saved_shape)} (trained with "
-                         f"{observation_kwargs or {'scan_memory': 0.0}}); the env's observations have shape "
-                         f"{tuple(env_shape)}: make the env with the model's scan_memory")
+                         f"{trained}); the env's observations have shape {tuple(env_shape)}: make the env with "
+                         "the model's scan_memory")
+    if observation_kwargs and env_observation_kwargs is not None and observation_kwargs != env_observation_kwargs:
+        raise ValueError(f"{path} holds a model trained with {observation_kwargs}; the env has "
+                         f"{env_observation_kwargs}: make the env with the model's scan_memory")
 
 
 class TeamModelFilesMixin:
@@ -109,8 +115,10 @@ class TeamModelFilesMixin:
             if env_agents != team_size:
                 raise ValueError(f"{path} holds a model for a team of n_uavs={team_size} UAVs; "
                                  f"the env has n_uavs={env_agents}")
+            config = getattr(env, "config", None)
             check_observation_shape(path, data["observation_space"].shape, data.get("observation_kwargs"),
-                                    env.observation_space.shape)
+                                    env.observation_space.shape,
+                                    None if config is None else config.observation_kwargs())
         if isinstance(path, io.BufferedIOBase):
             path.seek(0)
         if "n_uavs" not in data:  # saved before the team size had one name: n_agents, also in policy_kwargs

@@ -138,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
                         f"n_uavs={env.config.n_uavs}")
         try:
             check_observation_shape(model_path, model.observation_space.shape, model.observation_kwargs,
-                                    env.observation_space(env.possible_agents[0]).shape)
+                                    env.observation_space(env.possible_agents[0]).shape,
+                                    env.config.observation_kwargs())
         except ValueError as error:
             return fail(str(error))
         policy = model_policy(model, env, deterministic=not args.stochastic)
