@@ -19,13 +19,13 @@ import sys
 import zipfile
 from pathlib import Path
 
-import yaml
 from rl_zoo3.utils import get_model_path
 
 import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
-from sb3_murppo.common.model_files import check_observation_shape, saved_observation_kwargs
+from sb3_murppo.common.model_files import check_observation_shape
+from sb3_murppo.protocol import model_env_kwargs
 from sb3_murppo.zoo import CheckedStoreDict
 
 REFERENCE = ("random", "sweep", "oracle")
@@ -95,19 +95,14 @@ def main(argv: list[str] | None = None) -> int:
             if args.exp_id > 0:
                 print(f"Using run folder {Path(args.folder) / args.algo / f'{args.env}_{args.exp_id}'}")
         try:
-            _, model_path, log_path = get_model_path(args.exp_id, args.folder, args.algo, args.env, args.load_best,
+            _, model_path, _ = get_model_path(args.exp_id, args.folder, args.algo, args.env, args.load_best,
                                                      None if args.load_checkpoint is None
                                                      else str(args.load_checkpoint), args.load_last_checkpoint)
         except (AssertionError, ValueError) as error:
             return fail(f"no trained {args.algo} model found ({error}); train one with "
                         f"`python train.py --algo {args.algo}`")
-        config_path = Path(log_path) / args.env / "config.yml"
-        if config_path.is_file():
-            saved = yaml.load(config_path.read_text(), Loader=yaml.UnsafeLoader) or {}
-            saved = dict(saved)
-            env_kwargs.update(saved.get("env_kwargs") or {})
-        try:  # what the model observes (scan_memory) is saved in the model file itself
-            env_kwargs.update(saved_observation_kwargs(model_path))
+        try:  # the run folder's env options, and what the model file says it observes (scan_memory)
+            env_kwargs.update(model_env_kwargs(model_path))
         except (ValueError, OSError, zipfile.BadZipFile, EOFError, KeyError):
             pass  # a corrupt file: loading it below says so, in the algorithm's words
     env_kwargs.update(args.env_kwargs or {})
