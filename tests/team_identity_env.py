@@ -4,6 +4,10 @@ Slots are ``copy * m + agent`` as in ``envs.make_vec_env``. Each step every slot
 random observation with a context bit; UAV i earns 0.5 for move ``(i + 1 + 4c) % 9`` and
 0.5 for scan ``(2i + 1 + 3c) % 9`` where ``c`` is the context. Obs index 2 is held at 1.0
 (no "detection"), so the detection hold never fires. Episodes last ``episode_length``.
+
+With ``memory_cue=True`` the context is drawn once per episode and slot and shown only on the
+episode's first observation (obs index 0 is 0.5 afterwards): the later targets can be known only
+by remembering it, so a feedforward policy is right on half of them at best, a recurrent one on all.
 """
 
 from __future__ import annotations
@@ -15,8 +19,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 class TeamIdentityVecEnv(VecEnv):
     def __init__(self, n_uavs: int = 3, n_copies: int = 2, episode_length: int = 10, obs_size: int = 9,
-                 seed: int = 0):
+                 seed: int = 0, memory_cue: bool = False):
         self.n_uavs, self.n_copies, self.episode_length = n_uavs, n_copies, episode_length
+        self.memory_cue = memory_cue
         self.render_mode = None
         super().__init__(n_uavs * n_copies, spaces.Box(0.0, 1.0, (obs_size,), np.float32),
                          spaces.MultiDiscrete([9, 9]))
@@ -25,7 +30,7 @@ class TeamIdentityVecEnv(VecEnv):
         self.t = 0
 
     def targets(self, obs: np.ndarray) -> np.ndarray:
-        context = (obs[:, 0] > 0.5).astype(int)
+        context = self.context if self.memory_cue else (obs[:, 0] > 0.5).astype(int)
         agents = self.agent_index
         return np.stack([(agents + 1 + 4 * context) % 9, (2 * agents + 1 + 3 * context) % 9], axis=1)
 
@@ -33,6 +38,12 @@ class TeamIdentityVecEnv(VecEnv):
         obs = self.rng.random((self.num_envs, self.observation_space.shape[0]), dtype=np.float32)
         obs[:, 2] = 1.0
         obs[:, 3] = 0.0
+        if self.memory_cue:
+            if self.t == 0:
+                self.context = self.rng.integers(0, 2, self.num_envs)
+                obs[:, 0] = self.context
+            else:
+                obs[:, 0] = 0.5
         return obs
 
     def seed(self, seed=None):

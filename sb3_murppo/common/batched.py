@@ -102,3 +102,40 @@ def clip_grad_norm_per_agent(parameters: list[nn.Parameter], max_norm: float) ->
         for g in grads:
             g.mul_(clip_coef.view(n_uavs, *([1] * (g.dim() - 1))))
     return norms
+
+
+class BatchedGRUCell(nn.Module):
+    """``m`` independent ``nn.GRUCell``\\ s, evaluated at once: x (m, B, in), h (m, B, hidden) → h' (m, B, hidden).
+
+    The equations, gate order (reset, update, new) and initialisation (uniform ±1/√hidden) are
+    ``torch.nn.GRUCell``'s, so UAV i's slices are an ``nn.GRUCell``'s weights, transposed
+    (:mod:`sb3_murppo.common.export` copies them into one). Written out rather than a stack of
+    ``nn.GRUCell`` modules for the reason of :class:`BatchedLinear`: one ``baddbmm`` per
+    product for the whole team instead of a Python loop over UAVs.
+    """
+
+    def __init__(self, n_uavs: int, in_features: int, hidden_size: int):
+        super().__init__()
+        self.n_uavs, self.in_features, self.hidden_size = n_uavs, in_features, hidden_size
+        self.weight_ih = nn.Parameter(th.empty(n_uavs, in_features, 3 * hidden_size))
+        self.weight_hh = nn.Parameter(th.empty(n_uavs, hidden_size, 3 * hidden_size))
+        self.bias_ih = nn.Parameter(th.empty(n_uavs, 1, 3 * hidden_size))
+        self.bias_hh = nn.Parameter(th.empty(n_uavs, 1, 3 * hidden_size))
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        bound = 1.0 / math.sqrt(self.hidden_size)
+        with th.no_grad():
+            for parameter in self.parameters():
+                parameter.uniform_(-bound, bound)
+
+    def forward(self, x: th.Tensor, hidden: th.Tensor) -> th.Tensor:
+        input_gates = th.baddbmm(self.bias_ih, x, self.weight_ih).chunk(3, dim=-1)
+        hidden_gates = th.baddbmm(self.bias_hh, hidden, self.weight_hh).chunk(3, dim=-1)
+        reset = th.sigmoid(input_gates[0] + hidden_gates[0])
+        update = th.sigmoid(input_gates[1] + hidden_gates[1])
+        new = th.tanh(input_gates[2] + reset * hidden_gates[2])
+        return th.lerp(new, hidden, update)  # (1 − z) · n + z · h
+
+    def extra_repr(self) -> str:
+        return f"n_uavs={self.n_uavs}, in_features={self.in_features}, hidden_size={self.hidden_size}"

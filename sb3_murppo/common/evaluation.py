@@ -26,16 +26,30 @@ EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "
                   "team_reward", "uav_rewards")
 
 
-def model_policy(model, env: RadiationSearchEnv, deterministic: bool = True) -> Policy:
-    """Wrap an SB3 model of this plugin as ``observations dict -> actions dict`` for one team."""
-    agents = list(env.possible_agents)
+class ModelPolicy:
+    """An SB3 model of this plugin as ``observations dict -> actions dict`` for one team.
 
-    def act(observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        batch = np.stack([observations[agent] for agent in agents])  # slot order of one copy
-        actions, _ = model.predict(batch, deterministic=deterministic)
-        return {agent: actions[i].astype(np.int64) for i, agent in enumerate(agents)}
+    It passes the model's ``state`` from step to step (SB3's ``predict(obs, state, episode_start)``):
+    ``None`` for a feedforward model, the GRU state of a recurrent actor (docs/model.md §9.7).
+    :func:`run_episode` calls :meth:`reset` at every episode's start."""
 
-    return act
+    def __init__(self, model, env: RadiationSearchEnv, deterministic: bool = True):
+        self.model, self.deterministic = model, deterministic
+        self.agents = list(env.possible_agents)
+        self.state = None
+
+    def reset(self) -> None:
+        self.state = None
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        batch = np.stack([observations[agent] for agent in self.agents])  # slot order of one copy
+        actions, self.state = self.model.predict(batch, state=self.state, deterministic=self.deterministic)
+        return {agent: actions[i].astype(np.int64) for i, agent in enumerate(self.agents)}
+
+
+def model_policy(model, env: RadiationSearchEnv, deterministic: bool = True) -> ModelPolicy:
+    """Wrap an SB3 model of this plugin as ``observations dict -> actions dict`` for one team (:class:`ModelPolicy`)."""
+    return ModelPolicy(model, env, deterministic)
 
 
 def run_episode(env: RadiationSearchEnv, policy: Policy, seed: int | None = None, frames: list | None = None

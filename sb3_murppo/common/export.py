@@ -2,7 +2,9 @@
 
 Each file maps a local observation (9 floats, 17 with the scan memory, docs/model.md §6) to ``(move, scan)`` with plain
 PyTorch (no SB3, no gymnasium): ``torch.jit.load(path)(obs)``. The greedy action of each
-branch is taken, then the detection hold rule if the model uses it (docs/model.md §9).
+branch is taken, then the detection hold rule if the model uses it (docs/model.md §9). A recurrent
+actor's file (docs/model.md §9.7) carries its GRU state in and out: ``actions, memory = module(obs, memory)``,
+from ``memory = module.initial_memory()`` at each episode's start.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from torch import nn
 
 from envs.contract import ACTION_NVEC, observation_names
 from sb3_murppo.common.action_rules import apply_detection_hold, relative_move_index, relative_scan_index
+from sb3_murppo.common.batched import BatchedLayerNorm, BatchedLinear
 from sb3_murppo.common.files import atomic_write
 
 
@@ -40,10 +43,16 @@ class UAVActor(nn.Module):
     def forward(self, obs: th.Tensor) -> th.Tensor:
         single = obs.dim() == 1
         x = obs.float().unsqueeze(0) if single else obs.float()
-        inputs = x
+        actions = self.act(x, self.trunk(self.inputs(x)))
+        return actions.squeeze(0) if single else actions
+
+    def inputs(self, x: th.Tensor) -> th.Tensor:
         if self.id_features.numel() > 0:
-            inputs = th.cat([x, self.id_features.unsqueeze(0).expand(x.shape[0], -1)], dim=-1)
-        latent = self.trunk(inputs)
+            return th.cat([x, self.id_features.unsqueeze(0).expand(x.shape[0], -1)], dim=-1)
+        return x
+
+    def act(self, x: th.Tensor, latent: th.Tensor) -> th.Tensor:
+        """Greedy (move, scan) from the branches' features, then the detection hold."""
         scan_logits = self.scan(latent)
         if self.relative_scan:
             scan_logits = scan_logits.gather(-1, relative_scan_index(x))
@@ -53,20 +62,11 @@ class UAVActor(nn.Module):
         actions = th.stack([move_logits.argmax(dim=-1), scan_logits.argmax(dim=-1)], dim=-1)
         if self.detection_hold:
             actions = apply_detection_hold(x, actions)
-        return actions.squeeze(0) if single else actions
+        return actions
 
     @classmethod
     def from_policy(cls, policy, agent: int, detection_hold: bool) -> UAVActor:
         """Copy UAV ``agent``'s slices out of a batched policy (``actor_trunk``, branches)."""
-        from sb3_murppo.common.batched import BatchedLayerNorm, BatchedLinear
-
-        def linear(batched: BatchedLinear, index: int) -> nn.Linear:
-            layer = nn.Linear(batched.in_features, batched.out_features)
-            with th.no_grad():
-                layer.weight.copy_(batched.weight[index].T)
-                layer.bias.copy_(batched.bias[index, 0])
-            return layer
-
         index = agent if policy.actor_trunk.layers[0].weight.shape[0] > 1 else 0
         layers: list[nn.Module] = []
         for module in policy.actor_trunk.layers:
@@ -88,6 +88,61 @@ class UAVActor(nn.Module):
                    move_frame=move_frame).cpu().eval()
 
 
+class RecurrentUAVActor(UAVActor):
+    """One UAV's recurrent actor (docs/model.md §9.7): ``(obs, memory) → (actions, new memory)``.
+
+    ``memory`` is the GRU state, ``(memory_size,)`` or ``(B, memory_size)``; start every episode from
+    ``initial_memory()`` (zeros) and feed each step's returned state into the next step."""
+
+    def __init__(self, actor: UAVActor, cell: nn.GRUCell):
+        super().__init__(actor.trunk, actor.move, actor.scan, actor.detection_hold, None, actor.relative_scan,
+                         (actor.move_frame_centres, actor.move_frame_size) if actor.relative_move else None)
+        self.id_features = actor.id_features
+        self.cell = cell
+        self.memory_size = cell.hidden_size
+
+    @th.jit.export
+    def initial_memory(self) -> th.Tensor:
+        return th.zeros(self.memory_size)
+
+    def forward(self, obs: th.Tensor, memory: th.Tensor) -> tuple[th.Tensor, th.Tensor]:  # type: ignore[override]
+        single = obs.dim() == 1
+        x = obs.float().unsqueeze(0) if single else obs.float()
+        state = memory.float().unsqueeze(0) if single else memory.float()
+        state = self.cell(self.trunk(self.inputs(x)), state)
+        actions = self.act(x, state)
+        return (actions.squeeze(0), state.squeeze(0)) if single else (actions, state)
+
+    @classmethod
+    def from_recurrent_policy(cls, policy, agent: int) -> RecurrentUAVActor:
+        batched = policy.actor_memory
+        cell = nn.GRUCell(batched.in_features, batched.hidden_size)
+        with th.no_grad():
+            cell.weight_ih.copy_(batched.weight_ih[agent].T)
+            cell.weight_hh.copy_(batched.weight_hh[agent].T)
+            cell.bias_ih.copy_(batched.bias_ih[agent, 0])
+            cell.bias_hh.copy_(batched.bias_hh[agent, 0])
+        module = cls(UAVActor.from_policy(policy, agent, detection_hold=policy.detection_hold), cell).cpu().eval()
+        # The state goes back out every step: without gradients it carries no autograd graph from step to step.
+        return module.requires_grad_(False)
+
+
+def linear(batched, index: int) -> nn.Linear:
+    """UAV ``index``'s slice of a :class:`~sb3_murppo.common.batched.BatchedLinear` as an ``nn.Linear``."""
+    layer = nn.Linear(batched.in_features, batched.out_features)
+    with th.no_grad():
+        layer.weight.copy_(batched.weight[index].T)
+        layer.bias.copy_(batched.bias[index, 0])
+    return layer
+
+
+def uav_actor(policy, agent: int) -> UAVActor:
+    """UAV ``agent``'s actor as plain layers: a :class:`RecurrentUAVActor` for a recurrent policy."""
+    if getattr(policy, "recurrent_actor", False):
+        return RecurrentUAVActor.from_recurrent_policy(policy, agent)
+    return UAVActor.from_policy(policy, agent, detection_hold=policy.detection_hold)
+
+
 def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwargs: dict | None = None,
                         metadata: dict | None = None) -> list[Path]:
     """Write ``uav_<i>.pt`` (TorchScript) for each UAV and ``manifest.json`` into ``folder``.
@@ -100,11 +155,12 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for agent in range(n_uavs):
-        module = th.jit.script(UAVActor.from_policy(policy, agent, detection_hold=policy.detection_hold))
+        module = th.jit.script(uav_actor(policy, agent))
         path = folder / f"uav_{agent}.pt"
         atomic_write(path, lambda partial, module=module: module.save(str(partial)))
         paths.append(path)
     observation_kwargs = dict(observation_kwargs or {})
+    recurrent = bool(getattr(policy, "recurrent_actor", False))
     manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths],
                 "observation_size": int(policy.observation_space.shape[0]),
                 "observation": list(observation_names(observation_kwargs.get("scan_memory", 0.0))),
@@ -114,6 +170,10 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
                 "detection_hold": bool(policy.detection_hold),
                 "relative_scan": bool(getattr(policy, "relative_scan", False)),
                 "relative_move": bool(getattr(policy, "relative_move", False)),
+                "recurrent_actor": recurrent,
+                **({"memory_size": int(policy.memory_size),
+                    "memory": "call module(obs, memory) -> (actions, memory); start each episode from "
+                              "module.initial_memory()"} if recurrent else {}),
                 **({"key_area_centres": policy.key_area_centres, "map_size": list(policy.map_size)}
                    if getattr(policy, "relative_move", False) else {}), **(metadata or {})}
     atomic_write(folder / "manifest.json", lambda partial: partial.write_text(json.dumps(manifest, indent=2)))

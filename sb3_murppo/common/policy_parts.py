@@ -38,7 +38,9 @@ class TwoGroupPolicyMixin:
     """
 
     def actor_parameters(self) -> list[nn.Parameter]:
-        return [*self.actor_trunk.parameters(), *self.move_branch.parameters(), *self.scan_branch.parameters()]
+        memory = getattr(self, "actor_memory", None)  # a recurrent actor's GRU cell (docs/model.md §9.7)
+        return [*self.actor_trunk.parameters(), *([] if memory is None else memory.parameters()),
+                *self.move_branch.parameters(), *self.scan_branch.parameters()]
 
     def critic_parameters(self) -> list[nn.Parameter]:
         return [*self.critic_trunk.parameters(), *self.value_head.parameters()]

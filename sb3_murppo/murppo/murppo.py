@@ -89,6 +89,9 @@ class MURPPO(MultiAgentMixin, PPO):
         :class:`~sb3_murppo.common.imitation.WarmStart` fields: before the first rollout, every UAV's
         actor is cloned from a reference policy and its critic fitted to that policy's returns
         (``docs/model.md`` §9.6).
+    :param sequence_length: with ``policy_kwargs=dict(recurrent_actor=True)`` (docs/model.md §9.7), the
+        length L of the sequences the update replays the GRU over (truncated backpropagation through
+        time); it must divide ``n_steps`` and ``batch_size``. Ignored for a feedforward actor.
     :param n_uavs: m; None = read from ``env.n_uavs``.
     :param stats_window_size: episodes averaged in the rollout logs.
     :param tensorboard_log: TensorBoard log folder (None: off).
@@ -130,6 +133,7 @@ class MURPPO(MultiAgentMixin, PPO):
         actor_samples: str = "chosen",
         epsilon_breaks_hold: bool = True,
         warm_start: dict[str, Any] | None = None,
+        sequence_length: int = 20,
         n_uavs: int | None = None,
         target_kl: float | None = None,
         stats_window_size: int = 100,
@@ -154,6 +158,7 @@ class MURPPO(MultiAgentMixin, PPO):
             raise ValueError(f"actor_samples={actor_samples!r} is invalid: allowed are {ACTOR_SAMPLES}")
         check_positive_int(n_steps, "n_steps")
         check_positive_int(n_epochs, "n_epochs")
+        check_positive_int(sequence_length, "sequence_length")
         check_clip_range(clip_range)
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma={gamma!r} is invalid: a discount in [0, 1]")
@@ -167,6 +172,7 @@ class MURPPO(MultiAgentMixin, PPO):
         self.separate_clip = separate_clip
         self.actor_samples = actor_samples
         self.warm_start = warm_start
+        self.sequence_length = sequence_length
         self._warm_start = WarmStart.from_kwargs(warm_start)
         self.warm_start_metrics: dict[str, float] | None = None
         self.epsilon_breaks_hold = epsilon_breaks_hold
@@ -212,9 +218,26 @@ class MURPPO(MultiAgentMixin, PPO):
             raise ValueError(f"MURPPO needs a MultiDiscrete([9, 9]) action space, got {self.action_space}")
         self.rollout_buffer_kwargs = {"n_uavs": self.n_uavs}
         super()._setup_model()
+        if self.policy.recurrent_actor:
+            self._setup_recurrent_rollout()
         self._setup_critic_schedule()
         self._setup_team_stats()
         self._setup_minibatch_generators()
+
+    def _setup_recurrent_rollout(self) -> None:
+        """A recurrent actor (docs/model.md §9.7): checks, and a buffer that also keeps the GRU states."""
+        if self.n_steps % self.sequence_length or self.batch_size % self.sequence_length:
+            raise ValueError(f"sequence_length={self.sequence_length} is invalid: it must divide n_steps="
+                             f"{self.n_steps} and batch_size={self.batch_size} (the update replays whole sequences)")
+        if self._warm_start is not None:
+            raise ValueError("warm_start is invalid with policy_kwargs recurrent_actor=True: behaviour cloning "
+                             "fits a feedforward actor; allowed is warm_start=None")
+        self.rollout_buffer_kwargs["memory_size"] = self.policy.memory_size
+        self.rollout_buffer = self.rollout_buffer_class(self.n_steps, self.observation_space, self.action_space,
+                                                        device=self.device, gamma=self.gamma,
+                                                        gae_lambda=self.gae_lambda, n_envs=self.n_envs,
+                                                        **self.rollout_buffer_kwargs)
+        self._rollout_memory: th.Tensor | None = None
 
     def _resolve_move_frame(self) -> None:
         """``relative_move`` (docs/model.md §9.5): the key-area centres and map size from the env's config,
@@ -234,10 +257,10 @@ class MURPPO(MultiAgentMixin, PPO):
         self._minibatch_rngs = [np.random.default_rng([base, agent]) for agent in range(self.n_uavs)]
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_minibatch_rngs"]
+        return [*super()._excluded_save_params(), "_minibatch_rngs", "_rollout_memory"]
 
     # --------------------------------------------------------------- rollouts
-    def _select_actions(self, observations: th.Tensor
+    def _select_actions(self, observations: th.Tensor, memory: th.Tensor | None = None
                         ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
         """Executed actions, V(s), log π_old of the executed action per branch and the policy-chosen mask.
 
@@ -247,11 +270,17 @@ class MURPPO(MultiAgentMixin, PPO):
         the hold or an ε draw decided it (``docs/model.md`` §9.4).
 
         The policy's draw is :meth:`DualBranchPolicy.agent_actions`, the sampler ``predict`` uses too;
-        ε-greedy draws from torch's generator as well.
+        ε-greedy draws from torch's generator as well. A recurrent actor reads ``memory`` (m, copies,
+        memory_size), the GRU state before this step (default: :meth:`_memory_before_step`), and keeps
+        its new state for the next step.
         """
         policy = self.policy
         obs = policy.to_agent_major(observations).float()
-        actions, log_probs, held = policy.agent_actions(obs)  # log_probs (m, copies, 2, 9)
+        if policy.recurrent_actor and memory is None:
+            memory = self._memory_before_step()
+        actions, log_probs, held, memory = policy.agent_actions(obs, memory=memory)  # log_probs (m, copies, 2, 9)
+        if policy.recurrent_actor:
+            self._rollout_memory = memory
         chosen = ~held
         if self.epsilon_greedy and self.exploration_rate > 0:
             explore = th.rand(actions.shape[:-1], device=actions.device) < self.exploration_rate
@@ -263,13 +292,29 @@ class MURPPO(MultiAgentMixin, PPO):
         executed_log_probs = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
         return actions, policy.agent_values(obs), executed_log_probs, chosen
 
+    def _memory_before_step(self) -> th.Tensor:
+        """A recurrent actor's GRU state for this rollout step (m, copies, memory_size): the last step's,
+        zeroed in the slots whose episode starts now (docs/model.md §9.7)."""
+        copies = self.n_envs // self.n_uavs
+        memory = self._rollout_memory
+        if memory is None or memory.shape[1] != copies:
+            memory = self.policy.initial_memory(copies)
+        starts = th.as_tensor(np.asarray(self._last_episode_starts, dtype=bool), device=self.device)
+        keep = (~self.policy.to_agent_major(starts)).unsqueeze(-1).to(memory.dtype)
+        self._rollout_memory = memory * keep
+        return self._rollout_memory
+
     def _rollout_step(self, obs_tensor: th.Tensor):
-        actions, values, log_prob_branches, chosen = self._select_actions(obs_tensor)
         policy = self.policy
+        memory = self._memory_before_step() if policy.recurrent_actor else None
+        actions, values, log_prob_branches, chosen = self._select_actions(obs_tensor, memory)
         log_prob_branches = policy.to_slot_major(log_prob_branches)
+        extra = {"log_prob_branches": log_prob_branches.cpu().numpy(),
+                 "policy_chosen": policy.to_slot_major(chosen).cpu().numpy()}
+        if memory is not None:  # the state this step started from: the update replays from it
+            extra["actor_memory"] = policy.to_slot_major(memory).cpu().numpy()
         return (policy.to_slot_major(actions).cpu().numpy(), policy.to_slot_major(values),
-                log_prob_branches.sum(dim=-1), {"log_prob_branches": log_prob_branches.cpu().numpy(),
-                                                "policy_chosen": policy.to_slot_major(chosen).cpu().numpy()})
+                log_prob_branches.sum(dim=-1), extra)
 
     def _on_episodes_finished(self, n_finished: int) -> None:
         """ε ← max(ε_min, ε · decay) per finished episode (Table 3)."""
@@ -291,7 +336,8 @@ class MURPPO(MultiAgentMixin, PPO):
         and the actor diagnostics average over the policy-chosen samples only; the value loss
         always averages over every sample (``docs/model.md`` §9.4).
         """
-        out = self.policy.evaluate_agent_actions(batch.observations, batch.actions)
+        out = self.policy.evaluate_agent_actions(batch.observations, batch.actions, batch.actor_memory,
+                                                 batch.episode_starts)
         # Without the hold and ε every sample is the policy's own: the plain mean is the same average.
         overridden = self.policy.detection_hold or self.epsilon_greedy
         actor_mask = batch.policy_chosen if self.actor_samples == "chosen" and overridden else None
@@ -355,7 +401,8 @@ class MURPPO(MultiAgentMixin, PPO):
         logs: dict[str, list[th.Tensor]] = {}
         parameters = list(self.policy.parameters())
         for _ in range(self.n_epochs):
-            for batch in self.rollout_buffer.get_per_agent(self.batch_size, self._minibatch_rngs):
+            sequence_length = self.sequence_length if self.policy.recurrent_actor else None
+            for batch in self.rollout_buffer.get_per_agent(self.batch_size, self._minibatch_rngs, sequence_length):
                 terms = self.loss_terms(batch, clip_range, clip_range_vf)
                 # Σ over UAVs of per-UAV losses: disjoint parameters, so each UAV gets its own gradient.
                 self.policy.optimizer.zero_grad()

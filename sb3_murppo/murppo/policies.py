@@ -13,6 +13,10 @@ layers with their own parameters: move → 9 logits, scan → 9 logits. Critic (
 rollout work on the per-branch ``log_softmax`` of the logits directly (the same law, see
 :func:`normalized_log_probs`), which saves building two distribution objects per call.
 
+With ``recurrent_actor=True`` (docs/model.md §9.7) a per-UAV GRU cell sits between the actor's trunk
+and its branches; its state is the policy's ``state`` in SB3's ``predict(obs, state, episode_start)``,
+and the rollout stores it so the update can replay each sequence (:meth:`DualBranchPolicy.evaluate_agent_actions`).
+
 Detection hold (docs/model.md §9, domain knowledge after eq. 26): a UAV whose own observation says
 it detected the source (``d̂/d_max < 1``) hovers and keeps its scan heading. It reads
 only that UAV's observation, so it is part of the policy and applies in ``predict``,
@@ -41,7 +45,7 @@ from sb3_murppo.common.action_rules import (
     relative_scan_index,
     sample_categorical,
 )
-from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
+from sb3_murppo.common.batched import BatchedGRUCell, BatchedLinear, BatchedTrunk
 from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
 
 
@@ -63,6 +67,15 @@ def check_move_frame(relative_move: bool, key_area_centres, map_size
     return centres, size
 
 
+def check_memory_size(recurrent_actor: bool, memory_size) -> int:
+    """The GRU width of a ``recurrent_actor`` policy, or a ``ValueError`` naming ``memory_size``."""
+    if not isinstance(recurrent_actor, bool):
+        raise ValueError(f"recurrent_actor={recurrent_actor!r} is invalid: True or False")
+    if isinstance(memory_size, bool) or not isinstance(memory_size, int) or memory_size < 1:
+        raise ValueError(f"memory_size={memory_size!r} is invalid: an integer >= 1 (the GRU state's width)")
+    return memory_size
+
+
 class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     """Independent per-UAV dual-branch actor-critics for ``MultiDiscrete([9, 9])``.
 
@@ -82,6 +95,9 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     :param key_area_centres: the key-area centres in metres, ``[(x, y), ...]``, for ``relative_move``
         (MURPPO and IPPO fill them from their env's config; saved with the model).
     :param map_size: ``(map_width, map_height)`` in metres, for ``relative_move`` (filled likewise).
+    :param recurrent_actor: put a per-UAV GRU cell between the actor's trunk and its branches
+        (``docs/model.md`` §9.7); the policy then acts with ``predict(obs, state, episode_start)``.
+    :param memory_size: the GRU state's width (``recurrent_actor`` only).
     :param optimizer_class: optimizer; one instance with an actor and a critic param group.
     :param optimizer_kwargs: extra optimizer arguments (default for Adam: SB3's ``eps=1e-5``, fused).
     """
@@ -100,6 +116,8 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         relative_move: bool = False,
         key_area_centres: list[tuple[float, float]] | None = None,
         map_size: tuple[float, float] | None = None,
+        recurrent_actor: bool = False,
+        memory_size: int = 64,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
@@ -121,6 +139,8 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self.relative_scan = relative_scan
         self.relative_move = relative_move
         self.key_area_centres, self.map_size = check_move_frame(relative_move, key_area_centres, map_size)
+        self.memory_size = check_memory_size(recurrent_actor, memory_size)
+        self.recurrent_actor = recurrent_actor
         net_arch = normalize_net_arch(net_arch)
         optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
         super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch,
@@ -133,8 +153,12 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         obs_dim = int(np.prod(self.observation_space.shape))
         pi_sizes, vf_sizes = self.net_arch["pi"], self.net_arch["vf"]
         self.actor_trunk = BatchedTrunk(m, obs_dim, pi_sizes, self.activation_fn)
-        self.move_branch = BatchedLinear(m, self.actor_trunk.out_features, N_MOVES, gain=0.01)
-        self.scan_branch = BatchedLinear(m, self.actor_trunk.out_features, N_SCANS, gain=0.01)
+        latent_size = self.actor_trunk.out_features
+        if self.recurrent_actor:
+            self.actor_memory = BatchedGRUCell(m, latent_size, self.memory_size)
+            latent_size = self.memory_size
+        self.move_branch = BatchedLinear(m, latent_size, N_MOVES, gain=0.01)
+        self.scan_branch = BatchedLinear(m, latent_size, N_SCANS, gain=0.01)
         self.critic_trunk = BatchedTrunk(m, obs_dim, vf_sizes, self.activation_fn)
         self.value_head = BatchedLinear(m, self.critic_trunk.out_features, 1, gain=1.0)
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
@@ -147,7 +171,8 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return self._constructor_parameters_with(n_uavs=self.n_uavs, detection_hold=self.detection_hold,
                                                  relative_scan=self.relative_scan, relative_move=self.relative_move,
-                                                 key_area_centres=self.key_area_centres, map_size=self.map_size)
+                                                 key_area_centres=self.key_area_centres, map_size=self.map_size,
+                                                 recurrent_actor=self.recurrent_actor, memory_size=self.memory_size)
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:
@@ -162,10 +187,50 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         return x.transpose(0, 1).reshape(-1, *x.shape[2:])
 
     # ------------------------------------------------------ agent-major nets
-    def agent_logits(self, observations: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """Move and scan logits, each (m, B, 9), from agent-major observations (m, B, 9)."""
-        observations = observations.float()
+    def initial_memory(self, n_copies: int) -> th.Tensor:
+        """The GRU state at an episode's start, zeros (m, copies, memory_size) (``recurrent_actor`` only)."""
+        return th.zeros(self.n_uavs, n_copies, self.memory_size, device=self.device)
+
+    def _check_memory(self, memory: th.Tensor | None, rows: int) -> None:
+        if memory is None:
+            raise ValueError("a recurrent_actor policy needs its GRU state: act with predict(obs, state, "
+                             "episode_start) (state None at an episode's start), or pass memory")
+        if memory.shape != (self.n_uavs, rows, self.memory_size):
+            raise ValueError(f"the GRU state has shape {tuple(memory.shape)}, expected "
+                             f"{(self.n_uavs, rows, self.memory_size)} (n_uavs, copies, memory_size)")
+
+    def actor_latent(self, observations: th.Tensor, memory: th.Tensor | None = None
+                     ) -> tuple[th.Tensor, th.Tensor | None]:
+        """The features the branches read (m, B, k) and the new GRU state (None for a feedforward actor).
+
+        ``memory`` (m, B, memory_size) is the GRU state before this step (``recurrent_actor`` only)."""
         latent = self.actor_trunk(observations)
+        if not self.recurrent_actor:
+            return latent, None
+        self._check_memory(memory, observations.shape[1])
+        memory = self.actor_memory(latent, memory)
+        return memory, memory
+
+    def sequence_latent(self, observations: th.Tensor, memory: th.Tensor, episode_starts: th.Tensor) -> th.Tensor:
+        """A recurrent actor's features over whole sequences (docs/model.md §9.7), for the update.
+
+        ``observations`` (m, C·L, n) are C sequences of L consecutive steps each, ``memory`` (m, C, memory_size)
+        the GRU state stored when each sequence's first step was taken, ``episode_starts`` (m, C·L) where an
+        episode began (the state is zeroed there, as the rollout did). The GRU is unrolled over the L steps
+        with gradients through the whole sequence (truncated backpropagation through time)."""
+        n_sequences = memory.shape[1]
+        self._check_memory(memory, n_sequences)
+        latent = self.actor_trunk(observations)
+        latent = latent.reshape(self.n_uavs, n_sequences, -1, latent.shape[-1])
+        keep = (~episode_starts.bool()).reshape(self.n_uavs, n_sequences, -1, 1).to(latent.dtype)
+        states = []
+        for step in range(latent.shape[2]):  # a recurrence: one GRU step after the other
+            memory = self.actor_memory(latent[:, :, step], memory * keep[:, :, step])
+            states.append(memory)
+        return th.stack(states, dim=2).reshape(self.n_uavs, observations.shape[1], self.memory_size)
+
+    def branch_logits(self, observations: th.Tensor, latent: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """Move and scan logits, each (m, B, 9), from the actor's features (in the absolute action frame)."""
         scan_logits = self.scan_branch(latent)
         if self.relative_scan:
             scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
@@ -175,55 +240,84 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
                                                                      self.move_frame_size))
         return move_logits, scan_logits
 
+    def agent_logits(self, observations: th.Tensor, memory: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
+        """Move and scan logits, each (m, B, 9), from agent-major observations (m, B, n) (and, for a
+        ``recurrent_actor``, the GRU state before this step)."""
+        observations = observations.float()
+        latent, _ = self.actor_latent(observations, memory)
+        return self.branch_logits(observations, latent)
+
     def agent_values(self, observations: th.Tensor) -> th.Tensor:
         """V(s), (m, B), from agent-major observations."""
         return self.value_head(self.critic_trunk(observations.float())).squeeze(-1)
 
-    def agent_distribution(self, observations: th.Tensor) -> MultiCategoricalDistribution:
+    def agent_distribution(self, observations: th.Tensor, memory: th.Tensor | None = None
+                           ) -> MultiCategoricalDistribution:
         """Joint distribution over (m·B) rows; ``.distribution`` = [move, scan] Categoricals."""
-        move_logits, scan_logits = self.agent_logits(observations)
+        move_logits, scan_logits = self.agent_logits(observations, memory)
         logits = th.cat([move_logits, scan_logits], dim=-1).reshape(-1, N_MOVES + N_SCANS)
         return self.action_dist.proba_distribution(action_logits=logits)
 
-    def evaluate_agent_actions(self, observations: th.Tensor, actions: th.Tensor) -> dict[str, th.Tensor]:
+    def evaluate_agent_actions(self, observations: th.Tensor, actions: th.Tensor, memory: th.Tensor | None = None,
+                               episode_starts: th.Tensor | None = None) -> dict[str, th.Tensor]:
         """Per-branch log π(a|s) and entropies and V(s) for agent-major batches, each (m, B).
 
         Computed from the normalized logits directly rather than through SB3's distribution
         objects (the same law, without building and validating two distributions per
         minibatch), with the functions the rollout samples with, so the first epoch's
-        ratio π/π_old is exactly 1.
+        ratio π/π_old is 1 (exactly for a feedforward actor, to float rounding for a recurrent one).
+        A ``recurrent_actor`` reads the batch as sequences: ``memory`` and ``episode_starts`` as in
+        :meth:`sequence_latent`.
         """
         actions = actions.long()
+        observations = observations.float()
         out = {"values": self.agent_values(observations)}
-        for column, (branch, logits) in enumerate(zip(("move", "scan"), self.agent_logits(observations))):
+        if self.recurrent_actor:
+            if memory is None or episode_starts is None:
+                raise ValueError("a recurrent_actor policy evaluates sequences: pass memory (m, C, memory_size) "
+                                 "and episode_starts (m, C·L)")
+            latent = self.sequence_latent(observations, memory, episode_starts)
+        else:
+            latent, _ = self.actor_latent(observations)
+        both_logits = self.branch_logits(observations, latent)
+        for column, (branch, logits) in enumerate(zip(("move", "scan"), both_logits)):
             log_probs = normalized_log_probs(logits)
             out[f"log_prob_{branch}"] = log_probs.gather(-1, actions[..., column:column + 1]).squeeze(-1)
             out[f"entropy_{branch}"] = categorical_entropy(log_probs)
         return out
 
-    def agent_actions(self, observations: th.Tensor, deterministic: bool = False
-                      ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    def agent_actions(self, observations: th.Tensor, deterministic: bool = False, memory: th.Tensor | None = None
+                      ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor | None]:
         """The one action sampler, for the rollout and for ``predict``: actions (m, B, 2), the normalized
-        log-probabilities of both branches (m, B, 2, 9) and where the detection hold decided (m, B).
+        log-probabilities of both branches (m, B, 2, 9), where the detection hold decided (m, B) and the
+        new GRU state (m, B, memory_size; None for a feedforward actor; ``memory`` is the state before).
 
         Both branches' logits are normalized in one (m, B, 2, 9) tensor and drawn by inverse-CDF
         sampling from torch's generator (``sample_categorical``: the law of ``Categorical.sample``,
         without building and validating SB3's distribution objects every step), or their argmax when
         ``deterministic``; then the detection hold (docs/model.md §9.3).
         """
-        log_probs = normalized_log_probs(th.stack(self.agent_logits(observations), dim=-2))
+        observations = observations.float()
+        latent, memory = self.actor_latent(observations, memory)
+        log_probs = normalized_log_probs(th.stack(self.branch_logits(observations, latent), dim=-2))
         actions = log_probs.argmax(dim=-1) if deterministic else sample_categorical(log_probs)
         if self.detection_hold:
             held = detection_held(observations)
             actions = apply_detection_hold(observations, actions)
         else:
             held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
-        return actions, log_probs, held
+        return actions, log_probs, held, memory
 
     # ---------------------------------------------------- SB3's interface
+    def _feedforward_only(self, what: str) -> None:
+        if self.recurrent_actor:
+            raise ValueError(f"{what} has no GRU state to read: a recurrent_actor policy acts with "
+                             "predict(obs, state, episode_start) and its agent-major methods take memory")
+
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        self._feedforward_only("forward")
         observations = self.to_agent_major(self.extract_features(obs, self.pi_features_extractor))
-        actions, log_probs, _ = self.agent_actions(observations, deterministic=deterministic)
+        actions, log_probs, _, _ = self.agent_actions(observations, deterministic=deterministic)
         log_prob = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1).sum(dim=-1)  # joint: move + scan
         values = self.agent_values(observations)
         return (self.to_slot_major(actions), self.to_slot_major(values).unsqueeze(-1),
@@ -231,6 +325,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
 
     def get_distribution(self, obs: th.Tensor) -> MultiCategoricalDistribution:
         """Joint distribution with rows in agent-major order (m·copies); see :meth:`to_agent_major`."""
+        self._feedforward_only("get_distribution")
         return self.agent_distribution(self.to_agent_major(self.extract_features(obs, self.pi_features_extractor)))
 
     def predict_values(self, obs: th.Tensor) -> th.Tensor:
@@ -239,6 +334,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
 
     def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """SB3's signature on slot-ordered batches: values (N, 1), joint log-prob (N,), entropy (N,)."""
+        self._feedforward_only("evaluate_actions")
         out = self.evaluate_agent_actions(self.to_agent_major(self.extract_features(obs)),
                                           self.to_agent_major(actions))
         values = self.to_slot_major(out["values"]).unsqueeze(-1)
@@ -250,12 +346,41 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         actions, _, _ = self.forward(observation, deterministic=deterministic)
         return actions
 
+    def predict(self, observation, state: np.ndarray | None = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """SB3's ``predict``; a ``recurrent_actor`` policy reads and returns its GRU state (slot order,
+        (copies·m, memory_size)) as ``state``, as sb3-contrib's ``RecurrentPPO`` does: ``state=None`` or
+        ``episode_start`` True for a slot start that slot's episode afresh."""
+        if not self.recurrent_actor:
+            return super().predict(observation, state, episode_start, deterministic)
+        self.set_training_mode(False)
+        obs_tensor, vectorized_env = self.obs_to_tensor(observation)
+        slots = obs_tensor.shape[0]
+        memory = (th.zeros(slots, self.memory_size, device=self.device) if state is None
+                  else th.as_tensor(np.asarray(state), dtype=th.float32, device=self.device).reshape(slots, -1))
+        if memory.shape != (slots, self.memory_size):
+            raise ValueError(f"state has shape {tuple(memory.shape)}, expected {(slots, self.memory_size)} "
+                             "(slots, memory_size): pass back the state predict returned, or None")
+        if episode_start is not None:
+            starts = th.as_tensor(np.asarray(episode_start, dtype=bool).reshape(slots), device=self.device)
+            memory = memory * (~starts).unsqueeze(-1).to(memory.dtype)
+        with th.no_grad():
+            observations = self.to_agent_major(obs_tensor)
+            actions, _, _, memory = self.agent_actions(observations, deterministic=deterministic,
+                                                       memory=self.to_agent_major(memory))
+        actions = self.to_slot_major(actions).cpu().numpy().reshape((-1, *self.action_space.shape))
+        state = self.to_slot_major(memory).cpu().numpy()
+        if not vectorized_env:
+            actions = actions.squeeze(axis=0)
+        return actions, state
+
     # --------------------------------------------------------------- export
     def uav_module(self, agent: int, deterministic: bool = True) -> nn.Module:
-        """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, 9) → actions (B, 2)."""
-        from sb3_murppo.common.export import UAVActor
+        """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, n) → actions (B, 2); a recurrent
+        actor's takes and returns its GRU state too (:mod:`sb3_murppo.common.export`)."""
+        from sb3_murppo.common.export import uav_actor
 
-        return UAVActor.from_policy(self, agent, detection_hold=self.detection_hold)
+        return uav_actor(self, agent)
 
 
 MlpPolicy = DualBranchPolicy
