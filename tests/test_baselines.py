@@ -1,5 +1,6 @@
 """IPPO, MAPPO and MAA2C: learning, parameter sharing, centralized critic, save/load, export."""
 
+import copy
 import math
 
 import numpy as np
@@ -8,6 +9,7 @@ import torch as th
 
 import envs
 from sb3_murppo import ALGOS, IPPO, MAA2C, MAPPO, MURPPO
+from sb3_murppo.common.action_rules import scan_heading
 from tests.conftest import TINY_ENV, evaluate_identity
 from tests.team_identity_env import make_identity_env
 
@@ -88,12 +90,19 @@ def test_finite_losses_on_real_env_and_team_logs(cls, tmp_path):
         assert key in header, key
 
 
+RELATIVE = {"relative_scan": True, "relative_move": True}
+
+
 @pytest.mark.parametrize("cls", [MAPPO, MAA2C, IPPO])
-@pytest.mark.parametrize("env_kwargs", [{}, {"scan_memory": 0.9}])  # 9 or 17 floats, the critic's state too
-def test_save_load_predict_and_export(cls, env_kwargs, tmp_path):
+@pytest.mark.parametrize("env_kwargs, policy_kwargs", [
+    ({}, {}),
+    ({"scan_memory": 0.9}, {}),  # 17 floats, the critic's state too
+    ({"scan_memory": 0.9}, RELATIVE),  # the relative frames of docs/model.md §9.5, the move frame in the file
+])
+def test_save_load_predict_and_export(cls, env_kwargs, policy_kwargs, tmp_path):
     venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV, **env_kwargs)
     kwargs = dict(n_steps=20, batch_size=20) if cls is not MAA2C else dict(n_steps=10)
-    model = cls("MlpPolicy", venv, seed=0, **kwargs)
+    model = cls("MlpPolicy", venv, seed=0, policy_kwargs=dict(policy_kwargs), **kwargs)
     model.learn(240)
     model.save(tmp_path / "model.zip")
     from sb3_murppo.protocol import model_env_kwargs
@@ -111,6 +120,32 @@ def test_save_load_predict_and_export(cls, env_kwargs, tmp_path):
         np.testing.assert_array_equal(exported, expected[slot])
     with pytest.raises(ValueError, match="n_uavs=3"):
         cls.load(tmp_path / "model.zip", env=envs.make_vec_env(n_envs=1, n_uavs=4, **TINY_ENV, **env_kwargs))
+
+
+@pytest.mark.parametrize("cls", [MAPPO, MAA2C])
+def test_shared_actor_relative_frames_relabel_its_logits(cls):
+    """The shared actor's relative law is its network's law relabelled, as MURPPO's (docs/model.md §9.5):
+    relative move logit 1 scores the heading towards the key-area centre, relative scan logit 1 the
+    current heading; hover and "off" stay themselves. The frame comes from the env and is saved."""
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    config = venv.config
+    model = cls("MlpPolicy", venv, seed=0, policy_kwargs=dict(RELATIVE))
+    x0, y0, x1, y1 = config.key_areas[0]
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2)
+    assert model.policy.key_area_centres == [centre]
+    assert model.policy.map_size == (config.map_width, config.map_height)
+    obs = th.as_tensor(venv.reset())
+    with th.no_grad():
+        relative = [d.logits for d in model.policy.get_distribution(obs).distribution]
+        plain = copy.deepcopy(model.policy)
+        plain.relative_scan = plain.relative_move = False
+        absolute = [d.logits for d in plain.get_distribution(obs).distribution]
+    for slot in range(3):
+        position = obs[slot, :2].numpy() * (config.map_width, config.map_height)
+        towards = envs.contract.heading_towards(centre[0] - position[0], centre[1] - position[1])
+        th.testing.assert_close(relative[0][slot, [towards, 0]], absolute[0][slot, [1, 0]])  # normalized logits
+        heading = max(int(scan_heading(obs[slot])), 1)  # an idle sensor counts as heading 1
+        th.testing.assert_close(relative[1][slot, [heading, 0]], absolute[1][slot, [1, 0]])
 
 
 def test_mappo_agent_id_export_matches_predict(tmp_path):

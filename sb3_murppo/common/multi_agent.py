@@ -18,6 +18,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import obs_as_tensor, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
+from envs.rewards import key_area_centres
 from sb3_murppo.common.model_files import TeamModelFilesMixin
 from sb3_murppo.common.team_stats import TeamEpisodeStats
 from sb3_murppo.common.validation import as_schedule, infer_n_uavs
@@ -51,6 +52,18 @@ class MultiAgentMixin(TeamModelFilesMixin):
         if self.n_uavs is None:
             raise ValueError(f"{type(self).__name__} needs an env or n_uavs to build its networks")
         self.policy_kwargs["n_uavs"] = self.n_uavs
+
+    def _resolve_move_frame(self) -> None:
+        """``relative_move`` (docs/model.md §9.5): the key-area centres and map size from the env's config,
+        unless given or saved with the model."""
+        if not self.policy_kwargs.get("relative_move") or "key_area_centres" in self.policy_kwargs:
+            return
+        config = getattr(self.env, "config", None)
+        if config is None:
+            raise ValueError("policy_kwargs relative_move=True needs key_area_centres and map_size, or the per-agent "
+                             "vec env of envs.make_vec_env (it has a config) to read them from")
+        self.policy_kwargs["key_area_centres"] = key_area_centres(config.key_areas)
+        self.policy_kwargs.setdefault("map_size", (float(config.map_width), float(config.map_height)))
 
     def _minibatch_seed(self) -> int:
         """Seed of the minibatch order: the run seed, or fresh entropy when unseeded."""

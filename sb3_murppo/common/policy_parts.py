@@ -9,6 +9,7 @@ import torch as th
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_murppo.common.action_rules import relative_move_index, relative_scan_index
 from sb3_murppo.common.batched import BatchedLinear
 
 # ActorCriticPolicy constructor arguments that mean nothing for these discrete, batched policies.
@@ -27,6 +28,62 @@ def normalize_net_arch(net_arch: list[int] | dict[str, list[int]] | None) -> dic
         raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes or "
                          "dict(pi=[...], vf=[...])")
     return net_arch
+
+
+def check_move_frame(relative_move: bool, key_area_centres, map_size
+                     ) -> tuple[list[tuple[float, float]] | None, tuple[float, float] | None]:
+    """The relative-move frame as plain floats, or a ``ValueError`` naming the missing or bad field."""
+    if not relative_move:
+        return None, None
+    try:
+        centres = [(float(x), float(y)) for x, y in key_area_centres]
+        size = (float(map_size[0]), float(map_size[1]))
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(f"relative_move=True needs key_area_centres=[(x, y), ...] and map_size=(width, height) in "
+                         f"metres, got key_area_centres={key_area_centres!r}, map_size={map_size!r} (the algorithms "
+                         "fill both from an env made by envs.make_vec_env)") from None
+    if not centres or min(size) <= 0:
+        raise ValueError(f"relative_move=True needs at least one key-area centre and a positive map size, got "
+                         f"key_area_centres={key_area_centres!r}, map_size={map_size!r}")
+    return centres, size
+
+
+class RelativeFramesMixin:
+    """The relative scan and move frames (docs/model.md §9.5), for both policy families.
+
+    The branches score turns relative to the current scan heading and headings relative to the bearing
+    towards the nearest key-area centre; the actions stay absolute (a permutation of the logits per row).
+    """
+
+    relative_scan: bool = False
+    relative_move: bool = False
+
+    def _init_frames(self, relative_scan: bool, relative_move: bool, key_area_centres, map_size) -> None:
+        """Before ``ActorCriticPolicy.__init__``: the options, the move frame checked."""
+        self.relative_scan = relative_scan
+        self.relative_move = relative_move
+        self.key_area_centres, self.map_size = check_move_frame(relative_move, key_area_centres, map_size)
+
+    def _register_move_frame(self) -> None:
+        """In ``_build``: the frame as tensors, not in the state dict (it is a constructor parameter)."""
+        if self.relative_move:
+            self.register_buffer("move_frame_centres", th.tensor(self.key_area_centres, dtype=th.float32),
+                                 persistent=False)
+            self.register_buffer("move_frame_size", th.tensor(self.map_size, dtype=th.float32), persistent=False)
+
+    def _frame_parameters(self) -> dict[str, Any]:
+        return dict(relative_scan=self.relative_scan, relative_move=self.relative_move,
+                    key_area_centres=self.key_area_centres, map_size=self.map_size)
+
+    def absolute_logits(self, observations: th.Tensor, move_logits: th.Tensor, scan_logits: th.Tensor
+                        ) -> tuple[th.Tensor, th.Tensor]:
+        """The branches' logits in the absolute action frame, from the observations (..., n) they read."""
+        if self.relative_scan:
+            scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
+        if self.relative_move:
+            move_logits = move_logits.gather(-1, relative_move_index(observations, self.move_frame_centres,
+                                                                     self.move_frame_size))
+        return move_logits, scan_logits
 
 
 class TwoGroupPolicyMixin:

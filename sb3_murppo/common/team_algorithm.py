@@ -34,6 +34,7 @@ class TeamAlgorithmMixin(MultiAgentMixin):
 
     def _setup_team_model(self) -> None:
         self._resolve_team_size()
+        self._resolve_move_frame()
         self.policy_kwargs.setdefault("value_normalization", self.value_normalization)
         self.policy_kwargs.setdefault("agent_id_input", self.agent_id_input)
 

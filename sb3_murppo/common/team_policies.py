@@ -8,6 +8,8 @@
   reaches the policy through the per-agent view itself: batches are whole teams in slot
   order (``copy * m + agent``), so the policy rebuilds ``state()`` by concatenating each
   team's m rows. No extra observation part is needed, and actors never see it.
+* Relative scan and move (docs/model.md §9.5, options): the shared actor's branches score turns and
+  headings in the same frames as MURPPO's, with the same rule functions.
 * Value normalization (MAPPO): the critic predicts standardized values; the algorithm
   keeps a running mean/std of the returns (SB3's ``RunningMeanStd``) and the policy
   de-standardizes ``predict_values``.
@@ -29,10 +31,15 @@ from torch import nn
 
 from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
-from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
+from sb3_murppo.common.policy_parts import (
+    RelativeFramesMixin,
+    TwoGroupPolicyMixin,
+    default_optimizer_kwargs,
+    normalize_net_arch,
+)
 
 
-class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
+class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPolicy):
     """Parameter-shared dual-branch actor + centralized critic on the team's global state.
 
     :param n_uavs: m (slots are ``copy * m + agent``; batches are whole teams).
@@ -41,12 +48,17 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
     :param ortho_init: SB3's orthogonal initialisation.
     :param agent_id_input: append a one-hot agent id to the actor's input.
     :param value_normalization: the critic predicts standardized values (MAPPO's ValueNorm).
+    :param relative_scan: score scan turns relative to the current heading (docs/model.md §9.5).
+    :param relative_move: score headings relative to the bearing towards the nearest key-area centre
+        (docs/model.md §9.5); ``key_area_centres`` and ``map_size`` are filled from the env by the algorithm.
     """
 
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, lr_schedule: Schedule,
                  n_uavs: int = 1, net_arch: list[int] | dict[str, list[int]] | None = None,
                  activation_fn: type[nn.Module] = nn.Tanh, ortho_init: bool = True, agent_id_input: bool = False,
-                 value_normalization: bool = False, optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+                 value_normalization: bool = False, relative_scan: bool = False, relative_move: bool = False,
+                 key_area_centres: list[tuple[float, float]] | None = None,
+                 map_size: tuple[float, float] | None = None, optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
                  optimizer_kwargs: dict[str, Any] | None = None, **kwargs: Any):
         if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != ACTION_NVEC:
             raise ValueError(f"the team policy needs action_space MultiDiscrete([9, 9]), got {action_space}")
@@ -57,6 +69,7 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self.agent_id_input = agent_id_input
         self.value_normalization = value_normalization
         self.detection_hold = False  # the baselines have no domain-knowledge rule
+        self._init_frames(relative_scan, relative_move, key_area_centres, map_size)
         net_arch = normalize_net_arch(net_arch)
         optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
         super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch, activation_fn=activation_fn,
@@ -78,11 +91,13 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self.register_buffer("value_std", th.ones(()))
         self.register_buffer("agent_ids", th.eye(m))
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
+        self._register_move_frame()
         self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return self._constructor_parameters_with(n_uavs=self.n_uavs, agent_id_input=self.agent_id_input,
-                                                 value_normalization=self.value_normalization)
+                                                 value_normalization=self.value_normalization,
+                                                 **self._frame_parameters())
 
     # ---------------------------------------------------------------- pieces
     def _check_teams(self, obs: th.Tensor) -> None:
@@ -106,7 +121,10 @@ class SharedActorCentralCriticPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
 
     def distribution(self, obs: th.Tensor) -> MultiCategoricalDistribution:
         latent = self.actor_trunk(self.actor_input(obs))
-        logits = th.cat([self.move_branch(latent), self.scan_branch(latent)], dim=-1).squeeze(0)
+        move_logits, scan_logits = self.move_branch(latent), self.scan_branch(latent)
+        if self.relative_scan or self.relative_move:
+            move_logits, scan_logits = self.absolute_logits(obs.float().unsqueeze(0), move_logits, scan_logits)
+        logits = th.cat([move_logits, scan_logits], dim=-1).squeeze(0)
         return self.action_dist.proba_distribution(action_logits=logits)
 
     def normalized_values(self, obs: th.Tensor) -> th.Tensor:

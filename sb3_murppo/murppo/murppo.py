@@ -17,7 +17,6 @@ from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.contract import N_MOVES
-from envs.rewards import key_area_centres
 from sb3_murppo.common.batched import clip_grad_norm_per_agent
 from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
 from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
@@ -238,18 +237,6 @@ class MURPPO(MultiAgentMixin, PPO):
                                                         gae_lambda=self.gae_lambda, n_envs=self.n_envs,
                                                         **self.rollout_buffer_kwargs)
         self._rollout_memory: th.Tensor | None = None
-
-    def _resolve_move_frame(self) -> None:
-        """``relative_move`` (docs/model.md §9.5): the key-area centres and map size from the env's config,
-        unless given or saved with the model."""
-        if not self.policy_kwargs.get("relative_move") or "key_area_centres" in self.policy_kwargs:
-            return
-        config = getattr(self.env, "config", None)
-        if config is None:
-            raise ValueError("policy_kwargs relative_move=True needs key_area_centres and map_size, or the per-agent "
-                             "vec env of envs.make_vec_env (it has a config) to read them from")
-        self.policy_kwargs["key_area_centres"] = key_area_centres(config.key_areas)
-        self.policy_kwargs.setdefault("map_size", (float(config.map_width), float(config.map_height)))
 
     def _setup_minibatch_generators(self) -> None:
         """One generator per UAV: UAV i's minibatch order depends only on (seed, i)."""

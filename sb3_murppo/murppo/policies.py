@@ -41,30 +41,15 @@ from sb3_murppo.common.action_rules import (
     categorical_entropy,
     detection_held,
     normalized_log_probs,
-    relative_move_index,
-    relative_scan_index,
     sample_categorical,
 )
 from sb3_murppo.common.batched import BatchedGRUCell, BatchedLinear, BatchedTrunk
-from sb3_murppo.common.policy_parts import TwoGroupPolicyMixin, default_optimizer_kwargs, normalize_net_arch
-
-
-def check_move_frame(relative_move: bool, key_area_centres, map_size
-                     ) -> tuple[list[tuple[float, float]] | None, tuple[float, float] | None]:
-    """The relative-move frame as plain floats, or a ``ValueError`` naming the missing or bad field."""
-    if not relative_move:
-        return None, None
-    try:
-        centres = [(float(x), float(y)) for x, y in key_area_centres]
-        size = (float(map_size[0]), float(map_size[1]))
-    except (TypeError, ValueError, IndexError):
-        raise ValueError(f"relative_move=True needs key_area_centres=[(x, y), ...] and map_size=(width, height) in "
-                         f"metres, got key_area_centres={key_area_centres!r}, map_size={map_size!r} (MURPPO and "
-                         "IPPO fill both from an env made by envs.make_vec_env)") from None
-    if not centres or min(size) <= 0:
-        raise ValueError(f"relative_move=True needs at least one key-area centre and a positive map size, got "
-                         f"key_area_centres={key_area_centres!r}, map_size={map_size!r}")
-    return centres, size
+from sb3_murppo.common.policy_parts import (
+    RelativeFramesMixin,
+    TwoGroupPolicyMixin,
+    default_optimizer_kwargs,
+    normalize_net_arch,
+)
 
 
 def check_memory_size(recurrent_actor: bool, memory_size) -> int:
@@ -76,7 +61,7 @@ def check_memory_size(recurrent_actor: bool, memory_size) -> int:
     return memory_size
 
 
-class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
+class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPolicy):
     """Independent per-UAV dual-branch actor-critics for ``MultiDiscrete([9, 9])``.
 
     :param observation_space: a per-UAV ``Box`` observation space.
@@ -136,9 +121,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         kwargs.pop("share_features_extractor", None)
         self.n_uavs = n_uavs
         self.detection_hold = detection_hold
-        self.relative_scan = relative_scan
-        self.relative_move = relative_move
-        self.key_area_centres, self.map_size = check_move_frame(relative_move, key_area_centres, map_size)
+        self._init_frames(relative_scan, relative_move, key_area_centres, map_size)
         self.memory_size = check_memory_size(recurrent_actor, memory_size)
         self.recurrent_actor = recurrent_actor
         net_arch = normalize_net_arch(net_arch)
@@ -162,17 +145,13 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
         self.critic_trunk = BatchedTrunk(m, obs_dim, vf_sizes, self.activation_fn)
         self.value_head = BatchedLinear(m, self.critic_trunk.out_features, 1, gain=1.0)
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
-        if self.relative_move:  # not in the state dict: the frame is a constructor parameter
-            self.register_buffer("move_frame_centres", th.tensor(self.key_area_centres, dtype=th.float32),
-                                 persistent=False)
-            self.register_buffer("move_frame_size", th.tensor(self.map_size, dtype=th.float32), persistent=False)
+        self._register_move_frame()
         self._finish_build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return self._constructor_parameters_with(n_uavs=self.n_uavs, detection_hold=self.detection_hold,
-                                                 relative_scan=self.relative_scan, relative_move=self.relative_move,
-                                                 key_area_centres=self.key_area_centres, map_size=self.map_size,
-                                                 recurrent_actor=self.recurrent_actor, memory_size=self.memory_size)
+                                                 **self._frame_parameters(), recurrent_actor=self.recurrent_actor,
+                                                 memory_size=self.memory_size)
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:
@@ -231,14 +210,7 @@ class DualBranchPolicy(TwoGroupPolicyMixin, ActorCriticPolicy):
 
     def branch_logits(self, observations: th.Tensor, latent: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Move and scan logits, each (m, B, 9), from the actor's features (in the absolute action frame)."""
-        scan_logits = self.scan_branch(latent)
-        if self.relative_scan:
-            scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
-        move_logits = self.move_branch(latent)
-        if self.relative_move:
-            move_logits = move_logits.gather(-1, relative_move_index(observations, self.move_frame_centres,
-                                                                     self.move_frame_size))
-        return move_logits, scan_logits
+        return self.absolute_logits(observations, self.move_branch(latent), self.scan_branch(latent))
 
     def agent_logits(self, observations: th.Tensor, memory: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
         """Move and scan logits, each (m, B, 9), from agent-major observations (m, B, n) (and, for a
