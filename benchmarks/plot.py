@@ -28,6 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
+EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
+
 def read_csv(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
@@ -117,10 +119,12 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     fig, ax = plt.subplots(figsize=(8, 4.5))
     rates = by_run(curves + added, "localization_rate")
     added_runs = {row["run"] for row in added}
-    for run in list(dict.fromkeys(row["run"] for row in curves + added)):
+    for index, run in enumerate(dict.fromkeys(row["run"] for row in curves + added)):
         style = ({"linestyle": "-", "linewidth": 2.2} if run in added_runs  # the runs asked for with --add
                  else {"linestyle": "-" if "-" not in run else ":"})
-        plot_curves(ax, rates[run], window, run, **style)
+        # matplotlib's cycle has 10 colours: more runs get colours of their own, not the first ones again
+        color = f"C{index}" if index < 10 else EXTRA_COLORS[(index - 10) % len(EXTRA_COLORS)]
+        plot_curves(ax, rates[run], window, run, color=color, **style)
     if oracle_rate is not None:
         ax.axhline(oracle_rate, color="k", linestyle="--", label=f"oracle ({oracle_rate:.2f})")
     ax.set_xlabel("training episode")
