@@ -30,6 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
 
+
 def read_csv(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))

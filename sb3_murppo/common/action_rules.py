@@ -9,6 +9,7 @@ files (every function here is TorchScript-compatible), so each rule has one torc
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import torch as th
 
@@ -110,3 +111,19 @@ def relative_move_index(observations: th.Tensor, key_area_centres: th.Tensor, ma
     headings = th.arange(1, n_headings + 1, device=observations.device)
     turn = 1 + (headings - reference.unsqueeze(-1)) % n_headings
     return th.cat([th.zeros_like(turn[..., :1]), turn], dim=-1)
+
+
+def absolute_frame_logits(observations: th.Tensor, move_logits: th.Tensor, scan_logits: th.Tensor,
+                          relative_scan: bool, relative_move: bool,
+                          key_area_centres: Optional[th.Tensor],  # noqa: UP045 (TorchScript reads Optional)
+                          map_size: Optional[th.Tensor]) -> tuple[th.Tensor, th.Tensor]:  # noqa: UP045
+    """The branches' (move, scan) logits in the absolute action frame (``docs/model.md`` §9.5), for every
+    policy and the exported files: where the scan or move is relative, each row's logits are gathered
+    by :func:`relative_scan_index` / :func:`relative_move_index` (a permutation, the same law relabelled).
+    ``key_area_centres`` (K, 2) and ``map_size`` (2,) are the move frame, needed with ``relative_move``."""
+    if relative_scan:
+        scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
+    if relative_move:
+        assert key_area_centres is not None and map_size is not None, "relative_move needs its move frame"
+        move_logits = move_logits.gather(-1, relative_move_index(observations, key_area_centres, map_size))
+    return move_logits, scan_logits

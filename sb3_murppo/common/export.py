@@ -16,7 +16,7 @@ import torch as th
 from torch import nn
 
 from envs.contract import ACTION_NVEC, observation_names
-from sb3_murppo.common.action_rules import apply_detection_hold, relative_move_index, relative_scan_index
+from sb3_murppo.common.action_rules import absolute_frame_logits, apply_detection_hold
 from sb3_murppo.common.batched import BatchedLayerNorm, BatchedLinear
 from sb3_murppo.common.files import atomic_write
 
@@ -53,12 +53,9 @@ class UAVActor(nn.Module):
 
     def act(self, x: th.Tensor, latent: th.Tensor) -> th.Tensor:
         """Greedy (move, scan) from the branches' features, then the detection hold."""
-        scan_logits = self.scan(latent)
-        if self.relative_scan:
-            scan_logits = scan_logits.gather(-1, relative_scan_index(x))
-        move_logits = self.move(latent)
-        if self.relative_move:
-            move_logits = move_logits.gather(-1, relative_move_index(x, self.move_frame_centres, self.move_frame_size))
+        move_logits, scan_logits = absolute_frame_logits(x, self.move(latent), self.scan(latent), self.relative_scan,
+                                                         self.relative_move, self.move_frame_centres,
+                                                         self.move_frame_size)
         actions = th.stack([move_logits.argmax(dim=-1), scan_logits.argmax(dim=-1)], dim=-1)
         if self.detection_hold:
             actions = apply_detection_hold(x, actions)

@@ -9,7 +9,7 @@ import torch as th
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from sb3_murppo.common.action_rules import relative_move_index, relative_scan_index
+from sb3_murppo.common.action_rules import absolute_frame_logits
 from sb3_murppo.common.batched import BatchedLinear
 
 # ActorCriticPolicy constructor arguments that mean nothing for these discrete, batched policies.
@@ -78,12 +78,8 @@ class RelativeFramesMixin:
     def absolute_logits(self, observations: th.Tensor, move_logits: th.Tensor, scan_logits: th.Tensor
                         ) -> tuple[th.Tensor, th.Tensor]:
         """The branches' logits in the absolute action frame, from the observations (..., n) they read."""
-        if self.relative_scan:
-            scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
-        if self.relative_move:
-            move_logits = move_logits.gather(-1, relative_move_index(observations, self.move_frame_centres,
-                                                                     self.move_frame_size))
-        return move_logits, scan_logits
+        return absolute_frame_logits(observations, move_logits, scan_logits, self.relative_scan, self.relative_move,
+                                     getattr(self, "move_frame_centres", None), getattr(self, "move_frame_size", None))
 
 
 class TwoGroupPolicyMixin:

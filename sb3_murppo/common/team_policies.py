@@ -121,9 +121,8 @@ class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, A
 
     def distribution(self, obs: th.Tensor) -> MultiCategoricalDistribution:
         latent = self.actor_trunk(self.actor_input(obs))
-        move_logits, scan_logits = self.move_branch(latent), self.scan_branch(latent)
-        if self.relative_scan or self.relative_move:
-            move_logits, scan_logits = self.absolute_logits(obs.float().unsqueeze(0), move_logits, scan_logits)
+        move_logits, scan_logits = self.absolute_logits(obs.float().unsqueeze(0), self.move_branch(latent),
+                                                        self.scan_branch(latent))
         logits = th.cat([move_logits, scan_logits], dim=-1).squeeze(0)
         return self.action_dist.proba_distribution(action_logits=logits)
 
