@@ -43,6 +43,13 @@ class AgentMajorSamples(NamedTuple):
     """Recurrent actor only: bool (m, C·L), where an episode began (the rows are C sequences of L steps)."""
 
 
+def check_sequence_length(sequence_length: int, n_steps: int, batch_size: int) -> None:
+    """A recurrent actor's update replays whole sequences: ``sequence_length`` must divide both sizes."""
+    if n_steps % sequence_length or batch_size % sequence_length:
+        raise ValueError(f"sequence_length={sequence_length} is invalid: it must divide n_steps={n_steps} and "
+                         f"batch_size={batch_size} (the update replays whole sequences)")
+
+
 class DualBranchRolloutBuffer(RolloutBuffer):
     """``RolloutBuffer`` + per-branch old log-probs + per-UAV minibatches.
 
@@ -136,9 +143,7 @@ class DualBranchRolloutBuffer(RolloutBuffer):
 
     def _get_sequences(self, batch_size: int, generators: list[np.random.Generator], sequence_length: int
                        ) -> Generator[AgentMajorSamples, None, None]:
-        if self.buffer_size % sequence_length or batch_size % sequence_length:
-            raise ValueError(f"sequence_length={sequence_length} must divide n_steps={self.buffer_size} and "
-                             f"batch_size={batch_size}")
+        check_sequence_length(sequence_length, self.buffer_size, batch_size)
         fields = {**self._sample_fields(), "episode_starts": self.episode_starts.astype(bool)}
         fields = {name: self.agent_sequences(value, sequence_length) for name, value in fields.items()}
         first_memory = self.agent_sequences(self.actor_memory, sequence_length)[:, :, 0]  # (m, C, memory_size)

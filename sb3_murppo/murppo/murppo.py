@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from envs.contract import N_MOVES
 from sb3_murppo.common.batched import clip_grad_norm_per_agent
-from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
+from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer, check_sequence_length
 from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
 from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
 from sb3_murppo.common.multi_agent import MultiAgentMixin
@@ -225,9 +225,7 @@ class MURPPO(MultiAgentMixin, PPO):
 
     def _setup_recurrent_rollout(self) -> None:
         """A recurrent actor (docs/model.md §9.7): checks, and a buffer that also keeps the GRU states."""
-        if self.n_steps % self.sequence_length or self.batch_size % self.sequence_length:
-            raise ValueError(f"sequence_length={self.sequence_length} is invalid: it must divide n_steps="
-                             f"{self.n_steps} and batch_size={self.batch_size} (the update replays whole sequences)")
+        check_sequence_length(self.sequence_length, self.n_steps, self.batch_size)
         if self._warm_start is not None:
             raise ValueError("warm_start is invalid with policy_kwargs recurrent_actor=True: behaviour cloning "
                              "fits a feedforward actor; allowed is warm_start=None")
@@ -287,8 +285,7 @@ class MURPPO(MultiAgentMixin, PPO):
         if memory is None or memory.shape[1] != copies:
             memory = self.policy.initial_memory(copies)
         starts = th.as_tensor(np.asarray(self._last_episode_starts, dtype=bool), device=self.device)
-        keep = (~self.policy.to_agent_major(starts)).unsqueeze(-1).to(memory.dtype)
-        self._rollout_memory = memory * keep
+        self._rollout_memory = self.policy.restart_memory(memory, self.policy.to_agent_major(starts))
         return self._rollout_memory
 
     def _rollout_step(self, obs_tensor: th.Tensor):

@@ -170,6 +170,12 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         """The GRU state at an episode's start, zeros (m, copies, memory_size) (``recurrent_actor`` only)."""
         return th.zeros(self.n_uavs, n_copies, self.memory_size, device=self.device)
 
+    @staticmethod
+    def restart_memory(memory: th.Tensor, episode_starts: th.Tensor) -> th.Tensor:
+        """The GRU state (..., memory_size) zeroed where an episode starts (``episode_starts`` (...), bool):
+        every episode begins from h_0 = 0 (docs/model.md §9.7), in the rollout, the update and ``predict``."""
+        return memory * (~episode_starts.bool()).unsqueeze(-1).to(memory.dtype)
+
     def _check_memory(self, memory: th.Tensor | None, rows: int) -> None:
         if memory is None:
             raise ValueError("a recurrent_actor policy needs its GRU state: act with predict(obs, state, "
@@ -201,10 +207,10 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         self._check_memory(memory, n_sequences)
         latent = self.actor_trunk(observations)
         latent = latent.reshape(self.n_uavs, n_sequences, -1, latent.shape[-1])
-        keep = (~episode_starts.bool()).reshape(self.n_uavs, n_sequences, -1, 1).to(latent.dtype)
+        starts = episode_starts.reshape(self.n_uavs, n_sequences, -1)
         states = []
         for step in range(latent.shape[2]):  # a recurrence: one GRU step after the other
-            memory = self.actor_memory(latent[:, :, step], memory * keep[:, :, step])
+            memory = self.actor_memory(latent[:, :, step], self.restart_memory(memory, starts[:, :, step]))
             states.append(memory)
         return th.stack(states, dim=2).reshape(self.n_uavs, observations.shape[1], self.memory_size)
 
@@ -335,7 +341,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
                              "(slots, memory_size): pass back the state predict returned, or None")
         if episode_start is not None:
             starts = th.as_tensor(np.asarray(episode_start, dtype=bool).reshape(slots), device=self.device)
-            memory = memory * (~starts).unsqueeze(-1).to(memory.dtype)
+            memory = self.restart_memory(memory, starts)
         with th.no_grad():
             observations = self.to_agent_major(obs_tensor)
             actions, _, _, memory = self.agent_actions(observations, deterministic=deterministic,
