@@ -1,28 +1,36 @@
-"""Agent-steps per second of the radiation-search env (issue 2, point 7).
+"""Agent-steps per second of the radiation-search env, and the env's share of a learned MURPPO run.
 
-    python benchmarks/bench_env.py [--scenario paper] [--steps 20000]
+    python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--copies 256] [--learn-episodes 200]
 
-Prints the raw ParallelEnv and ``make_vec_env`` with 1 and 8 copies, with the sensing
-table on and off, all measured in this one run on this machine. Random actions, fixed
-seed; episodes of T = 100 steps with automatic resets (their cost included). Last, the
-time per sample of MURPPO training (``hyperparams/murppo.yml``'s settings, 4 copies,
-sensing table off) and the share of that time spent in the vec env's ``step``, timed inside
-the same training run.
+All rows are measured in this one run on this machine, so their ratios compare like with like (random
+actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
+
+* the PettingZoo ParallelEnv, one copy, stepped with action dicts;
+* ``make_vec_env(backend="supersuit")`` (the reference adapter) and ``backend="batched"`` (the array world)
+  with 8 and ``--copies`` copies, each with its ratio to the ParallelEnv;
+* ``hyperparams/learned/murppo.yml`` trained for ``--learn-episodes`` episodes on each backend: wall time of
+  ``learn`` and the share of it spent inside the vec env's ``step`` (timed inside the same run), and the
+  batched/supersuit ratio of the wall times.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-import envs
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # as the other benchmarks: run from a checkout (benchmarks/ is no package)
+
+import envs  # noqa: E402
 
 
-def bench_parallel(scenario: str, track: bool, agent_steps: int) -> float:
-    env = envs.parallel_env(scenario=scenario, track_sensing_table=track)
+def bench_parallel(scenario: str, agent_steps: int) -> float:
+    env = envs.parallel_env(scenario=scenario, track_sensing_table=False)
     rng = np.random.default_rng(0)
     m = env.config.n_uavs
     actions = [{a: rng.integers(0, 9, size=2) for a in env.possible_agents} for _ in range(100)]
@@ -38,8 +46,8 @@ def bench_parallel(scenario: str, track: bool, agent_steps: int) -> float:
     return done / (time.perf_counter() - start)
 
 
-def bench_vec(scenario: str, track: bool, n_envs: int, agent_steps: int) -> float:
-    venv = envs.make_vec_env(n_envs=n_envs, seed=0, scenario=scenario, track_sensing_table=track)
+def bench_vec(scenario: str, backend: str, n_envs: int, agent_steps: int) -> float:
+    venv = envs.make_vec_env(n_envs=n_envs, seed=0, scenario=scenario, track_sensing_table=False, backend=backend)
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 9, size=(100, venv.num_envs, 2))
     venv.reset()
@@ -54,7 +62,7 @@ def bench_vec(scenario: str, track: bool, n_envs: int, agent_steps: int) -> floa
 
 
 class StepTimer(VecEnvWrapper):
-    """Seconds spent inside the wrapped vec env's ``step`` (SuperSuit, the adapter and the env)."""
+    """Seconds spent inside the wrapped vec env's ``step`` (for SuperSuit: SuperSuit, the adapter and the envs)."""
 
     def __init__(self, venv):
         super().__init__(venv)
@@ -75,39 +83,58 @@ class StepTimer(VecEnvWrapper):
         return result
 
 
-def bench_murppo(scenario: str, agent_steps: int) -> tuple[float, float]:
-    """Agent-samples per second of MURPPO's ``learn`` (rollouts and updates), and the share of that
-    time spent in the vec env's ``step``, both from the same run (so a slow spell of a shared machine
-    moves the two together)."""
+def bench_learned(scenario: str, backend: str, episodes: int) -> tuple[float, float, str]:
+    """Wall seconds of ``learn`` with the learned MURPPO configuration, the vec env's share of them, and a
+    hash of the trained parameters (equal hashes: both backends trained the same bits)."""
+    import hashlib
+
     import torch as th
 
+    from benchmarks.compare import load_hyperparams
     from sb3_murppo import MURPPO
 
     th.set_num_threads(1)
-    venv = StepTimer(envs.make_vec_env(n_envs=4, seed=0, scenario=scenario, track_sensing_table=False))
-    model = MURPPO("MlpPolicy", venv, n_steps=100, batch_size=100, n_epochs=10, seed=0)
+    params = load_hyperparams("murppo", learned=True)
+    params.pop("n_timesteps", None)
+    env_kwargs = {**params.pop("env_kwargs", {}), "scenario": scenario}
+    n_envs = params.pop("n_envs", 1)
+    venv = StepTimer(envs.make_vec_env(n_envs=n_envs, seed=0, backend=backend, **env_kwargs))
+    model = MURPPO(env=venv, seed=0, verbose=0, **params)
+    config = envs.make_config(**env_kwargs)
     start = time.perf_counter()
-    model.learn(agent_steps)
+    model.learn(episodes * config.max_steps * config.n_uavs)
     total = time.perf_counter() - start
-    return model.num_timesteps / total, venv.seconds / total
+    digest = hashlib.sha256()
+    for tensor in model.policy.state_dict().values():
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return total, venv.seconds / total, digest.hexdigest()[:16]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", default="paper", choices=envs.SCENARIOS)
-    parser.add_argument("--steps", type=int, default=30_000, help="agent-steps per measurement")
-    args = parser.parse_args()
-    print(f"scenario={args.scenario}, {args.steps} agent-steps per row, random actions")
-    print(f"{'what':<28}{'sensing table':>15}{'agent-steps/s':>16}")
-    for track in (False, True):
-        label = "on" if track else "off"
-        print(f"{'raw ParallelEnv':<28}{label:>15}{bench_parallel(args.scenario, track, args.steps):>16,.0f}")
-        for n_envs in (1, 8):
-            rate = bench_vec(args.scenario, track, n_envs, args.steps)
-            print(f"{f'make_vec_env(n_envs={n_envs})':<28}{label:>15}{rate:>16,.0f}")
-    train_rate, env_share = bench_murppo(args.scenario, max(args.steps, 2400))
-    print(f"{'MURPPO learn (n_envs=4)':<28}{'off':>15}{train_rate:>16,.0f}")
-    print(f"share of MURPPO's learn time spent in the vec env's step (same run): {100 * env_share:.1f} %")
+    parser.add_argument("--scenario", default="paper", choices=envs.SCENARIOS, help="preset (default: paper)")
+    parser.add_argument("--steps", type=int, default=30_000, help="agent-steps per row (default: 30000)")
+    parser.add_argument("--copies", type=int, default=256, help="copies of the large vec env rows (default: 256)")
+    parser.add_argument("--learn-episodes", type=int, default=200,
+                        help="episodes of the learned-configuration runs, 0 to skip them (default: 200)")
+    args = parser.parse_args(argv)
+    print(f"scenario={args.scenario}, {args.steps} agent-steps per row, random actions, sensing table off")
+    plain = bench_parallel(args.scenario, args.steps)
+    print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}")
+    print(f"{'ParallelEnv (1 copy)':<42}{plain:>14,.0f}{1.0:>15.1f}")
+    for backend in envs.BACKENDS:
+        for n_envs in (8, args.copies):
+            rate = bench_vec(args.scenario, backend, n_envs, max(args.steps, 4 * n_envs * 3))
+            print(f"{f'make_vec_env({n_envs}, backend={backend})':<42}{rate:>14,.0f}{rate / plain:>15.1f}",
+                  flush=True)
+    if args.learn_episodes > 0:
+        walls = {}
+        for backend in envs.BACKENDS:
+            wall, share, params = bench_learned(args.scenario, backend, args.learn_episodes)
+            walls[backend] = wall
+            print(f"learned MURPPO, {args.learn_episodes} episodes, {backend:<9}: learn {wall:7.1f} s, "
+                  f"vec env step {100 * share:4.1f} % of it, parameters {params}", flush=True)
+        print(f"wall time batched / supersuit: {walls['batched'] / walls['supersuit']:.2f}")
 
 
 if __name__ == "__main__":

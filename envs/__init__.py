@@ -5,7 +5,7 @@ from envs.contract import OBS_NAMES
 from envs.radiation_search import RadiationSearchEnv, env, parallel_env, raw_env
 
 ENV_ID = "RadiationSearch-v0"
-_SB3_VIEW = ("RadiationSearchVecEnv", "make_vec_env")
+_SB3_VIEW = ("BACKENDS", "BatchedVecEnv", "RadiationSearchVecEnv", "make_vec_env")
 
 
 def __getattr__(name: str):

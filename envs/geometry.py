@@ -1,7 +1,8 @@
 """Geometry: scan sectors, line-of-sight sampling and trilateration (docs/model.md §3-4).
 
-numpy/scipy do the linear algebra; the beam test is a few float operations because it
-runs for every UAV at every step.
+Every function takes arrays with any leading shape (copies of the world × UAVs), so the batched world
+(``envs.world``) evaluates all UAVs of all copies in one call; the 2 × 2 least-squares problems of the
+trilateration are solved in closed form for the same reason.
 """
 
 from __future__ import annotations
@@ -18,24 +19,31 @@ HEADINGS = HEADING_ANGLES  # φ and ψ for actions 1..8 (eqs. 4, 14)
 UNIT_VECTORS = tuple((math.cos(a), math.sin(a)) for a in HEADINGS)
 
 
-def angle_difference(a: float, b: float) -> float:
-    """``a − b`` wrapped to ``[−π, π)``."""
+def angle_difference(a, b):
+    """``a − b`` wrapped to ``[−π, π)``, for floats or arrays."""
     return (a - b + math.pi) % TWO_PI - math.pi
 
 
-def in_beam(ux: float, uy: float, scan: int, sx: float, sy: float, half_angle: float) -> bool:
-    """Is the point (sx, sy) inside the sector of scan action ``scan`` (1..8) at (ux, uy)?
+HEADING_COS = np.array([c for c, _ in UNIT_VECTORS])
+"""cos φ of move actions 1..8 (index k − 1), the same floats as ``UNIT_VECTORS``."""
+HEADING_SIN = np.array([s for _, s in UNIT_VECTORS])
+HEADING_ARRAY = np.array(HEADINGS)
+
+
+def in_beam(ux, uy, scan, sx, sy, half_angle: float):
+    """Is the point (sx, sy) inside the sector of scan action ``scan`` (1..8) at (ux, uy)? Any leading shape.
 
     The sector is centred on ψ = (scan − 1)·π/4 with half-angle ``half_angle`` (docs/model.md §3); its
     radius is enforced by the RSSI threshold, not here. ``scan = 0`` (sensor off) sees nothing.
     A point at the UAV's own position is inside every active sector.
     """
-    if scan == SENSOR_OFF:
-        return False
-    dx, dy = sx - ux, sy - uy
-    if dx == 0.0 and dy == 0.0:
-        return True
-    return abs(angle_difference(math.atan2(dy, dx), HEADINGS[scan - 1])) <= half_angle + 1e-12
+    scan = np.asarray(scan)
+    dx, dy = np.subtract(sx, ux), np.subtract(sy, uy)
+    heading = HEADING_ARRAY[np.maximum(scan, 1) - 1]
+    inside = np.abs(angle_difference(np.arctan2(dy, dx), heading)) <= half_angle + 1e-12
+    inside |= (dx == 0.0) & (dy == 0.0)
+    result = inside & (scan != SENSOR_OFF)
+    return bool(result) if result.ndim == 0 else result
 
 
 class SectorMasks:
@@ -67,21 +75,53 @@ class SectorMasks:
                 slice(r0 - (row - r), r1 - (row - r)), slice(c0 - (col - r), c1 - (col - r)))
 
 
-def line_of_sight_cells(x0: float, y0: float, x1: float, y1: float, obstacles: np.ndarray) -> int:
-    """Number of distinct obstacle cells crossed by the segment (x0, y0)-(x1, y1).
+LINE_OF_SIGHT_SAMPLES_PER_M = 2.0
+"""The segment UAV-source is sampled every 0.5 m, dense enough for 1 m cells (docs/model.md §2)."""
+_LINE_OF_SIGHT_CHUNK = 1 << 21
+"""Samples held at once by :func:`line_of_sight_cells` (about 50 MB of work arrays)."""
 
-    Samples the segment every 0.5 m (dense enough for 1 m cells) with numpy.
+
+def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
+    """Number of distinct obstacle cells crossed by each segment (x0, y0)-(x1, y1); arrays of one shape K.
+
+    Each segment is sampled at ``t = linspace(0, 1, n)``, ``n = ceil(2 · length) + 1`` (every 0.5 m), and the
+    cells of the samples are counted once each. Both coordinates are monotone along a segment, so a cell's
+    samples are consecutive and "distinct cells" is "cells where the sampled cell changes": no sort, and the
+    segments of all UAVs are one padded array (in chunks of at most ``_LINE_OF_SIGHT_CHUNK`` samples).
     """
-    length = math.hypot(x1 - x0, y1 - y0)
-    n = max(int(math.ceil(length * 2.0)), 1) + 1
-    t = np.linspace(0.0, 1.0, n)
-    cols = np.floor(x0 + t * (x1 - x0)).astype(np.int64)
-    rows = np.floor(y0 + t * (y1 - y0)).astype(np.int64)
+    x0, y0, x1, y1 = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x0, y0, x1, y1))
+    counts = np.zeros(x0.shape, dtype=np.int64)
+    if x0.size == 0:
+        return counts
     height, width = obstacles.shape
-    np.clip(cols, 0, width - 1, out=cols)
-    np.clip(rows, 0, height - 1, out=rows)
-    flat = np.unique(rows * width + cols)
-    return int(obstacles.ravel()[flat].sum())
+    flat_obstacles = obstacles.ravel()
+    dx, dy = x1 - x0, y1 - y0
+    n = np.maximum(np.ceil(np.hypot(dx, dy) * LINE_OF_SIGHT_SAMPLES_PER_M).astype(np.int64), 1) + 1
+    order = np.argsort(n, kind="stable")
+    start = 0
+    while start < len(order):  # chunks of segments of similar length, so that padding stays small
+        stop = start + 1
+        while stop < len(order) and (stop + 1 - start) * n[order[stop]] <= _LINE_OF_SIGHT_CHUNK:
+            stop += 1
+        rows_of = order[start:stop]
+        lengths = n[rows_of]
+        width_k = int(lengths.max())
+        k = np.arange(width_k, dtype=np.float64)
+        # np.linspace(0, 1, n): k * (1 / (n − 1)), and exactly 1 at the end
+        step = 1.0 / np.maximum(lengths - 1, 1).astype(np.float64)
+        t = k[None, :] * step[:, None]
+        t[np.arange(len(rows_of)), lengths - 1] = 1.0
+        cols = np.floor(x0[rows_of, None] + t * dx[rows_of, None]).astype(np.int64)
+        rows = np.floor(y0[rows_of, None] + t * dy[rows_of, None]).astype(np.int64)
+        np.clip(cols, 0, width - 1, out=cols)
+        np.clip(rows, 0, height - 1, out=rows)
+        cells = rows * width + cols
+        valid = k[None, :] < lengths[:, None]
+        new_cell = np.ones_like(valid)
+        new_cell[:, 1:] = cells[:, 1:] != cells[:, :-1]
+        counts[rows_of] = (flat_obstacles[cells] & new_cell & valid).sum(axis=1)
+        start = stop
+    return counts
 
 
 @dataclass(frozen=True)
@@ -94,70 +134,146 @@ class Trilateration:
     residual: float
 
 
-def trilaterate(positions: np.ndarray, distances: np.ndarray, gauss_newton_steps: int = 5,
-                degenerate_condition: float = 1e3,
-                bounds: tuple[tuple[float, float], tuple[float, float]] | None = None) -> Trilateration:
-    """Source position from ≥ 3 UAV positions and ranged distances (docs/model.md §4).
+_BACKTRACK_SCALES = 0.5 ** np.arange(10)
+"""Step scales 1, 1/2, ..., 1/512 of the backtracked Gauss-Newton refinement (all of them > 1e-3)."""
 
-    1. Linear least squares on the circle equations: subtracting circle 0 from circle k gives
-       ``2 (p_k − p_0) · p = d_0² − d_k² + |p_k|² − |p_0|²`` for k = 1..K−1.
-    2. Gauss-Newton on ``Σ_k (|p − p_k| − d_k)²`` from that start, each step backtracked
-       until the cost falls (plain Gauss-Newton diverges on noisy ranges from near-collinear UAVs).
 
-    ``bounds = ((x_min, y_min), (x_max, y_max))`` keeps the estimate inside the map (the
-    source is known to be there); exact ranges from a proper geometry are unaffected.
+def _solve_least_squares(a: np.ndarray, b: np.ndarray, n_rows: np.ndarray):
+    """Minimum-norm least-squares solutions of B systems ``A x ≈ b`` with two unknowns: ``a`` (B, K, 2),
+    ``b`` (B, K); rows of zeros stand for unused equations and ``n_rows`` (B,) counts the used ones.
 
-    ``degenerate`` is True when the linear system's condition number exceeds
-    ``degenerate_condition`` (near-collinear UAVs, where the mirror image fits too).
+    As ``numpy.linalg.lstsq`` with its default ``rcond``, singular values of A below
+    ``eps · max(K, 2) · σ_max`` count as zero. Also returns the condition number σ_max / σ_min of A (inf when
+    σ_min is 0). A QR factorisation with column pivoting (modified Gram-Schmidt, exact enough for two columns)
+    and the closed-form singular values of its 2 × 2 R, so that every copy of the world is solved at once
+    (numpy's lstsq takes one matrix per call).
+    """
+    norms = np.sqrt(np.sum(a ** 2, axis=1))  # (B, 2) column norms
+    swap = norms[:, 1] > norms[:, 0]
+    first = np.where(swap[:, None], a[..., 1], a[..., 0])
+    second = np.where(swap[:, None], a[..., 0], a[..., 1])
+    r00 = np.maximum(norms, 0.0).max(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q0 = np.where(r00[:, None] > 0, first / r00[:, None], 0.0)
+        r01 = np.sum(q0 * second, axis=1)
+        rest = second - r01[:, None] * q0
+        r11 = np.sqrt(np.sum(rest ** 2, axis=1))
+        q1 = np.where(r11[:, None] > 0, rest / r11[:, None], 0.0)
+        # singular values of R = [[r00, r01], [0, r11]]: σ_max σ_min = r00 r11, σ_max² + σ_min² = ‖R‖²
+        frobenius = r00 ** 2 + r01 ** 2 + r11 ** 2
+        sigma_max = np.sqrt(0.5 * (frobenius + np.sqrt(np.maximum(frobenius ** 2 - 4.0 * (r00 * r11) ** 2, 0.0))))
+        sigma_min = np.where(sigma_max > 0, r00 * r11 / sigma_max, 0.0)
+        condition = np.where(sigma_min > 0, sigma_max / sigma_min, np.inf)
+        tolerance = np.finfo(np.float64).eps * np.maximum(n_rows, 2) * sigma_max
+        qb0, qb1 = np.sum(q0 * b, axis=1), np.sum(q1 * b, axis=1)
+        full_rank = sigma_min > tolerance
+        # full rank: back substitution of R x = Qᵀ b
+        full_second = qb1 / r11
+        full_first = (qb0 - r01 * full_second) / r00
+        # rank 1: A ≈ q0 [r00, r01], so x = [r00, r01] (q0 · b) / (r00² + r01²)
+        row_norm2 = r00 ** 2 + r01 ** 2
+        scale = np.where(row_norm2 > 0, qb0 / row_norm2, 0.0)
+    x_first = np.where(full_rank, full_first, scale * r00)
+    x_second = np.where(full_rank, full_second, scale * r01)
+    x = np.where(swap, x_second, x_first)
+    y = np.where(swap, x_first, x_second)
+    return x, y, condition
+
+
+@dataclass(frozen=True)
+class BatchTrilateration:
+    """Result of :func:`trilaterate_batch`: one row per problem."""
+
+    estimate: np.ndarray
+    condition_number: np.ndarray
+    degenerate: np.ndarray
+    residual: np.ndarray
+
+
+def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.ndarray, gauss_newton_steps: int = 5,
+                      degenerate_condition: float = 1e3,
+                      bounds: tuple[tuple[float, float], tuple[float, float]] | None = None) -> BatchTrilateration:
+    """Source positions of B problems at once (docs/model.md §4): ``positions`` (B, m, 2), ``distances`` (B, m)
+    and ``used`` (B, m) bool, the UAVs that ranged (at least 3 per problem), in agent order.
+
+    1. Linear least squares on the circle equations: subtracting circle 0 (the first UAV used) from circle k
+       gives ``2 (p_k − p_0) · p = d_0² − d_k² + |p_k|² − |p_0|²`` for the other UAVs used.
+    2. Gauss-Newton on ``Σ_k (|p − p_k| − d_k)²`` from that start, each step backtracked until the cost falls
+       (plain Gauss-Newton diverges on noisy ranges from near-collinear UAVs); a problem stops refining when
+       no scale lowers its cost or it moved less than 1e-9 m.
+
+    ``bounds = ((x_min, y_min), (x_max, y_max))`` keeps the estimates inside the map (the source is known to be
+    there); exact ranges from a proper geometry are unaffected. ``degenerate`` is True where the linear
+    system's condition number exceeds ``degenerate_condition`` (near-collinear UAVs, where the mirror image
+    fits too).
     """
     positions = np.asarray(positions, dtype=np.float64)
     distances = np.asarray(distances, dtype=np.float64)
-    if positions.shape[0] < 3 or positions.shape != (distances.shape[0], 2):
-        raise ValueError(f"trilaterate needs K >= 3 positions of shape (K, 2) and K distances, "
-                         f"got {positions.shape} and {distances.shape}")
-    p0, d0 = positions[0], distances[0]
-    a = 2.0 * (positions[1:] - p0)
-    b = d0 ** 2 - distances[1:] ** 2 + np.sum(positions[1:] ** 2, axis=1) - np.sum(p0 ** 2)
-    singular = np.linalg.svd(a, compute_uv=False)
-    condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
-    if math.isfinite(condition):
-        estimate = np.linalg.lstsq(a, b, rcond=None)[0]
-    else:  # all UAVs on one point or exactly collinear: start from their centroid
-        estimate = positions.mean(axis=0)
+    used = np.asarray(used, dtype=bool)
+    n_used = used.sum(axis=-1)
+    if (positions.ndim != 3 or positions.shape[-1] != 2 or distances.shape != used.shape
+            or used.shape != positions.shape[:2] or np.any(n_used < 3)):
+        raise ValueError(f"trilaterate_batch needs positions (B, m, 2), distances and used (B, m) with at least 3 "
+                         f"UAVs used per problem, got {positions.shape}, {distances.shape}, {used.shape}")
+    rows = np.arange(len(positions))
+    first = np.argmax(used, axis=-1)
+    p0, d0 = positions[rows, first], distances[rows, first]
+    weight = used.copy()
+    weight[rows, first] = False
+    a = 2.0 * (positions - p0[:, None, :]) * weight[..., None]
+    b = (d0[:, None] ** 2 - distances ** 2 + np.sum(positions ** 2, axis=-1)
+         - np.sum(p0 ** 2, axis=-1)[:, None]) * weight
+    x, y, condition = _solve_least_squares(a, b, n_used - 1)
+    centroid = np.sum(positions * used[..., None], axis=1) / n_used[:, None]
+    estimate = np.where(np.isfinite(condition)[:, None], np.stack([x, y], axis=-1), centroid)
+    low, high = (None, None) if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
     if bounds is not None:
-        estimate = np.clip(estimate, bounds[0], bounds[1])
+        estimate = np.clip(estimate, low, high)
 
-    def cost(point: np.ndarray) -> float:
-        d = point - positions
-        return float(np.sum((np.hypot(d[:, 0], d[:, 1]) - distances) ** 2))
+    def cost(points: np.ndarray) -> np.ndarray:  # points (..., 2) broadcast against (B, [S,] m)
+        diff = points[..., None, :] - (positions if points.ndim == 2 else positions[:, None])
+        residuals = np.hypot(diff[..., 0], diff[..., 1]) - (distances if points.ndim == 2 else distances[:, None])
+        mask = used if points.ndim == 2 else used[:, None]
+        return np.sum(np.where(mask, residuals ** 2, 0.0), axis=-1)
 
     best = cost(estimate)
+    active = np.ones(len(positions), dtype=bool)
     for _ in range(gauss_newton_steps):
-        diff = estimate - positions
-        ranges = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-9)
-        jacobian = diff / ranges[:, None]
-        step, *_ = np.linalg.lstsq(jacobian, ranges - distances, rcond=None)
-        # Backtracking: take the largest of 1, 1/2, 1/4, ... that lowers the cost, so noisy ranges
-        # with near-collinear UAVs cannot make the refinement diverge.
-        scale = 1.0
-        while scale > 1e-3:
-            candidate = estimate - scale * step
-            if bounds is not None:
-                candidate = np.clip(candidate, bounds[0], bounds[1])
-            candidate_cost = cost(candidate)
-            if candidate_cost < best:
-                break
-            scale *= 0.5
-        else:
+        if not active.any():
             break
-        moved = float(np.hypot(*(candidate - estimate)))
-        estimate, best = candidate, candidate_cost
-        if moved < 1e-9:
-            break
-    residual = float(np.sqrt(best / len(distances)))
-    return Trilateration(
-        estimate=(float(estimate[0]), float(estimate[1])),
-        condition_number=condition,
-        degenerate=not condition < degenerate_condition,
-        residual=residual,
-    )
+        diff = estimate[:, None, :] - positions
+        ranges = np.maximum(np.hypot(diff[..., 0], diff[..., 1]), 1e-9)
+        jacobian = diff / ranges[..., None] * used[..., None]
+        residual = (ranges - distances) * used
+        sx, sy, _ = _solve_least_squares(jacobian, residual, n_used)
+        step = np.stack([sx, sy], axis=-1)
+        candidates = estimate[:, None, :] - _BACKTRACK_SCALES[None, :, None] * step[:, None, :]
+        if bounds is not None:
+            candidates = np.clip(candidates, low, high)
+        candidate_costs = cost(candidates)
+        lower = candidate_costs < best[:, None]
+        found = lower.any(axis=1) & active
+        pick = np.argmax(lower, axis=1)
+        chosen = candidates[rows, pick]
+        moved = np.hypot(*(chosen - estimate).T)
+        estimate = np.where(found[:, None], chosen, estimate)
+        best = np.where(found, candidate_costs[rows, pick], best)
+        active = found & ~(moved < 1e-9)
+    return BatchTrilateration(estimate=estimate, condition_number=condition,
+                              degenerate=~(condition < degenerate_condition), residual=np.sqrt(best / n_used))
+
+
+def trilaterate(positions: np.ndarray, distances: np.ndarray, gauss_newton_steps: int = 5,
+                degenerate_condition: float = 1e3,
+                bounds: tuple[tuple[float, float], tuple[float, float]] | None = None) -> Trilateration:
+    """One problem of :func:`trilaterate_batch`: K >= 3 positions (K, 2) and K ranged distances."""
+    positions = np.asarray(positions, dtype=np.float64)
+    distances = np.asarray(distances, dtype=np.float64)
+    if positions.ndim != 2 or positions.shape[0] < 3 or positions.shape != (distances.shape[0], 2):
+        raise ValueError(f"trilaterate needs K >= 3 positions of shape (K, 2) and K distances, "
+                         f"got {positions.shape} and {distances.shape}")
+    result = trilaterate_batch(positions[None], distances[None], np.ones((1, len(distances)), dtype=bool),
+                               gauss_newton_steps, degenerate_condition, bounds)
+    return Trilateration(estimate=(float(result.estimate[0, 0]), float(result.estimate[0, 1])),
+                         condition_number=float(result.condition_number[0]), degenerate=bool(result.degenerate[0]),
+                         residual=float(result.residual[0]))

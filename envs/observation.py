@@ -1,45 +1,55 @@
-"""One UAV's observation as a pure function of the world state (docs/model.md §6), and its optional scan memory.
+"""The UAVs' observations as a pure function of the world state (docs/model.md §6), and the optional scan memory.
 
 The layout and scaling of the 9 floats are the env–policy contract (``envs.contract``: ``OBS_NAMES``,
-``NOT_DETECTING``, ``scan_feature``); this module fills them from positions, readings and the team link.
+``NOT_DETECTING``, ``scan_feature``); this module fills them from positions, readings and the team link,
+for arrays of UAVs with any leading shape (copies × UAVs in the batched world).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from envs.config import RadiationSearchConfig
-from envs.contract import NOT_DETECTING, scan_feature
+from envs.contract import N_HEADINGS, NOT_DETECTING, OBS_SIZE
 
 
-def uav_observation(x: float, y: float, scan: int, detected: bool, distance_estimate: float | None,
-                    estimate_x: float, estimate_y: float, time_step: int, n_detecting: int,
-                    config: RadiationSearchConfig) -> tuple[float, ...]:
-    """``(x, y, d, dir, t, n, x_v, y_v, d_v)`` of one UAV, each scaled to [0, 1] (docs/model.md §6).
+def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: np.ndarray,
+                     distance_estimate: np.ndarray, estimate_x: np.ndarray, estimate_y: np.ndarray,
+                     time_step: np.ndarray, n_detecting: np.ndarray, config: RadiationSearchConfig) -> np.ndarray:
+    """``(x, y, d, dir, t, n, x_v, y_v, d_v)`` of every UAV, each scaled to [0, 1] (docs/model.md §6): float32,
+    shape (..., 9). ``time_step`` and ``n_detecting`` broadcast against the UAVs (one value per copy).
 
     Positions over the map size, d̂ over d_max (``NOT_DETECTING`` while the UAV does not detect), the scan
     heading by ``scan_feature``, t over T, n = |V_M| over m, the estimate (x_v, y_v) over the map size and
-    its distance from the UAV over d_max (both distances capped at 1).
+    its distance from the UAV over d_max (both distances capped at 1). Computed in float64 and rounded once.
     """
     width, height, d_max = float(config.map_width), float(config.map_height), config.d_max
-    d_hat = distance_estimate / d_max if detected else NOT_DETECTING
-    return (x / width, y / height, min(d_hat, 1.0), scan_feature(scan), time_step / config.max_steps,
-            n_detecting / config.n_uavs, estimate_x / width, estimate_y / height,
-            min(math.hypot(estimate_x - x, estimate_y - y) / d_max, 1.0))
+    observations = np.empty((*np.shape(x), OBS_SIZE))
+    observations[..., 0] = x / width
+    observations[..., 1] = y / height
+    d_hat = np.where(detected, np.nan_to_num(distance_estimate, nan=0.0) / d_max, NOT_DETECTING)
+    observations[..., 2] = np.minimum(d_hat, 1.0)
+    observations[..., 3] = scan / float(N_HEADINGS)  # envs.contract.scan_feature
+    observations[..., 4] = np.asarray(time_step, dtype=np.float64) / config.max_steps
+    observations[..., 5] = np.asarray(n_detecting, dtype=np.float64) / config.n_uavs
+    observations[..., 6] = estimate_x / width
+    observations[..., 7] = estimate_y / height
+    observations[..., 8] = np.minimum(np.hypot(estimate_x - x, estimate_y - y) / d_max, 1.0)
+    return observations.astype(np.float32)
 
 
-def update_scan_trace(trace: np.ndarray, scan: int, decay: float) -> None:
-    """One step of a UAV's scan memory (docs/model.md §6), in place: every heading's trace times ``decay``,
-    then 1 for the heading scanned now (``trace[s − 1]`` is heading s; an idle sensor scans nothing)."""
-    trace *= decay
-    if scan > 0:
-        trace[scan - 1] = 1.0
+def update_scan_traces(traces: np.ndarray, scan: np.ndarray, decay: float) -> None:
+    """One step of the UAVs' scan memory (docs/model.md §6), in place: ``traces`` (..., 8), every heading's trace
+    times ``decay``, then 1 for the heading scanned now (``trace[s − 1]`` is heading s; an idle sensor scans
+    nothing)."""
+    traces *= decay
+    scanning = scan > 0
+    traces[scanning, scan[scanning] - 1] = 1.0
 
 
-def scan_memory_features(trace: np.ndarray, scan: int) -> np.ndarray:
+def scan_memory_features(traces: np.ndarray, scan: np.ndarray) -> np.ndarray:
     """The scan memory as the observation shows it: rotated so that slot o is the heading o sectors
     counter-clockwise of the current one (an idle sensor counts as heading 1), the frame of the relative scan
-    (docs/model.md §9.5)."""
-    return np.roll(trace, -(max(scan, 1) - 1))
+    (docs/model.md §9.5). ``traces`` (..., 8), ``scan`` (...)."""
+    offsets = (np.arange(N_HEADINGS) + (np.maximum(scan, 1) - 1)[..., None]) % N_HEADINGS
+    return np.take_along_axis(traces, offsets, axis=-1)

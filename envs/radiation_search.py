@@ -10,13 +10,15 @@ Choices the paper leaves open, made here and documented in the README:
 
 * A UAV's RSSI is eq. (1) at its exact (continuous) position; RT holds the same function
   at cell centres. Noise-free ranging is therefore exact and the localization error is 0.
+* The world itself is ``envs.world`` (arrays over copies of the city); this env is its N = 1 view and
+  holds the API: action parsing, reset options, infos (``envs.infos``), the trajectories and rendering.
 * RT is computed lazily: at most once per episode while the source hovers (on the first
   read of :attr:`radiation_table`), again only after the source moved.
 * A cell holds at most one UAV: a move into a cell already holding another UAV is blocked
   like a move closer than ``D``, so ``position_table`` always shows every UAV.
 * ``rssi`` in infos is None while the sensor is off or the source is outside the beam;
   ``distance_est``, ``estimate``, ``error`` and ``episode_mean_error`` are None while
-  undefined (None rather than NaN so that equal episodes have equal infos).
+  undefined (None rather than NaN so that equal episodes have equal infos; ``envs.infos``).
 * The trilateration estimate is kept inside the map and its Gauss-Newton steps are
   backtracked (docs/model.md §4 says neither): with noisy ranges and near-collinear UAVs the plain
   method can put the estimate kilometres away.
@@ -34,25 +36,18 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig, make_config
-from envs.contract import ACTION_NVEC, N_HEADINGS, N_MOVES, N_SCANS, OBS_SIZE
-from envs.geometry import HEADINGS, UNIT_VECTORS, SectorMasks, trilaterate
-from envs.observation import scan_memory_features, uav_observation, update_scan_trace
-from envs.radio import RadioModel
-from envs.rewards import REWARD_COMPONENTS, approach_potential, key_area_centres, potential_shaping, reward_components
-from envs.sensing import scan_reading
+from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS
+from envs.infos import StepInfos
+from envs.world import EMPTY, OBSTACLE, SIGNAL, World
 
 RESET_OPTIONS = ("uav_positions", "source_position")
-
-EMPTY = 0
-OBSTACLE = -1
 SCANNED = 1
-SIGNAL = 5
+__all__ = ["EMPTY", "OBSTACLE", "RESET_OPTIONS", "SCANNED", "SIGNAL", "RadiationSearchEnv", "env", "parallel_env",
+           "raw_env"]
 
 
 class RadiationSearchEnv(ParallelEnv):
@@ -86,25 +81,15 @@ class RadiationSearchEnv(ParallelEnv):
         self._action_spaces = {a: spaces.MultiDiscrete(list(ACTION_NVEC)) for a in self.possible_agents}
         self.state_space = spaces.Box(0.0, 1.0, (config.observation_size * m,), np.float32)
 
-        self.radio = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent,
-                                config.d_max)
-        self.obstacles = generate_city(config)
-        self.obstacles.setflags(write=False)
-        self._base_table = np.where(self.obstacles, OBSTACLE, EMPTY).astype(np.int16)
-        self._start_cells = self._free_cells(config.patrol_zone)
-        if len(self._start_cells) < m:
-            raise ValueError(f"RadiationSearchConfig.n_uavs={m} is invalid: the patrol zone has only "
-                             f"{len(self._start_cells)} free cells; allowed is n_uavs <= {len(self._start_cells)}")
-        self._sectors = SectorMasks(config.d_max, config.beam_half_angle) if config.track_sensing_table else None
-        self._sector_u8 = None if self._sectors is None else self._sectors.masks.astype(np.uint8)
-        self._key_centres = key_area_centres(config.key_areas)
-
-        self.np_random, self.np_random_seed = seeding.np_random(None)
-        self._position_table = self._base_table.copy()
-        self._sensing_table = np.zeros(self.obstacles.shape, dtype=np.uint8)
+        self.world = World(config, n_copies=1)
+        self.radio = self.world.radio
+        self.obstacles = self.world.obstacles
+        self._key_centres = self.world.key_centres
         self._radiation_table: np.ndarray | None = None
+        self._radiation_source: tuple[float, float] | None = None
         self._renderer = None
-        self._reset_state()
+        self._trajectories: list[list[tuple[float, float]]] = [[] for _ in range(m)]
+        self._step_infos = StepInfos(self.world)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -115,38 +100,53 @@ class RadiationSearchEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ tables
     @property
+    def np_random(self) -> np.random.Generator:
+        """The episode's random generator (the world's copy 0)."""
+        return self.world.rngs[0]
+
+    @np_random.setter
+    def np_random(self, generator: np.random.Generator) -> None:
+        self.world.rngs[0] = generator
+
+    @property
+    def np_random_seed(self) -> int:
+        return self.world.rng_seeds[0]
+
+    @property
     def position_table(self) -> np.ndarray:
-        """PT (int16, read-only view): 0 free, −1 obstacle, i + 1 the cell of UAV i (docs/model.md §1)."""
-        view = self._position_table.view()
-        view.setflags(write=False)
-        return view
+        """PT (int16, read-only): 0 free, −1 obstacle, i + 1 the cell of UAV i (docs/model.md §1)."""
+        table = self.world.position_table(0)
+        table.setflags(write=False)
+        return table
 
     @property
     def sensing_table(self) -> np.ndarray:
         """ST (uint8, read-only view): 0 never scanned, 1 scanned, 5 source signal there (docs/model.md §1, 3)."""
-        view = self._sensing_table.view()
+        if self.world.sensing_tables is None:
+            view = np.zeros(self.obstacles.shape, dtype=np.uint8)
+        else:
+            view = self.world.sensing_tables[0].view()
         view.setflags(write=False)
         return view
 
     @property
     def radiation_table(self) -> np.ndarray:
-        """RT (float32 dBm, read-only): eq. (1) at every cell centre; computed on first read each episode."""
-        if self._radiation_table is None:
-            cfg = self.config
-            xs = np.arange(cfg.map_width, dtype=np.float32) + 0.5 - np.float32(self._source[0])
-            ys = np.arange(cfg.map_height, dtype=np.float32) + 0.5 - np.float32(self._source[1])
-            self._radiation_table = self.radio.table(np.hypot(xs[None, :], ys[:, None]))
+        """RT (float32 dBm, read-only): eq. (1) at every cell centre; computed on first read after the source moved."""
+        if self._radiation_table is None or self._radiation_source != self.source_position:
+            self._radiation_table = self.world.radiation_table(0)
             self._radiation_table.setflags(write=False)
+            self._radiation_source = self.source_position
         return self._radiation_table
 
     @property
     def source_position(self) -> tuple[float, float]:
-        return self._source
+        x, y = self.world.source[0].tolist()
+        return x, y
 
     @property
     def uav_positions(self) -> np.ndarray:
         """(m, 2) float array of the UAVs' continuous positions (x, y)."""
-        return np.array([self._x, self._y], dtype=np.float64).T
+        return np.stack([self.world.x[0], self.world.y[0]], axis=1)
 
     @property
     def trajectories(self) -> list[list[tuple[float, float]]]:
@@ -154,65 +154,22 @@ class RadiationSearchEnv(ParallelEnv):
 
     @property
     def time_step(self) -> int:
-        return self._t
+        return int(self.world.t[0])
 
     def state(self) -> np.ndarray:
         """Global state for centralized critics: all local observations concatenated (docs/model.md §6)."""
-        return self._observations_array().reshape(-1)
+        return self.world.observations()[0].reshape(-1)
 
     # ---------------------------------------------------------------- episode
-    def _free_cells(self, area) -> np.ndarray:
-        rows, cols = area_slices(area, self.config)
-        r, c = np.nonzero(~self.obstacles[rows, cols])
-        return np.stack([c + cols.start, r + rows.start], axis=1)
-
-    def _reset_state(self) -> None:
-        m = self.config.n_uavs
-        x0, y0, x1, y1 = self.config.key_areas[0]
-        self._source = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)  # placeholder until reset() draws it
-        self._source_area = (x0, y0, x1, y1)
-        self._x = [0.5] * m
-        self._y = [0.5] * m
-        self._scan = [0] * m
-        self._scan_trace = np.zeros((m, N_HEADINGS))  # docs/model.md §6: the optional scan memory
-        self._detected = [False] * m
-        self._ever_detected = [False] * m
-        self._collided = [False] * m
-        self._rssi: list[float | None] = [None] * m
-        self._distance_est: list[float | None] = [None] * m
-        self._estimate_x = [0.5] * m
-        self._estimate_y = [0.5] * m
-        self._components = [dict.fromkeys(REWARD_COMPONENTS, 0.0) for _ in range(m)]
-        self._n_detecting = 0
-        self._team: dict[str, Any] = {}
-        self._t = 0
-        self._trajectories: list[list[tuple[float, float]]] = [[] for _ in range(m)]
-        self._localized_steps = 0
-        self._error_sum = 0.0
-        self._first_localized_step: int | None = None
-
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``options`` may place the team and the source for analysis or tests:
         ``{"uav_positions": [(x, y), ...], "source_position": (x, y)}`` (random draws still happen,
         so a seed gives the same stream with or without them)."""
         if seed is not None:
-            self.np_random, self.np_random_seed = seeding.np_random(seed)
-        cfg = self.config
-        rng = self.np_random
-        self.agents = list(self.possible_agents)
-        self._reset_state()
-        # Source: a key area uniformly by area, then a uniform point in it (docs/model.md §5).
-        areas = np.asarray(cfg.key_areas, dtype=np.float64)
-        sizes = (areas[:, 2] - areas[:, 0]) * (areas[:, 3] - areas[:, 1])
-        area = areas[rng.choice(len(areas), p=sizes / sizes.sum())]
-        self._source_area = tuple(area)
-        self._source = (float(rng.uniform(area[0], area[2])), float(rng.uniform(area[1], area[3])))
-        self._radiation_table = None
-        # UAVs: distinct free cells of the patrol zone, at cell centres, so >= 1 m apart (docs/model.md §5).
-        picks = rng.choice(len(self._start_cells), size=cfg.n_uavs, replace=False)
-        if cfg.safe_distance > 1.0:  # distinct cells are >= 1 m apart; a larger D needs redraws
-            picks = self._spread_picks(picks, rng)
-        starts = [(float(c) + 0.5, float(r) + 0.5) for c, r in self._start_cells[picks]]
+            self.world.seed([seed])
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"reset options must be a dict with keys from {list(RESET_OPTIONS)} or None, "
+                            f"got {type(options).__name__}")
         options = options or {}
         for key in sorted(set(options) - set(RESET_OPTIONS)):
             close = difflib.get_close_matches(key, RESET_OPTIONS, n=1, cutoff=0.8)
@@ -220,43 +177,25 @@ class RadiationSearchEnv(ParallelEnv):
                 raise ValueError(f"reset option {key!r} is unknown: did you mean {close[0]!r}? allowed are "
                                  f"{list(RESET_OPTIONS)}")
             gymnasium.logger.warn(f"reset option {key!r} is not one this env reads ({list(RESET_OPTIONS)}); ignored")
+        source = uavs = None
         if options.get("source_position") is not None:
-            self._source = self._checked_point(options["source_position"], "source_position")
-            if self.obstacles[int(self._source[1]), int(self._source[0])]:
-                raise ValueError(f"reset option source_position={self._source} is inside a building: the source "
+            source = self._checked_point(options["source_position"], "source_position")
+            if self.obstacles[int(source[1]), int(source[0])]:
+                raise ValueError(f"reset option source_position={source} is inside a building: the source "
                                  "must be in a free cell")
         if options.get("uav_positions") is not None:
-            starts = self._checked_uav_positions(options["uav_positions"])
-        self._position_table = self._base_table.copy()
-        for i, (x, y) in enumerate(starts):
-            self._x[i], self._y[i] = x, y
-            self._position_table[int(y), int(x)] = i + 1
-            self._trajectories[i].append((x, y))
-        self._estimate_x = list(self._x)  # docs/model.md §6: the UAV's own position before any scan
-        self._estimate_y = list(self._y)
-        self._sensing_table = np.zeros(self.obstacles.shape, dtype=np.uint8)
-        self._team = {**self._team_info(None), **self._episode_info()}
+            uavs = self._checked_uav_positions(options["uav_positions"])
+        self.agents = list(self.possible_agents)
+        self.world.reset([0], source_positions=None if source is None else np.array([source]),
+                         uav_positions=None if uavs is None else np.array([uavs]))
+        self._trajectories = [[(x, y)] for x, y in zip(self.world.x[0].tolist(), self.world.y[0].tolist())]
+        self._radiation_table = None
+        self._step_infos = StepInfos(self.world)
         observations = self._observations()
         infos = self._infos()
         if self.render_mode == "human":
             self.render()
         return observations, infos
-
-    def _spread_picks(self, picks: np.ndarray, rng: np.random.Generator, tries: int = 10_000) -> np.ndarray:
-        """Redraw start cells until every pair of UAVs is at least ``safe_distance`` apart (docs/model.md §5)."""
-        cells = self._start_cells
-        d2 = self.config.safe_distance ** 2
-        picks = picks.copy()
-        for _ in range(tries):
-            points = cells[picks].astype(np.float64)
-            gaps = ((points[:, None, :] - points[None, :, :]) ** 2).sum(-1)
-            np.fill_diagonal(gaps, np.inf)
-            close = np.flatnonzero((gaps < d2).any(axis=1))
-            if len(close) == 0:
-                return picks
-            picks[close[-1]] = rng.integers(len(cells))  # a duplicate cell counts as too close: redrawn too
-        raise ValueError(f"RadiationSearchConfig.safe_distance={self.config.safe_distance} is invalid for this "
-                         f"patrol zone: could not place n_uavs={self.config.n_uavs} UAVs that far apart")
 
     def _checked_point(self, point, name: str) -> tuple[float, float]:
         cfg = self.config
@@ -313,52 +252,15 @@ class RadiationSearchEnv(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        parsed = self._parse_actions(actions)
-        cfg = self.config
-        m = cfg.n_uavs
-        if cfg.source_speed > 0:
-            self._move_source()
-        potentials_before = self._approach_potentials()
-        self._resolve_moves(parsed)
-        sx, sy = self._source
-        radio = self.radio
-        rng = self.np_random
-        previously = self._detected
-        detected = [False] * m
-        for i in range(m):
-            scan = parsed[i][1]
-            self._scan[i] = scan
-            if cfg.scan_memory > 0:
-                update_scan_trace(self._scan_trace[i], scan, cfg.scan_memory)
-            self._rssi[i], self._distance_est[i] = scan_reading(self._x[i], self._y[i], scan, sx, sy, radio, cfg,
-                                                                self.obstacles, rng)
-            detected[i] = self._distance_est[i] is not None  # i in V_M(t), eq. (13)
-        n_detecting = sum(detected)
-        localized = n_detecting >= cfg.min_detecting  # I(t), eq. (16)
-        result = None
-        if localized:
-            idx = [i for i in range(m) if detected[i]]
-            result = trilaterate(np.array([(self._x[i], self._y[i]) for i in idx]),
-                                 np.array([self._distance_est[i] for i in idx]),
-                                 cfg.gauss_newton_steps, cfg.degenerate_condition,
-                                 bounds=((0.0, 0.0), (float(cfg.map_width), float(cfg.map_height))))
-        rewards = self._rewards(detected, previously, localized, potentials_before)
-        self._update_estimates(detected, result)
-        self._detected = detected
-        self._n_detecting = n_detecting
-        if self._sectors is not None:
-            self._update_sensing_table(detected)
-        self._t += 1
-        self._team = self._team_info(result)
-        if localized:
-            self._localized_steps += 1
-            self._error_sum += self._team["error"]
-            if self._first_localized_step is None:
-                self._first_localized_step = self._t
-        self._team.update(self._episode_info())
+        parsed = np.array(self._parse_actions(actions), dtype=np.int64)
+        result = self.world.step(parsed[None, :, 0], parsed[None, :, 1])
+        for trajectory, x, y in zip(self._trajectories, self.world.x[0].tolist(), self.world.y[0].tolist()):
+            trajectory.append((x, y))
+        self._step_infos = StepInfos(self.world)
         observations = self._observations()
         infos = self._infos()
-        truncated = self._t >= cfg.max_steps
+        rewards = dict(zip(self.agents, result.rewards[0].tolist()))
+        truncated = bool(result.truncated[0])
         terminations = dict.fromkeys(self.agents, False)
         truncations = dict.fromkeys(self.agents, truncated)
         if truncated:
@@ -367,165 +269,22 @@ class RadiationSearchEnv(ParallelEnv):
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _move_source(self) -> None:
-        """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5)."""
-        x0, y0, x1, y1 = self._source_area
-        heading = float(self.np_random.uniform(0.0, 2.0 * math.pi))
-        x = self._source[0] + self.config.source_speed * math.cos(heading)
-        y = self._source[1] + self.config.source_speed * math.sin(heading)
-        x = 2 * x0 - x if x < x0 else (2 * x1 - x if x > x1 else x)
-        y = 2 * y0 - y if y < y0 else (2 * y1 - y if y > y1 else y)
-        self._source = (min(max(x, x0), x1), min(max(y, y0), y1))
-        self._radiation_table = None
-
-    def _resolve_moves(self, parsed: list[tuple[int, int]]) -> None:
-        """Kinematics, eq. (4), and the safety rule, eqs. (8)-(10), in agent order (docs/model.md §3)."""
-        cfg = self.config
-        width, height = cfg.map_width, cfg.map_height
-        d2 = cfg.safe_distance ** 2
-        table = self._position_table
-        xs, ys = self._x, self._y
-        m = cfg.n_uavs
-        for i in range(m):
-            move = parsed[i][0]
-            self._collided[i] = False
-            if move == 0:
-                continue  # hover, v = 0
-            cos_phi, sin_phi = UNIT_VECTORS[move - 1]
-            nx, ny = xs[i] + cfg.speed * cos_phi, ys[i] + cfg.speed * sin_phi
-            blocked = not (0.0 <= nx < width and 0.0 <= ny < height)  # eq. (10)
-            if not blocked:
-                cell = table[int(ny), int(nx)]
-                blocked = cell != EMPTY and cell != i + 1  # obstacle or another UAV's cell
-            if not blocked:
-                for j in range(m):  # eq. (8) against positions already resolved this step
-                    if j != i and (nx - xs[j]) ** 2 + (ny - ys[j]) ** 2 < d2:
-                        blocked = True
-                        break
-            if blocked:
-                self._collided[i] = True
-                continue
-            table[int(ys[i]), int(xs[i])] = EMPTY
-            xs[i], ys[i] = nx, ny
-            table[int(ny), int(nx)] = i + 1
-        for i in range(m):
-            self._trajectories[i].append((xs[i], ys[i]))
-
-    def _approach_potentials(self) -> list[float] | None:
-        """Φ of every UAV for the approach shaping (docs/model.md §7.2), None while it is off."""
-        cfg = self.config
-        if cfg.approach_shaping == 0:
-            return None
-        return [approach_potential(x, y, self._key_centres, cfg.approach_shaping, cfg.d_max)
-                for x, y in zip(self._x, self._y)]
-
-    def _rewards(self, detected: list[bool], previously: list[bool], localized: bool,
-                 potentials_before: list[float] | None = None) -> dict[str, float]:
-        """Per-UAV reward, docs/model.md §7 / Table 3, with named components, plus the optional shaping (§7.2)."""
-        cfg = self.config
-        potentials_after = self._approach_potentials()
-        rewards = {}
-        for i, agent in enumerate(self.agents):
-            approach = (0.0 if potentials_after is None else
-                        potential_shaping(potentials_before[i], potentials_after[i], cfg.shaping_gamma))
-            components = reward_components(detected[i], previously[i], self._ever_detected[i], localized,
-                                           self._collided[i], self._distance_est[i], cfg, approach)
-            self._components[i] = components
-            self._ever_detected[i] = self._ever_detected[i] or detected[i]
-            rewards[agent] = float(sum(components.values()))
-        return rewards
-
-    def _update_estimates(self, detected: list[bool], result) -> None:
-        """(x_v, y_v) of each UAV's most recent effective scan (docs/model.md §6)."""
-        cfg = self.config
-        for i in range(cfg.n_uavs):
-            if result is not None:
-                ex, ey = result.estimate
-            elif detected[i]:
-                ux, uy = HEADINGS[self._scan[i] - 1], self._distance_est[i]
-                ex = self._x[i] + uy * math.cos(ux)
-                ey = self._y[i] + uy * math.sin(ux)
-            else:
-                continue
-            self._estimate_x[i] = min(max(ex, 0.0), float(cfg.map_width))
-            self._estimate_y[i] = min(max(ey, 0.0), float(cfg.map_height))
-
-    def _update_sensing_table(self, detected: list[bool]) -> None:
-        """ST: active sectors become >= 1; a detecting sector's arc at d̂ ± 10 m becomes 5 (docs/model.md §3)."""
-        cfg = self.config
-        table = self._sensing_table
-        sectors = self._sectors
-        for i in range(cfg.n_uavs):
-            scan = self._scan[i]
-            if scan == 0:
-                continue
-            rows, cols, mrows, mcols = sectors.window(int(self._x[i]), int(self._y[i]), cfg.map_width,
-                                                      cfg.map_height)
-            view = table[rows, cols]
-            np.maximum(view, self._sector_u8[scan - 1][mrows, mcols], out=view)
-            if detected[i]:
-                arc = np.abs(sectors.distance[mrows, mcols] - self._distance_est[i]) <= cfg.arc_halfwidth
-                arc &= sectors.masks[scan - 1][mrows, mcols]
-                view[arc] = SIGNAL
-
     # --------------------------------------------------------- observations
-    def _observations_array(self) -> np.ndarray:
-        m = self.config.n_uavs
-        obs = np.empty((m, self.config.observation_size), dtype=np.float32)
-        for i in range(m):
-            if self.config.scan_memory > 0:
-                obs[i, OBS_SIZE:] = scan_memory_features(self._scan_trace[i], self._scan[i])
-            obs[i, :OBS_SIZE] = uav_observation(self._x[i], self._y[i], self._scan[i], self._detected[i],
-                                                self._distance_est[i], self._estimate_x[i], self._estimate_y[i],
-                                                self._t, self._n_detecting, self.config)
-        return obs
-
     def _observations(self) -> dict[str, np.ndarray]:
-        obs = self._observations_array()
+        obs = self.world.observations()[0]
         return {agent: obs[i] for i, agent in enumerate(self.possible_agents)}
 
-    def _team_info(self, result) -> dict[str, Any]:
-        localized = result is not None
-        if localized:
-            estimate = result.estimate
-            error = math.hypot(estimate[0] - self._source[0], estimate[1] - self._source[1])
-        else:
-            estimate, error = None, None
-        return {"source_position": self._source, "localized": localized, "estimate": estimate,
-                "error": error, "degenerate": bool(result.degenerate) if localized else False,
-                "n_detecting": self._n_detecting}
-
-    def _episode_info(self) -> dict[str, Any]:
-        """Episode metrics so far (docs/model.md §4): rate (1/T) Σ I(t), mean error, first localized step."""
-        n = self._localized_steps
-        return {"episode_localization_rate": n / self.config.max_steps,
-                "episode_mean_error": self._error_sum / n if n else None,
-                "first_localized_step": self._first_localized_step}
-
     def _infos(self) -> dict[str, dict[str, Any]]:
-        team = self._team
-        return {
-            agent: {
-                "position": (self._x[i], self._y[i]),
-                "scan": self._scan[i],
-                "rssi": self._rssi[i],
-                "detected": self._detected[i],
-                "distance_est": self._distance_est[i],
-                "collided": self._collided[i],
-                "components": dict(self._components[i]),
-                **team,
-            }
-            for i, agent in enumerate(self.possible_agents)
-        }
+        return self._step_infos.copy_infos(0, self.possible_agents)
 
     @property
     def localization_rate(self) -> float:
         """(1/T) Σ_t I(t) over the steps taken so far in this episode (docs/model.md §4)."""
-        return self._localized_steps / self.config.max_steps
+        return int(self.world.localized_steps[0]) / self.config.max_steps
 
     @property
     def first_localized_step(self) -> int | None:
-        return self._first_localized_step
+        return self._step_infos.first_localized_step[0]
 
     # -------------------------------------------------------------- render
     def render(self):

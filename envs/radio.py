@@ -1,7 +1,7 @@
 """Radio model: Friis received power, RSSI ranging and the detection threshold (docs/model.md §2).
 
-Plain ``math`` for scalars (one UAV's reading) and ``numpy`` for tables; both evaluate
-the same formulas, so a reading at a cell centre equals that cell's RT entry.
+Plain ``math`` for scalars and ``numpy`` for the arrays of the batched world and for tables; both
+evaluate the same formulas, so a reading at a cell centre equals that cell's RT entry.
 """
 
 from __future__ import annotations
@@ -52,6 +52,10 @@ class RadioModel:
         """Eq. (1) for one distance (float arithmetic, no numpy overhead)."""
         return self.transmit_power_dbm - (20.0 * math.log10(max(distance, 1.0)) + self._constant)
 
+    def powers_at(self, distances: np.ndarray) -> np.ndarray:
+        """Eq. (1) for an array of distances, float64, in the same operation order as :meth:`power_at`."""
+        return self.transmit_power_dbm - (20.0 * np.log10(np.maximum(distances, 1.0)) + self._constant)
+
     def table(self, distances: np.ndarray) -> np.ndarray:
         """Eq. (1) for an array of distances, as float32 (the RT table)."""
         return received_power(distances, self.transmit_power_dbm, self.frequency_hz).astype(np.float32)
@@ -59,3 +63,7 @@ class RadioModel:
     def distance_from_rssi(self, rssi: float) -> float:
         """Eq. (11)."""
         return rssi_to_distance(rssi, self.reference_power, self.path_loss_exponent)
+
+    def distances_from_rssi(self, rssi: np.ndarray) -> np.ndarray:
+        """Eq. (11) for an array of readings."""
+        return np.power(10.0, (self.reference_power - rssi) / (10.0 * self.path_loss_exponent))

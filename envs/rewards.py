@@ -1,14 +1,15 @@
-"""The per-UAV reward as pure functions: the paper's terms (Table 3, ``docs/model.md`` §7.1) by name,
-and the optional potential-based approach shaping (§7.2, off in every preset).
+"""The per-UAV reward as pure functions on arrays of any leading shape: the paper's terms (Table 3,
+``docs/model.md`` §7.1) by name, and the optional potential-based approach shaping (§7.2, off in every preset).
 
-The environment sums :func:`reward_components` in ``REWARD_COMPONENTS`` order and reports the terms in
-every UAV's info (``components``).
+The world sums :func:`reward_components` in ``REWARD_COMPONENTS`` order (:func:`reward_total`) and reports the
+terms in every UAV's info (``components``).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
+
+import numpy as np
 
 from envs.config import RadiationSearchConfig
 
@@ -17,29 +18,47 @@ REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detec
 """The reward terms of one UAV, Table 3's names (plus the optional ``approach`` shaping), in summation order."""
 
 
-def perception_reward(distance_estimate: float, config: RadiationSearchConfig) -> float:
+def perception_reward(distance_estimate, config: RadiationSearchConfig):
     """R(d) = r_p (1 − exp(−3 (1 − (d − d_min) / (d_max^m − d_min)))) at the estimated distance (§7.1)."""
     d_min, d_span = config.reward_d_min, config.reward_distance_max - config.reward_d_min
-    return config.r_perception * (1.0 - math.exp(-3.0 * (1.0 - (distance_estimate - d_min) / d_span)))
+    return config.r_perception * (1.0 - np.exp(-3.0 * (1.0 - (np.subtract(distance_estimate, d_min)) / d_span)))
 
 
-def reward_components(detected: bool, was_detecting: bool, ever_detected: bool, localized: bool, collided: bool,
-                      distance_estimate: float | None, config: RadiationSearchConfig, approach: float = 0.0
-                      ) -> dict[str, float]:
-    """One UAV's reward terms for one step (Table 3, docs/model.md §7.1), in ``REWARD_COMPONENTS`` order.
+def reward_components(detected: np.ndarray, was_detecting: np.ndarray, ever_detected: np.ndarray,
+                      localized: np.ndarray, collided: np.ndarray, distance_estimate: np.ndarray,
+                      config: RadiationSearchConfig, approach: np.ndarray | float = 0.0) -> np.ndarray:
+    """The UAVs' reward terms for one step (Table 3, docs/model.md §7.1): shape (..., 7), ``REWARD_COMPONENTS``
+    order along the last axis.
 
     ``was_detecting``: the UAV detected on the previous step (the lost-track penalty); ``ever_detected``: at
-    any earlier step of the episode (the first-perception bonus); ``approach``: the shaping term (§7.2).
+    any earlier step of the episode (the first-perception bonus); ``localized`` broadcasts against the UAVs
+    (one value per copy, shape (..., 1)); ``distance_estimate``: d̂, read where ``detected``; ``approach``:
+    the shaping term (§7.2).
     """
-    return {
-        "perception": perception_reward(distance_estimate, config) if detected else 0.0,
-        "first_perception": config.r_first_perception if detected and not ever_detected else 0.0,
-        "localization": config.r_localization if localized else 0.0,
-        "no_detection": 0.0 if detected else config.p_no_detection,
-        "lost_track": config.p_lost_track if was_detecting and not detected else 0.0,
-        "collision": config.p_collision if collided else 0.0,
-        "approach": approach,
-    }
+    detected = np.asarray(detected, dtype=bool)
+    shape = detected.shape
+    perception = np.zeros(shape)
+    if detected.any():
+        perception[detected] = perception_reward(np.asarray(distance_estimate)[detected], config)
+    terms = (
+        perception,
+        np.where(detected & ~np.asarray(ever_detected, dtype=bool), config.r_first_perception, 0.0),
+        np.broadcast_to(np.where(localized, config.r_localization, 0.0), shape),
+        np.where(detected, 0.0, config.p_no_detection),
+        np.where(np.asarray(was_detecting, dtype=bool) & ~detected, config.p_lost_track, 0.0),
+        np.where(collided, config.p_collision, 0.0),
+        np.broadcast_to(np.asarray(approach, dtype=np.float64), shape),
+    )
+    return np.stack(terms, axis=-1)
+
+
+def reward_total(components: np.ndarray) -> np.ndarray:
+    """The reward: the terms of :func:`reward_components` added one after the other in ``REWARD_COMPONENTS``
+    order (a fixed order, so that every copy's reward is the same float however many copies there are)."""
+    total = 0.0 + components[..., 0]
+    for k in range(1, components.shape[-1]):
+        total = total + components[..., k]
+    return total
 
 
 def key_area_centres(key_areas: Sequence[tuple[float, float, float, float]]) -> list[tuple[float, float]]:
@@ -47,16 +66,17 @@ def key_area_centres(key_areas: Sequence[tuple[float, float, float, float]]) -> 
     return [((x0 + x1) / 2.0, (y0 + y1) / 2.0) for x0, y0, x1, y1 in key_areas]
 
 
-def approach_potential(x: float, y: float, centres: Sequence[tuple[float, float]], coefficient: float,
-                       scale: float) -> float:
-    """Φ(s) = −k · d / scale, d the distance from (x, y) to the nearest key-area centre (§7.2).
+def approach_potential(x, y, centres: Sequence[tuple[float, float]], coefficient: float, scale: float):
+    """Φ(s) = −k · d / scale, d the distance from (x, y) to the nearest key-area centre (§7.2); any shape.
 
     Built only from what a UAV knows (its own position and the public key areas), never the source.
     """
-    distance = min(math.hypot(cx - x, cy - y) for cx, cy in centres)
+    centres = np.asarray(centres, dtype=np.float64)
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    distance = np.min(np.hypot(centres[:, 0] - x[..., None], centres[:, 1] - y[..., None]), axis=-1)
     return -coefficient * distance / scale
 
 
-def potential_shaping(potential_before: float, potential_after: float, gamma: float) -> float:
+def potential_shaping(potential_before, potential_after, gamma: float):
     """F = γ Φ(s') − Φ(s) (Ng, Harada & Russell 1999): leaves the optimal policy unchanged."""
     return gamma * potential_after - potential_before

@@ -1,13 +1,11 @@
-"""One UAV's scan as a pure function: RSSI with NLOS and shadowing, detection and ranging (docs/model.md §2-3).
+"""The UAVs' scans as a pure function: RSSI with NLOS and shadowing, detection and ranging (docs/model.md §2-3).
 
-The environment calls :func:`scan_reading` for every UAV each step; everything it needs is passed in
-(positions, the scan action, the radio model, the config, the obstacle grid and the episode's random
-generator), and nothing is changed but the generator's state.
+The world (``envs.world``) calls :func:`scan_readings` once per step for every UAV of every copy; everything
+it needs is passed in (positions, scan actions, the radio model, the config, the obstacle grid and the
+shadowing already drawn from each copy's generator), and nothing is changed.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -16,23 +14,40 @@ from envs.geometry import in_beam, line_of_sight_cells
 from envs.radio import RadioModel
 
 
-def scan_reading(uav_x: float, uav_y: float, scan: int, source_x: float, source_y: float, radio: RadioModel,
-                 config: RadiationSearchConfig, obstacles: np.ndarray, rng: np.random.Generator
-                 ) -> tuple[float | None, float | None]:
-    """``(RSSI_i, d̂_i)`` of one UAV's scan; RSSI None when the source is outside the beam (or the sensor
-    is off), d̂ None when the reading is at or below the threshold: the UAV detects iff d̂ is not None.
+def beam_covers(uav_x: np.ndarray, uav_y: np.ndarray, scan: np.ndarray, source_x: np.ndarray,
+                source_y: np.ndarray, config: RadiationSearchConfig) -> np.ndarray:
+    """Which UAVs' beams cover the source (docs/model.md §3); the source coordinates broadcast against the UAVs'.
 
-    RSSI_i is eq. (1) at the UAV's exact position, minus ``nlos_db_per_cell`` dB per obstacle cell on the
-    line of sight and plus N(0, σ²) shadowing when enabled (docs/model.md §2); the shadowing draw is the
-    only use of ``rng``. i is in V_M(t) when RSSI_i > RSSI_th (eq. 13), and d̂_i is eq. (11).
+    The shadowing of docs/model.md §2 is drawn for exactly these UAVs, in agent order, before
+    :func:`scan_readings` runs."""
+    return np.asarray(in_beam(uav_x, uav_y, scan, source_x, source_y, config.beam_half_angle), dtype=bool)
+
+
+def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, source_x: np.ndarray,
+                  source_y: np.ndarray, radio: RadioModel, config: RadiationSearchConfig, obstacles: np.ndarray,
+                  shadowing_db: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(RSSI, d̂)`` of every UAV, arrays of the UAVs' shape: RSSI NaN where the beam does not cover the source
+    (``covered`` from :func:`beam_covers`), d̂ NaN where the reading is at or below the threshold: a UAV detects
+    iff its d̂ is not NaN.
+
+    RSSI is eq. (1) at the UAV's exact position, minus ``nlos_db_per_cell`` dB per obstacle cell on the line
+    of sight and plus the shadowing ``shadowing_db`` (N(0, σ²) draws, docs/model.md §2). A UAV is in V_M(t)
+    when RSSI > RSSI_th (eq. 13), and d̂ is eq. (11).
     """
-    if not in_beam(uav_x, uav_y, scan, source_x, source_y, config.beam_half_angle):
-        return None, None
-    rssi = radio.power_at(math.hypot(source_x - uav_x, source_y - uav_y))
+    source_x = np.broadcast_to(source_x, uav_x.shape)
+    source_y = np.broadcast_to(source_y, uav_y.shape)
+    rssi = np.full(uav_x.shape, np.nan)
+    if not covered.any():
+        return rssi, rssi.copy()
+    ux, uy, sx, sy = uav_x[covered], uav_y[covered], source_x[covered], source_y[covered]
+    power = radio.powers_at(np.hypot(sx - ux, sy - uy))
     if config.nlos_db_per_cell > 0:
-        rssi -= config.nlos_db_per_cell * line_of_sight_cells(uav_x, uav_y, source_x, source_y, obstacles)
-    if config.shadowing_sigma_db > 0:
-        rssi += float(rng.normal(0.0, config.shadowing_sigma_db))
-    if rssi > radio.threshold:
-        return rssi, radio.distance_from_rssi(rssi)
-    return rssi, None
+        power = power - config.nlos_db_per_cell * line_of_sight_cells(ux, uy, sx, sy, obstacles)
+    if shadowing_db is not None:
+        power = power + shadowing_db[covered]
+    rssi[covered] = power
+    detected = np.zeros(uav_x.shape, dtype=bool)
+    detected[covered] = power > radio.threshold
+    distance = np.full(uav_x.shape, np.nan)
+    distance[detected] = radio.distances_from_rssi(rssi[detected])
+    return rssi, distance

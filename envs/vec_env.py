@@ -1,11 +1,24 @@
-"""Per-agent SB3 vector views of the radiation-search env, built on SuperSuit (issue 2, point 4).
+"""Per-agent SB3 vector views of the radiation-search env: the batched world, and SuperSuit as the reference.
 
-``make_vec_env(n_envs, seed, num_cpus, **env_kwargs)`` turns ``n_envs`` copies of the
-ParallelEnv into one SB3 ``VecEnv`` with ``n_envs × m`` slots, one per UAV per copy:
+``make_vec_env(n_envs, seed, backend=..., **env_kwargs)`` gives one SB3 ``VecEnv`` over ``n_envs``
+copies of the city with ``n_envs × m`` slots, one per UAV per copy:
 
     slot = copy * m + agent index        (``venv.agent_index[slot]``, ``venv.copy_index[slot]``)
 
-Each copy is SuperSuit's ``pettingzoo_env_to_vec_env_v1`` (one slot per agent, automatic
+Two backends give the same slots, spaces, infos and episodes for the same seed (``tests/test_vec_env.py``
+checks observations, rewards, dones and infos equal on every preset):
+
+* ``backend="batched"`` (the default), :class:`BatchedVecEnv`: every copy lives in one
+  ``envs.world.World`` and one step of the vector env is one ``World.step`` over all copies (arrays, no
+  loop over copies; docs/architecture.md).
+* ``backend="supersuit"``, :class:`RadiationSearchVecEnv`: the design's reference adapter, independent
+  per-agent Gymnasium views of N ParallelEnvs through SuperSuit, optionally in worker processes.
+
+Both seed copy ``c`` with the ``c``-th child of ``SeedSequence(seed)`` (fresh OS entropy when unseeded),
+set ``TimeLimit.truncated`` and ``terminal_observation`` at T and keep the final step's infos (the new
+episode's reset infos go to ``reset_infos``).
+
+The SuperSuit backend: each copy is SuperSuit's ``pettingzoo_env_to_vec_env_v1`` (one slot per agent, automatic
 reset at T) and the copies are joined by SuperSuit's ``ConcatVecEnv`` (in-process) or
 ``ProcConcatVec`` (``num_cpus > 1``), the two classes behind ``concat_vec_envs_v1``.
 :class:`RadiationSearchVecEnv` is a thin SB3 adapter in place of SuperSuit's
@@ -46,7 +59,77 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
+from envs.contract import ACTION_NVEC
+from envs.infos import StepInfos
 from envs.radiation_search import RadiationSearchEnv
+from envs.world import World
+
+BACKENDS = ("batched", "supersuit")
+"""The vector env backends of :func:`make_vec_env`: the batched world (default) and the SuperSuit reference."""
+
+
+def copy_seeds(seed: int | None, n_copies: int) -> list[int]:
+    """The distinct seeds of the copies for a run seed: children of ``SeedSequence(seed)`` (both backends)."""
+    children = np.random.SeedSequence(seed).spawn(n_copies)
+    return [int(child.generate_state(1, dtype=np.uint32)[0]) for child in children]
+
+
+def check_actions(actions: np.ndarray, num_envs: int, n_copies: int, n_uavs: int) -> np.ndarray:
+    """The (num_envs, 2) integer actions of a step, or an error naming what is wrong (both backends)."""
+    actions = np.asarray(actions)
+    if actions.shape != (num_envs, 2):
+        raise ValueError(f"actions must have shape (num_envs, 2) = ({num_envs}, 2) for "
+                         f"{n_copies} copies x {n_uavs} UAVs, got {actions.shape}")
+    if actions.dtype.kind not in "iu":
+        raise TypeError(f"actions must be integers (MultiDiscrete([9, 9])), got dtype {actions.dtype}")
+    return actions
+
+
+class _SlotLayout:
+    """What both backends share: the ``slot = copy * m + agent`` indices and the seeding of the copies."""
+
+    n_copies: int
+    n_uavs: int
+    num_envs: int
+
+    def _probe(self, n_envs: int, render_mode: str | None, env_kwargs: dict[str, Any]) -> RadiationSearchEnv:
+        """One env built from the arguments (which validates them, once) and the team's attributes read off it."""
+        if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
+            raise ValueError(f"n_envs={n_envs!r} is invalid: an integer >= 1")
+        probe = RadiationSearchEnv(render_mode=render_mode, **env_kwargs)
+        self.config = probe.config
+        self.n_uavs = probe.config.n_uavs
+        self.n_copies = n_envs
+        self.possible_agents = list(probe.possible_agents)
+        self.state_space = probe.state_space
+        return probe
+
+    def _init_slots(self) -> None:
+        self.agent_index = np.tile(np.arange(self.n_uavs), self.n_copies)
+        self.copy_index = np.repeat(np.arange(self.n_copies), self.n_uavs)
+        self._copy_seed: int | None = None
+        self._pending_seed = False
+        self._was_reset = False
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed every copy at the next ``reset()`` (SB3's ``set_random_seed`` calls this)."""
+        self._copy_seed = seed
+        self._pending_seed = True
+        return [seed] * self.num_envs
+
+    def copy_seeds(self, seed: int | None) -> list[int]:
+        """The distinct seeds of the copies for a run seed (:func:`copy_seeds`)."""
+        return copy_seeds(seed, self.n_copies)
+
+    def _next_copy_seeds(self) -> list[int] | None:
+        """The copies' seeds for this reset: at the first reset (fresh entropy when unseeded) and after
+        ``seed()``; None otherwise (the copies' generators go on)."""
+        if not (self._pending_seed or not self._was_reset):
+            return None
+        seeds = self.copy_seeds(self._copy_seed if self._pending_seed else None)
+        self._pending_seed = False
+        self._was_reset = True
+        return seeds
 
 
 class _SeededConcatVecEnv(ConcatVecEnv):
@@ -109,7 +192,7 @@ class _ChunkFactory:
         return _SeededConcatVecEnv([_CopyFactory(self.env_kwargs)] * self.n_copies, self.copy_offset)
 
 
-class RadiationSearchVecEnv(VecEnv):
+class RadiationSearchVecEnv(_SlotLayout, VecEnv):
     """SB3 ``VecEnv`` over ``n_envs`` copies × ``m`` UAVs (see the module docstring).
 
     :param n_envs: number of environment copies.
@@ -118,16 +201,9 @@ class RadiationSearchVecEnv(VecEnv):
     """
 
     def __init__(self, n_envs: int = 1, num_cpus: int = 0, render_mode: str | None = None, **env_kwargs: Any):
-        if not isinstance(n_envs, int) or n_envs < 1:
-            raise ValueError(f"n_envs={n_envs!r} is invalid: an integer >= 1")
         if not isinstance(num_cpus, int) or num_cpus < 0:
             raise ValueError(f"num_cpus={num_cpus!r} is invalid: an integer >= 0")
-        probe = RadiationSearchEnv(render_mode=render_mode, **env_kwargs)  # validates kwargs here, once
-        self.config = probe.config
-        self.n_uavs = probe.config.n_uavs
-        self.n_copies = n_envs
-        self.possible_agents = list(probe.possible_agents)
-        self.state_space = probe.state_space
+        probe = self._probe(n_envs, render_mode, env_kwargs)
         kwargs = {"render_mode": render_mode, "config": probe.config}
         num_cpus = min(num_cpus, n_envs)
         if num_cpus <= 1:
@@ -144,31 +220,13 @@ class RadiationSearchVecEnv(VecEnv):
         self.render_mode = render_mode
         super().__init__(n_envs * self.n_uavs, probe.observation_space(self.possible_agents[0]),
                          probe.action_space(self.possible_agents[0]))
-        self.agent_index = np.tile(np.arange(self.n_uavs), n_envs)
-        self.copy_index = np.repeat(np.arange(n_envs), self.n_uavs)
-        self._copy_seed: int | None = None
-        self._pending_seed = False
-        self._was_reset = False
-
-    # ---------------------------------------------------------------- seeding
-    def seed(self, seed: int | None = None) -> list[int | None]:
-        """Seed every copy at the next ``reset()`` (SB3's ``set_random_seed`` calls this)."""
-        self._copy_seed = seed
-        self._pending_seed = True
-        return [seed] * self.num_envs
-
-    def copy_seeds(self, seed: int | None) -> list[int]:
-        """The distinct seeds of the copies for a run seed: children of ``SeedSequence(seed)``."""
-        children = np.random.SeedSequence(seed).spawn(self.n_copies)
-        return [int(child.generate_state(1, dtype=np.uint32)[0]) for child in children]
+        self._init_slots()
 
     def reset(self):
         options: dict[str, Any] = {}
-        if self._pending_seed or not self._was_reset:
-            # Seed every copy, from the given seed or from fresh entropy (never identical copies).
-            options["copy_seeds"] = self.copy_seeds(self._copy_seed if self._pending_seed else None)
-            self._pending_seed = False
-            self._was_reset = True
+        seeds = self._next_copy_seeds()  # from the given seed or fresh entropy: never identical copies
+        if seeds is not None:
+            options["copy_seeds"] = seeds
         observations, infos = self.venv.reset(options=options)
         if not self._local:  # ProcConcatVec returns its workers' compressed info lists on reset
             infos = decompress_info(self.num_envs, self.venv.idx_starts, infos)
@@ -177,13 +235,7 @@ class RadiationSearchVecEnv(VecEnv):
 
     # ------------------------------------------------------------------- step
     def step_async(self, actions: np.ndarray) -> None:
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape (num_envs, 2) = ({self.num_envs}, 2) for "
-                             f"{self.n_copies} copies x {self.n_uavs} UAVs, got {actions.shape}")
-        if actions.dtype.kind not in "iu":
-            raise TypeError(f"actions must be integers (MultiDiscrete([9, 9])), got dtype {actions.dtype}")
-        self.venv.step_async(actions)
+        self.venv.step_async(check_actions(actions, self.num_envs, self.n_copies, self.n_uavs))
 
     def step_wait(self):
         observations, rewards, terminations, truncations, infos = self.venv.step_wait()
@@ -232,18 +284,216 @@ class RadiationSearchVecEnv(VecEnv):
         self.venv.close()
 
 
+class _CopyView:
+    """Read-only attributes of one copy of a :class:`BatchedVecEnv`'s world, for ``get_attr`` and rendering:
+    the ParallelEnv's names (``uav_positions``, ``source_position``, ``sensing_table``, ...)."""
+
+    def __init__(self, venv: BatchedVecEnv, copy: int):
+        self._venv, self._copy = venv, copy
+        world = venv.world
+        self.config, self.obstacles, self.radio = world.config, world.obstacles, world.radio
+        self.possible_agents = venv.possible_agents
+        self.agents = venv.possible_agents
+        self.agent_name_mapping = {name: i for i, name in enumerate(venv.possible_agents)}
+        self.metadata = RadiationSearchEnv.metadata
+        self.render_mode = venv.render_mode
+
+    @property
+    def uav_positions(self) -> np.ndarray:
+        world = self._venv.world
+        return np.stack([world.x[self._copy], world.y[self._copy]], axis=1)
+
+    @property
+    def source_position(self) -> tuple[float, float]:
+        x, y = self._venv.world.source[self._copy].tolist()
+        return x, y
+
+    @property
+    def time_step(self) -> int:
+        return int(self._venv.world.t[self._copy])
+
+    @property
+    def sensing_table(self) -> np.ndarray:
+        tables = self._venv.world.sensing_tables
+        view = np.zeros(self.obstacles.shape, dtype=np.uint8) if tables is None else tables[self._copy].view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def position_table(self) -> np.ndarray:
+        return self._venv.world.position_table(self._copy)
+
+    @property
+    def radiation_table(self) -> np.ndarray:
+        return self._venv.world.radiation_table(self._copy)
+
+    @property
+    def localization_rate(self) -> float:
+        return int(self._venv.world.localized_steps[self._copy]) / self.config.max_steps
+
+    @property
+    def trajectories(self) -> list[list[tuple[float, float]]]:
+        return self._venv.trajectories(self._copy)
+
+    def state(self) -> np.ndarray:
+        return self._venv.world.observations()[self._copy].reshape(-1)
+
+    def _infos(self) -> dict[str, dict[str, Any]]:
+        return StepInfos(self._venv.world, np.array([self._copy])).copy_infos(0, self.possible_agents)
+
+
+class BatchedVecEnv(_SlotLayout, VecEnv):
+    """SB3 ``VecEnv`` over ``n_envs`` copies × ``m`` UAVs on one batched :class:`envs.world.World`.
+
+    One ``step`` is one ``World.step`` for every copy. The slots, spaces, seeding, infos and automatic
+    reset at T are those of the SuperSuit backend (module docstring); infos are :class:`envs.infos.SlotInfo`
+    dicts that read themselves on first use, and :attr:`world` holds the state as arrays.
+
+    :param n_envs: number of environment copies.
+    :param render_mode: ``None`` or ``"rgb_array"``: ``render()`` draws copy 0.
+    :param env_kwargs: ``scenario=``, ``config=`` and config fields, as for :class:`RadiationSearchEnv`.
+    """
+
+    def __init__(self, n_envs: int = 1, render_mode: str | None = None, **env_kwargs: Any):
+        probe = self._probe(n_envs, render_mode, env_kwargs)
+        self.render_mode = render_mode
+        self.world = World(probe.config, n_envs)
+        super().__init__(n_envs * self.n_uavs, probe.observation_space(self.possible_agents[0]),
+                         probe.action_space(self.possible_agents[0]))
+        self._high = np.array(ACTION_NVEC)
+        self._init_slots()
+        self._actions: np.ndarray | None = None
+        self._trajectories: list[list[tuple[float, float]]] | None = [] if render_mode is not None else None
+        self._renderer = None
+
+    def _slot_infos(self, copies: np.ndarray) -> list:
+        return StepInfos(self.world, copies).slot_infos()
+
+    def reset(self):
+        seeds = self._next_copy_seeds()  # from the given seed or fresh entropy: never identical copies
+        if seeds is not None:
+            self.world.seed(seeds)
+        self.world.reset()
+        self._record_trajectory(reset=True)
+        self.reset_infos = self._slot_infos(np.arange(self.n_copies))
+        return self.world.observations().reshape(self.num_envs, -1)
+
+    # ------------------------------------------------------------------- step
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = check_actions(actions, self.num_envs, self.n_copies, self.n_uavs)
+        bad = np.flatnonzero(((actions < 0) | (actions >= self._high)).any(axis=1))
+        if len(bad):
+            slot = int(bad[0])
+            move, scan = (int(a) for a in actions[slot])
+            raise ValueError(f"action of slot {slot} (copy {self.copy_index[slot]}, uav_{self.agent_index[slot]}) = "
+                             f"({move}, {scan}) is out of range: move in 0..{ACTION_NVEC[0] - 1}, "
+                             f"scan in 0..{ACTION_NVEC[1] - 1}")
+        self._actions = actions.reshape(self.n_copies, self.n_uavs, 2)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async(actions)")
+        actions, self._actions = self._actions, None
+        result = self.world.step(actions[..., 0], actions[..., 1])
+        self._record_trajectory()
+        observations = self.world.observations().reshape(self.num_envs, -1)
+        infos = self._slot_infos(np.arange(self.n_copies))
+        dones = np.repeat(result.truncated, self.n_uavs)
+        finished = np.flatnonzero(result.truncated)
+        if len(finished):
+            final = observations
+            for slot in np.flatnonzero(dones):
+                infos[slot]["terminal_observation"] = final[slot]
+                infos[slot]["TimeLimit.truncated"] = True
+            self.world.reset(finished)
+            self._record_trajectory(reset=True)
+            observations = self.world.observations().reshape(self.num_envs, -1)
+            reset_infos = self._slot_infos(finished)
+            for row, copy in enumerate(finished):
+                for agent in range(self.n_uavs):
+                    self.reset_infos[copy * self.n_uavs + agent] = reset_infos[row * self.n_uavs + agent]
+        return observations, result.rewards.reshape(-1).astype(np.float32), dones, infos
+
+    # ------------------------------------------------------------ attributes
+    def _record_trajectory(self, reset: bool = False) -> None:
+        """Copy 0's trajectory, kept only with a render mode (the renderer draws it)."""
+        if self._trajectories is None:
+            return
+        points = list(zip(self.world.x[0].tolist(), self.world.y[0].tolist()))
+        if reset and self.world.t[0] == 0:
+            self._trajectories = [[point] for point in points]
+        else:
+            for trajectory, point in zip(self._trajectories, points):
+                trajectory.append(point)
+
+    def trajectories(self, copy: int) -> list[list[tuple[float, float]]]:
+        if copy == 0 and self._trajectories is not None:
+            return self._trajectories
+        return [[(float(x), float(y))] for x, y in zip(self.world.x[copy], self.world.y[copy])]
+
+    def copy_view(self, copy: int) -> _CopyView:
+        """Read-only ParallelEnv-style attributes of copy ``copy`` (``uav_positions``, ``source_position``, ...)."""
+        if not 0 <= copy < self.n_copies:
+            raise IndexError(f"copy={copy} is invalid: 0 <= copy < {self.n_copies}")
+        return _CopyView(self, copy)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        if attr_name == "render_mode":
+            return [self.render_mode for _ in self._get_indices(indices)]
+        return [getattr(self.copy_view(int(self.copy_index[i])), attr_name) for i in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        raise AttributeError(f"the batched backend's copies are one world, set_attr({attr_name!r}) cannot change "
+                             "one of them: make the env with the value (make_vec_env(..., field=value))")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        return [getattr(self.copy_view(int(self.copy_index[i])), method_name)(*method_args, **method_kwargs)
+                for i in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def render(self, mode: str | None = None):
+        """Copy 0's frame (``render_mode`` is fixed at construction, as in PettingZoo)."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from envs.rendering import Renderer
+
+            self._renderer = Renderer(self.copy_view(0), interactive=self.render_mode == "human")
+        return self._renderer.draw()
+
+    def get_images(self):
+        return [self.render()]
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
 def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, monitor: bool = True,
-                 **env_kwargs: Any) -> VecEnv:
+                 backend: str = "batched", **env_kwargs: Any) -> VecEnv:
     """SB3 ``VecEnv`` with ``n_envs × m`` per-UAV slots, ``slot = copy * m + agent``.
 
     :param n_envs: copies of the environment.
     :param seed: run seed; copy ``c`` gets the ``c``-th child of ``SeedSequence(seed)``.
-    :param num_cpus: worker processes for the copies (0 or 1: in-process).
+    :param num_cpus: worker processes for the copies of the ``supersuit`` backend (0 or 1: in-process);
+        the batched backend steps every copy in this process.
     :param monitor: wrap in SB3's ``VecMonitor`` (episode return/length in infos).
+    :param backend: ``"batched"`` (one array world, the default) or ``"supersuit"`` (the reference adapter).
     :param env_kwargs: ``scenario=``, ``render_mode=`` and any :class:`RadiationSearchConfig` field.
     :returns: the vector env; ``venv.agent_index``, ``venv.copy_index``, ``venv.n_uavs`` describe the slots.
     """
-    venv = RadiationSearchVecEnv(n_envs=n_envs, num_cpus=num_cpus, **env_kwargs)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is invalid: allowed are {list(BACKENDS)}")
+    if backend == "batched":
+        if not isinstance(num_cpus, int) or isinstance(num_cpus, bool) or not 0 <= num_cpus <= 1:
+            raise ValueError(f"num_cpus={num_cpus!r} is invalid with backend='batched' (one process steps every "
+                             "copy): allowed are 0 and 1, or backend='supersuit' for worker processes")
+        venv = BatchedVecEnv(n_envs=n_envs, **env_kwargs)
+    else:
+        venv = RadiationSearchVecEnv(n_envs=n_envs, num_cpus=num_cpus, **env_kwargs)
     if seed is not None:
         venv.seed(seed)
     return VecMonitor(venv) if monitor else venv

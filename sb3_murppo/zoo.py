@@ -4,7 +4,7 @@
 ``logs/<algo>/<env>_<n>/`` layout, saving, checkpoints, continuing, Optuna) with the
 parts that must know about teams replaced:
 
-* ``create_envs`` builds ``envs.make_vec_env`` (n_envs copies × m UAV slots);
+* ``create_envs`` builds ``envs.make_vec_env`` (n_envs copies × m UAV slots, the ``--vec-env`` backend);
 * callback frequencies are given in timesteps and SB3 counts ``n_envs × m`` timesteps per
   vec-env step, so they are divided by ``n_envs × m`` (rl-zoo divides by ``n_envs``);
 * evaluation is :class:`~sb3_murppo.common.callbacks.TeamEvalCallback`: localization rate
@@ -173,8 +173,11 @@ class TeamExperimentManager(ExperimentManager):
     """rl-zoo3's ExperimentManager for the per-agent radiation-search vec env (module docstring)."""
 
     def __init__(self, *args: Any, sampler_seed: int | None = None, objective_batches: int = OBJECTIVE_BATCHES,
-                 **kwargs: Any):
+                 vec_env_backend: str = "batched", **kwargs: Any):
         register()
+        if vec_env_backend not in envs.BACKENDS:
+            raise ValueError(f"vec_env_backend={vec_env_backend!r} is invalid: allowed are {list(envs.BACKENDS)}")
+        self.vec_env_backend = vec_env_backend
         algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
         if kwargs.get("config") is None:
             kwargs["config"] = str(hyperparams_path(algo))
@@ -275,7 +278,7 @@ class TeamExperimentManager(ExperimentManager):
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False):
         env_kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
         venv = envs.make_vec_env(n_envs=n_envs, seed=self.seed + (1_000 if eval_env else 0), monitor=False,
-                                 **env_kwargs)
+                                 backend=self.vec_env_backend, **env_kwargs)
         from stable_baselines3.common.vec_env import VecMonitor
 
         log_dir = None if eval_env or no_log else self.save_path

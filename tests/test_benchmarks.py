@@ -75,11 +75,16 @@ def test_bench_train_end_to_end():
 
 
 def test_bench_env_runs():
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_env.py"), "--steps", "600"],
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_env.py"), "--steps", "600",
+                             "--copies", "16", "--learn-episodes", "4"],
                             capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "raw ParallelEnv" in result.stdout and "make_vec_env(n_envs=8)" in result.stdout
-    assert "spent in the vec env's step (same run)" in result.stdout
+    assert "ParallelEnv (1 copy)" in result.stdout
+    for backend in ("batched", "supersuit"):
+        assert f"make_vec_env(16, backend={backend})" in result.stdout
+    hashes = {line.rsplit(" ", 1)[1] for line in result.stdout.splitlines() if line.startswith("learned MURPPO")}
+    assert len(hashes) == 1  # both backends trained the same parameters
+    assert "wall time batched / supersuit:" in result.stdout
 
 
 def test_bench_engines_end_to_end():

@@ -191,57 +191,89 @@ def test_noise_options_change_rssi_draws():
     assert infos["uav_0"]["rssi"] == pytest.approx(free_space - 10.0)
 
 
-def test_scan_reading_pure_function():
-    """Outside the beam: no reading; inside: eq. (1), NLOS loss per obstacle cell, detection iff above threshold."""
-    from envs.sensing import scan_reading
+def test_scan_readings_pure_function():
+    """Outside the beam: no reading; inside: eq. (1), NLOS loss per obstacle cell, detection iff above threshold.
+    One call reads every UAV of every copy: rows are copies, columns UAVs."""
+    from envs.sensing import beam_covers, scan_readings
 
     config = envs.make_config(scenario="easy")
     radio = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent, config.d_max)
     free = np.zeros((config.map_height, config.map_width), dtype=bool)
-    rng = np.random.default_rng(0)
-    assert scan_reading(100.0, 100.0, 0, 150.0, 100.0, radio, config, free, rng) == (None, None)  # sensor off
-    assert scan_reading(100.0, 100.0, 5, 150.0, 100.0, radio, config, free, rng) == (None, None)  # facing away
-    rssi, d_hat = scan_reading(100.0, 100.0, 1, 150.0, 100.0, radio, config, free, rng)  # heading 1 is +x
-    assert rssi == pytest.approx(radio.power_at(50.0)) and d_hat == pytest.approx(50.0)
     far = config.d_max + 10.0
-    rssi, d_hat = scan_reading(100.0, 100.0, 1, 100.0 + far, 100.0, radio, config, free, rng)
-    assert rssi == pytest.approx(radio.power_at(far)) and rssi < radio.threshold and d_hat is None
+    ux = np.array([[100.0, 100.0, 100.0], [100.0, 100.0, 100.0]])
+    uy = np.full((2, 3), 100.0)
+    scan = np.array([[0, 5, 1], [1, 1, 3]])  # off, facing away, +x | +x, +x, +y
+    sx, sy = np.array([[150.0], [100.0 + far]]), np.array([[100.0], [100.0]])
+    covered = beam_covers(ux, uy, scan, sx, sy, config)
+    np.testing.assert_array_equal(covered, [[False, False, True], [True, True, False]])
+    rssi, d_hat = scan_readings(ux, uy, covered, sx, sy, radio, config, free)
+    assert np.isnan(rssi[0, :2]).all() and np.isnan(d_hat[0, :2]).all()  # no reading without the beam
+    assert rssi[0, 2] == pytest.approx(radio.power_at(50.0)) and d_hat[0, 2] == pytest.approx(50.0)
+    assert rssi[1, 0] == pytest.approx(radio.power_at(far)) and rssi[1, 0] < radio.threshold
+    assert np.isnan(d_hat[1, 0])  # below the threshold: no detection
+    shadowing = np.array([[0.0, 0.0, 3.0], [0.0, 0.0, 0.0]])
+    shadowed, _ = scan_readings(ux, uy, covered, sx, sy, radio, config, free, shadowing)
+    assert shadowed[0, 2] == pytest.approx(radio.power_at(50.0) + 3.0)
     walls = free.copy()
     walls[100, 110:120] = True  # ten obstacle cells on the line of sight
     nlos = envs.make_config(scenario="easy", nlos_db_per_cell=1.0)
-    rssi, _ = scan_reading(100.5, 100.5, 1, 150.5, 100.5, radio, nlos, walls, rng)
-    assert rssi == pytest.approx(radio.power_at(50.0) - 10.0)
+    rssi, _ = scan_readings(np.array([100.5]), np.array([100.5]), np.array([True]), np.array([150.5]),
+                            np.array([100.5]), radio, nlos, walls)
+    assert rssi[0] == pytest.approx(radio.power_at(50.0) - 10.0)
+
+
+def test_line_of_sight_counts_distinct_cells():
+    """The batched line-of-sight count equals a plain per-segment count of the distinct sampled cells."""
+    from envs.geometry import line_of_sight_cells
+
+    rng = np.random.default_rng(3)
+    obstacles = rng.random((60, 80)) < 0.3
+    x0, x1 = rng.uniform(0, 80, 200), rng.uniform(0, 80, 200)
+    y0, y1 = rng.uniform(0, 60, 200), rng.uniform(0, 60, 200)
+    x1[:5], y1[:5] = x0[:5], y0[:5]  # zero-length segments: the UAV's own cell
+    expected = []
+    for a, b, c, d in zip(x0, y0, x1, y1):
+        n = max(int(math.ceil(math.hypot(c - a, d - b) * 2.0)), 1) + 1
+        t = np.linspace(0.0, 1.0, n)
+        cells = {(int(math.floor(a + s * (c - a))), int(math.floor(b + s * (d - b)))) for s in t}
+        expected.append(sum(bool(obstacles[min(r, 59), min(q, 79)]) for q, r in cells))
+    np.testing.assert_array_equal(line_of_sight_cells(x0, y0, x1, y1, obstacles), expected)
 
 
 def test_reward_components_by_hand():
-    """Table 3's terms for one UAV (docs/model.md §7.1), by name, in summation order."""
-    from envs.rewards import REWARD_COMPONENTS, perception_reward, reward_components
+    """Table 3's terms (docs/model.md §7.1), by name, in summation order, for a batch of UAVs."""
+    from envs.rewards import REWARD_COMPONENTS, perception_reward, reward_components, reward_total
 
     config = envs.make_config()
-    first = reward_components(True, False, False, True, False, config.reward_d_min, config)
-    assert tuple(first) == REWARD_COMPONENTS
+    terms = reward_components(np.array([True, False]), np.array([False, True]), np.array([False, True]),
+                              np.array(True), np.array([False, True]), np.array([config.reward_d_min, np.nan]),
+                              config, approach=np.array([0.0, 0.25]))
+    assert terms.shape == (2, len(REWARD_COMPONENTS))
+    first, lost = (dict(zip(REWARD_COMPONENTS, row)) for row in terms.tolist())
     # R(d_min) = r_p (1 − e^−3)
     assert first["perception"] == pytest.approx(config.r_perception * (1 - math.exp(-3.0)))
     assert first["first_perception"] == config.r_first_perception and first["localization"] == config.r_localization
     assert first["no_detection"] == first["lost_track"] == first["collision"] == first["approach"] == 0.0
     assert perception_reward(config.reward_distance_max, config) == pytest.approx(0.0)
-    lost = reward_components(False, True, True, False, True, None, config, approach=0.25)
-    assert lost == {"perception": 0.0, "first_perception": 0.0, "localization": 0.0,
+    assert lost == {"perception": 0.0, "first_perception": 0.0, "localization": config.r_localization,
                     "no_detection": config.p_no_detection, "lost_track": config.p_lost_track,
                     "collision": config.p_collision, "approach": 0.25}
+    assert reward_total(terms).tolist() == [sum(first.values()), sum(lost.values())]
 
 
 def test_uav_observation_scaling():
     from envs.contract import NOT_DETECTING, OBS_SIZE, scan_feature
-    from envs.observation import uav_observation
+    from envs.observation import uav_observations
 
     config = envs.make_config(n_uavs=4)
-    obs = uav_observation(50.0, 100.0, 3, True, config.d_max / 2, 80.0, 140.0, 20, 2, config)
-    assert len(obs) == OBS_SIZE
-    assert obs == pytest.approx((50.0 / config.map_width, 100.0 / config.map_height, 0.5, scan_feature(3),
-                                 20 / config.max_steps, 0.5, 80.0 / config.map_width, 140.0 / config.map_height,
-                                 min(50.0 / config.d_max, 1.0)))
-    assert uav_observation(50.0, 100.0, 0, False, None, 50.0, 100.0, 0, 0, config)[2] == NOT_DETECTING
+    obs = uav_observations(np.array([50.0, 50.0]), np.array([100.0, 100.0]), np.array([3, 0]),
+                           np.array([True, False]), np.array([config.d_max / 2, np.nan]), np.array([80.0, 50.0]),
+                           np.array([140.0, 100.0]), np.array([20, 0]), np.array([2, 0]), config)
+    assert obs.shape == (2, OBS_SIZE) and obs.dtype == np.float32
+    assert obs[0] == pytest.approx((50.0 / config.map_width, 100.0 / config.map_height, 0.5, scan_feature(3),
+                                    20 / config.max_steps, 0.5, 80.0 / config.map_width, 140.0 / config.map_height,
+                                    min(50.0 / config.d_max, 1.0)))
+    assert obs[1, 2] == NOT_DETECTING
 
 
 def test_scan_memory_traces_by_hand():
@@ -500,3 +532,44 @@ def test_start_positions_respect_safe_distance():
         gaps = np.hypot(*(positions[:, None, :] - positions[None, :, :]).transpose(2, 0, 1))
         np.fill_diagonal(gaps, np.inf)
         assert gaps.min() >= 4.0
+
+
+def test_safety_rule_in_agent_order_on_crowded_teams():
+    """The batched move resolution equals the safety rule applied UAV by UAV (eqs. 8-10, docs/model.md §3),
+    on teams packed so tightly that most steps have UAVs checking each other."""
+    from envs.geometry import UNIT_VECTORS
+    from envs.world import World
+
+    for safe_distance in (1.0, 2.5):
+        config = envs.make_config(scenario="paper", n_uavs=6, patrol_zone=(490, 490, 500, 500),
+                                  safe_distance=safe_distance, track_sensing_table=False)
+        world = World(config, n_copies=8)
+        world.seed(list(range(8)))
+        world.reset()
+        rng = np.random.default_rng(1)
+        blocked_by_others = 0
+        for _ in range(40):
+            moves = rng.integers(0, 9, size=(8, 6))
+            xs, ys = world.x.copy(), world.y.copy()
+            expected_collided = np.zeros((8, 6), dtype=bool)
+            for c in range(8):
+                for i in range(6):
+                    if moves[c, i] == 0:
+                        continue
+                    cos_phi, sin_phi = UNIT_VECTORS[moves[c, i] - 1]
+                    nx, ny = xs[c, i] + config.speed * cos_phi, ys[c, i] + config.speed * sin_phi
+                    inside = 0 <= nx < config.map_width and 0 <= ny < config.map_height
+                    others = [j for j in range(6) if j != i]
+                    blocked = (not inside or world.obstacles[int(ny), int(nx)]
+                               or any(int(xs[c, j]) == int(nx) and int(ys[c, j]) == int(ny) for j in others)
+                               or any((nx - xs[c, j]) ** 2 + (ny - ys[c, j]) ** 2 < safe_distance ** 2
+                                      for j in others))
+                    blocked_by_others += bool(blocked and inside and not world.obstacles[int(ny), int(nx)])
+                    expected_collided[c, i] = blocked
+                    if not blocked:
+                        xs[c, i], ys[c, i] = nx, ny
+            world.step(moves, np.zeros((8, 6), dtype=np.int64))
+            np.testing.assert_array_equal(world.collided, expected_collided)
+            np.testing.assert_array_equal(world.x, xs)
+            np.testing.assert_array_equal(world.y, ys)
+        assert blocked_by_others > 20  # the UAVs did get in each other's way

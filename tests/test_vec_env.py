@@ -1,4 +1,5 @@
-"""The SB3 vector view and the SuperSuit 3.11 / SB3 2.9 fixes of issue 2, point 4."""
+"""The SB3 vector views: the batched world (default) and the SuperSuit reference adapter, their shared slot
+layout, seeding, truncation and infos, and their equality on every preset."""
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ from stable_baselines3.common.vec_env import VecEnv
 import envs
 
 TINY = {"scenario": "easy", "max_steps": 10}
+BACKENDS = pytest.mark.parametrize("backend", envs.BACKENDS)
 
 
 def run(venv, steps, seed=0):
@@ -19,8 +21,9 @@ def run(venv, steps, seed=0):
     return np.stack(trace)
 
 
-def test_slots_and_agent_index():
-    venv = envs.make_vec_env(n_envs=3, seed=0, **TINY)
+@BACKENDS
+def test_slots_and_agent_index(backend):
+    venv = envs.make_vec_env(n_envs=3, seed=0, backend=backend, **TINY)
     assert isinstance(venv, VecEnv)
     assert venv.num_envs == 9
     np.testing.assert_array_equal(venv.agent_index, [0, 1, 2] * 3)
@@ -33,31 +36,34 @@ def test_slots_and_agent_index():
     venv.close()
 
 
-def test_sb3_seed_call_works():
-    venv = envs.make_vec_env(n_envs=1, **TINY)
+@BACKENDS
+def test_sb3_seed_call_works(backend):
+    venv = envs.make_vec_env(n_envs=1, backend=backend, **TINY)
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0)  # calls env.seed()
     model.learn(48)
 
 
-def test_copies_distinct_and_reproducible():
-    venv = envs.make_vec_env(n_envs=4, seed=7, **TINY)
+@BACKENDS
+def test_copies_distinct_and_reproducible(backend):
+    venv = envs.make_vec_env(n_envs=4, seed=7, backend=backend, **TINY)
     first = run(venv, 25)
     copies = first[0].reshape(4, 3, 9)
     assert len({copies[c].tobytes() for c in range(4)}) == 4
-    again = envs.make_vec_env(n_envs=4, seed=7, **TINY)
+    again = envs.make_vec_env(n_envs=4, seed=7, backend=backend, **TINY)
     np.testing.assert_array_equal(first, run(again, 25))
-    other = envs.make_vec_env(n_envs=4, seed=8, **TINY)
+    other = envs.make_vec_env(n_envs=4, seed=8, backend=backend, **TINY)
     assert not np.array_equal(first, run(other, 25))
 
 
-def test_unseeded_copies_differ():
-    venv = envs.make_vec_env(n_envs=3, **TINY)
+@BACKENDS
+def test_unseeded_copies_differ(backend):
+    venv = envs.make_vec_env(n_envs=3, backend=backend, **TINY)
     copies = venv.reset().reshape(3, 3, 9)
     assert len({copies[c].tobytes() for c in range(3)}) == 3
 
 
 def test_multiprocess_seeds_distinct_and_match_in_process():
-    venv = envs.make_vec_env(n_envs=4, seed=3, num_cpus=2, **TINY)
+    venv = envs.make_vec_env(n_envs=4, seed=3, num_cpus=2, backend="supersuit", **TINY)
     try:
         multi = run(venv, 12)
     finally:
@@ -68,8 +74,9 @@ def test_multiprocess_seeds_distinct_and_match_in_process():
     np.testing.assert_array_equal(multi, local)
 
 
-def test_truncation_dones_and_infos():
-    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY)
+@BACKENDS
+def test_truncation_dones_and_infos(backend):
+    venv = envs.make_vec_env(n_envs=2, seed=0, backend=backend, **TINY)
     venv.reset()
     for t in range(10):
         obs, rewards, dones, infos = venv.step(np.zeros((6, 2), dtype=np.int64))
@@ -89,7 +96,7 @@ def test_truncation_dones_and_infos():
 
 
 def test_multiprocess_infos_are_distinct_objects():
-    venv = envs.make_vec_env(n_envs=2, seed=0, num_cpus=2, **TINY)
+    venv = envs.make_vec_env(n_envs=2, seed=0, num_cpus=2, backend="supersuit", **TINY)
     try:
         venv.reset()
         _, _, _, infos = venv.step(np.zeros((6, 2), dtype=np.int64))
@@ -98,21 +105,80 @@ def test_multiprocess_infos_are_distinct_objects():
         venv.close()
 
 
-def test_render_mode_attribute_and_frame():
-    venv = envs.make_vec_env(n_envs=2, seed=0, render_mode="rgb_array", **TINY)
+@BACKENDS
+def test_render_mode_attribute_and_frame(backend):
+    venv = envs.make_vec_env(n_envs=2, seed=0, render_mode="rgb_array", backend=backend, **TINY)
     assert venv.get_attr("render_mode") == ["rgb_array"] * 6
     venv.reset()
     frame = venv.render()
     assert frame.ndim == 3
 
 
-def test_bad_vec_actions():
-    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY)
+@BACKENDS
+def test_bad_vec_actions(backend):
+    venv = envs.make_vec_env(n_envs=1, seed=0, backend=backend, **TINY)
     venv.reset()
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((2, 2), dtype=np.int64))
     with pytest.raises(TypeError, match="integers"):
         venv.step(np.zeros((3, 2), dtype=np.float32))
+    with pytest.raises(ValueError, match="out of range"):
+        venv.step(np.full((3, 2), 9, dtype=np.int64))
+
+
+def test_bad_backend_and_batched_workers():
+    with pytest.raises(ValueError, match=r"backend='gpu' is invalid: allowed are \['batched', 'supersuit'\]"):
+        envs.make_vec_env(n_envs=1, backend="gpu")
+    with pytest.raises(ValueError, match="num_cpus=2 is invalid with backend='batched'"):
+        envs.make_vec_env(n_envs=2, num_cpus=2)
+
+
+def _same(a, b) -> bool:
+    """Equal values of equal types, arrays element for element (infos hold tuples, None, floats, arrays)."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and set(a) == set(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b)
+    return type(a) is type(b) and a == b
+
+
+@pytest.mark.parametrize("scenario", envs.SCENARIOS)
+def test_backends_are_equal(scenario):
+    """Same seed, same actions: the batched world and the SuperSuit reference give identical observations,
+    rewards, dones, infos and reset infos, through two automatic resets, on every preset (``hard`` too: every
+    copy draws its noise from its own generator, as a lone env does)."""
+    kwargs = {"scenario": scenario, "max_steps": 12, "n_uavs": 4, "monitor": False}
+    reference = envs.make_vec_env(n_envs=3, seed=11, backend="supersuit", **kwargs)
+    batched = envs.make_vec_env(n_envs=3, seed=11, backend="batched", **kwargs)
+    np.testing.assert_array_equal(reference.reset(), batched.reset())
+    assert all(_same(a, b.copy()) for a, b in zip(reference.reset_infos, batched.reset_infos))
+    rng = np.random.default_rng(0)
+    detections = 0
+    for _ in range(30):
+        actions = rng.integers(0, 9, size=(reference.num_envs, 2))
+        expected, got = reference.step(actions), batched.step(actions)
+        for k in range(3):  # observations, rewards, dones
+            assert expected[k].dtype == got[k].dtype
+            np.testing.assert_array_equal(expected[k], got[k])
+        assert all(_same(dict(a), b.copy()) for a, b in zip(expected[3], got[3]))
+        assert all(_same(a, b.copy()) for a, b in zip(reference.reset_infos, batched.reset_infos))
+        detections += sum(info["detected"] for info in expected[3])
+    assert detections > 0  # the episodes exercised the sensing, not only the moves
+
+
+def test_slot_info_reads_like_a_dict():
+    """A batched slot info fills itself on first use: reads, writes, copies and pickles see the env's keys."""
+    import pickle
+
+    venv = envs.make_vec_env(n_envs=1, seed=0, backend="batched", monitor=False, **TINY)
+    venv.reset()
+    _, _, _, infos = venv.step(np.zeros((3, 2), dtype=np.int64))
+    info = infos[1]
+    assert info.get("episode") is None  # a key the env never sets: answered without filling
+    info["extra"] = 1
+    assert set(info) >= {"position", "detected", "extra"} and info["extra"] == 1
+    assert pickle.loads(pickle.dumps(info)) == info.copy() == dict(info) == {**info}
+    assert type(info.copy()) is dict and info["scan"] == 0
 
 
 def test_bad_env_kwarg_in_vec_env():

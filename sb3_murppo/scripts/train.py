@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--log-interval", type=int, default=-1, help="override log interval (-1: default)")
     parser.add_argument("--progress", action="store_true", default=False, help="show a progress bar")
     parser.add_argument("--device", type=str, default="auto", help="PyTorch device (cpu, cuda, auto)")
+    parser.add_argument("--vec-env", type=str, default="batched", choices=list(envs.BACKENDS),
+                        help="vector env backend: batched (every copy in one array world, the default) or supersuit "
+                             "(the reference adapter: per-agent SuperSuit views of separate envs)")
     parser.add_argument("-uuid", "--uuid", action="store_true", default=False, help="unique run folder name")
     parser.add_argument("--verbose", type=int, default=1, help="0 none, 1 training information, 2 debug")
     parser.add_argument("--trial-id", type=int, default=None)
@@ -150,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         uuid_str=f"_{uuid.uuid4()}" if args.uuid else "", seed=args.seed, log_interval=args.log_interval,
         verbose=args.verbose, no_optim_plots=not args.optim_plots, device=args.device,
         show_progress=args.progress, trial_id=args.trial_id, config=args.conf_file,
-        sampler_seed=args.sampler_seed, objective_batches=args.objective_batches,
+        sampler_seed=args.sampler_seed, objective_batches=args.objective_batches, vec_env_backend=args.vec_env,
     )
     try:
         results = manager.setup_experiment()

@@ -1,0 +1,157 @@
+"""The per-UAV infos of a step, read off the world's arrays (docs/model.md §4, §6-7); one definition for
+every view of the env: the ParallelEnv's info dicts and the vector env's per-slot infos.
+
+* ``position``, ``scan``, ``rssi``, ``detected``, ``distance_est``, ``collided``, ``components``: the UAV's;
+* ``source_position``, ``localized``, ``estimate``, ``error``, ``degenerate``, ``n_detecting``: its team's;
+* ``episode_localization_rate``, ``episode_mean_error``, ``first_localized_step``: the episode so far.
+
+``rssi`` is None while the sensor is off or the source is outside the beam; ``distance_est``, ``estimate``,
+``error`` and ``episode_mean_error`` are None while undefined (None rather than NaN, so that equal episodes
+have equal infos).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from envs.rewards import REWARD_COMPONENTS
+from envs.world import NO_STEP, World
+
+INFO_KEYS = ("position", "scan", "rssi", "detected", "distance_est", "collided", "components", "source_position",
+             "localized", "estimate", "error", "degenerate", "n_detecting", "episode_localization_rate",
+             "episode_mean_error", "first_localized_step")
+
+
+def _optional(value: float) -> float | None:
+    return None if value != value else value  # NaN -> None
+
+
+class StepInfos:
+    """The infos of one step of every copy: a snapshot of the world's arrays, read into dicts on demand
+    (:meth:`uav_info`, :meth:`copy_infos`), so a step of many copies builds no dict nobody reads."""
+
+    def __init__(self, world: World, copies: np.ndarray | None = None):
+        pick = slice(None) if copies is None else copies
+        self.max_steps = world.config.max_steps
+        # one (copies, UAVs, 6) float block and one per-copy block: two copies of the state per step
+        self._uav = np.stack([world.x[pick], world.y[pick], world.scan[pick], world.rssi[pick],
+                              world.distance_estimate[pick],
+                              world.detected[pick] + 2 * world.collided[pick]], axis=-1)
+        self._components = world.components[pick].copy()
+        self._team = np.concatenate([world.source[pick], world.team_estimate[pick], world.error[pick, None],
+                                     world.localized[pick, None], world.degenerate[pick, None],
+                                     world.n_detecting[pick, None], world.localized_steps[pick, None],
+                                     world.error_sum[pick, None], world.first_localized_step[pick, None]], axis=1)
+
+    @property
+    def first_localized_step(self) -> list[int | None]:
+        return [None if step == NO_STEP else int(step) for step in self._team[:, 11].tolist()]
+
+    def uav_info(self, copy: int, agent: int) -> dict[str, Any]:
+        """The info dict of UAV ``agent`` in copy ``copy`` (an index into this snapshot's copies)."""
+        x, y, scan, rssi, distance, flags = self._uav[copy, agent].tolist()
+        (source_x, source_y, estimate_x, estimate_y, error, localized, degenerate, n_detecting, localized_steps,
+         error_sum, first) = self._team[copy].tolist()
+        localized_steps = int(localized_steps)
+        localized = bool(localized)
+        return {
+            "position": (x, y),
+            "scan": int(scan),
+            "rssi": _optional(rssi),
+            "detected": bool(int(flags) & 1),
+            "distance_est": _optional(distance),
+            "collided": bool(int(flags) & 2),
+            "components": dict(zip(REWARD_COMPONENTS, self._components[copy, agent].tolist())),
+            "source_position": (source_x, source_y),
+            "localized": localized,
+            "estimate": (estimate_x, estimate_y) if localized else None,
+            "error": _optional(error),
+            "degenerate": bool(degenerate),
+            "n_detecting": int(n_detecting),
+            # docs/model.md §4: the rate (1/T) Σ I(t), the mean error over the localized steps so far
+            "episode_localization_rate": localized_steps / self.max_steps,
+            "episode_mean_error": error_sum / localized_steps if localized_steps else None,
+            "first_localized_step": None if first == NO_STEP else int(first),
+        }
+
+    def copy_infos(self, copy: int, agents: list[str]) -> dict[str, dict[str, Any]]:
+        """``{agent name: info}`` of one copy, as the ParallelEnv returns them."""
+        return {name: self.uav_info(copy, i) for i, name in enumerate(agents)}
+
+    def slot_infos(self) -> list[SlotInfo]:
+        """One :class:`SlotInfo` per slot (copy-major, as the vector env's slots)."""
+        new = dict.__new__
+        infos = []
+        n_copies, n_uavs = self._uav.shape[:2]
+        for copy in range(n_copies):
+            for agent in range(n_uavs):
+                info = new(SlotInfo)
+                info._source, info._where = self, (copy, agent)
+                infos.append(info)
+        return infos
+
+
+class SlotInfo(dict):
+    """A vector env slot's info dict that reads itself from its step's :class:`StepInfos` on first use.
+
+    SB3 touches every slot's info each step (``info.get("episode")``), but reads the env's keys only where
+    an episode ended; building all the dicts of 256 copies would cost more than the batched step itself.
+    It behaves as the dict :meth:`StepInfos.uav_info` returns (every read, write, copy or pickle fills it
+    first); a ``get`` of a key the env never sets answers without filling.
+    """
+
+    __slots__ = ("_source", "_where")
+
+    def __init__(self, source: StepInfos, copy: int, agent: int):
+        super().__init__()
+        self._source: StepInfos | None = source
+        self._where = (copy, agent)
+
+    def _fill(self) -> None:
+        if self._source is not None:
+            source, self._source = self._source, None
+            own = dict(self)
+            dict.clear(self)
+            dict.update(self, source.uav_info(*self._where))
+            dict.update(self, own)
+
+    def get(self, key, default=None):
+        if self._source is not None and key not in INFO_KEYS and not dict.__contains__(self, key):
+            return default
+        self._fill()
+        return dict.get(self, key, default)
+
+    def _filled(name: str):  # noqa: N805 (a decorator factory used in the class body)
+        method = getattr(dict, name)
+
+        def filled(self, *args, **kwargs):
+            self._fill()
+            return method(self, *args, **kwargs)
+
+        filled.__name__ = name
+        return filled
+
+    for _name in ("__getitem__", "__contains__", "__iter__", "__len__", "__eq__", "__ne__", "__repr__", "keys",
+                  "values", "items", "pop", "popitem", "setdefault", "update", "__delitem__", "__or__", "__ior__"):
+        locals()[_name] = _filled(_name)
+    del _name, _filled
+
+    def __setitem__(self, key, value) -> None:
+        if self._source is not None and key not in INFO_KEYS:
+            dict.__setitem__(self, key, value)  # kept over the env's keys when it fills
+            return
+        self._fill()
+        dict.__setitem__(self, key, value)
+
+    def copy(self) -> dict:
+        self._fill()
+        return dict(dict.items(self))
+
+    __copy__ = copy
+
+    def __reduce__(self):
+        return dict, (self.copy(),)
+
+    __hash__ = None

@@ -1,0 +1,409 @@
+"""The radiation-search world as arrays over copies: N copies of the city × m UAVs (docs/model.md §1-7).
+
+One world model serves every view of the environment: the PettingZoo ``ParallelEnv``
+(``envs.radiation_search``) is the N = 1 view, and the SB3 vector env of ``envs.vec_env`` steps N copies
+through one :meth:`World.step` call. Reset, move, sense, reward, observe and trilaterate are array
+operations over all copies (the pure functions of ``sensing``, ``rewards``, ``observation`` and
+``geometry``, which take any leading shape); a copy's numbers do not depend on how many copies share the
+arrays, so every view gives the same episodes for the same seeds.
+
+Two things are not arrays over copies, each for a reason:
+
+* **Random draws.** Every copy owns a ``numpy.random.Generator`` (``rngs[c]``), seeded as
+  ``ParallelEnv.reset(seed=...)`` seeds its own, and draws from it exactly what the single env draws, in
+  the same order: the start cells and the source at reset, and on noisy scenarios one heading per step for
+  the walking source and one shadowing draw per covering beam (one generator call per copy). This keeps
+  each copy's stream the stream of a lone env, so the two vector backends agree bit for bit on every
+  preset, ``hard`` included.
+* **The safety rule**, eqs. (8)-(10), is sequential in agent order (a UAV is checked against the UAVs
+  already moved this step): it runs agent by agent, each over all copies at once. m is a team, not a batch.
+
+The sensing table ST is a picture aid (``track_sensing_table``, off for training): its per-scan window
+update loops over the UAVs that scanned.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from envs.city import area_slices, generate_city
+from envs.config import RadiationSearchConfig
+from envs.contract import N_HEADINGS, OBS_SIZE
+from envs.geometry import HEADING_ARRAY, HEADING_COS, HEADING_SIN, SectorMasks, trilaterate_batch
+from envs.observation import scan_memory_features, uav_observations, update_scan_traces
+from envs.radio import RadioModel
+from envs.rewards import (
+    REWARD_COMPONENTS,
+    approach_potential,
+    key_area_centres,
+    potential_shaping,
+    reward_components,
+    reward_total,
+)
+from envs.sensing import beam_covers, scan_readings
+
+EMPTY = 0
+OBSTACLE = -1
+SIGNAL = 5
+"""Sensing-table value of the cells on a detecting sector's arc (docs/model.md §3); scanned cells hold 1."""
+NO_STEP = -1
+"""``first_localized_step`` of a copy that has not localized yet."""
+
+
+@dataclass
+class StepResult:
+    """What one :meth:`World.step` returns besides the new state: arrays over (copies, UAVs) or copies."""
+
+    rewards: np.ndarray
+    """(N, m) float64, the sum of the reward terms (``World.components``)."""
+    truncated: np.ndarray
+    """(N,) bool: the copy reached T this step."""
+
+
+class World:
+    """N copies of the radiation-search model (docs/model.md §1-7), their state as arrays.
+
+    :param config: the scenario, one for all copies (one city: the obstacle grid is shared).
+    :param n_copies: N.
+
+    State, per copy and UAV (float64 unless said): ``x``, ``y`` (N, m) positions; ``scan`` (N, m) int, the
+    last scan action; ``detected``, ``ever_detected``, ``collided`` (N, m) bool; ``rssi`` and
+    ``distance_estimate`` (N, m), NaN while undefined; ``estimate_x``, ``estimate_y`` (N, m), the UAVs'
+    (x_v, y_v); ``scan_traces`` (N, m, 8); ``components`` (N, m, 7) the last reward terms; per copy:
+    ``source`` (N, 2), ``source_area`` (N, 4), ``t`` (N,) int, ``n_detecting`` (N,) int, ``localized``,
+    ``degenerate`` (N,) bool, ``team_estimate`` (N, 2) and ``error`` (N,), NaN while not localized, and the
+    episode counters ``localized_steps``, ``error_sum`` and ``first_localized_step`` (``NO_STEP`` until it
+    localizes).
+    """
+
+    def __init__(self, config: RadiationSearchConfig, n_copies: int = 1):
+        if not isinstance(n_copies, (int, np.integer)) or isinstance(n_copies, bool) or n_copies < 1:
+            raise ValueError(f"n_copies={n_copies!r} is invalid: an integer >= 1")
+        self.config = config
+        self.n_copies = n = int(n_copies)
+        self.n_uavs = m = config.n_uavs
+        self.radio = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent,
+                                config.d_max)
+        self.obstacles = generate_city(config)
+        self.obstacles.setflags(write=False)
+        self.start_cells = self._free_cells(config.patrol_zone)
+        if len(self.start_cells) < m:
+            raise ValueError(f"RadiationSearchConfig.n_uavs={m} is invalid: the patrol zone has only "
+                             f"{len(self.start_cells)} free cells; allowed is n_uavs <= {len(self.start_cells)}")
+        self.key_centres = key_area_centres(config.key_areas)
+        areas = np.asarray(config.key_areas, dtype=np.float64)
+        self._areas = areas
+        sizes = (areas[:, 2] - areas[:, 0]) * (areas[:, 3] - areas[:, 1])
+        self._area_probabilities = sizes / sizes.sum()
+        self._bounds = ((0.0, 0.0), (float(config.map_width), float(config.map_height)))
+        self._sectors = SectorMasks(config.d_max, config.beam_half_angle) if config.track_sensing_table else None
+        self._sector_u8 = None if self._sectors is None else self._sectors.masks.astype(np.uint8)
+        self.rngs: list[np.random.Generator] = []
+        self.rng_seeds: list[int] = []
+        """The seed behind each copy's generator (``gymnasium.utils.seeding.np_random``'s second value)."""
+        self.seed([None] * n)
+        self.sensing_tables = (np.zeros((n, *self.obstacles.shape), dtype=np.uint8)
+                               if config.track_sensing_table else None)
+        x0, y0, x1, y1 = config.key_areas[0]
+        self.source = np.tile([(x0 + x1) / 2.0, (y0 + y1) / 2.0], (n, 1))  # placeholder until reset() draws it
+        self.source_area = np.tile(areas[0], (n, 1))
+        self.x = np.full((n, m), 0.5)
+        self.y = np.full((n, m), 0.5)
+        self.scan = np.zeros((n, m), dtype=np.int64)
+        self.scan_traces = np.zeros((n, m, N_HEADINGS))
+        self.detected = np.zeros((n, m), dtype=bool)
+        self.ever_detected = np.zeros((n, m), dtype=bool)
+        self.collided = np.zeros((n, m), dtype=bool)
+        self.rssi = np.full((n, m), np.nan)
+        self.distance_estimate = np.full((n, m), np.nan)
+        self.estimate_x = np.full((n, m), 0.5)
+        self.estimate_y = np.full((n, m), 0.5)
+        self.components = np.zeros((n, m, len(REWARD_COMPONENTS)))
+        self.t = np.zeros(n, dtype=np.int64)
+        self.n_detecting = np.zeros(n, dtype=np.int64)
+        self.localized = np.zeros(n, dtype=bool)
+        self.degenerate = np.zeros(n, dtype=bool)
+        self.team_estimate = np.full((n, 2), np.nan)
+        self.error = np.full(n, np.nan)
+        self.localized_steps = np.zeros(n, dtype=np.int64)
+        self.error_sum = np.zeros(n)
+        self.first_localized_step = np.full(n, NO_STEP, dtype=np.int64)
+
+    # ------------------------------------------------------------------ seeding
+    def seed(self, seeds: Sequence[int | None], copies: Sequence[int] | None = None) -> None:
+        """Give copy ``copies[k]`` the generator ``gymnasium.utils.seeding.np_random(seeds[k])`` (as
+        ``ParallelEnv.reset(seed=...)`` does); ``copies`` defaults to all, in order."""
+        copies = range(self.n_copies) if copies is None else copies
+        for copy, seed in zip(copies, seeds, strict=True):
+            rng, used = seeding.np_random(seed)
+            if copy < len(self.rngs):
+                self.rngs[copy], self.rng_seeds[copy] = rng, used
+            else:
+                self.rngs.append(rng)
+                self.rng_seeds.append(used)
+
+    # -------------------------------------------------------------------- reset
+    def _free_cells(self, area) -> np.ndarray:
+        rows, cols = area_slices(area, self.config)
+        r, c = np.nonzero(~self.obstacles[rows, cols])
+        return np.stack([c + cols.start, r + rows.start], axis=1)
+
+    def reset(self, copies: Sequence[int] | np.ndarray | None = None, source_positions: np.ndarray | None = None,
+              uav_positions: np.ndarray | None = None) -> None:
+        """Start a new episode in ``copies`` (default: all).
+
+        Each copy draws from its own generator, as the single env does (docs/model.md §5): a key area
+        uniformly by area and a uniform point in it for the source, then m distinct free cells of the patrol
+        zone for the UAVs (at cell centres, redrawn until ``safe_distance`` apart). ``source_positions``
+        (k, 2) and ``uav_positions`` (k, m, 2), already checked by the caller, then replace the draws (which
+        still happen, so a seed gives the same stream with or without them).
+        """
+        cfg = self.config
+        copies = np.arange(self.n_copies) if copies is None else np.asarray(copies, dtype=np.int64)
+        k = len(copies)
+        if k == 0:
+            return
+        sources = np.empty((k, 2))
+        source_areas = np.empty((k, 4))
+        starts = np.empty((k, self.n_uavs, 2))
+        for row, copy in enumerate(copies):  # each copy's own generator, in the single env's order
+            rng = self.rngs[copy]
+            area = self._areas[rng.choice(len(self._areas), p=self._area_probabilities)]
+            source_areas[row] = area
+            sources[row] = (float(rng.uniform(area[0], area[2])), float(rng.uniform(area[1], area[3])))
+            picks = rng.choice(len(self.start_cells), size=self.n_uavs, replace=False)
+            if cfg.safe_distance > 1.0:  # distinct cells are >= 1 m apart; a larger D needs redraws
+                picks = self._spread_picks(picks, rng)
+            starts[row] = self.start_cells[picks] + 0.5
+        if source_positions is not None:
+            sources = np.asarray(source_positions, dtype=np.float64).reshape(k, 2)
+        if uav_positions is not None:
+            starts = np.asarray(uav_positions, dtype=np.float64).reshape(k, self.n_uavs, 2)
+        self.source[copies] = sources
+        self.source_area[copies] = source_areas
+        self.x[copies] = starts[..., 0]
+        self.y[copies] = starts[..., 1]
+        self.estimate_x[copies] = starts[..., 0]  # docs/model.md §6: the UAV's own position before any scan
+        self.estimate_y[copies] = starts[..., 1]
+        self.scan[copies] = 0
+        self.scan_traces[copies] = 0.0
+        for flags in (self.detected, self.ever_detected, self.collided):
+            flags[copies] = False
+        for undefined in (self.rssi, self.distance_estimate, self.team_estimate, self.error):
+            undefined[copies] = np.nan
+        self.components[copies] = 0.0
+        self.t[copies] = 0
+        self.n_detecting[copies] = 0
+        self.localized[copies] = False
+        self.degenerate[copies] = False
+        self.localized_steps[copies] = 0
+        self.error_sum[copies] = 0.0
+        self.first_localized_step[copies] = NO_STEP
+        if self.sensing_tables is not None:
+            self.sensing_tables[copies] = 0
+
+    def _spread_picks(self, picks: np.ndarray, rng: np.random.Generator, tries: int = 10_000) -> np.ndarray:
+        """Redraw start cells until every pair of UAVs is at least ``safe_distance`` apart (docs/model.md §5)."""
+        cells = self.start_cells
+        d2 = self.config.safe_distance ** 2
+        picks = picks.copy()
+        for _ in range(tries):
+            points = cells[picks].astype(np.float64)
+            gaps = ((points[:, None, :] - points[None, :, :]) ** 2).sum(-1)
+            np.fill_diagonal(gaps, np.inf)
+            close = np.flatnonzero((gaps < d2).any(axis=1))
+            if len(close) == 0:
+                return picks
+            picks[close[-1]] = rng.integers(len(cells))  # a duplicate cell counts as too close: redrawn too
+        raise ValueError(f"RadiationSearchConfig.safe_distance={self.config.safe_distance} is invalid for this "
+                         f"patrol zone: could not place n_uavs={self.config.n_uavs} UAVs that far apart")
+
+    # --------------------------------------------------------------------- step
+    def step(self, moves: np.ndarray, scans: np.ndarray) -> StepResult:
+        """Advance every copy by one step with the (N, m) integer ``moves`` and ``scans`` (checked by the caller).
+
+        The order is the model's (docs/model.md §2-7): the source walks, the UAVs move (eqs. 4, 8-10), scan
+        (eqs. 1, 11-14), the team trilaterates where |V_M| >= min_detecting (eq. 16, §4), the rewards are
+        paid (§7), the estimates (x_v, y_v) and the episode counters are updated.
+        """
+        cfg = self.config
+        if cfg.source_speed > 0:
+            self._move_source()
+        shaping = cfg.approach_shaping != 0
+        if shaping:
+            potentials_before = self._approach_potentials()
+        self._resolve_moves(moves)
+        self.scan = np.array(scans, dtype=np.int64)
+        if cfg.scan_memory > 0:
+            update_scan_traces(self.scan_traces, self.scan, cfg.scan_memory)
+        source_x, source_y = self.source[:, 0:1], self.source[:, 1:2]
+        covered = beam_covers(self.x, self.y, self.scan, source_x, source_y, cfg)
+        shadowing = self._draw_shadowing(covered) if cfg.shadowing_sigma_db > 0 else None
+        self.rssi, self.distance_estimate = scan_readings(self.x, self.y, covered, source_x, source_y, self.radio,
+                                                          cfg, self.obstacles, shadowing)
+        detected = ~np.isnan(self.distance_estimate)  # i in V_M(t), eq. (13)
+        n_detecting = detected.sum(axis=1)
+        localized = n_detecting >= cfg.min_detecting  # I(t), eq. (16)
+        approach = (potential_shaping(potentials_before, self._approach_potentials(), cfg.shaping_gamma)
+                    if shaping else 0.0)
+        self.components = reward_components(detected, self.detected, self.ever_detected, localized[:, None],
+                                            self.collided, self.distance_estimate, cfg, approach)
+        rewards = reward_total(self.components)
+        self.ever_detected |= detected
+        self._update_estimates(detected, localized)
+        self.detected = detected
+        self.n_detecting = n_detecting
+        if self.sensing_tables is not None:
+            self._update_sensing_tables(detected)
+        self.t += 1
+        self.localized = localized
+        self.localized_steps += localized
+        self.error_sum[localized] += self.error[localized]
+        first = localized & (self.first_localized_step == NO_STEP)
+        self.first_localized_step[first] = self.t[first]
+        return StepResult(rewards=rewards, truncated=self.t >= cfg.max_steps)
+
+    def _move_source(self) -> None:
+        """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5)."""
+        headings = np.array([rng.uniform(0.0, 2.0 * math.pi) for rng in self.rngs])
+        x0, y0, x1, y1 = self.source_area.T
+        x = self.source[:, 0] + self.config.source_speed * np.cos(headings)
+        y = self.source[:, 1] + self.config.source_speed * np.sin(headings)
+        x = np.where(x < x0, 2 * x0 - x, np.where(x > x1, 2 * x1 - x, x))
+        y = np.where(y < y0, 2 * y0 - y, np.where(y > y1, 2 * y1 - y, y))
+        self.source = np.stack([np.minimum(np.maximum(x, x0), x1), np.minimum(np.maximum(y, y0), y1)], axis=1)
+
+    def _draw_shadowing(self, covered: np.ndarray) -> np.ndarray:
+        """N(0, σ²) dB for every covering beam, drawn from its copy's generator in agent order (docs/model.md §2)."""
+        shadowing = np.zeros(covered.shape)
+        sigma = self.config.shadowing_sigma_db
+        counts = covered.sum(axis=1)
+        for copy in np.flatnonzero(counts):
+            shadowing[copy, covered[copy]] = self.rngs[copy].normal(0.0, sigma, size=int(counts[copy]))
+        return shadowing
+
+    def _resolve_moves(self, moves: np.ndarray) -> None:
+        """Kinematics, eq. (4), and the safety rule, eqs. (8)-(10), in agent order (docs/model.md §3).
+
+        A move is blocked when it leaves the map, enters an obstacle or another UAV's cell, or comes closer
+        than D to a UAV (checked against the positions already resolved this step). Where no UAV's target is
+        near another UAV's position or target (the common case), the order cannot matter and every UAV of
+        those copies is resolved at once; the copies left go through the rule agent by agent.
+        """
+        cfg = self.config
+        width, height = cfg.map_width, cfg.map_height
+        d2 = cfg.safe_distance ** 2
+        xs, ys = self.x, self.y
+        moves = np.asarray(moves, dtype=np.int64)
+        moving = moves != 0
+        heading = np.maximum(moves, 1) - 1
+        nx = np.where(moving, xs + cfg.speed * HEADING_COS[heading], xs)
+        ny = np.where(moving, ys + cfg.speed * HEADING_SIN[heading], ys)
+        outside = ~((0.0 <= nx) & (nx < width) & (0.0 <= ny) & (ny < height))  # eq. (10)
+        col = np.minimum(np.maximum(nx, 0), width - 1).astype(np.int64)
+        row = np.minimum(np.maximum(ny, 0), height - 1).astype(np.int64)
+        static = moving & (outside | self.obstacles[row, col])
+        cell_x, cell_y = xs.astype(np.int64), ys.astype(np.int64)
+        others = ~np.eye(self.n_uavs, dtype=bool)
+
+        def near(px, py, pcol, prow):  # (N, m, m): target of i against point j
+            return ((((nx[:, :, None] - px[:, None, :]) ** 2 + (ny[:, :, None] - py[:, None, :]) ** 2) < d2)
+                    | ((col[:, :, None] == pcol[:, None, :]) & (row[:, :, None] == prow[:, None, :])))
+
+        interacting = ((near(xs, ys, cell_x, cell_y) | near(nx, ny, col, row)) & others
+                       & moving[:, :, None]).any(axis=(1, 2))
+        go = moving & ~static
+        self.collided = static.copy()
+        free = ~interacting
+        xs[free] = np.where(go[free], nx[free], xs[free])
+        ys[free] = np.where(go[free], ny[free], ys[free])
+        for copy in np.flatnonzero(interacting):  # UAVs close together: the rule in agent order
+            for i in range(self.n_uavs):
+                if not moving[copy, i]:
+                    continue
+                blocked = bool(static[copy, i])
+                if not blocked:
+                    other = others[i]
+                    blocked = bool(((cell_x[copy, other] == col[copy, i]) & (cell_y[copy, other] == row[copy, i])).any()
+                                   or (((nx[copy, i] - xs[copy, other]) ** 2
+                                        + (ny[copy, i] - ys[copy, other]) ** 2) < d2).any())
+                self.collided[copy, i] = blocked
+                if not blocked:
+                    xs[copy, i], ys[copy, i] = nx[copy, i], ny[copy, i]
+                    cell_x[copy, i], cell_y[copy, i] = col[copy, i], row[copy, i]
+
+    def _approach_potentials(self) -> np.ndarray:
+        """Φ of every UAV for the approach shaping (docs/model.md §7.2)."""
+        cfg = self.config
+        return approach_potential(self.x, self.y, self.key_centres, cfg.approach_shaping, cfg.d_max)
+
+    def _update_estimates(self, detected: np.ndarray, localized: np.ndarray) -> None:
+        """Trilaterate where the team localizes (§4), then every UAV's (x_v, y_v) of its most recent effective
+        scan (docs/model.md §6): the team's estimate where it localized, else a detecting UAV's own
+        ``p + d̂·[cos ψ, sin ψ]``; kept inside the map."""
+        cfg = self.config
+        self.team_estimate = np.full((self.n_copies, 2), np.nan)
+        self.error = np.full(self.n_copies, np.nan)
+        self.degenerate = np.zeros(self.n_copies, dtype=bool)
+        heading = np.maximum(self.scan, 1) - 1
+        ranged = np.nan_to_num(self.distance_estimate)
+        ex = np.where(detected, self.x + ranged * np.cos(HEADING_ARRAY[heading]), self.estimate_x)
+        ey = np.where(detected, self.y + ranged * np.sin(HEADING_ARRAY[heading]), self.estimate_y)
+        if localized.any():
+            team = np.flatnonzero(localized)
+            result = trilaterate_batch(np.stack([self.x[team], self.y[team]], axis=-1), ranged[team], detected[team],
+                                       cfg.gauss_newton_steps, cfg.degenerate_condition, bounds=self._bounds)
+            self.team_estimate[team] = result.estimate
+            self.degenerate[team] = result.degenerate
+            self.error[team] = np.hypot(result.estimate[:, 0] - self.source[team, 0],
+                                        result.estimate[:, 1] - self.source[team, 1])
+            ex[team] = result.estimate[:, 0:1]
+            ey[team] = result.estimate[:, 1:2]
+        self.estimate_x = np.minimum(np.maximum(ex, 0.0), float(cfg.map_width))
+        self.estimate_y = np.minimum(np.maximum(ey, 0.0), float(cfg.map_height))
+
+    def _update_sensing_tables(self, detected: np.ndarray) -> None:
+        """ST: active sectors become >= 1; a detecting sector's arc at d̂ ± 10 m becomes 5 (docs/model.md §3)."""
+        cfg = self.config
+        sectors = self._sectors
+        for copy, i in zip(*np.nonzero(self.scan)):
+            scan = int(self.scan[copy, i])
+            rows, cols, mrows, mcols = sectors.window(int(self.x[copy, i]), int(self.y[copy, i]), cfg.map_width,
+                                                      cfg.map_height)
+            view = self.sensing_tables[copy][rows, cols]
+            np.maximum(view, self._sector_u8[scan - 1][mrows, mcols], out=view)
+            if detected[copy, i]:
+                arc = np.abs(sectors.distance[mrows, mcols] - self.distance_estimate[copy, i]) <= cfg.arc_halfwidth
+                arc &= sectors.masks[scan - 1][mrows, mcols]
+                view[arc] = SIGNAL
+
+    # ---------------------------------------------------------------- observing
+    def observations(self) -> np.ndarray:
+        """(N, m, observation_size) float32: every UAV's observation (docs/model.md §6), the scan memory last."""
+        cfg = self.config
+        paper = uav_observations(self.x, self.y, self.scan, self.detected, self.distance_estimate, self.estimate_x,
+                                 self.estimate_y, self.t[:, None], self.n_detecting[:, None], cfg)
+        if cfg.scan_memory <= 0:
+            return paper
+        observations = np.empty((self.n_copies, self.n_uavs, cfg.observation_size), dtype=np.float32)
+        observations[..., :OBS_SIZE] = paper
+        observations[..., OBS_SIZE:] = scan_memory_features(self.scan_traces, self.scan)
+        return observations
+
+    def position_table(self, copy: int) -> np.ndarray:
+        """PT of one copy (int16): 0 free, −1 obstacle, i + 1 the cell of UAV i (docs/model.md §1)."""
+        table = np.where(self.obstacles, OBSTACLE, EMPTY).astype(np.int16)
+        table[self.y[copy].astype(np.int64), self.x[copy].astype(np.int64)] = np.arange(1, self.n_uavs + 1)
+        return table
+
+    def radiation_table(self, copy: int) -> np.ndarray:
+        """RT of one copy (float32 dBm): eq. (1) at every cell centre for its source now."""
+        cfg = self.config
+        xs = np.arange(cfg.map_width, dtype=np.float32) + 0.5 - np.float32(self.source[copy, 0])
+        ys = np.arange(cfg.map_height, dtype=np.float32) + 0.5 - np.float32(self.source[copy, 1])
+        return self.radio.table(np.hypot(xs[None, :], ys[:, None]))
