@@ -98,11 +98,12 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
     dx, dy = x1 - x0, y1 - y0
     n = np.maximum(np.ceil(np.hypot(dx, dy) * LINE_OF_SIGHT_SAMPLES_PER_M).astype(np.int64), 1) + 1
     order = np.argsort(n, kind="stable")
+    sorted_n = n[order]
     start = 0
     while start < len(order):  # chunks of segments of similar length, so that padding stays small
-        stop = start + 1
-        while stop < len(order) and (stop + 1 - start) * n[order[stop]] <= _LINE_OF_SIGHT_CHUNK:
-            stop += 1
+        # the padded size (stop − start) · n of the longest grows with stop: take the longest run that fits
+        padded = np.arange(1, len(order) - start + 1) * sorted_n[start:]
+        stop = start + max(int(np.searchsorted(padded, _LINE_OF_SIGHT_CHUNK, side="right")), 1)
         rows_of = order[start:stop]
         lengths = n[rows_of]
         width_k = int(lengths.max())
@@ -152,7 +153,7 @@ def _solve_least_squares(a: np.ndarray, b: np.ndarray, n_rows: np.ndarray):
     swap = norms[:, 1] > norms[:, 0]
     first = np.where(swap[:, None], a[..., 1], a[..., 0])
     second = np.where(swap[:, None], a[..., 0], a[..., 1])
-    r00 = np.maximum(norms, 0.0).max(axis=1)
+    r00 = norms.max(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         q0 = np.where(r00[:, None] > 0, first / r00[:, None], 0.0)
         r01 = np.sum(q0 * second, axis=1)

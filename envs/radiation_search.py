@@ -42,15 +42,84 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from envs.config import RadiationSearchConfig, make_config
 from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS
 from envs.infos import StepInfos
-from envs.world import EMPTY, OBSTACLE, SIGNAL, World
+from envs.world import NO_STEP, World
 
 RESET_OPTIONS = ("uav_positions", "source_position")
-SCANNED = 1
-__all__ = ["EMPTY", "OBSTACLE", "RESET_OPTIONS", "SCANNED", "SIGNAL", "RadiationSearchEnv", "env", "parallel_env",
-           "raw_env"]
 
 
-class RadiationSearchEnv(ParallelEnv):
+class WorldCopyView:
+    """One copy of a :class:`envs.world.World` under the ParallelEnv's attribute names, read-only: the tables,
+    positions, clock and infos of copy ``copy``. The ParallelEnv is this view of its own one-copy world; the
+    batched vector env gives one per copy for ``get_attr`` and rendering."""
+
+    world: World
+    possible_agents: list[str]
+
+    def _init_view(self, world: World, copy: int) -> None:
+        self.world, self._copy = world, copy
+        self.radio, self.obstacles = world.radio, world.obstacles
+        self._radiation_table: np.ndarray | None = None
+        self._radiation_source: tuple[float, float] | None = None
+
+    @property
+    def position_table(self) -> np.ndarray:
+        """PT (int16, read-only): 0 free, −1 obstacle, i + 1 the cell of UAV i (docs/model.md §1)."""
+        table = self.world.position_table(self._copy)
+        table.setflags(write=False)
+        return table
+
+    @property
+    def sensing_table(self) -> np.ndarray:
+        """ST (uint8, read-only view): 0 never scanned, 1 scanned, 5 source signal there (docs/model.md §1, 3)."""
+        if self.world.sensing_tables is None:
+            view = np.zeros(self.obstacles.shape, dtype=np.uint8)
+        else:
+            view = self.world.sensing_tables[self._copy].view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def radiation_table(self) -> np.ndarray:
+        """RT (float32 dBm, read-only): eq. (1) at every cell centre; computed on first read after the source moved."""
+        if self._radiation_table is None or self._radiation_source != self.source_position:
+            self._radiation_table = self.world.radiation_table(self._copy)
+            self._radiation_table.setflags(write=False)
+            self._radiation_source = self.source_position
+        return self._radiation_table
+
+    @property
+    def source_position(self) -> tuple[float, float]:
+        x, y = self.world.source[self._copy].tolist()
+        return x, y
+
+    @property
+    def uav_positions(self) -> np.ndarray:
+        """(m, 2) float array of the UAVs' continuous positions (x, y)."""
+        return np.stack([self.world.x[self._copy], self.world.y[self._copy]], axis=1)
+
+    @property
+    def time_step(self) -> int:
+        return int(self.world.t[self._copy])
+
+    @property
+    def localization_rate(self) -> float:
+        """(1/T) Σ_t I(t) over the steps taken so far in this episode (docs/model.md §4)."""
+        return int(self.world.localized_steps[self._copy]) / self.world.config.max_steps
+
+    @property
+    def first_localized_step(self) -> int | None:
+        step = int(self.world.first_localized_step[self._copy])
+        return None if step == NO_STEP else step
+
+    def state(self) -> np.ndarray:
+        """Global state for centralized critics: all local observations concatenated (docs/model.md §6)."""
+        return self.world.observations()[self._copy].reshape(-1)
+
+    def _infos(self) -> dict[str, dict[str, Any]]:
+        return StepInfos(self.world, np.array([self._copy])).copy_infos(0, self.possible_agents)
+
+
+class RadiationSearchEnv(WorldCopyView, ParallelEnv):
     """Multi-UAV search and trilateration of a radio source in a city (PettingZoo ParallelEnv).
 
     :param render_mode: ``None``, ``"rgb_array"`` (a Figure 5-style frame) or ``"human"``.
@@ -81,15 +150,9 @@ class RadiationSearchEnv(ParallelEnv):
         self._action_spaces = {a: spaces.MultiDiscrete(list(ACTION_NVEC)) for a in self.possible_agents}
         self.state_space = spaces.Box(0.0, 1.0, (config.observation_size * m,), np.float32)
 
-        self.world = World(config, n_copies=1)
-        self.radio = self.world.radio
-        self.obstacles = self.world.obstacles
-        self._key_centres = self.world.key_centres
-        self._radiation_table: np.ndarray | None = None
-        self._radiation_source: tuple[float, float] | None = None
+        self._init_view(World(config, n_copies=1), 0)
         self._renderer = None
         self._trajectories: list[list[tuple[float, float]]] = [[] for _ in range(m)]
-        self._step_infos = StepInfos(self.world)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -113,52 +176,8 @@ class RadiationSearchEnv(ParallelEnv):
         return self.world.rng_seeds[0]
 
     @property
-    def position_table(self) -> np.ndarray:
-        """PT (int16, read-only): 0 free, −1 obstacle, i + 1 the cell of UAV i (docs/model.md §1)."""
-        table = self.world.position_table(0)
-        table.setflags(write=False)
-        return table
-
-    @property
-    def sensing_table(self) -> np.ndarray:
-        """ST (uint8, read-only view): 0 never scanned, 1 scanned, 5 source signal there (docs/model.md §1, 3)."""
-        if self.world.sensing_tables is None:
-            view = np.zeros(self.obstacles.shape, dtype=np.uint8)
-        else:
-            view = self.world.sensing_tables[0].view()
-        view.setflags(write=False)
-        return view
-
-    @property
-    def radiation_table(self) -> np.ndarray:
-        """RT (float32 dBm, read-only): eq. (1) at every cell centre; computed on first read after the source moved."""
-        if self._radiation_table is None or self._radiation_source != self.source_position:
-            self._radiation_table = self.world.radiation_table(0)
-            self._radiation_table.setflags(write=False)
-            self._radiation_source = self.source_position
-        return self._radiation_table
-
-    @property
-    def source_position(self) -> tuple[float, float]:
-        x, y = self.world.source[0].tolist()
-        return x, y
-
-    @property
-    def uav_positions(self) -> np.ndarray:
-        """(m, 2) float array of the UAVs' continuous positions (x, y)."""
-        return np.stack([self.world.x[0], self.world.y[0]], axis=1)
-
-    @property
     def trajectories(self) -> list[list[tuple[float, float]]]:
         return self._trajectories
-
-    @property
-    def time_step(self) -> int:
-        return int(self.world.t[0])
-
-    def state(self) -> np.ndarray:
-        """Global state for centralized critics: all local observations concatenated (docs/model.md §6)."""
-        return self.world.observations()[0].reshape(-1)
 
     # ---------------------------------------------------------------- episode
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -190,7 +209,6 @@ class RadiationSearchEnv(ParallelEnv):
                          uav_positions=None if uavs is None else np.array([uavs]))
         self._trajectories = [[(x, y)] for x, y in zip(self.world.x[0].tolist(), self.world.y[0].tolist())]
         self._radiation_table = None
-        self._step_infos = StepInfos(self.world)
         observations = self._observations()
         infos = self._infos()
         if self.render_mode == "human":
@@ -256,7 +274,6 @@ class RadiationSearchEnv(ParallelEnv):
         result = self.world.step(parsed[None, :, 0], parsed[None, :, 1])
         for trajectory, x, y in zip(self._trajectories, self.world.x[0].tolist(), self.world.y[0].tolist()):
             trajectory.append((x, y))
-        self._step_infos = StepInfos(self.world)
         observations = self._observations()
         infos = self._infos()
         rewards = dict(zip(self.agents, result.rewards[0].tolist()))
@@ -273,18 +290,6 @@ class RadiationSearchEnv(ParallelEnv):
     def _observations(self) -> dict[str, np.ndarray]:
         obs = self.world.observations()[0]
         return {agent: obs[i] for i, agent in enumerate(self.possible_agents)}
-
-    def _infos(self) -> dict[str, dict[str, Any]]:
-        return self._step_infos.copy_infos(0, self.possible_agents)
-
-    @property
-    def localization_rate(self) -> float:
-        """(1/T) Σ_t I(t) over the steps taken so far in this episode (docs/model.md §4)."""
-        return int(self.world.localized_steps[0]) / self.config.max_steps
-
-    @property
-    def first_localized_step(self) -> int | None:
-        return self._step_infos.first_localized_step[0]
 
     # -------------------------------------------------------------- render
     def render(self):

@@ -29,7 +29,7 @@ def received_power(distance: float | np.ndarray, transmit_power_dbm: float, freq
     return transmit_power_dbm - (20.0 * math.log10(max(float(distance), 1.0)) + constant)
 
 
-def rssi_to_distance(rssi_dbm: float, reference_power_dbm: float, path_loss_exponent: float) -> float:
+def rssi_to_distance(rssi_dbm: float | np.ndarray, reference_power_dbm: float, path_loss_exponent: float):
     """RSSI ranging, eq. (11): ``d̂ = 10^((P0 − RSSI) / (10 n))`` with ``P0 = Pr(1 m)``."""
     return 10.0 ** ((reference_power_dbm - rssi_dbm) / (10.0 * path_loss_exponent))
 
@@ -53,17 +53,13 @@ class RadioModel:
         return self.transmit_power_dbm - (20.0 * math.log10(max(distance, 1.0)) + self._constant)
 
     def powers_at(self, distances: np.ndarray) -> np.ndarray:
-        """Eq. (1) for an array of distances, float64, in the same operation order as :meth:`power_at`."""
-        return self.transmit_power_dbm - (20.0 * np.log10(np.maximum(distances, 1.0)) + self._constant)
+        """Eq. (1) for an array of distances, float64 (:func:`received_power`)."""
+        return received_power(distances, self.transmit_power_dbm, self.frequency_hz)
 
     def table(self, distances: np.ndarray) -> np.ndarray:
         """Eq. (1) for an array of distances, as float32 (the RT table)."""
-        return received_power(distances, self.transmit_power_dbm, self.frequency_hz).astype(np.float32)
+        return self.powers_at(distances).astype(np.float32)
 
-    def distance_from_rssi(self, rssi: float) -> float:
-        """Eq. (11)."""
+    def distance_from_rssi(self, rssi: float | np.ndarray) -> float | np.ndarray:
+        """Eq. (11), for one reading or an array of them."""
         return rssi_to_distance(rssi, self.reference_power, self.path_loss_exponent)
-
-    def distances_from_rssi(self, rssi: np.ndarray) -> np.ndarray:
-        """Eq. (11) for an array of readings."""
-        return np.power(10.0, (self.reference_power - rssi) / (10.0 * self.path_loss_exponent))

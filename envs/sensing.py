@@ -49,5 +49,5 @@ def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, sou
     detected = np.zeros(uav_x.shape, dtype=bool)
     detected[covered] = power > radio.threshold
     distance = np.full(uav_x.shape, np.nan)
-    distance[detected] = radio.distances_from_rssi(rssi[detected])
+    distance[detected] = radio.distance_from_rssi(rssi[detected])
     return rssi, distance

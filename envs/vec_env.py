@@ -61,7 +61,7 @@ from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
 from envs.contract import ACTION_NVEC
 from envs.infos import StepInfos
-from envs.radiation_search import RadiationSearchEnv
+from envs.radiation_search import RadiationSearchEnv, WorldCopyView
 from envs.world import World
 
 BACKENDS = ("batched", "supersuit")
@@ -284,14 +284,14 @@ class RadiationSearchVecEnv(_SlotLayout, VecEnv):
         self.venv.close()
 
 
-class _CopyView:
+class _CopyView(WorldCopyView):
     """Read-only attributes of one copy of a :class:`BatchedVecEnv`'s world, for ``get_attr`` and rendering:
     the ParallelEnv's names (``uav_positions``, ``source_position``, ``sensing_table``, ...)."""
 
     def __init__(self, venv: BatchedVecEnv, copy: int):
-        self._venv, self._copy = venv, copy
-        world = venv.world
-        self.config, self.obstacles, self.radio = world.config, world.obstacles, world.radio
+        self._init_view(venv.world, copy)
+        self._venv = venv
+        self.config = venv.world.config
         self.possible_agents = venv.possible_agents
         self.agents = venv.possible_agents
         self.agent_name_mapping = {name: i for i, name in enumerate(venv.possible_agents)}
@@ -299,47 +299,8 @@ class _CopyView:
         self.render_mode = venv.render_mode
 
     @property
-    def uav_positions(self) -> np.ndarray:
-        world = self._venv.world
-        return np.stack([world.x[self._copy], world.y[self._copy]], axis=1)
-
-    @property
-    def source_position(self) -> tuple[float, float]:
-        x, y = self._venv.world.source[self._copy].tolist()
-        return x, y
-
-    @property
-    def time_step(self) -> int:
-        return int(self._venv.world.t[self._copy])
-
-    @property
-    def sensing_table(self) -> np.ndarray:
-        tables = self._venv.world.sensing_tables
-        view = np.zeros(self.obstacles.shape, dtype=np.uint8) if tables is None else tables[self._copy].view()
-        view.setflags(write=False)
-        return view
-
-    @property
-    def position_table(self) -> np.ndarray:
-        return self._venv.world.position_table(self._copy)
-
-    @property
-    def radiation_table(self) -> np.ndarray:
-        return self._venv.world.radiation_table(self._copy)
-
-    @property
-    def localization_rate(self) -> float:
-        return int(self._venv.world.localized_steps[self._copy]) / self.config.max_steps
-
-    @property
     def trajectories(self) -> list[list[tuple[float, float]]]:
         return self._venv.trajectories(self._copy)
-
-    def state(self) -> np.ndarray:
-        return self._venv.world.observations()[self._copy].reshape(-1)
-
-    def _infos(self) -> dict[str, dict[str, Any]]:
-        return StepInfos(self._venv.world, np.array([self._copy])).copy_infos(0, self.possible_agents)
 
 
 class BatchedVecEnv(_SlotLayout, VecEnv):
@@ -366,7 +327,8 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         self._trajectories: list[list[tuple[float, float]]] | None = [] if render_mode is not None else None
         self._renderer = None
 
-    def _slot_infos(self, copies: np.ndarray) -> list:
+    def _slot_infos(self, copies: np.ndarray | None = None) -> list:
+        """One self-filling info dict per slot of ``copies`` (default: all), copy-major."""
         return StepInfos(self.world, copies).slot_infos()
 
     def reset(self):
@@ -374,8 +336,8 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         if seeds is not None:
             self.world.seed(seeds)
         self.world.reset()
-        self._record_trajectory(reset=True)
-        self.reset_infos = self._slot_infos(np.arange(self.n_copies))
+        self._restart_trajectories()
+        self.reset_infos = self._slot_infos()
         return self.world.observations().reshape(self.num_envs, -1)
 
     # ------------------------------------------------------------------- step
@@ -395,41 +357,42 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
             raise RuntimeError("step_wait() called without step_async(actions)")
         actions, self._actions = self._actions, None
         result = self.world.step(actions[..., 0], actions[..., 1])
-        self._record_trajectory()
+        self._extend_trajectories()
         observations = self.world.observations().reshape(self.num_envs, -1)
-        infos = self._slot_infos(np.arange(self.n_copies))
+        infos = self._slot_infos()
         dones = np.repeat(result.truncated, self.n_uavs)
         finished = np.flatnonzero(result.truncated)
         if len(finished):
-            final = observations
             for slot in np.flatnonzero(dones):
-                infos[slot]["terminal_observation"] = final[slot]
+                infos[slot]["terminal_observation"] = observations[slot]
                 infos[slot]["TimeLimit.truncated"] = True
             self.world.reset(finished)
-            self._record_trajectory(reset=True)
+            if finished[0] == 0:
+                self._restart_trajectories()
             observations = self.world.observations().reshape(self.num_envs, -1)
             reset_infos = self._slot_infos(finished)
+            m = self.n_uavs
             for row, copy in enumerate(finished):
-                for agent in range(self.n_uavs):
-                    self.reset_infos[copy * self.n_uavs + agent] = reset_infos[row * self.n_uavs + agent]
+                self.reset_infos[copy * m:(copy + 1) * m] = reset_infos[row * m:(row + 1) * m]
         return observations, result.rewards.reshape(-1).astype(np.float32), dones, infos
 
     # ------------------------------------------------------------ attributes
-    def _record_trajectory(self, reset: bool = False) -> None:
-        """Copy 0's trajectory, kept only with a render mode (the renderer draws it)."""
-        if self._trajectories is None:
-            return
-        points = list(zip(self.world.x[0].tolist(), self.world.y[0].tolist()))
-        if reset and self.world.t[0] == 0:
-            self._trajectories = [[point] for point in points]
-        else:
-            for trajectory, point in zip(self._trajectories, points):
+    def _restart_trajectories(self) -> None:
+        """Copy 0's trajectories from its start cells; kept only with a render mode (the renderer draws them)."""
+        if self._trajectories is not None:
+            self._trajectories = [[point] for point in zip(self.world.x[0].tolist(), self.world.y[0].tolist())]
+
+    def _extend_trajectories(self) -> None:
+        if self._trajectories is not None:
+            for trajectory, point in zip(self._trajectories, zip(self.world.x[0].tolist(), self.world.y[0].tolist())):
                 trajectory.append(point)
 
     def trajectories(self, copy: int) -> list[list[tuple[float, float]]]:
-        if copy == 0 and self._trajectories is not None:
-            return self._trajectories
-        return [[(float(x), float(y))] for x, y in zip(self.world.x[copy], self.world.y[copy])]
+        """Copy 0's trajectories (kept with a render mode, for the renderer); no other copy keeps them."""
+        if copy != 0 or self._trajectories is None:
+            raise AttributeError(f"trajectories of copy {copy} are not kept: the batched backend keeps copy 0's, "
+                                 "and only with a render_mode (make_vec_env(..., render_mode='rgb_array'))")
+        return self._trajectories
 
     def copy_view(self, copy: int) -> _CopyView:
         """Read-only ParallelEnv-style attributes of copy ``copy`` (``uav_positions``, ``source_position``, ...)."""

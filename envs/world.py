@@ -103,10 +103,10 @@ class World:
         self._bounds = ((0.0, 0.0), (float(config.map_width), float(config.map_height)))
         self._sectors = SectorMasks(config.d_max, config.beam_half_angle) if config.track_sensing_table else None
         self._sector_u8 = None if self._sectors is None else self._sectors.masks.astype(np.uint8)
-        self.rngs: list[np.random.Generator] = []
-        self.rng_seeds: list[int] = []
+        generators = [seeding.np_random(None) for _ in range(n)]
+        self.rngs: list[np.random.Generator] = [rng for rng, _ in generators]
+        self.rng_seeds: list[int] = [seed for _, seed in generators]
         """The seed behind each copy's generator (``gymnasium.utils.seeding.np_random``'s second value)."""
-        self.seed([None] * n)
         self.sensing_tables = (np.zeros((n, *self.obstacles.shape), dtype=np.uint8)
                                if config.track_sensing_table else None)
         x0, y0, x1, y1 = config.key_areas[0]
@@ -140,12 +140,7 @@ class World:
         ``ParallelEnv.reset(seed=...)`` does); ``copies`` defaults to all, in order."""
         copies = range(self.n_copies) if copies is None else copies
         for copy, seed in zip(copies, seeds, strict=True):
-            rng, used = seeding.np_random(seed)
-            if copy < len(self.rngs):
-                self.rngs[copy], self.rng_seeds[copy] = rng, used
-            else:
-                self.rngs.append(rng)
-                self.rng_seeds.append(used)
+            self.rngs[copy], self.rng_seeds[copy] = seeding.np_random(seed)
 
     # -------------------------------------------------------------------- reset
     def _free_cells(self, area) -> np.ndarray:
