@@ -90,7 +90,6 @@ def main(argv: list[str] | None = None) -> int:
                               "track_sensing_table": False}
                 env = envs.RadiationSearchEnv(**env_kwargs)
                 policy = model_policy(protocol.load_model(path), env, deterministic=args.mode == "greedy")
-                th.manual_seed(0)
                 label = f"{spec.name}:{Path(path).stem} ({args.mode})"
             row = diagnose(env, policy, args.episodes, args.seed)
             print(f"{label:<40}{row['localization_rate']:>7.3f}{row['first_detection_step']:>17.1f}"

@@ -206,31 +206,28 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | 
 
     import envs
     from envs.reference_policies import make_reference_policy
-    from sb3_murppo.common.evaluation import model_policy, run_episode
+    from sb3_murppo.common.evaluation import model_episodes, run_episode
 
     th.set_num_threads(1)
-    # SB3's predict builds torch Categoricals from normalized logits at every step; checking their
-    # arguments took about a third of a learned policy's step here, and changes no result.
+    # The team policies' greedy actions build torch Categoricals from normalized logits at every step;
+    # checking their arguments costs time and changes no result.
     th.distributions.Distribution.set_default_validate_args(False)
     cell, policy_name, path, mode, episodes = task
     base = model_env_kwargs(path) if path else {}
     env = envs.RadiationSearchEnv(**cell.env_kwargs(base))
+    seeds = [EPISODE_SEED + k for k in range(episodes)]
     if path is None:
         policy = make_reference_policy(policy_name, env, **({"seed": 0} if policy_name == "random" else {}))
+        rows = [run_episode(env, policy, seed=seed) for seed in seeds]
     else:
         model = load_model(path)
         if model.n_uavs != cell.n_uavs:
             return None  # a model has one network per UAV of its training team
-        policy = model_policy(model, env, deterministic=mode == "greedy")
-    # Sampled actions: the same draws whichever worker runs the task and whatever it ran before. Seeded
-    # after the model is built: SB3's load reseeds torch with the model's training seed, and a model this
-    # worker already loaded (the cache) is not loaded again.
-    th.manual_seed(EPISODE_SEED)
-    rows = []
-    for k in range(episodes):
-        row = run_episode(env, policy, seed=EPISODE_SEED + k)
+        # all episodes at once; sampled actions from each episode's own stream, so the draws do not
+        # depend on the worker or on what it ran before
+        rows = model_episodes(model, env.config, seeds, deterministic=mode == "greedy")
+    for row in rows:
         row.pop("uav_rewards")
-        rows.append(row)
     return rows
 
 

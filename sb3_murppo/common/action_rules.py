@@ -27,14 +27,16 @@ def categorical_entropy(log_probs: th.Tensor) -> th.Tensor:
     return -(log_probs.exp() * log_probs).sum(dim=-1)
 
 
-def sample_categorical(log_probs: th.Tensor) -> th.Tensor:
+def sample_categorical(log_probs: th.Tensor, uniform: Optional[th.Tensor] = None) -> th.Tensor:  # noqa: UP045
     """One draw per row from normalized log-probabilities (..., K) by inverse-CDF sampling, int64 (...,).
 
-    ``index = #{k : CDF_k < u}`` with ``u ~ U[0, 1)`` from torch's generator; a zero-probability
+    ``index = #{k : CDF_k < u}`` with ``u ~ U[0, 1)`` from torch's generator, or the caller's ``uniform``
+    (..., 1) (the evaluation's per-episode streams, :mod:`sb3_murppo.common.evaluation`); a zero-probability
     category is never drawn, and the clamp guards a last CDF entry that rounds below u.
     """
     cdf = log_probs.exp().cumsum(dim=-1)
-    uniform = th.rand(log_probs.shape[:-1] + (1,), device=log_probs.device, dtype=cdf.dtype)
+    if uniform is None:
+        uniform = th.rand(log_probs.shape[:-1] + (1,), device=log_probs.device, dtype=cdf.dtype)
     return (cdf < uniform).sum(dim=-1).clamp_(max=log_probs.shape[-1] - 1)
 
 

@@ -1,8 +1,8 @@
-"""Team evaluation: the one episode loop for trained models and reference policies (docs/model.md §4).
+"""Team evaluation: the episode loops for trained models and reference policies (docs/model.md §4).
 
-Every score in the package comes from :func:`run_episode` on a plain ParallelEnv (one
-copy): ``enjoy.py``, the training-time evaluation, the comparison and the evaluation
-protocol (:mod:`sb3_murppo.protocol`) report the same per-episode fields with the same names:
+Every score in the package comes from this module: ``enjoy.py``, the training-time evaluation, the
+comparison and the evaluation protocol (:mod:`sb3_murppo.protocol`) report the same per-episode fields
+with the same names:
 
 * ``localization_rate``: fraction of the episode's T steps with I(t) = 1;
 * ``localized``: whether the episode had at least one localized step;
@@ -10,41 +10,98 @@ protocol (:mod:`sb3_murppo.protocol`) report the same per-episode fields with th
 * ``localization_error``: mean trilateration error over the localized steps (m), None if none;
 * ``collisions``: blocked moves summed over the UAVs;
 * ``team_reward`` and ``uav_rewards``: episode returns.
+
+Two loops give them. :func:`run_episode` plays one episode of any policy (a reference policy, a
+model, a recorded GIF) on a ParallelEnv. :func:`model_episodes` plays all episodes of a trained
+model at once in the batched world (:class:`envs.world.World`, one copy per episode): one forward
+pass per step for every episode, a GRU state per episode. Both give the same episodes for the same
+seeds (``tests/test_evaluation.py``); :func:`evaluate_team` takes the batched loop for a model.
+
+Sampled actions (``deterministic=False``) are drawn from a stream of uniforms per episode, seeded by
+the episode's seed (:func:`sampling_uniforms`), not from torch's global generator: an episode's
+draws then do not depend on which other episodes run beside it, or in which order.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+import torch as th
 
+from envs.config import RadiationSearchConfig
+from envs.contract import ACTION_NVEC
 from envs.radiation_search import RadiationSearchEnv
+from envs.world import NO_STEP, World
 
 Policy = Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]
 EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "localization_error", "collisions",
                   "team_reward", "uav_rewards")
+SAMPLING_STREAM = 0x5A3D
+"""The first word of every sampled episode's ``SeedSequence`` (the episode's seed is the second)."""
+MAX_EPISODE_BATCH = 256
+"""Episodes stepped together by :func:`model_episodes` (copies of one batched world)."""
+
+
+def sampling_uniforms(episode_seed: int, max_steps: int, n_uavs: int) -> np.ndarray:
+    """The uniforms U[0, 1) an episode's sampled actions are drawn with, (T, m, 2) float32 (move, scan):
+    ``numpy.random.default_rng([SAMPLING_STREAM, episode_seed])``."""
+    rng = np.random.default_rng([SAMPLING_STREAM, int(episode_seed)])
+    return rng.random((max_steps, n_uavs, len(ACTION_NVEC)), dtype=np.float32)
+
+
+def _check_model(model, config: RadiationSearchConfig) -> None:
+    if not hasattr(model.policy, "team_actions"):
+        raise TypeError(f"{type(model).__name__} is not a model of this plugin: its policy has no team_actions")
+    if getattr(model, "n_uavs", config.n_uavs) != config.n_uavs:
+        raise ValueError(f"the model acts for n_uavs={model.n_uavs}, the env has n_uavs={config.n_uavs}: "
+                         "a model has one network per UAV of its training team")
 
 
 class ModelPolicy:
     """An SB3 model of this plugin as ``observations dict -> actions dict`` for one team.
 
-    It passes the model's ``state`` from step to step (SB3's ``predict(obs, state, episode_start)``):
-    ``None`` for a feedforward model, the GRU state of a recurrent actor (docs/model.md §9.7).
-    :func:`run_episode` calls :meth:`reset` at every episode's start."""
+    It acts as ``model.predict`` does (the policy's ``team_actions``), passes the GRU state of a
+    recurrent actor from step to step (docs/model.md §9.7), and draws sampled actions from the
+    episode's :func:`sampling_uniforms`. :func:`run_episode` calls :meth:`reset` at every episode's start;
+    a caller that does not is reset on the first step of each episode (the env's ``time_step`` 0)."""
 
     def __init__(self, model, env: RadiationSearchEnv, deterministic: bool = True):
-        self.model, self.deterministic = model, deterministic
+        _check_model(model, env.config)
+        self.model, self.env, self.deterministic = model, env, deterministic
         self.agents = list(env.possible_agents)
+        self.max_steps = env.config.max_steps
         self.state = None
+        self.uniforms: np.ndarray | None = None
+        self.t = 0
 
-    def reset(self) -> None:
-        self.state = None
+    def reset(self, seed: int | None = None) -> None:
+        """A new episode: h_0 = 0, and the sampling stream of the episode seeded ``seed`` (default: the seed
+        the env's episode was started with, ``np_random_seed``, as :func:`model_episodes` does)."""
+        self.state, self.t = None, 0
+        seed = self.env.np_random_seed if seed is None else seed
+        self.uniforms = None if self.deterministic else sampling_uniforms(seed, self.max_steps, len(self.agents))
 
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         batch = np.stack([observations[agent] for agent in self.agents])  # slot order of one copy
-        actions, self.state = self.model.predict(batch, state=self.state, deterministic=self.deterministic)
-        return {agent: actions[i].astype(np.int64) for i, agent in enumerate(self.agents)}
+        if (self.t > 0 and self.env.time_step == 0) or (self.uniforms is None and not self.deterministic):
+            self.reset()  # an episode the caller did not announce
+        uniform = None if self.deterministic else self.uniforms[min(self.t, self.max_steps - 1)]
+        actions, self.state = _team_actions(self.model, batch, self.state, self.deterministic, uniform)
+        self.t += 1
+        return {agent: actions[i] for i, agent in enumerate(self.agents)}
+
+
+def _team_actions(model, observations: np.ndarray, state, deterministic: bool, uniform: np.ndarray | None):
+    """Actions (rows, 2) int64 for slot-ordered observations (rows, n), and the policy's new state."""
+    policy = model.policy
+    policy.set_training_mode(False)
+    with th.no_grad():
+        actions, state = policy.team_actions(th.as_tensor(observations, device=policy.device), state, deterministic,
+                                             None if uniform is None else
+                                             th.as_tensor(uniform.reshape(-1, len(ACTION_NVEC)), device=policy.device))
+    return actions.cpu().numpy().astype(np.int64), state
 
 
 def model_policy(model, env: RadiationSearchEnv, deterministic: bool = True) -> ModelPolicy:
@@ -56,7 +113,9 @@ def run_episode(env: RadiationSearchEnv, policy: Policy, seed: int | None = None
                 ) -> dict[str, Any]:
     """One episode of ``policy``; returns the per-episode fields of the module docstring."""
     observations, infos = env.reset(seed=seed)
-    if hasattr(policy, "reset"):
+    if isinstance(policy, ModelPolicy):
+        policy.reset(seed)  # h_0 = 0 and the episode's sampling stream
+    elif hasattr(policy, "reset"):
         policy.reset()  # a policy with memory starts every episode afresh
     per_uav = dict.fromkeys(env.possible_agents, 0.0)
     collisions = 0
@@ -74,6 +133,68 @@ def run_episode(env: RadiationSearchEnv, policy: Policy, seed: int | None = None
     return {"localization_rate": last["episode_localization_rate"], "localized": first is not None,
             "first_localization_step": first, "localization_error": last["episode_mean_error"],
             "collisions": collisions, "team_reward": float(sum(per_uav.values())), "uav_rewards": per_uav}
+
+
+def model_episodes(model, config: RadiationSearchConfig, seeds: Sequence[int | None], deterministic: bool = True,
+                   progress: bool = False, max_batch: int = MAX_EPISODE_BATCH) -> list[dict[str, Any]]:
+    """Episodes of a trained model, all at once: episode k in copy k of a batched world seeded ``seeds[k]``.
+
+    At each step one ``team_actions`` call acts for every UAV of every episode (rows ``copy * m + agent``,
+    a GRU state per row), and one ``World.step`` moves them. Every episode lasts T steps (truncation only,
+    docs/model.md §5), so the copies stay in step. Returns :func:`run_episode`'s fields per episode, equal
+    to its episodes for the same seeds. ``max_batch`` bounds the copies stepped together.
+    """
+    _check_model(model, config)
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds is empty: evaluate at least one episode")
+    m, steps = config.n_uavs, config.max_steps
+    agents = [f"uav_{i}" for i in range(m)]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(seeds), desc="episodes", unit="ep")
+    episodes: list[dict[str, Any]] = []
+    for begin in range(0, len(seeds), max_batch):
+        chunk = seeds[begin:begin + max_batch]
+        n = len(chunk)
+        world = World(config.replace(track_sensing_table=False), n_copies=n)  # the table is a picture aid only
+        world.seed(chunk)
+        world.reset()
+        # each episode's sampling stream from the seed its copy was started with (a None seed: the random one
+        # seeding.np_random drew, as ModelPolicy reads from the env)
+        uniforms = None if deterministic else np.stack([sampling_uniforms(s, steps, m) for s in world.rng_seeds],
+                                                       axis=1)
+        returns = np.zeros((n, m))
+        collisions = np.zeros(n, dtype=np.int64)
+        state = None
+        for t in range(steps):
+            observations = world.observations().reshape(n * m, -1)
+            actions, state = _team_actions(model, observations, state, deterministic,
+                                           None if uniforms is None else uniforms[t])
+            actions = actions.reshape(n, m, len(ACTION_NVEC))
+            result = world.step(actions[..., 0], actions[..., 1])
+            returns += result.rewards
+            collisions += world.collided.sum(axis=1)
+        if not result.truncated.all():  # the contract run_episode relies on too: T steps, then truncation
+            raise RuntimeError(f"an episode did not end after max_steps={steps} steps")
+        for copy in range(n):
+            localized_steps = int(world.localized_steps[copy])
+            first = int(world.first_localized_step[copy])
+            per_uav = dict(zip(agents, returns[copy].tolist()))
+            episodes.append({
+                # docs/model.md §4, as envs.infos computes the episode_* infos
+                "localization_rate": localized_steps / steps, "localized": first != NO_STEP,
+                "first_localization_step": None if first == NO_STEP else first,
+                "localization_error": float(world.error_sum[copy]) / localized_steps if localized_steps else None,
+                "collisions": int(collisions[copy]), "team_reward": float(sum(per_uav.values())),
+                "uav_rewards": per_uav})
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
+    return episodes
 
 
 def summarize_episodes(episodes: list[dict[str, Any]], agents: list[str]) -> dict[str, Any]:
@@ -98,14 +219,21 @@ def summarize_episodes(episodes: list[dict[str, Any]], agents: list[str]) -> dic
 
 
 def evaluate_team(env: RadiationSearchEnv, policy: Policy, n_episodes: int, seed: int | None = 0,
-                  frames: list | None = None, progress: bool = False) -> dict[str, Any]:
-    """Run ``n_episodes`` episodes (episode k seeded ``seed + k``) and summarize them (:func:`summarize_episodes`)."""
-    if not isinstance(n_episodes, int) or n_episodes < 1:
+                  frames: list | None = None, progress: bool = False, batched: bool = True) -> dict[str, Any]:
+    """Run ``n_episodes`` episodes (episode k seeded ``seed + k``) and summarize them (:func:`summarize_episodes`).
+
+    A :class:`ModelPolicy` plays them all at once (:func:`model_episodes`) unless ``frames`` are recorded
+    or ``batched`` is False; any other policy, one after the other (:func:`run_episode`)."""
+    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
         raise ValueError(f"n_episodes={n_episodes!r} is invalid: an integer >= 1")
-    iterator = range(n_episodes)
+    seeds = [None if seed is None else seed + k for k in range(n_episodes)]
+    if batched and frames is None and isinstance(policy, ModelPolicy):
+        episodes = model_episodes(policy.model, env.config, seeds, policy.deterministic, progress=progress)
+        return summarize_episodes(episodes, list(env.possible_agents))
+    iterator = seeds
     if progress:
         from tqdm.auto import tqdm
 
-        iterator = tqdm(iterator, desc="episodes", unit="ep")
-    episodes = [run_episode(env, policy, seed=None if seed is None else seed + k, frames=frames) for k in iterator]
+        iterator = tqdm(seeds, desc="episodes", unit="ep")
+    episodes = [run_episode(env, policy, seed=s, frames=frames) for s in iterator]
     return summarize_episodes(episodes, list(env.possible_agents))

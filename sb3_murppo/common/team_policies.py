@@ -30,6 +30,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
+from sb3_murppo.common.action_rules import sample_categorical
 from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.policy_parts import (
     RelativeFramesMixin,
@@ -158,3 +159,14 @@ class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, A
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self.get_distribution(observation).get_actions(deterministic=deterministic)
+
+    def team_actions(self, observations: th.Tensor, state: None = None, deterministic: bool = False,
+                     uniform: th.Tensor | None = None) -> tuple[th.Tensor, None]:
+        """``predict``'s actions on slot-ordered tensors, for the batched evaluation: observations
+        (teams·m, n) → actions (teams·m, 2); the actor has no state. ``uniform`` (teams·m, 2) drives the
+        draws (inverse-CDF, ``sample_categorical``) instead of torch's generator."""
+        distribution = self.distribution(observations.float())
+        if deterministic or uniform is None:
+            return distribution.get_actions(deterministic=deterministic), None
+        log_probs = th.stack([branch.logits for branch in distribution.distribution], dim=-2)  # (N, 2, 9)
+        return sample_categorical(log_probs, uniform.unsqueeze(-1)), None

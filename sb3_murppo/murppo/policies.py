@@ -264,8 +264,8 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
             out[f"entropy_{branch}"] = categorical_entropy(log_probs)
         return out
 
-    def agent_actions(self, observations: th.Tensor, deterministic: bool = False, memory: th.Tensor | None = None
-                      ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor | None]:
+    def agent_actions(self, observations: th.Tensor, deterministic: bool = False, memory: th.Tensor | None = None,
+                      uniform: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor | None]:
         """The one action sampler, for the rollout and for ``predict``: actions (m, B, 2), the normalized
         log-probabilities of both branches (m, B, 2, 9), where the detection hold decided (m, B) and the
         new GRU state (m, B, memory_size; None for a feedforward actor; ``memory`` is the state before).
@@ -273,18 +273,35 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         Both branches' logits are normalized in one (m, B, 2, 9) tensor and drawn by inverse-CDF
         sampling from torch's generator (``sample_categorical``: the law of ``Categorical.sample``,
         without building and validating SB3's distribution objects every step), or their argmax when
-        ``deterministic``; then the detection hold (docs/model.md §9.3).
+        ``deterministic``; then the detection hold (docs/model.md §9.3). ``uniform`` (m, B, 2, 1) replaces
+        torch's generator for the draws (the evaluation's per-episode streams).
         """
         observations = observations.float()
         latent, memory = self.actor_latent(observations, memory)
         log_probs = normalized_log_probs(th.stack(self.branch_logits(observations, latent), dim=-2))
-        actions = log_probs.argmax(dim=-1) if deterministic else sample_categorical(log_probs)
+        actions = log_probs.argmax(dim=-1) if deterministic else sample_categorical(log_probs, uniform)
         if self.detection_hold:
             held = detection_held(observations)
             actions = apply_detection_hold(observations, actions)
         else:
             held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
         return actions, log_probs, held, memory
+
+    def team_actions(self, observations: th.Tensor, state: th.Tensor | None = None, deterministic: bool = False,
+                     uniform: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor | None]:
+        """``predict``'s actions on slot-ordered tensors, for the batched evaluation: observations
+        (copies·m, n) → actions (copies·m, 2) and the new GRU state (copies·m, memory_size; None for a
+        feedforward actor; ``state`` None is h_0 = 0). ``uniform`` (copies·m, 2) drives the draws instead
+        of torch's generator. Call it under ``th.no_grad()``."""
+        observations = self.to_agent_major(observations.float())
+        memory = None
+        if self.recurrent_actor:
+            memory = (self.initial_memory(observations.shape[1]) if state is None else self.to_agent_major(state))
+        if uniform is not None:
+            uniform = self.to_agent_major(uniform).unsqueeze(-1)
+        actions, _, _, memory = self.agent_actions(observations, deterministic=deterministic, memory=memory,
+                                                   uniform=uniform)
+        return self.to_slot_major(actions), None if memory is None else self.to_slot_major(memory)
 
     # ---------------------------------------------------- SB3's interface
     def _feedforward_only(self, what: str) -> None:
