@@ -10,7 +10,6 @@ and evaluation tasks) and whether the results are the same (they must be).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
@@ -19,9 +18,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
+
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--eval-episodes", type=int, default=20)

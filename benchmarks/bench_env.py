@@ -15,7 +15,6 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -27,6 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # as the other benchmarks: run from a checkout (benchmarks/ is no package)
 
 import envs  # noqa: E402
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
 def bench_parallel(scenario: str, agent_steps: int) -> float:
@@ -111,7 +111,7 @@ def bench_learned(scenario: str, backend: str, episodes: int) -> tuple[float, fl
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--scenario", default="paper", choices=envs.SCENARIOS, help="preset (default: paper)")
     parser.add_argument("--steps", type=int, default=30_000, help="agent-steps per row (default: 30000)")
     parser.add_argument("--copies", type=int, default=256, help="copies of the large vec env rows (default: 256)")

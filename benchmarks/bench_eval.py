@@ -17,7 +17,6 @@ episode's own stream, so the rates agree in law only).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ sys.path.insert(0, str(ROOT))  # as the other benchmarks: run from a checkout (b
 import envs  # noqa: E402
 from sb3_murppo import protocol  # noqa: E402
 from sb3_murppo.common.evaluation import model_episodes  # noqa: E402
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 DEFAULT_MODEL = ROOT / "docs/results/paper-memory/models/murppo-learned_seed0.zip"
 
@@ -51,8 +51,7 @@ def predict_loop(model, env, seeds: list[int], deterministic: bool) -> list[floa
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--model", default=str(DEFAULT_MODEL), help="a saved model (.zip) of any algorithm")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per loop and mode")
     parser.add_argument("--scenario", default=None, choices=list(envs.SCENARIOS),

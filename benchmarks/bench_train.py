@@ -1,4 +1,4 @@
-"""Training throughput: MURPPO vs the plain SB3 ways of training a UAV team (issue 6, point 3).
+"""Training throughput: MURPPO vs the plain SB3 ways of training a UAV team.
 
     python benchmarks/bench_train.py [--teams 3 6 12 24] [--copies 2] [--iterations 3] [--repeats 3]
 
@@ -18,7 +18,6 @@ are noisy, so each method is measured ``--repeats`` times, the methods taking tu
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -36,6 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv  # noqa: E402
 
 import envs  # noqa: E402
 from sb3_murppo import MURPPO  # noqa: E402
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
 class RolloutTimer(BaseCallback):
@@ -154,7 +154,7 @@ def bench_separate_ppo(m, copies, n_steps, n_epochs, batch, iterations, seed=0):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--teams", type=int, nargs="+", default=[3, 6, 12, 24])
     parser.add_argument("--copies", type=int, default=2)
     parser.add_argument("--n-steps", type=int, default=100)

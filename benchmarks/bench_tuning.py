@@ -11,12 +11,13 @@ and the journal's cost per trial against the in-memory study.
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from sb3_murppo.scripts.help import command_parser
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -31,7 +32,7 @@ def optimize(folder: Path, trials: int, timesteps: int, storage: str | None = No
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--trials", type=int, default=4, help="trials per study (even: the two workers split them)")
     parser.add_argument("--timesteps", type=int, default=1200, help="training timesteps per trial")
     args = parser.parse_args(argv)

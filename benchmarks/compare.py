@@ -1,7 +1,7 @@
 """The paper's comparison (Figure 7): MURPPO vs IPPO, MAPPO, MAA2C, over seeds, with error bars.
 
     python benchmarks/compare.py [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
-                                 [--out results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
+                                 [--out logs/results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
                                  [--engine local|ray [--address ADDRESS] [--num-gpus G]] [--n-uavs M]
                                  [--params KEY:VALUE ...]
 
@@ -42,7 +42,6 @@ exploration in force (the ε column); the final evaluation is always at ε = 0.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -56,6 +55,8 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 ABLATIONS = {
@@ -364,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.engines import Task, add_engine_arguments, check_engine_arguments, run_tasks
     from sb3_murppo.zoo import CheckedStoreDict
 
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
     parser.add_argument("--n-uavs", type=int, default=None, help="team size m (default: the preset's, 3)")
     parser.add_argument("--seeds", type=int, default=5)
@@ -378,7 +379,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ablation", action="store_true", help="also MURPPO with each ingredient off")
     parser.add_argument("--legacy", action="store_true", help="also MURPPO as before docs/model.md §9.4")
     parser.add_argument("--learned", action="store_true", help="also the learned configurations")
-    parser.add_argument("--runs", nargs="+", default=None, help="only these runs (by name)")
+    parser.add_argument("--runs", nargs="+", default=None, metavar="RUN",
+                        help="only these runs, by name: the --algos names, with --ablation "
+                             f"{', '.join(ABLATIONS)}, with --legacy {', '.join(LEGACY)}, with --learned "
+                             f"{', '.join(learned_runs())}")
     parser.add_argument("-params", "--params", nargs="+", action=CheckedStoreDict, default=None,
                         help="constructor overrides for every run, rl-zoo3's key:value form (e.g. "
                              "exploration_final_eps:0.02); each run's name gets +key=value")

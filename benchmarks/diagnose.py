@@ -9,13 +9,12 @@ run folder, or ``NAME=PATH[,PATH...]``); a model plays in an env with its own ob
 (and per model of a multi-model policy): the localization rate, the mean step of each UAV's first
 detection (over the UAVs that detect), the fraction of UAVs that never detect in the episode (one such UAV
 costs the whole episode, as localization needs three at once), the fraction of hovering moves, and the
-distinct headings a UAV scans before its first detection. This is the diagnosis behind the README's
+distinct headings a UAV scans before its first detection. This is the diagnosis behind docs/learning.md's
 "What the from-scratch team got wrong".
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -23,6 +22,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
 def diagnose(env, policy, episodes: int, seed: int) -> dict[str, float]:
@@ -57,7 +58,7 @@ def diagnose(env, policy, episodes: int, seed: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("policies", nargs="+", metavar="POLICY")
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
     parser.add_argument("--episodes", type=int, default=60)

@@ -11,7 +11,6 @@ normalization's floor and ceiling. Every (cell, policy, run, mode) is one task o
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -20,19 +19,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
+
 
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo import protocol
     from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.engines import add_engine_arguments, check_engine_arguments
 
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("policies", nargs="+", metavar="POLICY")
     parser.add_argument("--grid", default="smoke", choices=sorted([*protocol.GRIDS, protocol.PRESET_GRID]),
                         help="full: the whole grid; smoke: 4 paper cells; presets: each preset on 3 cities")
     parser.add_argument("--episodes", type=int, default=50, help="fixed episodes per cell")
     parser.add_argument("--out", type=str, required=True, help="output folder")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes")
     add_engine_arguments(parser)
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)

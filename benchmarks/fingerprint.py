@@ -11,7 +11,6 @@ the lines: equal hashes mean bit-identical behaviour.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import sys
@@ -21,6 +20,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 TEAM_SIZES = (3, 5)
@@ -68,7 +69,7 @@ def env_fingerprint() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--json", type=str, default=None, help="also write the fingerprints to this JSON file")
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
     args = parser.parse_args(argv)

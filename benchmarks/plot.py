@@ -12,7 +12,6 @@ confidence intervals over seeds.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 from collections import defaultdict
@@ -27,6 +26,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
 
@@ -179,7 +179,7 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("folder", type=str)
     parser.add_argument("--scenario", default="paper")
     parser.add_argument("--window", type=int, default=20)

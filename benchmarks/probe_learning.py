@@ -1,4 +1,4 @@
-"""One training run with overrides, scored at ε = 0: the probe behind the README's "What we tried" table.
+"""One training run with overrides, scored at ε = 0: the probe behind docs/learning.md's "What we tried" table.
 
     python benchmarks/probe_learning.py --tag NAME [--algo murppo] [--scenario paper] [--episodes 1000]
         [--seed 0] [--config PATH] [--params "{'key': value}"] [--env "{'field': value}"] [--eval 200]
@@ -14,7 +14,6 @@ and the training curve in blocks of 100 episodes.
 
 from __future__ import annotations
 
-import argparse
 import ast
 import json
 import sys
@@ -25,11 +24,14 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
+
 EVAL_SEED = 10_000
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--tag", default="run")
     parser.add_argument("--algo", default="murppo")
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])

@@ -8,7 +8,6 @@ scores. Prints mean ± 95 % confidence interval (t distribution over episodes).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -20,10 +19,11 @@ import envs  # noqa: E402
 from benchmarks.stats import mean_confidence_interval  # noqa: E402
 from envs.reference_policies import make_reference_policy  # noqa: E402
 from sb3_murppo.common.evaluation import evaluate_team  # noqa: E402
+from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
     args = parser.parse_args()

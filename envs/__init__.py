@@ -5,6 +5,24 @@ from envs.contract import OBS_NAMES
 from envs.radiation_search import RadiationSearchEnv, env, parallel_env, raw_env
 
 ENV_ID = "RadiationSearch-v0"
+
+
+def refuse_gym_make(**kwargs):
+    """What ``gym.make("RadiationSearch-v0")`` runs: one clear error, the env being a multi-agent one."""
+    raise ValueError(f"{ENV_ID} is a multi-agent PettingZoo env, not a single-agent gymnasium one: build it "
+                     "with envs.parallel_env(...) (PettingZoo) or envs.make_vec_env(...) (the per-UAV SB3 view)")
+
+
+def _register_gym_id() -> None:
+    """The id is registered on import, so ``gym.make`` explains instead of answering ``NameNotFound``
+    (rl-zoo3's env-id checks need it registered too)."""
+    import gymnasium
+
+    if ENV_ID not in gymnasium.envs.registry:
+        gymnasium.register(ENV_ID, entry_point="envs:refuse_gym_make")
+
+
+_register_gym_id()
 _SB3_VIEW = ("BACKENDS", "BatchedVecEnv", "RadiationSearchVecEnv", "make_vec_env")
 
 

@@ -6,7 +6,7 @@ in a key protection area. Each step every UAV picks ``(move, scan)`` from
 trilaterated and the step counts as localized, ``I(t) = 1`` (eq. 16). docs/model.md §1-7
 are the model; every formula below cites its equation or section of docs/model.md.
 
-Choices the paper leaves open, made here and documented in the README:
+Choices the paper leaves open, made here and documented in docs/model.md:
 
 * A UAV's RSSI is eq. (1) at its exact (continuous) position; RT holds the same function
   at cell centres. Noise-free ranging is therefore exact and the localization error is 0.

@@ -15,17 +15,19 @@ parts that must know about teams replaced:
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import inspect
+import io
 import os
+import pprint
 import signal
 import socket
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import optuna
 import rl_zoo3
@@ -37,7 +39,7 @@ from torch import nn
 
 import envs
 from sb3_murppo import ALGOS
-from sb3_murppo.common.callbacks import TeamEvalCallback
+from sb3_murppo.common.callbacks import CompactLogCallback, TeamEvalCallback
 from sb3_murppo.common.evaluation import evaluate_team, model_policy
 from sb3_murppo.common.validation import check_positive_int
 
@@ -65,9 +67,7 @@ def register() -> None:
     hyperparams_opt.HYPERPARAMS_SAMPLER.update(SAMPLERS)
     # our samplers suggest constructor arguments directly, so a stored trial's params need no conversion
     hyperparams_opt.HYPERPARAMS_CONVERTER.update({algo: dict for algo in SAMPLERS})
-    if envs.ENV_ID not in gym.envs.registry:
-        # Registered so rl-zoo3's env-id checks pass; the env is multi-agent, so gym.make says how to build it.
-        gym.register(envs.ENV_ID, entry_point="sb3_murppo.zoo:refuse_gym_make")
+    # envs registers the env id on import (gym.make says how to build it), which rl-zoo3's id checks need
 
 
 def constructor_arguments(cls: type) -> set[str]:
@@ -95,12 +95,6 @@ class CheckedStoreDict(StoreDict):
         except Exception as error:
             parser.error(f"{option_string} {' '.join(values)}: each value must be a Python literal, e.g. 0.001, "
                          f"'paper' or \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})")
-
-
-def refuse_gym_make(**kwargs: Any):
-    """What ``gym.make("RadiationSearch-v0")`` runs: a clear error, the env being a multi-agent one."""
-    raise ValueError(f"{envs.ENV_ID} is a multi-agent PettingZoo env, not a single-agent gymnasium one: build it "
-                     "with envs.parallel_env(...) (PettingZoo) or envs.make_vec_env(...) (the per-UAV SB3 view)")
 
 
 # ------------------------------------------------------------------ Optuna samplers
@@ -191,7 +185,10 @@ class TeamExperimentManager(ExperimentManager):
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         cli = self._cli_env_kwargs
         self.env_kwargs = {}  # keep rl-zoo from replacing the YAML's env_kwargs wholesale
-        hyperparams, saved = super().read_hyperparameters()
+        # rl-zoo3 prints the YAML's values before the command line's env options are merged in (a
+        # --scenario easy run would show scenario: paper); the merged values are printed below instead
+        with contextlib.redirect_stdout(io.StringIO()):
+            hyperparams, saved = super().read_hyperparameters()
         if self.trial_id is not None and self.trial_id == 0 and self.storage and self.study_name:
             # rl-zoo3 tests the trial id for truth, so trial 0 would be ignored
             hyperparams.update({**self.load_trial(self.storage, self.study_name, 0), **(self.custom_hyperparams or {})})
@@ -208,6 +205,12 @@ class TeamExperimentManager(ExperimentManager):
             raise ValueError(f"--eval-env-kwargs n_uavs:{evaluated.n_uavs} cannot evaluate a team trained with "
                              f"n_uavs={trained.n_uavs}: a model acts for the team size it was trained with")
         self.env_kwargs = merged
+        if self.verbose > 0:
+            print(f"Hyperparameters from {self.config}" + (", with the command line's overrides" if cli or
+                                                            self.custom_hyperparams else "")
+                  + ("" if self.verbose > 1 else " (--verbose 2 lists them)"))
+            if self.verbose > 1:
+                pprint.pprint(saved)
         return hyperparams, saved
 
     @staticmethod
@@ -243,7 +246,8 @@ class TeamExperimentManager(ExperimentManager):
                 raise ValueError(f"policy_kwargs={hyperparams['policy_kwargs']!r} is invalid: a Python expression "
                                  f"such as \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})") from None
         processed, *rest = super()._preprocess_hyperparams(hyperparams)
-        allowed = constructor_arguments(ALGOS[self.algo]) - {"self", "env"}
+        allowed = {name for name in constructor_arguments(ALGOS[self.algo]) - {"self", "env"}
+                   if not name.startswith("_")}  # SB3's private _init_setup_model is no hyperparameter
         unknown = sorted(set(processed) - allowed)
         if unknown:
             raise ValueError(f"unknown hyperparameter(s) {unknown} for --algo {self.algo}: allowed are "
@@ -294,6 +298,8 @@ class TeamExperimentManager(ExperimentManager):
         per_step = self.n_envs * self.n_uavs  # SB3 timesteps per vec-env step
         if self.show_progress:
             self.callbacks.append(ProgressBarCallback())
+        if self.verbose == 1:  # one line per log interval; --verbose 2 keeps SB3's full tables
+            self.callbacks.append(CompactLogCallback(self.n_timesteps))
         if self.save_freq > 0:
             self.save_freq = max(self.save_freq // per_step, 1)
             self.callbacks.append(CheckpointCallback(save_freq=self.save_freq, save_path=self.save_path,

@@ -115,6 +115,7 @@ def test_cli_refuses_bad_input(script, arguments, expected, saved_run, capsys):
     assert checksums(logs) == before  # nothing saved was touched, no run folder added
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arguments, expected", [
     (["train.py", "-n", "0"], "-n/--n-timesteps 0"),
     (["train.py", "--env-kwargs", "n_uavs:abc"], "n_uavs:abc"),
@@ -190,12 +191,17 @@ def test_library_refuses_bad_input(name, call, expected):
 
 
 def test_gym_make_explains_how_to_build_the_env():
-    import gymnasium as gym
+    """After a plain ``import sb3_murppo`` (no rl-zoo3 registration), in a fresh interpreter."""
+    code = ("import sb3_murppo, gymnasium as gym\n"
+            "try:\n    gym.make('RadiationSearch-v0')\nexcept ValueError as error:\n    print(error)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    message = out.stdout.strip()
+    assert "multi-agent PettingZoo env" in message and "\n" not in message, message
+    assert "envs.parallel_env" in message and "envs.make_vec_env" in message
+    with pytest.raises(ValueError, match="envs.make_vec_env"):
+        import gymnasium as gym
 
-    from sb3_murppo.zoo import register
-
-    register()
-    with pytest.raises(ValueError, match="multi-agent PettingZoo env"):
         gym.make(envs.ENV_ID)
 
 

@@ -10,6 +10,8 @@ import pytest
 
 from benchmarks.stats import mean_confidence_interval, paired_difference
 
+pytestmark = pytest.mark.slow  # every test here runs a benchmark script end to end
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

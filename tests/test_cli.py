@@ -1,7 +1,7 @@
 """train.py and enjoy.py as a user runs them, in subprocesses (rl-zoo3's tests/test_train.py style).
 
 The two regression runs guard learning in CI; their thresholds were measured with the
-commands in the README ("CI regression runs") on the development machine (2 cores).
+commands in docs/development.md ("CI regression runs") on the development machine (2 cores).
 """
 
 import json
@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+pytestmark = pytest.mark.slow  # every test here runs the command lines in real processes
 
 ROOT = Path(__file__).resolve().parent.parent
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"}
@@ -41,7 +43,7 @@ def test_regression_murppo_learns_on_easy(tmp_path):
     configuration with 4 copies): one learns, one has its learning rates at 0, so its networks stay
     the untrained ones. Greedy actions (enjoy.py's default) on the same 20 episodes. A broken update
     cannot pass: with learning disabled the two policies are the same and the margin is exactly 0.
-    Measured on the development machine: trained 0.932, learning disabled 0.371 (README, "CI
+    Measured on the development machine: trained 0.932, learning disabled 0.371 (docs/development.md, "CI
     regression runs"); asserted margin 0.3.
     """
     common = ("--algo", "murppo", "--scenario", "easy", "-n", "60000", "--seed", "0", "--eval-freq", "-1",
@@ -167,6 +169,26 @@ def test_enjoy_record_gif(tmp_path):
 
     frames = iio.imread(gif, index=None)
     assert frames.shape[0] == 11 and frames.shape[-1] in (3, 4)
+    # all episodes scored, only --record-episodes of them (default 1) rendered
+    result = run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "4", "--record", str(gif),
+                    "--record-episodes", "2", "--env-kwargs", "max_steps:10")
+    assert iio.imread(gif, index=None).shape[0] == 22 and "over 4 episodes" in result.stdout
+    result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "2", "--record", str(gif),
+                 "--record-episodes", "3")
+    assert result.returncode == 2 and "--record-episodes 3: an integer from 1 to --n-episodes (2)" in result.stderr
+
+
+def test_training_prints_one_line_per_log_interval(tmp_path):
+    """--verbose 1 (the default): compact lines, no SB3 table; --verbose 2: SB3's tables and the full dump."""
+    args = ("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "1800", "--seed", "0", "-f", str(tmp_path),
+            "--eval-freq", "-1", "--no-progress", "--env-kwargs", "max_steps:20")
+    compact = run_ok(*args).stdout
+    lines = [line for line in compact.splitlines() if line.startswith("timesteps ")]
+    assert len(lines) >= 2 and all("training rate" in line and "steps/s" in line for line in lines), compact
+    assert "| rollout/" not in compact and "OrderedDict" not in compact
+    assert "scenario': 'easy'" in compact  # the merged env options, not the YAML's scenario
+    verbose = run_ok(*args, "--verbose", "2").stdout
+    assert "| rollout/" in verbose and "timesteps 1," not in verbose
 
 
 def test_enjoy_missing_and_corrupt_model(tmp_path):

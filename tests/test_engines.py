@@ -53,7 +53,7 @@ def outcomes(tasks, engine):
     return {o.task.name: o for o in run_tasks(tasks, engine=engine, workers=2, progress=False)}
 
 
-@pytest.mark.parametrize("engine", ["local", "ray"])
+@pytest.mark.parametrize("engine", ["local", pytest.param("ray", marks=pytest.mark.slow)])
 def test_engines_run_retry_and_report_by_name(engine, tmp_path, request):
     if engine == "ray":
         request.getfixturevalue("local_ray")
@@ -92,6 +92,7 @@ def without_timings(results_md: str) -> str:
                      for line in lines)
 
 
+@pytest.mark.slow
 def test_compare_on_ray_equals_local_and_resumes(local_ray, tmp_path):
     """Same seeds, same numbers: every CSV and figure byte for byte, results.md but for its timings."""
     local = tmp_path / "local"
@@ -120,6 +121,7 @@ def train_or_fail(run, algo, overrides, seed, *rest):
     return TRAIN_ONE(run, algo, overrides, seed, *rest)
 
 
+@pytest.mark.slow
 def test_compare_keeps_partial_results_and_trains_only_the_missing_run(tmp_path, monkeypatch, capsys):
     marker = tmp_path / "fail"
     marker.touch()
@@ -148,6 +150,7 @@ def test_compare_keeps_partial_results_and_trains_only_the_missing_run(tmp_path,
     assert "trained with other settings (episodes)" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_compare_rejects_engine_flags_before_any_work(tmp_path):
     out = tmp_path / "never"
     for args, message in ((["--engine", "spark"], "invalid choice: 'spark'"),
@@ -160,6 +163,7 @@ def test_compare_rejects_engine_flags_before_any_work(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_ray_engine_without_ray_says_how_to_install_it(tmp_path):
     """With Ray missing (hidden from the import system here), --engine ray names the extra to install."""
     hide_ray = ("import runpy, sys; sys.modules['ray'] = None; sys.argv = sys.argv[1:]; "

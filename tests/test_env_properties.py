@@ -1,4 +1,4 @@
-"""Property tests (hypothesis) over random configs and action sequences (issue 2, point 8)."""
+"""Property tests (hypothesis) over random configs and action sequences."""
 
 import math
 
@@ -31,7 +31,8 @@ def build(params):
     )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# database=None: no .hypothesis/ folder in the tree
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
 @given(params=configs, seed=st.integers(0, 2**16), actions=st.lists(
     st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), min_size=6, max_size=6), min_size=40, max_size=40))
 def test_invariants_hold_for_random_configs_and_actions(params, seed, actions):

@@ -1,4 +1,4 @@
-"""The layers import one way (README "Where each piece lives"):
+"""The layers import one way (docs/development.md, "Layers"):
 envs (world) → envs/vec_env.py (SB3 view) → sb3_murppo/common → sb3_murppo/<algo> → sb3_murppo/zoo.py →
 scripts and benchmarks. Checked on the source, every import statement (also those inside functions)."""
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -14,10 +15,15 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_wheel_ships_configs_and_trains_outside_the_source_tree(tmp_path):
+    # pip builds in the tree it is given (build/, *.egg-info): build a copy, so the checkout stays clean
+    source = tmp_path / "source"
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "venv", "build", "dist", "logs", "docs", "*.egg-info", "__pycache__", ".*_cache"))
     dist = tmp_path / "dist"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(dist),
-                    str(ROOT)], check=True, cwd=tmp_path)
+                    str(source)], check=True, cwd=tmp_path)
     wheel = next(dist.glob("sb3_murppo-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     for algo in ("murppo", "ippo", "mappo", "maa2c"):

@@ -1,6 +1,6 @@
 # MAA2C, learned configuration: MAA2C's shared actor, centralized critic and A2C loss (hyperparams/maa2c.yml)
 # with the learning options of hyperparams/learned/murppo.yml that need no change of algorithm: scan memory,
-# relative scan and move, approach shaping (README "Learned configurations"; docs/model.md §6, §7.2, §9.5).
+# relative scan and move, approach shaping (README "Configurations"; docs/model.md §6, §7.2, §9.5).
 # Measured against hyperparams/maa2c.yml (the paper's setting) with
 #   python benchmarks/probe_learning.py --algo maa2c --config hyperparams/learned/maa2c.yml --episodes 3000
 #   python benchmarks/compare.py --scenario paper --seeds 5 --learned --algos maa2c --runs maa2c-learned

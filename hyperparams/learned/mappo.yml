@@ -1,6 +1,6 @@
 # MAPPO, learned configuration: MAPPO's shared actor, centralized critic and loss (hyperparams/mappo.yml) with
 # the learning options of hyperparams/learned/murppo.yml that need no change of algorithm: scan memory,
-# relative scan and move, approach shaping (README "Learned configurations"; docs/model.md §6, §7.2, §9.5).
+# relative scan and move, approach shaping (README "Configurations"; docs/model.md §6, §7.2, §9.5).
 # Measured against hyperparams/mappo.yml (the paper's setting) with
 #   python benchmarks/probe_learning.py --algo mappo --config hyperparams/learned/mappo.yml --episodes 3000
 #   python benchmarks/compare.py --scenario paper --seeds 5 --learned --algos mappo --runs mappo-learned

@@ -1,4 +1,4 @@
-# MURPPO learned from scratch (no warm start): README "Learned configurations", docs/model.md §7.2,
+# MURPPO learned from scratch (no warm start): README "Configurations", docs/model.md §7.2,
 # §9.3-9.5. Measured with python benchmarks/compare.py --scenario <preset> --seeds 5 --learned.
 # Train it: python train.py --algo murppo -conf hyperparams/learned/murppo-scratch.yml --seed 0
 default: &murppo_scratch

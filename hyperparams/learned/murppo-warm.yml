@@ -1,5 +1,5 @@
-# MURPPO with a warm start (README "Learned configurations", docs/model.md §9.4-9.6; the learned
-# configuration before hyperparams/learned/murppo.yml, kept because the README reports it: reinforcement
+# MURPPO with a warm start (README "Configurations", docs/model.md §9.4-9.6; the learned
+# configuration before hyperparams/learned/murppo.yml, kept because docs/results.md reports it: reinforcement
 # learning after the clone keeps but does not improve it). Measured with
 #   python benchmarks/compare.py --scenario <preset> --seeds 5 --learned
 # Train it: python train.py --algo murppo -conf hyperparams/learned/murppo-warm.yml --seed 0
@@ -13,7 +13,7 @@ default: &murppo_warm
   env_kwargs:
     scenario: paper
     track_sensing_table: false
-  learning_rate: !!float 3e-5         # actor; 1e-4 drifted away from the warm start (README)
+  learning_rate: !!float 3e-5         # actor; 1e-4 drifted away from the warm start (docs/learning.md)
   critic_learning_rate: !!float 5e-4
   gamma: 0.99
   gae_lambda: 0.95

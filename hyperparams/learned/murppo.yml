@@ -1,5 +1,5 @@
-# MURPPO, learned configuration: from scratch, with a scan memory and relative actions (README "Learned
-# configurations"; docs/model.md §6 scan memory, §7.2 approach shaping, §9.3-9.5). No warm start: every UAV
+# MURPPO, learned configuration: from scratch, with a scan memory and relative actions (README
+# "Configurations"; docs/model.md §6 scan memory, §7.2 approach shaping, §9.3-9.5). No warm start: every UAV
 # learns from its own draws only. Measured against hyperparams/murppo.yml (the paper's setting) with
 #   python benchmarks/compare.py --scenario <preset> --seeds 5 --learned
 # Train it: python train.py --algo murppo -conf hyperparams/learned/murppo.yml --seed 0

@@ -2,7 +2,7 @@
 
 Inputs are agent-major tensors ``(m, B, features)``. A :class:`BatchedLinear` is ``m``
 separate ``nn.Linear`` layers stacked on a leading agent dimension and applied with one
-``torch.baddbmm`` (docs/model.md §9: no parameters shared; issue 3 point 2: no Python loop over
+``torch.baddbmm`` (docs/model.md §9: no parameters shared, and no Python loop over
 models, so the cost per UAV stays flat as m grows). Because every weight row belongs to
 exactly one UAV and the optimizer (Adam) is elementwise, training the stack is
 training ``m`` networks independently.

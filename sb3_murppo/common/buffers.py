@@ -8,7 +8,7 @@ SB3's: with ``gae_lambda = 0`` its GAE is exactly the TD(0) advantage of eq. (20
 
 :meth:`DualBranchRolloutBuffer.get_per_agent` regroups the slots (``copy * m + agent``)
 by UAV and yields agent-major minibatches ``(m, B, ...)``, each UAV's rows drawn from its
-own samples by its own random generator (issue 3 point 2: each UAV is trained only on
+own samples by its own random generator (docs/model.md §9: each UAV is trained only on
 its own samples, and its minibatches do not depend on the other UAVs). For a recurrent actor
 (docs/model.md §9.7) the buffer also keeps the GRU state each step started from, and the
 minibatches are whole sequences of ``sequence_length`` consecutive steps of one env copy.

@@ -1,4 +1,4 @@
-"""Per-UAV deployment: one self-contained TorchScript file per UAV (issue 3 point 8).
+"""Per-UAV deployment: one self-contained TorchScript file per UAV (docs/model.md §9).
 
 Each file maps a local observation (9 floats, 17 with the scan memory, docs/model.md §6) to ``(move, scan)`` with plain
 PyTorch (no SB3, no gymnasium): ``torch.jit.load(path)(obs)``. The greedy action of each

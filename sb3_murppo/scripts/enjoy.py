@@ -26,13 +26,14 @@ from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
 from sb3_murppo.common.model_files import check_observation_shape
 from sb3_murppo.protocol import model_env_kwargs
+from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import CheckedStoreDict
 
 REFERENCE = ("random", "sweep", "oracle")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--algo", default="murppo", type=str, choices=[*ALGOS, *REFERENCE],
                         help="trained algorithm, or a reference policy")
     parser.add_argument("--env", type=str, default=envs.ENV_ID, choices=[envs.ENV_ID])
@@ -49,10 +50,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--n-episodes", type=int, default=10, help="episodes to run")
     parser.add_argument("--scenario", type=str, default=None, choices=list(envs.SCENARIOS))
     parser.add_argument("--env-kwargs", type=str, nargs="+", action=CheckedStoreDict, help="config fields to override")
-    parser.add_argument("--record", type=str, default=None, help="write the episodes to PATH.gif or PATH.mp4")
+    parser.add_argument("--record", type=str, default=None,
+                        help="write the first --record-episodes episodes to PATH.gif or PATH.mp4")
+    parser.add_argument("--record-episodes", type=int, default=1,
+                        help="how many of the scored episodes --record writes (rendering takes about 6 s each)")
     parser.add_argument("--json", type=str, default=None, help="write the metrics to this JSON file")
     parser.add_argument("--device", type=str, default="cpu")
-    parser.add_argument("--progress", action="store_true", default=False, help="progress bar over episodes")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                        help="a progress bar over the episodes (default: on when the output is a terminal)")
+    parser.add_argument("--num-threads", type=int, default=1,
+                        help="torch threads (1 is the fastest for these small networks here)")
     return parser
 
 
@@ -77,6 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
     if args.n_episodes < 1:
         return fail(f"--n-episodes {args.n_episodes}: an integer >= 1")
+    if not 1 <= args.record_episodes <= args.n_episodes:
+        return fail(f"--record-episodes {args.record_episodes}: an integer from 1 to --n-episodes ({args.n_episodes})")
+    if args.num_threads < 1:
+        return fail(f"--num-threads {args.num_threads}: an integer >= 1")
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
     for flag, target in (("--record", args.record), ("--json", args.json)):
@@ -144,8 +155,22 @@ def main(argv: list[str] | None = None) -> int:
     else:
         policy = make_reference_policy(args.algo, env)
 
-    frames: list | None = [] if args.record else None
-    metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, frames=frames, progress=args.progress)
+    import torch as th
+
+    th.set_num_threads(args.num_threads)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    # all episodes scored (a model's at once, in the batched world); the recorded ones are replayed on the
+    # rendering env with the same seeds, so the pictures are the first scored episodes
+    metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, progress=progress,
+                            batched=render_mode != "human")  # a window shows the episodes one by one
+    frames: list = []
+    if args.record:
+        from sb3_murppo.common.evaluation import run_episode
+
+        if model is None:  # a fresh reference policy: the random one draws its first episodes again
+            policy = make_reference_policy(args.algo, env, **({"seed": args.seed} if args.algo == "random" else {}))
+        for k in range(args.record_episodes):
+            run_episode(env, policy, seed=args.seed + k, frames=frames)
     env.close()
     if args.record:
         import imageio.v3 as iio
@@ -156,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             iio.imwrite(args.record, frames, duration=1000 / fps, loop=0)
         else:
             iio.imwrite(args.record, frames, fps=fps)
-        print(f"Recorded {len(frames)} frames to {args.record}")
+        print(f"Recorded {args.record_episodes} episode(s), {len(frames)} frames, to {args.record}")
     mode = "policy" if model is None else ("sampled" if args.stochastic else "greedy")
     summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
                "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0, **metrics}

@@ -22,11 +22,12 @@ from stable_baselines3.common.utils import set_random_seed
 
 import envs
 from sb3_murppo import ALGOS
+from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser(__doc__)
     parser.add_argument("--algo", help="RL algorithm", default="murppo", type=str, choices=list(ALGOS))
     parser.add_argument("--env", type=str, default=envs.ENV_ID, help="environment id", choices=[envs.ENV_ID])
     parser.add_argument("--scenario", type=str, default=None, choices=list(envs.SCENARIOS),
@@ -69,21 +70,22 @@ def build_parser() -> argparse.ArgumentParser:
                         help="seed of this worker's Optuna sampler (default: from --seed, the host and the "
                              "process id, so that workers of one study draw different trials)")
     parser.add_argument("--objective-batches", type=int, default=OBJECTIVE_BATCHES,
-                        help=f"evaluation batches of --eval-episodes episodes averaged into a trial's value "
-                             f"(default {OBJECTIVE_BATCHES})")
+                        help="evaluation batches of --eval-episodes episodes averaged into a trial's value")
     parser.add_argument("--optimization-log-path", type=str, default=None)
     parser.add_argument("--optim-plots", action="store_true", default=False,
                         help="write Optuna's plots (needs plotly)")
     parser.add_argument("--num-threads", type=int, default=1,
                         help="torch threads (default 1: 2 threads were 2-3x slower here for these small nets)")
     parser.add_argument("--log-interval", type=int, default=-1, help="override log interval (-1: default)")
-    parser.add_argument("--progress", action="store_true", default=False, help="show a progress bar")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                        help="a progress bar over the timesteps (default: on when the output is a terminal)")
     parser.add_argument("--device", type=str, default="auto", help="PyTorch device (cpu, cuda, auto)")
     parser.add_argument("--vec-env", type=str, default="batched", choices=list(envs.BACKENDS),
                         help="vector env backend: batched (every copy in one array world, the default) or supersuit "
                              "(the reference adapter: per-agent SuperSuit views of separate envs)")
     parser.add_argument("-uuid", "--uuid", action="store_true", default=False, help="unique run folder name")
-    parser.add_argument("--verbose", type=int, default=1, help="0 none, 1 training information, 2 debug")
+    parser.add_argument("--verbose", type=int, default=1, choices=[0, 1, 2],
+                        help="0 nothing, 1 one line per log interval (rate, ε, steps/s), 2 SB3's full tables and debug")
     parser.add_argument("--trial-id", type=int, default=None)
     return parser
 
@@ -152,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         n_startup_trials=args.n_startup_trials, n_evaluations=args.n_evaluations,
         uuid_str=f"_{uuid.uuid4()}" if args.uuid else "", seed=args.seed, log_interval=args.log_interval,
         verbose=args.verbose, no_optim_plots=not args.optim_plots, device=args.device,
-        show_progress=args.progress, trial_id=args.trial_id, config=args.conf_file,
+        show_progress=sys.stdout.isatty() if args.progress is None else args.progress, trial_id=args.trial_id,
+        config=args.conf_file,
         sampler_seed=args.sampler_seed, objective_batches=args.objective_batches, vec_env_backend=args.vec_env,
     )
     try:
@@ -210,6 +213,10 @@ def print_summary(manager, model, seconds: float) -> None:
     print(f"Training localization rate: {training}")
     print(f"Evaluation localization rate: {metrics['localization_rate']:.3f} (fraction of steps, {episodes} episodes, "
           f"ε = 0, greedy actions, as enjoy.py replays it)")
+    if stats.localization_rates and metrics["localization_rate"] < np.mean(stats.localization_rates) - 0.2:
+        print("Note: the greedy team scores well below the sampled training rate. That is usual for a short run: "
+              "greedy actions repeat one choice where the policy is still unsure. Train longer, or replay with "
+              "enjoy.py --stochastic.")
     print(f"Wall time: {seconds / 60:.1f} min")
 
 

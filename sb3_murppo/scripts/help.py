@@ -1,0 +1,29 @@
+"""One help style for every command line: the description without reST markup, and every flag's default."""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+_ROLE = re.compile(r":(?:func|class|meth|mod|attr|data|obj):`~?([^`]+)`")
+_LITERAL = re.compile(r"``([^`]+)``")
+
+
+def plain_text(doc: str | None) -> str:
+    """A module docstring as terminal text: ``code`` and :role:`name` become code and name."""
+    return _LITERAL.sub(r"\1", _ROLE.sub(r"\1", doc or "")).strip()
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """argparse's two standard formatters together: the description's own line breaks, and
+    "(default: ...)" after every flag's help."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default in (None, False, "") or action.nargs == 0 or "(default" in (action.help or ""):
+            return action.help  # a switch, a value unset unless given, or a help that states its default
+        return super()._get_help_string(action)
+
+
+def command_parser(doc: str | None, **kwargs) -> argparse.ArgumentParser:
+    """An ``ArgumentParser`` with the module docstring as its description, in this help style."""
+    return argparse.ArgumentParser(description=plain_text(doc), formatter_class=HelpFormatter, **kwargs)

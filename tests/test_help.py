@@ -1,0 +1,82 @@
+"""Help texts and compact output: every flag shows its default, no reST markup or private names."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+from sb3_murppo.common.callbacks import CompactOutputFormat
+from sb3_murppo.scripts import enjoy, train
+from sb3_murppo.scripts.help import HelpFormatter, plain_text
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _benchmark_parser(name: str):
+    """A benchmark script as a module (its ``main`` reads ``sys.argv``)."""
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+PARSERS = {"train.py": train.build_parser, "enjoy.py": enjoy.build_parser}
+
+
+@pytest.mark.parametrize("name", sorted(PARSERS))
+def test_every_option_with_a_value_shows_its_default(name):
+    parser = PARSERS[name]()
+    assert parser.formatter_class is HelpFormatter
+    for action in parser._actions:
+        if not action.option_strings or action.nargs == 0 or action.default in (None, False, ""):
+            continue
+        shown = parser._get_formatter()._get_help_string(action)
+        assert "default" in (shown or ""), f"{name} {action.option_strings[0]} hides its default"
+
+
+@pytest.mark.parametrize("script", ["evaluate", "compare", "bench_env", "bench_eval", "plot", "diagnose"])
+def test_help_has_no_markup(script, capsys, monkeypatch):
+    module = _benchmark_parser(script)
+    monkeypatch.setattr(sys, "argv", [f"{script}.py", "--help"])
+    with pytest.raises(SystemExit) as done:
+        module.main()
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "``" not in text and ":class:" not in text and ":func:" not in text
+    assert "(default:" in text or script == "diagnose"
+
+
+def test_train_and_enjoy_help_have_no_markup(capsys):
+    for parser in (train.build_parser(), enjoy.build_parser()):
+        text = parser.format_help()
+        assert "``" not in text and ":class:" not in text
+
+
+def test_plain_text_strips_roles_and_literals():
+    assert plain_text("Use ``envs.make_vec_env`` or :class:`~envs.world.World` and :func:`evaluate`.") == (
+        "Use envs.make_vec_env or envs.world.World and evaluate.")
+
+
+def test_unknown_hyperparameter_lists_no_private_names():
+    from sb3_murppo.zoo import TeamExperimentManager
+
+    args = train.build_parser().parse_args(["--algo", "murppo"])
+    manager = TeamExperimentManager(args, "murppo", "RadiationSearch-v0", "logs", "", 1200, -1, 1, -1,
+                                    {"lerning_rate": 0.1}, {"max_steps": 20}, None, "", False, None, None, 1, None,
+                                    1, "tpe", "median", None, seed=0, verbose=0)
+    with pytest.raises(ValueError, match="lerning_rate") as error:
+        manager.setup_experiment()
+    assert "_init_setup_model" not in str(error.value) and "learning_rate" in str(error.value)
+
+
+def test_compact_output_is_one_line_per_dump(capsys):
+    writer = CompactOutputFormat(total_timesteps=9600)
+    writer.write({"time/total_timesteps": 4800, "rollout/localization_rate": 0.5, "rollout/exploration_eps": 0.85,
+                  "time/fps": 1234.5, "train/loss": 1.0}, {}, 4800)
+    writer.write({"eval/localization_rate": 0.7}, {}, 4800)  # an evaluation's dump: its callback prints it
+    assert capsys.readouterr().out == (
+        "timesteps 4,800/9,600 | training rate 0.500 | ε 0.850 | 1,234 steps/s\n")
