@@ -3,7 +3,7 @@
     python benchmarks/plot.py results/paper [--add results/paper-memory ...]
         [--snapshot MODEL.zip] [--snapshot-mode sampled|greedy]
 
-Reads ``curves.csv``, ``kl.csv`` and ``final_eval.csv`` (and ``murppo_seed0.zip`` for the
+Reads ``curves.csv`` (or ``curves.csv.gz``), ``kl.csv`` and ``final_eval.csv`` (and ``murppo_seed0.zip`` for the
 Figure 5-style snapshot, or ``--snapshot``); writes the PNGs next to them. ``--add`` draws the
 runs of other output folders of the same scenario into Figure 7 too (a run name may appear in
 one folder only). Curves are moving averages over ``--window`` episodes; bands are 95 %
@@ -13,6 +13,7 @@ confidence intervals over seeds.
 from __future__ import annotations
 
 import csv
+import gzip
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -32,8 +33,17 @@ EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
 
 
 def read_csv(path: Path) -> list[dict]:
+    """The rows of ``path``, or of ``path.gz`` where only the gzipped form exists (``slim_results.py``)."""
+    path = Path(path)
+    if not path.is_file() and path.with_name(path.name + ".gz").is_file():
+        with gzip.open(path.with_name(path.name + ".gz"), "rt", newline="") as f:
+            return list(csv.DictReader(f))
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def has_csv(path: Path) -> bool:
+    return Path(path).is_file() or Path(path).with_name(Path(path).name + ".gz").is_file()
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
@@ -137,7 +147,7 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     save_figure(fig, folder / "figure7_localization_rate.png", written)
 
     # Figure 8: KL per UAV (MURPPO).
-    kl = read_csv(folder / "kl.csv") if (folder / "kl.csv").is_file() else []
+    kl = read_csv(folder / "kl.csv") if has_csv(folder / "kl.csv") else []
     if kl:
         fig, axes = per_uav_panels(n_uavs, 0, 3.2, "update", sharey=True)
         for i in range(n_uavs):
@@ -189,7 +199,7 @@ def main() -> int:
     parser.add_argument("--snapshot-mode", default="sampled", choices=["sampled", "greedy"])
     args = parser.parse_args()
     for folder in [args.folder, *args.add]:
-        if not (Path(folder) / "curves.csv").is_file():
+        if not has_csv(Path(folder) / "curves.csv"):
             parser.error(f"{folder}: no curves.csv there (give a benchmarks/compare.py output folder)")
     if args.snapshot is not None and not Path(args.snapshot).is_file():
         parser.error(f"--snapshot {args.snapshot}: no such model file")

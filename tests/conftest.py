@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+from pathlib import Path
+
 import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
 
 # A short, obstacle-free episode: fast enough for smoke tests of every algorithm.
 TINY_ENV = {"scenario": "easy", "max_steps": 20, "track_sensing_table": False}
@@ -18,3 +24,12 @@ def evaluate_identity(model, env, steps: int = 30) -> float:
         correct.append(np.mean(actions == target))
         obs, _, _, _ = env.step(actions)
     return float(np.mean(correct))
+
+
+def load_script(name: str):
+    """A script of ``benchmarks/`` as a module (its ``main`` reads ``sys.argv`` or takes ``argv``)."""
+    spec = importlib.util.spec_from_file_location(f"script_{name}", ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -2,27 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 import sys
-from pathlib import Path
 
 import pytest
 
 from sb3_murppo.common.callbacks import CompactOutputFormat
 from sb3_murppo.scripts import enjoy, train
 from sb3_murppo.scripts.help import HelpFormatter, plain_text
-
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _benchmark_parser(name: str):
-    """A benchmark script as a module (its ``main`` reads ``sys.argv``)."""
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
+from tests.conftest import load_script
 
 PARSERS = {"train.py": train.build_parser, "enjoy.py": enjoy.build_parser}
 
@@ -40,7 +27,7 @@ def test_every_option_with_a_value_shows_its_default(name):
 
 @pytest.mark.parametrize("script", ["evaluate", "compare", "bench_env", "bench_eval", "plot", "diagnose"])
 def test_help_has_no_markup(script, capsys, monkeypatch):
-    module = _benchmark_parser(script)
+    module = load_script(script)
     monkeypatch.setattr(sys, "argv", [f"{script}.py", "--help"])
     with pytest.raises(SystemExit) as done:
         module.main()

@@ -55,7 +55,7 @@ class TeamEvalCallback(BaseCallback):
         self.logger.record("eval/team_reward", team_reward)
         self.logger.record("eval/mean_reward", float(np.mean(list(metrics["uav_rewards"].values()))))
         if metrics["localization_error"] is not None:
-            self.logger.record("eval/localization_error", metrics["localization_error"])
+            self.logger.record("eval/localization_error", round(metrics["localization_error"], 6))  # as rollout/
         self.timesteps.append(self.num_timesteps)
         self.results.append([e["team_reward"] for e in metrics["episodes"]])
         self.localization_rates.append(rate)

@@ -70,7 +70,9 @@ class TeamEpisodeStats:
         if self.localization_rates:
             logger.record("rollout/localization_rate", safe_mean(list(self.localization_rates)))
         if self.localization_errors:
-            logger.record("rollout/localization_error", safe_mean(list(self.localization_errors)))
+            # to the micrometre: noise-free ranging trilaterates exactly, and 2e-13 m of float rounding
+            # reads as a measurement in the tables
+            logger.record("rollout/localization_error", round(float(safe_mean(list(self.localization_errors))), 6))
         first = [f for f in self.first_localized if not math.isnan(f)]
         if first:
             logger.record("rollout/first_localized_step", safe_mean(first))

@@ -1,0 +1,53 @@
+"""Committed results folders: slim_results.py summarises curves and records, and plot.py reads the result."""
+
+from __future__ import annotations
+
+import gzip
+import json
+from pathlib import Path
+
+from tests.conftest import ROOT, load_script
+
+
+def _compare_folder(folder: Path) -> None:
+    folder.mkdir()
+    (folder / "curves.csv").write_text("run,algo,seed,episode,localization_rate,team_reward,reward_uav_0\n"
+                                       "murppo,murppo,0,0,0.25,-43.88130569458008,-15.134584426879883\n"
+                                       "murppo,murppo,0,1,0.5,12.004999,3.0\n")
+    (folder / "kl.csv").write_text("run,algo,seed,update,timesteps,approx_kl_uav_0\nmurppo,murppo,0,0,300,"
+                                   "0.0012345678\n")
+    (folder / "scores.json").write_text(json.dumps({"RadiationSearch-v0": {"cell": {}}}))
+    (folder / "runs").mkdir()
+    (folder / "runs" / "murppo_seed0.json").write_text("{}")
+
+
+def test_slim_results_summarises_and_plot_reads_it(tmp_path):
+    slim, plot = load_script("slim_results"), load_script("plot")
+    folder = tmp_path / "paper"
+    _compare_folder(folder)
+    assert slim.main([str(tmp_path)]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["curves.csv.gz", "kl.csv.gz", "scores.json.gz"]
+    rows = plot.read_csv(folder / "curves.csv")
+    assert [(r["localization_rate"], r["team_reward"], r["reward_uav_0"]) for r in rows] == [
+        ("0.25", "-43.88", "-15.13"), ("0.5", "12.00", "3.00")]
+    assert plot.read_csv(folder / "kl.csv")[0]["approx_kl_uav_0"] == "0.001235"
+    assert json.loads(gzip.decompress((folder / "scores.json.gz").read_bytes())) == {"RadiationSearch-v0": {"cell": {}}}
+    assert plot.has_csv(folder / "curves.csv") and not plot.has_csv(folder / "final_eval.csv")
+
+
+def test_slim_results_writes_the_same_bytes_every_time(tmp_path):
+    slim = load_script("slim_results")
+    outputs = []
+    for name in ("a", "b"):
+        _compare_folder(tmp_path / name)
+        slim.main([str(tmp_path / name)])
+        outputs.append((tmp_path / name / "curves.csv.gz").read_bytes())
+    assert outputs[0] == outputs[1]
+
+
+def test_committed_results_are_slim():
+    """The tree carries no full-precision curves or run records (docs/development.md, results folders)."""
+    results = ROOT / "docs" / "results"
+    assert not list(results.rglob("curves.csv")) and not list(results.rglob("runs/*.json"))
+    size = sum(p.stat().st_size for p in (ROOT / "docs").rglob("*") if p.is_file())
+    assert size <= 25e6, f"docs/ holds {size / 1e6:.1f} MB"
