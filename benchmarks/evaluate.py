@@ -28,15 +28,24 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.engines import add_engine_arguments, check_engine_arguments
 
     parser = command_parser(__doc__)
-    parser.add_argument("policies", nargs="+", metavar="POLICY")
+    parser.add_argument("policies", nargs="*", metavar="POLICY", help="the policies to evaluate (see above)")
+    parser.add_argument("--rescore", metavar="FOLDER", default=None,
+                        help="compute the aggregates, tables and figures again from FOLDER's scores.json(.gz), "
+                             "playing no episode (POLICY and the grid flags are then not used)")
     parser.add_argument("--grid", default="smoke", choices=sorted([*protocol.GRIDS, protocol.PRESET_GRID]),
                         help="full: the whole grid; smoke: 4 paper cells; presets: each preset on 3 cities")
     parser.add_argument("--episodes", type=int, default=50, help="fixed episodes per cell")
-    parser.add_argument("--out", type=str, required=True, help="output folder")
+    parser.add_argument("--out", type=str, default=None, help="output folder (required; with --rescore: FOLDER)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes")
     add_engine_arguments(parser)
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
+    if args.rescore is not None:
+        return rescore(parser, args, protocol)
+    if not args.policies:
+        parser.error("give at least one POLICY (or --rescore FOLDER)")
+    if args.out is None:
+        parser.error("--out is required: the folder for scores.json, summary.md and the figures")
     if args.episodes < 1:
         parser.error(f"--episodes {args.episodes}: an integer >= 1")
     if args.workers < 1:
@@ -61,8 +70,36 @@ def main(argv: list[str] | None = None) -> int:
                                     plots=not args.no_plots)
     for label, values in result["aggregates"].items():
         iqm = values["iqm"]
-        print(f"{label}: IQM normalized score {iqm['point']:.3f} [{iqm['ci'][0]:.3f}, {iqm['ci'][1]:.3f}]")
+        print(f"{label}: IQM normalized score {iqm['point']:.3f} [{iqm['ci'][0]:.3f}, {iqm['ci'][1]:.3f}] "
+              f"over {result['runs'][label]} run(s)")
     print(f"Wrote {out / 'scores.json'}, {out / 'summary.md'} in {(time.perf_counter() - start) / 60:.1f} min")
+    return 0
+
+
+def rescore(parser, args, protocol) -> int:
+    """--rescore: the outputs again from a finished evaluation's per-episode scores."""
+    import re
+
+    from sb3_murppo.common.files import ensure_writable
+
+    start = time.perf_counter()
+    try:
+        evaluation = protocol.read_scores(args.rescore)
+        out = ensure_writable(args.out or args.rescore)
+    except ValueError as error:
+        parser.error(f"--rescore {args.rescore}: {error}")
+    except OSError as error:
+        parser.error(f"--out {args.out or args.rescore}: cannot write there ({error.strerror})")
+    summary = Path(args.rescore) / "summary.md"
+    original = re.search(r"^Command: `([^`]*)`", summary.read_text(), re.M) if summary.is_file() else None
+    command = f"python benchmarks/evaluate.py --rescore {args.rescore}" + (
+        f"`, re-scored from the episodes of `{original.group(1)}" if original else "")
+    result = protocol.write_outputs(evaluation, out, command=command, plots=not args.no_plots)
+    for label, values in result["aggregates"].items():
+        iqm = values["iqm"]
+        print(f"{label}: IQM normalized score {iqm['point']:.3f} [{iqm['ci'][0]:.3f}, {iqm['ci'][1]:.3f}] "
+              f"over {result['runs'][label]} run(s)")
+    print(f"Re-scored {len(evaluation.cells)} cells into {out} in {time.perf_counter() - start:.1f} s")
     return 0
 
 

@@ -15,10 +15,13 @@ names a policy and groups several seeds' models as its runs. Learned policies ar
 greedy and sampled (ε = 0 always: ε-greedy is a training-time rule). A model plays only the cells
 of its own team size; a cell none of the asked-for policies can play is skipped.
 
-Normalized score per cell and episode set: ``(rate − random's rate) / (oracle's rate − random's
-rate)`` on the same episodes, so 0 is the floor and 1 the ceiling by construction. Aggregates
-over cells use rliable (stratified bootstrap over runs × episodes, the cells as tasks): IQM,
-mean, optimality gap, probability of improvement, performance profiles.
+Normalized score per cell: ``(rate − random's rate) / (oracle's rate − random's rate)`` on the same
+episodes, so 0 is the floor and 1 the ceiling by construction. A run's score in a cell is its mean over
+that cell's episodes. Aggregates over cells use rliable with the training run as its unit (Agarwal et
+al. 2021: N runs × M tasks, the cells as tasks): IQM, mean and optimality gap with stratified-bootstrap
+CIs over runs, the probability of improvement between runs, performance profiles over runs. The same
+aggregates over single episodes (runs × episodes as rows) are kept as a secondary table: they show the
+spread of episodes, not the uncertainty about a method.
 """
 
 from __future__ import annotations
@@ -261,6 +264,20 @@ class Evaluation:
         ceiling = self.rate_matrix("oracle/policy", usable).mean(axis=0)
         return (rates - floor) / (ceiling - floor), usable
 
+    def run_score_matrix(self, label: str) -> tuple[np.ndarray, list[str]]:
+        """Each run's normalized score per cell, shape (runs, cells): the run's mean rate over the cell's
+        episodes, normalized by random's and oracle's mean rates on the same episodes (rliable's unit)."""
+        usable = self.scored_cells(label)
+        runs = sorted(self.rows[usable[0]][label]) if usable else []
+        rates = np.array([[np.mean([e["localization_rate"] for e in self.rows[name][label][run]]) for name in usable]
+                          for run in runs]).reshape(len(runs), len(usable))
+        floor = self.rate_matrix("random/policy", usable).mean(axis=0)
+        ceiling = self.rate_matrix("oracle/policy", usable).mean(axis=0)
+        return (rates - floor) / (ceiling - floor), usable
+
+    def n_runs(self, label: str) -> int:
+        return max((len(per[label]) for per in self.rows.values() if label in per), default=0)
+
     def scored_cells(self, label: str) -> list[str]:
         """Cells where ``label`` ran and where the oracle beats random (the normalization is defined)."""
         names = []
@@ -332,39 +349,60 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
 
 
 # ----------------------------------------------------------------- aggregates
-def aggregate(evaluation: Evaluation, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, Any]:
-    """rliable aggregates of the normalized scores of every label over the cells it was scored on."""
+def _interval_estimates(matrices: dict[str, np.ndarray], reps: int, seed: int) -> dict[str, dict]:
+    """IQM, mean and optimality gap with rliable's stratified-bootstrap 95 % CIs, per label."""
     from rliable import library as rly
     from rliable import metrics
 
     def aggregates(x: np.ndarray) -> np.ndarray:
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_optimality_gap(x)])
 
-    matrices = {}
+    if not matrices:
+        return {}
+    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
+    points, intervals = rly.get_interval_estimates(matrices, aggregates, reps=reps)
+    return {label: {name: {"point": float(point[i]), "ci": [float(intervals[label][0, i]),
+                                                            float(intervals[label][1, i])]}
+                    for i, name in enumerate(("iqm", "mean", "optimality_gap"))}
+            for label, point in points.items()}
+
+
+def aggregate(evaluation: Evaluation, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, Any]:
+    """rliable aggregates of every label over the cells it was scored on.
+
+    ``aggregates``, ``probability_of_improvement`` and ``performance_profile`` take the run as the unit
+    (:meth:`Evaluation.run_score_matrix`, (runs, cells)); ``aggregates_per_episode`` are the same
+    statistics over single episodes ((runs × episodes, cells)), a description of the episodes' spread.
+    """
+    from rliable import library as rly
+    from rliable import metrics
+
+    run_matrices, episode_matrices, cells_of = {}, {}, {}
     for label in evaluation.labels():
         if label in ("random/policy", "oracle/policy"):
             continue
-        matrix, cells = evaluation.normalized_matrix(label)
+        matrix, cells = evaluation.run_score_matrix(label)
         if cells:
-            matrices[label] = matrix
-    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
-    points, intervals = rly.get_interval_estimates(matrices, aggregates, reps=reps) if matrices else ({}, {})
-    result: dict[str, Any] = {"aggregates": {}, "probability_of_improvement": {}}
-    for label, point in points.items():
-        result["aggregates"][label] = {name: {"point": float(point[i]), "ci": [float(intervals[label][0, i]),
-                                                                                float(intervals[label][1, i])]}
-                                       for i, name in enumerate(("iqm", "mean", "optimality_gap"))}
-    for x, y in itertools.permutations(matrices, 2):
-        if matrices[x].shape == matrices[y].shape:
+            run_matrices[label] = matrix
+            episode_matrices[label] = evaluation.normalized_matrix(label)[0]
+            cells_of[label] = cells
+    result: dict[str, Any] = {
+        "unit": "run", "runs": {label: int(m.shape[0]) for label, m in run_matrices.items()},
+        "aggregates": _interval_estimates(run_matrices, reps, seed),
+        "aggregates_per_episode": _interval_estimates(episode_matrices, reps, seed),
+        "probability_of_improvement": {}}
+    for x, y in itertools.permutations(run_matrices, 2):
+        if cells_of[x] == cells_of[y]:  # the same tasks on both sides
             result["probability_of_improvement"][f"{x} > {y}"] = float(
-                metrics.probability_of_improvement(matrices[x], matrices[y]))
+                metrics.probability_of_improvement(run_matrices[x], run_matrices[y]))
     thresholds = np.linspace(0.0, 1.2, 61)
-    if matrices:
-        profiles, profile_cis = rly.create_performance_profile(matrices, thresholds)
+    if run_matrices:
+        np.random.seed(seed)
+        profiles, profile_cis = rly.create_performance_profile(run_matrices, thresholds)
         result["performance_profile"] = {"thresholds": thresholds.tolist(),
                                          **{k: v.tolist() for k, v in profiles.items()}}
         result["performance_profile_ci"] = {k: v.tolist() for k, v in profile_cis.items()}
-    result["_matrices"] = matrices
+    result["_matrices"] = run_matrices
     return result
 
 
@@ -408,6 +446,51 @@ def _episode_value(episode: dict, name: str, max_steps: int) -> float:
     if name == "first_localization_step" and value is None:
         return max_steps + 1
     return float(value)
+
+
+def cell_from_name(name: str) -> Cell:
+    """The inverse of :attr:`Cell.name` (``paper,sigma=4,density=0.12,m=3,city=1``)."""
+    scenario, *fields = name.split(",")
+    values = dict(field.split("=", 1) for field in fields)
+    try:
+        return Cell(scenario, float(values["sigma"]), float(values["density"]), int(values["m"]), int(values["city"]))
+    except (KeyError, ValueError):
+        raise ValueError(f"cell {name!r} is not a protocol cell name (scenario,sigma=..,density=..,m=..,city=..)"
+                         ) from None
+
+
+def read_scores(path: str | Path) -> Evaluation:
+    """An :class:`Evaluation` back from the ``scores.json`` (or ``scores.json.gz``) that :func:`write_outputs`
+    wrote, so that its aggregates can be computed again without playing any episode."""
+    import gzip
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "scores.json" if (path / "scores.json").is_file() else path / "scores.json.gz"
+    if not path.is_file():
+        raise ValueError(f"{path}: no scores.json or scores.json.gz there (an evaluate.py --out folder)")
+    data = json.loads(gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text())
+    validate_marl_eval(data)
+    tasks = data[ENV_NAME]
+    cells = [cell_from_name(name) for name in tasks]
+    rows: dict[str, dict[str, dict[int, list[dict]]]] = {cell.name: {} for cell in cells}
+    episodes = max_steps = 0
+    for cell in cells:
+        for label, runs in tasks[cell.name].items():
+            for run_name, steps in runs.items():
+                metrics = steps["absolute_metrics"]
+                episodes = len(metrics["localization_rate"])
+                max_steps = steps["step_1"]["step_count"] // episodes
+                errors = iter(metrics.get("localization_error", []))
+                rows[cell.name].setdefault(label, {})[int(run_name.split("_")[1]) - 1] = [
+                    {"localization_rate": rate, "localized": bool(localized),
+                     "first_localization_step": int(first) if localized else None,
+                     "localization_error": next(errors) if localized else None,
+                     "collisions": collisions, "team_reward": reward}
+                    for rate, localized, first, collisions, reward in zip(
+                        metrics["localization_rate"], metrics["localized"], metrics["first_localization_step"],
+                        metrics["collisions"], metrics["team_reward"])]
+    return Evaluation(cells, episodes, max_steps, rows)
 
 
 def validate_marl_eval(data: dict[str, Any]) -> None:
@@ -463,16 +546,28 @@ def summary_markdown(evaluation: Evaluation, result: dict[str, Any], per_cell: d
               f"{EPISODE_SEED + evaluation.episodes - 1}); ε = 0 for every policy; `greedy` = argmax actions, "
               "`sampled` = actions drawn from the policy. Rates are the **fraction of steps localized** (I(t) = 1); "
               "\"localized episodes\" is the fraction of episodes localized at least once.", "",
-              "## Aggregates over cells (normalized score: 0 = random, 1 = oracle; rliable, 95 % stratified "
-              f"bootstrap CIs, {BOOTSTRAP_REPS} reps)", "",
-              "| policy / mode | IQM | mean | optimality gap |", "|---|---|---|---|"]
+              "## Aggregates over cells, over runs (normalized score: 0 = random, 1 = oracle; rliable, 95 % "
+              f"stratified-bootstrap CIs over runs, {BOOTSTRAP_REPS} reps)", "",
+              "A run's score in a cell is its mean over the cell's episodes; the bootstrap resamples runs. A "
+              "reference policy is one run, so its interval has no width: the per-episode table below shows "
+              "its spread.", "",
+              "| policy / mode | runs | IQM | mean | optimality gap |", "|---|---|---|---|---|"]
+
+    def row(values: dict) -> str:
+        return " | ".join(f"{values[k]['point']:.3f} [{values[k]['ci'][0]:.3f}, {values[k]['ci'][1]:.3f}]"
+                          for k in ("iqm", "mean", "optimality_gap"))
+
     for label, values in result["aggregates"].items():
-        cells = " | ".join(f"{values[k]['point']:.3f} [{values[k]['ci'][0]:.3f}, {values[k]['ci'][1]:.3f}]"
-                           for k in ("iqm", "mean", "optimality_gap"))
-        lines.append(f"| {label} | {cells} |")
+        lines.append(f"| {label} | {result['runs'][label]} | {row(values)} |")
     if result["probability_of_improvement"]:
-        lines += ["", "Probability of improvement (normalized scores):", "", "| X > Y | P |", "|---|---|"]
+        lines += ["", "Probability of improvement (P(X > Y) of a run of X over a run of Y in a cell, averaged over "
+                  "the cells):", "", "| X > Y | P |", "|---|---|"]
         lines += [f"| {pair} | {p:.3f} |" for pair, p in result["probability_of_improvement"].items()]
+    if result.get("aggregates_per_episode"):
+        lines += ["", "### The same over single episodes (a description of the episodes' spread, not of the "
+                  "uncertainty about a policy)", "", "| policy / mode | IQM | mean | optimality gap |",
+                  "|---|---|---|---|"]
+        lines += [f"| {label} | {row(values)} |" for label, values in result["aggregates_per_episode"].items()]
     lines += ["", "## Per cell", "",
               "| cell | policy / mode | rate (fraction of steps) | localized episodes | first localization: median "
               "[2.5, 97.5 %] | error mean / median (m) | collisions per episode |", "|---|---|---|---|---|---|---|"]

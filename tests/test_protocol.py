@@ -38,7 +38,8 @@ def test_aggregates_match_rliable_on_the_same_matrix(smoke):
     from rliable import metrics
 
     evaluation, result, _ = smoke
-    matrix, _ = evaluation.normalized_matrix("sweep/policy")
+    matrix, _ = evaluation.run_score_matrix("sweep/policy")
+    assert matrix.shape == (1, len(protocol.grid_cells("smoke")))  # one run (a reference policy) × the cells
     assert result["aggregates"]["sweep/policy"]["iqm"]["point"] == pytest.approx(metrics.aggregate_iqm(matrix))
     assert result["aggregates"]["sweep/policy"]["mean"]["point"] == pytest.approx(metrics.aggregate_mean(matrix))
     assert result["aggregates"]["sweep/policy"]["optimality_gap"]["point"] == pytest.approx(
@@ -112,3 +113,73 @@ def test_a_model_plays_only_cells_of_its_team_size(tmp_path):
     evaluation = protocol.evaluate([spec], episodes=1, workers=1, progress=False, cells=cells)
     assert [c.name for c in evaluation.cells] == [cells[0].name]  # the 5-UAV cell is skipped, references too
     assert set(evaluation.rows[cells[0].name]) == {"random/policy", "oracle/policy", "tiny/greedy", "tiny/sampled"}
+
+
+# ------------------------------------------------------------- statistics over runs
+def synthetic(policies: dict[str, tuple[float, int, int]], cells: int = 6, run_spread: float = 0.08,
+              episode_spread: float = 0.2, seed: int = 0) -> protocol.Evaluation:
+    """An evaluation without episodes played: per policy (mean rate, runs, episodes per run); each run has its
+    own offset (``run_spread``) and each episode its own noise (``episode_spread``); random scores 0, oracle 1."""
+    rng = np.random.default_rng(seed)
+    grid = [protocol.Cell("paper", 0.0, 0.12, 3, city) for city in range(cells)]
+    rows = {}
+    for cell in grid:
+        per = {"random/policy": {0: [{"localization_rate": 0.0}] * 4},
+               "oracle/policy": {0: [{"localization_rate": 1.0}] * 4}}
+        for label, (mean, runs, episodes) in policies.items():
+            per[label] = {}
+            for run in range(runs):
+                offset = rng.normal(0.0, run_spread)
+                per[label][run] = [{"localization_rate": float(mean + offset + rng.normal(0.0, episode_spread))}
+                                   for _ in range(episodes)]
+        rows[cell.name] = per
+    return protocol.Evaluation(grid, 4, 100, rows)
+
+
+def ci_width(result: dict, label: str) -> float:
+    low, high = result["aggregates"][label]["iqm"]["ci"]
+    return high - low
+
+
+def test_clearly_different_runs_are_told_apart_and_identical_ones_are_not():
+    evaluation = synthetic({"better/greedy": (0.8, 5, 50), "worse/greedy": (0.55, 5, 50)})
+    evaluation.rows = {name: {**per, "copy/greedy": per["worse/greedy"]} for name, per in evaluation.rows.items()}
+    result = protocol.aggregate(evaluation, reps=200)
+    assert result["probability_of_improvement"]["better/greedy > worse/greedy"] >= 0.9
+    assert result["probability_of_improvement"]["worse/greedy > copy/greedy"] == pytest.approx(0.5)
+    assert result["runs"] == {"better/greedy": 5, "worse/greedy": 5, "copy/greedy": 5}
+
+
+def test_intervals_narrow_with_more_runs_not_with_more_episodes():
+    few_runs = protocol.aggregate(synthetic({"a/greedy": (0.7, 3, 20)}, seed=1), reps=500)
+    many_runs = protocol.aggregate(synthetic({"a/greedy": (0.7, 30, 20)}, seed=1), reps=500)
+    many_episodes = protocol.aggregate(synthetic({"a/greedy": (0.7, 3, 400)}, seed=1), reps=500)
+    assert ci_width(many_runs, "a/greedy") < 0.6 * ci_width(few_runs, "a/greedy")
+    assert ci_width(many_episodes, "a/greedy") > 0.6 * ci_width(few_runs, "a/greedy")
+    # over single episodes the interval shrinks with the episodes: the unit that the run statistics avoid
+    episode_width = np.subtract(*many_episodes["aggregates_per_episode"]["a/greedy"]["iqm"]["ci"][::-1])
+    assert episode_width < 0.3 * ci_width(many_episodes, "a/greedy")
+
+
+def test_scores_json_reads_back_to_the_same_aggregates(smoke):
+    evaluation, result, out = smoke
+    again = protocol.read_scores(out)
+    assert [c.name for c in again.cells] == [c.name for c in evaluation.cells]
+    assert again.rows == evaluation.rows and again.max_steps == evaluation.max_steps
+    rescored = protocol.aggregate(again)
+    assert rescored["aggregates"] == result["aggregates"]
+    with pytest.raises(ValueError, match="not a protocol cell name"):
+        protocol.cell_from_name("paper,sigma=x")
+
+
+def test_evaluate_rescore_writes_the_outputs_again(smoke, tmp_path, capsys):
+    from tests.conftest import load_script
+
+    evaluation, result, out = smoke
+    assert load_script("evaluate").main(["--rescore", str(out), "--out", str(tmp_path)]) == 0
+    assert "over 1 run(s)" in capsys.readouterr().out
+    again = json.loads((tmp_path / "aggregates.json").read_text())
+    assert again["aggregates"] == result["aggregates"] and again["unit"] == "run"
+    assert "Command: `python benchmarks/evaluate.py --rescore" in (tmp_path / "summary.md").read_text()
+    with pytest.raises(SystemExit):
+        load_script("evaluate").main(["--rescore", str(tmp_path / "nothing")])
