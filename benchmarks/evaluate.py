@@ -68,12 +68,17 @@ def main(argv: list[str] | None = None) -> int:
     command = "python benchmarks/evaluate.py " + " ".join(argv if argv is not None else sys.argv[1:])
     result = protocol.write_outputs(evaluation, out, command=command, elapsed=time.perf_counter() - start,
                                     plots=not args.no_plots)
+    print_aggregates(result)
+    print(f"Wrote {out / 'scores.json'}, {out / 'summary.md'} in {(time.perf_counter() - start) / 60:.1f} min")
+    return 0
+
+
+def print_aggregates(result: dict) -> None:
+    """One line per policy and mode: the IQM of the normalized score over runs, with its CI."""
     for label, values in result["aggregates"].items():
         iqm = values["iqm"]
         print(f"{label}: IQM normalized score {iqm['point']:.3f} [{iqm['ci'][0]:.3f}, {iqm['ci'][1]:.3f}] "
               f"over {result['runs'][label]} run(s)")
-    print(f"Wrote {out / 'scores.json'}, {out / 'summary.md'} in {(time.perf_counter() - start) / 60:.1f} min")
-    return 0
 
 
 def rescore(parser, args, protocol) -> int:
@@ -95,10 +100,7 @@ def rescore(parser, args, protocol) -> int:
     command = f"python benchmarks/evaluate.py --rescore {args.rescore}" + (
         f"`, re-scored from the episodes of `{original.group(1)}" if original else "")
     result = protocol.write_outputs(evaluation, out, command=command, plots=not args.no_plots)
-    for label, values in result["aggregates"].items():
-        iqm = values["iqm"]
-        print(f"{label}: IQM normalized score {iqm['point']:.3f} [{iqm['ci'][0]:.3f}, {iqm['ci'][1]:.3f}] "
-              f"over {result['runs'][label]} run(s)")
+    print_aggregates(result)
     print(f"Re-scored {len(evaluation.cells)} cells into {out} in {time.perf_counter() - start:.1f} s")
     return 0
 
