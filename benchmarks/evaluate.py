@@ -38,7 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=str, default=None, help="output folder (required; with --rescore: FOLDER)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes")
     add_engine_arguments(parser)
-    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--no-plots", action="store_true", help="write no figures")
+    parser.add_argument("--trust-model", action="store_true", default=False,
+                        help="let the models' load unpickle values it cannot rebuild safely (runs the code a file "
+                             "names: only for files you trust)")
     args = parser.parse_args(argv)
     if args.rescore is not None:
         return rescore(parser, args, protocol)
@@ -64,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--out {args.out}: cannot write there ({error.strerror})")
     start = time.perf_counter()
     evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
-                                   engine=args.engine, address=args.address, num_gpus=args.num_gpus)
+                                   engine=args.engine, address=args.address, num_gpus=args.num_gpus,
+                                   trust=args.trust_model)
     command = "python benchmarks/evaluate.py " + " ".join(argv if argv is not None else sys.argv[1:])
     result = protocol.write_outputs(evaluation, out, command=command, elapsed=time.perf_counter() - start,
                                     plots=not args.no_plots)

@@ -21,6 +21,7 @@ for the pool, a resubmission, on a fresh pool where a worker process died). A ta
 from __future__ import annotations
 
 import os
+import sys
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -91,14 +92,15 @@ def check_engine_arguments(parser, args) -> None:
 def run_tasks(tasks: Sequence[Task], engine: str = "local", workers: int | None = None, address: str | None = None,
               num_gpus: float = 0.0, retries: int = 1, progress: bool = True, desc: str = "tasks"
               ) -> Iterator[Outcome]:
-    """Run every task on ``engine``; yield an :class:`Outcome` per task as it finishes (in no set order)."""
+    """Run every task on ``engine``; yield an :class:`Outcome` per task as it finishes (in no set order).
+    ``progress`` shows a progress bar when stderr is a terminal (a log file gets no bar lines)."""
     check_engine(engine, num_gpus)
     if not tasks:  # nothing to run (every run already finished): start no pool and no Ray instance
         return
     workers = workers or os.cpu_count() or 1
     outcomes = (_run_local(tasks, workers, retries) if engine == "local"
                 else _run_ray(tasks, workers, address, num_gpus, retries))
-    if progress:
+    if progress and sys.stderr.isatty():
         from tqdm.auto import tqdm
 
         outcomes = tqdm(outcomes, total=len(tasks), desc=desc, unit="task")

@@ -146,38 +146,35 @@ def parse_policy(text: str) -> PolicySpec:
 def model_env_kwargs(path: str) -> dict[str, Any]:
     """The env kwargs the model was trained with: its run folder's ``config.yml`` (else {}), with the
     observation options saved in the model file itself (``scan_memory``), which a bare model file carries too."""
-    import yaml
-
-    from sb3_murppo.common.model_files import saved_observation_kwargs
+    from sb3_murppo.common.model_files import read_run_config, saved_observation_kwargs
 
     kwargs = {}
     config = Path(path).parent / ENV_NAME / "config.yml"
     if config.is_file():
-        saved = dict(yaml.load(config.read_text(), Loader=yaml.UnsafeLoader) or {})
-        kwargs = dict(saved.get("env_kwargs") or {})
+        kwargs = dict(read_run_config(config).get("env_kwargs") or {})
     return {**kwargs, **saved_observation_kwargs(path)}
 
 
-_MODELS: dict[str, Any] = {}
+_MODELS: dict[tuple[str, bool], Any] = {}
 
 
 def saved_algorithm(path: str) -> str:
-    """Which of the plugin's algorithms saved ``path``: its ``algorithm`` entry, else its run folder's name."""
-    from stable_baselines3.common.save_util import load_from_zip_file
-
+    """Which of the plugin's algorithms saved ``path``: its ``algorithm`` entry, else its run folder's name
+    (read without unpickling, :class:`sb3_murppo.common.model_files.ModelFile`)."""
     from sb3_murppo import ALGOS
+    from sb3_murppo.common.model_files import ModelFile
 
-    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
-    name = (data or {}).get("algorithm")
+    model_file = ModelFile(path)
+    name = model_file.algorithm
     if name is None:  # saved before models recorded it: logs/<algo>/<env>_<n>/<file>.zip, else the policy class
         parts = [p for p in Path(path).resolve().parts if p in ALGOS]
-        policy_class = getattr((data or {}).get("policy_class"), "__name__", "")
+        module = model_file.class_module("policy_class") or ""
         if parts:
             name = parts[-1]
-        elif policy_class == "DualBranchPolicy":
+        elif module == "sb3_murppo.murppo.policies":
             name = "murppo"  # IPPO's networks and predict are MURPPO's
-        elif policy_class == "SharedActorCentralCriticPolicy":
-            name = "mappo" if "n_epochs" in data else "maa2c"
+        elif module == "sb3_murppo.common.team_policies":
+            name = "mappo" if "n_epochs" in model_file.raw else "maa2c"
     if name not in ALGOS:
         raise ValueError(f"POLICY {path}: cannot tell which algorithm saved it; allowed are {sorted(ALGOS)}")
     return name
@@ -185,25 +182,25 @@ def saved_algorithm(path: str) -> str:
 
 def saved_team_size(path: str) -> int:
     """The team size a saved model acts for (read from the zip, without building the model)."""
-    from stable_baselines3.common.save_util import load_from_zip_file
+    from sb3_murppo.common.model_files import ModelFile
 
-    from sb3_murppo.common.model_files import saved_team_size as team_size_of
+    team_size = ModelFile(path).team_size
+    if team_size is None:
+        raise ValueError(f"POLICY {path}: not a model of this plugin (no n_uavs saved)")
+    return team_size
 
-    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
-    return team_size_of(data)
 
-
-def load_model(path: str):
-    """Load a model of any of the plugin's algorithms (cached per process)."""
-    if path not in _MODELS:
+def load_model(path: str, trust: bool = False):
+    """Load a model of any of the plugin's algorithms (cached per process); ``trust`` as in ``load``."""
+    if (path, trust) not in _MODELS:
         from sb3_murppo import ALGOS
 
-        _MODELS[path] = ALGOS[saved_algorithm(path)].load(path, device="cpu")
-    return _MODELS[path]
+        _MODELS[path, trust] = ALGOS[saved_algorithm(path)].load(path, device="cpu", trust=trust)
+    return _MODELS[path, trust]
 
 
 # ---------------------------------------------------------------- episodes
-def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | None:
+def _episode_rows(task: tuple[Cell, str, str | None, str, int, bool]) -> list[dict] | None:
     """Worker: the fixed episodes of one (cell, policy, run, mode); None where the model cannot act."""
     import torch as th
 
@@ -215,7 +212,7 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | 
     # The team policies' greedy actions build torch Categoricals from normalized logits at every step;
     # checking their arguments costs time and changes no result.
     th.distributions.Distribution.set_default_validate_args(False)
-    cell, policy_name, path, mode, episodes = task
+    cell, policy_name, path, mode, episodes, trust = task
     base = model_env_kwargs(path) if path else {}
     env = envs.RadiationSearchEnv(**cell.env_kwargs(base))
     seeds = [EPISODE_SEED + k for k in range(episodes)]
@@ -223,7 +220,7 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int]) -> list[dict] | 
         policy = make_reference_policy(policy_name, env, **({"seed": 0} if policy_name == "random" else {}))
         rows = [run_episode(env, policy, seed=seed) for seed in seeds]
     else:
-        model = load_model(path)
+        model = load_model(path, trust)
         if model.n_uavs != cell.n_uavs:
             return None  # a model has one network per UAV of its training team
         # all episodes at once; sampled actions from each episode's own stream, so the draws do not
@@ -294,12 +291,13 @@ class Evaluation:
 
 def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50, workers: int | None = None,
              progress: bool = True, cells: list[Cell] | None = None, engine: str = "local",
-             address: str | None = None, num_gpus: float = 0.0) -> Evaluation:
+             address: str | None = None, num_gpus: float = 0.0, trust: bool = False) -> Evaluation:
     """Run every policy (and random and oracle, for the normalization) on every cell of ``grid`` (or ``cells``).
 
     Each (cell, policy, run, mode) is one task on ``engine`` (``sb3_murppo.engines``: ``local`` or ``ray``,
     with ``address`` and ``num_gpus``); the scores do not depend on the engine. A task that still fails
-    after its retry raises a ``RuntimeError`` naming it, once the others have finished.
+    after its retry raises a ``RuntimeError`` naming it, once the others have finished. ``trust`` lets the
+    models' load unpickle what it cannot rebuild safely (``sb3_murppo.common.model_files``).
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"--episodes {episodes!r} is invalid: an integer >= 1")
@@ -328,7 +326,7 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
                 for run, path in enumerate(spec.paths or (None,)):
                     # an absolute model path: a Ray worker does not run in this folder
                     task = Task(f"evaluate {spec.name}/{mode} run {run} on {cell.name}", _episode_rows,
-                                ((cell, spec.name, path and str(Path(path).resolve()), mode, episodes),))
+                                ((cell, spec.name, path and str(Path(path).resolve()), mode, episodes, trust),))
                     tasks.append(task)
                     keys[task.name] = (cell.name, f"{spec.name}/{mode}", run)
     rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in cells}

@@ -167,11 +167,12 @@ class TeamExperimentManager(ExperimentManager):
     """rl-zoo3's ExperimentManager for the per-agent radiation-search vec env (module docstring)."""
 
     def __init__(self, *args: Any, sampler_seed: int | None = None, objective_batches: int = OBJECTIVE_BATCHES,
-                 vec_env_backend: str = "batched", **kwargs: Any):
+                 vec_env_backend: str = "batched", trust_model: bool = False, **kwargs: Any):
         register()
         if vec_env_backend not in envs.BACKENDS:
             raise ValueError(f"vec_env_backend={vec_env_backend!r} is invalid: allowed are {list(envs.BACKENDS)}")
         self.vec_env_backend = vec_env_backend
+        self.trust_model = trust_model  # -i: let the load unpickle what it cannot rebuild (model_files)
         algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
         if kwargs.get("config") is None:
             kwargs["config"] = str(hyperparams_path(algo))
@@ -277,6 +278,10 @@ class TeamExperimentManager(ExperimentManager):
             signal.signal(signal.SIGTERM, previous_handler)
             model.__dict__.pop("learn", None)
         self.interrupted = model.num_timesteps < self.target_timesteps
+
+    def _load_pretrained_agent(self, hyperparams: dict[str, Any], env):
+        """rl-zoo3's ``-i`` load, safe unless ``--trust-model`` (``sb3_murppo.common.model_files``)."""
+        return super()._load_pretrained_agent({**hyperparams, "trust": self.trust_model}, env)
 
     # --------------------------------------------------------------- envs
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False):

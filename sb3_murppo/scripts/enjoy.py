@@ -55,7 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--record-episodes", type=int, default=1,
                         help="how many of the scored episodes --record writes (rendering takes about 6 s each)")
     parser.add_argument("--json", type=str, default=None, help="write the metrics to this JSON file")
-    parser.add_argument("--device", type=str, default="cpu")
+    parser.add_argument("--device", type=str, default="cpu", help="PyTorch device")
+    parser.add_argument("--trust-model", action="store_true", default=False,
+                        help="let the load unpickle values it cannot rebuild safely (runs the code a file names: "
+                             "only for files you trust)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                         help="a progress bar over the episodes (default: on when the output is a terminal)")
     parser.add_argument("--num-threads", type=int, default=1,
@@ -136,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if model_path is not None:
         try:
-            model = ALGOS[args.algo].load(model_path, device=args.device)
+            model = ALGOS[args.algo].load(model_path, device=args.device, trust=args.trust_model)
         except (ValueError, FileNotFoundError) as error:
             return fail(str(error))
         if model.n_uavs != env.config.n_uavs:

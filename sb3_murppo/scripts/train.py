@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-tb", "--tensorboard-log", help="TensorBoard log dir", default="", type=str)
     parser.add_argument("-i", "--trained-agent", help="path to a .zip model to continue training", default="",
                         type=str)
+    parser.add_argument("--trust-model", action="store_true", default=False,
+                        help="-i: let the load unpickle values it cannot rebuild safely (runs the code a file "
+                             "names: only for files you trust)")
     parser.add_argument("-optimize", "--optimize-hyperparameters", action="store_true", default=False,
                         help="run Optuna hyperparameter tuning (objective: evaluation localization rate)")
     parser.add_argument("--n-trials", help="Optuna trials", type=int, default=500)
@@ -157,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         show_progress=sys.stdout.isatty() if args.progress is None else args.progress, trial_id=args.trial_id,
         config=args.conf_file,
         sampler_seed=args.sampler_seed, objective_batches=args.objective_batches, vec_env_backend=args.vec_env,
+        trust_model=args.trust_model,
     )
     try:
         results = manager.setup_experiment()
