@@ -173,34 +173,45 @@ class RadiationSearchConfig:
 
         # Numbers first, so that the range checks below compare numbers (a string from YAML or the command
         # line would otherwise fail with a TypeError that names no field).
+        # Every number must be finite too: an inf range or a NaN power would make a team that never detects,
+        # or NaN rewards, without any error.
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.type in ("float", "int", "float | None") and not (value is None and f.type == "float | None"):
                 need(isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool),
                      f.name, "an integer" if f.type == "int" else "a number")
+                need(math.isfinite(value), f.name, "a finite number")
 
         need(isinstance(self.map_width, int) and self.map_width > 0, "map_width", "a positive integer")
         need(isinstance(self.map_height, int) and self.map_height > 0, "map_height", "a positive integer")
         need(is_team_size(self.n_uavs), "n_uavs", TEAM_SIZE_ALLOWED)
         need(0.0 <= self.obstacle_density < 1.0, "obstacle_density", "a fraction in [0, 1)")
-        need(self.d_max > 1.0, "d_max", "a distance > 1 m")
+        diagonal = math.hypot(self.map_width, self.map_height)
+        need(1.0 < self.d_max <= diagonal, "d_max", f"a distance in (1, {diagonal:g}] m (the map's diagonal)")
         need(self.frequency_hz > 0, "frequency_hz", "a positive frequency in Hz")
         need(self.path_loss_exponent > 0, "path_loss_exponent", "a positive number")
         need(self.shadowing_sigma_db >= 0, "shadowing_sigma_db", "a standard deviation >= 0 dB")
         need(self.nlos_db_per_cell >= 0, "nlos_db_per_cell", "an attenuation >= 0 dB per cell")
-        need(self.speed > 0, "speed", "a positive distance per step")
+        need(0 < self.speed <= self.d_max, "speed", "a positive distance per step, at most d_max")
         need(0 < self.beam_half_angle <= math.pi, "beam_half_angle", "an angle in (0, π]")
         need(self.safe_distance >= 0, "safe_distance", "a distance >= 0 m")
         need(self.arc_halfwidth >= 0, "arc_halfwidth", "a distance >= 0 m")
         need(isinstance(self.max_steps, int) and self.max_steps >= 1, "max_steps", "an integer >= 1")
-        need(self.source_speed >= 0, "source_speed", "a speed >= 0 m/step")
+        need(0 <= self.source_speed <= self.d_max, "source_speed", "a speed >= 0 m/step, at most d_max")
+        need(isinstance(self.city_seed, int) and self.city_seed >= 0, "city_seed", "an integer >= 0")
+        for name in ("r_perception", "r_first_perception", "r_localization"):
+            need(getattr(self, name) >= 0, name, "a reward >= 0 (docs/model.md §7, Table 3)")
+        for name in ("p_no_detection", "p_lost_track", "p_collision"):
+            need(getattr(self, name) <= 0, name, "a penalty <= 0 (docs/model.md §7, Table 3)")
+        need(self.reward_d_min >= 0, "reward_d_min", "a distance >= 0 m")
         need(isinstance(self.min_detecting, int) and self.min_detecting >= 3, "min_detecting",
              "an integer >= 3 (trilateration needs three ranges)")
         need(isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 0, "gauss_newton_steps",
              "an integer >= 0")
         need(self.degenerate_condition > 1, "degenerate_condition", "a condition number > 1")
-        need(len(self.block_size) == 2 and 1 <= self.block_size[0] <= self.block_size[1], "block_size",
-             "(min_side, max_side) with 1 <= min_side <= max_side")
+        need(len(self.block_size) == 2 and 1 <= self.block_size[0] <= self.block_size[1]
+             <= min(self.map_width, self.map_height), "block_size",
+             "(min_side, max_side) with 1 <= min_side <= max_side <= the map's shorter side")
         need(self.scenario in SCENARIOS, "scenario", f"one of {SCENARIOS}")
         need(len(self.key_areas) >= 1, "key_areas", "at least one (x_min, y_min, x_max, y_max) area")
         for area in self.key_areas:

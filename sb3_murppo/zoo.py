@@ -20,8 +20,10 @@ import functools
 import hashlib
 import inspect
 import io
+import math
 import os
 import pprint
+import re
 import signal
 import socket
 from importlib import resources
@@ -81,6 +83,18 @@ def constructor_arguments(cls: type) -> set[str]:
         if not any(p.kind == p.VAR_KEYWORD for p in parameters):
             break
     return names
+
+
+_LINEAR_SCHEDULE = re.compile(r"lin_[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
+def _number_or_itself(value: Any) -> Any:
+    """``"1e-4"`` → ``1e-4`` (PyYAML's reading of a float without a dot), anything else unchanged."""
+    if isinstance(value, str) and _NUMBER.fullmatch(value.strip()):
+        number = float(value)
+        return int(number) if number.is_integer() and not any(c in value for c in ".eE") else number
+    return value
 
 
 class CheckedStoreDict(StoreDict):
@@ -183,7 +197,39 @@ class TeamExperimentManager(ExperimentManager):
         self.objective_batches = objective_batches
 
     # ------------------------------------------------------------- config
+    def _check_config_file(self) -> None:
+        """The YAML file's shape, before rl-zoo3 reads it: a parse error names the file and the line; a file
+        that is not ``{env id or default: {hyperparameter: value}}``, or has no ``policy``, is named too."""
+        import yaml
+
+        path = str(self.config)
+        if not path.endswith((".yml", ".yaml")):
+            return
+        try:
+            content = yaml.safe_load(Path(path).read_text())
+        except yaml.YAMLError as error:
+            mark = getattr(error, "problem_mark", None)
+            where = f"{path}:{mark.line + 1}" if mark is not None else path
+            problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+            raise ValueError(f"-conf {where}: not valid YAML ({problem})") from None
+        section = content.get(self.env_name.gym_id, content.get("default")) if isinstance(content, dict) else None
+        if not isinstance(section, dict):
+            found = "an empty file" if content is None else f"a {type(content).__name__}"
+            raise ValueError(f"-conf {path}: expected a mapping with a '{self.env_name.gym_id}' or 'default' section "
+                             f"of hyperparameters, got {found}")
+        for key, example in (("policy", "policy: MlpPolicy"), ("n_timesteps", "n_timesteps: !!float 3e5")):
+            if key not in section:
+                raise ValueError(f"-conf {path}: the section has no '{key}' (e.g. {example})")
+        if not isinstance(section.get("env_kwargs", {}) or {}, dict):
+            raise ValueError(f"-conf {path}: env_kwargs must be a mapping of config fields (e.g. scenario: hard), "
+                             f"got {type(section['env_kwargs']).__name__}")
+        steps = _number_or_itself(section["n_timesteps"])
+        if isinstance(steps, bool) or not isinstance(steps, (int, float)) or not math.isfinite(steps) or steps < 1:
+            raise ValueError(f"-conf {path}: n_timesteps={section.get('n_timesteps')!r} is invalid: a number of "
+                             "timesteps >= 1")
+
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        self._check_config_file()
         cli = self._cli_env_kwargs
         self.env_kwargs = {}  # keep rl-zoo from replacing the YAML's env_kwargs wholesale
         # rl-zoo3 prints the YAML's values before the command line's env options are merged in (a
@@ -216,7 +262,16 @@ class TeamExperimentManager(ExperimentManager):
 
     @staticmethod
     def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
-        """rl-zoo3's schedule preprocessing (``lin_<x>`` strings, constants), also for the critic's β."""
+        """rl-zoo3's schedule preprocessing (``lin_<x>`` strings, constants), also for the critic's β.
+
+        PyYAML reads ``1e-4`` (no dot) as a string: any value that is a number written as a string becomes
+        that number, and a schedule string other than ``lin_<number>`` is refused by name (rl-zoo3 would
+        fail with "not enough values to unpack")."""
+        hyperparams = {key: _number_or_itself(value) for key, value in hyperparams.items()}
+        for key in ("learning_rate", "clip_range", "clip_range_vf", "critic_learning_rate"):
+            value = hyperparams.get(key)
+            if isinstance(value, str) and not _LINEAR_SCHEDULE.fullmatch(value):
+                raise ValueError(f"{key}={value!r} is invalid: a number or 'lin_<number>' (a linear schedule)")
         hyperparams = ExperimentManager._preprocess_schedules(hyperparams)
         value = hyperparams.get("critic_learning_rate")
         if isinstance(value, str):

@@ -36,7 +36,23 @@ def saved_run(tmp_path_factory):
     MAPPO("MlpPolicy", venv, n_steps=20, batch_size=20).save(logs / "mappo.zip")
     (logs / "corrupt.zip").write_bytes(b"not a zip at all")
     (logs / "plain.txt").write_text("a file, not a folder")
+    for name, text in BAD_YAML.items():
+        (logs / f"{name}.yml").write_text(text)
     return logs
+
+
+BAD_YAML = {  # -conf files that rl-zoo3 alone would answer with a traceback or take silently
+    "bad_syntax": "default:\n  policy: [MlpPolicy\n",
+    "empty": "",
+    "top_list": "- policy\n- MlpPolicy\n",
+    "env_list": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  env_kwargs: [1, 2]\n",
+    "no_policy": "default:\n  n_timesteps: 600\n",
+    "no_steps": "default:\n  policy: MlpPolicy\n",
+    "negative_steps": "default:\n  policy: MlpPolicy\n  n_timesteps: -5\n",
+    "word_rate": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  learning_rate: fast\n",
+    "huge_rate": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  learning_rate: 1000.0\n",
+    "bad_schedule": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  learning_rate: lin_abc\n",
+}
 
 
 def checksums(folder: Path) -> dict[str, str]:
@@ -83,6 +99,33 @@ CLI_CASES = [
     ("train", ["--sampler", "skopt"], "skopt"),
     ("train", ["--scenario", "easy", "--eval-env-kwargs", "n_uavs:5"], "n_uavs:5"),
     ("train", ["--eval-env-kwargs", "max_steps:0"], "max_steps=0"),
+    ("train", ["-conf", "{logs}/bad_syntax.yml"], "bad_syntax.yml:3: not valid YAML"),
+    ("train", ["-conf", "{logs}/empty.yml"], "got an empty file"),
+    ("train", ["-conf", "{logs}/top_list.yml"], "got a list"),
+    ("train", ["-conf", "{logs}/env_list.yml"], "env_kwargs must be a mapping"),
+    ("train", ["-conf", "{logs}/no_policy.yml"], "no 'policy'"),
+    ("train", ["-conf", "{logs}/no_steps.yml"], "no 'n_timesteps'"),
+    ("train", ["-conf", "{logs}/negative_steps.yml"], "n_timesteps=-5"),
+    ("train", ["-conf", "{logs}/word_rate.yml"], "learning_rate='fast'"),
+    ("train", ["-conf", "{logs}/huge_rate.yml"], "a learning rate in [0, 1]"),
+    ("train", ["-conf", "{logs}/bad_schedule.yml"], "learning_rate='lin_abc'"),
+    ("train", ["-params", "learning_rate:1000.0"], "a learning rate in [0, 1]"),
+    ("train", ["-params", "max_grad_norm:float('inf')"], "max_grad_norm=inf"),
+    ("train", ["-params", "ent_coef:-1.0"], "ent_coef=-1.0"),
+    ("train", ["-params", "vf_coef:float('nan')"], "vf_coef=nan"),
+    ("train", ["--env-kwargs", "approach_shaping:float('inf')"], "approach_shaping=inf"),
+    ("train", ["--env-kwargs", "transmit_power_dbm:float('nan')"], "transmit_power_dbm=nan"),
+    ("train", ["--env-kwargs", "r_perception:float('nan')"], "r_perception=nan"),
+    ("train", ["--env-kwargs", "d_max:1e7"], "the map's diagonal"),
+    ("train", ["--env-kwargs", "p_collision:0.5"], "p_collision=0.5"),
+    ("train", ["--env-kwargs", "speed:float('inf')"], "speed=inf"),
+    ("train", ["-f", "{logs}/plain.txt"], "a file is in the way"),
+    ("train", ["-f", "{logs}/plain.txt/runs"], "a file is in the way"),
+    ("train", ["-tb", "{logs}/plain.txt"], "a file is in the way"),
+    ("train", ["--log-interval", "0"], "--log-interval 0"),
+    ("train", ["--device", "bogus"], "--device bogus"),
+    ("train", ["--num-threads", "0"], "--num-threads 0"),
+    ("train", ["-i", "{logs}/corrupt.zip"], "corrupt.zip"),
     ("enjoy", ["--n-episodes", "0"], "--n-episodes 0"),
     ("enjoy", ["--deterministic", "--stochastic"], "--deterministic and --stochastic"),
     ("enjoy", ["--algo", "sweep", "--record", "replay.avi"], "replay.avi"),
@@ -242,3 +285,30 @@ def test_a_failed_save_leaves_the_old_model_loadable(saved_run, tmp_path, monkey
     assert target.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["model.zip"]
     MURPPO.load(target)
+
+
+def test_a_non_finite_update_stops_training_with_the_last_good_model(tmp_path, monkeypatch, capsys):
+    """A NaN loss or gradient would leave NaN weights: the update is undone, training stops non-zero, and the
+    model saved is the one from before that update (it still acts)."""
+    from sb3_murppo.murppo.murppo import MURPPO as Algorithm
+
+    update = Algorithm._update
+    calls = []
+
+    def poisoned(self):
+        update(self)
+        calls.append(1)
+        if len(calls) == 2:  # the second update goes wrong
+            with th.no_grad():
+                next(iter(self.policy.parameters())).fill_(float("nan"))
+
+    import torch as th
+
+    monkeypatch.setattr(Algorithm, "_update", poisoned)
+    code = train.main(["--algo", "murppo", "--scenario", "easy", "-n", "3600", "--seed", "0", "-f", str(tmp_path),
+                       "--eval-freq", "-1", "--verbose", "0", "--env-kwargs", "max_steps:20", "-params", "n_steps:20"])
+    err = capsys.readouterr().err
+    assert code == 1 and "left non-finite parameters" in err and "that model is saved to" in err
+    model = MURPPO.load(tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip")
+    assert all(th.isfinite(p).all() for p in model.policy.parameters())
+    assert len(calls) == 2  # it stopped at the broken update

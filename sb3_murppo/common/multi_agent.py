@@ -6,6 +6,7 @@ Slots of the vector env are ``copy * m + agent`` (``envs.make_vec_env``). Argume
 
 from __future__ import annotations
 
+import copy
 import sys
 from typing import Any
 
@@ -22,6 +23,10 @@ from envs.rewards import key_area_centres
 from sb3_murppo.common.model_files import TeamModelFilesMixin
 from sb3_murppo.common.team_stats import TeamEpisodeStats
 from sb3_murppo.common.validation import as_schedule, infer_n_uavs
+
+
+class NonFiniteTrainingError(RuntimeError):
+    """An update produced a parameter that is not finite; the model holds the parameters from before it."""
 
 
 class MultiAgentMixin(TeamModelFilesMixin):
@@ -150,6 +155,29 @@ class MultiAgentMixin(TeamModelFilesMixin):
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+    def _update(self) -> None:
+        raise NotImplementedError  # each algorithm's update (SB3's train)
+
+    def train(self) -> None:
+        """The algorithm's update (:meth:`_update`), guarded: where it leaves a parameter that is not finite
+        (a NaN or infinite loss or gradient), the parameters, the optimizer state and the value statistics
+        from before it are restored and :class:`NonFiniteTrainingError` is raised, so training stops with
+        the last good model."""
+        policy_state = {name: tensor.clone() for name, tensor in self.policy.state_dict().items()}
+        optimizer_state = copy.deepcopy(self.policy.optimizer.state_dict())
+        return_rms = copy.deepcopy(getattr(self, "return_rms", None))
+        self._update()
+        broken = [name for name, parameter in self.policy.named_parameters() if not th.isfinite(parameter).all()]
+        if broken:
+            self.policy.load_state_dict(policy_state)
+            self.policy.optimizer.load_state_dict(optimizer_state)
+            if return_rms is not None:
+                self.return_rms = return_rms
+            raise NonFiniteTrainingError(
+                f"update {self._n_updates} at {self.num_timesteps} timesteps left non-finite parameters "
+                f"({', '.join(broken[:3])}{', ...' if len(broken) > 3 else ''}): training stopped, the parameters "
+                "from before that update are kept (check the env's rewards and the learning rates)")
 
     def _setup_learn(self, *args: Any, **kwargs: Any):
         """SB3's set-up, without the empty ``tempdir/SB3-<time>`` folder its logger makes on every run that

@@ -5,6 +5,7 @@ Each raises a one-line ``ValueError`` naming the argument and what is allowed, b
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,38 @@ def as_schedule(value: float | Schedule, name: str) -> Schedule:
                          "progress, e.g. stable_baselines3.common.utils.LinearSchedule; 'lin_<x>' strings are "
                          "for rl-zoo3 YAML files)")
     return FloatSchedule(float(value))
+
+
+_RANGES: dict[str, tuple[float, float, bool, str]] = {
+    # name: (low, high, low included, what is allowed); high is always included
+    "learning_rate": (0.0, 1.0, True, "a learning rate in [0, 1], or a schedule of one"),
+    "critic_learning_rate": (0.0, 1.0, True, "a learning rate in [0, 1], None (the actor's), or a schedule of one"),
+    "gamma": (0.0, 1.0, True, "a discount in [0, 1]"),
+    "gae_lambda": (0.0, 1.0, True, "in [0, 1] (0 = the paper's TD(0))"),
+    "ent_coef": (0.0, math.inf, True, "a finite coefficient >= 0"),
+    "vf_coef": (0.0, math.inf, True, "a finite coefficient >= 0"),
+    "max_grad_norm": (0.0, math.inf, False, "a finite gradient norm > 0"),
+    "clip_range": (0.0, 1.0, False, "a clip range in (0, 1], or a schedule of one"),
+}
+
+
+def check_hyperparameters(**values: Any) -> None:
+    """Every named hyperparameter a finite number in its range (``_RANGES``); a schedule is checked at the
+    start and the end of training (progress 1 and 0). ``None`` passes where it means "the default" (the
+    critic's rate); strings are left to :func:`as_schedule`, which names them."""
+    for name, value in values.items():
+        low, high, low_included, allowed = _RANGES[name]
+        if value is None and name == "critic_learning_rate" or isinstance(value, str):
+            continue
+        try:
+            samples = [value(1.0), value(0.0)] if callable(value) else [value]
+        except Exception as error:  # a schedule that cannot be evaluated
+            raise ValueError(f"{name}={value!r} is invalid: {allowed} (calling it failed: {error})") from None
+        for sample in samples:
+            number = isinstance(sample, (int, float, np.integer, np.floating)) and not isinstance(sample, bool)
+            if not (number and math.isfinite(sample) and (low <= sample if low_included else low < sample)
+                    and sample <= high):
+                raise ValueError(f"{name}={value!r} is invalid: {allowed}")
 
 
 def check_positive_int(value: Any, name: str) -> None:

@@ -18,7 +18,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
-from sb3_murppo.common.validation import as_schedule
+from sb3_murppo.common.validation import as_schedule, check_hyperparameters
 
 
 class MAA2C(TeamAlgorithmMixin, A2C):
@@ -56,6 +56,8 @@ class MAA2C(TeamAlgorithmMixin, A2C):
                  tensorboard_log: str | None = None, policy_kwargs: dict[str, Any] | None = None,
                  verbose: int = 0, seed: int | None = None, device: th.device | str = "auto",
                  _init_setup_model: bool = True):
+        check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
+                              gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm)
         self._init_team(env, n_uavs, critic_learning_rate, value_normalization, agent_id_input)
         super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps, gamma=gamma,
@@ -67,7 +69,7 @@ class MAA2C(TeamAlgorithmMixin, A2C):
         if _init_setup_model:
             self._setup_model()
 
-    def train(self) -> None:
+    def _update(self) -> None:
         """A2C's single gradient step over the whole rollout, rows grouped by team-step."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)

@@ -16,7 +16,7 @@ from sb3_murppo.common.losses import clipped_surrogate
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
-from sb3_murppo.common.validation import as_schedule, check_clip_range, check_positive_int
+from sb3_murppo.common.validation import as_schedule, check_clip_range, check_hyperparameters, check_positive_int
 
 
 class MAPPO(TeamAlgorithmMixin, PPO):
@@ -61,6 +61,9 @@ class MAPPO(TeamAlgorithmMixin, PPO):
         check_positive_int(n_steps, "n_steps")
         check_positive_int(n_epochs, "n_epochs")
         check_clip_range(clip_range)
+        check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
+                              gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
+                              clip_range=clip_range)
         self._init_team(env, n_uavs, critic_learning_rate, value_normalization, agent_id_input)
         super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps,
@@ -72,7 +75,7 @@ class MAPPO(TeamAlgorithmMixin, PPO):
         if _init_setup_model:
             self._setup_model()
 
-    def train(self) -> None:
+    def _update(self) -> None:
         """PPO's update skeleton over shuffled minibatches of whole team-steps."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)

@@ -22,7 +22,13 @@ from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer
 from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
 from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
 from sb3_murppo.common.multi_agent import MultiAgentMixin
-from sb3_murppo.common.validation import as_schedule, check_clip_range, check_positive_int, infer_n_uavs
+from sb3_murppo.common.validation import (
+    as_schedule,
+    check_clip_range,
+    check_hyperparameters,
+    check_positive_int,
+    infer_n_uavs,
+)
 from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
@@ -159,10 +165,9 @@ class MURPPO(MultiAgentMixin, PPO):
         check_positive_int(n_epochs, "n_epochs")
         check_positive_int(sequence_length, "sequence_length")
         check_clip_range(clip_range)
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma={gamma!r} is invalid: a discount in [0, 1]")
-        if not 0.0 <= gae_lambda <= 1.0:
-            raise ValueError(f"gae_lambda={gae_lambda!r} is invalid: in [0, 1] (0 = the paper's TD(0))")
+        check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
+                              gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
+                              clip_range=clip_range)
         self.n_uavs = infer_n_uavs(env if isinstance(env, VecEnv) else None, n_uavs)
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs.setdefault("detection_hold", detection_hold)
@@ -376,7 +381,7 @@ class MURPPO(MultiAgentMixin, PPO):
                 "clip_fraction": clip_fraction, "clip_fraction_move": clip_fraction_move,
                 "clip_fraction_scan": clip_fraction_scan, "policy_chosen_fraction": chosen_fraction}
 
-    def train(self) -> None:
+    def _update(self) -> None:
         """PPO's update skeleton, per UAV (Algorithm 1)."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)

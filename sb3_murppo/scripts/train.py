@@ -118,7 +118,24 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--storage {args.storage}: a shared study needs --study-name"
     if args.sampler_seed is not None and not 0 <= args.sampler_seed < 2**32:
         return f"--sampler-seed {args.sampler_seed}: an integer in [0, 2**32)"
+    if args.log_interval == 0 or args.log_interval < -1:
+        return f"--log-interval {args.log_interval}: an integer >= 1 (rollouts between logs), or -1 for the default"
+    if args.num_threads < 1:
+        return f"--num-threads {args.num_threads}: an integer >= 1"
+    for flag, folder in (("-f/--log-folder", args.log_folder), ("-tb/--tensorboard-log", args.tensorboard_log)):
+        if folder and _blocked_by_a_file(Path(folder)):
+            return f"{flag} {folder}: a file is in the way (the path or a folder above it is a file)"
+    if args.device != "auto":
+        try:
+            th.device(args.device)
+        except (RuntimeError, ValueError):
+            return f"--device {args.device}: allowed are auto, cpu, cuda, cuda:<index>"
     return None
+
+
+def _blocked_by_a_file(path: Path) -> bool:
+    """Whether ``path`` or one of the folders above it exists as something other than a folder."""
+    return any(p.exists() and not p.is_dir() for p in (path, *path.parents))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -149,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
         th.set_num_threads(args.num_threads)
     print("=" * 10, args.env, "=" * 10)
     print(f"Seed: {args.seed}")
+    log_folder = Path(args.log_folder)
+    created = [path for path in (log_folder / args.algo, log_folder) if not path.exists()]  # removed if left empty
     manager = TeamExperimentManager(
         args, args.algo, args.env, args.log_folder, args.tensorboard_log, args.n_timesteps, args.eval_freq,
         args.eval_episodes, args.save_freq, args.hyperparams, env_kwargs or None, args.eval_env_kwargs,
@@ -165,21 +184,27 @@ def main(argv: list[str] | None = None) -> int:
     try:
         results = manager.setup_experiment()
     except (ValueError, FileNotFoundError) as error:
-        discard_empty_run(manager)
+        discard_empty_run(manager, created)
         print(f"train.py: error: {error}", file=sys.stderr)
         return 2
     if results is None:
         manager.hyperparameters_optimization()
         return 0
     model, _ = results
+    from sb3_murppo.common.multi_agent import NonFiniteTrainingError
+
     start = time.perf_counter()
+    path = f"{manager.save_path}/{manager.env_name}.zip"
     try:
         manager.learn(model)
         manager.save_trained_model(model)
+    except NonFiniteTrainingError as error:  # the model holds the parameters from before the broken update
+        manager.save_trained_model(model)
+        print(f"train.py: error: {error}; that model is saved to {path}", file=sys.stderr)
+        return 1
     except Exception:
-        discard_empty_run(manager)
+        discard_empty_run(manager, created)
         raise
-    path = f"{manager.save_path}/{manager.env_name}.zip"
     if manager.interrupted:
         print(f"train.py: interrupted at {model.num_timesteps} of {manager.target_timesteps} timesteps, "
               f"saved to {path}", file=sys.stderr)
@@ -189,11 +214,15 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def discard_empty_run(manager) -> None:
-    """Remove the run folder of a run that failed before saving any model (enjoy.py would pick it up)."""
+def discard_empty_run(manager, created: list[Path]) -> None:
+    """Remove the run folder of a run that failed before saving any model (enjoy.py would pick it up), and
+    the folders above it that this run created and that are now empty."""
     folder = Path(manager.save_path)
     if folder.is_dir() and not any(folder.glob("*.zip")):
         shutil.rmtree(folder, ignore_errors=True)
+    for parent in created:  # deepest first
+        if parent.is_dir() and not any(parent.iterdir()):
+            parent.rmdir()
 
 
 def print_summary(manager, model, seconds: float) -> None:
