@@ -136,8 +136,12 @@ def parse_policy(text: str) -> PolicySpec:
     """``random`` | ``sweep`` | ``oracle`` | ``PATH`` | ``NAME=PATH[,PATH...]``; paths are checked now."""
     if text in REFERENCE_POLICIES:
         return PolicySpec(text)
+    if Path(text).exists():  # a path that holds "=" or "," itself is one path
+        return PolicySpec(Path(text).parent.name if Path(text).is_file() else Path(text).name,
+                          (str(model_file(text)),))
     name, _, rest = text.partition("=") if "=" in text else ("", "", text)
-    paths = tuple(str(model_file(p)) for p in rest.split(",") if p)
+    parts = [rest] if Path(rest).exists() else [p for p in rest.split(",") if p]
+    paths = tuple(str(model_file(p)) for p in parts)
     if not paths:
         raise ValueError(f"POLICY {text!r}: no model path given")
     return PolicySpec(name or Path(paths[0]).parent.name or Path(paths[0]).stem, paths)
@@ -314,6 +318,12 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
         """A reference policy plays every cell; a model only those of its own team size."""
         return all(team_sizes[path] == cell.n_uavs for path in spec.paths)
 
+    grid_sizes = sorted({cell.n_uavs for cell in cells})
+    for spec in policies:
+        if spec.learned and not any(plays(spec, cell) for cell in cells):
+            sizes = sorted({team_sizes[path] for path in spec.paths})
+            raise ValueError(f"POLICY {spec.name}: its models act for teams of n_uavs={sizes}, and no cell of the "
+                             f"grid has that team size (the grid's: {grid_sizes}); pick a grid with them (full)")
     # A cell where none of the asked-for policies can play is skipped whole: its random and
     # oracle episodes (the normalization) would serve nothing.
     cells = [cell for cell in cells if any(plays(spec, cell) for spec in policies)] if policies else cells

@@ -160,3 +160,11 @@ def test_a_run_config_is_read_without_building_python_objects(tmp_path):
     with pytest.raises(ValueError, match="not a readable run config"):
         read_run_config(config)
     assert not marker.exists()
+
+
+def test_negative_counters_are_refused(saved, tmp_path):
+    data = json.loads(zipfile.ZipFile(saved / "mappo.zip").read("data"))
+    data["num_timesteps"] = -999
+    edited = rewrite(saved / "mappo.zip", tmp_path / "edited.zip", data=json.dumps(data).encode())
+    with pytest.raises(ValueError, match="num_timesteps=-999 is invalid"):
+        MAPPO.load(edited)

@@ -183,3 +183,20 @@ def test_evaluate_rescore_writes_the_outputs_again(smoke, tmp_path, capsys):
     assert "Command: `python benchmarks/evaluate.py --rescore" in (tmp_path / "summary.md").read_text()
     with pytest.raises(SystemExit):
         load_script("evaluate").main(["--rescore", str(tmp_path / "nothing")])
+
+
+def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
+    import envs
+    from sb3_murppo import MURPPO
+    from tests.conftest import TINY_ENV
+
+    folder = tmp_path / "run=1,a"
+    folder.mkdir()
+    path = folder / "murppo.zip"
+    MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20).save(path)
+    assert protocol.parse_policy(str(path)).paths == (str(path),)  # the whole text is one path
+    assert protocol.parse_policy(f"mine={path}").paths == (str(path),)
+    only_five = [protocol.Cell("easy", 0.0, 0.0, 5, 0)]
+    with pytest.raises(ValueError, match=r"n_uavs=\[3\], and no cell of the grid has that team size"):
+        protocol.evaluate([protocol.parse_policy(f"mine={path}")], episodes=1, workers=1, progress=False,
+                          cells=only_five)

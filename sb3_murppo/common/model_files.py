@@ -373,6 +373,11 @@ class TeamModelFilesMixin:
             check_observation_shape(path, model_file.observation_shape, model_file.observation_kwargs or None,
                                     env.observation_space.shape,
                                     None if config is None else config.observation_kwargs())
+        for counter in ("num_timesteps", "_n_updates", "_episode_num"):
+            value = model_file.plain(counter, 0)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{path}: {counter}={value!r} is invalid: a count >= 0 (the file was edited or "
+                                 "damaged)")
         custom_objects = dict(kwargs.pop("custom_objects", None) or {})
         if not trust:
             custom_objects = {**model_file.safe_objects(cls), **custom_objects}
