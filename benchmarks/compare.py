@@ -42,6 +42,7 @@ exploration in force (the ε column); the final evaluation is always at ε = 0.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -444,21 +445,31 @@ def main(argv: list[str] | None = None) -> int:
                                     k["learned_key"], str(out), k.get("n_uavs")))
              for name, k in key_of.items()]
     failed = []
-    for outcome in run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,
-                             num_gpus=args.num_gpus, desc="runs"):
-        if outcome.ok and not Path(outcome.result["model"]).exists():
-            outcome.error = (f"its model {outcome.result['model']} is not on this machine: with a multi-node Ray "
-                             "cluster, --out must be a folder that every node mounts")
-        if not outcome.ok:
-            failed.append(f"{outcome.task.name}: {outcome.error}")
-            print(f"compare.py: {outcome.task.name} failed after a retry: {outcome.error}", file=sys.stderr)
-            continue
-        result = as_json(outcome.result)
-        record = {"key": as_json(key_of[outcome.task.name]),
-                  "result": {**result, "model": f"models/{Path(result['model']).name}"}}  # --out can move
-        atomic_write(run_record(out, result["run"], result["seed"]),
-                     lambda path, record=record: path.write_text(json.dumps(record)))
-        results.append(result)
+    from sb3_murppo.engines import sigterm_as_interrupt
+
+    sigterm_as_interrupt()
+    outcomes = run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,
+                         num_gpus=args.num_gpus, desc="runs")
+    try:
+        with contextlib.closing(outcomes):  # an interrupt stops the workers (sb3_murppo.engines)
+            for outcome in outcomes:
+                if outcome.ok and not Path(outcome.result["model"]).exists():
+                    outcome.error = (f"its model {outcome.result['model']} is not on this machine: with a multi-node "
+                                     "Ray cluster, --out must be a folder that every node mounts")
+                if not outcome.ok:
+                    failed.append(f"{outcome.task.name}: {outcome.error}")
+                    print(f"compare.py: {outcome.task.name} failed after a retry: {outcome.error}", file=sys.stderr)
+                    continue
+                result = as_json(outcome.result)
+                record = {"key": as_json(key_of[outcome.task.name]),
+                          "result": {**result, "model": f"models/{Path(result['model']).name}"}}  # --out can move
+                atomic_write(run_record(out, result["run"], result["seed"]),
+                             lambda path, record=record: path.write_text(json.dumps(record)))
+                results.append(result)
+    except KeyboardInterrupt:
+        print(f"compare.py: interrupted; the workers are stopped. The {len(results)} run(s) that finished are kept "
+              f"in {out}/runs: the same command trains only the missing ones", file=sys.stderr)
+        return 130
     if not results:
         print("compare.py: error: no run finished", file=sys.stderr)
         return 1

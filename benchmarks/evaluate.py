@@ -65,10 +65,18 @@ def main(argv: list[str] | None = None) -> int:
         out = ensure_writable(args.out)
     except OSError as error:
         parser.error(f"--out {args.out}: cannot write there ({error.strerror})")
+    from sb3_murppo.engines import sigterm_as_interrupt
+
+    sigterm_as_interrupt()
     start = time.perf_counter()
-    evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
-                                   engine=args.engine, address=args.address, num_gpus=args.num_gpus,
-                                   trust=args.trust_model)
+    try:
+        evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
+                                       engine=args.engine, address=args.address, num_gpus=args.num_gpus,
+                                       trust=args.trust_model)
+    except KeyboardInterrupt:
+        print(f"evaluate.py: interrupted after {time.perf_counter() - start:.1f} s; the workers are stopped and "
+              f"nothing was written to {out} (an evaluation's outputs need every cell)", file=sys.stderr)
+        return 130
     command = "python benchmarks/evaluate.py " + " ".join(argv if argv is not None else sys.argv[1:])
     result = protocol.write_outputs(evaluation, out, command=command, elapsed=time.perf_counter() - start,
                                     plots=not args.no_plots)

@@ -93,7 +93,8 @@ def run_tasks(tasks: Sequence[Task], engine: str = "local", workers: int | None 
               num_gpus: float = 0.0, retries: int = 1, progress: bool = True, desc: str = "tasks"
               ) -> Iterator[Outcome]:
     """Run every task on ``engine``; yield an :class:`Outcome` per task as it finishes (in no set order).
-    ``progress`` shows a progress bar when stderr is a terminal (a log file gets no bar lines)."""
+    ``progress`` shows a progress bar when stderr is a terminal (a log file gets no bar lines). Consume it
+    in ``contextlib.closing(...)``: an interrupted consumer then stops the workers at once."""
     check_engine(engine, num_gpus)
     if not tasks:  # nothing to run (every run already finished): start no pool and no Ray instance
         return
@@ -121,19 +122,46 @@ def _run_local(tasks: Sequence[Task], workers: int, retries: int) -> Iterator[Ou
         # fails with BrokenProcessPool and is resubmitted, within its retries, on a fresh pool.
         with ProcessPoolExecutor(max_workers=min(workers, len(pending))) as pool:
             futures = {pool.submit(tasks[i].function, *tasks[i].args): i for i in pending}
-            for future in as_completed(futures):
-                i = futures[future]
-                try:
-                    result = future.result()
-                except Exception as error:  # BrokenProcessPool too
-                    attempts[i] += 1
-                    if attempts[i] <= retries:
-                        again.append(i)
-                    else:
-                        yield Outcome(tasks[i], error=_describe(error))
-                    continue
-                yield Outcome(tasks[i], result)
+            try:
+                for future in as_completed(futures):
+                    i = futures[future]
+                    try:
+                        result = future.result()
+                    except Exception as error:  # BrokenProcessPool too
+                        attempts[i] += 1
+                        if attempts[i] <= retries:
+                            again.append(i)
+                        else:
+                            yield Outcome(tasks[i], error=_describe(error))
+                        continue
+                    yield Outcome(tasks[i], result)
+            except BaseException:  # Ctrl-C, SIGTERM (as KeyboardInterrupt) or a consumer that stopped early
+                _stop_pool(pool)
+                raise
         pending = again
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop at once: queued tasks cancelled, running workers terminated (the pool would otherwise finish
+    every queued task before an interrupted command could exit)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.kill()  # SIGKILL: the workers inherit the command's SIGTERM handler, which they would catch
+
+
+def sigterm_as_interrupt() -> None:
+    """SIGTERM handled as Ctrl-C (``KeyboardInterrupt``), so a command stops its workers and keeps what has
+    finished on either signal (main thread only)."""
+    import signal
+    import threading
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, interrupt)
 
 
 def _run_ray(tasks: Sequence[Task], workers: int, address: str | None, num_gpus: float,
@@ -188,4 +216,4 @@ def _ship_by_value(functions: set[Callable[..., Any]]) -> None:
 
 
 __all__ = ["ENGINES", "RAY_INSTALL_HINT", "Outcome", "Task", "add_engine_arguments", "check_engine",
-           "check_engine_arguments", "run_tasks"]
+           "check_engine_arguments", "run_tasks", "sigterm_as_interrupt"]

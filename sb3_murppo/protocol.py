@@ -26,6 +26,7 @@ spread of episodes, not the uncertainty about a method.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import json
@@ -341,12 +342,14 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
                     keys[task.name] = (cell.name, f"{spec.name}/{mode}", run)
     rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in cells}
     results, failed = {}, []
-    for outcome in run_tasks(tasks, engine=engine, workers=workers, address=address, num_gpus=num_gpus,
-                             progress=progress, desc="cells x policies"):
-        if outcome.ok:
-            results[outcome.task.name] = outcome.result
-        else:
-            failed.append(f"{outcome.task.name}: {outcome.error}")
+    outcomes = run_tasks(tasks, engine=engine, workers=workers, address=address, num_gpus=num_gpus,
+                         progress=progress, desc="cells x policies")
+    with contextlib.closing(outcomes):  # an interrupt stops the workers (sb3_murppo.engines)
+        for outcome in outcomes:
+            if outcome.ok:
+                results[outcome.task.name] = outcome.result
+            else:
+                failed.append(f"{outcome.task.name}: {outcome.error}")
     if failed:
         raise RuntimeError(f"{len(failed)} evaluation task(s) failed after a retry: " + "; ".join(failed))
     for task in tasks:  # in task order, whatever order they finished in

@@ -193,10 +193,35 @@ class TeamExperimentManager(ExperimentManager):
         check_positive_int(objective_batches, "objective_batches")
         super().__init__(*args, **kwargs)
         self._cli_env_kwargs = dict(self.env_kwargs)  # the command line's, before the YAML is read
+        self._claim_run_folder()
         self.sampler_seed = worker_sampler_seed(self.seed) if sampler_seed is None else sampler_seed
         self.objective_batches = objective_batches
 
     # ------------------------------------------------------------- config
+    def _claim_run_folder(self) -> None:
+        """Create ``<log folder>/<algo>/<env>_<n>`` now, taking the next free n: rl-zoo3 picks n from the
+        folders that exist and creates the folder later, so two runs started together in one ``-f`` shared
+        an id and one overwrote the other's model. ``os.mkdir`` fails on an existing folder, atomically."""
+        folder = Path(self.save_path)
+        if self.optimize_hyperparameters:
+            return  # Optuna's trials save nothing here
+        prefix, _, run_id = folder.name.rpartition("_")
+        suffix = ""
+        if not run_id.isdigit():  # --uuid: the id is unique already
+            folder.mkdir(parents=True, exist_ok=True)
+            return
+        number = int(run_id)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            candidate = folder.parent / f"{prefix}_{number}{suffix}"
+            try:
+                candidate.mkdir()
+                break
+            except FileExistsError:
+                number += 1
+        self.save_path = str(candidate)
+        self.params_path = f"{self.save_path}/{self.env_name}"
+
     def _check_config_file(self) -> None:
         """The YAML file's shape, before rl-zoo3 reads it: a parse error names the file and the line; a file
         that is not ``{env id or default: {hyperparameter: value}}``, or has no ``policy``, is named too."""

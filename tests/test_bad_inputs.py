@@ -312,3 +312,52 @@ def test_a_non_finite_update_stops_training_with_the_last_good_model(tmp_path, m
     model = MURPPO.load(tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip")
     assert all(th.isfinite(p).all() for p in model.policy.parameters())
     assert len(calls) == 2  # it stopped at the broken update
+
+
+def test_runs_started_together_claim_distinct_folders(tmp_path):
+    from sb3_murppo.zoo import TeamExperimentManager
+
+    args = train.build_parser().parse_args(["--algo", "murppo"])
+
+    def manager():
+        return TeamExperimentManager(args, "murppo", "RadiationSearch-v0", str(tmp_path), "", 600, -1, 1, -1, None,
+                                     None, None, "", False, None, None, 1, None, 1, "tpe", "median", None, seed=0,
+                                     verbose=0)
+
+    first, second = manager(), manager()  # both built before either trains: rl-zoo3 alone gave both id 1
+    assert first.save_path != second.save_path
+    assert Path(first.save_path).is_dir() and Path(second.save_path).is_dir()
+
+
+def test_a_signal_during_a_save_waits_for_the_save(tmp_path):
+    import os
+    import signal
+
+    from sb3_murppo.common.files import atomic_write
+
+    def write(partial: Path) -> None:
+        partial.write_text("first half ")
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C in the middle of the save
+        with open(partial, "a") as f:
+            f.write("second half")
+
+    with pytest.raises(KeyboardInterrupt, match="the save finished first"):
+        atomic_write(tmp_path / "model.txt", write)
+    assert (tmp_path / "model.txt").read_text() == "first half second half"
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_a_failed_final_save_keeps_the_run_folder(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from sb3_murppo.zoo import TeamExperimentManager
+
+    def full_disk(self, model):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(TeamExperimentManager, "save_trained_model", full_disk)
+    code = train.main(["--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+                       "--eval-freq", "-1", "--verbose", "0", "--env-kwargs", "max_steps:20"])
+    err = capsys.readouterr().err
+    assert code == 1 and "No space left on device" in err and "is kept" in err
+    assert (tmp_path / "murppo" / "RadiationSearch-v0_1" / "monitor.csv").is_file()

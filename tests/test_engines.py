@@ -174,3 +174,26 @@ def test_ray_engine_without_ray_says_how_to_install_it(tmp_path):
     assert result.returncode == 2
     assert 'pip install "sb3-murppo[distributed]"' in result.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
+def test_evaluate_stops_within_seconds_and_leaves_no_worker(tmp_path, signal_name):
+    import signal
+    import time
+
+    out = tmp_path / f"stopped-{signal_name}"
+    process = subprocess.Popen([sys.executable, str(ROOT / "benchmarks" / "evaluate.py"), "random", "sweep",
+                                "--grid", "presets", "--episodes", "400", "--workers", "2", "--out", str(out)],
+                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               # a shell's background job ignores SIGINT, and its children inherit that
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(6)  # the workers are busy with their first tasks by now
+    sent = time.perf_counter()
+    process.send_signal(getattr(signal, signal_name))
+    _, err = process.communicate(timeout=30)
+    assert time.perf_counter() - sent < 5.0, err[-2000:]
+    assert process.returncode == 130 and "interrupted" in err and "Traceback" not in err, err[-2000:]
+    time.sleep(0.5)
+    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+    assert left == [], f"workers left running: {left}"

@@ -48,11 +48,11 @@ def test_plain_text_strips_roles_and_literals():
         "Use envs.make_vec_env or envs.world.World and evaluate.")
 
 
-def test_unknown_hyperparameter_lists_no_private_names():
+def test_unknown_hyperparameter_lists_no_private_names(tmp_path):
     from sb3_murppo.zoo import TeamExperimentManager
 
     args = train.build_parser().parse_args(["--algo", "murppo"])
-    manager = TeamExperimentManager(args, "murppo", "RadiationSearch-v0", "logs", "", 1200, -1, 1, -1,
+    manager = TeamExperimentManager(args, "murppo", "RadiationSearch-v0", str(tmp_path), "", 1200, -1, 1, -1,
                                     {"lerning_rate": 0.1}, {"max_steps": 20}, None, "", False, None, None, 1, None,
                                     1, "tpe", "median", None, seed=0, verbose=0)
     with pytest.raises(ValueError, match="lerning_rate") as error:

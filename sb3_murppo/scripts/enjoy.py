@@ -94,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
     for flag, target in (("--record", args.record), ("--json", args.json)):
+        if target is not None and Path(target).is_dir():
+            return fail(f"{flag} {target}: a folder; give a file path")
         if target is not None:
             folder = Path(target).resolve().parent
             try:
@@ -164,26 +166,32 @@ def main(argv: list[str] | None = None) -> int:
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     # all episodes scored (a model's at once, in the batched world); the recorded ones are replayed on the
     # rendering env with the same seeds, so the pictures are the first scored episodes
-    metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, progress=progress,
-                            batched=render_mode != "human")  # a window shows the episodes one by one
     frames: list = []
-    if args.record:
-        from sb3_murppo.common.evaluation import run_episode
+    try:
+        metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, progress=progress,
+                                batched=render_mode != "human")  # a window shows the episodes one by one
+        if args.record:
+            from sb3_murppo.common.evaluation import run_episode
 
-        if model is None:  # a fresh reference policy: the random one draws its first episodes again
-            policy = make_reference_policy(args.algo, env, **({"seed": args.seed} if args.algo == "random" else {}))
-        for k in range(args.record_episodes):
-            run_episode(env, policy, seed=args.seed + k, frames=frames)
+            if model is None:  # a fresh reference policy: the random one draws its first episodes again
+                policy = make_reference_policy(args.algo, env,
+                                               **({"seed": args.seed} if args.algo == "random" else {}))
+            for k in range(args.record_episodes):
+                run_episode(env, policy, seed=args.seed + k, frames=frames)
+    except KeyboardInterrupt:
+        print("enjoy.py: interrupted before the episodes finished; nothing was written", file=sys.stderr)
+        return 130
     env.close()
     if args.record:
         import imageio.v3 as iio
 
-        os.makedirs(os.path.dirname(os.path.abspath(args.record)), exist_ok=True)
+        from sb3_murppo.common.files import atomic_write
+
         fps = env.metadata["render_fps"]
-        if args.record.lower().endswith(".gif"):
-            iio.imwrite(args.record, frames, duration=1000 / fps, loop=0)
-        else:
-            iio.imwrite(args.record, frames, fps=fps)
+        suffix = Path(args.record).suffix.lower()
+        options = {"duration": 1000 / fps, "loop": 0} if suffix == ".gif" else {"fps": fps}
+        # atomic: an interrupted or failed write leaves any earlier file whole, never a 0-byte one
+        atomic_write(args.record, lambda partial: iio.imwrite(partial, frames, extension=suffix, **options))
         print(f"Recorded {args.record_episodes} episode(s), {len(frames)} frames, to {args.record}")
     mode = "policy" if model is None else ("sampled" if args.stochastic else "greedy")
     summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
@@ -194,8 +202,9 @@ def main(argv: list[str] | None = None) -> int:
           + (f", mean error {metrics['localization_error']:.2f} m" if metrics["localization_error"] is not None
              else ""))
     if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        Path(args.json).write_text(json.dumps(summary, indent=2, default=float))
+        from sb3_murppo.common.files import atomic_write
+
+        atomic_write(args.json, lambda partial: partial.write_text(json.dumps(summary, indent=2, default=float)))
     return 0
 
 

@@ -197,14 +197,17 @@ def main(argv: list[str] | None = None) -> int:
     path = f"{manager.save_path}/{manager.env_name}.zip"
     try:
         manager.learn(model)
-        manager.save_trained_model(model)
     except NonFiniteTrainingError as error:  # the model holds the parameters from before the broken update
-        manager.save_trained_model(model)
-        print(f"train.py: error: {error}; that model is saved to {path}", file=sys.stderr)
+        failed = save_or_report(manager, model, path)
+        if failed is None:
+            print(f"train.py: error: {error}; that model is saved to {path}", file=sys.stderr)
         return 1
     except Exception:
         discard_empty_run(manager, created)
         raise
+    failed = save_or_report(manager, model, path)
+    if failed is not None:
+        return failed
     if manager.interrupted:
         print(f"train.py: interrupted at {model.num_timesteps} of {manager.target_timesteps} timesteps, "
               f"saved to {path}", file=sys.stderr)
@@ -212,6 +215,23 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Finished {model.num_timesteps} timesteps.")
     print_summary(manager, model, time.perf_counter() - start)
     return 0
+
+
+def save_or_report(manager, model, path: str) -> int | None:
+    """Save the trained model: None when saved, else the exit status. Where the save fails (a full disk), the
+    run folder is kept and the message says what it holds; a signal during the save waits for it (130)."""
+    try:
+        manager.save_trained_model(model)
+        return None
+    except KeyboardInterrupt:
+        print(f"train.py: interrupted during the final save, which finished first: {path}", file=sys.stderr)
+        return 130
+    except OSError as error:
+        kept = sorted(p.name for p in Path(manager.save_path).glob("*.zip"))
+        print(f"train.py: error: saving {path} failed ({error.strerror or error}); the run folder "
+              f"{manager.save_path} is kept" + (f" with {', '.join(kept)}" if kept else " (no model file in it)"),
+              file=sys.stderr)
+        return 1
 
 
 def discard_empty_run(manager, created: list[Path]) -> None:
