@@ -135,7 +135,7 @@ def exploration_label(algo: str, params: dict) -> str:
 
 
 def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
-              learned_key: str | None, out: str, n_uavs: int | None = None) -> dict:
+              learned_key: str | None, out: str, n_uavs: int | None = None, num_threads: int = 1) -> dict:
     """Train one (run, seed), save the final model under ``out/models/``; return its curves."""
     import torch as th
     from stable_baselines3.common.logger import Logger
@@ -143,7 +143,7 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
     import envs
     from sb3_murppo import ALGOS as CLASSES
 
-    th.set_num_threads(1)
+    th.set_num_threads(num_threads)
     params = load_hyperparams(learned_key or algo, learned=learned_key is not None)
     params.update(overrides)
     env_kwargs = {**params.pop("env_kwargs", {}), "scenario": scenario}
@@ -180,7 +180,7 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
 
 
 def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, workers: int, engine: str = "local",
-                     address: str | None = None, num_gpus: float = 0.0):
+                     address: str | None = None, num_gpus: float = 0.0, num_threads: int = 1):
     """Every final model greedy and sampled, with random, sweep and oracle, on the preset's protocol cell."""
     from sb3_murppo import protocol
 
@@ -190,7 +190,7 @@ def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, wor
                                              if r["run"] == run)) for run in runs]
     cell = protocol.preset_cell(scenario, results[0]["n_uavs"])
     evaluation = protocol.evaluate(specs, episodes=eval_episodes, workers=workers, cells=[cell], engine=engine,
-                                   address=address, num_gpus=num_gpus)
+                                   address=address, num_gpus=num_gpus, num_threads=num_threads)
     return evaluation, cell
 
 
@@ -442,7 +442,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Reusing {len(done)} finished run(s) in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
     key_of = {f"train {k['run']} seed {k['seed']}": k for k in keys if (k["run"], k["seed"]) not in done}
     tasks = [Task(name, train_one, (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"], k["episodes"],
-                                    k["learned_key"], str(out), k.get("n_uavs")))
+                                    k["learned_key"], str(out), k.get("n_uavs"), args.num_threads))
              for name, k in key_of.items()]
     failed = []
     from sb3_murppo.engines import sigterm_as_interrupt
@@ -476,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
     order = {run: i for i, (run, *_) in enumerate(jobs)}
     results.sort(key=lambda r: (order[r["run"]], r["seed"]))
     evaluation, cell = final_evaluation(results, args.scenario, args.eval_episodes, args.workers, args.engine,
-                                        args.address, args.num_gpus)
+                                        args.address, args.num_gpus, args.num_threads)
     finals, references = final_rows(evaluation, cell, results)
     write_outputs(out, results, finals, references, args.scenario, args.seeds, args.eval_episodes, command,
                   time.perf_counter() - start, failed)

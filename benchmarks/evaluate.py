@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
                                        engine=args.engine, address=args.address, num_gpus=args.num_gpus,
-                                       trust=args.trust_model)
+                                       trust=args.trust_model, num_threads=args.num_threads)
     except KeyboardInterrupt:
         print(f"evaluate.py: interrupted after {time.perf_counter() - start:.1f} s; the workers are stopped and "
               f"nothing was written to {out} (an evaluation's outputs need every cell)", file=sys.stderr)

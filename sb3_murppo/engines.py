@@ -70,17 +70,23 @@ def check_engine(engine: str, num_gpus: float = 0.0) -> None:
 
 
 def add_engine_arguments(parser) -> None:
-    """``--engine``, ``--address`` and ``--num-gpus``, as every script with a batch of tasks takes them."""
+    """``--engine``, ``--address``, ``--num-gpus`` and ``--num-threads``, as every script with a batch of tasks
+    takes them."""
     parser.add_argument("--engine", default="local", choices=ENGINES,
                         help="local: a process pool of --workers (default); ray: one Ray task per unit of work")
     parser.add_argument("--address", default=None,
                         help="engine ray: the cluster to join (default $RAY_ADDRESS; neither: a local Ray instance "
                              "with --workers CPUs)")
     parser.add_argument("--num-gpus", type=float, default=0.0, help="engine ray: GPUs per task (default 0)")
+    parser.add_argument("--num-threads", type=int, default=1,
+                        help="torch threads per task (1 is the fastest for these small networks; parallelism "
+                             "comes from --workers)")
 
 
 def check_engine_arguments(parser, args) -> None:
     """``parser.error`` (one line, exit 2) for engine flags that cannot work, before any work starts."""
+    if args.num_threads < 1:
+        parser.error(f"--num-threads {args.num_threads}: an integer >= 1")
     if args.address is not None and args.engine != "ray":
         parser.error("--address: only the ray engine joins a cluster; add --engine ray")
     try:

@@ -205,7 +205,7 @@ def load_model(path: str, trust: bool = False):
 
 
 # ---------------------------------------------------------------- episodes
-def _episode_rows(task: tuple[Cell, str, str | None, str, int, bool]) -> list[dict] | None:
+def _episode_rows(task: tuple[Cell, str, str | None, str, int, bool, int]) -> list[dict] | None:
     """Worker: the fixed episodes of one (cell, policy, run, mode); None where the model cannot act."""
     import torch as th
 
@@ -213,11 +213,11 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int, bool]) -> list[di
     from envs.reference_policies import make_reference_policy
     from sb3_murppo.common.evaluation import model_episodes, run_episode
 
-    th.set_num_threads(1)
+    cell, policy_name, path, mode, episodes, trust, num_threads = task
+    th.set_num_threads(num_threads)
     # The team policies' greedy actions build torch Categoricals from normalized logits at every step;
     # checking their arguments costs time and changes no result.
     th.distributions.Distribution.set_default_validate_args(False)
-    cell, policy_name, path, mode, episodes, trust = task
     base = model_env_kwargs(path) if path else {}
     env = envs.RadiationSearchEnv(**cell.env_kwargs(base))
     seeds = [EPISODE_SEED + k for k in range(episodes)]
@@ -296,13 +296,15 @@ class Evaluation:
 
 def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50, workers: int | None = None,
              progress: bool = True, cells: list[Cell] | None = None, engine: str = "local",
-             address: str | None = None, num_gpus: float = 0.0, trust: bool = False) -> Evaluation:
+             address: str | None = None, num_gpus: float = 0.0, trust: bool = False,
+             num_threads: int = 1) -> Evaluation:
     """Run every policy (and random and oracle, for the normalization) on every cell of ``grid`` (or ``cells``).
 
     Each (cell, policy, run, mode) is one task on ``engine`` (``sb3_murppo.engines``: ``local`` or ``ray``,
     with ``address`` and ``num_gpus``); the scores do not depend on the engine. A task that still fails
     after its retry raises a ``RuntimeError`` naming it, once the others have finished. ``trust`` lets the
-    models' load unpickle what it cannot rebuild safely (``sb3_murppo.common.model_files``).
+    models' load unpickle what it cannot rebuild safely (``sb3_murppo.common.model_files``); ``num_threads``
+    is each task's torch thread count.
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"--episodes {episodes!r} is invalid: an integer >= 1")
@@ -337,7 +339,8 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
                 for run, path in enumerate(spec.paths or (None,)):
                     # an absolute model path: a Ray worker does not run in this folder
                     task = Task(f"evaluate {spec.name}/{mode} run {run} on {cell.name}", _episode_rows,
-                                ((cell, spec.name, path and str(Path(path).resolve()), mode, episodes, trust),))
+                                ((cell, spec.name, path and str(Path(path).resolve()), mode, episodes, trust,
+                                  num_threads),))
                     tasks.append(task)
                     keys[task.name] = (cell.name, f"{spec.name}/{mode}", run)
     rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in cells}

@@ -361,3 +361,28 @@ def test_a_failed_final_save_keeps_the_run_folder(tmp_path, monkeypatch, capsys)
     err = capsys.readouterr().err
     assert code == 1 and "No space left on device" in err and "is kept" in err
     assert (tmp_path / "murppo" / "RadiationSearch-v0_1" / "monitor.csv").is_file()
+
+
+NUMERIC_FIELDS = [f.name for f in __import__("dataclasses").fields(envs.RadiationSearchConfig)
+                  if f.type in ("float", "int", "float | None")]
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")], ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("name", NUMERIC_FIELDS)
+def test_every_config_number_must_be_finite(name, value):
+    """No field takes a non-finite value silently (a team that never detects, NaN rewards)."""
+    with pytest.raises(ValueError) as error:
+        envs.make_config(**{name: value})
+    message = str(error.value)
+    assert f"RadiationSearchConfig.{name}=" in message and "\n" not in message, message
+
+
+@pytest.mark.parametrize("flag", ["--num-threads 0", "--num-threads -2"])
+@pytest.mark.parametrize("script", ["evaluate", "compare"])
+def test_batch_commands_check_their_thread_count(script, flag, capsys):
+    from tests.conftest import load_script
+
+    arguments = ["random", "--out", "unused"] if script == "evaluate" else ["--out", "unused"]
+    with pytest.raises(SystemExit) as done:
+        load_script(script).main([*arguments, *flag.split()])
+    assert done.value.code == 2 and flag in capsys.readouterr().err
