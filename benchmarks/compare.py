@@ -52,7 +52,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -87,20 +86,16 @@ def learned_runs() -> dict[str, tuple[str, str]]:
 
 def yaml_hyperparams(name: str, learned: bool = False) -> dict:
     """The ``RadiationSearch-v0`` block of ``hyperparams/[learned/]<name>.yml`` as written (plain YAML values)."""
-    from sb3_murppo.zoo import hyperparams_path
+    from sb3_murppo.zoo import hyperparams_block, hyperparams_path
 
-    with open(hyperparams_path(name, learned=learned)) as f:
-        return dict(yaml.safe_load(f)["RadiationSearch-v0"])
+    return hyperparams_block(hyperparams_path(name, learned=learned))
 
 
 def load_hyperparams(name: str, learned: bool = False) -> dict:
     """The ``RadiationSearch-v0`` block of ``hyperparams/[learned/]<name>.yml``, rl-zoo's string forms as objects."""
-    from torch import nn  # noqa: F401  (policy_kwargs strings name nn.*)
+    from sb3_murppo.zoo import algorithm_hyperparams
 
-    params = yaml_hyperparams(name, learned)
-    if isinstance(params.get("policy_kwargs"), str):
-        params["policy_kwargs"] = eval(params["policy_kwargs"])  # rl-zoo3 does the same
-    return params
+    return algorithm_hyperparams(name, learned=learned)
 
 
 def _memory_writer():

@@ -23,6 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from sb3_murppo.common.evaluation import EVALUATION_SEED  # noqa: E402
 from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("policies", nargs="+", metavar="POLICY")
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
     parser.add_argument("--episodes", type=int, default=60)
-    parser.add_argument("--seed", type=int, default=10_000, help="seed of the first episode")
+    parser.add_argument("--seed", type=int, default=EVALUATION_SEED, help="seed of the first episode")
     parser.add_argument("--mode", default="greedy", choices=["greedy", "sampled"], help="how a model acts")
     args = parser.parse_args(argv)
     if args.episodes < 1:

@@ -168,13 +168,13 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 
         import envs
         from sb3_murppo import MURPPO
-        from sb3_murppo.common.evaluation import model_policy
+        from sb3_murppo.common.evaluation import EVALUATION_SEED, model_policy
         from sb3_murppo.common.model_files import saved_observation_kwargs
 
         model = MURPPO.load(snapshot, device="cpu")
         env = envs.RadiationSearchEnv(scenario=scenario, render_mode="rgb_array", **saved_observation_kwargs(snapshot))
         policy = model_policy(model, env, deterministic=snapshot_mode == "greedy")
-        observations, _ = env.reset(seed=10_000)
+        observations, _ = env.reset(seed=EVALUATION_SEED)
         best = None
         while env.agents:
             observations, _, _, _, infos = env.step(policy(observations))

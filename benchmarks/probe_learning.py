@@ -25,9 +25,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from sb3_murppo.common.evaluation import EVALUATION_SEED as EVAL_SEED  # noqa: E402
 from sb3_murppo.scripts.help import command_parser  # noqa: E402
-
-EVAL_SEED = 10_000
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,23 +43,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--save", default=None, help="save the final model here")
     args = parser.parse_args(argv)
     import torch as th
-    import yaml
-    from torch import nn  # noqa: F401  (policy_kwargs strings name nn.*)
 
     import envs
     from sb3_murppo import ALGOS
     from sb3_murppo.common.evaluation import evaluate_team, model_policy
-    from sb3_murppo.zoo import hyperparams_path
+    from sb3_murppo.zoo import algorithm_hyperparams
 
     th.set_num_threads(1)
     try:
         params_override, env_override = ast.literal_eval(args.params), ast.literal_eval(args.env)
     except (ValueError, SyntaxError) as error:
         parser.error(f"--params/--env must be Python dict literals: {error}")
-    with open(args.config or hyperparams_path(args.algo)) as f:
-        params = dict(yaml.safe_load(f)["RadiationSearch-v0"])
-    if isinstance(params.get("policy_kwargs"), str):
-        params["policy_kwargs"] = eval(params["policy_kwargs"])  # rl-zoo3 does the same
+    params = algorithm_hyperparams(args.config or args.algo)
     params.update(params_override)
     env_kwargs = {**params.pop("env_kwargs", {}), "scenario": args.scenario, **env_override}
     n_envs = params.pop("n_envs", 1)

@@ -46,6 +46,43 @@ from sb3_murppo.common.evaluation import evaluate_team, model_policy
 from sb3_murppo.common.validation import check_positive_int
 
 
+def hyperparams_block(path: str | Path) -> dict[str, Any]:
+    """The ``RadiationSearch-v0`` block of a hyperparameter YAML (else its ``default`` block), as written:
+    the one reader of the YAML files outside rl-zoo3's own (which ``train.py`` uses)."""
+    import yaml
+
+    with open(path) as f:
+        content = yaml.safe_load(f) or {}
+    block = content.get(envs.ENV_ID, content.get("default")) if isinstance(content, dict) else None
+    if not isinstance(block, dict):
+        raise ValueError(f"{path}: no '{envs.ENV_ID}' or 'default' block of hyperparameters")
+    return dict(block)
+
+
+def policy_kwargs_from_string(text: str) -> dict[str, Any]:
+    """A YAML ``policy_kwargs`` string as the dict it names, evaluated as rl-zoo3 does (``nn`` and ``dict`` in
+    scope), or a ``ValueError`` naming it."""
+    try:
+        value = eval(text, {"nn": nn, "dict": dict})  # rl-zoo3 evaluates it the same way
+    except Exception as error:
+        raise ValueError(f"policy_kwargs={text!r} is invalid: a Python expression such as \"dict(net_arch=[64, 64])\""
+                         f" ({type(error).__name__}: {error})") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"policy_kwargs={text!r} is invalid: it must give a dict")
+    return value
+
+
+def algorithm_hyperparams(algo_or_path: str | Path, learned: bool = False) -> dict[str, Any]:
+    """The constructor arguments of a shipped configuration (``hyperparams/[learned/]<algo>.yml``) or of a
+    YAML path, with ``policy_kwargs`` evaluated; ``env_kwargs``, ``n_envs`` and ``n_timesteps`` included."""
+    path = Path(algo_or_path) if str(algo_or_path).endswith((".yml", ".yaml")) else hyperparams_path(
+        str(algo_or_path), learned=learned)
+    params = hyperparams_block(path)
+    if isinstance(params.get("policy_kwargs"), str):
+        params["policy_kwargs"] = policy_kwargs_from_string(params["policy_kwargs"])
+    return params
+
+
 def hyperparams_path(algo: str, learned: bool = False) -> Path:
     """The shipped ``hyperparams/<algo>.yml`` (the paper's setting) or ``hyperparams/learned/<algo>.yml``.
 
@@ -321,11 +358,7 @@ class TeamExperimentManager(ExperimentManager):
         """rl-zoo3's preprocessing, then every key checked against the algorithm's constructor (a typo such as
         ``lerning_rate`` is named with the allowed keys before any work starts)."""
         if isinstance(hyperparams.get("policy_kwargs"), str):
-            try:
-                eval(hyperparams["policy_kwargs"], {"nn": nn, "dict": dict})  # rl-zoo3 evaluates it the same way
-            except Exception as error:
-                raise ValueError(f"policy_kwargs={hyperparams['policy_kwargs']!r} is invalid: a Python expression "
-                                 f"such as \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})") from None
+            policy_kwargs_from_string(hyperparams["policy_kwargs"])  # a clear error before rl-zoo3's eval
         processed, *rest = super()._preprocess_hyperparams(hyperparams)
         allowed = {name for name in constructor_arguments(ALGOS[self.algo]) - {"self", "env"}
                    if not name.startswith("_")}  # SB3's private _init_setup_model is no hyperparameter

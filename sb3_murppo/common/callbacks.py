@@ -15,7 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HumanOutputFormat, KVWriter
 
 from envs.radiation_search import RadiationSearchEnv
-from sb3_murppo.common.evaluation import evaluate_team, model_policy
+from sb3_murppo.common.evaluation import EVALUATION_SEED, evaluate_team, model_policy
 
 
 class TeamEvalCallback(BaseCallback):
@@ -31,7 +31,7 @@ class TeamEvalCallback(BaseCallback):
 
     def __init__(self, eval_env: RadiationSearchEnv, eval_freq: int, n_eval_episodes: int = 5,
                  best_model_save_path: str | None = None, log_path: str | None = None, deterministic: bool = True,
-                 eval_seed: int = 10_000, verbose: int = 1):
+                 eval_seed: int = EVALUATION_SEED, verbose: int = 1):
         super().__init__(verbose)
         if eval_freq < 1:
             raise ValueError(f"eval_freq={eval_freq!r} is invalid: an integer >= 1 (vec-env steps)")

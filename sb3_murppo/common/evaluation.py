@@ -40,6 +40,9 @@ EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "
                   "team_reward", "uav_rewards")
 SAMPLING_STREAM = 0x5A3D
 """The first word of every sampled episode's ``SeedSequence`` (the episode's seed is the second)."""
+EVALUATION_SEED = 10_000
+"""Episode k of the training-time evaluation, ``train.py``'s final one and the learning probes is seeded
+``EVALUATION_SEED + k``: apart from the training episodes (0..) and the protocol's (500000..)."""
 MAX_EPISODE_BATCH = 256
 """Episodes stepped together by :func:`model_episodes` (copies of one batched world)."""
 

@@ -370,9 +370,10 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         return actions, state
 
     # --------------------------------------------------------------- export
-    def uav_module(self, agent: int, deterministic: bool = True) -> nn.Module:
-        """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, n) → actions (B, 2); a recurrent
-        actor's takes and returns its GRU state too (:mod:`sb3_murppo.common.export`)."""
+    def uav_module(self, agent: int) -> nn.Module:
+        """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, n) → greedy actions (B, 2), the
+        detection hold applied; a recurrent actor's takes and returns its GRU state too
+        (:mod:`sb3_murppo.common.export`)."""
         from sb3_murppo.common.export import uav_actor
 
         return uav_actor(self, agent)

@@ -248,7 +248,7 @@ def discard_empty_run(manager, created: list[Path]) -> None:
 def print_summary(manager, model, seconds: float) -> None:
     """Where the model went, its training rate (with the ε in force) and its evaluation rate (ε = 0)."""
     from sb3_murppo.common.callbacks import TeamEvalCallback
-    from sb3_murppo.common.evaluation import evaluate_team, model_policy
+    from sb3_murppo.common.evaluation import EVALUATION_SEED, evaluate_team, model_policy
 
     stats = model.team_stats
     epsilon = getattr(model, "exploration_rate", 0.0) if getattr(model, "epsilon_greedy", False) else 0.0
@@ -261,7 +261,7 @@ def print_summary(manager, model, seconds: float) -> None:
     else:
         env = manager._eval_env()
         episodes = max(manager.n_eval_episodes, 1)
-        metrics = evaluate_team(env, model_policy(model, env, deterministic=True), episodes, seed=10_000)
+        metrics = evaluate_team(env, model_policy(model, env, deterministic=True), episodes, seed=EVALUATION_SEED)
     print(f"Saved the model to {manager.save_path}/{manager.env_name}.zip")
     print(f"Training localization rate: {training}")
     print(f"Evaluation localization rate: {metrics['localization_rate']:.3f} (fraction of steps, {episodes} episodes, "
