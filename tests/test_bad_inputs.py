@@ -386,3 +386,19 @@ def test_batch_commands_check_their_thread_count(script, flag, capsys):
     with pytest.raises(SystemExit) as done:
         load_script(script).main([*arguments, *flag.split()])
     assert done.value.code == 2 and flag in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("recurrent", [False, True], ids=["feedforward", "recurrent"])
+def test_predict_refuses_a_non_finite_observation(recurrent):
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    kwargs = {"policy_kwargs": {"recurrent_actor": True, "memory_size": 4}, "sequence_length": 10} if recurrent else {}
+    for model in (MURPPO("MlpPolicy", venv, n_steps=20, batch_size=20, **kwargs),
+                  MAPPO("MlpPolicy", venv, n_steps=20, batch_size=20)):
+        if recurrent and isinstance(model, MAPPO):
+            continue
+        obs = venv.reset()
+        obs[1, 2] = np.nan
+        with pytest.raises(ValueError, match=r"non-finite value at index \[1, 2\]"):
+            model.predict(obs, deterministic=True)
+        obs[1, 2] = 0.5
+        model.predict(obs, deterministic=True)  # finite again: it acts

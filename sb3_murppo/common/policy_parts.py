@@ -82,13 +82,27 @@ class RelativeFramesMixin:
                                      getattr(self, "move_frame_centres", None), getattr(self, "move_frame_size", None))
 
 
+def check_finite_observation(observation: Any) -> None:
+    """A ``ValueError`` where an observation to act on holds NaN or an infinity: the networks would turn it
+    into an arbitrary action without any sign of it (a broken sensor feed, say)."""
+    values = np.asarray(observation.cpu() if isinstance(observation, th.Tensor) else observation, dtype=np.float64)
+    if not np.isfinite(values).all():
+        bad = np.argwhere(~np.isfinite(values))[0].tolist()
+        raise ValueError(f"the observation holds a non-finite value at index {bad}: every observation field is a "
+                         "finite number in [0, 1] (docs/model.md §6)")
+
+
 class TwoGroupPolicyMixin:
     """Actor and critic parameter groups in one optimizer; used by both policy families.
 
     The policy defines ``actor_trunk``, ``move_branch``, ``scan_branch``, ``critic_trunk``
     and ``value_head``; the algorithm sets each group's rate from its own schedule
-    (actor α and critic β, Table 3) before every update.
+    (actor α and critic β, Table 3) before every update. ``predict`` refuses non-finite observations.
     """
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        check_finite_observation(observation)
+        return super().predict(observation, state, episode_start, deterministic)
 
     def actor_parameters(self) -> list[nn.Parameter]:
         memory = getattr(self, "actor_memory", None)  # a recurrent actor's GRU cell (docs/model.md §9.7)

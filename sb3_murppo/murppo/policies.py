@@ -47,6 +47,7 @@ from sb3_murppo.common.batched import BatchedGRUCell, BatchedLinear, BatchedTrun
 from sb3_murppo.common.policy_parts import (
     RelativeFramesMixin,
     TwoGroupPolicyMixin,
+    check_finite_observation,
     default_optimizer_kwargs,
     normalize_net_arch,
 )
@@ -348,6 +349,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         ``episode_start`` True for a slot start that slot's episode afresh."""
         if not self.recurrent_actor:
             return super().predict(observation, state, episode_start, deterministic)
+        check_finite_observation(observation)
         self.set_training_mode(False)
         obs_tensor, vectorized_env = self.obs_to_tensor(observation)
         slots = obs_tensor.shape[0]
