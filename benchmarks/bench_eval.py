@@ -7,7 +7,7 @@ in this one run on this machine, so the ratio compares like with like:
 
 * **predict loop**: a ParallelEnv episode after episode, one ``model.predict`` per step for the team (the
   GRU state passed along), the way an SB3 user writes it;
-* **batched**: ``sb3_murppo.common.evaluation.model_episodes``, every episode a copy of one batched world,
+* **batched**: ``sb3_murppo.evaluation.episodes.model_episodes``, every episode a copy of one batched world,
   one forward pass per step for all of them.
 
 It prints milliseconds per episode, the ratio, and both loops' mean localization rates (greedy, they are
@@ -28,8 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # as the other benchmarks: run from a checkout (benchmarks/ is no package)
 
 import envs  # noqa: E402
-from sb3_murppo import protocol  # noqa: E402
-from sb3_murppo.common.evaluation import model_episodes  # noqa: E402
+from sb3_murppo.evaluation import protocol  # noqa: E402
+from sb3_murppo.evaluation.episodes import model_episodes  # noqa: E402
 from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 DEFAULT_MODEL = ROOT / "docs/results/paper-memory/models/murppo-learned_seed0.zip"

@@ -20,7 +20,7 @@ Written to ``--out``:
 * ``curves.csv``: per training episode of every run: localization rate, team and per-UAV reward;
 * ``kl.csv``: per update of every run: approx KL per UAV (Figure 8);
 * ``final_eval.csv``: the final model on ``--eval-episodes`` fixed episodes of the preset's cell of
-  the evaluation protocol (``sb3_murppo.protocol``, seeds 500000..), greedy and sampled, at ε = 0,
+  the evaluation protocol (``sb3_murppo.evaluation.protocol``, seeds 500000..), greedy and sampled, at ε = 0,
   with its normalized score (0 = random, 1 = oracle on the same episodes); the reference policies
   on the same episodes;
 * ``results.md``: mean ± 95 % CI over seeds of the rate over the last 300 training episodes,
@@ -177,7 +177,7 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
 def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, workers: int, engine: str = "local",
                      address: str | None = None, num_gpus: float = 0.0, num_threads: int = 1):
     """Every final model greedy and sampled, with random, sweep and oracle, on the preset's protocol cell."""
-    from sb3_murppo import protocol
+    from sb3_murppo.evaluation import protocol
 
     runs = list(dict.fromkeys(r["run"] for r in results))
     specs = [protocol.PolicySpec("sweep")]
@@ -228,7 +228,7 @@ def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[
 def write_outputs(out: Path, results: list[dict], finals: list[dict], references: list[dict], scenario: str,
                   seeds: int, eval_episodes: int, command: str, elapsed: float, failed: list[str] = ()) -> None:
     from benchmarks.stats import mean_confidence_interval, paired_difference
-    from sb3_murppo.protocol import EPISODE_SEED
+    from sb3_murppo.evaluation.protocol import EPISODE_SEED
 
     out.mkdir(parents=True, exist_ok=True)
     m = results[0]["n_uavs"]

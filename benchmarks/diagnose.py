@@ -23,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sb3_murppo.common.evaluation import EVALUATION_SEED  # noqa: E402
+from sb3_murppo.evaluation.episodes import EVALUATION_SEED  # noqa: E402
 from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import envs
     from envs.reference_policies import make_reference_policy
-    from sb3_murppo import protocol
-    from sb3_murppo.common.evaluation import model_policy
+    from sb3_murppo.evaluation import protocol
+    from sb3_murppo.evaluation.episodes import model_policy
 
     try:
         specs = [protocol.parse_policy(p) for p in args.policies]

@@ -1,4 +1,4 @@
-"""Evaluate policies on the frozen test grid (sb3_murppo.protocol): scores.json, summary.md, figures.
+"""Evaluate policies on the frozen test grid (sb3_murppo.evaluation.protocol): scores.json, summary.md, figures.
 
     python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full|presets --episodes N --out DIR [--workers N]
                                   [--engine local|ray [--address ADDRESS] [--num-gpus G]]
@@ -23,9 +23,9 @@ from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sb3_murppo import protocol
     from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.engines import add_engine_arguments, check_engine_arguments
+    from sb3_murppo.evaluation import protocol
 
     parser = command_parser(__doc__)
     parser.add_argument("policies", nargs="*", metavar="POLICY", help="the policies to evaluate (see above)")

@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sb3_murppo.common.evaluation import EVALUATION_SEED as EVAL_SEED  # noqa: E402
+from sb3_murppo.evaluation.episodes import EVALUATION_SEED as EVAL_SEED  # noqa: E402
 from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import envs
     from sb3_murppo import ALGOS
-    from sb3_murppo.common.evaluation import evaluate_team, model_policy
+    from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
     from sb3_murppo.zoo import algorithm_hyperparams
 
     th.set_num_threads(1)

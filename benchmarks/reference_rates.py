@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # benchmarks/ i
 import envs  # noqa: E402
 from benchmarks.stats import mean_confidence_interval  # noqa: E402
 from envs.reference_policies import make_reference_policy  # noqa: E402
-from sb3_murppo.common.evaluation import evaluate_team  # noqa: E402
+from sb3_murppo.evaluation.episodes import evaluate_team  # noqa: E402
 from sb3_murppo.scripts.help import command_parser  # noqa: E402
 
 

@@ -39,7 +39,8 @@ def centred_square(map_width: float, map_height: float, side: float) -> Area:
 class RadiationSearchConfig:
     """Every number of the radiation-search model. Defaults are the ``paper`` preset.
 
-    Distances are metres, powers dBm, angles radians, times steps.
+    Distances are metres, powers dBm, angles radians, times steps. Every number must be finite; each field's
+    docstring states its range, and :meth:`validate` checks exactly that, naming the field.
     """
 
     # --- World (docs/model.md §1) ---
@@ -66,25 +67,26 @@ class RadiationSearchConfig:
 
     # --- Radio model (docs/model.md §2) ---
     transmit_power_dbm: float = 20.0
-    """Pt of the source, eq. (1)."""
+    """Pt of the source, eq. (1); any finite number of dBm."""
     frequency_hz: float = 2.4e9
-    """f, the carrier frequency, eq. (1)."""
+    """f, the carrier frequency, eq. (1); > 0 Hz."""
     path_loss_exponent: float = 2.0
-    """n of the RSSI ranging model, eq. (11)."""
+    """n of the RSSI ranging model, eq. (11); > 0."""
     d_max: float = 200.0
-    """Maximum detection distance; RSSI_th = Pr(d_max), eqs. (12)-(13); also the beam radius."""
+    """Maximum detection distance; RSSI_th = Pr(d_max), eqs. (12)-(13); also the beam radius. In (1 m, the map's
+    diagonal]."""
     shadowing_sigma_db: float = 0.0
-    """Std of the log-normal shadowing added to each RSSI draw (beyond the paper)."""
+    """Std of the log-normal shadowing added to each RSSI draw (beyond the paper); >= 0 dB."""
     nlos_db_per_cell: float = 0.0
-    """Attenuation per obstacle cell on the line of sight UAV-source (beyond the paper)."""
+    """Attenuation per obstacle cell on the line of sight UAV-source (beyond the paper); >= 0 dB."""
 
     # --- Kinematics, sensing and safety (docs/model.md §3) ---
     speed: float = 1.0
-    """v, metres per step for a move action, eq. (4)."""
+    """v, metres per step for a move action, eq. (4); in (0, d_max]."""
     beam_half_angle: float = SECTOR_HALF_ANGLE
     """Half-angle of the scan sector; π/8 makes the 8 sectors tile 360°."""
     safe_distance: float = 1.0
-    """D, the minimum distance between two UAVs, eq. (8)."""
+    """D, the minimum distance between two UAVs, eq. (8); >= 0 m."""
     arc_halfwidth: float = 10.0
     """ST cells within ±this of d̂ in a detecting sector are marked 5 (docs/model.md §3)."""
     track_sensing_table: bool = True
@@ -94,7 +96,7 @@ class RadiationSearchConfig:
     max_steps: int = 100
     """T, steps per episode; the episode is truncated at T."""
     source_speed: float = 0.0
-    """Random-walk speed of the source in m/step; 0 = the paper's hovering source."""
+    """Random-walk speed of the source in m/step, in [0, d_max]; 0 = the paper's hovering source."""
 
     # --- Localization (docs/model.md §4) ---
     min_detecting: int = 3
@@ -102,23 +104,23 @@ class RadiationSearchConfig:
     gauss_newton_steps: int = 5
     """Gauss-Newton refinements after the linear least-squares trilateration."""
     degenerate_condition: float = 1e3
-    """Condition number of the trilateration matrix above which the geometry is flagged degenerate."""
+    """Condition number of the trilateration matrix above which the geometry is flagged degenerate; > 1."""
 
     # --- Rewards (docs/model.md §7, Table 3) ---
     r_perception: float = 0.5
-    """r_p, scale of the distance-based detection reward R(d)."""
+    """r_p, scale of the distance-based detection reward R(d); >= 0."""
     r_first_perception: float = 0.5
-    """r_fp, on a UAV's first detection of the episode."""
+    """r_fp, on a UAV's first detection of the episode; >= 0."""
     r_localization: float = 0.5
-    """r_pos, to every UAV when I(t) = 1."""
+    """r_pos, to every UAV when I(t) = 1; >= 0."""
     p_no_detection: float = -0.2
-    """p_p, a UAV that does not detect."""
+    """p_p, a UAV that does not detect; <= 0."""
     p_lost_track: float = -0.2
-    """p_ff, a UAV that detected at t-1 and does not at t."""
+    """p_ff, a UAV that detected at t-1 and does not at t; <= 0."""
     p_collision: float = -0.2
-    """p_c, a UAV whose move was blocked."""
+    """p_c, a UAV whose move was blocked; <= 0."""
     reward_d_min: float = 0.0
-    """d_min^m of R(d)."""
+    """d_min^m of R(d); >= 0 m."""
     reward_d_max: float | None = None
     """d_max^m of R(d); None = the diagonal of the first key area (docs/model.md §7)."""
     approach_shaping: float = 0.0

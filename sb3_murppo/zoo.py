@@ -7,7 +7,7 @@ parts that must know about teams replaced:
 * ``create_envs`` builds ``envs.make_vec_env`` (n_envs copies × m UAV slots, the ``--vec-env`` backend);
 * callback frequencies are given in timesteps and SB3 counts ``n_envs × m`` timesteps per
   vec-env step, so they are divided by ``n_envs × m`` (rl-zoo divides by ``n_envs``);
-* evaluation is :class:`~sb3_murppo.common.callbacks.TeamEvalCallback`: localization rate
+* evaluation is :class:`~sb3_murppo.common.training_output.TeamEvalCallback`: localization rate
   and team reward, and ``best_model.zip`` chosen by localization rate;
 * ``env_kwargs`` from the command line update the YAML's (rl-zoo replaces them whole);
 * ``-optimize`` maximizes the evaluation localization rate with our samplers.
@@ -41,9 +41,10 @@ from torch import nn
 
 import envs
 from sb3_murppo import ALGOS
-from sb3_murppo.common.callbacks import CompactLogCallback, TeamEvalCallback
-from sb3_murppo.common.evaluation import evaluate_team, model_policy
+from sb3_murppo.common.training_output import CompactLogCallback
 from sb3_murppo.common.validation import check_positive_int
+from sb3_murppo.evaluation.callback import TeamEvalCallback
+from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
 
 
 def hyperparams_block(path: str | Path) -> dict[str, Any]:

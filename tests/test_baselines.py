@@ -105,7 +105,7 @@ def test_save_load_predict_and_export(cls, env_kwargs, policy_kwargs, tmp_path):
     model = cls("MlpPolicy", venv, seed=0, policy_kwargs=dict(policy_kwargs), **kwargs)
     model.learn(240)
     model.save(tmp_path / "model.zip")
-    from sb3_murppo.protocol import model_env_kwargs
+    from sb3_murppo.evaluation.protocol import model_env_kwargs
 
     assert model_env_kwargs(str(tmp_path / "model.zip")) == {"scan_memory": env_kwargs.get("scan_memory", 0.0)}
     loaded = cls.load(tmp_path / "model.zip", env=envs.make_vec_env(n_envs=1, seed=1, **TINY_ENV, **env_kwargs))

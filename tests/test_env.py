@@ -12,7 +12,7 @@ from envs import config as config_module
 from envs.geometry import in_beam, trilaterate
 from envs.radio import RadioModel, free_space_loss_constant, received_power, rssi_to_distance
 from envs.reference_policies import make_reference_policy
-from sb3_murppo.common.evaluation import run_episode
+from sb3_murppo.evaluation.episodes import run_episode
 
 SMALL = {"map_width": 200, "map_height": 200}
 

@@ -12,7 +12,7 @@ import pytest
 
 import envs
 from sb3_murppo import MAPPO, MURPPO
-from sb3_murppo.common.evaluation import evaluate_team, model_episodes, model_policy, run_episode
+from sb3_murppo.evaluation.episodes import evaluate_team, model_episodes, model_policy, run_episode
 from tests.conftest import TINY_ENV
 
 SEEDS = [500_000 + k for k in range(6)]

@@ -1,6 +1,7 @@
 """The layers import one way (docs/development.md, "Layers"):
-envs (world) → envs/vec_env.py (SB3 view) → sb3_murppo/common → sb3_murppo/<algo> → sb3_murppo/zoo.py →
-scripts and benchmarks. Checked on the source, every import statement (also those inside functions)."""
+envs (world) → envs/vec_env.py (SB3 view) → sb3_murppo/common → sb3_murppo/<algo> → sb3_murppo/evaluation →
+sb3_murppo/zoo.py → scripts and benchmarks. Checked on the source, every import statement (also those inside
+functions)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 ALGORITHM_PACKAGES = ("sb3_murppo.murppo", "sb3_murppo.ippo", "sb3_murppo.mappo", "sb3_murppo.maa2c")
-ABOVE_ALGORITHMS = ("sb3_murppo.zoo", "sb3_murppo.scripts", "rl_zoo3", "benchmarks", "train", "enjoy")
+ABOVE_ALGORITHMS = ("sb3_murppo.evaluation", "sb3_murppo.zoo", "sb3_murppo.scripts", "rl_zoo3", "benchmarks", "train",
+                    "enjoy")
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -45,8 +47,7 @@ def test_the_world_imports_no_rl_framework():
 
 def test_common_parts_know_no_algorithm_and_no_rl_zoo():
     common = list((ROOT / "sb3_murppo" / "common").glob("*.py"))
-    assert offending(common, (*ALGORITHM_PACKAGES, *ABOVE_ALGORITHMS, "sb3_murppo.protocol",
-                              "sb3_murppo.engines")) == {}
+    assert offending(common, (*ALGORITHM_PACKAGES, *ABOVE_ALGORITHMS, "sb3_murppo.engines")) == {}
 
 
 def test_algorithms_import_nothing_above_them():
@@ -55,7 +56,7 @@ def test_algorithms_import_nothing_above_them():
     assert offending(algorithms, ABOVE_ALGORITHMS) == {}
 
 
-@pytest.mark.parametrize("module", ["sb3_murppo/zoo.py", "sb3_murppo/protocol.py", "sb3_murppo/engines.py"])
+@pytest.mark.parametrize("module", ["sb3_murppo/zoo.py", "sb3_murppo/evaluation/protocol.py", "sb3_murppo/engines.py"])
 def test_integration_layers_import_no_scripts(module):
     assert offending([ROOT / module], ("sb3_murppo.scripts", "benchmarks", "train", "enjoy")) == {}
 

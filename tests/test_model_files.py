@@ -15,8 +15,9 @@ import pytest
 import torch as th
 
 import envs
-from sb3_murppo import ALGOS, MAPPO, MURPPO, protocol
+from sb3_murppo import ALGOS, MAPPO, MURPPO
 from sb3_murppo.common.model_files import ModelFile, UnsafeModelFile
+from sb3_murppo.evaluation import protocol
 from tests.conftest import ROOT, TINY_ENV
 
 COMMITTED = [ROOT / "docs/results" / path for path in (

@@ -500,7 +500,7 @@ def test_model_saved_with_the_old_team_size_name_loads(tmp_path):
     assert loaded.n_uavs == 3 and loaded.policy.n_uavs == 3
     obs = venv.reset()
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
-    from sb3_murppo import protocol
+    from sb3_murppo.evaluation import protocol
 
     assert protocol.saved_team_size(str(tmp_path / "old.zip")) == 3
 

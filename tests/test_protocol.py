@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from sb3_murppo import protocol
+from sb3_murppo.evaluation import aggregates, protocol
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def test_aggregates_match_rliable_on_the_same_matrix(smoke):
     np.random.seed(0)
     _, intervals = rly.get_interval_estimates({"sweep": matrix}, lambda x: np.array(
         [metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_optimality_gap(x)]),
-        reps=protocol.BOOTSTRAP_REPS)
+        reps=aggregates.BOOTSTRAP_REPS)
     assert result["aggregates"]["sweep/policy"]["iqm"]["ci"] == pytest.approx(list(intervals["sweep"][:, 0]))
 
 
@@ -144,16 +144,16 @@ def ci_width(result: dict, label: str) -> float:
 def test_clearly_different_runs_are_told_apart_and_identical_ones_are_not():
     evaluation = synthetic({"better/greedy": (0.8, 5, 50), "worse/greedy": (0.55, 5, 50)})
     evaluation.rows = {name: {**per, "copy/greedy": per["worse/greedy"]} for name, per in evaluation.rows.items()}
-    result = protocol.aggregate(evaluation, reps=200)
+    result = aggregates.aggregate(evaluation, reps=200)
     assert result["probability_of_improvement"]["better/greedy > worse/greedy"] >= 0.9
     assert result["probability_of_improvement"]["worse/greedy > copy/greedy"] == pytest.approx(0.5)
     assert result["runs"] == {"better/greedy": 5, "worse/greedy": 5, "copy/greedy": 5}
 
 
 def test_intervals_narrow_with_more_runs_not_with_more_episodes():
-    few_runs = protocol.aggregate(synthetic({"a/greedy": (0.7, 3, 20)}, seed=1), reps=500)
-    many_runs = protocol.aggregate(synthetic({"a/greedy": (0.7, 30, 20)}, seed=1), reps=500)
-    many_episodes = protocol.aggregate(synthetic({"a/greedy": (0.7, 3, 400)}, seed=1), reps=500)
+    few_runs = aggregates.aggregate(synthetic({"a/greedy": (0.7, 3, 20)}, seed=1), reps=500)
+    many_runs = aggregates.aggregate(synthetic({"a/greedy": (0.7, 30, 20)}, seed=1), reps=500)
+    many_episodes = aggregates.aggregate(synthetic({"a/greedy": (0.7, 3, 400)}, seed=1), reps=500)
     assert ci_width(many_runs, "a/greedy") < 0.6 * ci_width(few_runs, "a/greedy")
     assert ci_width(many_episodes, "a/greedy") > 0.6 * ci_width(few_runs, "a/greedy")
     # over single episodes the interval shrinks with the episodes: the unit that the run statistics avoid
@@ -166,7 +166,7 @@ def test_scores_json_reads_back_to_the_same_aggregates(smoke):
     again = protocol.read_scores(out)
     assert [c.name for c in again.cells] == [c.name for c in evaluation.cells]
     assert again.rows == evaluation.rows and again.max_steps == evaluation.max_steps
-    rescored = protocol.aggregate(again)
+    rescored = aggregates.aggregate(again)
     assert rescored["aggregates"] == result["aggregates"]
     with pytest.raises(ValueError, match="not a protocol cell name"):
         protocol.cell_from_name("paper,sigma=x")

@@ -16,7 +16,7 @@ import envs
 from sb3_murppo import MURPPO
 from sb3_murppo.common.batched import BatchedGRUCell
 from sb3_murppo.common.buffers import DualBranchRolloutBuffer
-from sb3_murppo.common.evaluation import model_policy, run_episode
+from sb3_murppo.evaluation.episodes import model_policy, run_episode
 from tests.conftest import TINY_ENV
 from tests.team_identity_env import make_identity_env
 

@@ -31,7 +31,7 @@ def sample_categorical(log_probs: th.Tensor, uniform: Optional[th.Tensor] = None
     """One draw per row from normalized log-probabilities (..., K) by inverse-CDF sampling, int64 (...,).
 
     ``index = #{k : CDF_k < u}`` with ``u ~ U[0, 1)`` from torch's generator, or the caller's ``uniform``
-    (..., 1) (the evaluation's per-episode streams, :mod:`sb3_murppo.common.evaluation`); a zero-probability
+    (..., 1) (the evaluation's per-episode streams, :mod:`sb3_murppo.evaluation.episodes`); a zero-probability
     category is never drawn, and the clamp guards a last CDF entry that rounds below u.
     """
     cdf = log_probs.exp().cumsum(dim=-1)

@@ -47,7 +47,8 @@ class MultiAgentMixin(TeamModelFilesMixin):
         """m from the env (or the saved value), passed to the policy; raises if neither is known.
 
         Also records the algorithm's name and the env options that shape the observation (``scan_memory``),
-        both saved with the model: ``sb3_murppo.protocol`` and ``enjoy.py`` read them to build a matching env."""
+        both saved with the model: ``sb3_murppo.evaluation.protocol`` and ``enjoy.py`` read them to build a
+        matching env."""
         self.algorithm = type(self).__name__.lower()
         config = getattr(self.env, "config", None)
         if config is not None:

@@ -4,7 +4,7 @@ The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenar
 ``--record PATH.gif|.mp4`` and ``--json PATH``. ``--algo random|sweep|oracle`` runs the
 reference policies (docs/model.md §8) with no model, so the floor and the ceiling come from the
 same command. rl-zoo3's own ``enjoy()`` steps one slot at a time and breaks on
-multi-agent dones, so this script has its own loop (:func:`sb3_murppo.common.evaluation.evaluate_team`);
+multi-agent dones, so this script has its own loop (:func:`sb3_murppo.evaluation.episodes.evaluate_team`);
 it reuses rl-zoo3's ``get_model_path`` and the run's saved ``config.yml`` (its ``env_kwargs``).
 
 Episode k is seeded ``--seed + k``, so two commands with the same seed score the same episodes.
@@ -25,7 +25,7 @@ import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
 from sb3_murppo.common.model_files import check_observation_shape
-from sb3_murppo.protocol import model_env_kwargs
+from sb3_murppo.evaluation.protocol import model_env_kwargs
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import CheckedStoreDict
 
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--env-kwargs/--scenario: {error}")
 
     from envs.reference_policies import make_reference_policy
-    from sb3_murppo.common.evaluation import evaluate_team, model_policy
+    from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
 
     if model_path is not None:
         try:
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, progress=progress,
                                 batched=render_mode != "human")  # a window shows the episodes one by one
         if args.record:
-            from sb3_murppo.common.evaluation import run_episode
+            from sb3_murppo.evaluation.episodes import run_episode
 
             if model is None:  # a fresh reference policy: the random one draws its first episodes again
                 policy = make_reference_policy(args.algo, env,

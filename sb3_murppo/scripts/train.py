@@ -247,8 +247,8 @@ def discard_empty_run(manager, created: list[Path]) -> None:
 
 def print_summary(manager, model, seconds: float) -> None:
     """Where the model went, its training rate (with the ε in force) and its evaluation rate (ε = 0)."""
-    from sb3_murppo.common.callbacks import TeamEvalCallback
-    from sb3_murppo.common.evaluation import EVALUATION_SEED, evaluate_team, model_policy
+    from sb3_murppo.evaluation.callback import TeamEvalCallback
+    from sb3_murppo.evaluation.episodes import EVALUATION_SEED, evaluate_team, model_policy
 
     stats = model.team_stats
     epsilon = getattr(model, "exploration_rate", 0.0) if getattr(model, "epsilon_greedy", False) else 0.0

@@ -1,7 +1,7 @@
 """Team evaluation: the episode loops for trained models and reference policies (docs/model.md §4).
 
 Every score in the package comes from this module: ``enjoy.py``, the training-time evaluation, the
-comparison and the evaluation protocol (:mod:`sb3_murppo.protocol`) report the same per-episode fields
+comparison and the evaluation protocol (:mod:`sb3_murppo.evaluation.protocol`) report the same per-episode fields
 with the same names:
 
 * ``localization_rate``: fraction of the episode's T steps with I(t) = 1;

@@ -1,4 +1,4 @@
-"""Figures of the evaluation protocol (:mod:`sb3_murppo.protocol`), with matplotlib.
+"""Figures of the evaluation protocol (:mod:`sb3_murppo.evaluation.protocol`), with matplotlib.
 
 IQM of the normalized score with its 95 % CI per policy, the performance profile, the
 fraction of episodes localized by step t, and the CDF of the per-episode localization error.
@@ -46,9 +46,7 @@ def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str
                 ax.plot(thresholds, profile[label], label=label)
                 band = np.asarray(result["performance_profile_ci"][label])
                 ax.fill_between(thresholds, band[0], band[1], alpha=0.2)
-            ax.set_xlabel("normalized score τ")
-            ax.set_ylabel("fraction of runs × cells with score > τ")
-            ax.set_title("Performance profile")
+            _labels(ax, "normalized score τ", "fraction of runs × cells with score > τ", "Performance profile")
             ax.legend(fontsize=FONT_SIZE - 2)
             fig.tight_layout()
             paths.append(_save(fig, out / "performance_profile.png"))
@@ -63,16 +61,19 @@ def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str
         errors = np.sort([e["localization_error"] for e in episodes if e["localization_error"] is not None])
         if len(errors):
             right.step(errors, np.arange(1, len(errors) + 1) / len(errors), where="post", label=label)
-    left.set_xlabel("step t")
-    left.set_ylabel("fraction of episodes localized by t")
-    left.set_title("Steps to first localization")
-    right.set_xlabel("mean localization error of an episode (m)")
-    right.set_ylabel("cumulative fraction of localized episodes")
-    right.set_title("Localization error CDF")
+    _labels(left, "step t", "fraction of episodes localized by t", "Steps to first localization")
+    _labels(right, "mean localization error of an episode (m)", "cumulative fraction of localized episodes",
+            "Localization error CDF")
     left.legend(fontsize=FONT_SIZE - 3)
     fig.tight_layout()
     paths.append(_save(fig, out / "localization_curves.png"))
     return paths
+
+
+def _labels(ax, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
 
 
 def _save(fig, path: Path) -> Path:

@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_murppo.evaluation.aggregates import BOOTSTRAP_REPS, aggregate, cell_statistics
+
 ENV_NAME = "RadiationSearch-v0"
 REFERENCE_POLICIES = ("random", "sweep", "oracle")
 EPISODE_SEED = 500_000
@@ -45,7 +47,6 @@ OTHER_CITIES = (1_000, 2_000)
 """Offsets of the two unseen cities' ``city_seed`` from the training city's."""
 METRICS = ("localization_rate", "localized", "first_localization_step", "collisions", "team_reward")
 """Per-episode metrics written for every episode (``first_localization_step`` is T + 1 when never localized)."""
-BOOTSTRAP_REPS = 2000
 GRIDS: dict[str, dict[str, tuple]] = {
     "full": {"scenario": ("paper", "easy", "hard"), "shadowing_sigma_db": (0.0, 2.0, 4.0),
              "obstacle_density": (0.0, 0.12, 0.25), "n_uavs": (3, 5), "city": (0, 1, 2)},
@@ -211,7 +212,7 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int, bool, int]) -> li
 
     import envs
     from envs.reference_policies import make_reference_policy
-    from sb3_murppo.common.evaluation import model_episodes, run_episode
+    from sb3_murppo.evaluation.episodes import model_episodes, run_episode
 
     cell, policy_name, path, mode, episodes, trust, num_threads = task
     th.set_num_threads(num_threads)
@@ -362,81 +363,6 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
     return Evaluation(cells, episodes, max_steps, rows)
 
 
-# ----------------------------------------------------------------- aggregates
-def _interval_estimates(matrices: dict[str, np.ndarray], reps: int, seed: int) -> dict[str, dict]:
-    """IQM, mean and optimality gap with rliable's stratified-bootstrap 95 % CIs, per label."""
-    from rliable import library as rly
-    from rliable import metrics
-
-    def aggregates(x: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_optimality_gap(x)])
-
-    if not matrices:
-        return {}
-    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
-    points, intervals = rly.get_interval_estimates(matrices, aggregates, reps=reps)
-    return {label: {name: {"point": float(point[i]), "ci": [float(intervals[label][0, i]),
-                                                            float(intervals[label][1, i])]}
-                    for i, name in enumerate(("iqm", "mean", "optimality_gap"))}
-            for label, point in points.items()}
-
-
-def aggregate(evaluation: Evaluation, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, Any]:
-    """rliable aggregates of every label over the cells it was scored on.
-
-    ``aggregates``, ``probability_of_improvement`` and ``performance_profile`` take the run as the unit
-    (:meth:`Evaluation.run_score_matrix`, (runs, cells)); ``aggregates_per_episode`` are the same
-    statistics over single episodes ((runs × episodes, cells)), a description of the episodes' spread.
-    """
-    from rliable import library as rly
-    from rliable import metrics
-
-    run_matrices, episode_matrices, cells_of = {}, {}, {}
-    for label in evaluation.labels():
-        if label in ("random/policy", "oracle/policy"):
-            continue
-        matrix, cells = evaluation.run_score_matrix(label)
-        if cells:
-            run_matrices[label] = matrix
-            episode_matrices[label] = evaluation.normalized_matrix(label)[0]
-            cells_of[label] = cells
-    result: dict[str, Any] = {
-        "unit": "run", "runs": {label: int(m.shape[0]) for label, m in run_matrices.items()},
-        "aggregates": _interval_estimates(run_matrices, reps, seed),
-        "aggregates_per_episode": _interval_estimates(episode_matrices, reps, seed),
-        "probability_of_improvement": {}}
-    for x, y in itertools.permutations(run_matrices, 2):
-        if cells_of[x] == cells_of[y]:  # the same tasks on both sides
-            result["probability_of_improvement"][f"{x} > {y}"] = float(
-                metrics.probability_of_improvement(run_matrices[x], run_matrices[y]))
-    thresholds = np.linspace(0.0, 1.2, 61)
-    if run_matrices:
-        np.random.seed(seed)
-        profiles, profile_cis = rly.create_performance_profile(run_matrices, thresholds)
-        result["performance_profile"] = {"thresholds": thresholds.tolist(),
-                                         **{k: v.tolist() for k, v in profiles.items()}}
-        result["performance_profile_ci"] = {k: v.tolist() for k, v in profile_cis.items()}
-    result["_matrices"] = run_matrices
-    return result
-
-
-def cell_statistics(episodes: list[dict], max_steps: int) -> dict[str, Any]:
-    """Per cell and label: rate, localized episodes, steps to first localization, error, collisions."""
-    firsts = np.array([e["first_localization_step"] if e["localized"] else max_steps + 1 for e in episodes])
-    errors = np.array([e["localization_error"] for e in episodes if e["localization_error"] is not None])
-    localized = firsts <= max_steps
-    return {
-        "localization_rate": float(np.mean([e["localization_rate"] for e in episodes])),
-        "localized_episode_fraction": float(np.mean(localized)),
-        "first_localization_step_median": float(np.median(firsts)),
-        "first_localization_step_p2_5": float(np.percentile(firsts, 2.5)),
-        "first_localization_step_p97_5": float(np.percentile(firsts, 97.5)),
-        "localization_error_mean": float(errors.mean()) if len(errors) else None,
-        "localization_error_median": float(np.median(errors)) if len(errors) else None,
-        "collisions_per_episode": float(np.mean([e["collisions"] for e in episodes])),
-    }
-
-
 # -------------------------------------------------------------------- outputs
 def marl_eval_scores(evaluation: Evaluation) -> dict[str, Any]:
     """marl-eval's raw-data layout; ``first_localization_step`` of a never-localized episode is T + 1."""
@@ -543,7 +469,7 @@ def write_outputs(evaluation: Evaluation, out: str | Path, command: str = "", el
     (out / "aggregates.json").write_text(json.dumps({**result, "cells": per_cell}, indent=1))
     (out / "summary.md").write_text(summary_markdown(evaluation, result, per_cell, command, elapsed))
     if plots:
-        from sb3_murppo.protocol_plots import make_protocol_figures
+        from sb3_murppo.evaluation.plots import make_protocol_figures
 
         make_protocol_figures(evaluation, result, matrices, out)
     return result
