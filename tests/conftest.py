@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
+import tempfile
 from pathlib import Path
+
+# hypothesis keeps its example database and a cache of source constants in ./.hypothesis by default: the
+# tests write only into temporary folders
+os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY", tempfile.mkdtemp(prefix="sb3-murppo-hypothesis-"))
 
 import numpy as np
 
