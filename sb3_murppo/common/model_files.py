@@ -40,24 +40,28 @@ class ModelFile:
     :raises ValueError: not a readable SB3 zip (one line naming the file and what is wrong).
     """
 
-    def __init__(self, path: str | pathlib.Path, what: str = "model file"):
-        candidate = pathlib.Path(path)
-        if not candidate.exists() and candidate.with_suffix(".zip").exists():
-            candidate = candidate.with_suffix(".zip")
-        if not candidate.is_file():
-            raise FileNotFoundError(f"no {what} at {path}")
-        self.path = candidate
+    def __init__(self, path: str | pathlib.Path | io.BufferedIOBase, what: str = "model file"):
+        if isinstance(path, io.IOBase):  # SB3's load also takes file objects: read it, leave it where it was
+            start = path.tell()
+            source, self.path = io.BytesIO(path.read()), pathlib.Path("<file object>")
+            path.seek(start)
+        else:
+            candidate = pathlib.Path(path)
+            if not candidate.exists() and candidate.with_suffix(".zip").exists():
+                candidate = candidate.with_suffix(".zip")
+            if not candidate.is_file():
+                raise FileNotFoundError(f"no {what} at {path}")
+            source = self.path = candidate
         try:
-            with zipfile.ZipFile(candidate) as archive:
-                self.names = archive.namelist()
+            with zipfile.ZipFile(source) as archive:
                 self.raw: dict[str, Any] = json.loads(archive.read("data"))
         except KeyError:
-            raise ValueError(f"{candidate} is not a readable {what}: the zip has no 'data' entry") from None
+            raise ValueError(f"{self.path} is not a readable {what}: the zip has no 'data' entry") from None
         except (zipfile.BadZipFile, EOFError, OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise ValueError(f"{candidate} is not a readable {what} (corrupt or not an SB3 zip): "
+            raise ValueError(f"{self.path} is not a readable {what} (corrupt or not an SB3 zip): "
                              f"{type(error).__name__}: {error}") from None
         if not isinstance(self.raw, dict):
-            raise ValueError(f"{candidate} is not a readable {what}: its 'data' is not a JSON object")
+            raise ValueError(f"{self.path} is not a readable {what}: its 'data' is not a JSON object")
 
     def plain(self, key: str, default: Any = None) -> Any:
         """A value JSON holds as it is; ``default`` for a missing or pickled one."""
@@ -266,14 +270,6 @@ def read_run_config(path: str | pathlib.Path) -> dict[str, Any]:
     return dict(data or {})
 
 
-def saved_team_size(data: dict[str, Any] | None) -> int | None:
-    """The team size stored in a model file's data (``n_uavs``; ``n_agents`` in files of sb3-murppo <= 0.1.0)."""
-    if not data:
-        return None
-    value = data.get("n_uavs", data.get("n_agents"))
-    return None if value is None else int(value)
-
-
 def saved_observation_kwargs(path: str | pathlib.Path) -> dict[str, Any]:
     """The env options that shaped the observations of the model saved at ``path`` (``scan_memory``), to
     build an env it can act in; {} for a file saved before they were recorded (the paper's observation)."""
@@ -338,18 +334,9 @@ class TeamModelFilesMixin:
         :param trust: let SB3 unpickle the values this module cannot rebuild (files of other libraries,
             custom classes). Unpickling runs the code a file names: only for files you trust.
         """
-        if isinstance(path, io.BufferedIOBase):
-            buffer = path.read()
-            path.seek(0)
-            source = io.BytesIO(buffer)
-        else:
-            source = path
-        try:
-            model_file = (ModelFile(source, f"{cls.__name__} model file") if not isinstance(source, io.BytesIO)
-                          else _model_file_of(source))
-        except FileNotFoundError:
-            raise FileNotFoundError(f"no {cls.__name__} model file at {path}") from None
-        path = model_file.path if not isinstance(path, io.BufferedIOBase) else path
+        model_file = ModelFile(path, f"{cls.__name__} model file")
+        if not isinstance(path, io.IOBase):
+            path = model_file.path
         team_size = model_file.team_size
         if team_size is None:
             raise ValueError(f"{path} is not a {cls.__name__} model file of this plugin (no n_uavs saved)")
@@ -382,7 +369,7 @@ class TeamModelFilesMixin:
         if not trust:
             custom_objects = {**model_file.safe_objects(cls), **custom_objects}
         if "n_uavs" not in model_file.raw:  # saved before the team size had one name: n_agents, also in policy_kwargs
-            policy_kwargs = custom_objects.get("policy_kwargs") or _policy_kwargs_of(model_file, trust)
+            policy_kwargs = custom_objects.get("policy_kwargs") or _policy_kwargs_of(model_file)
             policy_kwargs = {("n_uavs" if k == "n_agents" else k): v for k, v in policy_kwargs.items()}
             kwargs = {**kwargs, "n_uavs": team_size}
             custom_objects["policy_kwargs"] = policy_kwargs
@@ -398,21 +385,9 @@ class TeamModelFilesMixin:
             raise
 
 
-def _model_file_of(buffer: io.BytesIO) -> ModelFile:
-    """A :class:`ModelFile` of an in-memory zip (SB3's ``load`` also takes file objects)."""
-    model_file = ModelFile.__new__(ModelFile)
-    model_file.path = pathlib.Path("<file object>")
-    try:
-        with zipfile.ZipFile(buffer) as archive:
-            model_file.names = archive.namelist()
-            model_file.raw = json.loads(archive.read("data"))
-    except (KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ValueError(f"the file object is not a readable model file: {type(error).__name__}: {error}") from None
-    return model_file
-
-
-def _policy_kwargs_of(model_file: ModelFile, trust: bool) -> dict[str, Any]:
-    """policy_kwargs of a file loaded with ``trust`` (SB3 would unpickle them; so does this, then)."""
+def _policy_kwargs_of(model_file: ModelFile) -> dict[str, Any]:
+    """The policy_kwargs as SB3 reads them: plain JSON as it is, a pickled value unpickled (reached only when
+    loading with ``trust``: otherwise :meth:`ModelFile.safe_objects` rebuilt it)."""
     from stable_baselines3.common.save_util import json_to_data
 
     return dict(json_to_data(json.dumps({"policy_kwargs": model_file.raw["policy_kwargs"]}))["policy_kwargs"])
