@@ -158,7 +158,7 @@ class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, A
                 distribution.entropy())
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+        return self.team_actions(observation, deterministic=deterministic)[0]
 
     def team_actions(self, observations: th.Tensor, state: None = None, deterministic: bool = False,
                      uniform: th.Tensor | None = None) -> tuple[th.Tensor, None]:

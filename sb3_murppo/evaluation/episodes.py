@@ -32,8 +32,9 @@ import torch as th
 
 from envs.config import RadiationSearchConfig
 from envs.contract import ACTION_NVEC
+from envs.infos import StepInfos
 from envs.radiation_search import RadiationSearchEnv
-from envs.world import NO_STEP, World
+from envs.world import World
 
 Policy = Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]
 EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "localization_error", "collisions",
@@ -116,10 +117,8 @@ def run_episode(env: RadiationSearchEnv, policy: Policy, seed: int | None = None
                 ) -> dict[str, Any]:
     """One episode of ``policy``; returns the per-episode fields of the module docstring."""
     observations, infos = env.reset(seed=seed)
-    if isinstance(policy, ModelPolicy):
-        policy.reset(seed)  # h_0 = 0 and the episode's sampling stream
-    elif hasattr(policy, "reset"):
-        policy.reset()  # a policy with memory starts every episode afresh
+    if hasattr(policy, "reset"):
+        policy.reset()  # a policy with memory starts every episode afresh (a model: from the env's seed)
     per_uav = dict.fromkeys(env.possible_agents, 0.0)
     collisions = 0
     if frames is not None:
@@ -131,10 +130,15 @@ def run_episode(env: RadiationSearchEnv, policy: Policy, seed: int | None = None
         collisions += sum(bool(infos[agent]["collided"]) for agent in env.possible_agents)
         if frames is not None:
             frames.append(env.render())
-    last = infos[env.possible_agents[0]]
-    first = last["first_localized_step"]
-    return {"localization_rate": last["episode_localization_rate"], "localized": first is not None,
-            "first_localization_step": first, "localization_error": last["episode_mean_error"],
+    return _episode_fields(infos[env.possible_agents[0]], collisions, per_uav)
+
+
+def _episode_fields(last_info: dict[str, Any], collisions: int, per_uav: dict[str, float]) -> dict[str, Any]:
+    """The per-episode fields of the module docstring from a UAV's info at the episode's last step (the
+    env's ``episode_*`` infos, docs/model.md §4), its blocked moves and the UAVs' returns."""
+    first = last_info["first_localized_step"]
+    return {"localization_rate": last_info["episode_localization_rate"], "localized": first is not None,
+            "first_localization_step": first, "localization_error": last_info["episode_mean_error"],
             "collisions": collisions, "team_reward": float(sum(per_uav.values())), "uav_rewards": per_uav}
 
 
@@ -182,17 +186,9 @@ def model_episodes(model, config: RadiationSearchConfig, seeds: Sequence[int | N
             collisions += world.collided.sum(axis=1)
         if not result.truncated.all():  # the contract run_episode relies on too: T steps, then truncation
             raise RuntimeError(f"an episode did not end after max_steps={steps} steps")
-        for copy in range(n):
-            localized_steps = int(world.localized_steps[copy])
-            first = int(world.first_localized_step[copy])
-            per_uav = dict(zip(agents, returns[copy].tolist()))
-            episodes.append({
-                # docs/model.md §4, as envs.infos computes the episode_* infos
-                "localization_rate": localized_steps / steps, "localized": first != NO_STEP,
-                "first_localization_step": None if first == NO_STEP else first,
-                "localization_error": float(world.error_sum[copy]) / localized_steps if localized_steps else None,
-                "collisions": int(collisions[copy]), "team_reward": float(sum(per_uav.values())),
-                "uav_rewards": per_uav})
+        infos = StepInfos(world)
+        episodes += [_episode_fields(infos.uav_info(copy, 0), int(collisions[copy]),
+                                     dict(zip(agents, returns[copy].tolist()))) for copy in range(n)]
         if bar is not None:
             bar.update(n)
     if bar is not None:

@@ -261,11 +261,9 @@ class Evaluation:
     def normalized_matrix(self, label: str) -> tuple[np.ndarray, list[str]]:
         """(rate − random) / (oracle − random) per episode, with the cell means of random and oracle on the same
         episodes; cells where the oracle is no better than random (no scale) are left out and listed."""
-        usable = [c for c in self.scored_cells(label)]
-        rates = self.rate_matrix(label, usable)
-        floor = self.rate_matrix("random/policy", usable).mean(axis=0)
-        ceiling = self.rate_matrix("oracle/policy", usable).mean(axis=0)
-        return (rates - floor) / (ceiling - floor), usable
+        usable = self.scored_cells(label)
+        floor, ceiling = self._scale(usable)
+        return (self.rate_matrix(label, usable) - floor) / (ceiling - floor), usable
 
     def run_score_matrix(self, label: str) -> tuple[np.ndarray, list[str]]:
         """Each run's normalized score per cell, shape (runs, cells): the run's mean rate over the cell's
@@ -274,12 +272,13 @@ class Evaluation:
         runs = sorted(self.rows[usable[0]][label]) if usable else []
         rates = np.array([[np.mean([e["localization_rate"] for e in self.rows[name][label][run]]) for name in usable]
                           for run in runs]).reshape(len(runs), len(usable))
-        floor = self.rate_matrix("random/policy", usable).mean(axis=0)
-        ceiling = self.rate_matrix("oracle/policy", usable).mean(axis=0)
+        floor, ceiling = self._scale(usable)
         return (rates - floor) / (ceiling - floor), usable
 
-    def n_runs(self, label: str) -> int:
-        return max((len(per[label]) for per in self.rows.values() if label in per), default=0)
+    def _scale(self, cells: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """The normalization's floor and ceiling per cell: random's and oracle's mean rates on its episodes."""
+        return (self.rate_matrix("random/policy", cells).mean(axis=0),
+                self.rate_matrix("oracle/policy", cells).mean(axis=0))
 
     def scored_cells(self, label: str) -> list[str]:
         """Cells where ``label`` ran and where the oracle beats random (the normalization is defined)."""

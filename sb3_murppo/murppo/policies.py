@@ -339,8 +339,8 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         return values, log_prob, entropy
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        actions, _, _ = self.forward(observation, deterministic=deterministic)
-        return actions
+        self._feedforward_only("_predict")
+        return self.team_actions(observation, deterministic=deterministic)[0]  # no values: predict needs none
 
     def predict(self, observation, state: np.ndarray | None = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
@@ -362,11 +362,9 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
             starts = th.as_tensor(np.asarray(episode_start, dtype=bool).reshape(slots), device=self.device)
             memory = self.restart_memory(memory, starts)
         with th.no_grad():
-            observations = self.to_agent_major(obs_tensor)
-            actions, _, _, memory = self.agent_actions(observations, deterministic=deterministic,
-                                                       memory=self.to_agent_major(memory))
-        actions = self.to_slot_major(actions).cpu().numpy().reshape((-1, *self.action_space.shape))
-        state = self.to_slot_major(memory).cpu().numpy()
+            actions, memory = self.team_actions(obs_tensor, memory, deterministic=deterministic)
+        actions = actions.cpu().numpy().reshape((-1, *self.action_space.shape))
+        state = memory.cpu().numpy()
         if not vectorized_env:
             actions = actions.squeeze(axis=0)
         return actions, state
