@@ -90,11 +90,11 @@ def bench_learned(scenario: str, backend: str, episodes: int) -> tuple[float, fl
 
     import torch as th
 
-    from benchmarks.compare import load_hyperparams
     from sb3_murppo import MURPPO
+    from sb3_murppo.zoo import algorithm_hyperparams
 
     th.set_num_threads(1)
-    params = load_hyperparams("murppo", learned=True)
+    params = algorithm_hyperparams("murppo", learned=True)
     params.pop("n_timesteps", None)
     env_kwargs = {**params.pop("env_kwargs", {}), "scenario": scenario}
     n_envs = params.pop("n_envs", 1)

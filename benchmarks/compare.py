@@ -84,20 +84,6 @@ def learned_runs() -> dict[str, tuple[str, str]]:
     return runs
 
 
-def yaml_hyperparams(name: str, learned: bool = False) -> dict:
-    """The ``RadiationSearch-v0`` block of ``hyperparams/[learned/]<name>.yml`` as written (plain YAML values)."""
-    from sb3_murppo.zoo import hyperparams_block, hyperparams_path
-
-    return hyperparams_block(hyperparams_path(name, learned=learned))
-
-
-def load_hyperparams(name: str, learned: bool = False) -> dict:
-    """The ``RadiationSearch-v0`` block of ``hyperparams/[learned/]<name>.yml``, rl-zoo's string forms as objects."""
-    from sb3_murppo.zoo import algorithm_hyperparams
-
-    return algorithm_hyperparams(name, learned=learned)
-
-
 def _memory_writer():
     """An SB3 logger output (a ``KVWriter``, which SB3's ``Logger.dump`` requires) keeping every row."""
     from stable_baselines3.common.logger import KVWriter
@@ -139,7 +125,9 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
     from sb3_murppo import ALGOS as CLASSES
 
     th.set_num_threads(num_threads)
-    params = load_hyperparams(learned_key or algo, learned=learned_key is not None)
+    from sb3_murppo.zoo import algorithm_hyperparams
+
+    params = algorithm_hyperparams(learned_key or algo, learned=learned_key is not None)
     params.update(overrides)
     env_kwargs = {**params.pop("env_kwargs", {}), "scenario": scenario}
     if n_uavs is not None:
@@ -359,7 +347,7 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import atomic_write
     from sb3_murppo.engines import Task, add_engine_arguments, check_engine_arguments, run_tasks
-    from sb3_murppo.zoo import CheckedStoreDict
+    from sb3_murppo.zoo import CheckedStoreDict, hyperparams_block, hyperparams_path
 
     parser = command_parser(__doc__)
     parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
@@ -421,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
     keys = []
     for run, algo, overrides, key in jobs:
-        block = yaml_hyperparams(key or algo, learned=key is not None)  # read once per run, not per seed
+        block = hyperparams_block(hyperparams_path(key or algo, learned=key is not None))  # once per run
         episodes = None if key is not None and not episodes_given else args.episodes
         keys += [run_key(run, algo, overrides, seed, args.scenario, episodes, key, block, args.n_uavs)
                  for seed in range(args.seeds)]
@@ -440,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
                                     k["learned_key"], str(out), k.get("n_uavs"), args.num_threads))
              for name, k in key_of.items()]
     failed = []
-    from sb3_murppo.engines import sigterm_as_interrupt
+    from sb3_murppo.common.files import sigterm_as_interrupt
 
     sigterm_as_interrupt()
     outcomes = run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,

@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         out = ensure_writable(args.out)
     except OSError as error:
         parser.error(f"--out {args.out}: cannot write there ({error.strerror})")
-    from sb3_murppo.engines import sigterm_as_interrupt
+    from sb3_murppo.common.files import sigterm_as_interrupt
 
     sigterm_as_interrupt()
     start = time.perf_counter()

@@ -157,19 +157,6 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
             process.kill()  # SIGKILL: the workers inherit the command's SIGTERM handler, which they would catch
 
 
-def sigterm_as_interrupt() -> None:
-    """SIGTERM handled as Ctrl-C (``KeyboardInterrupt``), so a command stops its workers and keeps what has
-    finished on either signal (main thread only)."""
-    import signal
-    import threading
-
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, interrupt)
-
-
 def _run_ray(tasks: Sequence[Task], workers: int, address: str | None, num_gpus: float,
              retries: int) -> Iterator[Outcome]:
     import ray
@@ -222,4 +209,4 @@ def _ship_by_value(functions: set[Callable[..., Any]]) -> None:
 
 
 __all__ = ["ENGINES", "RAY_INSTALL_HINT", "Outcome", "Task", "add_engine_arguments", "check_engine",
-           "check_engine_arguments", "run_tasks", "sigterm_as_interrupt"]
+           "check_engine_arguments", "run_tasks"]

@@ -7,7 +7,7 @@ parts that must know about teams replaced:
 * ``create_envs`` builds ``envs.make_vec_env`` (n_envs copies × m UAV slots, the ``--vec-env`` backend);
 * callback frequencies are given in timesteps and SB3 counts ``n_envs × m`` timesteps per
   vec-env step, so they are divided by ``n_envs × m`` (rl-zoo divides by ``n_envs``);
-* evaluation is :class:`~sb3_murppo.common.training_output.TeamEvalCallback`: localization rate
+* evaluation is :class:`~sb3_murppo.evaluation.callback.TeamEvalCallback`: localization rate
   and team reward, and ``best_model.zip`` chosen by localization rate;
 * ``env_kwargs`` from the command line update the YAML's (rl-zoo replaces them whole);
 * ``-optimize`` maximizes the evaluation localization rate with our samplers.
@@ -41,6 +41,7 @@ from torch import nn
 
 import envs
 from sb3_murppo import ALGOS
+from sb3_murppo.common.files import sigterm_as_interrupt
 from sb3_murppo.common.training_output import CompactLogCallback
 from sb3_murppo.common.validation import check_positive_int
 from sb3_murppo.evaluation.callback import TeamEvalCallback
@@ -49,14 +50,23 @@ from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
 
 def hyperparams_block(path: str | Path) -> dict[str, Any]:
     """The ``RadiationSearch-v0`` block of a hyperparameter YAML (else its ``default`` block), as written:
-    the one reader of the YAML files outside rl-zoo3's own (which ``train.py`` uses)."""
+    the one reader of the YAML files besides rl-zoo3's own (which ``train.py`` uses, after
+    ``TeamExperimentManager`` has checked the file with this one). A parse error names the file and the
+    line; a file without such a block names what it holds instead."""
     import yaml
 
-    with open(path) as f:
-        content = yaml.safe_load(f) or {}
+    try:
+        content = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ValueError(f"{where}: not valid YAML ({problem})") from None
     block = content.get(envs.ENV_ID, content.get("default")) if isinstance(content, dict) else None
     if not isinstance(block, dict):
-        raise ValueError(f"{path}: no '{envs.ENV_ID}' or 'default' block of hyperparameters")
+        found = "an empty file" if content is None else f"a {type(content).__name__}"
+        raise ValueError(f"{path}: expected a mapping with a '{envs.ENV_ID}' or 'default' section of "
+                         f"hyperparameters, got {found}")
     return dict(block)
 
 
@@ -244,14 +254,13 @@ class TeamExperimentManager(ExperimentManager):
         if self.optimize_hyperparameters:
             return  # Optuna's trials save nothing here
         prefix, _, run_id = folder.name.rpartition("_")
-        suffix = ""
         if not run_id.isdigit():  # --uuid: the id is unique already
             folder.mkdir(parents=True, exist_ok=True)
             return
         number = int(run_id)
         folder.parent.mkdir(parents=True, exist_ok=True)
         while True:
-            candidate = folder.parent / f"{prefix}_{number}{suffix}"
+            candidate = folder.parent / f"{prefix}_{number}"
             try:
                 candidate.mkdir()
                 break
@@ -261,25 +270,16 @@ class TeamExperimentManager(ExperimentManager):
         self.params_path = f"{self.save_path}/{self.env_name}"
 
     def _check_config_file(self) -> None:
-        """The YAML file's shape, before rl-zoo3 reads it: a parse error names the file and the line; a file
-        that is not ``{env id or default: {hyperparameter: value}}``, or has no ``policy``, is named too."""
-        import yaml
-
+        """The YAML file's shape, before rl-zoo3 reads it (:func:`hyperparams_block`): a parse error names the
+        file and the line; a file that is not ``{env id or default: {hyperparameter: value}}``, or has no
+        ``policy`` or ``n_timesteps``, is named too."""
         path = str(self.config)
         if not path.endswith((".yml", ".yaml")):
             return
         try:
-            content = yaml.safe_load(Path(path).read_text())
-        except yaml.YAMLError as error:
-            mark = getattr(error, "problem_mark", None)
-            where = f"{path}:{mark.line + 1}" if mark is not None else path
-            problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-            raise ValueError(f"-conf {where}: not valid YAML ({problem})") from None
-        section = content.get(self.env_name.gym_id, content.get("default")) if isinstance(content, dict) else None
-        if not isinstance(section, dict):
-            found = "an empty file" if content is None else f"a {type(content).__name__}"
-            raise ValueError(f"-conf {path}: expected a mapping with a '{self.env_name.gym_id}' or 'default' section "
-                             f"of hyperparameters, got {found}")
+            section = hyperparams_block(path)
+        except ValueError as error:
+            raise ValueError(f"-conf {error}") from None
         for key, example in (("policy", "policy: MlpPolicy"), ("n_timesteps", "n_timesteps: !!float 3e5")):
             if key not in section:
                 raise ValueError(f"-conf {path}: the section has no '{key}' (e.g. {example})")
@@ -380,16 +380,14 @@ class TeamExperimentManager(ExperimentManager):
         continuing = bool(self.trained_agent)
         self.target_timesteps = (model.num_timesteps if continuing else 0) + self.n_timesteps
 
-        def interrupt(signum, frame):
-            raise KeyboardInterrupt
-
-        previous_handler = signal.signal(signal.SIGTERM, interrupt)
+        previous_handler = sigterm_as_interrupt()
         if continuing:
             model.learn = functools.partial(type(model).learn, model, reset_num_timesteps=False)
         try:
             super().learn(model)
         finally:
-            signal.signal(signal.SIGTERM, previous_handler)
+            if previous_handler is not None:
+                signal.signal(signal.SIGTERM, previous_handler)
             model.__dict__.pop("learn", None)
         self.interrupted = model.num_timesteps < self.target_timesteps
 

@@ -31,6 +31,19 @@ def signals_deferred() -> Iterator[None]:
         raise KeyboardInterrupt(f"signal {received[0]} during a save; the save finished first")
 
 
+def sigterm_as_interrupt():
+    """SIGTERM handled as Ctrl-C (``KeyboardInterrupt``), so a command saves, stops its workers and keeps what
+    has finished on either signal. Returns the handler it replaced (None outside the main thread, where
+    Python cannot set handlers), for ``signal.signal(signal.SIGTERM, previous)`` afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    return signal.signal(signal.SIGTERM, interrupt)
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """``write(partial)`` into a temporary file beside ``path``, then ``os.replace`` it over ``path``.
 
