@@ -32,18 +32,22 @@ from sb3_murppo.scripts.help import command_parser  # noqa: E402
 EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
 
 
-def read_csv(path: Path) -> list[dict]:
-    """The rows of ``path``, or of ``path.gz`` where only the gzipped form exists (``slim_results.py``)."""
+def _stored(path: Path) -> Path:
+    """``path``, or ``path.gz`` where only the gzipped form exists (``slim_results.py``)."""
     path = Path(path)
-    if not path.is_file() and path.with_name(path.name + ".gz").is_file():
-        with gzip.open(path.with_name(path.name + ".gz"), "rt", newline="") as f:
-            return list(csv.DictReader(f))
-    with open(path, newline="") as f:
+    gzipped = path.with_name(path.name + ".gz")
+    return gzipped if not path.is_file() and gzipped.is_file() else path
+
+
+def read_csv(path: Path) -> list[dict]:
+    """The rows of ``path`` or of its gzipped form."""
+    path = _stored(path)
+    with (gzip.open(path, "rt", newline="") if path.suffix == ".gz" else open(path, newline="")) as f:
         return list(csv.DictReader(f))
 
 
 def has_csv(path: Path) -> bool:
-    return Path(path).is_file() or Path(path).with_name(Path(path).name + ".gz").is_file()
+    return _stored(path).is_file()
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:

@@ -69,12 +69,6 @@ def check_positive_int(value: Any, name: str) -> None:
         raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
 
 
-def check_clip_range(value: Any, name: str = "clip_range") -> None:
-    """A PPO clip range: a number > 0 or a schedule."""
-    if not callable(value) and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
-        raise ValueError(f"{name}={value!r} is invalid: a number > 0 or a schedule")
-
-
 def infer_n_uavs(env: VecEnv | None, n_uavs: int | None) -> int | None:
     """m from the argument or the env's ``n_uavs`` attribute (``envs.make_vec_env`` sets it)."""
     found = getattr(env, "n_uavs", None) if env is not None else None

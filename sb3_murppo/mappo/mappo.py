@@ -16,7 +16,7 @@ from sb3_murppo.common.losses import clipped_surrogate
 from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
 from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
-from sb3_murppo.common.validation import as_schedule, check_clip_range, check_hyperparameters, check_positive_int
+from sb3_murppo.common.validation import as_schedule, check_hyperparameters, check_positive_int
 
 
 class MAPPO(TeamAlgorithmMixin, PPO):
@@ -60,7 +60,6 @@ class MAPPO(TeamAlgorithmMixin, PPO):
             raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= 1 (team-steps per minibatch)")
         check_positive_int(n_steps, "n_steps")
         check_positive_int(n_epochs, "n_epochs")
-        check_clip_range(clip_range)
         check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
                               gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
                               clip_range=clip_range)

@@ -24,7 +24,6 @@ from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
 from sb3_murppo.common.multi_agent import MultiAgentMixin
 from sb3_murppo.common.validation import (
     as_schedule,
-    check_clip_range,
     check_hyperparameters,
     check_positive_int,
     infer_n_uavs,
@@ -164,7 +163,6 @@ class MURPPO(MultiAgentMixin, PPO):
         check_positive_int(n_steps, "n_steps")
         check_positive_int(n_epochs, "n_epochs")
         check_positive_int(sequence_length, "sequence_length")
-        check_clip_range(clip_range)
         check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
                               gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
                               clip_range=clip_range)
