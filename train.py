@@ -1,6 +1,6 @@
 """Train a UAV team the rl-zoo3 way: ``python train.py --algo murppo --env RadiationSearch-v0``.
 
-The command lives in :mod:`sb3_murppo.scripts.train` (installed as ``sb3-murppo-train``); see its
+The command lives in :mod:`sb3_murppo.scripts.train` (installed as ``sb3-murppo train``); see its
 ``--help``.
 """
 

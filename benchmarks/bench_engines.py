@@ -2,7 +2,7 @@
 
     python benchmarks/bench_engines.py [--seeds 2] [--episodes 20] [--eval-episodes 20] [--workers 2]
 
-Runs ``benchmarks/compare.py`` (MURPPO and MAPPO on the ``easy`` preset, ``--seeds`` seeds each) once
+Runs ``sb3-murppo compare`` (MURPPO and MAPPO on the ``easy`` preset, ``--seeds`` seeds each) once
 with ``--engine local`` and once with ``--engine ray`` on a local Ray instance of ``--workers`` CPUs,
 into temporary folders; prints both wall times, Ray's start-up, the overhead per task (training runs
 and evaluation tasks) and whether the results are the same (they must be).
@@ -15,10 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.scripts.help import command_parser
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     import ray
 
-    from benchmarks import compare
+    from sb3_murppo.scripts import compare
 
     common = ["--seeds", str(args.seeds), "--episodes", str(args.episodes), "--eval-episodes",
               str(args.eval_episodes), "--workers", str(args.workers), "--scenario", "easy", "--algos", "murppo",

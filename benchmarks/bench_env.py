@@ -15,18 +15,13 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))  # as the other benchmarks: run from a checkout (benchmarks/ is no package)
-
-import envs  # noqa: E402
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+import envs
+from sb3_murppo.scripts.help import command_parser
 
 
 def bench_parallel(scenario: str, agent_steps: int) -> float:

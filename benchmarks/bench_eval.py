@@ -17,21 +17,18 @@ episode's own stream, so the rates agree in law only).
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch as th
 
+import envs
+from sb3_murppo.evaluation import protocol
+from sb3_murppo.evaluation.episodes import model_episodes
+from sb3_murppo.scripts.help import command_parser
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))  # as the other benchmarks: run from a checkout (benchmarks/ is no package)
-
-import envs  # noqa: E402
-from sb3_murppo.evaluation import protocol  # noqa: E402
-from sb3_murppo.evaluation.episodes import model_episodes  # noqa: E402
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
-
 DEFAULT_MODEL = ROOT / "docs/results/paper-memory/models/murppo-learned_seed0.zip"
 
 

@@ -18,24 +18,18 @@ are noisy, so each method is measured ``--repeats`` times, the methods taking tu
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.vec_env import VecEnv
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from stable_baselines3 import PPO  # noqa: E402
-from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
-from stable_baselines3.common.utils import obs_as_tensor  # noqa: E402
-from stable_baselines3.common.vec_env import VecEnv  # noqa: E402
-
-import envs  # noqa: E402
-from sb3_murppo import MURPPO  # noqa: E402
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+import envs
+from sb3_murppo import MURPPO
+from sb3_murppo.scripts.help import command_parser
 
 
 class RolloutTimer(BaseCallback):

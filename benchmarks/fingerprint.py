@@ -18,10 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.scripts.help import command_parser
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 TEAM_SIZES = (3, 5)

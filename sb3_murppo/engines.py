@@ -1,6 +1,6 @@
 """Where a batch of independent tasks runs: a local process pool (the default) or a Ray cluster.
 
-``benchmarks/compare.py`` (every training run and every final evaluation) and ``benchmarks/evaluate.py``
+``sb3-murppo compare`` (every training run and every final evaluation) and ``sb3-murppo evaluate``
 (every cell × policy of the protocol) hand their work here as :class:`Task` objects: a picklable
 function, its arguments and a name to report it by. Both engines run the same functions on the same
 arguments, and each task seeds its own random generators, so the results do not depend on the engine

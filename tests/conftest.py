@@ -33,7 +33,11 @@ def evaluate_identity(model, env, steps: int = 30) -> float:
 
 
 def load_script(name: str):
-    """A script of ``benchmarks/`` as a module (its ``main`` reads ``sys.argv`` or takes ``argv``)."""
+    """A command line as a module (its ``main`` reads ``sys.argv`` or takes ``argv``): a subcommand or an
+    experiment of the package, or else a script of ``benchmarks/`` (no package: loaded from its file)."""
+    for package in ("sb3_murppo.scripts", "sb3_murppo.experiments"):
+        if importlib.util.find_spec(f"{package}.{name}") is not None:
+            return importlib.import_module(f"{package}.{name}")
     spec = importlib.util.spec_from_file_location(f"script_{name}", ROOT / "benchmarks" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.stats import mean_confidence_interval, paired_difference
+from sb3_murppo.evaluation.intervals import mean_confidence_interval, paired_difference
 
 pytestmark = pytest.mark.slow  # every test here runs a benchmark script end to end
 
@@ -31,7 +31,7 @@ def test_confidence_interval_by_hand():
 
 def test_compare_end_to_end(tmp_path):
     out = tmp_path / "cmp"
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--seeds", "2", "--episodes", "4",
+    result = subprocess.run([sys.executable, "-m", "sb3_murppo", "compare", "--seeds", "2", "--episodes", "4",
                              "--eval-episodes", "2", "--workers", "2", "--scenario", "easy", "--out", str(out)],
                             capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -49,7 +49,7 @@ def test_compare_end_to_end(tmp_path):
     # plot.py remakes the figures from the CSVs alone
     for png in out.glob("figure*.png"):
         png.unlink()
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "plot.py"), str(out), "--scenario", "easy"],
+    result = subprocess.run([sys.executable, "-m", "sb3_murppo", "plot", str(out), "--scenario", "easy"],
                             capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
     assert len(list(out.glob("figure*.png"))) == 4
@@ -58,7 +58,7 @@ def test_compare_end_to_end(tmp_path):
     other.mkdir()
     (other / "curves.csv").write_text("\n".join([curves[0]] + [line.replace("murppo,", "murppo-copy,", 1)
                                                               for line in curves[1:] if line.startswith("murppo,")]))
-    plot = [sys.executable, str(ROOT / "benchmarks" / "plot.py"), str(out), "--scenario", "easy"]
+    plot = [sys.executable, "-m", "sb3_murppo", "plot", str(out), "--scenario", "easy"]
     snapshot = ["--snapshot", str(next(out.glob("**/murppo_seed0.zip"))), "--snapshot-mode", "greedy"]
     result = subprocess.run([*plot, "--add", str(other), *snapshot], capture_output=True, text=True, timeout=300,
                             cwd=ROOT)
@@ -103,7 +103,7 @@ def test_compare_params_override_every_run(tmp_path):
     import json
 
     out = tmp_path / "cmp"
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--seeds", "1", "--episodes", "1",
+    result = subprocess.run([sys.executable, "-m", "sb3_murppo", "compare", "--seeds", "1", "--episodes", "1",
                              "--eval-episodes", "1", "--workers", "1", "--scenario", "easy", "--algos", "murppo",
                              "--params", "n_epochs:1", "--no-plots", "--out", str(out)],
                             capture_output=True, text=True, timeout=600, cwd=ROOT)
@@ -122,7 +122,7 @@ def test_bench_tuning_end_to_end():
 
 
 def test_diagnose_prints_the_figures_of_each_policy():
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "diagnose.py"), "sweep", "oracle",
+    result = subprocess.run([sys.executable, "-m", "sb3_murppo.experiments.diagnose", "sweep", "oracle",
                              "--scenario", "easy", "--episodes", "2"], capture_output=True, text=True, timeout=300,
                             cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -130,6 +130,6 @@ def test_diagnose_prints_the_figures_of_each_policy():
     assert set(rows) == {"sweep", "oracle"}
     rate, first, never, hover, headings = rows["oracle"]
     assert rate > 0.9 and never == 0.0 and 0 < first < 10 and 0 <= hover <= 1 and 1 <= headings <= 8
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "diagnose.py"), "nonsense.zip"],
+    result = subprocess.run([sys.executable, "-m", "sb3_murppo.experiments.diagnose", "nonsense.zip"],
                             capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert result.returncode == 2 and "nonsense.zip" in result.stderr.strip().splitlines()[-1]

@@ -1,5 +1,5 @@
 """The task engines (``sb3_murppo.engines``): local pool and Ray give the same results, retry once, report
-failures by name; ``benchmarks/compare.py`` on Ray equals the local engine, keeps partial results and resumes."""
+failures by name; ``sb3-murppo compare`` on Ray equals the local engine, keeps partial results and resumes."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import compare as compare_script
 from sb3_murppo.engines import Task, check_engine, run_tasks
+from sb3_murppo.scripts import compare as compare_script
 
 ROOT = Path(__file__).resolve().parent.parent
 TRAIN_ONE = compare_script.train_one  # before any test replaces it
@@ -80,7 +80,7 @@ def test_engine_arguments_are_checked():
 
 
 def compare(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare.py"), *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "sb3_murppo", "compare", *args], capture_output=True,
                           text=True, timeout=600, cwd=ROOT)
 
 
@@ -166,9 +166,9 @@ def test_compare_rejects_engine_flags_before_any_work(tmp_path):
 @pytest.mark.slow
 def test_ray_engine_without_ray_says_how_to_install_it(tmp_path):
     """With Ray missing (hidden from the import system here), --engine ray names the extra to install."""
-    hide_ray = ("import runpy, sys; sys.modules['ray'] = None; sys.argv = sys.argv[1:]; "
-                "runpy.run_path(sys.argv[0], run_name='__main__')")
-    result = subprocess.run([sys.executable, "-c", hide_ray, str(ROOT / "benchmarks" / "compare.py"), *TINY_COMPARE,
+    hide_ray = ("import sys; sys.modules['ray'] = None; from sb3_murppo.scripts.cli import main; "
+                "sys.exit(main(sys.argv[1:]))")
+    result = subprocess.run([sys.executable, "-c", hide_ray, "compare", *TINY_COMPARE,
                              "--engine", "ray", "--out", str(tmp_path / "never")], capture_output=True, text=True,
                             timeout=300, cwd=ROOT)
     assert result.returncode == 2
@@ -183,7 +183,7 @@ def test_evaluate_stops_within_seconds_and_leaves_no_worker(tmp_path, signal_nam
     import time
 
     out = tmp_path / f"stopped-{signal_name}"
-    process = subprocess.Popen([sys.executable, str(ROOT / "benchmarks" / "evaluate.py"), "random", "sweep",
+    process = subprocess.Popen([sys.executable, "-m", "sb3_murppo", "evaluate", "random", "sweep",
                                 "--grid", "presets", "--episodes", "400", "--workers", "2", "--out", str(out)],
                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                # a shell's background job ignores SIGINT, and its children inherit that

@@ -43,6 +43,37 @@ def test_train_and_enjoy_help_have_no_markup(capsys):
         assert "``" not in text and ":class:" not in text
 
 
+def test_the_command_lists_its_subcommands(capsys):
+    from sb3_murppo.scripts import cli
+
+    assert cli.main(["--help"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: sb3-murppo {train,enjoy,evaluate,compare,plot}")
+    assert all(f"sb3-murppo {name}" in text for name in cli.SUBCOMMANDS) and "``" not in text
+    assert cli.main([]) == 2  # no subcommand: the usage, and argparse's status for a usage error
+
+
+def test_an_unknown_subcommand_names_the_allowed_ones(capsys):
+    from sb3_murppo.scripts import cli
+
+    assert cli.main(["trian", "--algo", "murppo"]) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "sb3-murppo: error: subcommand 'trian': choose one of train, enjoy, evaluate, compare, plot")
+
+
+@pytest.mark.parametrize("name", ["train", "enjoy", "evaluate", "compare", "plot"])
+def test_each_subcommand_runs_its_command_line(name, capsys, monkeypatch):
+    """``sb3-murppo NAME --help`` is the command's own help, under the name ``sb3-murppo NAME``."""
+    from sb3_murppo.scripts import cli
+
+    monkeypatch.setattr(sys, "argv", ["sb3-murppo", name, "--help"])
+    with pytest.raises(SystemExit) as done:
+        cli.main()
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"usage: sb3-murppo {name} ") and "(default:" in text
+
+
 def test_plain_text_strips_roles_and_literals():
     assert plain_text("Use ``envs.make_vec_env`` or :class:`~envs.world.World` and :func:`evaluate`.") == (
         "Use envs.make_vec_env or envs.world.World and evaluate.")

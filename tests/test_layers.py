@@ -1,7 +1,7 @@
 """The layers import one way (docs/development.md, "Layers"):
 envs (world) → envs/vec_env.py (SB3 view) → sb3_murppo/common → sb3_murppo/<algo> → sb3_murppo/evaluation →
-sb3_murppo/zoo.py → scripts and benchmarks. Checked on the source, every import statement (also those inside
-functions)."""
+sb3_murppo/zoo.py → sb3_murppo/scripts (the commands) → sb3_murppo/experiments and benchmarks. Checked on the
+source, every import statement (also those inside functions)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 ALGORITHM_PACKAGES = ("sb3_murppo.murppo", "sb3_murppo.ippo", "sb3_murppo.mappo", "sb3_murppo.maa2c")
-ABOVE_ALGORITHMS = ("sb3_murppo.evaluation", "sb3_murppo.zoo", "sb3_murppo.scripts", "rl_zoo3", "benchmarks", "train",
-                    "enjoy")
+SCRIPTS = ("sb3_murppo.scripts", "sb3_murppo.experiments", "benchmarks", "train", "enjoy")
+ABOVE_ALGORITHMS = ("sb3_murppo.evaluation", "sb3_murppo.zoo", "rl_zoo3", *SCRIPTS)
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -46,7 +46,7 @@ def test_the_world_imports_no_rl_framework():
 
 
 def test_common_parts_know_no_algorithm_and_no_rl_zoo():
-    common = list((ROOT / "sb3_murppo" / "common").glob("*.py"))
+    common = list((ROOT / "sb3_murppo" / "common").rglob("*.py"))
     assert offending(common, (*ALGORITHM_PACKAGES, *ABOVE_ALGORITHMS, "sb3_murppo.engines")) == {}
 
 
@@ -58,7 +58,18 @@ def test_algorithms_import_nothing_above_them():
 
 @pytest.mark.parametrize("module", ["sb3_murppo/zoo.py", "sb3_murppo/evaluation/protocol.py", "sb3_murppo/engines.py"])
 def test_integration_layers_import_no_scripts(module):
-    assert offending([ROOT / module], ("sb3_murppo.scripts", "benchmarks", "train", "enjoy")) == {}
+    assert offending([ROOT / module], SCRIPTS) == {}
+
+
+def test_commands_import_no_experiment_and_no_benchmark():
+    commands = list((ROOT / "sb3_murppo" / "scripts").glob("*.py"))
+    assert offending(commands, ("sb3_murppo.experiments", "benchmarks")) == {}
+
+
+def test_no_script_edits_the_import_path():
+    """benchmarks/ and the experiments import the installed package; none inserts a checkout into sys.path."""
+    scripts = [*ROOT.glob("benchmarks/*.py"), *ROOT.glob("sb3_murppo/**/*.py"), ROOT / "train.py", ROOT / "enjoy.py"]
+    assert [str(p.relative_to(ROOT)) for p in scripts if "sys.path.insert" in p.read_text()] == []
 
 
 def test_import_envs_loads_no_rl_framework():

@@ -48,9 +48,9 @@ def test_wheel_ships_configs_and_trains_outside_the_source_tree(tmp_path):
     where = subprocess.check_output([str(python), "-c", "import sb3_murppo, envs; print(sb3_murppo.__file__)"],
                                     text=True, cwd=work, env=env).strip()
     assert where.startswith(str(venv)), where
-    script = venv / "bin" / "sb3-murppo-train"
+    script = venv / "bin" / "sb3-murppo"
     assert script.is_file()
-    result = subprocess.run([str(python), str(script), "--algo", "murppo", "-n", "1200", "--eval-freq", "-1",
+    result = subprocess.run([str(python), str(script), "train", "--algo", "murppo", "-n", "1200", "--eval-freq", "-1",
                              "--seed", "0", "-f", str(work / "logs"), "--env-kwargs", "max_steps:20", "--verbose", "0"],
                             cwd=work, env=env, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -76,7 +76,7 @@ def test_bad_policy_and_grid_are_refused(tmp_path):
 
 
 def test_evaluate_refuses_an_out_folder_it_cannot_write(tmp_path, capsys):
-    from benchmarks import evaluate
+    from sb3_murppo.scripts import evaluate
 
     blocker = tmp_path / "plain.txt"
     blocker.write_text("a file, not a folder")
@@ -180,7 +180,7 @@ def test_evaluate_rescore_writes_the_outputs_again(smoke, tmp_path, capsys):
     assert "over 1 run(s)" in capsys.readouterr().out
     again = json.loads((tmp_path / "aggregates.json").read_text())
     assert again["aggregates"] == result["aggregates"] and again["unit"] == "run"
-    assert "Command: `python benchmarks/evaluate.py --rescore" in (tmp_path / "summary.md").read_text()
+    assert "Command: `sb3-murppo evaluate --rescore" in (tmp_path / "summary.md").read_text()
     with pytest.raises(SystemExit):
         load_script("evaluate").main(["--rescore", str(tmp_path / "nothing")])
 

@@ -2,7 +2,7 @@
 # rate) with the learning options of hyperparams/learned/murppo.yml: scan memory, relative scan and move,
 # approach shaping, bigger batches (README "Configurations"; docs/model.md §6, §7.2, §9.5).
 # Measured against hyperparams/ippo.yml (the paper's setting) with
-#   python benchmarks/probe_learning.py --algo ippo --config hyperparams/learned/ippo.yml --episodes 3000
+#   python -m sb3_murppo.experiments.probe_learning --algo ippo --config hyperparams/learned/ippo.yml --episodes 3000
 # Train it: python train.py --algo ippo -conf hyperparams/learned/ippo.yml --seed 0
 default: &ippo_learned
   policy: MlpPolicy

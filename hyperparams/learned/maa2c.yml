@@ -2,8 +2,8 @@
 # with the learning options of hyperparams/learned/murppo.yml that need no change of algorithm: scan memory,
 # relative scan and move, approach shaping (README "Configurations"; docs/model.md §6, §7.2, §9.5).
 # Measured against hyperparams/maa2c.yml (the paper's setting) with
-#   python benchmarks/probe_learning.py --algo maa2c --config hyperparams/learned/maa2c.yml --episodes 3000
-#   python benchmarks/compare.py --scenario paper --seeds 5 --learned --algos maa2c --runs maa2c-learned
+#   python -m sb3_murppo.experiments.probe_learning --algo maa2c --config hyperparams/learned/maa2c.yml --episodes 3000
+#   sb3-murppo compare --scenario paper --seeds 5 --learned --algos maa2c --runs maa2c-learned
 # Train it: python train.py --algo maa2c -conf hyperparams/learned/maa2c.yml --seed 0
 default: &maa2c_learned
   policy: MlpPolicy

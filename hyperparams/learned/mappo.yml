@@ -2,8 +2,8 @@
 # the learning options of hyperparams/learned/murppo.yml that need no change of algorithm: scan memory,
 # relative scan and move, approach shaping (README "Configurations"; docs/model.md §6, §7.2, §9.5).
 # Measured against hyperparams/mappo.yml (the paper's setting) with
-#   python benchmarks/probe_learning.py --algo mappo --config hyperparams/learned/mappo.yml --episodes 3000
-#   python benchmarks/compare.py --scenario paper --seeds 5 --learned --algos mappo --runs mappo-learned
+#   python -m sb3_murppo.experiments.probe_learning --algo mappo --config hyperparams/learned/mappo.yml --episodes 3000
+#   sb3-murppo compare --scenario paper --seeds 5 --learned --algos mappo --runs mappo-learned
 # Train it: python train.py --algo mappo -conf hyperparams/learned/mappo.yml --seed 0
 default: &mappo_learned
   policy: MlpPolicy

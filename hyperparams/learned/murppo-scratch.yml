@@ -1,5 +1,5 @@
 # MURPPO learned from scratch (no warm start): README "Configurations", docs/model.md §7.2,
-# §9.3-9.5. Measured with python benchmarks/compare.py --scenario <preset> --seeds 5 --learned.
+# §9.3-9.5. Measured with sb3-murppo compare --scenario <preset> --seeds 5 --learned.
 # Train it: python train.py --algo murppo -conf hyperparams/learned/murppo-scratch.yml --seed 0
 default: &murppo_scratch
   policy: MlpPolicy

@@ -1,7 +1,7 @@
 # MURPPO with a warm start (README "Configurations", docs/model.md §9.4-9.6; the learned
 # configuration before hyperparams/learned/murppo.yml, kept because docs/results.md reports it: reinforcement
 # learning after the clone keeps but does not improve it). Measured with
-#   python benchmarks/compare.py --scenario <preset> --seeds 5 --learned
+#   sb3-murppo compare --scenario <preset> --seeds 5 --learned
 # Train it: python train.py --algo murppo -conf hyperparams/learned/murppo-warm.yml --seed 0
 # Warm start: every UAV's actor cloned from the sweep policy and its critic fitted to the sweep's
 # returns; then PPO with a small actor step, no entropy bonus and no epsilon-greedy (the actor learns

@@ -1,7 +1,7 @@
 # MURPPO, learned configuration: from scratch, with a scan memory and relative actions (README
 # "Configurations"; docs/model.md §6 scan memory, §7.2 approach shaping, §9.3-9.5). No warm start: every UAV
 # learns from its own draws only. Measured against hyperparams/murppo.yml (the paper's setting) with
-#   python benchmarks/compare.py --scenario <preset> --seeds 5 --learned
+#   sb3-murppo compare --scenario <preset> --seeds 5 --learned
 # Train it: python train.py --algo murppo -conf hyperparams/learned/murppo.yml --seed 0
 default: &murppo_learned
   policy: MlpPolicy

@@ -1,6 +1,6 @@
 """One evaluation protocol for every policy: a frozen test grid, normalized scores, robust statistics.
 
-``python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full --episodes N --out DIR``
+``sb3-murppo evaluate POLICY [POLICY ...] --grid smoke|full --episodes N --out DIR``
 runs every policy on the same fixed episodes of every grid cell and writes
 
 * ``DIR/scores.json``: per-episode metrics in marl-eval's raw-data layout

@@ -1,2 +1,2 @@
-"""Command lines: ``train.py`` and ``enjoy.py`` at the repository root, ``sb3-murppo-train`` and
-``sb3-murppo-enjoy`` once installed."""
+"""Command lines: the ``sb3-murppo`` command and its subcommands (:mod:`sb3_murppo.scripts.cli`);
+``train.py`` and ``enjoy.py`` at the repository root are its ``train`` and ``enjoy``."""

@@ -1,6 +1,6 @@
 """One training run with overrides, scored at ε = 0: the probe behind docs/learning.md's "What we tried" table.
 
-    python benchmarks/probe_learning.py --tag NAME [--algo murppo] [--scenario paper] [--episodes 1000]
+    python -m sb3_murppo.experiments.probe_learning --tag NAME [--algo murppo] [--scenario paper] [--episodes 1000]
         [--seed 0] [--config PATH] [--params "{'key': value}"] [--env "{'field': value}"] [--eval 200]
         [--save PATH]
 
@@ -18,15 +18,11 @@ import ast
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.evaluation.episodes import EVALUATION_SEED as EVAL_SEED  # noqa: E402
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.evaluation.episodes import EVALUATION_SEED as EVAL_SEED
+from sb3_murppo.scripts.help import command_parser
 
 
 def main(argv: list[str] | None = None) -> int:

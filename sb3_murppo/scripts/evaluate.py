@@ -1,6 +1,6 @@
 """Evaluate policies on the frozen test grid (sb3_murppo.evaluation.protocol): scores.json, summary.md, figures.
 
-    python benchmarks/evaluate.py POLICY [POLICY ...] --grid smoke|full|presets --episodes N --out DIR [--workers N]
+    sb3-murppo evaluate POLICY [POLICY ...] --grid smoke|full|presets --episodes N --out DIR [--workers N]
                                   [--engine local|ray [--address ADDRESS] [--num-gpus G]]
 
 POLICY: ``random``, ``sweep``, ``oracle``, a model ``.zip``, a run folder, or ``NAME=PATH[,PATH...]``
@@ -16,10 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.scripts.help import command_parser
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,10 +71,10 @@ def main(argv: list[str] | None = None) -> int:
                                        engine=args.engine, address=args.address, num_gpus=args.num_gpus,
                                        trust=args.trust_model, num_threads=args.num_threads)
     except KeyboardInterrupt:
-        print(f"evaluate.py: interrupted after {time.perf_counter() - start:.1f} s; the workers are stopped and "
-              f"nothing was written to {out} (an evaluation's outputs need every cell)", file=sys.stderr)
+        print(f"sb3-murppo evaluate: interrupted after {time.perf_counter() - start:.1f} s; the workers are stopped "
+              f"and nothing was written to {out} (an evaluation's outputs need every cell)", file=sys.stderr)
         return 130
-    command = "python benchmarks/evaluate.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "sb3-murppo evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
     result = protocol.write_outputs(evaluation, out, command=command, elapsed=time.perf_counter() - start,
                                     plots=not args.no_plots)
     print_aggregates(result)
@@ -109,7 +106,7 @@ def rescore(parser, args, protocol) -> int:
         parser.error(f"--out {args.out or args.rescore}: cannot write there ({error.strerror})")
     summary = Path(args.rescore) / "summary.md"
     original = re.search(r"^Command: `([^`]*)`", summary.read_text(), re.M) if summary.is_file() else None
-    command = f"python benchmarks/evaluate.py --rescore {args.rescore}" + (
+    command = f"sb3-murppo evaluate --rescore {args.rescore}" + (
         f"`, re-scored from the episodes of `{original.group(1)}" if original else "")
     result = protocol.write_outputs(evaluation, out, command=command, plots=not args.no_plots)
     print_aggregates(result)

@@ -1,6 +1,6 @@
 """Localization rate of the reference policies on every preset (docs/model.md §5 and 8).
 
-    python benchmarks/reference_rates.py [--episodes 200] [--markdown]
+    python -m sb3_murppo.experiments.reference_rates [--episodes 200] [--markdown]
 
 Episode k is seeded k for every policy and preset, the same episodes ``enjoy.py --seed 0``
 scores. Prints mean ± 95 % confidence interval (t distribution over episodes).
@@ -8,18 +8,13 @@ scores. Prints mean ± 95 % confidence interval (t distribution over episodes).
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # benchmarks/ is not installed
-
-import envs  # noqa: E402
-from benchmarks.stats import mean_confidence_interval  # noqa: E402
-from envs.reference_policies import make_reference_policy  # noqa: E402
-from sb3_murppo.evaluation.episodes import evaluate_team  # noqa: E402
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+import envs
+from envs.reference_policies import make_reference_policy
+from sb3_murppo.evaluation.episodes import evaluate_team
+from sb3_murppo.evaluation.intervals import mean_confidence_interval
+from sb3_murppo.scripts.help import command_parser
 
 
 def main() -> None:

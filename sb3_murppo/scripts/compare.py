@@ -1,6 +1,6 @@
 """The paper's comparison (Figure 7): MURPPO vs IPPO, MAPPO, MAA2C, over seeds, with error bars.
 
-    python benchmarks/compare.py [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
+    sb3-murppo compare [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
                                  [--out logs/results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
                                  [--engine local|ray [--address ADDRESS] [--num-gpus G]] [--n-uavs M]
                                  [--params KEY:VALUE ...]
@@ -27,7 +27,7 @@ Written to ``--out``:
   of the final greedy and sampled evaluation, of the mean localization error, and the episodes
   to reach half the final rate; a paired (same seed) comparison against MURPPO;
 * ``figure6_rewards.png``, ``figure7_localization_rate.png``, ``figure8_kl.png``,
-  ``figure5_snapshot.png`` (made by ``benchmarks/plot.py``, which can remake them from the CSVs).
+  ``figure5_snapshot.png`` (made by ``sb3-murppo plot``, which can remake them from the CSVs).
 
 ``--ablation`` adds MURPPO with each of its ingredients switched off (separate clip terms,
 ε-greedy, detection hold, separate learning rates). ``--legacy`` adds ``murppo-executed``, MURPPO
@@ -53,10 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.scripts.help import command_parser
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 ABLATIONS = {
@@ -215,7 +212,7 @@ def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[
 
 def write_outputs(out: Path, results: list[dict], finals: list[dict], references: list[dict], scenario: str,
                   seeds: int, eval_episodes: int, command: str, elapsed: float, failed: list[str] = ()) -> None:
-    from benchmarks.stats import mean_confidence_interval, paired_difference
+    from sb3_murppo.evaluation.intervals import mean_confidence_interval, paired_difference
     from sb3_murppo.evaluation.protocol import EPISODE_SEED
 
     out.mkdir(parents=True, exist_ok=True)
@@ -371,7 +368,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="constructor overrides for every run, rl-zoo3's key:value form (e.g. "
                              "exploration_final_eps:0.02); each run's name gets +key=value")
     parser.add_argument("--out", type=str, default=None,
-                        help="output folder (default results/<scenario>); runs it already holds are not retrained")
+                        help="output folder (default results/<scenario> in the current folder); runs it already "
+                             "holds are not retrained")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.episodes < 1 or args.eval_episodes < 1 or args.workers < 1:
@@ -405,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
         suffix = "+" + ",".join(f"{k}={v}" for k, v in sorted(args.params.items()))
         jobs = [(name + suffix, algo, {**overrides, **args.params}, key) for name, algo, overrides, key in jobs]
     # absolute: a Ray worker does not run in this folder
-    out = Path(args.out or ROOT / "results" / args.scenario).resolve()
+    out = Path(args.out or Path("results") / args.scenario).resolve()
     episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
     keys = []
     for run, algo, overrides, key in jobs:
@@ -418,7 +416,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         parser.error(str(error))
     out.mkdir(parents=True, exist_ok=True)
-    command = "python benchmarks/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "sb3-murppo compare " + " ".join(argv if argv is not None else sys.argv[1:])
     start = time.perf_counter()
     results = list(done.values())
     if done:
@@ -441,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
                                      "Ray cluster, --out must be a folder that every node mounts")
                 if not outcome.ok:
                     failed.append(f"{outcome.task.name}: {outcome.error}")
-                    print(f"compare.py: {outcome.task.name} failed after a retry: {outcome.error}", file=sys.stderr)
+                    print(f"sb3-murppo compare: {outcome.task.name} failed after a retry: {outcome.error}",
+                          file=sys.stderr)
                     continue
                 result = as_json(outcome.result)
                 record = {"key": as_json(key_of[outcome.task.name]),
@@ -450,11 +449,11 @@ def main(argv: list[str] | None = None) -> int:
                              lambda path, record=record: path.write_text(json.dumps(record)))
                 results.append(result)
     except KeyboardInterrupt:
-        print(f"compare.py: interrupted; the workers are stopped. The {len(results)} run(s) that finished are kept "
-              f"in {out}/runs: the same command trains only the missing ones", file=sys.stderr)
+        print(f"sb3-murppo compare: interrupted; the workers are stopped. The {len(results)} run(s) that finished are "
+              f"kept in {out}/runs: the same command trains only the missing ones", file=sys.stderr)
         return 130
     if not results:
-        print("compare.py: error: no run finished", file=sys.stderr)
+        print("sb3-murppo compare: error: no run finished", file=sys.stderr)
         return 1
     order = {run: i for i, (run, *_) in enumerate(jobs)}
     results.sort(key=lambda r: (order[r["run"]], r["seed"]))
@@ -464,14 +463,14 @@ def main(argv: list[str] | None = None) -> int:
     write_outputs(out, results, finals, references, args.scenario, args.seeds, args.eval_episodes, command,
                   time.perf_counter() - start, failed)
     if not args.no_plots:
-        from benchmarks.plot import make_figures
+        from sb3_murppo.scripts.plot import make_figures
 
         oracle = next(e["localization_rate"] for e in references if e["run"] == "oracle")
         snapshot = next((r["model"] for r in results if r["run"] == "murppo" and r["seed"] == 0), None)
         make_figures(out, oracle_rate=oracle, scenario=args.scenario, snapshot=snapshot)
     if failed:
-        print(f"compare.py: {len(failed)} run(s) failed; the results of the others are in {out}; rerun the same "
-              "command to train only the missing runs", file=sys.stderr)
+        print(f"sb3-murppo compare: {len(failed)} run(s) failed; the results of the others are in {out}; rerun the "
+              "same command to train only the missing runs", file=sys.stderr)
         return 1
     return 0
 

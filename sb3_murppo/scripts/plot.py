@@ -1,6 +1,6 @@
-"""The paper's Figures 5-8 from a ``benchmarks/compare.py`` output folder, without retraining.
+"""The paper's Figures 5-8 from a ``sb3-murppo compare`` output folder, without retraining.
 
-    python benchmarks/plot.py results/paper [--add results/paper-memory ...]
+    sb3-murppo plot results/paper [--add results/paper-memory ...]
         [--snapshot MODEL.zip] [--snapshot-mode sampled|greedy]
 
 Reads ``curves.csv`` (or ``curves.csv.gz``), ``kl.csv`` and ``final_eval.csv`` (and ``murppo_seed0.zip`` for the
@@ -21,13 +21,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.scripts.help import command_parser
 
 EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
 
@@ -68,7 +65,7 @@ def plot_curves(ax, per_seed: dict[int, np.ndarray], window: int, label: str, **
     curves = [smooth(v, window) for v in per_seed.values()]
     n = min(len(c) for c in curves)
     stacked = np.stack([c[:n] for c in curves])
-    from benchmarks.stats import mean_confidence_interval
+    from sb3_murppo.evaluation.intervals import mean_confidence_interval
 
     stats = [mean_confidence_interval(stacked[:, i]) for i in range(n)]
     mean = np.array([s[0] for s in stats])
@@ -192,19 +189,19 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     return written
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = command_parser(__doc__)
     parser.add_argument("folder", type=str)
     parser.add_argument("--scenario", default="paper")
     parser.add_argument("--window", type=int, default=20)
     parser.add_argument("--add", nargs="+", default=[], metavar="FOLDER",
-                        help="other compare.py output folders whose runs Figure 7 draws too")
+                        help="other sb3-murppo compare output folders whose runs Figure 7 draws too")
     parser.add_argument("--snapshot", default=None, help="the model of the Figure 5-style snapshot")
     parser.add_argument("--snapshot-mode", default="sampled", choices=["sampled", "greedy"])
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     for folder in [args.folder, *args.add]:
         if not has_csv(Path(folder) / "curves.csv"):
-            parser.error(f"{folder}: no curves.csv there (give a benchmarks/compare.py output folder)")
+            parser.error(f"{folder}: no curves.csv there (give a sb3-murppo compare output folder)")
     if args.snapshot is not None and not Path(args.snapshot).is_file():
         parser.error(f"--snapshot {args.snapshot}: no such model file")
     try:

@@ -1,9 +1,9 @@
 """Where a team loses time: per-UAV first detection, UAVs that never detect, and the scan's coverage.
 
-    python benchmarks/diagnose.py POLICY [POLICY ...] [--scenario paper] [--episodes 60] [--seed 10000]
+    python -m sb3_murppo.experiments.diagnose POLICY [POLICY ...] [--scenario paper] [--episodes 60] [--seed 10000]
         [--mode greedy|sampled]
 
-A POLICY is what ``benchmarks/evaluate.py`` takes (``random``, ``sweep``, ``oracle``, a model ``.zip``, a
+A POLICY is what ``sb3-murppo evaluate`` takes (``random``, ``sweep``, ``oracle``, a model ``.zip``, a
 run folder, or ``NAME=PATH[,PATH...]``); a model plays in an env with its own observation options
 (``scan_memory``). Every policy plays the same episodes (seeds ``--seed``..). Prints one line per policy
 (and per model of a multi-model policy): the localization rate, the mean step of each UAV's first
@@ -20,11 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.evaluation.episodes import EVALUATION_SEED  # noqa: E402
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.evaluation.episodes import EVALUATION_SEED
+from sb3_murppo.scripts.help import command_parser
 
 
 def diagnose(env, policy, episodes: int, seed: int) -> dict[str, float]:

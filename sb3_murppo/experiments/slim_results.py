@@ -1,12 +1,12 @@
 """Make a results folder light enough to commit: per-episode curves summarised, run records dropped.
 
-    python benchmarks/slim_results.py docs/results [FOLDER ...]
+    python -m sb3_murppo.experiments.slim_results docs/results [FOLDER ...]
 
-For every ``benchmarks/compare.py`` output folder under the given folders:
+For every ``sb3-murppo compare`` output folder under the given folders:
 
 * ``curves.csv`` (one row per training episode of every run) becomes ``curves.csv.gz``: the rewards
   rounded to 0.01 (the figures draw moving averages over 20 episodes), the rates exact (multiples of
-  1/T), gzip without a time stamp, so a rerun writes the same bytes. ``benchmarks/plot.py`` reads
+  1/T), gzip without a time stamp, so a rerun writes the same bytes. ``sb3-murppo plot`` reads
   either form.
 * ``kl.csv`` (per update and UAV) becomes ``kl.csv.gz``, the KL divergences to 4 significant digits.
 * an evaluation's ``scores.json`` (every episode's metrics, marl-eval's layout) becomes ``scores.json.gz``,
@@ -27,10 +27,7 @@ import io
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from sb3_murppo.scripts.help import command_parser  # noqa: E402
+from sb3_murppo.scripts.help import command_parser
 
 REWARD_COLUMNS = ("team_reward", "reward_uav_")
 
