@@ -5,7 +5,7 @@ know about the environment's interface lives here, once (``docs/model.md`` §3 a
 Change the number of headings here and every layer follows.
 
 This module needs only the standard library and numpy, so the plain PettingZoo env imports
-no RL framework. ``sb3_murppo.common.action_rules`` applies the same rule to torch tensors,
+no RL framework. ``sb3_murppo.common.networks.action_rules`` applies the same rule to torch tensors,
 from these constants; a test checks both give the same actions.
 """
 

@@ -42,8 +42,8 @@ from torch import nn
 import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import sigterm_as_interrupt
-from sb3_murppo.common.training_output import CompactLogCallback
-from sb3_murppo.common.validation import check_positive_int
+from sb3_murppo.common.learning.training_output import CompactLogCallback
+from sb3_murppo.common.learning.validation import check_positive_int
 from sb3_murppo.evaluation.callback import TeamEvalCallback
 from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
 
@@ -392,7 +392,7 @@ class TeamExperimentManager(ExperimentManager):
         self.interrupted = model.num_timesteps < self.target_timesteps
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env):
-        """rl-zoo3's ``-i`` load, safe unless ``--trust-model`` (``sb3_murppo.common.model_files``)."""
+        """rl-zoo3's ``-i`` load, safe unless ``--trust-model`` (``sb3_murppo.common.model_files.model_file``)."""
         return super()._load_pretrained_agent({**hyperparams, "trust": self.trust_model}, env)
 
     # --------------------------------------------------------------- envs

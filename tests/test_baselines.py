@@ -9,7 +9,7 @@ import torch as th
 
 import envs
 from sb3_murppo import ALGOS, IPPO, MAA2C, MAPPO, MURPPO
-from sb3_murppo.common.action_rules import scan_heading
+from sb3_murppo.common.networks.action_rules import scan_heading
 from tests.conftest import TINY_ENV, evaluate_identity
 from tests.team_identity_env import make_identity_env
 

@@ -6,7 +6,7 @@ import numpy as np
 import torch as th
 
 from envs import contract
-from sb3_murppo.common.action_rules import (
+from sb3_murppo.common.networks.action_rules import (
     apply_detection_hold,
     approach_heading,
     relative_move_index,

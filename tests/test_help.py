@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from sb3_murppo.common.training_output import CompactOutputFormat
+from sb3_murppo.common.learning.training_output import CompactOutputFormat
 from sb3_murppo.scripts import enjoy, train
 from sb3_murppo.scripts.help import HelpFormatter, plain_text
 from tests.conftest import load_script

@@ -16,7 +16,7 @@ import torch as th
 
 import envs
 from sb3_murppo import ALGOS, MAPPO, MURPPO
-from sb3_murppo.common.model_files import ModelFile, UnsafeModelFile
+from sb3_murppo.common.model_files.model_file import ModelFile, UnsafeModelFile
 from sb3_murppo.evaluation import protocol
 from tests.conftest import ROOT, TINY_ENV
 
@@ -66,6 +66,17 @@ def test_committed_models_load_without_unpickling_and_act_as_before(path):
         assert th.equal(a, b), name
     assert safe.lr_schedule(0.3) == trusted.lr_schedule(0.3)
     assert safe.observation_space == trusted.observation_space and safe.action_space == trusted.action_space
+
+
+def test_files_naming_former_modules_read_as_the_current_ones():
+    """The committed MAPPO file names its policy by the module of sb3-murppo <= 0.1.0; it loads (the test
+    above) because the reader maps the former module to the current one."""
+    from sb3_murppo.common.centralized.policies import SharedActorCentralCriticPolicy
+
+    model_file = ModelFile(COMMITTED[2])
+    assert model_file.raw["policy_class"]["__module__"] == "sb3_murppo.common.team_policies"
+    assert model_file.class_module("policy_class") == SharedActorCentralCriticPolicy.__module__
+    assert model_file.class_objects(MAPPO)["policy_class"] is SharedActorCentralCriticPolicy
 
 
 def test_a_pickled_value_in_data_is_never_run(saved, tmp_path):
@@ -150,7 +161,7 @@ def test_rl_zoo_and_sb3_schedules_are_rebuilt_exactly(tmp_path):
 
 
 def test_a_run_config_is_read_without_building_python_objects(tmp_path):
-    from sb3_murppo.common.model_files import read_run_config
+    from sb3_murppo.common.model_files.model_file import read_run_config
 
     config = tmp_path / "config.yml"
     config.write_text("!!python/object/apply:collections.OrderedDict\n- - - env_kwargs\n    - scenario: easy\n"

@@ -12,7 +12,7 @@ from torch import nn
 
 import envs
 from sb3_murppo import MURPPO
-from sb3_murppo.common.buffers import AgentMajorSamples
+from sb3_murppo.common.learning.buffers import AgentMajorSamples
 from tests.conftest import TINY_ENV, evaluate_identity
 from tests.team_identity_env import make_identity_env
 
@@ -181,7 +181,7 @@ def test_rollout_log_probs_match_policy_before_update():
 
 def test_rollout_sampling_follows_the_policy_probabilities():
     """The rollout's inverse-CDF sampler draws each category with its probability, never a zero one."""
-    from sb3_murppo.common.action_rules import sample_categorical
+    from sb3_murppo.common.networks.action_rules import sample_categorical
 
     probabilities = th.tensor([[0.5, 0.0, 0.2, 0.3], [0.0, 0.0, 0.0, 1.0]])
     th.manual_seed(0)
@@ -271,7 +271,7 @@ def test_gradient_step_on_one_uav_leaves_others_bit_identical(agent):
     terms = model.loss_terms(fixed_batch(), 0.2)
     model.policy.optimizer.zero_grad()
     terms["loss"][agent].backward()
-    from sb3_murppo.common.batched import clip_grad_norm_per_agent
+    from sb3_murppo.common.networks.per_uav import clip_grad_norm_per_agent
 
     clip_grad_norm_per_agent(list(model.policy.parameters()), 0.5)
     model.policy.optimizer.step()
@@ -283,7 +283,7 @@ def test_gradient_step_on_one_uav_leaves_others_bit_identical(agent):
 
 def test_per_uav_gradient_clipping_matches_torch_clip_on_each_uav():
     """Each UAV's gradients are clipped as ``clip_grad_norm_`` clips that UAV's own network, bit for bit."""
-    from sb3_murppo.common.batched import clip_grad_norm_per_agent
+    from sb3_murppo.common.networks.per_uav import clip_grad_norm_per_agent
 
     model = tiny_model()
     terms = model.loss_terms(fixed_batch(), 0.2)

@@ -14,8 +14,8 @@ import torch as th
 
 import envs
 from sb3_murppo import MURPPO
-from sb3_murppo.common.batched import BatchedGRUCell
-from sb3_murppo.common.buffers import DualBranchRolloutBuffer
+from sb3_murppo.common.learning.buffers import DualBranchRolloutBuffer
+from sb3_murppo.common.networks.per_uav import BatchedGRUCell
 from sb3_murppo.evaluation.episodes import model_policy, run_episode
 from tests.conftest import TINY_ENV
 from tests.team_identity_env import make_identity_env

@@ -152,7 +152,7 @@ def parse_policy(text: str) -> PolicySpec:
 def model_env_kwargs(path: str) -> dict[str, Any]:
     """The env kwargs the model was trained with: its run folder's ``config.yml`` (else {}), with the
     observation options saved in the model file itself (``scan_memory``), which a bare model file carries too."""
-    from sb3_murppo.common.model_files import read_run_config, saved_observation_kwargs
+    from sb3_murppo.common.model_files.model_file import read_run_config, saved_observation_kwargs
 
     kwargs = {}
     config = Path(path).parent / ENV_NAME / "config.yml"
@@ -166,9 +166,9 @@ _MODELS: dict[tuple[str, bool], Any] = {}
 
 def saved_algorithm(path: str) -> str:
     """Which of the plugin's algorithms saved ``path``: its ``algorithm`` entry, else its run folder's name
-    (read without unpickling, :class:`sb3_murppo.common.model_files.ModelFile`)."""
+    (read without unpickling, :class:`sb3_murppo.common.model_files.model_file.ModelFile`)."""
     from sb3_murppo import ALGOS
-    from sb3_murppo.common.model_files import ModelFile
+    from sb3_murppo.common.model_files.model_file import ModelFile
 
     model_file = ModelFile(path)
     name = model_file.algorithm
@@ -179,7 +179,7 @@ def saved_algorithm(path: str) -> str:
             name = parts[-1]
         elif module == "sb3_murppo.murppo.policies":
             name = "murppo"  # IPPO's networks and predict are MURPPO's
-        elif module == "sb3_murppo.common.team_policies":
+        elif module == "sb3_murppo.common.centralized.policies":
             name = "mappo" if "n_epochs" in model_file.raw else "maa2c"
     if name not in ALGOS:
         raise ValueError(f"POLICY {path}: cannot tell which algorithm saved it; allowed are {sorted(ALGOS)}")
@@ -188,7 +188,7 @@ def saved_algorithm(path: str) -> str:
 
 def saved_team_size(path: str) -> int:
     """The team size a saved model acts for (read from the zip, without building the model)."""
-    from sb3_murppo.common.model_files import ModelFile
+    from sb3_murppo.common.model_files.model_file import ModelFile
 
     team_size = ModelFile(path).team_size
     if team_size is None:
@@ -303,7 +303,7 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
     Each (cell, policy, run, mode) is one task on ``engine`` (``sb3_murppo.engines``: ``local`` or ``ray``,
     with ``address`` and ``num_gpus``); the scores do not depend on the engine. A task that still fails
     after its retry raises a ``RuntimeError`` naming it, once the others have finished. ``trust`` lets the
-    models' load unpickle what it cannot rebuild safely (``sb3_murppo.common.model_files``); ``num_threads``
+    models' load unpickle what it cannot rebuild safely (``sb3_murppo.common.model_files.model_file``); ``num_threads``
     is each task's torch thread count.
     """
     if not isinstance(episodes, int) or episodes < 1:

@@ -15,13 +15,13 @@ from stable_baselines3 import A2C
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
-from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
-from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
-from sb3_murppo.common.validation import as_schedule, check_hyperparameters
+from sb3_murppo.common.centralized.algorithm import CentralizedCriticMixin
+from sb3_murppo.common.centralized.batches import per_agent_mean, team_minibatches
+from sb3_murppo.common.centralized.policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.learning.validation import as_schedule, check_hyperparameters
 
 
-class MAA2C(TeamAlgorithmMixin, A2C):
+class MAA2C(CentralizedCriticMixin, A2C):
     """Multi-agent A2C: shared actor, centralized critic on ``state()``, n-step returns.
 
     ``gae_lambda = 1`` over ``n_steps`` gives the n-step return bootstrapped from the critic

@@ -1,4 +1,4 @@
-from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.centralized.policies import SharedActorCentralCriticPolicy
 from sb3_murppo.mappo.mappo import MAPPO
 
 MlpPolicy = SharedActorCentralCriticPolicy

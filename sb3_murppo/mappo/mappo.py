@@ -12,14 +12,14 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_murppo.common.losses import clipped_surrogate
-from sb3_murppo.common.team_algorithm import TeamAlgorithmMixin
-from sb3_murppo.common.team_batches import per_agent_mean, team_minibatches
-from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
-from sb3_murppo.common.validation import as_schedule, check_hyperparameters, check_positive_int
+from sb3_murppo.common.centralized.algorithm import CentralizedCriticMixin
+from sb3_murppo.common.centralized.batches import per_agent_mean, team_minibatches
+from sb3_murppo.common.centralized.policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.learning.losses import clipped_surrogate
+from sb3_murppo.common.learning.validation import as_schedule, check_hyperparameters, check_positive_int
 
 
-class MAPPO(TeamAlgorithmMixin, PPO):
+class MAPPO(CentralizedCriticMixin, PPO):
     """Multi-Agent PPO: shared actor, centralized critic on ``state()``, GAE, value normalization.
 
     The standard clipped PPO loss with one joint ratio; MultiDiscrete log-probabilities are

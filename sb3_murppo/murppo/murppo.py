@@ -17,17 +17,17 @@ from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.contract import N_MOVES
-from sb3_murppo.common.batched import clip_grad_norm_per_agent
-from sb3_murppo.common.buffers import AgentMajorSamples, DualBranchRolloutBuffer, check_sequence_length
-from sb3_murppo.common.imitation import WarmStart, behaviour_clone, collect_demonstrations
-from sb3_murppo.common.losses import clipped_surrogate, masked_agent_mean
-from sb3_murppo.common.multi_agent import MultiAgentMixin
-from sb3_murppo.common.validation import (
+from sb3_murppo.common.learning.buffers import AgentMajorSamples, DualBranchRolloutBuffer, check_sequence_length
+from sb3_murppo.common.learning.imitation import WarmStart, behaviour_clone, collect_demonstrations
+from sb3_murppo.common.learning.losses import clipped_surrogate, masked_agent_mean
+from sb3_murppo.common.learning.multi_agent import MultiAgentMixin
+from sb3_murppo.common.learning.validation import (
     as_schedule,
     check_hyperparameters,
     check_positive_int,
     infer_n_uavs,
 )
+from sb3_murppo.common.networks.per_uav import clip_grad_norm_per_agent
 from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
@@ -90,7 +90,7 @@ class MURPPO(MultiAgentMixin, PPO):
     :param epsilon_breaks_hold: the ε draw of eq. (26) may also replace a held action (True, the
         paper's rule); False leaves a detecting UAV on its hold.
     :param warm_start: None (the paper: learn from scratch) or a dict of
-        :class:`~sb3_murppo.common.imitation.WarmStart` fields: before the first rollout, every UAV's
+        :class:`~sb3_murppo.common.learning.imitation.WarmStart` fields: before the first rollout, every UAV's
         actor is cloned from a reference policy and its critic fitted to that policy's returns
         (``docs/model.md`` §9.6).
     :param sequence_length: with ``policy_kwargs=dict(recurrent_actor=True)`` (docs/model.md §9.7), the

@@ -2,7 +2,7 @@
 
 The vector env has one slot per UAV per copy, ``slot = copy * m + agent``. The policy
 reshapes a slot batch ``(copies * m, 9)`` to agent-major ``(m, copies, 9)``, evaluates
-all UAVs' networks in one batched pass (:mod:`sb3_murppo.common.batched`) and reshapes
+all UAVs' networks in one batched pass (:mod:`sb3_murppo.common.networks.per_uav`) and reshapes
 back, so it plugs into SB3's ``ActorCriticPolicy`` interface unchanged.
 
 Actor (paper Figure 3): trunk ``(Linear → LayerNorm → activation) × 2`` then two branch
@@ -36,15 +36,15 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
-from sb3_murppo.common.action_rules import (
+from sb3_murppo.common.networks.action_rules import (
     apply_detection_hold,
     categorical_entropy,
     detection_held,
     normalized_log_probs,
     sample_categorical,
 )
-from sb3_murppo.common.batched import BatchedGRUCell, BatchedLinear, BatchedTrunk
-from sb3_murppo.common.policy_parts import (
+from sb3_murppo.common.networks.per_uav import BatchedGRUCell, BatchedLinear, BatchedTrunk
+from sb3_murppo.common.networks.policy_parts import (
     RelativeFramesMixin,
     TwoGroupPolicyMixin,
     check_finite_observation,
@@ -373,8 +373,8 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
     def uav_module(self, agent: int) -> nn.Module:
         """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, n) → greedy actions (B, 2), the
         detection hold applied; a recurrent actor's takes and returns its GRU state too
-        (:mod:`sb3_murppo.common.export`)."""
-        from sb3_murppo.common.export import uav_actor
+        (:mod:`sb3_murppo.common.model_files.export`)."""
+        from sb3_murppo.common.model_files.export import uav_actor
 
         return uav_actor(self, agent)
 

@@ -24,7 +24,7 @@ from rl_zoo3.utils import get_model_path
 import envs
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
-from sb3_murppo.common.model_files import check_observation_shape
+from sb3_murppo.common.model_files.model_file import check_observation_shape
 from sb3_murppo.evaluation.protocol import model_env_kwargs
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import CheckedStoreDict

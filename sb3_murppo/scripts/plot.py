@@ -169,7 +169,7 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 
         import envs
         from sb3_murppo import MURPPO
-        from sb3_murppo.common.model_files import saved_observation_kwargs
+        from sb3_murppo.common.model_files.model_file import saved_observation_kwargs
         from sb3_murppo.evaluation.episodes import EVALUATION_SEED, model_policy
 
         model = MURPPO.load(snapshot, device="cpu")

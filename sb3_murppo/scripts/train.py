@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         manager.hyperparameters_optimization()
         return 0
     model, _ = results
-    from sb3_murppo.common.multi_agent import NonFiniteTrainingError
+    from sb3_murppo.common.learning.multi_agent import NonFiniteTrainingError
 
     start = time.perf_counter()
     path = f"{manager.save_path}/{manager.env_name}.zip"

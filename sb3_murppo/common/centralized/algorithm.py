@@ -8,12 +8,12 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_murppo.common.multi_agent import MultiAgentMixin
-from sb3_murppo.common.team_policies import SharedActorCentralCriticPolicy
-from sb3_murppo.common.validation import infer_n_uavs
+from sb3_murppo.common.centralized.policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.learning.multi_agent import MultiAgentMixin
+from sb3_murppo.common.learning.validation import infer_n_uavs
 
 
-class TeamAlgorithmMixin(MultiAgentMixin):
+class CentralizedCriticMixin(MultiAgentMixin):
     """Set-up shared by the centralized-critic baselines (MAPPO, MAA2C)."""
 
     policy: SharedActorCentralCriticPolicy

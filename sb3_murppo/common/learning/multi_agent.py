@@ -1,7 +1,7 @@
 """What every algorithm of the plugin shares while it trains: team size, learning-rate groups, the rollout loop.
 
 Slots of the vector env are ``copy * m + agent`` (``envs.make_vec_env``). Argument checks live in
-``validation``, the team metrics in ``team_stats``, saving and loading in ``model_files``.
+``validation``, the team metrics in ``episode_stats``, saving and loading in ``sb3_murppo.common.model_files``.
 """
 
 from __future__ import annotations
@@ -20,16 +20,16 @@ from stable_baselines3.common.utils import obs_as_tensor, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.rewards import key_area_centres
-from sb3_murppo.common.model_files import TeamModelFilesMixin
-from sb3_murppo.common.team_stats import TeamEpisodeStats
-from sb3_murppo.common.validation import as_schedule, infer_n_uavs
+from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
+from sb3_murppo.common.learning.validation import as_schedule, infer_n_uavs
+from sb3_murppo.common.model_files.model_file import ModelFilesMixin
 
 
 class NonFiniteTrainingError(RuntimeError):
     """An update produced a parameter that is not finite; the model holds the parameters from before it."""
 
 
-class MultiAgentMixin(TeamModelFilesMixin):
+class MultiAgentMixin(ModelFilesMixin):
     """Team-aware pieces shared by MURPPO, IPPO, MAPPO and MAA2C (put first in the bases).
 
     The rollout loop is SB3's ``collect_rollouts`` with three hooks: ``_rollout_step``

@@ -30,9 +30,9 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
-from sb3_murppo.common.action_rules import sample_categorical
-from sb3_murppo.common.batched import BatchedLinear, BatchedTrunk
-from sb3_murppo.common.policy_parts import (
+from sb3_murppo.common.networks.action_rules import sample_categorical
+from sb3_murppo.common.networks.per_uav import BatchedLinear, BatchedTrunk
+from sb3_murppo.common.networks.policy_parts import (
     RelativeFramesMixin,
     TwoGroupPolicyMixin,
     default_optimizer_kwargs,

@@ -109,7 +109,7 @@ class BatchedGRUCell(nn.Module):
 
     The equations, gate order (reset, update, new) and initialisation (uniform ±1/√hidden) are
     ``torch.nn.GRUCell``'s, so UAV i's slices are an ``nn.GRUCell``'s weights, transposed
-    (:mod:`sb3_murppo.common.export` copies them into one). Written out rather than a stack of
+    (:mod:`sb3_murppo.common.model_files.export` copies them into one). Written out rather than a stack of
     ``nn.GRUCell`` modules for the reason of :class:`BatchedLinear`: one ``baddbmm`` per
     product for the whole team instead of a Python loop over UAVs.
     """

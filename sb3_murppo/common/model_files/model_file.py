@@ -2,7 +2,7 @@
 
 A model file is SB3's zip plus the team size ``n_uavs`` and the algorithm's name. :class:`ModelFile` reads
 one without unpickling anything: SB3 writes every value that JSON cannot hold as a cloudpickle payload,
-and unpickling a payload runs whatever code it names. So :meth:`TeamModelFilesMixin.load` rebuilds each
+and unpickling a payload runs whatever code it names. So :meth:`ModelFilesMixin.load` rebuilds each
 such value (the spaces, the schedules, the policy's keyword arguments, the classes) from the plain
 attributes SB3 writes beside it, and hands them to SB3's ``load`` as ``custom_objects``: SB3 then
 unpickles nothing, and it reads the weights with ``torch.load(weights_only=True)``. A file with a value
@@ -13,6 +13,7 @@ env. Files saved before the team size had one name (``n_agents``) still load.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import pathlib
@@ -24,6 +25,12 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_murppo.common.files import atomic_write
+
+# The modules that held the plugin's saved classes in files of sb3-murppo <= 0.1.0, before sb3_murppo.common
+# was grouped by feature: such files still load (safely, or with trust).
+FORMER_MODULES = {"sb3_murppo.common.team_policies": "sb3_murppo.common.centralized.policies",
+                  "sb3_murppo.common.buffers": "sb3_murppo.common.learning.buffers"}
+SAVED_CLASSES = ("policy_class", "rollout_buffer_class")
 
 TRUST_HINT = "load it with trust=True (the command lines' --trust-model) only if you trust where it came from"
 
@@ -94,9 +101,21 @@ class ModelFile:
         return int(self.plain("num_timesteps", 0) or 0)
 
     def class_module(self, key: str) -> str | None:
-        """The module of a class saved under ``key`` (``policy_class``, ``rollout_buffer_class``)."""
+        """The module of a class saved under ``key`` (``policy_class``, ``rollout_buffer_class``), by its
+        current name (:data:`FORMER_MODULES`)."""
         value = self.raw.get(key)
-        return value.get("__module__") if isinstance(value, dict) else None
+        return _current_module(value) if isinstance(value, dict) else None
+
+    def class_objects(self, algorithm: type) -> dict[str, Any]:
+        """The plugin's own saved classes (:data:`SAVED_CLASSES`) that this reader recognises, rebuilt without
+        unpickling: also given to a trusted load, so that a file naming a class by a former module loads."""
+        objects = {}
+        for key in SAVED_CLASSES:
+            value = self.raw.get(key)
+            if _pickled(value):
+                with contextlib.suppress(KeyError, ValueError, TypeError):
+                    objects[key] = _rebuild(key, value, algorithm)
+        return objects
 
     def safe_objects(self, algorithm: type) -> dict[str, Any]:
         """Every pickled value of the file rebuilt from its plain attributes, for SB3's ``custom_objects``.
@@ -113,6 +132,11 @@ class ModelFile:
                 raise UnsafeModelFile(f"{self.path}: its {key!r} ({value.get(':type:')}) can only be read by "
                                       f"unpickling, which can run code ({error}); {TRUST_HINT}") from None
         return objects
+
+
+def _current_module(value: dict[str, Any]) -> str | None:
+    module = value.get("__module__")
+    return FORMER_MODULES.get(module, module)
 
 
 def _pickled(value: Any) -> bool:
@@ -221,13 +245,13 @@ def _rebuild(key: str, value: dict[str, Any], algorithm: type) -> Any:
         return kwargs
     if key == "policy_class":
         expected = algorithm.policy_aliases["MlpPolicy"]
-        if value.get("__module__") != expected.__module__:
+        if _current_module(value) != expected.__module__:
             raise ValueError(f"a policy class of {value.get('__module__')}, not {expected.__module__}")
         return expected
     if key == "rollout_buffer_class":
-        from sb3_murppo.common.buffers import DualBranchRolloutBuffer
+        from sb3_murppo.common.learning.buffers import DualBranchRolloutBuffer
 
-        module = value.get("__module__")
+        module = _current_module(value)
         if module == DualBranchRolloutBuffer.__module__:
             return DualBranchRolloutBuffer
         if module == "stable_baselines3.common.buffers":
@@ -291,7 +315,7 @@ def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any
                          f"{env_observation_kwargs}: make the env with the model's scan_memory")
 
 
-class TeamModelFilesMixin:
+class ModelFilesMixin:
     """``save``, ``load``, ``set_env`` and ``export_uav_policies`` of every algorithm (a base of MultiAgentMixin)."""
 
     n_uavs: int
@@ -308,13 +332,13 @@ class TeamModelFilesMixin:
         target = pathlib.Path(path)
         if target.suffix == "":
             target = target.with_suffix(".zip")  # SB3's own rule
-        atomic_write(target, lambda partial: super(TeamModelFilesMixin, self).save(partial, exclude=exclude,
+        atomic_write(target, lambda partial: super(ModelFilesMixin, self).save(partial, exclude=exclude,
                                                                                include=include))
 
     def export_uav_policies(self, folder: str | pathlib.Path) -> list[pathlib.Path]:
         """One TorchScript file per UAV, ``obs (9,) → (move, scan)`` (17 floats with the scan memory), plus
         ``manifest.json``."""
-        from sb3_murppo.common.export import export_uav_policies
+        from sb3_murppo.common.model_files.export import export_uav_policies
 
         return export_uav_policies(self.policy, folder, self.n_uavs, observation_kwargs=self.observation_kwargs,
                                    metadata={"algorithm": type(self).__name__})
@@ -366,8 +390,8 @@ class TeamModelFilesMixin:
                 raise ValueError(f"{path}: {counter}={value!r} is invalid: a count >= 0 (the file was edited or "
                                  "damaged)")
         custom_objects = dict(kwargs.pop("custom_objects", None) or {})
-        if not trust:
-            custom_objects = {**model_file.safe_objects(cls), **custom_objects}
+        rebuilt = model_file.class_objects(cls) if trust else model_file.safe_objects(cls)
+        custom_objects = {**rebuilt, **custom_objects}
         if "n_uavs" not in model_file.raw:  # saved before the team size had one name: n_agents, also in policy_kwargs
             policy_kwargs = custom_objects.get("policy_kwargs") or _policy_kwargs_of(model_file)
             policy_kwargs = {("n_uavs" if k == "n_agents" else k): v for k, v in policy_kwargs.items()}

@@ -16,9 +16,9 @@ import torch as th
 from torch import nn
 
 from envs.contract import ACTION_NVEC, observation_names
-from sb3_murppo.common.action_rules import absolute_frame_logits, apply_detection_hold
-from sb3_murppo.common.batched import BatchedLayerNorm, BatchedLinear
 from sb3_murppo.common.files import atomic_write
+from sb3_murppo.common.networks.action_rules import absolute_frame_logits, apply_detection_hold
+from sb3_murppo.common.networks.per_uav import BatchedLayerNorm, BatchedLinear
 
 
 class UAVActor(nn.Module):
@@ -125,7 +125,7 @@ class RecurrentUAVActor(UAVActor):
 
 
 def linear(batched, index: int) -> nn.Linear:
-    """UAV ``index``'s slice of a :class:`~sb3_murppo.common.batched.BatchedLinear` as an ``nn.Linear``."""
+    """UAV ``index``'s slice of a :class:`~sb3_murppo.common.networks.per_uav.BatchedLinear` as an ``nn.Linear``."""
     layer = nn.Linear(batched.in_features, batched.out_features)
     with th.no_grad():
         layer.weight.copy_(batched.weight[index].T)

@@ -9,8 +9,8 @@ import torch as th
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from sb3_murppo.common.action_rules import absolute_frame_logits
-from sb3_murppo.common.batched import BatchedLinear
+from sb3_murppo.common.networks.action_rules import absolute_frame_logits
+from sb3_murppo.common.networks.per_uav import BatchedLinear
 
 # ActorCriticPolicy constructor arguments that mean nothing for these discrete, batched policies.
 UNUSED_SB3_PARAMETERS = ("use_sde", "log_std_init", "squash_output", "full_std", "sde_net_arch", "use_expln",

@@ -1,0 +1,1 @@
+"""Networks: layers with one set of weights per UAV, the contract's rules on torch tensors, policy pieces."""
