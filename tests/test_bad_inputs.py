@@ -391,8 +391,8 @@ def test_batch_commands_check_their_thread_count(script, flag, capsys):
 @pytest.mark.parametrize("recurrent", [False, True], ids=["feedforward", "recurrent"])
 def test_predict_refuses_a_non_finite_observation(recurrent):
     venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
-    kwargs = {"policy_kwargs": {"recurrent_actor": True, "memory_size": 4}, "sequence_length": 10} if recurrent else {}
-    for model in (MURPPO("MlpPolicy", venv, n_steps=20, batch_size=20, **kwargs),
+    kwargs = {"policy_kwargs": {"memory_size": 4}, "sequence_length": 10} if recurrent else {}
+    for model in (MURPPO("MlpGruPolicy" if recurrent else "MlpPolicy", venv, n_steps=20, batch_size=20, **kwargs),
                   MAPPO("MlpPolicy", venv, n_steps=20, batch_size=20)):
         if recurrent and isinstance(model, MAPPO):
             continue

@@ -24,10 +24,11 @@ def _model(kind: str, scenario: str = "easy", n_uavs: int = 3):
     if kind == "mappo":
         model = MAPPO("MlpPolicy", vec_env, n_steps=20, batch_size=40, n_epochs=1, seed=0)
     else:
-        policy_kwargs = {"recurrent_actor": True, "memory_size": 8} if kind == "recurrent" else {}
+        policy_kwargs = {"memory_size": 8} if kind == "recurrent" else {}
         extra = {"sequence_length": 10} if kind == "recurrent" else {}
-        model = MURPPO("MlpPolicy", vec_env, n_steps=20, batch_size=40, n_epochs=1, seed=0,
-                       policy_kwargs=policy_kwargs, **extra)
+        policy = "MlpGruPolicy" if kind == "recurrent" else "MlpPolicy"
+        model = MURPPO(policy, vec_env, n_steps=20, batch_size=40, n_epochs=1, seed=0, policy_kwargs=policy_kwargs,
+                       **extra)
     model.learn(240)  # a few updates: logits away from the near-uniform initial ones
     return model, envs.RadiationSearchEnv(**env_kwargs)
 

@@ -1,4 +1,4 @@
-"""The recurrent actor option (``policy_kwargs=dict(recurrent_actor=True)``, docs/model.md §9.7).
+"""The recurrent actor, its own policy class (``"MlpGruPolicy"`` = ``RecurrentDualBranchPolicy``, docs/model.md §9.7).
 
 A per-UAV GRU cell between the actor's trunk and its branches: the batched cell is torch's
 ``GRUCell`` per UAV, the rollout stores the state each step started from, the update replays whole
@@ -13,14 +13,14 @@ import pytest
 import torch as th
 
 import envs
-from sb3_murppo import MURPPO
+from sb3_murppo import MURPPO, RecurrentDualBranchPolicy
 from sb3_murppo.common.learning.buffers import DualBranchRolloutBuffer
 from sb3_murppo.common.networks.per_uav import BatchedGRUCell
 from sb3_murppo.evaluation.episodes import model_policy, run_episode
 from tests.conftest import TINY_ENV
 from tests.team_identity_env import make_identity_env
 
-RECURRENT = {"recurrent_actor": True, "memory_size": 8}
+RECURRENT = {"memory_size": 8}
 
 
 def recurrent_model(env=None, **kwargs):
@@ -28,7 +28,7 @@ def recurrent_model(env=None, **kwargs):
     params = {"n_steps": 40, "batch_size": 40, "n_epochs": 2, "seed": 0, "sequence_length": 8,
               "policy_kwargs": dict(RECURRENT)}
     params.update(kwargs)
-    return MURPPO("MlpPolicy", env, **params)
+    return MURPPO("MlpGruPolicy", env, **params)
 
 
 def test_batched_gru_cell_is_torch_gru_cell_per_uav():
@@ -50,9 +50,9 @@ def test_recurrent_actor_learns_a_cue_it_must_remember():
     """The context is shown on an episode's first step only (``memory_cue``): a feedforward actor is right
     on at most (1 + 3 · ½) / 4 = 0.625 of the steps of 4-step episodes; the recurrent one must remember it."""
     env = make_identity_env(n_uavs=3, n_copies=4, seed=1, memory_cue=True, episode_length=4)
-    model = MURPPO("MlpPolicy", env, learning_rate=3e-3, critic_learning_rate=3e-3, n_steps=32, batch_size=64,
+    model = MURPPO("MlpGruPolicy", env, learning_rate=3e-3, critic_learning_rate=3e-3, n_steps=32, batch_size=64,
                    n_epochs=4, exploration_decay=0.5, gamma=0.0, seed=1, sequence_length=8,
-                   policy_kwargs=dict(net_arch=[32, 32], recurrent_actor=True, memory_size=16))
+                   policy_kwargs=dict(net_arch=[32, 32], memory_size=16))
     model.learn(12_000)
     test_env = make_identity_env(n_uavs=3, n_copies=4, seed=2, memory_cue=True, episode_length=4)
     obs, state, starts, correct = test_env.reset(), None, np.ones(test_env.num_envs, dtype=bool), []
@@ -133,7 +133,7 @@ def test_predict_carries_the_state_and_episode_start_resets_it():
     assert not np.allclose(moved_on, state)
     with pytest.raises(ValueError, match="state"):
         model.predict(obs, state=np.zeros((6, 3)))
-    with pytest.raises(ValueError, match="recurrent_actor"):
+    with pytest.raises(ValueError, match="recurrent policy acts with predict"):
         model.policy(th.as_tensor(obs))
 
 
@@ -153,7 +153,8 @@ def test_save_load_and_export_carry_the_memory(tmp_path):
     model.learn(240)
     model.save(tmp_path / "model.zip")
     loaded = MURPPO.load(tmp_path / "model.zip", env=venv)
-    assert loaded.policy.recurrent_actor and loaded.policy.memory_size == 8 and loaded.sequence_length == 8
+    assert type(loaded.policy) is RecurrentDualBranchPolicy
+    assert loaded.policy.memory_size == 8 and loaded.sequence_length == 8
     paths = loaded.export_uav_policies(tmp_path / "export")
     modules = [th.jit.load(str(p)) for p in paths]
     manifest = json.loads((tmp_path / "export" / "manifest.json").read_text())
@@ -176,9 +177,41 @@ def test_save_load_and_export_carry_the_memory(tmp_path):
 @pytest.mark.parametrize("kwargs, field", [
     ({"sequence_length": 7}, "sequence_length"),  # does not divide n_steps = 40
     ({"sequence_length": 0}, "sequence_length"),
-    ({"policy_kwargs": {"recurrent_actor": True, "memory_size": 0}}, "memory_size"),
+    ({"policy_kwargs": {"memory_size": 0}}, "memory_size"),
     ({"warm_start": {"teacher": "sweep", "episodes": 2}}, "warm_start"),
 ])
 def test_bad_recurrent_arguments(kwargs, field):
     with pytest.raises(ValueError, match=field):
         recurrent_model(**kwargs)
+
+
+def test_the_feedforward_policy_points_to_the_recurrent_one():
+    with pytest.raises(ValueError, match="policy='MlpGruPolicy'") as error:
+        MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV),
+               policy_kwargs={"recurrent_actor": True})
+    assert "\n" not in str(error.value)
+
+
+def test_a_file_of_the_former_recurrent_option_loads_as_the_recurrent_policy(tmp_path):
+    """sb3-murppo <= 0.1.0 saved a recurrent actor as DualBranchPolicy with policy_kwargs recurrent_actor=True:
+    such a file (rewritten here from a current one) loads as RecurrentDualBranchPolicy, with the same actions."""
+    import zipfile
+
+    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV)
+    model = recurrent_model(venv)
+    model.learn(240)
+    model.save(tmp_path / "model.zip")
+    with zipfile.ZipFile(tmp_path / "model.zip") as source:
+        entries = {name: source.read(name) for name in source.namelist()}
+    data = json.loads(entries["data"])
+    data["policy_class"] = {key: value.replace("RecurrentDualBranchPolicy.", "DualBranchPolicy.")
+                            if isinstance(value, str) else value for key, value in data["policy_class"].items()}
+    data["policy_kwargs"] = {"recurrent_actor": True, **data["policy_kwargs"]}
+    entries["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(tmp_path / "former.zip", "w") as target:
+        for name, content in entries.items():
+            target.writestr(name, content)
+    loaded = MURPPO.load(tmp_path / "former.zip", env=venv)
+    assert type(loaded.policy) is RecurrentDualBranchPolicy and loaded.policy.memory_size == 8
+    obs = venv.reset()
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])

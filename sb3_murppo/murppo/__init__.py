@@ -1,4 +1,4 @@
 from sb3_murppo.murppo.murppo import MURPPO
-from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
+from sb3_murppo.murppo.policies import DualBranchPolicy, MlpGruPolicy, MlpPolicy, RecurrentDualBranchPolicy
 
-__all__ = ["MURPPO", "DualBranchPolicy", "MlpPolicy"]
+__all__ = ["MURPPO", "DualBranchPolicy", "MlpGruPolicy", "MlpPolicy", "RecurrentDualBranchPolicy"]

@@ -28,7 +28,7 @@ from sb3_murppo.common.learning.validation import (
     infer_n_uavs,
 )
 from sb3_murppo.common.networks.per_uav import clip_grad_norm_per_agent
-from sb3_murppo.murppo.policies import DualBranchPolicy, MlpPolicy
+from sb3_murppo.murppo.policies import DualBranchPolicy, MlpGruPolicy, MlpPolicy, RecurrentDualBranchPolicy
 
 SelfMURPPO = TypeVar("SelfMURPPO", bound="MURPPO")
 
@@ -59,7 +59,8 @@ class MURPPO(MultiAgentMixin, PPO):
     pass: with disjoint parameters ``∂(Σ_j L_j)/∂θ_i = ∂L_i/∂θ_i``, so this is m separate
     updates done in one batched pass.
 
-    :param policy: ``"MlpPolicy"`` (= :class:`DualBranchPolicy`) or the class.
+    :param policy: ``"MlpPolicy"`` (= :class:`DualBranchPolicy`), ``"MlpGruPolicy"`` (= its recurrent form
+        :class:`RecurrentDualBranchPolicy`, docs/model.md §9.7) or a class.
     :param env: a per-agent vec env (``envs.make_vec_env``), or None to load later.
     :param learning_rate: actor learning rate α (Table 3: 1e-4); float, schedule or ``lin_<x>``.
     :param critic_learning_rate: critic learning rate β (Table 3: 5e-4); None = same as α
@@ -93,7 +94,7 @@ class MURPPO(MultiAgentMixin, PPO):
         :class:`~sb3_murppo.common.learning.imitation.WarmStart` fields: before the first rollout, every UAV's
         actor is cloned from a reference policy and its critic fitted to that policy's returns
         (``docs/model.md`` §9.6).
-    :param sequence_length: with ``policy_kwargs=dict(recurrent_actor=True)`` (docs/model.md §9.7), the
+    :param sequence_length: with the recurrent policy ``"MlpGruPolicy"`` (docs/model.md §9.7), the
         length L of the sequences the update replays the GRU over (truncated backpropagation through
         time); it must divide ``n_steps`` and ``batch_size``. Ignored for a feedforward actor.
     :param n_uavs: m; None = read from ``env.n_uavs``.
@@ -106,8 +107,9 @@ class MURPPO(MultiAgentMixin, PPO):
     :param _init_setup_model: build the networks now.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy,
-                                                            "DualBranchPolicy": DualBranchPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy, "MlpGruPolicy": MlpGruPolicy,
+        "DualBranchPolicy": DualBranchPolicy, "RecurrentDualBranchPolicy": RecurrentDualBranchPolicy}
     rollout_buffer: DualBranchRolloutBuffer
     policy: DualBranchPolicy
 
@@ -230,7 +232,7 @@ class MURPPO(MultiAgentMixin, PPO):
         """A recurrent actor (docs/model.md §9.7): checks, and a buffer that also keeps the GRU states."""
         check_sequence_length(self.sequence_length, self.n_steps, self.batch_size)
         if self._warm_start is not None:
-            raise ValueError("warm_start is invalid with policy_kwargs recurrent_actor=True: behaviour cloning "
+            raise ValueError("warm_start is invalid with the recurrent policy (MlpGruPolicy): behaviour cloning "
                              "fits a feedforward actor; allowed is warm_start=None")
         self.rollout_buffer_kwargs["memory_size"] = self.policy.memory_size
         self.rollout_buffer = self.rollout_buffer_class(self.n_steps, self.observation_space, self.action_space,

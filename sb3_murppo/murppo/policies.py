@@ -13,9 +13,10 @@ layers with their own parameters: move → 9 logits, scan → 9 logits. Critic (
 rollout work on the per-branch ``log_softmax`` of the logits directly (the same law, see
 :func:`normalized_log_probs`), which saves building two distribution objects per call.
 
-With ``recurrent_actor=True`` (docs/model.md §9.7) a per-UAV GRU cell sits between the actor's trunk
-and its branches; its state is the policy's ``state`` in SB3's ``predict(obs, state, episode_start)``,
-and the rollout stores it so the update can replay each sequence (:meth:`DualBranchPolicy.evaluate_agent_actions`).
+:class:`RecurrentDualBranchPolicy` (``"MlpGruPolicy"``, docs/model.md §9.7) puts a per-UAV GRU cell between
+the actor's trunk and its branches, as sb3-contrib's recurrent policies are their own classes; its state is the
+policy's ``state`` in SB3's ``predict(obs, state, episode_start)``, and the rollout stores it so the update can
+replay each sequence (:meth:`RecurrentDualBranchPolicy.evaluate_agent_actions`).
 
 Detection hold (docs/model.md §9, domain knowledge after eq. 26): a UAV whose own observation says
 it detected the source (``d̂/d_max < 1``) hovers and keeps its scan heading. It reads
@@ -53,10 +54,8 @@ from sb3_murppo.common.networks.policy_parts import (
 )
 
 
-def check_memory_size(recurrent_actor: bool, memory_size) -> int:
-    """The GRU width of a ``recurrent_actor`` policy, or a ``ValueError`` naming ``memory_size``."""
-    if not isinstance(recurrent_actor, bool):
-        raise ValueError(f"recurrent_actor={recurrent_actor!r} is invalid: True or False")
+def check_memory_size(memory_size) -> int:
+    """The GRU width of a recurrent actor, or a ``ValueError`` naming ``memory_size``."""
     if isinstance(memory_size, bool) or not isinstance(memory_size, int) or memory_size < 1:
         raise ValueError(f"memory_size={memory_size!r} is invalid: an integer >= 1 (the GRU state's width)")
     return memory_size
@@ -81,12 +80,11 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
     :param key_area_centres: the key-area centres in metres, ``[(x, y), ...]``, for ``relative_move``
         (MURPPO and IPPO fill them from their env's config; saved with the model).
     :param map_size: ``(map_width, map_height)`` in metres, for ``relative_move`` (filled likewise).
-    :param recurrent_actor: put a per-UAV GRU cell between the actor's trunk and its branches
-        (``docs/model.md`` §9.7); the policy then acts with ``predict(obs, state, episode_start)``.
-    :param memory_size: the GRU state's width (``recurrent_actor`` only).
     :param optimizer_class: optimizer; one instance with an actor and a critic param group.
     :param optimizer_kwargs: extra optimizer arguments (default for Adam: SB3's ``eps=1e-5``, fused).
     """
+
+    recurrent_actor: bool = False  # a class's fact: RecurrentDualBranchPolicy's actor has a GRU state
 
     def __init__(
         self,
@@ -102,8 +100,6 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         relative_move: bool = False,
         key_area_centres: list[tuple[float, float]] | None = None,
         map_size: tuple[float, float] | None = None,
-        recurrent_actor: bool = False,
-        memory_size: int = 64,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
@@ -114,6 +110,10 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"DualBranchPolicy needs a flat Box observation space, got {observation_space}")
         n_uavs = check_team_size(n_uavs)
+        if "recurrent_actor" in kwargs:
+            raise ValueError(f"policy_kwargs recurrent_actor={kwargs['recurrent_actor']!r} is invalid: the recurrent "
+                             "actor is its own policy, policy='MlpGruPolicy' (RecurrentDualBranchPolicy, with "
+                             "policy_kwargs memory_size)")
         unsupported = sorted(k for k, v in kwargs.items() if k in ("use_sde", "share_features_extractor") and v)
         if unsupported:
             raise ValueError(f"DualBranchPolicy does not support {unsupported}: the actions are discrete and "
@@ -123,8 +123,6 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         self.n_uavs = n_uavs
         self.detection_hold = detection_hold
         self._init_frames(relative_scan, relative_move, key_area_centres, map_size)
-        self.memory_size = check_memory_size(recurrent_actor, memory_size)
-        self.recurrent_actor = recurrent_actor
         net_arch = normalize_net_arch(net_arch)
         optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
         super().__init__(observation_space, action_space, lr_schedule, net_arch=net_arch,
@@ -137,10 +135,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         obs_dim = int(np.prod(self.observation_space.shape))
         pi_sizes, vf_sizes = self.net_arch["pi"], self.net_arch["vf"]
         self.actor_trunk = BatchedTrunk(m, obs_dim, pi_sizes, self.activation_fn)
-        latent_size = self.actor_trunk.out_features
-        if self.recurrent_actor:
-            self.actor_memory = BatchedGRUCell(m, latent_size, self.memory_size)
-            latent_size = self.memory_size
+        latent_size = self._build_actor_memory(self.actor_trunk.out_features)
         self.move_branch = BatchedLinear(m, latent_size, N_MOVES, gain=0.01)
         self.scan_branch = BatchedLinear(m, latent_size, N_SCANS, gain=0.01)
         self.critic_trunk = BatchedTrunk(m, obs_dim, vf_sizes, self.activation_fn)
@@ -149,10 +144,13 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         self._register_move_frame()
         self._finish_build(lr_schedule)
 
+    def _build_actor_memory(self, latent_size: int) -> int:
+        """The layers between the actor's trunk and its branches (none here) and the branches' input width."""
+        return latent_size
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return self._constructor_parameters_with(n_uavs=self.n_uavs, detection_hold=self.detection_hold,
-                                                 **self._frame_parameters(), recurrent_actor=self.recurrent_actor,
-                                                 memory_size=self.memory_size)
+                                                 **self._frame_parameters())
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:
@@ -167,61 +165,18 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         return x.transpose(0, 1).reshape(-1, *x.shape[2:])
 
     # ------------------------------------------------------ agent-major nets
-    def initial_memory(self, n_copies: int) -> th.Tensor:
-        """The GRU state at an episode's start, zeros (m, copies, memory_size) (``recurrent_actor`` only)."""
-        return th.zeros(self.n_uavs, n_copies, self.memory_size, device=self.device)
-
-    @staticmethod
-    def restart_memory(memory: th.Tensor, episode_starts: th.Tensor) -> th.Tensor:
-        """The GRU state (..., memory_size) zeroed where an episode starts (``episode_starts`` (...), bool):
-        every episode begins from h_0 = 0 (docs/model.md §9.7), in the rollout, the update and ``predict``."""
-        return memory * (~episode_starts.bool()).unsqueeze(-1).to(memory.dtype)
-
-    def _check_memory(self, memory: th.Tensor | None, rows: int) -> None:
-        if memory is None:
-            raise ValueError("a recurrent_actor policy needs its GRU state: act with predict(obs, state, "
-                             "episode_start) (state None at an episode's start), or pass memory")
-        if memory.shape != (self.n_uavs, rows, self.memory_size):
-            raise ValueError(f"the GRU state has shape {tuple(memory.shape)}, expected "
-                             f"{(self.n_uavs, rows, self.memory_size)} (n_uavs, copies, memory_size)")
-
     def actor_latent(self, observations: th.Tensor, memory: th.Tensor | None = None
                      ) -> tuple[th.Tensor, th.Tensor | None]:
-        """The features the branches read (m, B, k) and the new GRU state (None for a feedforward actor).
-
-        ``memory`` (m, B, memory_size) is the GRU state before this step (``recurrent_actor`` only)."""
-        latent = self.actor_trunk(observations)
-        if not self.recurrent_actor:
-            return latent, None
-        self._check_memory(memory, observations.shape[1])
-        memory = self.actor_memory(latent, memory)
-        return memory, memory
-
-    def sequence_latent(self, observations: th.Tensor, memory: th.Tensor, episode_starts: th.Tensor) -> th.Tensor:
-        """A recurrent actor's features over whole sequences (docs/model.md §9.7), for the update.
-
-        ``observations`` (m, C·L, n) are C sequences of L consecutive steps each, ``memory`` (m, C, memory_size)
-        the GRU state stored when each sequence's first step was taken, ``episode_starts`` (m, C·L) where an
-        episode began (the state is zeroed there, as the rollout did). The GRU is unrolled over the L steps
-        with gradients through the whole sequence (truncated backpropagation through time)."""
-        n_sequences = memory.shape[1]
-        self._check_memory(memory, n_sequences)
-        latent = self.actor_trunk(observations)
-        latent = latent.reshape(self.n_uavs, n_sequences, -1, latent.shape[-1])
-        starts = episode_starts.reshape(self.n_uavs, n_sequences, -1)
-        states = []
-        for step in range(latent.shape[2]):  # a recurrence: one GRU step after the other
-            memory = self.actor_memory(latent[:, :, step], self.restart_memory(memory, starts[:, :, step]))
-            states.append(memory)
-        return th.stack(states, dim=2).reshape(self.n_uavs, observations.shape[1], self.memory_size)
+        """The features the branches read (m, B, k), and the new GRU state: None, this actor has none."""
+        return self.actor_trunk(observations), None
 
     def branch_logits(self, observations: th.Tensor, latent: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Move and scan logits, each (m, B, 9), from the actor's features (in the absolute action frame)."""
         return self.absolute_logits(observations, self.move_branch(latent), self.scan_branch(latent))
 
     def agent_logits(self, observations: th.Tensor, memory: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
-        """Move and scan logits, each (m, B, 9), from agent-major observations (m, B, n) (and, for a
-        ``recurrent_actor``, the GRU state before this step)."""
+        """Move and scan logits, each (m, B, 9), from agent-major observations (m, B, n) (and, for a recurrent
+        actor, the GRU state before this step)."""
         observations = observations.float()
         latent, _ = self.actor_latent(observations, memory)
         return self.branch_logits(observations, latent)
@@ -245,25 +200,24 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         objects (the same law, without building and validating two distributions per
         minibatch), with the functions the rollout samples with, so the first epoch's
         ratio π/π_old is 1 (exactly for a feedforward actor, to float rounding for a recurrent one).
-        A ``recurrent_actor`` reads the batch as sequences: ``memory`` and ``episode_starts`` as in
-        :meth:`sequence_latent`.
+        A recurrent actor reads the batch as sequences: ``memory`` and ``episode_starts`` as in
+        :meth:`RecurrentDualBranchPolicy.sequence_latent`.
         """
         actions = actions.long()
         observations = observations.float()
         out = {"values": self.agent_values(observations)}
-        if self.recurrent_actor:
-            if memory is None or episode_starts is None:
-                raise ValueError("a recurrent_actor policy evaluates sequences: pass memory (m, C, memory_size) "
-                                 "and episode_starts (m, C·L)")
-            latent = self.sequence_latent(observations, memory, episode_starts)
-        else:
-            latent, _ = self.actor_latent(observations)
+        latent = self._update_latent(observations, memory, episode_starts)
         both_logits = self.branch_logits(observations, latent)
         for column, (branch, logits) in enumerate(zip(("move", "scan"), both_logits)):
             log_probs = normalized_log_probs(logits)
             out[f"log_prob_{branch}"] = log_probs.gather(-1, actions[..., column:column + 1]).squeeze(-1)
             out[f"entropy_{branch}"] = categorical_entropy(log_probs)
         return out
+
+    def _update_latent(self, observations: th.Tensor, memory: th.Tensor | None, episode_starts: th.Tensor | None
+                       ) -> th.Tensor:
+        """The actor's features for an update's minibatch (a feedforward actor: step by step)."""
+        return self.actor_latent(observations)[0]
 
     def agent_actions(self, observations: th.Tensor, deterministic: bool = False, memory: th.Tensor | None = None,
                       uniform: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor | None]:
@@ -295,23 +249,19 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         feedforward actor; ``state`` None is h_0 = 0). ``uniform`` (copies·m, 2) drives the draws instead
         of torch's generator. Call it under ``th.no_grad()``."""
         observations = self.to_agent_major(observations.float())
-        memory = None
-        if self.recurrent_actor:
-            memory = (self.initial_memory(observations.shape[1]) if state is None else self.to_agent_major(state))
+        memory = self._team_memory(observations.shape[1], state)
         if uniform is not None:
             uniform = self.to_agent_major(uniform).unsqueeze(-1)
         actions, _, _, memory = self.agent_actions(observations, deterministic=deterministic, memory=memory,
                                                    uniform=uniform)
         return self.to_slot_major(actions), None if memory is None else self.to_slot_major(memory)
 
-    # ---------------------------------------------------- SB3's interface
-    def _feedforward_only(self, what: str) -> None:
-        if self.recurrent_actor:
-            raise ValueError(f"{what} has no GRU state to read: a recurrent_actor policy acts with "
-                             "predict(obs, state, episode_start) and its agent-major methods take memory")
+    def _team_memory(self, n_copies: int, state: th.Tensor | None) -> th.Tensor | None:
+        """The GRU state ``team_actions`` starts from, agent-major: None, this actor has none."""
+        return None
 
+    # ---------------------------------------------------- SB3's interface
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        self._feedforward_only("forward")
         observations = self.to_agent_major(self.extract_features(obs, self.pi_features_extractor))
         actions, log_probs, _, _ = self.agent_actions(observations, deterministic=deterministic)
         log_prob = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1).sum(dim=-1)  # joint: move + scan
@@ -321,7 +271,6 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
 
     def get_distribution(self, obs: th.Tensor) -> MultiCategoricalDistribution:
         """Joint distribution with rows in agent-major order (m·copies); see :meth:`to_agent_major`."""
-        self._feedforward_only("get_distribution")
         return self.agent_distribution(self.to_agent_major(self.extract_features(obs, self.pi_features_extractor)))
 
     def predict_values(self, obs: th.Tensor) -> th.Tensor:
@@ -330,7 +279,6 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
 
     def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """SB3's signature on slot-ordered batches: values (N, 1), joint log-prob (N,), entropy (N,)."""
-        self._feedforward_only("evaluate_actions")
         out = self.evaluate_agent_actions(self.to_agent_major(self.extract_features(obs)),
                                           self.to_agent_major(actions))
         values = self.to_slot_major(out["values"]).unsqueeze(-1)
@@ -339,16 +287,118 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         return values, log_prob, entropy
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        self._feedforward_only("_predict")
         return self.team_actions(observation, deterministic=deterministic)[0]  # no values: predict needs none
+
+    # --------------------------------------------------------------- export
+    def uav_module(self, agent: int) -> nn.Module:
+        """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, n) → greedy actions (B, 2), the
+        detection hold applied; a recurrent actor's takes and returns its GRU state too
+        (:mod:`sb3_murppo.common.model_files.export`)."""
+        from sb3_murppo.common.model_files.export import uav_actor
+
+        return uav_actor(self, agent)
+
+
+class RecurrentDualBranchPolicy(DualBranchPolicy):
+    """:class:`DualBranchPolicy` with a per-UAV GRU cell between the actor's trunk and its branches
+    (``docs/model.md`` §9.7): ``"MlpGruPolicy"``. The critic stays feedforward. It acts with
+    ``predict(obs, state, episode_start)``, as sb3-contrib's ``RecurrentPPO``; MURPPO's rollout stores the
+    state each step started from, and the update replays whole sequences of ``sequence_length`` steps.
+
+    :param memory_size: the GRU state's width.
+
+    The other parameters are :class:`DualBranchPolicy`'s.
+    """
+
+    recurrent_actor = True
+
+    def __init__(self, *args: Any, memory_size: int = 64, **kwargs: Any):
+        self.memory_size = check_memory_size(memory_size)
+        super().__init__(*args, **kwargs)
+
+    def _build_actor_memory(self, latent_size: int) -> int:
+        self.actor_memory = BatchedGRUCell(self.n_uavs, latent_size, self.memory_size)
+        return self.memory_size
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "memory_size": self.memory_size}
+
+    def initial_memory(self, n_copies: int) -> th.Tensor:
+        """The GRU state at an episode's start, zeros (m, copies, memory_size)."""
+        return th.zeros(self.n_uavs, n_copies, self.memory_size, device=self.device)
+
+    @staticmethod
+    def restart_memory(memory: th.Tensor, episode_starts: th.Tensor) -> th.Tensor:
+        """The GRU state (..., memory_size) zeroed where an episode starts (``episode_starts`` (...), bool):
+        every episode begins from h_0 = 0 (docs/model.md §9.7), in the rollout, the update and ``predict``."""
+        return memory * (~episode_starts.bool()).unsqueeze(-1).to(memory.dtype)
+
+    def _check_memory(self, memory: th.Tensor | None, rows: int) -> None:
+        if memory is None:
+            raise ValueError("a recurrent policy needs its GRU state: act with predict(obs, state, "
+                             "episode_start) (state None at an episode's start), or pass memory")
+        if memory.shape != (self.n_uavs, rows, self.memory_size):
+            raise ValueError(f"the GRU state has shape {tuple(memory.shape)}, expected "
+                             f"{(self.n_uavs, rows, self.memory_size)} (n_uavs, copies, memory_size)")
+
+    def actor_latent(self, observations: th.Tensor, memory: th.Tensor | None = None
+                     ) -> tuple[th.Tensor, th.Tensor | None]:
+        """The features the branches read (m, B, memory_size) and the new GRU state, from ``memory``
+        (m, B, memory_size), the GRU state before this step."""
+        latent = self.actor_trunk(observations)
+        self._check_memory(memory, observations.shape[1])
+        memory = self.actor_memory(latent, memory)
+        return memory, memory
+
+    def sequence_latent(self, observations: th.Tensor, memory: th.Tensor, episode_starts: th.Tensor) -> th.Tensor:
+        """A recurrent actor's features over whole sequences (docs/model.md §9.7), for the update.
+
+        ``observations`` (m, C·L, n) are C sequences of L consecutive steps each, ``memory`` (m, C, memory_size)
+        the GRU state stored when each sequence's first step was taken, ``episode_starts`` (m, C·L) where an
+        episode began (the state is zeroed there, as the rollout did). The GRU is unrolled over the L steps
+        with gradients through the whole sequence (truncated backpropagation through time)."""
+        n_sequences = memory.shape[1]
+        self._check_memory(memory, n_sequences)
+        latent = self.actor_trunk(observations)
+        latent = latent.reshape(self.n_uavs, n_sequences, -1, latent.shape[-1])
+        starts = episode_starts.reshape(self.n_uavs, n_sequences, -1)
+        states = []
+        for step in range(latent.shape[2]):  # a recurrence: one GRU step after the other
+            memory = self.actor_memory(latent[:, :, step], self.restart_memory(memory, starts[:, :, step]))
+            states.append(memory)
+        return th.stack(states, dim=2).reshape(self.n_uavs, observations.shape[1], self.memory_size)
+
+    def _update_latent(self, observations: th.Tensor, memory: th.Tensor | None, episode_starts: th.Tensor | None
+                       ) -> th.Tensor:
+        if memory is None or episode_starts is None:
+            raise ValueError("a recurrent policy evaluates sequences: pass memory (m, C, memory_size) and "
+                             "episode_starts (m, C·L)")
+        return self.sequence_latent(observations, memory, episode_starts)
+
+    def _team_memory(self, n_copies: int, state: th.Tensor | None) -> th.Tensor:
+        return self.initial_memory(n_copies) if state is None else self.to_agent_major(state)
+
+    def _stateless(self, what: str):
+        raise ValueError(f"{what} has no GRU state to read: a recurrent policy acts with predict(obs, state, "
+                         "episode_start) and its agent-major methods take memory")
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False):
+        self._stateless("forward")
+
+    def get_distribution(self, obs: th.Tensor):
+        self._stateless("get_distribution")
+
+    def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor):
+        self._stateless("evaluate_actions")
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False):
+        self._stateless("_predict")
 
     def predict(self, observation, state: np.ndarray | None = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """SB3's ``predict``; a ``recurrent_actor`` policy reads and returns its GRU state (slot order,
-        (copies·m, memory_size)) as ``state``, as sb3-contrib's ``RecurrentPPO`` does: ``state=None`` or
-        ``episode_start`` True for a slot start that slot's episode afresh."""
-        if not self.recurrent_actor:
-            return super().predict(observation, state, episode_start, deterministic)
+        """SB3's ``predict``, reading and returning the GRU state (slot order, (copies·m, memory_size)) as
+        ``state``, as sb3-contrib's ``RecurrentPPO`` does: ``state=None`` or ``episode_start`` True for a slot
+        start that slot's episode afresh."""
         check_finite_observation(observation)
         self.set_training_mode(False)
         obs_tensor, vectorized_env = self.obs_to_tensor(observation)
@@ -369,14 +419,6 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
             actions = actions.squeeze(axis=0)
         return actions, state
 
-    # --------------------------------------------------------------- export
-    def uav_module(self, agent: int) -> nn.Module:
-        """A plain ``nn.Module`` with UAV ``agent``'s actor weights: obs (B, n) → greedy actions (B, 2), the
-        detection hold applied; a recurrent actor's takes and returns its GRU state too
-        (:mod:`sb3_murppo.common.model_files.export`)."""
-        from sb3_murppo.common.model_files.export import uav_actor
-
-        return uav_actor(self, agent)
-
 
 MlpPolicy = DualBranchPolicy
+MlpGruPolicy = RecurrentDualBranchPolicy

@@ -134,6 +134,19 @@ class ModelFile:
         return objects
 
 
+_METHOD = re.compile(r"^<function (\w+)\.\w+ at ")
+
+
+def _saved_class_name(value: dict[str, Any]) -> str | None:
+    """A saved class's name: SB3 writes its own attributes beside the payload, its methods as
+    ``<function Name.method at 0x...>``."""
+    for attribute in value.values():
+        match = _METHOD.match(attribute) if isinstance(attribute, str) else None
+        if match:
+            return match.group(1)
+    return None
+
+
 def _current_module(value: dict[str, Any]) -> str | None:
     module = value.get("__module__")
     return FORMER_MODULES.get(module, module)
@@ -244,10 +257,12 @@ def _rebuild(key: str, value: dict[str, Any], algorithm: type) -> Any:
             raise ValueError("its policy_kwargs name a class this reader does not rebuild")
         return kwargs
     if key == "policy_class":
-        expected = algorithm.policy_aliases["MlpPolicy"]
-        if _current_module(value) != expected.__module__:
-            raise ValueError(f"a policy class of {value.get('__module__')}, not {expected.__module__}")
-        return expected
+        module, name = _current_module(value), _saved_class_name(value)
+        for candidate in dict.fromkeys(algorithm.policy_aliases.values()):
+            if candidate.__module__ == module and candidate.__name__ == name:
+                return candidate
+        raise ValueError(f"a policy class {name} of {value.get('__module__')}, not one of "
+                         f"{sorted({c.__name__ for c in algorithm.policy_aliases.values()})}")
     if key == "rollout_buffer_class":
         from sb3_murppo.common.learning.buffers import DualBranchRolloutBuffer
 
@@ -392,6 +407,8 @@ class ModelFilesMixin:
         custom_objects = dict(kwargs.pop("custom_objects", None) or {})
         rebuilt = model_file.class_objects(cls) if trust else model_file.safe_objects(cls)
         custom_objects = {**rebuilt, **custom_objects}
+        if "recurrent_actor" in (model_file.raw.get("policy_kwargs") or {}):
+            custom_objects = _recurrent_policy_class(custom_objects, model_file, cls)
         if "n_uavs" not in model_file.raw:  # saved before the team size had one name: n_agents, also in policy_kwargs
             policy_kwargs = custom_objects.get("policy_kwargs") or _policy_kwargs_of(model_file)
             policy_kwargs = {("n_uavs" if k == "n_agents" else k): v for k, v in policy_kwargs.items()}
@@ -407,6 +424,20 @@ class ModelFilesMixin:
                 raise UnsafeModelFile(f"{path}: its weights hold more than tensors (a pickled object, which "
                                       f"torch.load(weights_only=True) refuses)") from None
             raise
+
+
+def _recurrent_policy_class(custom_objects: dict[str, Any], model_file: ModelFile, cls: type) -> dict[str, Any]:
+    """Files of sb3-murppo <= 0.1.0 chose the recurrent actor with ``policy_kwargs`` ``recurrent_actor=True``;
+    it is now its own policy class, the algorithm's ``"MlpGruPolicy"``, which takes no such argument."""
+    policy_kwargs = dict(custom_objects.get("policy_kwargs") or _policy_kwargs_of(model_file))
+    recurrent = policy_kwargs.pop("recurrent_actor")
+    if recurrent:
+        if "MlpGruPolicy" not in cls.policy_aliases:
+            raise ValueError(f"{model_file.path} holds a recurrent actor, which {cls.__name__} has no policy for")
+        custom_objects = {**custom_objects, "policy_class": cls.policy_aliases["MlpGruPolicy"]}
+    else:
+        policy_kwargs.pop("memory_size", None)
+    return {**custom_objects, "policy_kwargs": policy_kwargs}
 
 
 def _policy_kwargs_of(model_file: ModelFile) -> dict[str, Any]:
