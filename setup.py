@@ -2,7 +2,8 @@
 
 from setuptools import find_packages, setup
 
-CONFIG_PACKAGES = {"sb3_murppo.hyperparams": "hyperparams", "sb3_murppo.hyperparams.learned": "hyperparams/learned"}
+CONFIG_PACKAGES = {"sb3_murppo.hyperparams": "hyperparams", "sb3_murppo.hyperparams.learned": "hyperparams/learned",
+                   "sb3_murppo.hyperparams.archive": "hyperparams/archive"}
 
 setup(
     packages=[*find_packages(include=["sb3_murppo", "sb3_murppo.*", "envs", "envs.*"]), *CONFIG_PACKAGES],

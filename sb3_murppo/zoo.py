@@ -95,7 +95,8 @@ def algorithm_hyperparams(algo_or_path: str | Path, learned: bool = False) -> di
 
 
 def hyperparams_path(algo: str, learned: bool = False) -> Path:
-    """The shipped ``hyperparams/<algo>.yml`` (the paper's setting) or ``hyperparams/learned/<algo>.yml``.
+    """The shipped ``hyperparams/<algo>.yml`` (the paper's setting) or ``hyperparams/learned/<algo>.yml``; a
+    name with a folder, ``archive/<algo>-<name>``, is ``hyperparams/archive/<algo>-<name>.yml`` either way.
 
     Installed, they are package data (``sb3_murppo.hyperparams``); run from a source checkout
     (``python train.py`` puts the checkout first on ``sys.path``), the top-level ``hyperparams/`` folder.
@@ -104,7 +105,10 @@ def hyperparams_path(algo: str, learned: bool = False) -> Path:
         folder = Path(str(resources.files("sb3_murppo.hyperparams")))
     except ModuleNotFoundError:
         folder = Path(__file__).resolve().parent.parent / "hyperparams"
-    path = folder / "learned" / f"{algo}.yml" if learned else folder / f"{algo}.yml"
+    if "/" in algo:
+        path = folder / f"{algo}.yml"
+    else:
+        path = folder / "learned" / f"{algo}.yml" if learned else folder / f"{algo}.yml"
     if not path.is_file():
         kind = "learned configuration" if learned else "hyperparameter file"
         raise FileNotFoundError(f"no {kind} for --algo {algo} ({path})")

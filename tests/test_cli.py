@@ -47,7 +47,7 @@ def test_regression_murppo_learns_on_easy(tmp_path):
     regression runs"); asserted margin 0.3.
     """
     common = ("--algo", "murppo", "--scenario", "easy", "-n", "60000", "--seed", "0", "--eval-freq", "-1",
-              "--verbose", "0", "-conf", str(ROOT / "hyperparams" / "learned" / "murppo-scratch.yml"),
+              "--verbose", "0", "-conf", str(ROOT / "hyperparams" / "archive" / "murppo-scratch.yml"),
               "-params", "n_envs:4", "batch_size:100")
     run_ok("train.py", *common, "-f", str(tmp_path / "trained"))
     run_ok("train.py", *common, "learning_rate:0.0", "critic_learning_rate:0.0", "-f", str(tmp_path / "frozen"))

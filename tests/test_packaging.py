@@ -29,6 +29,7 @@ def test_wheel_ships_configs_and_trains_outside_the_source_tree(tmp_path):
     for algo in ("murppo", "ippo", "mappo", "maa2c"):
         assert f"sb3_murppo/hyperparams/{algo}.yml" in names
     assert "sb3_murppo/hyperparams/learned/murppo.yml" in names
+    assert "sb3_murppo/hyperparams/archive/murppo-executed.yml" in names
     # A fresh virtual environment: the wheel installed into it, the heavy dependencies (torch, SB3, ...)
     # borrowed from this interpreter's site-packages through a .pth line (a .pth file inside a path
     # added that way is not run, so this environment's editable install of the source tree stays out).
@@ -59,7 +60,7 @@ def test_wheel_ships_configs_and_trains_outside_the_source_tree(tmp_path):
     assert "critic_learning_rate" in config  # the shipped hyperparams/murppo.yml was read
 
 
-CONFIGS = sorted([*ROOT.glob("hyperparams/*.yml"), *ROOT.glob("hyperparams/learned/*.yml")])
+CONFIGS = sorted(path for folder in ("", "learned/", "archive/") for path in ROOT.glob(f"hyperparams/{folder}*.yml"))
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[str(p.relative_to(ROOT / "hyperparams")) for p in CONFIGS])
@@ -84,3 +85,17 @@ def test_every_shipped_config_builds_its_algorithm(path):
     model = ALGOS[algo](env=envs.make_vec_env(n_envs=1, seed=0, **{**env_kwargs, "max_steps": 20}), seed=0,
                         **params)
     assert model.n_uavs == config.n_uavs
+
+
+def test_the_archive_holds_the_superseded_runs_and_learned_only_the_current_ones():
+    from sb3_murppo.scripts.compare import learned_runs
+    from sb3_murppo.zoo import algorithm_hyperparams
+
+    assert set(learned_runs()) == {"murppo-learned", "ippo-learned", "mappo-learned", "maa2c-learned"}
+    archived = learned_runs(archived=True)
+    assert archived == {name: ("murppo", f"archive/{name}")
+                        for name in ("murppo-executed", "murppo-scratch", "murppo-warm")}
+    # murppo-executed is the paper's setting with the actor loss before docs/model.md §9.4, nothing else
+    executed = algorithm_hyperparams(archived["murppo-executed"][1])
+    assert executed.pop("actor_samples") == "executed"
+    assert executed == algorithm_hyperparams("murppo")

@@ -1,7 +1,7 @@
 """The paper's comparison (Figure 7): MURPPO vs IPPO, MAPPO, MAA2C, over seeds, with error bars.
 
     sb3-murppo compare [--scenario paper] [--seeds 5] [--episodes 1000] [--workers N]
-                                 [--out logs/results/paper] [--ablation] [--legacy] [--learned] [--runs NAME ...]
+                                 [--out logs/results/paper] [--ablation] [--learned] [--archived] [--runs NAME ...]
                                  [--engine local|ray [--address ADDRESS] [--num-gpus G]] [--n-uavs M]
                                  [--params KEY:VALUE ...]
 
@@ -30,10 +30,11 @@ Written to ``--out``:
   ``figure5_snapshot.png`` (made by ``sb3-murppo plot``, which can remake them from the CSVs).
 
 ``--ablation`` adds MURPPO with each of its ingredients switched off (separate clip terms,
-ε-greedy, detection hold, separate learning rates). ``--legacy`` adds ``murppo-executed``, MURPPO
-as it was before ``docs/model.md`` §9.4 (the actor also learns from the hold's and ε's actions).
-``--learned`` adds the learned configurations of ``hyperparams/learned/`` (each with its own
-training budget, its YAML's ``n_timesteps``). ``--runs`` picks runs by name. ``--params`` overrides
+ε-greedy, detection hold, separate learning rates). ``--learned`` adds the learned configurations of
+``hyperparams/learned/`` (each with its own training budget, its YAML's ``n_timesteps``), ``--archived``
+the superseded ones of ``hyperparams/archive/`` that the docs report (``murppo-executed``: MURPPO as
+before ``docs/model.md`` §9.4, the actor also learning from the hold's and ε's actions; ``murppo-scratch``
+and ``murppo-warm``: earlier learned MURPPO configurations). ``--runs`` picks runs by name. ``--params`` overrides
 constructor arguments of every run (rl-zoo3's ``key:value`` form) and renames the runs ``<run>+key=value``.
 
 Every rate is the fraction of steps localized. The training rate is measured with the run's own
@@ -62,22 +63,26 @@ ABLATIONS = {
     "murppo-no_hold": ("murppo", {"detection_hold": False}),
     "murppo-no_separate_lr": ("murppo", {"critic_learning_rate": None}),
 }
-LEGACY = {"murppo-executed": ("murppo", {"actor_samples": "executed"})}
 LAST_EPISODES = 300
 
 
-def learned_runs() -> dict[str, tuple[str, str]]:
-    """Run name → (algorithm, file stem) of every learned configuration ``hyperparams/learned/<algo>[-<name>].yml``:
-    ``<algo>.yml`` runs as ``<algo>-learned``, ``<algo>-<name>.yml`` as ``<algo>-<name>``."""
+def learned_runs(archived: bool = False) -> dict[str, tuple[str, str]]:
+    """Run name → (algorithm, configuration key) of every learned configuration
+    ``hyperparams/learned/<algo>[-<name>].yml`` (``<algo>.yml`` runs as ``<algo>-learned``, ``<algo>-<name>.yml``
+    as ``<algo>-<name>``), or with ``archived`` of every ``hyperparams/archive/<algo>-<name>.yml`` (as
+    ``<algo>-<name>``; its key ``archive/<algo>-<name>``)."""
     from sb3_murppo import ALGOS as CLASSES
     from sb3_murppo.zoo import hyperparams_path
 
     folder = hyperparams_path("murppo", learned=True).parent
+    if archived:
+        folder = folder.parent / "archive"
     runs = {}
     for path in sorted(folder.glob("*.yml")):
         algo = path.stem.split("-")[0]
         if algo in CLASSES:
-            runs[f"{algo}-learned" if path.stem == algo else path.stem] = (algo, path.stem)
+            key = f"archive/{path.stem}" if archived else path.stem
+            runs[f"{algo}-learned" if path.stem == algo else path.stem] = (algo, key)
     return runs
 
 
@@ -358,12 +363,13 @@ def main(argv: list[str] | None = None) -> int:
     add_engine_arguments(parser)
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
     parser.add_argument("--ablation", action="store_true", help="also MURPPO with each ingredient off")
-    parser.add_argument("--legacy", action="store_true", help="also MURPPO as before docs/model.md §9.4")
     parser.add_argument("--learned", action="store_true", help="also the learned configurations")
+    parser.add_argument("--archived", action="store_true",
+                        help="also the superseded configurations of hyperparams/archive/ that the docs report")
     parser.add_argument("--runs", nargs="+", default=None, metavar="RUN",
                         help="only these runs, by name: the --algos names, with --ablation "
-                             f"{', '.join(ABLATIONS)}, with --legacy {', '.join(LEGACY)}, with --learned "
-                             f"{', '.join(learned_runs())}")
+                             f"{', '.join(ABLATIONS)}, with --learned {', '.join(learned_runs())}, with --archived "
+                             f"{', '.join(learned_runs(archived=True))}")
     parser.add_argument("-params", "--params", nargs="+", action=CheckedStoreDict, default=None,
                         help="constructor overrides for every run, rl-zoo3's key:value form (e.g. "
                              "exploration_final_eps:0.02); each run's name gets +key=value")
@@ -383,10 +389,10 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]
-    if args.legacy:
-        jobs += [(name, algo, overrides, None) for name, (algo, overrides) in LEGACY.items()]
     if args.learned:
         jobs += [(name, algo, {}, key) for name, (algo, key) in learned_runs().items()]
+    if args.archived:
+        jobs += [(name, algo, {}, key) for name, (algo, key) in learned_runs(archived=True).items()]
     if args.runs is not None:
         unknown = sorted(set(args.runs) - {name for name, *_ in jobs})
         if unknown:

@@ -1,8 +1,8 @@
-# MURPPO with a warm start (README "Configurations", docs/model.md §9.4-9.6; the learned
-# configuration before hyperparams/learned/murppo.yml, kept because docs/results.md reports it: reinforcement
-# learning after the clone keeps but does not improve it). Measured with
-#   sb3-murppo compare --scenario <preset> --seeds 5 --learned
-# Train it: python train.py --algo murppo -conf hyperparams/learned/murppo-warm.yml --seed 0
+# Archived: MURPPO with a warm start (docs/model.md §9.4-9.6), the learned configuration before
+# hyperparams/learned/murppo.yml, kept because docs/results.md reports it (reinforcement learning after
+# the clone keeps but does not improve it). Measured with
+#   sb3-murppo compare --scenario <preset> --seeds 5 --archived --runs murppo-warm
+# Train it: python train.py --algo murppo -conf hyperparams/archive/murppo-warm.yml --seed 0
 # Warm start: every UAV's actor cloned from the sweep policy and its critic fitted to the sweep's
 # returns; then PPO with a small actor step, no entropy bonus and no epsilon-greedy (the actor learns
 # only from its own draws, docs/model.md §9.4). The scan branch scores turns (relative_scan).

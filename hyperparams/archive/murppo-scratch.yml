@@ -1,6 +1,8 @@
-# MURPPO learned from scratch (no warm start): README "Configurations", docs/model.md §7.2,
-# §9.3-9.5. Measured with sb3-murppo compare --scenario <preset> --seeds 5 --learned.
-# Train it: python train.py --algo murppo -conf hyperparams/learned/murppo-scratch.yml --seed 0
+# Archived: the first learned MURPPO, from scratch (no warm start; docs/model.md §7.2, §9.3-9.5),
+# superseded by hyperparams/learned/murppo.yml and kept because docs/results.md and docs/learning.md
+# report it (and tests/test_cli.py trains it). Measured with
+#   sb3-murppo compare --scenario <preset> --seeds 5 --archived --runs murppo-scratch
+# Train it: python train.py --algo murppo -conf hyperparams/archive/murppo-scratch.yml --seed 0
 default: &murppo_scratch
   policy: MlpPolicy
   n_envs: 16                          # 1600 samples per UAV per update: less noisy advantages
