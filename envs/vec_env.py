@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 import supersuit as ss
 from pettingzoo.utils import BaseParallelWrapper
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
@@ -433,6 +433,62 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+class _StackBatchedVecEnv(BatchedVecEnv):
+    """The batched world of a seed stack: world copy ``c·S + s`` is copy ``c`` of seed ``seeds[s]``'s run."""
+
+    def __init__(self, seeds: list[int], n_envs: int, **env_kwargs: Any):
+        self.run_seeds = seeds
+        self.run_copies = n_envs
+        super().__init__(n_envs=len(seeds) * n_envs, **env_kwargs)
+
+    def copy_seeds(self, seed: int | None) -> list[int]:
+        """The stack's own seeds, whatever ``seed`` says: copy c of every run seeded as in its lone run."""
+        per_run = [copy_seeds(run_seed, self.run_copies) for run_seed in self.run_seeds]
+        return [per_run[run][copy] for copy in range(self.run_copies) for run in range(len(self.run_seeds))]
+
+
+class StackedSeedsVecEnv(VecEnvWrapper):
+    """S runs of ``n_envs`` copies each, in one batched world, seen as one team of S·m UAVs per stacked copy.
+
+    Stacked copy ``c`` holds copy ``c`` of every run: world copy ``c·S + s`` is seeded as copy ``c`` of
+    ``make_vec_env(n_envs, seed=seeds[s])``, so its episodes are that lone run's. Its slots keep the world's
+    order, which is the layout ``slot = copy * n_uavs + agent`` with ``n_uavs = S·m`` and agent ``s·m + a``
+    for UAV ``a`` of run ``s``: a per-UAV policy of S·m networks trains the S runs side by side
+    (:mod:`sb3_murppo.common.learning.stacked_seeds`). Every episode lasts T steps, so the runs stay in
+    step. ``seed()`` keeps the stack's seeds.
+
+    :param seeds: the runs' seeds, distinct integers.
+    :param n_envs: copies per run.
+    :param monitor: SB3's ``VecMonitor`` inside (episode return/length in infos).
+    :param env_kwargs: as for :func:`make_vec_env`.
+    """
+
+    def __init__(self, seeds: list[int], n_envs: int = 1, monitor: bool = True, **env_kwargs: Any):
+        seeds = list(seeds)
+        if not seeds or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) for s in seeds):
+            raise ValueError(f"seeds={seeds!r} is invalid: one or more integers")
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"seeds={seeds!r} is invalid: the seeds must be distinct (each is one run)")
+        world = _StackBatchedVecEnv([int(s) for s in seeds], n_envs, **env_kwargs)
+        super().__init__(VecMonitor(world) if monitor else world)
+        self.seeds = [int(s) for s in seeds]
+        self.stack_size = len(seeds)
+        self.team_size = world.n_uavs
+        self.config = world.config
+        self.n_uavs = self.stack_size * self.team_size
+        self.n_copies = n_envs
+        self.agent_index = np.tile(np.arange(self.n_uavs), n_envs)
+        self.copy_index = np.repeat(np.arange(n_envs), self.n_uavs)
+        self.run_index = self.agent_index // self.team_size
+        """Which run (index into ``seeds``) each slot belongs to."""
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        return self.venv.step_wait()
 
 
 def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, monitor: bool = True,

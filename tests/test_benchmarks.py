@@ -76,17 +76,28 @@ def test_bench_train_end_to_end():
     assert result.stdout.count("(a) MURPPO") == 2
 
 
-def test_bench_env_runs():
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_env.py"), "--steps", "600",
-                             "--copies", "16", "--learn-episodes", "4"],
-                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+def benchmark(name: str, *arguments: str) -> subprocess.CompletedProcess:
+    """``python benchmarks/<name>.py ARGUMENTS``, which must succeed."""
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), *arguments],
+                            capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+def test_bench_env_runs():
+    result = benchmark("bench_env", "--steps", "600", "--copies", "16", "--learn-episodes", "4")
     assert "ParallelEnv (1 copy)" in result.stdout
     for backend in ("batched", "supersuit"):
         assert f"make_vec_env(16, backend={backend})" in result.stdout
     hashes = {line.rsplit(" ", 1)[1] for line in result.stdout.splitlines() if line.startswith("learned MURPPO")}
     assert len(hashes) == 1  # both backends trained the same parameters
     assert "wall time batched / supersuit:" in result.stdout
+
+
+def test_bench_stacked_runs_in_two_processes():
+    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "16", "--processes", "2")
+    assert "3 seeds stacked (2 + 1 in 2 processes)" in result.stdout
+    assert result.stdout.strip().splitlines()[-1] == "stacked seed 0 equals its lone run bit for bit: True"
 
 
 def test_bench_engines_end_to_end():

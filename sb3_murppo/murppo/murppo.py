@@ -112,6 +112,7 @@ class MURPPO(MultiAgentMixin, PPO):
         "DualBranchPolicy": DualBranchPolicy, "RecurrentDualBranchPolicy": RecurrentDualBranchPolicy}
     rollout_buffer: DualBranchRolloutBuffer
     policy: DualBranchPolicy
+    stackable_seeds: ClassVar[bool] = True  # independent networks per UAV (common/learning/stacked_seeds.py)
 
     def __init__(
         self,
@@ -268,19 +269,29 @@ class MURPPO(MultiAgentMixin, PPO):
         obs = policy.to_agent_major(observations).float()
         if policy.recurrent_actor and memory is None:
             memory = self._memory_before_step()
-        actions, log_probs, held, memory = policy.agent_actions(obs, memory=memory)  # log_probs (m, copies, 2, 9)
+        draws = self._uniforms((*obs.shape[:2], 2, 1))  # one per branch: the policy's inverse-CDF draws
+        actions, log_probs, held, memory = policy.agent_actions(obs, memory=memory, uniform=draws)
         if policy.recurrent_actor:
             self._rollout_memory = memory
         chosen = ~held
         if self.epsilon_greedy and self.exploration_rate > 0:
-            explore = th.rand(actions.shape[:-1], device=actions.device) < self.exploration_rate
+            explore = self._uniforms(actions.shape[:-1]) < self.exploration_rate
             if not self.epsilon_breaks_hold:
                 explore &= ~held
-            uniform = th.randint(0, N_MOVES, actions.shape, device=actions.device)  # N_MOVES == N_SCANS == 9
+            uniform = self._random_integers(N_MOVES, actions.shape)  # N_MOVES == N_SCANS == 9
             actions = th.where(explore.unsqueeze(-1), uniform, actions)
             chosen &= ~explore
         executed_log_probs = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
         return actions, policy.agent_values(obs), executed_log_probs, chosen
+
+    def _uniforms(self, shape: tuple[int, ...]) -> th.Tensor:
+        """U[0, 1) draws of an agent-major ``shape`` (m, copies, ...) for the rollout, from torch's generator
+        (stacked seeds draw each seed's rows from its own, :mod:`sb3_murppo.common.learning.stacked_seeds`)."""
+        return th.rand(shape, device=self.device)
+
+    def _random_integers(self, high: int, shape: tuple[int, ...]) -> th.Tensor:
+        """Integers in 0..high-1 of an agent-major ``shape``, from torch's generator (as :meth:`_uniforms`)."""
+        return th.randint(0, high, shape, device=self.device)
 
     def _memory_before_step(self) -> th.Tensor:
         """A recurrent actor's GRU state for this rollout step (m, copies, memory_size): the last step's,

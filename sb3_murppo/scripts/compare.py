@@ -15,6 +15,11 @@ numbers for the same seeds. A task that fails is retried once, then reported by 
 runs go on, their results are written, and the exit status is 1. Every finished run is kept in
 ``--out`` (``runs/<run>_seed<s>.json`` and ``models/<run>_seed<s>.zip``): rerunning the same
 command trains only the runs that are missing (a run there with other settings is an error).
+``--stack-seeds`` trains the seeds of every MURPPO and IPPO run (feedforward, no warm start) stacked, in
+one task per worker at most (consecutive seeds): ``sb3_murppo.common.learning.stacked_seeds``, S·m per-UAV
+networks on S groups of copies, each seed equal to its lone run bit for bit, so the records and results
+are those of the seed-by-seed runs. MAPPO and MAA2C, whose actor the team shares, and the other runs
+train seed by seed.
 Written to ``--out``:
 
 * ``curves.csv``: per training episode of every run: localization rate, team and per-UAV reward;
@@ -117,16 +122,10 @@ def exploration_label(algo: str, params: dict) -> str:
     return f"1.0→{floor:g}" + ("" if params.get("epsilon_breaks_hold", True) else ", holds kept")
 
 
-def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
-              learned_key: str | None, out: str, n_uavs: int | None = None, num_threads: int = 1) -> dict:
-    """Train one (run, seed), save the final model under ``out/models/``; return its curves."""
-    import torch as th
-    from stable_baselines3.common.logger import Logger
-
+def _run_setting(algo: str, overrides: dict, scenario: str, episodes: int | None, learned_key: str | None,
+                 n_uavs: int | None) -> tuple[dict, dict, int, int, int]:
+    """A run's constructor arguments, env options, copies, training episodes and timesteps per episode."""
     import envs
-    from sb3_murppo import ALGOS as CLASSES
-
-    th.set_num_threads(num_threads)
     from sb3_murppo.zoo import algorithm_hyperparams
 
     params = algorithm_hyperparams(learned_key or algo, learned=learned_key is not None)
@@ -140,7 +139,39 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
     per_episode = config.max_steps * config.n_uavs
     if episodes is None:
         episodes = int(n_timesteps // per_episode)
-    exploration = exploration_label(algo, params)
+    return params, env_kwargs, n_envs, episodes, per_episode
+
+
+def _run_result(model, run: str, algo: str, seed: int, params: dict, env_kwargs: dict, episodes: int,
+                rows: list[dict], uav_keys: list[int], train_seconds: float, out: str) -> dict:
+    """Save a trained run's model under ``out/models/`` and return its record: curves, per-update KL of its
+    UAVs (``uav_keys``: their indices in the logged rows) and settings."""
+    history = model.team_stats.history[:episodes]
+    kl = [{"update": i, "timesteps": row["timesteps"],
+           **{f"approx_kl_uav_{a}": row.get(f"train/approx_kl/uav_{key}", math.nan) for a, key in enumerate(uav_keys)}}
+          for i, row in enumerate(r for r in rows if "train/approx_kl" in r)]
+    models = Path(out) / "models"
+    models.mkdir(parents=True, exist_ok=True)
+    path = models / f"{run}_seed{seed}.zip"
+    model.save(path)
+    return {"run": run, "algo": algo, "seed": seed, "history": history, "kl": kl, "n_uavs": model.n_uavs,
+            "train_seconds": train_seconds, "model": str(path), "episodes": episodes,
+            "exploration": exploration_label(algo, params), "env_kwargs": env_kwargs,
+            "warm_start": getattr(model, "warm_start_metrics", None)}
+
+
+def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, episodes: int | None,
+              learned_key: str | None, out: str, n_uavs: int | None = None, num_threads: int = 1) -> dict:
+    """Train one (run, seed), save the final model under ``out/models/``; return its curves."""
+    import torch as th
+    from stable_baselines3.common.logger import Logger
+
+    import envs
+    from sb3_murppo import ALGOS as CLASSES
+
+    th.set_num_threads(num_threads)
+    params, env_kwargs, n_envs, episodes, per_episode = _run_setting(algo, overrides, scenario, episodes,
+                                                                     learned_key, n_uavs)
     venv = envs.make_vec_env(n_envs=n_envs, seed=seed, **env_kwargs)
     model = CLASSES[algo](env=venv, seed=seed, verbose=0, **params)
     writer = _memory_writer()
@@ -150,18 +181,57 @@ def train_one(run: str, algo: str, overrides: dict, seed: int, scenario: str, ep
     train_seconds = time.perf_counter() - start
     model.logger.dump(model.num_timesteps)  # the last update's records (SB3 dumps them at the next rollout)
     venv.close()
-    history = model.team_stats.history[:episodes]
-    kl = [{"update": i, "timesteps": row["timesteps"],
-           **{f"approx_kl_uav_{a}": row.get(f"train/approx_kl/uav_{a}", math.nan) for a in range(config.n_uavs)}}
-          for i, row in enumerate(r for r in writer.rows if "train/approx_kl" in r)]
-    models = Path(out) / "models"
-    models.mkdir(parents=True, exist_ok=True)
-    path = models / f"{run}_seed{seed}.zip"
-    model.save(path)
-    return {"run": run, "algo": algo, "seed": seed, "history": history, "kl": kl, "n_uavs": config.n_uavs,
-            "train_seconds": train_seconds, "model": str(path), "episodes": episodes, "exploration": exploration,
-            "env_kwargs": env_kwargs, "warm_start": model.warm_start_metrics if hasattr(model, "warm_start_metrics")
-            else None}
+    return _run_result(model, run, algo, seed, params, env_kwargs, episodes, writer.rows, list(range(model.n_uavs)),
+                       train_seconds, out)
+
+
+def can_stack(algo: str, overrides: dict, learned_key: str | None) -> bool:
+    """Whether ``--stack-seeds`` trains this run's seeds in one process (MURPPO and IPPO, feedforward, no warm
+    start: ``sb3_murppo.common.learning.stacked_seeds``); the others train seed by seed."""
+    from sb3_murppo import ALGOS as CLASSES
+    from sb3_murppo.common.learning.stacked_seeds import check_stackable
+    from sb3_murppo.zoo import algorithm_hyperparams
+
+    params = {**algorithm_hyperparams(learned_key or algo, learned=learned_key is not None), **overrides}
+    try:
+        check_stackable(CLASSES[algo], params.get("policy", "MlpPolicy"), params)
+    except ValueError:
+        return False
+    return True
+
+
+def seed_stacks(seeds: list[int], workers: int) -> list[list[int]]:
+    """A run's seeds as stacks of consecutive seeds, one per worker at most (the workers share the run)."""
+    return [[seeds[i] for i in part] for part in np.array_split(np.arange(len(seeds)), min(workers, len(seeds)))]
+
+
+def train_stack(run: str, algo: str, overrides: dict, seeds: list[int], scenario: str, episodes: int | None,
+                learned_key: str | None, out: str, n_uavs: int | None = None, num_threads: int = 1) -> list[dict]:
+    """Train the seeds of one run stacked in this process (each equal to its lone run, bit for bit), save the
+    models under ``out/models/``; return one record per seed, as :func:`train_one` does."""
+    import torch as th
+    from stable_baselines3.common.logger import Logger
+
+    from sb3_murppo import ALGOS as CLASSES
+    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
+
+    th.set_num_threads(num_threads)
+    params, env_kwargs, n_envs, episodes, per_episode = _run_setting(algo, overrides, scenario, episodes,
+                                                                     learned_key, n_uavs)
+    policy = params.pop("policy", "MlpPolicy")
+    stack = StackedSeeds(CLASSES[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy, verbose=0,
+                         **params)
+    writer = _memory_writer()
+    stack.model.set_logger(Logger(folder=None, output_formats=[writer]))
+    start = time.perf_counter()
+    stack.learn(episodes * per_episode)
+    train_seconds = (time.perf_counter() - start) / len(seeds)  # each run's share of the stack's time
+    stack.model.logger.dump(stack.model.num_timesteps)
+    team = stack.env.team_size
+    rows = [{**row, "timesteps": row["timesteps"] // len(seeds)} for row in writer.rows]  # each run's own count
+    return [_run_result(model, run, algo, seed, params, env_kwargs, episodes, rows,
+                        list(range(index * team, (index + 1) * team)), train_seconds, out)
+            for index, (seed, model) in enumerate(zip(seeds, stack.split()))]
 
 
 def final_evaluation(results: list[dict], scenario: str, eval_episodes: int, workers: int, engine: str = "local",
@@ -376,6 +446,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=str, default=None,
                         help="output folder (default results/<scenario> in the current folder); runs it already "
                              "holds are not retrained")
+    parser.add_argument("--stack-seeds", action="store_true",
+                        help="train the seeds of each MURPPO and IPPO run in one process, stacked (each seed equal "
+                             "to its lone run; the other runs train seed by seed)")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.episodes < 1 or args.eval_episodes < 1 or args.workers < 1:
@@ -427,10 +500,29 @@ def main(argv: list[str] | None = None) -> int:
     results = list(done.values())
     if done:
         print(f"Reusing {len(done)} finished run(s) in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
-    key_of = {f"train {k['run']} seed {k['seed']}": k for k in keys if (k["run"], k["seed"]) not in done}
-    tasks = [Task(name, train_one, (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"], k["episodes"],
-                                    k["learned_key"], str(out), k.get("n_uavs"), args.num_threads))
-             for name, k in key_of.items()]
+    missing = [k for k in keys if (k["run"], k["seed"]) not in done]
+    keys_of: dict[str, list[dict]] = {}  # task name → the (run, seed) keys it trains
+    for k in missing:
+        stacked = args.stack_seeds and can_stack(k["algo"], k["overrides"], k["learned_key"])
+        keys_of.setdefault(f"train {k['run']} stacked seeds" if stacked else f"train {k['run']} seed {k['seed']}",
+                           []).append(k)
+    tasks, task_keys = [], []
+    for name, group in keys_of.items():
+        k = group[0]
+        if not name.endswith("stacked seeds"):
+            tasks.append(Task(name, train_one, (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"],
+                                                k["episodes"], k["learned_key"], str(out), k.get("n_uavs"),
+                                                args.num_threads)))
+            task_keys.append(group)
+            continue
+        by_seed = {g["seed"]: g for g in group}
+        for seeds in seed_stacks(list(by_seed), args.workers):
+            stack = [by_seed[seed] for seed in seeds]
+            tasks.append(Task(f"train {k['run']} seeds {','.join(map(str, seeds))} stacked", train_stack,
+                              (k["run"], k["algo"], k["overrides"], seeds, k["scenario"], k["episodes"],
+                               k["learned_key"], str(out), k.get("n_uavs"), args.num_threads)))
+            task_keys.append(stack)
+    keys_of = {task.name: group for task, group in zip(tasks, task_keys)}
     failed = []
     from sb3_murppo.common.files import sigterm_as_interrupt
 
@@ -440,20 +532,22 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with contextlib.closing(outcomes):  # an interrupt stops the workers (sb3_murppo.engines)
             for outcome in outcomes:
-                if outcome.ok and not Path(outcome.result["model"]).exists():
-                    outcome.error = (f"its model {outcome.result['model']} is not on this machine: with a multi-node "
+                finished = outcome.result if isinstance(outcome.result, list) else [outcome.result]  # a stack: S
+                lost = [r["model"] for r in finished if outcome.ok and not Path(r["model"]).exists()]
+                if lost:
+                    outcome.error = (f"its model {lost[0]} is not on this machine: with a multi-node "
                                      "Ray cluster, --out must be a folder that every node mounts")
                 if not outcome.ok:
                     failed.append(f"{outcome.task.name}: {outcome.error}")
                     print(f"sb3-murppo compare: {outcome.task.name} failed after a retry: {outcome.error}",
                           file=sys.stderr)
                     continue
-                result = as_json(outcome.result)
-                record = {"key": as_json(key_of[outcome.task.name]),
-                          "result": {**result, "model": f"models/{Path(result['model']).name}"}}  # --out can move
-                atomic_write(run_record(out, result["run"], result["seed"]),
-                             lambda path, record=record: path.write_text(json.dumps(record)))
-                results.append(result)
+                for key, result in zip(keys_of[outcome.task.name], map(as_json, finished)):
+                    record = {"key": as_json(key),
+                              "result": {**result, "model": f"models/{Path(result['model']).name}"}}  # --out can move
+                    atomic_write(run_record(out, result["run"], result["seed"]),
+                                 lambda path, record=record: path.write_text(json.dumps(record)))
+                    results.append(result)
     except KeyboardInterrupt:
         print(f"sb3-murppo compare: interrupted; the workers are stopped. The {len(results)} run(s) that finished are "
               f"kept in {out}/runs: the same command trains only the missing ones", file=sys.stderr)

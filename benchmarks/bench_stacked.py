@@ -1,0 +1,99 @@
+"""What stacking seeds costs: S seeds of a learned configuration in one process against one seed alone.
+
+    python benchmarks/bench_stacked.py [--algo murppo] [--seeds 5] [--episodes 200] [--repeats 1]
+        [--processes 1]
+
+Trains ``hyperparams/learned/<algo>.yml`` (its env, its copies) for ``--episodes`` training episodes: once
+for seed 0 alone, then seeds 0..S-1 stacked (``sb3_murppo.common.learning.stacked_seeds``), one torch
+thread, in one run, repeated ``--repeats`` times (the minimum of each is kept). With ``--processes P`` the
+seeds are split into P stacks of consecutive seeds trained at once in P worker processes, as
+``sb3-murppo compare --stack-seeds --workers P`` does; the stacked time is then the slowest worker's
+(building its models and training; the process start is left out, as it is for the lone run). Prints
+both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), and whether the
+stacked seed 0 ended with the lone run's parameters bit for bit.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import time
+
+import torch as th
+
+from sb3_murppo.scripts.help import command_parser
+
+
+def train_stack(algo: str, seeds: list[int], episodes: int) -> tuple[float, dict | None]:
+    """One stack of the learned configuration: its wall time (models built and trained) and, if it holds
+    seed 0, that seed's final parameters."""
+    import envs
+    from sb3_murppo import ALGOS
+    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
+    from sb3_murppo.zoo import algorithm_hyperparams
+
+    th.set_num_threads(1)
+    params = algorithm_hyperparams(algo, learned=True)
+    env_kwargs, n_envs, policy = params.pop("env_kwargs", {}), params.pop("n_envs", 1), params.pop("policy")
+    params.pop("n_timesteps", None)
+    config = envs.make_config(**env_kwargs)
+    start = time.perf_counter()
+    stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy, **params)
+    models = stack.learn(episodes * config.max_steps * config.n_uavs).split()
+    elapsed = time.perf_counter() - start
+    return elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = command_parser(__doc__)
+    parser.add_argument("--algo", default="murppo", choices=["murppo", "ippo"])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--episodes", type=int, default=200, help="training episodes per seed")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--processes", type=int, default=1,
+                        help="worker processes sharing the seeds, one stack each")
+    args = parser.parse_args(argv)
+    if min(args.seeds, args.episodes, args.repeats, args.processes) < 1:
+        parser.error("--seeds, --episodes, --repeats and --processes must be >= 1")
+    import envs
+    from sb3_murppo import ALGOS
+    from sb3_murppo.scripts.compare import seed_stacks
+    from sb3_murppo.zoo import algorithm_hyperparams
+
+    th.set_num_threads(1)
+    params = algorithm_hyperparams(args.algo, learned=True)
+    env_kwargs, n_envs, policy = params.pop("env_kwargs", {}), params.pop("n_envs", 1), params.pop("policy")
+    params.pop("n_timesteps", None)
+    config = envs.make_config(**env_kwargs)
+    timesteps = args.episodes * config.max_steps * config.n_uavs
+    stacks = seed_stacks(list(range(args.seeds)), args.processes)
+    lone_times, stacked_times = [], []
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        lone = ALGOS[args.algo](policy, envs.make_vec_env(n_envs=n_envs, seed=0, **env_kwargs), seed=0, **params)
+        lone.learn(timesteps)
+        lone_times.append(time.perf_counter() - start)
+        if args.processes == 1:
+            outcomes = [train_stack(args.algo, stacks[0], args.episodes)]
+        else:
+            context = multiprocessing.get_context("spawn")
+            with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context) as pool:
+                outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
+                                         [args.episodes] * len(stacks)))
+        stacked_times.append(max(elapsed for elapsed, _ in outcomes))
+    stacked_state = next(state for _, state in outcomes if state is not None)
+    lone_state = lone.policy.state_dict()
+    same = all(th.equal(lone_state[name], stacked_state[name]) for name in lone_state)
+    lone_time, stacked_time = min(lone_times), min(stacked_times)
+    print(f"{args.algo}, hyperparams/learned/{args.algo}.yml, {n_envs} copies per seed, {args.episodes} episodes "
+          f"per seed ({timesteps} timesteps)")
+    print(f"one seed alone:      {lone_time:7.1f} s")
+    layout = f"{' + '.join(str(len(stack)) for stack in stacks)} in {args.processes} process"
+    print(f"{args.seeds} seeds stacked ({layout}{'es' if args.processes > 1 else ''}): {stacked_time:7.1f} s   "
+          f"({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
+          f"{args.seeds} lone runs)")
+    print(f"stacked seed 0 equals its lone run bit for bit: {same}")
+
+
+if __name__ == "__main__":
+    main()

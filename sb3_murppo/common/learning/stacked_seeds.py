@@ -1,0 +1,267 @@
+"""Seeds stacked: S runs of a per-UAV algorithm trained in one process, as S·m independent networks.
+
+MURPPO and IPPO give every UAV its own networks, evaluated for the team at once (docs/model.md §9). S runs
+of a team of m are then one team of S·m networks on S groups of copies: :class:`envs.StackedSeedsVecEnv`
+puts copy c of every run into stacked copy c of one batched world, and the algorithm trains the S·m
+networks in one rollout and one update per iteration. What makes each run its lone run:
+
+* its copies are seeded as in ``make_vec_env(n_envs, seed=s)``, and every episode lasts T steps;
+* its networks start from the lone run's initialization (a lone model is built per seed, which also gives
+  the state of torch's generator after it);
+* its policy draws and ε draws come from its own torch generator, in the lone run's order;
+* its per-UAV minibatch order comes from ``default_rng([s, agent])``, as in the lone run;
+* the loss is a sum of per-UAV losses, gradients are clipped per UAV and Adam is elementwise, so no
+  quantity of one run enters another's update.
+
+:meth:`StackedSeeds.split` then gives S ordinary models, each with its run's parameters, optimizer state,
+counters and episode history: ``save`` writes files that ``enjoy.py`` and the evaluation load.
+``tests/test_stacked_seeds.py`` checks that a stacked seed equals its lone run bit for bit.
+
+The algorithms whose actor is shared by the team (MAPPO, MAA2C) cannot be stacked this way: their S
+runs are not S·m independent networks. Their seeds train one by one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+
+from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
+
+
+class StackedEpisodeStats:
+    """One :class:`TeamEpisodeStats` per run of the stack, fed with that run's slots and timesteps."""
+
+    def __init__(self, run_index: np.ndarray, stack_size: int, team_size: int, window: int = 100):
+        self.runs = [TeamEpisodeStats(team_size, window=window) for _ in range(stack_size)]
+        self.slots = [np.flatnonzero(run_index == run) for run in range(stack_size)]
+
+    def update(self, infos: list[dict], dones: np.ndarray, num_timesteps: int) -> int:
+        """Each run's episodes that ended this step; returns how many teams of one run ended (the runs move
+        in step, so every run ends as many)."""
+        finished = [stats.update([infos[i] for i in slots], dones[slots], num_timesteps // len(self.runs))
+                    for stats, slots in zip(self.runs, self.slots)]
+        return finished[0]
+
+    @property
+    def episodes(self) -> int:
+        return self.runs[0].episodes
+
+    def record(self, logger) -> None:
+        """The stack's mean over runs of each run's logged figures, under SB3's keys."""
+        values: dict[str, list[float]] = {}
+
+        class Collect:
+            @staticmethod
+            def record(key: str, value: float) -> None:
+                values.setdefault(key, []).append(float(value))
+
+        for stats in self.runs:
+            stats.record(Collect)
+        for key, run_values in values.items():
+            logger.record(key, float(np.mean(run_values)))
+
+
+class RunSlicedAdam(th.optim.Adam):
+    """Adam whose step updates each run's rows of a stacked parameter as their own tensors.
+
+    Adam is elementwise, but its fused and foreach kernels take vector lanes over a tensor's elements
+    and finish the tail one by one, and the two paths round differently in the last bit: a (S·m, 1, 1)
+    bias would not be updated as its lone (m, 1, 1) is. So each run's rows (contiguous, the leading
+    dimension) go through torch's own ``adam`` function as the lone run's tensors do, with the lone
+    run's step count; state and ``state_dict`` are ``torch.optim.Adam``'s (:meth:`StackedSeeds.split`
+    slices them back).
+    """
+
+    def __init__(self, params, rows: list[slice], **kwargs: Any):
+        super().__init__(params, **kwargs)
+        self.rows = rows
+
+    @th.no_grad()
+    def step(self, closure=None):
+        if closure is not None:
+            raise ValueError("RunSlicedAdam.step takes no closure (the algorithms of this plugin pass none)")
+        from torch.optim.adam import adam
+
+        for group in self.param_groups:
+            if group["amsgrad"] or group["capturable"] or group["differentiable"]:
+                raise ValueError("stacked seeds use Adam without amsgrad, capturable or differentiable")
+            params = [p for p in group["params"] if p.grad is not None]
+            for p in params:
+                state = self.state[p]
+                if not state:  # Adam's own initial state (fused: the step count on the parameter's device)
+                    state["step"] = th.zeros((), dtype=th.float32, device=p.device if group["fused"] else "cpu")
+                    state["exp_avg"] = th.zeros_like(p, memory_format=th.preserve_format)
+                    state["exp_avg_sq"] = th.zeros_like(p, memory_format=th.preserve_format)
+            steps = [self.state[p]["step"] for p in params]
+            for rows in self.rows:
+                run_steps = [step.clone() for step in steps]  # adam advances them: each run counts once
+                adam([p[rows] for p in params], [p.grad[rows] for p in params],
+                     [self.state[p]["exp_avg"][rows] for p in params],
+                     [self.state[p]["exp_avg_sq"][rows] for p in params], [], run_steps,
+                     foreach=group["foreach"], fused=group["fused"], amsgrad=False, beta1=group["betas"][0],
+                     beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"],
+                     maximize=group["maximize"])
+            for step, advanced in zip(steps, run_steps):
+                step.copy_(advanced)
+        return None
+
+
+class StackedSeedsMixin:
+    """What a per-UAV algorithm changes when it trains a seed stack (put first in the bases); the env is a
+    :class:`envs.StackedSeedsVecEnv` and :class:`StackedSeeds` sets ``run_generators``."""
+
+    run_generators: list[th.Generator]
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        optimizer = self.policy.optimizer
+        if type(optimizer) is not th.optim.Adam:
+            raise ValueError(f"optimizer_class={type(optimizer).__name__} cannot stack seeds: allowed is Adam "
+                             "(the default), whose runs' rows are stepped as their own tensors")
+        team = self.env.team_size
+        rows = [slice(run * team, (run + 1) * team) for run in range(self.env.stack_size)]
+        defaults = {key: value for key, value in optimizer.defaults.items() if key != "params"}
+        groups = [{key: value for key, value in group.items()} for group in optimizer.param_groups]
+        self.policy.optimizer = RunSlicedAdam(groups, rows, **defaults)
+
+    def _setup_minibatch_generators(self) -> None:
+        """UAV a of run s draws its minibatch order from ``default_rng([s, a])``, as in its lone run."""
+        team = self.env.team_size
+        self._minibatch_rngs = [np.random.default_rng([seed, agent]) for seed in self.env.seeds
+                                for agent in range(team)]
+
+    def _setup_team_stats(self) -> None:
+        self._team_stats = StackedEpisodeStats(self.env.run_index, self.env.stack_size, self.env.team_size,
+                                               window=self._stats_window_size)
+
+    def _uniforms(self, shape: tuple[int, ...]) -> th.Tensor:
+        """Run s's rows (agents s·m..s·m+m−1) from run s's generator, drawn in its lone run's order."""
+        team = self.env.team_size
+        return th.cat([th.rand((team, *shape[1:]), generator=generator) for generator in self.run_generators]
+                      ).to(self.device)
+
+    def _random_integers(self, high: int, shape: tuple[int, ...]) -> th.Tensor:
+        team = self.env.team_size
+        return th.cat([th.randint(0, high, (team, *shape[1:]), generator=generator)
+                       for generator in self.run_generators]).to(self.device)
+
+
+def check_stackable(algorithm: type, policy: Any, hyperparams: dict[str, Any]) -> None:
+    """A one-line ``ValueError`` unless ``algorithm`` with ``policy`` trains one independent network per UAV."""
+    if not getattr(algorithm, "stackable_seeds", False):
+        raise ValueError(f"algorithm {algorithm.__name__} cannot stack seeds: its actor is shared by the team's "
+                         "UAVs, so S runs are not S·m independent networks; allowed are MURPPO and IPPO (train "
+                         "the other algorithms' seeds one by one)")
+    policy_class = algorithm.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
+    if getattr(policy_class, "recurrent_actor", False):
+        raise ValueError(f"policy={policy!r} cannot stack seeds: a recurrent actor's sequences are not built for "
+                         "a stack; allowed is the feedforward policy MlpPolicy")
+    if hyperparams.get("warm_start") is not None:
+        raise ValueError("warm_start cannot stack seeds: the warm start clones a team of m; allowed is "
+                         "warm_start=None")
+
+
+class StackedSeeds:
+    """S seeds of ``algorithm`` trained in one process (the module docstring).
+
+    :param algorithm: MURPPO or IPPO (an algorithm with ``stackable_seeds``).
+    :param seeds: the runs' seeds, distinct integers.
+    :param n_envs: env copies per run, as ``make_vec_env``'s.
+    :param env_kwargs: the env's options, as ``make_vec_env``'s.
+    :param policy: the policy, as the algorithm takes it.
+    :param hyperparams: the algorithm's constructor arguments (no ``env``, ``seed`` or ``n_uavs``).
+
+    ``learn(total_timesteps)`` trains every run for ``total_timesteps`` of its own (what its lone
+    ``learn(total_timesteps)`` does), then :meth:`split` returns the S models.
+    """
+
+    def __init__(self, algorithm: type, seeds: list[int], n_envs: int = 1, env_kwargs: dict[str, Any] | None = None,
+                 policy: Any = "MlpPolicy", **hyperparams: Any):
+        from envs.vec_env import StackedSeedsVecEnv, make_vec_env
+
+        for name in ("env", "seed", "n_uavs"):
+            if name in hyperparams:
+                raise ValueError(f"{name} is set by the stack: each run's comes from its seed and env_kwargs")
+        check_stackable(algorithm, policy, hyperparams)
+        env_kwargs = dict(env_kwargs or {})
+        self.env = StackedSeedsVecEnv(seeds, n_envs=n_envs, **env_kwargs)
+        self.seeds = self.env.seeds
+        self.models, generators = [], []
+        for seed in self.seeds:  # each run's lone model: its initial weights and generator state
+            model = algorithm(policy, make_vec_env(n_envs=n_envs, seed=seed, **env_kwargs), seed=seed, **hyperparams)
+            generator = th.Generator()
+            generator.set_state(th.get_rng_state())
+            self.models.append(model)
+            generators.append(generator)
+        stacked_class = type(f"Stacked{algorithm.__name__}", (StackedSeedsMixin, algorithm), {})
+        self.model = stacked_class(policy, self.env, seed=self.seeds[0], **hyperparams)
+        self.model.run_generators = generators
+        self._copy_into_stack()
+
+    # ------------------------------------------------------------- weights
+    def _run_rows(self, run: int) -> slice:
+        team = self.env.team_size
+        return slice(run * team, (run + 1) * team)
+
+    def _copy_into_stack(self) -> None:
+        stacked = self.model.policy.state_dict()
+        for name, tensor in stacked.items():
+            parts = [model.policy.state_dict()[name] for model in self.models]
+            if tensor.shape[:1] == (self.env.n_uavs,) and parts[0].shape[:1] == (self.env.team_size,):
+                tensor.copy_(th.cat(parts))
+            else:  # not per UAV (the key-area buffers of relative_move): the same in every run
+                tensor.copy_(parts[0])
+
+    def _split_tensor(self, stacked: th.Tensor, lone: th.Tensor, run: int) -> th.Tensor:
+        if stacked.shape[:1] == (self.env.n_uavs,) and lone.shape[:1] == (self.env.team_size,):
+            return stacked[self._run_rows(run)].clone()
+        return stacked.clone()
+
+    # ------------------------------------------------------------ training
+    def learn(self, total_timesteps: int, callback=None, log_interval: int = 1, progress_bar: bool = False
+              ) -> StackedSeeds:
+        """Train every run for ``total_timesteps`` (its own timesteps, as its lone ``learn`` counts them)."""
+        if isinstance(total_timesteps, bool) or not isinstance(total_timesteps, (int, np.integer)) or (
+                total_timesteps < 1):
+            raise ValueError(f"total_timesteps={total_timesteps!r} is invalid: an integer >= 1")
+        self.model.learn(int(total_timesteps) * len(self.seeds), callback=callback, log_interval=log_interval,
+                         progress_bar=progress_bar)
+        return self
+
+    def split(self) -> list:
+        """The S runs as ordinary models (the lone models, given the stack's parameters, optimizer state,
+        counters and episode history)."""
+        stacked_state = self.model.policy.state_dict()
+        stacked_optimizer = self.model.policy.optimizer.state_dict()
+        n_runs = len(self.seeds)
+        for run, model in enumerate(self.models):
+            lone_state = model.policy.state_dict()
+            model.policy.load_state_dict({name: self._split_tensor(stacked_state[name], lone_state[name], run)
+                                          for name in lone_state})
+            lone_parameters = [p for group in model.policy.optimizer.param_groups for p in group["params"]]
+            optimizer = model.policy.optimizer.state_dict()
+            optimizer["state"] = {
+                index: {key: (self._split_tensor(value, lone_parameters[index], run) if value.dim() else value.clone())
+                        for key, value in state.items()}
+                for index, state in stacked_optimizer["state"].items()}
+            model.policy.optimizer.load_state_dict(optimizer)
+            model.num_timesteps = self.model.num_timesteps // n_runs
+            model._total_timesteps = self.model._total_timesteps // n_runs
+            model._num_timesteps_at_start = self.model._num_timesteps_at_start // n_runs
+            model._n_updates = self.model._n_updates
+            model._current_progress_remaining = self.model._current_progress_remaining
+            model.exploration_rate = self.model.exploration_rate
+            model._team_stats = self.model._team_stats.runs[run]
+        return list(self.models)
+
+
+def train_stacked_seeds(algorithm: type, seeds: list[int], total_timesteps: int, n_envs: int = 1,
+                        env_kwargs: dict[str, Any] | None = None, policy: Any = "MlpPolicy",
+                        progress_bar: bool = False, **hyperparams: Any) -> list:
+    """S seeds of MURPPO or IPPO in one process: the S trained models, each equal to its lone run
+    (:class:`StackedSeeds`)."""
+    stack = StackedSeeds(algorithm, seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy, **hyperparams)
+    return stack.learn(total_timesteps, progress_bar=progress_bar).split()

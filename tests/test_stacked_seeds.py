@@ -1,0 +1,162 @@
+"""Seeds stacked in one process (sb3_murppo.common.learning.stacked_seeds): each seed is its lone run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch as th
+
+import envs
+from sb3_murppo import IPPO, MAA2C, MAPPO, MURPPO
+from sb3_murppo.common.learning.stacked_seeds import StackedSeeds, train_stacked_seeds
+from tests.conftest import ROOT, TINY_ENV
+
+TINY = {"n_steps": 20, "batch_size": 20, "n_epochs": 2}  # two minibatches per UAV per epoch
+
+
+def lone_run(algorithm, seed: int, timesteps: int, env_kwargs=None, **hyperparams):
+    env_kwargs = {**TINY_ENV, **(env_kwargs or {})}
+    model = algorithm("MlpPolicy", envs.make_vec_env(n_envs=2, seed=seed, **env_kwargs), seed=seed,
+                      **{**TINY, **hyperparams})
+    return model.learn(timesteps)
+
+
+def assert_same_run(lone, stacked) -> None:
+    lone_state, stacked_state = lone.policy.state_dict(), stacked.policy.state_dict()
+    assert lone_state.keys() == stacked_state.keys()
+    for name in lone_state:
+        assert th.equal(lone_state[name], stacked_state[name]), name
+    lone_optimizer, stacked_optimizer = lone.policy.optimizer.state_dict(), stacked.policy.optimizer.state_dict()
+    for index, state in lone_optimizer["state"].items():
+        for key, value in state.items():
+            assert th.equal(value, stacked_optimizer["state"][index][key]), (index, key)
+    assert (lone.num_timesteps, lone._n_updates, lone.exploration_rate) == (
+        stacked.num_timesteps, stacked._n_updates, stacked.exploration_rate)
+    assert lone.team_stats.history == stacked.team_stats.history
+
+
+@pytest.mark.parametrize("algorithm, scenario", [(MURPPO, "paper"), (MURPPO, "hard"), (IPPO, "easy")],
+                         ids=["murppo-paper", "murppo-hard", "ippo-easy"])
+def test_a_stacked_seed_is_its_lone_run_bit_for_bit(algorithm, scenario):
+    """Parameters, Adam's state, counters and every episode's figures, for each seed of the stack."""
+    seeds, timesteps = [0, 1, 2], 360  # three rollouts and updates
+    models = train_stacked_seeds(algorithm, seeds, timesteps, n_envs=2, env_kwargs={**TINY_ENV, "scenario": scenario},
+                                 **TINY)
+    for seed, stacked in zip(seeds, models):
+        assert_same_run(lone_run(algorithm, seed, timesteps, {"scenario": scenario}), stacked)
+
+
+def test_the_relative_frames_and_scan_memory_stack_too():
+    kwargs = {"policy_kwargs": {"relative_scan": True, "relative_move": True}, "epsilon_breaks_hold": False}
+    models = train_stacked_seeds(MURPPO, [4, 5], 240, n_envs=2, env_kwargs={**TINY_ENV, "scan_memory": 0.9},
+                                 **TINY, **kwargs)
+    for seed, stacked in zip([4, 5], models):
+        assert_same_run(lone_run(MURPPO, seed, 240, {"scan_memory": 0.9}, **kwargs), stacked)
+
+
+def test_an_update_of_one_seed_leaves_the_other_seeds_bit_identical():
+    """Seed 1 trains to the same bits beside seed 0 or beside seed 7: nothing of one run enters another's."""
+    beside_0 = train_stacked_seeds(MURPPO, [0, 1], 240, n_envs=2, env_kwargs=TINY_ENV, **TINY)[1]
+    beside_7 = train_stacked_seeds(MURPPO, [7, 1], 240, n_envs=2, env_kwargs=TINY_ENV, **TINY)[1]
+    assert_same_run(beside_0, beside_7)
+    other = train_stacked_seeds(MURPPO, [7, 1], 240, n_envs=2, env_kwargs=TINY_ENV, **TINY)[0]
+    assert not th.equal(other.policy.move_branch.weight, beside_7.policy.move_branch.weight)
+
+
+def test_the_stacked_env_steps_each_runs_copies_as_its_lone_env():
+    seeds, copies, m = [3, 7], 2, 3
+    stacked = envs.StackedSeedsVecEnv(seeds, n_envs=copies, **TINY_ENV)
+    lone = [envs.make_vec_env(n_envs=copies, seed=seed, **TINY_ENV) for seed in seeds]
+    assert (stacked.n_uavs, stacked.team_size, stacked.n_copies, stacked.num_envs) == (6, 3, 2, 12)
+
+    def of_run(x: np.ndarray, run: int) -> np.ndarray:  # slot c·(S·m) + s·m + a → the lone run's c·m + a
+        return x.reshape(copies, len(seeds), m, *x.shape[1:])[:, run].reshape(copies * m, *x.shape[1:])
+
+    observations, lone_observations = stacked.reset(), [env.reset() for env in lone]
+    rng = np.random.default_rng(0)
+    for _ in range(45):  # past two automatic resets (T = 20)
+        for run in range(len(seeds)):
+            np.testing.assert_array_equal(of_run(observations, run), lone_observations[run])
+        actions = [rng.integers(0, 9, size=(copies * m, 2)) for _ in seeds]
+        joined = np.stack([a.reshape(copies, m, 2) for a in actions], axis=1).reshape(-1, 2)
+        observations, rewards, dones, infos = stacked.step(joined)
+        steps = [env.step(a) for env, a in zip(lone, actions)]
+        lone_observations = [step[0] for step in steps]
+        for run, (_, lone_rewards, lone_dones, lone_infos) in enumerate(steps):
+            np.testing.assert_array_equal(of_run(rewards, run), lone_rewards)
+            np.testing.assert_array_equal(of_run(dones, run), lone_dones)
+            slots = np.flatnonzero(stacked.run_index == run)
+            assert [infos[i]["localized"] for i in slots] == [info["localized"] for info in lone_infos]
+
+
+def test_split_models_are_ordinary_model_files(tmp_path):
+    models = train_stacked_seeds(MURPPO, [0, 1], 120, n_envs=2, env_kwargs=TINY_ENV, **TINY)
+    venv = envs.make_vec_env(n_envs=2, seed=3, **TINY_ENV)
+    observations = venv.reset()
+    for seed, model in zip([0, 1], models):
+        model.save(tmp_path / f"seed{seed}.zip")
+        loaded = MURPPO.load(tmp_path / f"seed{seed}.zip", env=venv)
+        assert loaded.n_uavs == 3 and loaded.num_timesteps == 120
+        np.testing.assert_array_equal(loaded.predict(observations, deterministic=True)[0],
+                                      model.predict(observations, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: StackedSeeds(MAPPO, [0, 1], env_kwargs=TINY_ENV), "algorithm MAPPO cannot stack seeds"),
+    (lambda: StackedSeeds(MAA2C, [0, 1], env_kwargs=TINY_ENV), "algorithm MAA2C cannot stack seeds"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, policy="MlpGruPolicy"), "policy='MlpGruPolicy'"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, warm_start={"episodes": 2}), "warm_start"),
+    (lambda: StackedSeeds(MURPPO, [0, 0], env_kwargs=TINY_ENV), "seeds=[0, 0] is invalid"),
+    (lambda: StackedSeeds(MURPPO, [], env_kwargs=TINY_ENV), "seeds=[] is invalid"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, seed=3), "seed is set by the stack"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, policy_kwargs={"optimizer_class": th.optim.SGD}),
+     "optimizer_class=SGD cannot stack seeds"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV).learn(0), "total_timesteps=0 is invalid"),
+])
+def test_what_cannot_stack_is_refused_in_one_line(make, field):
+    with pytest.raises(ValueError) as error:
+        make()
+    assert field in str(error.value) and "\n" not in str(error.value)
+
+
+def test_compare_stacks_a_runs_seeds_on_at_most_one_task_per_worker():
+    from sb3_murppo.scripts.compare import seed_stacks
+
+    assert seed_stacks([0, 1, 2], workers=2) == [[0, 1], [2]]
+    assert seed_stacks([0, 1, 2, 3, 4], workers=1) == [[0, 1, 2, 3, 4]]
+    assert seed_stacks([3, 4], workers=8) == [[3], [4]]
+
+
+@pytest.mark.slow
+def test_compare_stack_seeds_writes_the_seed_by_seed_results(tmp_path):
+    """The same records and models with and without --stack-seeds (3 seeds on 2 workers: stacks of seeds 0-1
+    and of seed 2); MAPPO trains seed by seed in both."""
+    def compare(out, *extra):
+        result = subprocess.run([sys.executable, "-m", "sb3_murppo", "compare", "--seeds", "3", "--episodes", "2",
+                                 "--eval-episodes", "2", "--workers", "2", "--scenario", "easy", "--algos", "murppo",
+                                 "ippo", "mappo", "--no-plots", "--out", str(out), *extra],
+                                capture_output=True, text=True, timeout=600, cwd=ROOT)
+        assert result.returncode == 0, result.stderr[-3000:]
+        return result
+
+    compare(tmp_path / "stacked", "--stack-seeds")
+    compare(tmp_path / "lone")
+    for run in ("murppo", "ippo", "mappo"):
+        for seed in (0, 1, 2):
+            stacked, lone = (json.loads((tmp_path / kind / "runs" / f"{run}_seed{seed}.json").read_text())
+                             for kind in ("stacked", "lone"))
+            assert stacked["key"] == lone["key"]
+            for field in ("history", "kl", "episodes", "exploration"):
+                assert stacked["result"][field] == lone["result"][field], (run, seed, field)
+            models = [MURPPO if run == "murppo" else IPPO if run == "ippo" else MAPPO][0]
+            a, b = (models.load(tmp_path / kind / "models" / f"{run}_seed{seed}.zip") for kind in ("stacked", "lone"))
+            for name, tensor in a.policy.state_dict().items():
+                assert th.equal(tensor, b.policy.state_dict()[name]), (run, seed, name)
+    assert (tmp_path / "stacked" / "final_eval.csv").read_text() == (tmp_path / "lone" / "final_eval.csv").read_text()
+    # the records are interchangeable: the seed-by-seed folder needs no training with --stack-seeds
+    again = compare(tmp_path / "lone", "--stack-seeds")
+    assert "Reusing 9 finished run(s)" in again.stdout
