@@ -3,10 +3,11 @@
 Each is a callable ``policy(observations) -> actions`` over PettingZoo dicts; a policy with
 memory has ``reset()``, which the episode loop calls at the start of every episode. ``random``
 and ``sweep`` read only what a UAV can know (its observation and the public scenario:
-map size and key areas); ``oracle`` also reads the environment's privileged state (the
-source position, the obstacles and the other UAVs) and is the bound learned policies are
-measured against. It is greedy (no path planning), so it is an upper reference, not a
-proven optimum.
+map size and key areas). ``bayes`` (:mod:`envs.bayes`) reads every UAV's observation, the public
+city map and the scenario's constants, and keeps a posterior over the source. ``oracle`` also
+reads the environment's privileged state (the source position, the obstacles and the other UAVs)
+and is the bound learned policies are measured against. It is greedy (no path planning), so it
+is an upper reference, not a proven optimum.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.bayes import BayesPolicy
 from envs.contract import (
     HOVER,
     N_HEADINGS,
@@ -135,11 +137,12 @@ class OraclePolicy:
         return actions
 
 
-POLICIES = {"random": RandomPolicy, "sweep": SweepPolicy, "oracle": OraclePolicy}
+POLICIES = {"random": RandomPolicy, "sweep": SweepPolicy, "bayes": BayesPolicy, "oracle": OraclePolicy}
+"""The reference policies by name: the one list the commands and the evaluation offer."""
 
 
 def make_reference_policy(name: str, env: RadiationSearchEnv, **kwargs: Any):
-    """``random``, ``sweep`` or ``oracle`` for ``env`` (the oracle keeps a reference to it)."""
+    """``random``, ``sweep``, ``bayes`` or ``oracle`` for ``env`` (the oracle keeps a reference to it)."""
     if name not in POLICIES:
         raise ValueError(f"reference policy {name!r} is unknown: allowed are {sorted(POLICIES)}")
     return POLICIES[name](env, **kwargs)

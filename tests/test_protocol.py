@@ -185,6 +185,29 @@ def test_evaluate_rescore_writes_the_outputs_again(smoke, tmp_path, capsys):
         load_script("evaluate").main(["--rescore", str(tmp_path / "nothing")])
 
 
+def test_rescoring_a_slimmed_folder_twice_keeps_its_form_and_its_command(smoke, tmp_path):
+    """A folder whose scores were gzipped (slim_results) stays gzipped, byte for byte, and its summary keeps
+    naming the command that played the episodes, however often it is re-scored."""
+    import gzip
+    import shutil
+
+    from tests.conftest import load_script
+
+    _, _, out = smoke
+    folder = tmp_path / "slim"
+    shutil.copytree(out, folder)
+    data = (folder / "scores.json").read_bytes()
+    (folder / "scores.json.gz").write_bytes(gzip.compress(data, compresslevel=9, mtime=0))
+    (folder / "scores.json").unlink()
+    played = "sb3-murppo evaluate sweep --grid smoke --episodes 2 --out slim"
+    (folder / "summary.md").write_text(f"# Evaluation protocol\n\nCommand: `{played}`\n")
+    for _ in range(2):
+        assert load_script("evaluate").main(["--rescore", str(folder), "--no-plots"]) == 0
+        assert not (folder / "scores.json").exists()
+        assert gzip.decompress((folder / "scores.json.gz").read_bytes()) == data
+        assert f"re-scored from the episodes of `{played}`" in (folder / "summary.md").read_text()
+
+
 def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
     import envs
     from sb3_murppo import MURPPO

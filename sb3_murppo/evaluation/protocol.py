@@ -10,7 +10,7 @@ runs every policy on the same fixed episodes of every grid cell and writes
 
 A cell is one environment configuration: scenario preset × shadowing σ × obstacle density ×
 team size × city (the training city and two others). A POLICY is ``random``, ``sweep``,
-``oracle``, a saved model (``.zip``) or a run folder (``logs/<algo>/<env>_<n>``); ``NAME=PATH[,PATH]``
+``bayes``, ``oracle``, a saved model (``.zip``) or a run folder (``logs/<algo>/<env>_<n>``); ``NAME=PATH[,PATH]``
 names a policy and groups several seeds' models as its runs. Learned policies are scored
 greedy and sampled (ε = 0 always: ε-greedy is a training-time rule). A model plays only the cells
 of its own team size; a cell none of the asked-for policies can play is skipped.
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gzip
 import itertools
 import json
 import math
@@ -37,10 +38,11 @@ from typing import Any
 
 import numpy as np
 
+from envs.reference_policies import POLICIES
 from sb3_murppo.evaluation.aggregates import BOOTSTRAP_REPS, aggregate, cell_statistics
 
 ENV_NAME = "RadiationSearch-v0"
-REFERENCE_POLICIES = ("random", "sweep", "oracle")
+REFERENCE_POLICIES = tuple(POLICIES)  # random, sweep, bayes, oracle (envs.reference_policies)
 EPISODE_SEED = 500_000
 """Episode k of every cell is seeded EPISODE_SEED + k: apart from training (0..) and evaluation (10000..) seeds."""
 OTHER_CITIES = (1_000, 2_000)
@@ -135,7 +137,8 @@ def model_file(path: str) -> Path:
 
 
 def parse_policy(text: str) -> PolicySpec:
-    """``random`` | ``sweep`` | ``oracle`` | ``PATH`` | ``NAME=PATH[,PATH...]``; paths are checked now."""
+    """A reference policy (``random`` | ``sweep`` | ``bayes`` | ``oracle``) | ``PATH`` | ``NAME=PATH[,PATH...]``;
+    paths are checked now."""
     if text in REFERENCE_POLICIES:
         return PolicySpec(text)
     if Path(text).exists():  # a path that holds "=" or "," itself is one path
@@ -401,13 +404,11 @@ def cell_from_name(name: str) -> Cell:
 def read_scores(path: str | Path) -> Evaluation:
     """An :class:`Evaluation` back from the ``scores.json`` (or ``scores.json.gz``) that :func:`write_outputs`
     wrote, so that its aggregates can be computed again without playing any episode."""
-    import gzip
-
     path = Path(path)
     if path.is_dir():
         path = path / "scores.json" if (path / "scores.json").is_file() else path / "scores.json.gz"
     if not path.is_file():
-        raise ValueError(f"{path}: no scores.json or scores.json.gz there (an evaluate.py --out folder)")
+        raise ValueError(f"{path}: no scores.json or scores.json.gz there (an sb3-murppo evaluate --out folder)")
     data = json.loads(gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text())
     validate_marl_eval(data)
     tasks = data[ENV_NAME]
@@ -460,7 +461,11 @@ def write_outputs(evaluation: Evaluation, out: str | Path, command: str = "", el
     out.mkdir(parents=True, exist_ok=True)
     scores = marl_eval_scores(evaluation)
     validate_marl_eval(scores)
-    (out / "scores.json").write_text(json.dumps(scores))
+    if (out / "scores.json.gz").is_file() and not (out / "scores.json").is_file():
+        # a slimmed folder (sb3_murppo.experiments.slim_results) keeps its scores in the one, gzipped, form
+        (out / "scores.json.gz").write_bytes(gzip.compress(json.dumps(scores).encode(), compresslevel=9, mtime=0))
+    else:
+        (out / "scores.json").write_text(json.dumps(scores))
     result = aggregate(evaluation)
     matrices = result.pop("_matrices")
     per_cell = {cell.name: {label: cell_statistics([e for run in runs.values() for e in run], evaluation.max_steps)

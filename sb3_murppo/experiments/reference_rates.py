@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 import envs
-from envs.reference_policies import make_reference_policy
+from envs.reference_policies import POLICIES, make_reference_policy
 from sb3_murppo.evaluation.episodes import evaluate_team
 from sb3_murppo.evaluation.intervals import mean_confidence_interval
 from sb3_murppo.scripts.help import command_parser
@@ -25,7 +25,7 @@ def main() -> None:
     rows = []
     for scenario in envs.SCENARIOS:
         env = envs.RadiationSearchEnv(scenario=scenario, track_sensing_table=False)
-        for name in ("random", "sweep", "oracle"):
+        for name in POLICIES:
             policy = make_reference_policy(name, env, **({"seed": 0} if name == "random" else {}))
             metrics = evaluate_team(env, policy, args.episodes, seed=0)
             mean, half = mean_confidence_interval(np.array(metrics["localization_rate_per_episode"]))

@@ -22,6 +22,7 @@ from pathlib import Path
 from rl_zoo3.utils import get_model_path
 
 import envs
+from envs.reference_policies import POLICIES
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
 from sb3_murppo.common.model_files.model_file import check_observation_shape
@@ -29,7 +30,7 @@ from sb3_murppo.evaluation.protocol import model_env_kwargs
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import CheckedStoreDict
 
-REFERENCE = ("random", "sweep", "oracle")
+REFERENCE = tuple(POLICIES)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -105,7 +105,10 @@ def rescore(parser, args, protocol) -> int:
     except OSError as error:
         parser.error(f"--out {args.out or args.rescore}: cannot write there ({error.strerror})")
     summary = Path(args.rescore) / "summary.md"
-    original = re.search(r"^Command: `([^`]*)`", summary.read_text(), re.M) if summary.is_file() else None
+    text = summary.read_text() if summary.is_file() else ""
+    # the command that played the episodes: a re-scored folder names it after "re-scored from the episodes of"
+    original = (re.search(r"re-scored from the episodes of `([^`]*)`", text)
+                or re.search(r"^Command: `([^`]*)`", text, re.M))
     command = f"sb3-murppo evaluate --rescore {args.rescore}" + (
         f"`, re-scored from the episodes of `{original.group(1)}" if original else "")
     result = protocol.write_outputs(evaluation, out, command=command, plots=not args.no_plots)
