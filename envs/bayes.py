@@ -34,7 +34,6 @@ from scipy.special import ndtr
 
 from envs.contract import (
     HOVER,
-    N_HEADINGS,
     N_MOVES,
     NOT_DETECTING,
     OBS_DISTANCE,
@@ -44,7 +43,7 @@ from envs.contract import (
     held_action,
     scan_from_feature,
 )
-from envs.geometry import HEADING_ARRAY, HEADING_COS, HEADING_SIN, angle_difference, line_of_sight_cells
+from envs.geometry import HEADING_COS, HEADING_SIN, angle_difference, line_of_sight_cells, scan_angle_array
 
 DB_PER_NEPER = 20.0 / math.log(10.0)
 """d(20 log10 d) / d(ln d): a relative change δ of the distance is δ · 8.686 dB of received power."""
@@ -70,6 +69,7 @@ class BayesPolicy:
         self.approach_distance = cfg.d_max / 4.0 if approach_distance is None else float(approach_distance)
         self.floor = float(floor)
         self.sigma = float(cfg.shadowing_sigma_db)
+        self.scan_angles = scan_angle_array(cfg.n_sectors)
         self.size = np.array([cfg.map_width, cfg.map_height], dtype=np.float64)
         self.cells, self.prior = self._grid(cfg.key_areas)
         self.reset()
@@ -128,14 +128,14 @@ class BayesPolicy:
         if power is None:
             power = self._expected_power(position, distances)
         sigma, extent = self._spreads(distances)
-        off_axis = np.abs(angle_difference(np.arctan2(offsets[:, 1], offsets[:, 0]), HEADING_ARRAY[scan - 1]))
-        half_angle = self.config.beam_half_angle
+        off_axis = np.abs(angle_difference(np.arctan2(offsets[:, 1], offsets[:, 0]), self.scan_angles[scan - 1]))
+        half_angle = self.config.sector_half_angle
         covered = off_axis <= (half_angle - extent if strict else half_angle + extent)
         return covered * ndtr((power - self.radio.threshold) / sigma)
 
     def update(self, position: np.ndarray, scan: int, distance: float | None, power: np.ndarray | None = None
                ) -> None:
-        """Bayes' rule for one UAV's reading: ``scan`` 1..8 (0: the sensor was off, nothing learned), and the
+        """Bayes' rule for one UAV's reading: ``scan`` 1..n_sectors (0: the sensor was off, nothing learned), and the
         range d̂ it measured, or None for no detection; ``power``: μ from ``position``, if already known."""
         if scan == 0:
             return
@@ -147,8 +147,8 @@ class BayesPolicy:
             likelihood = 1.0 - self.detection_probability(position, scan, distances, power, strict=True)
         else:
             sigma, extent = self._spreads(distances)
-            off_axis = np.abs(angle_difference(np.arctan2(offsets[:, 1], offsets[:, 0]), HEADING_ARRAY[scan - 1]))
-            covered = off_axis <= self.config.beam_half_angle + extent
+            off_axis = np.abs(angle_difference(np.arctan2(offsets[:, 1], offsets[:, 0]), self.scan_angles[scan - 1]))
+            covered = off_axis <= self.config.sector_half_angle + extent
             rssi = self.radio.reference_power - 10.0 * self.config.path_loss_exponent * math.log10(max(distance, 1e-9))
             likelihood = covered * np.exp(-0.5 * ((rssi - power) / sigma) ** 2) / sigma
         posterior = self.posterior * np.maximum(likelihood, self.floor)
@@ -201,7 +201,7 @@ class BayesPolicy:
             if power is None or self.config.nlos_db_per_cell == 0:
                 power = self._expected_power(candidate, distances)  # with NLOS: kept for the other moves
             chances = [self.posterior @ self.detection_probability(candidate, s, distances, power)
-                       for s in range(1, N_HEADINGS + 1)]
+                       for s in range(1, self.config.n_sectors + 1)]
             best.append((max(chances), k, int(np.argmax(chances)) + 1, candidate))
         stay = best[0]
         improving = [b for b in best if b[0] > stay[0] + 1e-9]
@@ -222,7 +222,7 @@ class BayesPolicy:
             obs = observations[agent]
             position = np.asarray(obs[[OBS_X, OBS_Y]], dtype=np.float64) * self.size
             detected = obs[OBS_DISTANCE] < NOT_DETECTING
-            readings.append((agent, position, scan_from_feature(obs[OBS_SCAN]),
+            readings.append((agent, position, scan_from_feature(obs[OBS_SCAN], self.config.n_sectors),
                              float(obs[OBS_DISTANCE]) * self.config.d_max if detected else None))
         powers = [None] * len(readings)  # μ from each UAV's position, traced once a step (the NLOS loss)
         if self._steps > 0:  # the first observations of an episode follow no scan
@@ -236,7 +236,7 @@ class BayesPolicy:
         actions, placed = {}, [position for _, position, _, _ in readings]
         for index, (agent, position, scan, distance) in enumerate(readings):
             if distance is not None:  # the detection hold: hover, keep the beam
-                actions[agent] = held_action(observations[agent])
+                actions[agent] = held_action(observations[agent], self.config.n_sectors)
                 continue
             others = placed[:index] + placed[index + 1:]
             move, scan, placed[index] = self._act(position, others, powers[index])

@@ -17,13 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from envs.contract import SECTOR_HALF_ANGLE, TEAM_SIZE_ALLOWED, is_team_size, observation_names
+from envs.contract import SECTOR_COUNTS, TEAM_SIZE_ALLOWED, is_team_size, observation_names
 
 # An area is (x_min, y_min, x_max, y_max) in metres.
 Area = tuple[float, float, float, float]
 
 SCENARIOS = ("paper", "easy", "hard")
-OBSERVATION_FIELDS = ("scan_memory",)
+OBSERVATION_FIELDS = ("scan_memory", "n_sectors")
+"""The config fields that shape a UAV's observation and actions: saved with every model (``observation_kwargs``),
+so that the evaluation and ``enjoy.py`` build an env the model can act in."""
 """The config fields that change what a UAV observes: every model saves them, and a replay applies them."""
 
 _warned_small_team = False
@@ -83,8 +85,11 @@ class RadiationSearchConfig:
     # --- Kinematics, sensing and safety (docs/model.md §3) ---
     speed: float = 1.0
     """v, metres per step for a move action, eq. (4); in (0, d_max]."""
-    beam_half_angle: float = SECTOR_HALF_ANGLE
-    """Half-angle of the scan sector; π/8 makes the 8 sectors tile 360°."""
+    n_sectors: int = 8
+    """Scan sectors tiling 360° (docs/model.md §3): 4, 8 (the paper's), 16 or 32; the scan branch has
+    n_sectors + 1 actions, sector s points along (s − 1) · 360° / n_sectors."""
+    beam_half_angle: float | None = None
+    """Half-angle of the scan sector, in (0, π]; None = π / n_sectors, so the sectors tile 360°."""
     safe_distance: float = 1.0
     """D, the minimum distance between two UAVs, eq. (8); >= 0 m."""
     arc_halfwidth: float = 10.0
@@ -129,8 +134,8 @@ class RadiationSearchConfig:
     shaping_gamma: float = 0.9
     """γ_s of the approach shaping; set it to the learner's discount γ so the optimal policy is unchanged."""
     scan_memory: float = 0.0
-    """Decay per step of the scan memory appended to each observation (``docs/model.md`` §6): 8 more floats,
-    one trace per heading; 0 = off, the paper's 9 floats."""
+    """Decay per step of the scan memory appended to each observation (``docs/model.md`` §6): n_sectors more
+    floats, one trace per sector; 0 = off, the paper's 9 floats."""
 
     scenario: str = "paper"
     """Name of the preset this config was made from (informational)."""
@@ -149,9 +154,15 @@ class RadiationSearchConfig:
         return float(math.hypot(x1 - x0, y1 - y0))
 
     @property
+    def sector_half_angle(self) -> float:
+        """The scan sector's half-angle: ``beam_half_angle``, or π / n_sectors (the sectors tile 360°)."""
+        return math.pi / self.n_sectors if self.beam_half_angle is None else float(self.beam_half_angle)
+
+    @property
     def observation_size(self) -> int:
-        """Floats in one UAV's observation: the paper's 9, plus 8 with the scan memory (docs/model.md §6)."""
-        return len(observation_names(self.scan_memory))
+        """Floats in one UAV's observation: the paper's 9, plus n_sectors with the scan memory (docs/model.md
+        §6)."""
+        return len(observation_names(self.scan_memory, self.n_sectors))
 
     def observation_kwargs(self) -> dict[str, Any]:
         """The fields of :data:`OBSERVATION_FIELDS` as keyword arguments."""
@@ -195,7 +206,9 @@ class RadiationSearchConfig:
         need(self.shadowing_sigma_db >= 0, "shadowing_sigma_db", "a standard deviation >= 0 dB")
         need(self.nlos_db_per_cell >= 0, "nlos_db_per_cell", "an attenuation >= 0 dB per cell")
         need(0 < self.speed <= self.d_max, "speed", "a positive distance per step, at most d_max")
-        need(0 < self.beam_half_angle <= math.pi, "beam_half_angle", "an angle in (0, π]")
+        need(self.n_sectors in SECTOR_COUNTS, "n_sectors", f"one of {SECTOR_COUNTS}")
+        if self.beam_half_angle is not None:
+            need(0 < self.beam_half_angle <= math.pi, "beam_half_angle", "an angle in (0, π], or None (π / n_sectors)")
         need(self.safe_distance >= 0, "safe_distance", "a distance >= 0 m")
         need(self.arc_halfwidth >= 0, "arc_halfwidth", "a distance >= 0 m")
         need(isinstance(self.max_steps, int) and self.max_steps >= 1, "max_steps", "an integer >= 1")
@@ -314,3 +327,10 @@ def load_obstacle_mask(path: str, shape: tuple[int, int]) -> np.ndarray:
             f"the allowed shape is (map_height, map_width) = {shape}"
         )
     return mask
+
+
+def observation_defaults() -> dict[str, Any]:
+    """The defaults of :data:`OBSERVATION_FIELDS` (what a model file that does not record a field was trained
+    with: a field added later had its default before)."""
+    defaults = {f.name: f.default for f in dataclasses.fields(RadiationSearchConfig)}
+    return {name: defaults[name] for name in OBSERVATION_FIELDS}

@@ -2,7 +2,8 @@
 
 Everything a policy, an exported per-UAV file, a reference policy or the renderer needs to
 know about the environment's interface lives here, once (``docs/model.md`` §3 and §6).
-Change the number of headings here and every layer follows.
+The scanner's sector count is the config field ``n_sectors`` (docs/model.md §3); the functions here take
+it, with the paper's 8 as their default, and every layer reads it from the config or the action space.
 
 This module needs only the standard library and numpy, so the plain PettingZoo env imports
 no RL framework. ``sb3_murppo.common.networks.action_rules`` applies the same rule to torch tensors,
@@ -31,20 +32,46 @@ def check_team_size(n_uavs: object) -> int:
     return int(n_uavs)
 
 
-# --- Actions (docs/model.md §3): MultiDiscrete([N_MOVES, N_SCANS]) = (move, scan) ---
+# --- Actions (docs/model.md §3): MultiDiscrete([N_MOVES, n_sectors + 1]) = (move, scan) ---
 N_HEADINGS = 8
-"""Compass headings of the moves and of the scan sectors: k = 1..8 is (k − 1) · 360° / 8, counter-clockwise from +x."""
+"""Compass headings of the moves, and the paper's number of scan sectors: k = 1..8 is (k − 1) · 360° / 8,
+counter-clockwise from +x."""
+SECTOR_COUNTS = (4, 8, 16, 32)
+"""The allowed ``n_sectors`` of the scanner (the config field); 8, the paper's, is the default."""
 HOVER = 0
 """Move action 0: stay (v = 0)."""
 SENSOR_OFF = 0
 """Scan action 0: the sensor is off."""
 N_MOVES = 1 + N_HEADINGS
 N_SCANS = 1 + N_HEADINGS
+"""Scan actions with the paper's 8 sectors; ``scan_actions(n_sectors)`` in general."""
 ACTION_NVEC = (N_MOVES, N_SCANS)
+"""The paper's action space; ``action_nvec(n_sectors)`` in general."""
 HEADING_ANGLES = tuple(k * 2.0 * math.pi / N_HEADINGS for k in range(N_HEADINGS))
-"""φ (eq. 4) and ψ (eq. 14) in radians of actions 1..N_HEADINGS (index k − 1)."""
+"""φ (eq. 4) of move actions 1..8 and ψ (eq. 14) of the paper's scan actions (index k − 1)."""
 SECTOR_HALF_ANGLE = math.pi / N_HEADINGS
-"""Half-angle of a scan sector when the sectors tile 360°."""
+"""Half-angle of a scan sector when the paper's 8 sectors tile 360°; π / n_sectors in general."""
+
+
+def scan_actions(n_sectors: int = N_HEADINGS) -> int:
+    """How many scan actions ``n_sectors`` sectors give: the sectors and "off"."""
+    return 1 + n_sectors
+
+
+def action_nvec(n_sectors: int = N_HEADINGS) -> tuple[int, int]:
+    """The action space ``MultiDiscrete(action_nvec(n_sectors))`` = (move, scan)."""
+    return (N_MOVES, scan_actions(n_sectors))
+
+
+def scan_angles(n_sectors: int = N_HEADINGS) -> tuple[float, ...]:
+    """ψ (eq. 14) in radians of scan actions 1..n_sectors (index s − 1): (s − 1) · 2π / n_sectors; the paper's
+    ``HEADING_ANGLES`` for 8."""
+    return tuple(k * 2.0 * math.pi / n_sectors for k in range(n_sectors))
+
+
+def n_sectors_of(action_space_nvec) -> int:
+    """The scanner's sector count from an action space's ``nvec`` (move, scan)."""
+    return int(action_space_nvec[1]) - 1
 
 # --- Observation (docs/model.md §6): 9 floats in [0, 1], the paper's state order ---
 OBS_NAMES = ("x", "y", "d", "dir", "t", "n", "x_v", "y_v", "d_v")
@@ -53,35 +80,41 @@ OBS_X, OBS_Y, OBS_DISTANCE, OBS_SCAN, OBS_TIME, OBS_TEAM, OBS_ESTIMATE_X, OBS_ES
     range(OBS_SIZE))
 NOT_DETECTING = 1.0
 """Value of d̂/d_max while the UAV does not detect; a detecting UAV observes d̂/d_max < 1."""
-SCAN_MEMORY_NAMES = tuple(f"scanned_{offset}" for offset in range(N_HEADINGS))
-"""The optional tail of the observation (env option ``scan_memory`` > 0, docs/model.md §6): slot o is the
-trace of the heading o sectors counter-clockwise of the current one (1 = scanned at this step, × the decay
-per step since, 0 = not scanned this episode); the paper's 9 floats come first, unchanged."""
+def scan_memory_names(n_sectors: int = N_HEADINGS) -> tuple[str, ...]:
+    """The optional tail of the observation (env option ``scan_memory`` > 0, docs/model.md §6), one float per
+    sector: slot o is the trace of the sector o sectors counter-clockwise of the current one (1 = scanned at
+    this step, × the decay per step since, 0 = not scanned this episode); the paper's 9 floats come first."""
+    return tuple(f"scanned_{offset}" for offset in range(n_sectors))
 
 
-def observation_names(scan_memory: float = 0.0) -> tuple[str, ...]:
+SCAN_MEMORY_NAMES = scan_memory_names()
+"""The scan memory's names with the paper's 8 sectors."""
+
+
+def observation_names(scan_memory: float = 0.0, n_sectors: int = N_HEADINGS) -> tuple[str, ...]:
     """The names of a UAV's observation floats, in order: the paper's 9, then the scan memory if it is on."""
-    return OBS_NAMES + (SCAN_MEMORY_NAMES if scan_memory > 0 else ())
+    return OBS_NAMES + (scan_memory_names(n_sectors) if scan_memory > 0 else ())
 
 
-def scan_feature(scan: int) -> float:
-    """The observation's scan field: s / N_HEADINGS (0 = off)."""
-    return scan / float(N_HEADINGS)
+def scan_feature(scan: int, n_sectors: int = N_HEADINGS) -> float:
+    """The observation's scan field: s / n_sectors (0 = off)."""
+    return scan / float(n_sectors)
 
 
-def scan_from_feature(value: float) -> int:
-    """The scan action 0..N_HEADINGS that produced an observation's scan field."""
-    return int(round(float(value) * N_HEADINGS))
+def scan_from_feature(value: float, n_sectors: int = N_HEADINGS) -> int:
+    """The scan action 0..n_sectors that produced an observation's scan field."""
+    return int(round(float(value) * n_sectors))
 
 
-def heading_towards(dx: float, dy: float) -> int:
-    """Action 1..N_HEADINGS whose heading is nearest to the bearing of (dx, dy)."""
-    return int(round(math.atan2(dy, dx) / (2.0 * math.pi / N_HEADINGS))) % N_HEADINGS + 1
+def heading_towards(dx: float, dy: float, n_headings: int = N_HEADINGS) -> int:
+    """Action 1..n_headings whose heading is nearest to the bearing of (dx, dy): a move (8 headings) or a scan
+    (``n_headings`` = the sectors)."""
+    return int(round(math.atan2(dy, dx) / (2.0 * math.pi / n_headings))) % n_headings + 1
 
 
-def next_heading(scan: int, turns: int = 1) -> int:
+def next_heading(scan: int, turns: int = 1, n_headings: int = N_HEADINGS) -> int:
     """The heading ``turns`` sectors counter-clockwise of ``scan`` (an idle sensor counts as heading 1)."""
-    return (max(scan, 1) - 1 + turns) % N_HEADINGS + 1
+    return (max(scan, 1) - 1 + turns) % n_headings + 1
 
 
 def is_detecting(observation: np.ndarray) -> bool:
@@ -89,12 +122,12 @@ def is_detecting(observation: np.ndarray) -> bool:
     return bool(observation[OBS_DISTANCE] < NOT_DETECTING)
 
 
-def held_action(observation: np.ndarray) -> np.ndarray:
+def held_action(observation: np.ndarray, n_sectors: int = N_HEADINGS) -> np.ndarray:
     """The detection hold's action (docs/model.md §9.3): hover and keep the scan heading."""
-    return np.array([HOVER, scan_from_feature(observation[OBS_SCAN])], dtype=np.int64)
+    return np.array([HOVER, scan_from_feature(observation[OBS_SCAN], n_sectors)], dtype=np.int64)
 
 
-def apply_detection_hold(observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+def apply_detection_hold(observations: np.ndarray, actions: np.ndarray, n_sectors: int = N_HEADINGS) -> np.ndarray:
     """The detection hold on numpy batches: rows whose observation shows a detection get :func:`held_action`.
 
     ``observations`` (..., OBS_SIZE), ``actions`` (..., 2) integers; returns a new int64 array.
@@ -102,5 +135,5 @@ def apply_detection_hold(observations: np.ndarray, actions: np.ndarray) -> np.nd
     observations = np.asarray(observations)
     detecting = observations[..., OBS_DISTANCE] < NOT_DETECTING
     held = np.stack([np.full(detecting.shape, HOVER, dtype=np.int64),
-                     np.rint(observations[..., OBS_SCAN] * N_HEADINGS).astype(np.int64)], axis=-1)
+                     np.rint(observations[..., OBS_SCAN] * n_sectors).astype(np.int64)], axis=-1)
     return np.where(detecting[..., None], held, np.asarray(actions, dtype=np.int64))

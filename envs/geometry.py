@@ -7,12 +7,13 @@ trilateration are solved in closed form for the same reason.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from envs.contract import HEADING_ANGLES, N_HEADINGS, SENSOR_OFF
+from envs.contract import HEADING_ANGLES, N_HEADINGS, SENSOR_OFF, scan_angles
 
 TWO_PI = 2.0 * math.pi
 HEADINGS = HEADING_ANGLES  # φ and ψ for actions 1..8 (eqs. 4, 14)
@@ -30,16 +31,26 @@ HEADING_SIN = np.array([s for _, s in UNIT_VECTORS])
 HEADING_ARRAY = np.array(HEADINGS)
 
 
-def in_beam(ux, uy, scan, sx, sy, half_angle: float):
-    """Is the point (sx, sy) inside the sector of scan action ``scan`` (1..8) at (ux, uy)? Any leading shape.
+@functools.cache
+def scan_angle_array(n_sectors: int = N_HEADINGS) -> np.ndarray:
+    """ψ of scan actions 1..n_sectors (index s − 1) as an array (``envs.contract.scan_angles``); the same
+    floats as ``HEADING_ARRAY`` for the paper's 8. Read-only: it is shared."""
+    angles = np.array(scan_angles(n_sectors))
+    angles.flags.writeable = False
+    return angles
 
-    The sector is centred on ψ = (scan − 1)·π/4 with half-angle ``half_angle`` (docs/model.md §3); its
+
+def in_beam(ux, uy, scan, sx, sy, half_angle: float, n_sectors: int = N_HEADINGS):
+    """Is the point (sx, sy) inside the sector of scan action ``scan`` (1..n_sectors) at (ux, uy)? Any leading
+    shape.
+
+    The sector is centred on ψ = (scan − 1)·2π/n_sectors with half-angle ``half_angle`` (docs/model.md §3); its
     radius is enforced by the RSSI threshold, not here. ``scan = 0`` (sensor off) sees nothing.
     A point at the UAV's own position is inside every active sector.
     """
     scan = np.asarray(scan)
     dx, dy = np.subtract(sx, ux), np.subtract(sy, uy)
-    heading = HEADING_ARRAY[np.maximum(scan, 1) - 1]
+    heading = scan_angle_array(n_sectors)[np.maximum(scan, 1) - 1]
     inside = np.abs(angle_difference(np.arctan2(dy, dx), heading)) <= half_angle + 1e-12
     inside |= (dx == 0.0) & (dy == 0.0)
     result = inside & (scan != SENSOR_OFF)
@@ -47,13 +58,13 @@ def in_beam(ux, uy, scan, sx, sy, half_angle: float):
 
 
 class SectorMasks:
-    """Precomputed boolean masks of the 8 scan sectors on a (2R+1)² window of cells.
+    """Precomputed boolean masks of the ``n_sectors`` scan sectors on a (2R+1)² window of cells.
 
     Offsets are measured between cell centres; ``window(...)`` clips the window at the map
     edges so updating the sensing table is two slices and one ``np.maximum`` (no loops).
     """
 
-    def __init__(self, radius: float, half_angle: float):
+    def __init__(self, radius: float, half_angle: float, n_sectors: int = N_HEADINGS):
         self.radius = int(math.ceil(radius))
         r = self.radius
         offsets = np.arange(-r, r + 1, dtype=np.float32)
@@ -61,8 +72,8 @@ class SectorMasks:
         self.distance = np.hypot(dx, dy).astype(np.float32)
         bearing = np.arctan2(dy, dx)
         inside = self.distance <= radius
-        self.masks = np.zeros((N_HEADINGS, 2 * r + 1, 2 * r + 1), dtype=bool)
-        for k, heading in enumerate(HEADINGS):
+        self.masks = np.zeros((n_sectors, 2 * r + 1, 2 * r + 1), dtype=bool)
+        for k, heading in enumerate(scan_angles(n_sectors)):
             diff = np.abs((bearing - heading + np.pi) % TWO_PI - np.pi)
             self.masks[k] = inside & ((diff <= half_angle + 1e-9) | (self.distance == 0))
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from envs.config import RadiationSearchConfig
-from envs.contract import N_HEADINGS, NOT_DETECTING, OBS_SIZE
+from envs.contract import NOT_DETECTING, OBS_SIZE
 
 
 def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: np.ndarray,
@@ -29,7 +29,7 @@ def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: n
     observations[..., 1] = y / height
     d_hat = np.where(detected, np.nan_to_num(distance_estimate, nan=0.0) / d_max, NOT_DETECTING)
     observations[..., 2] = np.minimum(d_hat, 1.0)
-    observations[..., 3] = scan / float(N_HEADINGS)  # envs.contract.scan_feature
+    observations[..., 3] = scan / float(config.n_sectors)  # envs.contract.scan_feature
     observations[..., 4] = np.asarray(time_step, dtype=np.float64) / config.max_steps
     observations[..., 5] = np.asarray(n_detecting, dtype=np.float64) / config.n_uavs
     observations[..., 6] = estimate_x / width
@@ -39,8 +39,8 @@ def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: n
 
 
 def update_scan_traces(traces: np.ndarray, scan: np.ndarray, decay: float) -> None:
-    """One step of the UAVs' scan memory (docs/model.md §6), in place: ``traces`` (..., 8), every heading's trace
-    times ``decay``, then 1 for the heading scanned now (``trace[s − 1]`` is heading s; an idle sensor scans
+    """One step of the UAVs' scan memory (docs/model.md §6), in place: ``traces`` (..., n_sectors), every sector's
+    trace times ``decay``, then 1 for the sector scanned now (``trace[s − 1]`` is sector s; an idle sensor scans
     nothing)."""
     traces *= decay
     scanning = scan > 0
@@ -50,6 +50,7 @@ def update_scan_traces(traces: np.ndarray, scan: np.ndarray, decay: float) -> No
 def scan_memory_features(traces: np.ndarray, scan: np.ndarray) -> np.ndarray:
     """The scan memory as the observation shows it: rotated so that slot o is the heading o sectors
     counter-clockwise of the current one (an idle sensor counts as heading 1), the frame of the relative scan
-    (docs/model.md §9.5). ``traces`` (..., 8), ``scan`` (...)."""
-    offsets = (np.arange(N_HEADINGS) + (np.maximum(scan, 1) - 1)[..., None]) % N_HEADINGS
+    (docs/model.md §9.5). ``traces`` (..., n_sectors), ``scan`` (...)."""
+    n_sectors = traces.shape[-1]
+    offsets = (np.arange(n_sectors) + (np.maximum(scan, 1) - 1)[..., None]) % n_sectors
     return np.take_along_axis(traces, offsets, axis=-1)

@@ -40,7 +40,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.config import RadiationSearchConfig, make_config
-from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS
+from envs.contract import N_MOVES, action_nvec
 from envs.infos import StepInfos
 from envs.world import NO_STEP, World
 
@@ -147,7 +147,8 @@ class RadiationSearchEnv(WorldCopyView, ParallelEnv):
         self.agent_name_mapping = {name: i for i, name in enumerate(self.possible_agents)}
         self._obs_space = spaces.Box(0.0, 1.0, (config.observation_size,), np.float32)
         self._observation_spaces = {a: self._obs_space for a in self.possible_agents}
-        self._action_spaces = {a: spaces.MultiDiscrete(list(ACTION_NVEC)) for a in self.possible_agents}
+        nvec = list(action_nvec(config.n_sectors))  # (move, scan): 9 and n_sectors + 1
+        self._action_spaces = {a: spaces.MultiDiscrete(nvec) for a in self.possible_agents}
         self.state_space = spaces.Box(0.0, 1.0, (config.observation_size * m,), np.float32)
 
         self._init_view(World(config, n_copies=1), 0)
@@ -258,12 +259,13 @@ class RadiationSearchEnv(WorldCopyView, ParallelEnv):
             if action.shape != (2,):
                 raise ValueError(f"action of {agent} must have shape (2,) = (move, scan), got shape {action.shape}")
             if action.dtype.kind not in "iu":
-                raise TypeError(f"action of {agent} must be integers (MultiDiscrete([9, 9])), "
+                raise TypeError(f"action of {agent} must be integers (MultiDiscrete("
+                                f"{list(action_nvec(self.config.n_sectors))})), "
                                 f"got dtype {action.dtype}")
             move, scan = int(action[0]), int(action[1])
-            if not (0 <= move < N_MOVES and 0 <= scan < N_SCANS):
+            if not (0 <= move < N_MOVES and 0 <= scan <= self.config.n_sectors):
                 raise ValueError(f"action of {agent} = ({move}, {scan}) is out of range: "
-                                 f"move in 0..{N_MOVES - 1}, scan in 0..{N_SCANS - 1}")
+                                 f"move in 0..{N_MOVES - 1}, scan in 0..{self.config.n_sectors}")
             parsed.append((move, scan))
         return parsed
 

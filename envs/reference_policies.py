@@ -20,12 +20,11 @@ import numpy as np
 from envs.bayes import BayesPolicy
 from envs.contract import (
     HOVER,
-    N_HEADINGS,
     N_MOVES,
-    N_SCANS,
     OBS_SCAN,
     OBS_X,
     OBS_Y,
+    action_nvec,
     heading_towards,
     held_action,
     is_detecting,
@@ -43,13 +42,14 @@ class RandomPolicy:
     def __init__(self, env: RadiationSearchEnv, seed: int | None = None):
         self.rng = np.random.default_rng(seed)
         self.agents = list(env.possible_agents)
+        self.nvec = action_nvec(env.config.n_sectors)
 
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {agent: self.rng.integers(0, (N_MOVES, N_SCANS)) for agent in observations}
+        return {agent: self.rng.integers(0, self.nvec) for agent in observations}
 
 
 class SweepPolicy:
-    """Rotate the scanner through the 8 headings, fly to the nearest key area, hold once detecting.
+    """Rotate the scanner through its sectors, fly to the nearest key area, hold once detecting.
 
     Uses the observation (position, d̂, scan heading) and the public scenario only. A UAV
     that did not move after a move action was blocked and turns its heading by 45° until free.
@@ -60,6 +60,7 @@ class SweepPolicy:
         self.size = np.array([cfg.map_width, cfg.map_height], dtype=np.float64)
         self.centres = np.array(key_area_centres(cfg.key_areas))
         self.arrive_radius = arrive_radius
+        self.n_sectors = cfg.n_sectors
         self.reset()
 
     def reset(self) -> None:
@@ -70,10 +71,10 @@ class SweepPolicy:
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         actions = {}
         for agent, obs in observations.items():
-            scan = scan_from_feature(obs[OBS_SCAN])
+            scan = scan_from_feature(obs[OBS_SCAN], self.n_sectors)
             position = np.asarray(obs[[OBS_X, OBS_Y]], dtype=np.float64) * self.size
             if is_detecting(obs):  # hover and keep the beam (the detection hold)
-                actions[agent] = held_action(obs)
+                actions[agent] = held_action(obs, self.n_sectors)
                 continue
             last = self._last.get(agent)
             if last is not None and last[1] != 0 and np.allclose(last[0], position):
@@ -83,7 +84,7 @@ class SweepPolicy:
             move = HOVER
             if math.hypot(*target) > self.arrive_radius:
                 move = next_heading(heading_towards(*target), self._turn.get(agent, 0))
-            actions[agent] = np.array([move, scan % N_HEADINGS + 1])
+            actions[agent] = np.array([move, scan % self.n_sectors + 1])
             self._last[agent] = (position, move)
         return actions
 
@@ -132,7 +133,7 @@ class OraclePolicy:
                     cos_phi, sin_phi = UNIT_VECTORS[move - 1]
                     positions[i] = (x + cfg.speed * cos_phi, y + cfg.speed * sin_phi)
             x, y = positions[i]  # the beam is pointed from where the UAV will be after its move
-            scan = heading_towards(sx - x, sy - y) if (sx, sy) != (x, y) else 1
+            scan = heading_towards(sx - x, sy - y, cfg.n_sectors) if (sx, sy) != (x, y) else 1
             actions[agent] = np.array([move, scan])
         return actions
 

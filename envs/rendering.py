@@ -16,7 +16,7 @@ import math
 import matplotlib
 import numpy as np
 
-from envs.geometry import HEADINGS
+from envs.contract import scan_angles
 
 SENSING_COLOURS = ((1.0, 1.0, 1.0), (1.0, 0.75, 0.35), (0.85, 0.1, 0.1))  # ST = 0, 1, 5
 
@@ -116,11 +116,12 @@ class Renderer:
             patch.remove()
         self._beams, self._circles = [], []
         infos = env._infos()
-        half = math.degrees(cfg.beam_half_angle)
+        half = math.degrees(cfg.sector_half_angle)
+        angles = scan_angles(cfg.n_sectors)
         for i, agent in enumerate(env.possible_agents):
             info = infos[agent]
             if info["scan"]:
-                centre = math.degrees(HEADINGS[info["scan"] - 1])
+                centre = math.degrees(angles[info["scan"] - 1])
                 colour = SENSING_COLOURS[2] if info["detected"] else SENSING_COLOURS[1]
                 wedge = Wedge(tuple(positions[i]), cfg.d_max, centre - half, centre + half, alpha=0.35,
                               facecolor=colour, edgecolor=colour, animated=True)

@@ -20,7 +20,8 @@ def beam_covers(uav_x: np.ndarray, uav_y: np.ndarray, scan: np.ndarray, source_x
 
     The shadowing of docs/model.md §2 is drawn for exactly these UAVs, in agent order, before
     :func:`scan_readings` runs."""
-    return np.asarray(in_beam(uav_x, uav_y, scan, source_x, source_y, config.beam_half_angle), dtype=bool)
+    return np.asarray(in_beam(uav_x, uav_y, scan, source_x, source_y, config.sector_half_angle, config.n_sectors),
+                      dtype=bool)
 
 
 def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, source_x: np.ndarray,

@@ -59,7 +59,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
-from envs.contract import ACTION_NVEC
+from envs.contract import action_nvec
 from envs.infos import StepInfos
 from envs.radiation_search import RadiationSearchEnv, WorldCopyView
 from envs.world import World
@@ -321,7 +321,7 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         self.world = World(probe.config, n_envs)
         super().__init__(n_envs * self.n_uavs, probe.observation_space(self.possible_agents[0]),
                          probe.action_space(self.possible_agents[0]))
-        self._high = np.array(ACTION_NVEC)
+        self._high = np.array(action_nvec(probe.config.n_sectors))
         self._init_slots()
         self._actions: np.ndarray | None = None
         self._trajectories: list[list[tuple[float, float]]] | None = [] if render_mode is not None else None
@@ -348,8 +348,8 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
             slot = int(bad[0])
             move, scan = (int(a) for a in actions[slot])
             raise ValueError(f"action of slot {slot} (copy {self.copy_index[slot]}, uav_{self.agent_index[slot]}) = "
-                             f"({move}, {scan}) is out of range: move in 0..{ACTION_NVEC[0] - 1}, "
-                             f"scan in 0..{ACTION_NVEC[1] - 1}")
+                             f"({move}, {scan}) is out of range: move in 0..{self._high[0] - 1}, "
+                             f"scan in 0..{self._high[1] - 1}")
         self._actions = actions.reshape(self.n_copies, self.n_uavs, 2)
 
     def step_wait(self):

@@ -33,8 +33,8 @@ from gymnasium.utils import seeding
 
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
-from envs.contract import N_HEADINGS, OBS_SIZE
-from envs.geometry import HEADING_ARRAY, HEADING_COS, HEADING_SIN, SectorMasks, trilaterate_batch
+from envs.contract import OBS_SIZE
+from envs.geometry import HEADING_COS, HEADING_SIN, SectorMasks, scan_angle_array, trilaterate_batch
 from envs.observation import scan_memory_features, uav_observations, update_scan_traces
 from envs.radio import RadioModel
 from envs.rewards import (
@@ -101,7 +101,8 @@ class World:
         sizes = (areas[:, 2] - areas[:, 0]) * (areas[:, 3] - areas[:, 1])
         self._area_probabilities = sizes / sizes.sum()
         self._bounds = ((0.0, 0.0), (float(config.map_width), float(config.map_height)))
-        self._sectors = SectorMasks(config.d_max, config.beam_half_angle) if config.track_sensing_table else None
+        self._sectors = (SectorMasks(config.d_max, config.sector_half_angle, config.n_sectors)
+                         if config.track_sensing_table else None)
         self._sector_u8 = None if self._sectors is None else self._sectors.masks.astype(np.uint8)
         generators = [seeding.np_random(None) for _ in range(n)]
         self.rngs: list[np.random.Generator] = [rng for rng, _ in generators]
@@ -115,7 +116,7 @@ class World:
         self.x = np.full((n, m), 0.5)
         self.y = np.full((n, m), 0.5)
         self.scan = np.zeros((n, m), dtype=np.int64)
-        self.scan_traces = np.zeros((n, m, N_HEADINGS))
+        self.scan_traces = np.zeros((n, m, config.n_sectors))
         self.detected = np.zeros((n, m), dtype=bool)
         self.ever_detected = np.zeros((n, m), dtype=bool)
         self.collided = np.zeros((n, m), dtype=bool)
@@ -347,8 +348,9 @@ class World:
         self.degenerate = np.zeros(self.n_copies, dtype=bool)
         heading = np.maximum(self.scan, 1) - 1
         ranged = np.nan_to_num(self.distance_estimate)
-        ex = np.where(detected, self.x + ranged * np.cos(HEADING_ARRAY[heading]), self.estimate_x)
-        ey = np.where(detected, self.y + ranged * np.sin(HEADING_ARRAY[heading]), self.estimate_y)
+        angles = scan_angle_array(cfg.n_sectors)
+        ex = np.where(detected, self.x + ranged * np.cos(angles[heading]), self.estimate_x)
+        ey = np.where(detected, self.y + ranged * np.sin(angles[heading]), self.estimate_y)
         if localized.any():
             team = np.flatnonzero(localized)
             result = trilaterate_batch(np.stack([self.x[team], self.y[team]], axis=-1), ranged[team], detected[team],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch as th
 
 from envs import contract
@@ -15,37 +16,39 @@ from sb3_murppo.common.networks.action_rules import (
 )
 
 
-def random_batch(seed: int = 0, rows: int = 500):
+def random_batch(seed: int = 0, rows: int = 500, n_sectors: int = contract.N_HEADINGS):
     rng = np.random.default_rng(seed)
     obs = rng.random((rows, contract.OBS_SIZE)).astype(np.float32)
     obs[:, contract.OBS_DISTANCE] = np.where(rng.random(rows) < 0.5, contract.NOT_DETECTING,
                                              obs[:, contract.OBS_DISTANCE])
-    obs[:, contract.OBS_SCAN] = rng.integers(0, contract.N_SCANS, rows) / contract.N_HEADINGS
-    actions = rng.integers(0, contract.ACTION_NVEC, size=(rows, 2))
+    obs[:, contract.OBS_SCAN] = rng.integers(0, contract.scan_actions(n_sectors), rows) / n_sectors
+    actions = rng.integers(0, contract.action_nvec(n_sectors), size=(rows, 2))
     return obs, actions
 
 
-def test_torch_detection_hold_equals_the_contract():
-    obs, actions = random_batch()
-    expected = contract.apply_detection_hold(obs, actions)
-    got = apply_detection_hold(th.as_tensor(obs), th.as_tensor(actions)).numpy()
+@pytest.mark.parametrize("n_sectors", contract.SECTOR_COUNTS)
+def test_torch_detection_hold_equals_the_contract(n_sectors):
+    obs, actions = random_batch(n_sectors=n_sectors)
+    expected = contract.apply_detection_hold(obs, actions, n_sectors)
+    got = apply_detection_hold(th.as_tensor(obs), th.as_tensor(actions), n_sectors=n_sectors).numpy()
     np.testing.assert_array_equal(got, expected)
     for row in range(len(obs)):
         if contract.is_detecting(obs[row]):
-            np.testing.assert_array_equal(expected[row], contract.held_action(obs[row]))
-    assert (scan_heading(th.as_tensor(obs)).numpy() == [contract.scan_from_feature(v)
-                                                        for v in obs[:, contract.OBS_SCAN]]).all()
+            np.testing.assert_array_equal(expected[row], contract.held_action(obs[row], n_sectors))
+    assert (scan_heading(th.as_tensor(obs), contract.OBS_SCAN, n_sectors).numpy()
+            == [contract.scan_from_feature(v, n_sectors) for v in obs[:, contract.OBS_SCAN]]).all()
 
 
-def test_relative_scan_index_is_a_permutation_anchored_at_the_current_heading():
-    obs, _ = random_batch(1)
-    index = relative_scan_index(th.as_tensor(obs)).numpy()
-    assert (np.sort(index, axis=1) == np.arange(contract.N_SCANS)).all()
+@pytest.mark.parametrize("n_sectors", contract.SECTOR_COUNTS)
+def test_relative_scan_index_is_a_permutation_anchored_at_the_current_heading(n_sectors):
+    obs, _ = random_batch(1, n_sectors=n_sectors)
+    index = relative_scan_index(th.as_tensor(obs), n_sectors).numpy()
+    assert (np.sort(index, axis=1) == np.arange(contract.scan_actions(n_sectors))).all()
     for row in range(len(obs)):
-        current = max(contract.scan_from_feature(obs[row, contract.OBS_SCAN]), 1)
+        current = max(contract.scan_from_feature(obs[row, contract.OBS_SCAN], n_sectors), 1)
         assert index[row, 0] == 0  # "off" stays "off"
         assert index[row, current] == 1  # turn by 0 keeps the heading
-        assert index[row, contract.next_heading(current)] == 2  # one sector counter-clockwise
+        assert index[row, contract.next_heading(current, 1, n_sectors)] == 2  # one sector counter-clockwise
 
 
 def test_relative_move_index_is_a_permutation_anchored_at_the_nearest_key_area_centre():

@@ -137,7 +137,8 @@ def test_damaged_files_get_one_line_naming_the_file(saved, tmp_path):
 def test_the_reader_gives_what_the_commands_need_without_loading(saved):
     model_file = ModelFile(saved / "murppo.zip")
     assert model_file.algorithm == "murppo" and model_file.team_size == 3
-    assert model_file.observation_shape == (9,) and model_file.observation_kwargs == {"scan_memory": 0.0}
+    assert model_file.observation_shape == (9,)
+    assert model_file.observation_kwargs == {"scan_memory": 0.0, "n_sectors": 8}
     assert model_file.num_timesteps >= 120
     assert protocol.saved_team_size(str(saved / "mappo.zip")) == 3
     assert protocol.saved_algorithm(str(saved / "mappo.zip")) == "mappo"

@@ -95,7 +95,7 @@ def test_a_bare_model_file_brings_its_observation_options(tmp_path):
     path = tmp_path / "memory.zip"  # no run folder, no config.yml: the model file alone says what it observes
     MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, scan_memory=0.9), n_steps=20,
            batch_size=20).save(path)
-    assert protocol.model_env_kwargs(str(path)) == {"scan_memory": 0.9}
+    assert protocol.model_env_kwargs(str(path)) == {"scan_memory": 0.9, "n_sectors": 8}
     evaluation = protocol.evaluate([protocol.parse_policy(f"memory={path}")], episodes=1, workers=1, progress=False,
                                    cells=[protocol.Cell("easy", 0.0, 0.0, 3, 0)])
     assert {"memory/greedy", "memory/sampled"} <= set(evaluation.rows[evaluation.cells[0].name])

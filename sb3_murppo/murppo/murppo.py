@@ -16,7 +16,6 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
-from envs.contract import N_MOVES
 from sb3_murppo.common.learning.buffers import AgentMajorSamples, DualBranchRolloutBuffer, check_sequence_length
 from sb3_murppo.common.learning.imitation import WarmStart, behaviour_clone, collect_demonstrations
 from sb3_murppo.common.learning.losses import clipped_surrogate, masked_agent_mean
@@ -278,7 +277,12 @@ class MURPPO(MultiAgentMixin, PPO):
             explore = self._uniforms(actions.shape[:-1]) < self.exploration_rate
             if not self.epsilon_breaks_hold:
                 explore &= ~held
-            uniform = self._random_integers(N_MOVES, actions.shape)  # N_MOVES == N_SCANS == 9
+            n_moves, n_scans = (int(n) for n in policy.action_space.nvec)
+            if n_moves == n_scans:  # the paper's 8 sectors: both branches in one draw
+                uniform = self._random_integers(n_moves, actions.shape)
+            else:
+                uniform = th.stack([self._random_integers(n_moves, actions.shape[:-1]),
+                                    self._random_integers(n_scans, actions.shape[:-1])], dim=-1)
             actions = th.where(explore.unsqueeze(-1), uniform, actions)
             chosen &= ~explore
         executed_log_probs = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)

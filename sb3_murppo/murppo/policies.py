@@ -36,18 +36,20 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
+from envs.contract import check_team_size
 from sb3_murppo.common.networks.action_rules import (
     apply_detection_hold,
+    branch_log_probs,
     categorical_entropy,
     detection_held,
     normalized_log_probs,
-    sample_categorical,
+    sample_branches,
 )
 from sb3_murppo.common.networks.per_uav import BatchedGRUCell, BatchedLinear, BatchedTrunk
 from sb3_murppo.common.networks.policy_parts import (
     RelativeFramesMixin,
     TwoGroupPolicyMixin,
+    check_action_space,
     check_finite_observation,
     default_optimizer_kwargs,
     normalize_net_arch,
@@ -104,9 +106,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
-        if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != ACTION_NVEC:
-            raise ValueError(f"DualBranchPolicy needs action_space MultiDiscrete([9, 9]) (move, scan), "
-                             f"got {action_space}")
+        self.n_sectors = check_action_space(action_space, "DualBranchPolicy")
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"DualBranchPolicy needs a flat Box observation space, got {observation_space}")
         n_uavs = check_team_size(n_uavs)
@@ -136,8 +136,9 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         pi_sizes, vf_sizes = self.net_arch["pi"], self.net_arch["vf"]
         self.actor_trunk = BatchedTrunk(m, obs_dim, pi_sizes, self.activation_fn)
         latent_size = self._build_actor_memory(self.actor_trunk.out_features)
-        self.move_branch = BatchedLinear(m, latent_size, N_MOVES, gain=0.01)
-        self.scan_branch = BatchedLinear(m, latent_size, N_SCANS, gain=0.01)
+        n_moves, n_scans = (int(n) for n in self.action_space.nvec)
+        self.move_branch = BatchedLinear(m, latent_size, n_moves, gain=0.01)
+        self.scan_branch = BatchedLinear(m, latent_size, n_scans, gain=0.01)
         self.critic_trunk = BatchedTrunk(m, obs_dim, vf_sizes, self.activation_fn)
         self.value_head = BatchedLinear(m, self.critic_trunk.out_features, 1, gain=1.0)
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
@@ -189,7 +190,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
                            ) -> MultiCategoricalDistribution:
         """Joint distribution over (m·B) rows; ``.distribution`` = [move, scan] Categoricals."""
         move_logits, scan_logits = self.agent_logits(observations, memory)
-        logits = th.cat([move_logits, scan_logits], dim=-1).reshape(-1, N_MOVES + N_SCANS)
+        logits = th.cat([move_logits, scan_logits], dim=-1).reshape(-1, move_logits.shape[-1] + scan_logits.shape[-1])
         return self.action_dist.proba_distribution(action_logits=logits)
 
     def evaluate_agent_actions(self, observations: th.Tensor, actions: th.Tensor, memory: th.Tensor | None = None,
@@ -222,10 +223,11 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
     def agent_actions(self, observations: th.Tensor, deterministic: bool = False, memory: th.Tensor | None = None,
                       uniform: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor | None]:
         """The one action sampler, for the rollout and for ``predict``: actions (m, B, 2), the normalized
-        log-probabilities of both branches (m, B, 2, 9), where the detection hold decided (m, B) and the
-        new GRU state (m, B, memory_size; None for a feedforward actor; ``memory`` is the state before).
+        log-probabilities of both branches (m, B, 2, K; K = 9 with the paper's 8 sectors, ``branch_log_probs``),
+        where the detection hold decided (m, B) and the new GRU state (m, B, memory_size; None for a feedforward
+        actor; ``memory`` is the state before).
 
-        Both branches' logits are normalized in one (m, B, 2, 9) tensor and drawn by inverse-CDF
+        Both branches' logits are normalized in one (m, B, 2, K) tensor and drawn by inverse-CDF
         sampling from torch's generator (``sample_categorical``: the law of ``Categorical.sample``,
         without building and validating SB3's distribution objects every step), or their argmax when
         ``deterministic``; then the detection hold (docs/model.md §9.3). ``uniform`` (m, B, 2, 1) replaces
@@ -233,11 +235,12 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         """
         observations = observations.float()
         latent, memory = self.actor_latent(observations, memory)
-        log_probs = normalized_log_probs(th.stack(self.branch_logits(observations, latent), dim=-2))
-        actions = log_probs.argmax(dim=-1) if deterministic else sample_categorical(log_probs, uniform)
+        log_probs = branch_log_probs(*self.branch_logits(observations, latent))
+        n_actions = (int(self.action_space.nvec[0]), int(self.action_space.nvec[1]))
+        actions = log_probs.argmax(dim=-1) if deterministic else sample_branches(log_probs, n_actions, uniform)
         if self.detection_hold:
             held = detection_held(observations)
-            actions = apply_detection_hold(observations, actions)
+            actions = apply_detection_hold(observations, actions, n_sectors=self.n_sectors)
         else:
             held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
         return actions, log_probs, held, memory

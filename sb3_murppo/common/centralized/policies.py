@@ -29,12 +29,13 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from envs.contract import ACTION_NVEC, N_MOVES, N_SCANS, check_team_size
-from sb3_murppo.common.networks.action_rules import sample_categorical
+from envs.contract import check_team_size
+from sb3_murppo.common.networks.action_rules import branch_log_probs, sample_branches
 from sb3_murppo.common.networks.per_uav import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.networks.policy_parts import (
     RelativeFramesMixin,
     TwoGroupPolicyMixin,
+    check_action_space,
     default_optimizer_kwargs,
     normalize_net_arch,
 )
@@ -61,8 +62,7 @@ class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, A
                  key_area_centres: list[tuple[float, float]] | None = None,
                  map_size: tuple[float, float] | None = None, optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
                  optimizer_kwargs: dict[str, Any] | None = None, **kwargs: Any):
-        if not isinstance(action_space, spaces.MultiDiscrete) or tuple(action_space.nvec) != ACTION_NVEC:
-            raise ValueError(f"the team policy needs action_space MultiDiscrete([9, 9]), got {action_space}")
+        self.n_sectors = check_action_space(action_space, "the team policy")
         n_uavs = check_team_size(n_uavs)
         kwargs.pop("use_sde", None)
         kwargs.pop("share_features_extractor", None)
@@ -84,8 +84,9 @@ class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, A
         actor_in = obs_dim + (m if self.agent_id_input else 0)
         # n_uavs=1 in the batched layers: one parameter set, shared by every UAV.
         self.actor_trunk = BatchedTrunk(1, actor_in, self.net_arch["pi"], self.activation_fn)
-        self.move_branch = BatchedLinear(1, self.actor_trunk.out_features, N_MOVES, gain=0.01)
-        self.scan_branch = BatchedLinear(1, self.actor_trunk.out_features, N_SCANS, gain=0.01)
+        n_moves, n_scans = (int(n) for n in self.action_space.nvec)
+        self.move_branch = BatchedLinear(1, self.actor_trunk.out_features, n_moves, gain=0.01)
+        self.scan_branch = BatchedLinear(1, self.actor_trunk.out_features, n_scans, gain=0.01)
         self.critic_trunk = BatchedTrunk(1, self.state_dim, self.net_arch["vf"], self.activation_fn)
         self.value_head = BatchedLinear(1, self.critic_trunk.out_features, m, gain=1.0)
         self.register_buffer("value_mean", th.zeros(()))
@@ -168,5 +169,7 @@ class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, A
         distribution = self.distribution(observations.float())
         if deterministic or uniform is None:
             return distribution.get_actions(deterministic=deterministic), None
-        log_probs = th.stack([branch.logits for branch in distribution.distribution], dim=-2)  # (N, 2, 9)
-        return sample_categorical(log_probs, uniform.unsqueeze(-1)), None
+        move, scan = (branch.logits for branch in distribution.distribution)  # normalized log-probabilities
+        log_probs = th.stack([move, scan], dim=-2) if move.shape == scan.shape else branch_log_probs(move, scan)
+        n_actions = (int(self.action_space.nvec[0]), int(self.action_space.nvec[1]))
+        return sample_branches(log_probs, n_actions, uniform.unsqueeze(-1)), None

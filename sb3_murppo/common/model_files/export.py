@@ -15,7 +15,7 @@ from pathlib import Path
 import torch as th
 from torch import nn
 
-from envs.contract import ACTION_NVEC, observation_names
+from envs.contract import n_sectors_of, observation_names
 from sb3_murppo.common.files import atomic_write
 from sb3_murppo.common.networks.action_rules import absolute_frame_logits, apply_detection_hold
 from sb3_murppo.common.networks.per_uav import BatchedLayerNorm, BatchedLinear
@@ -34,6 +34,7 @@ class UAVActor(nn.Module):
         self.move = move
         self.scan = scan
         self.detection_hold = detection_hold
+        self.n_sectors = int(scan.out_features) - 1  # the scanner's sectors: the scan branch's actions but "off"
         self.relative_scan = relative_scan
         # relative_move (docs/model.md §9.5): the key-area centres and map size travel inside the file.
         self.relative_move = move_frame is not None
@@ -55,10 +56,10 @@ class UAVActor(nn.Module):
         """Greedy (move, scan) from the branches' features, then the detection hold."""
         move_logits, scan_logits = absolute_frame_logits(x, self.move(latent), self.scan(latent), self.relative_scan,
                                                          self.relative_move, self.move_frame_centres,
-                                                         self.move_frame_size)
+                                                         self.move_frame_size, self.n_sectors)
         actions = th.stack([move_logits.argmax(dim=-1), scan_logits.argmax(dim=-1)], dim=-1)
         if self.detection_hold:
-            actions = apply_detection_hold(x, actions)
+            actions = apply_detection_hold(x, actions, n_sectors=self.n_sectors)
         return actions
 
     @classmethod
@@ -158,12 +159,15 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
         paths.append(path)
     observation_kwargs = dict(observation_kwargs or {})
     recurrent = bool(getattr(policy, "recurrent_actor", False))
+    nvec = [int(n) for n in policy.action_space.nvec]
+    n_sectors = n_sectors_of(nvec)
     manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths],
                 "observation_size": int(policy.observation_space.shape[0]),
-                "observation": list(observation_names(observation_kwargs.get("scan_memory", 0.0))),
+                "observation": list(observation_names(observation_kwargs.get("scan_memory", 0.0), n_sectors)),
                 "observation_kwargs": observation_kwargs,
-                "action_nvec": list(ACTION_NVEC),
-                "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)", "scan (0 off, 1..8 heading (s-1)*45 deg)"],
+                "action_nvec": nvec,
+                "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)",
+                           f"scan (0 off, 1..{n_sectors} heading (s-1)*{360 / n_sectors:g} deg)"],
                 "detection_hold": bool(policy.detection_hold),
                 "relative_scan": bool(getattr(policy, "relative_scan", False)),
                 "relative_move": bool(getattr(policy, "relative_move", False)),

@@ -88,8 +88,12 @@ class ModelFile:
 
     @property
     def observation_kwargs(self) -> dict[str, Any]:
-        """The env options that shaped the observations (``scan_memory``); {} before they were recorded."""
-        return dict(self.plain("observation_kwargs") or {})
+        """The env options that shaped the observations and actions (``scan_memory``, ``n_sectors``; a field the
+        file does not record has its default, which it had when the file was saved); {} before any was recorded."""
+        from envs.config import observation_defaults
+
+        saved = dict(self.plain("observation_kwargs") or {})
+        return {**observation_defaults(), **saved} if saved else {}
 
     @property
     def observation_shape(self) -> tuple[int, ...] | None:
@@ -318,16 +322,16 @@ def saved_observation_kwargs(path: str | pathlib.Path) -> dict[str, Any]:
 def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any] | None, env_shape,
                             env_observation_kwargs: dict[str, Any] | None = None) -> None:
     """A ``ValueError`` where a model's observations (``saved_shape``, trained with ``observation_kwargs``)
-    do not match the env's: another shape, or (where both are known) another ``scan_memory`` decay, which
-    has the same shape but other traces. One line naming the option that decides it."""
+    do not match the env's: another shape, or (where both are known) another ``scan_memory`` decay or
+    ``n_sectors``, which can have the same shape. One line naming the options that decide it."""
     trained = observation_kwargs or {"scan_memory": 0.0}
     if tuple(saved_shape) != tuple(env_shape):
         raise ValueError(f"{path} holds a model for observations of shape {tuple(saved_shape)} (trained with "
                          f"{trained}); the env's observations have shape {tuple(env_shape)}: make the env with "
-                         "the model's scan_memory")
+                         "the model's scan_memory and n_sectors")
     if observation_kwargs and env_observation_kwargs is not None and observation_kwargs != env_observation_kwargs:
         raise ValueError(f"{path} holds a model trained with {observation_kwargs}; the env has "
-                         f"{env_observation_kwargs}: make the env with the model's scan_memory")
+                         f"{env_observation_kwargs}: make the env with the model's scan_memory and n_sectors")
 
 
 class ModelFilesMixin:

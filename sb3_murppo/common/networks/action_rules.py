@@ -40,6 +40,33 @@ def sample_categorical(log_probs: th.Tensor, uniform: Optional[th.Tensor] = None
     return (cdf < uniform).sum(dim=-1).clamp_(max=log_probs.shape[-1] - 1)
 
 
+def branch_log_probs(move_logits: th.Tensor, scan_logits: th.Tensor) -> th.Tensor:
+    """Both branches' normalized log-probabilities in one (..., 2, K) tensor, K the wider branch's actions.
+
+    With the paper's 8 sectors both branches have 9 actions and are normalized together in one kernel. With
+    another ``n_sectors`` the narrower branch is padded with −inf logits: probability 0, never drawn (see
+    :func:`sample_branches`) and never the argmax."""
+    width = max(move_logits.shape[-1], scan_logits.shape[-1])
+    if move_logits.shape[-1] != width:
+        move_logits = th.nn.functional.pad(move_logits, (0, width - move_logits.shape[-1]), value=-math.inf)
+    if scan_logits.shape[-1] != width:
+        scan_logits = th.nn.functional.pad(scan_logits, (0, width - scan_logits.shape[-1]), value=-math.inf)
+    return normalized_log_probs(th.stack([move_logits, scan_logits], dim=-2))
+
+
+def sample_branches(log_probs: th.Tensor, n_actions: tuple[int, int], uniform: Optional[th.Tensor] = None  # noqa: UP045
+                    ) -> th.Tensor:
+    """One (move, scan) draw per row of :func:`branch_log_probs`'s (..., 2, K), int64 (..., 2).
+
+    ``n_actions`` (move, scan) are the branches' own sizes: a draw that rounding pushes past a branch's last
+    real category (into the padding) is clamped back to it, as :func:`sample_categorical` does for K."""
+    actions = sample_categorical(log_probs, uniform)
+    if min(n_actions) < log_probs.shape[-1]:
+        highs = th.tensor([n_actions[0] - 1, n_actions[1] - 1], device=actions.device)
+        actions = th.minimum(actions, highs)
+    return actions
+
+
 # TorchScript reads no module globals, so the contract's constants enter as default arguments
 # (evaluated once, when the functions are defined).
 
@@ -55,18 +82,19 @@ def detection_held(observations: th.Tensor, obs_distance: int = OBS_DISTANCE,
     return observations[..., obs_distance] < not_detecting
 
 
-def apply_detection_hold(observations: th.Tensor, actions: th.Tensor, hover: int = HOVER) -> th.Tensor:
+def apply_detection_hold(observations: th.Tensor, actions: th.Tensor, hover: int = HOVER,
+                         n_sectors: int = N_HEADINGS, obs_scan: int = OBS_SCAN) -> th.Tensor:
     """Hover and keep the scan heading where the observation shows a detection (``docs/model.md`` §9.3).
 
     ``observations`` (..., 9), ``actions`` (..., 2) int64; returns a new action tensor.
     """
-    held_scan = scan_heading(observations)
+    held_scan = scan_heading(observations, obs_scan, n_sectors)
     held = th.stack([th.full_like(held_scan, hover), held_scan], dim=-1)
     return th.where(detection_held(observations).unsqueeze(-1), held, actions)
 
 
-def relative_scan_index(observations: th.Tensor, n_headings: int = N_HEADINGS) -> th.Tensor:
-    """For each absolute scan action a (0 off, 1..8 headings), the index of the relative-scan logit
+def relative_scan_index(observations: th.Tensor, n_headings: int = N_HEADINGS, obs_scan: int = OBS_SCAN) -> th.Tensor:
+    """For each absolute scan action a (0 off, 1..n_headings sectors), the index of the relative-scan logit
     that scores it (``docs/model.md`` §9.5), shape (..., 1 + N_HEADINGS), int64.
 
     Relative logit 0 is "off"; relative logit 1 + o turns the beam o sectors counter-clockwise from
@@ -75,7 +103,7 @@ def relative_scan_index(observations: th.Tensor, n_headings: int = N_HEADINGS) -
     per row: the absolute distribution is the relative one relabelled, so log-probabilities and
     entropies agree.
     """
-    current = scan_heading(observations).clamp(min=1)
+    current = scan_heading(observations, obs_scan, n_headings).clamp(min=1)
     headings = th.arange(1, n_headings + 1, device=observations.device)
     turn = 1 + (headings - current.unsqueeze(-1)) % n_headings
     return th.cat([th.zeros_like(turn[..., :1]), turn], dim=-1)
@@ -118,13 +146,14 @@ def relative_move_index(observations: th.Tensor, key_area_centres: th.Tensor, ma
 def absolute_frame_logits(observations: th.Tensor, move_logits: th.Tensor, scan_logits: th.Tensor,
                           relative_scan: bool, relative_move: bool,
                           key_area_centres: Optional[th.Tensor],  # noqa: UP045 (TorchScript reads Optional)
-                          map_size: Optional[th.Tensor]) -> tuple[th.Tensor, th.Tensor]:  # noqa: UP045
+                          map_size: Optional[th.Tensor],  # noqa: UP045
+                          n_sectors: int = N_HEADINGS) -> tuple[th.Tensor, th.Tensor]:
     """The branches' (move, scan) logits in the absolute action frame (``docs/model.md`` §9.5), for every
     policy and the exported files: where the scan or move is relative, each row's logits are gathered
     by :func:`relative_scan_index` / :func:`relative_move_index` (a permutation, the same law relabelled).
     ``key_area_centres`` (K, 2) and ``map_size`` (2,) are the move frame, needed with ``relative_move``."""
     if relative_scan:
-        scan_logits = scan_logits.gather(-1, relative_scan_index(observations))
+        scan_logits = scan_logits.gather(-1, relative_scan_index(observations, n_sectors))
     if relative_move:
         assert key_area_centres is not None and map_size is not None, "relative_move needs its move frame"
         move_logits = move_logits.gather(-1, relative_move_index(observations, key_area_centres, map_size))

@@ -6,9 +6,11 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from envs.contract import N_MOVES, SECTOR_COUNTS, n_sectors_of
 from sb3_murppo.common.networks.action_rules import absolute_frame_logits
 from sb3_murppo.common.networks.per_uav import BatchedLinear
 
@@ -28,6 +30,15 @@ def normalize_net_arch(net_arch: list[int] | dict[str, list[int]] | None) -> dic
         raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes or "
                          "dict(pi=[...], vf=[...])")
     return net_arch
+
+
+def check_action_space(action_space: Any, who: str) -> int:
+    """The scanner's ``n_sectors`` of a (move, scan) ``MultiDiscrete`` action space, or a ``ValueError``."""
+    nvec = tuple(int(v) for v in action_space.nvec) if isinstance(action_space, spaces.MultiDiscrete) else ()
+    if len(nvec) != 2 or nvec[0] != N_MOVES or n_sectors_of(nvec) not in SECTOR_COUNTS:
+        raise ValueError(f"{who} needs action_space MultiDiscrete([9, n_sectors + 1]) (move, scan) with n_sectors "
+                         f"in {SECTOR_COUNTS}, got {action_space}")
+    return n_sectors_of(nvec)
 
 
 def check_move_frame(relative_move: bool, key_area_centres, map_size
@@ -79,7 +90,8 @@ class RelativeFramesMixin:
                         ) -> tuple[th.Tensor, th.Tensor]:
         """The branches' logits in the absolute action frame, from the observations (..., n) they read."""
         return absolute_frame_logits(observations, move_logits, scan_logits, self.relative_scan, self.relative_move,
-                                     getattr(self, "move_frame_centres", None), getattr(self, "move_frame_size", None))
+                                     getattr(self, "move_frame_centres", None), getattr(self, "move_frame_size", None),
+                                     scan_logits.shape[-1] - 1)
 
 
 def check_finite_observation(observation: Any) -> None:
