@@ -181,3 +181,26 @@ def test_negative_counters_are_refused(saved, tmp_path):
     edited = rewrite(saved / "mappo.zip", tmp_path / "edited.zip", data=json.dumps(data).encode())
     with pytest.raises(ValueError, match="num_timesteps=-999 is invalid"):
         MAPPO.load(edited)
+
+
+def test_a_file_saved_before_n_sectors_plays_as_an_eight_sector_model(tmp_path, capsys):
+    """The committed learned MURPPO records only scan_memory: it loads, checks and replays as n_sectors = 8."""
+    import shutil
+
+    from sb3_murppo.common.model_files.model_file import check_observation_shape
+    from sb3_murppo.scripts import enjoy
+
+    path = COMMITTED[0]
+    assert ModelFile(path).raw["observation_kwargs"] == {"scan_memory": 0.97}
+    assert ModelFile(path).observation_kwargs == {"scan_memory": 0.97, "n_sectors": 8}
+    venv = envs.make_vec_env(n_envs=1, seed=0, scan_memory=0.97)
+    model = MURPPO.load(path, env=venv)
+    assert model.observation_kwargs == {"scan_memory": 0.97, "n_sectors": 8}
+    check_observation_shape(path, (17,), {"scan_memory": 0.97}, (17,), venv.config.observation_kwargs())
+    with pytest.raises(ValueError, match="n_sectors"):
+        check_observation_shape(path, (25,), {"scan_memory": 0.97}, (25,), {"scan_memory": 0.97, "n_sectors": 16})
+    run = tmp_path / "logs" / "murppo" / "RadiationSearch-v0_1"
+    run.mkdir(parents=True)
+    shutil.copy(path, run / "RadiationSearch-v0.zip")
+    assert enjoy.main(["--algo", "murppo", "-f", str(tmp_path / "logs"), "--n-episodes", "2", "--no-render"]) == 0
+    assert "murppo: mean localization rate" in capsys.readouterr().out

@@ -324,7 +324,11 @@ def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any
     """A ``ValueError`` where a model's observations (``saved_shape``, trained with ``observation_kwargs``)
     do not match the env's: another shape, or (where both are known) another ``scan_memory`` decay or
     ``n_sectors``, which can have the same shape. One line naming the options that decide it."""
-    trained = observation_kwargs or {"scan_memory": 0.0}
+    from envs.config import observation_defaults
+
+    # a field the model does not record had its default when the model was saved
+    observation_kwargs = {**observation_defaults(), **observation_kwargs} if observation_kwargs else None
+    trained = observation_kwargs or observation_defaults()
     if tuple(saved_shape) != tuple(env_shape):
         raise ValueError(f"{path} holds a model for observations of shape {tuple(saved_shape)} (trained with "
                          f"{trained}); the env's observations have shape {tuple(env_shape)}: make the env with "
@@ -419,7 +423,9 @@ class ModelFilesMixin:
             kwargs = {**kwargs, "n_uavs": team_size}
             custom_objects["policy_kwargs"] = policy_kwargs
         try:
-            return super().load(path, env=env, custom_objects=custom_objects, **kwargs)
+            model = super().load(path, env=env, custom_objects=custom_objects, **kwargs)
+            model.observation_kwargs = model_file.observation_kwargs or None  # every field, defaults filled in
+            return model
         except (zipfile.BadZipFile, EOFError, RuntimeError, KeyError) as error:
             raise ValueError(f"{path} is not a readable {cls.__name__} model file (corrupt): "
                              f"{type(error).__name__}: {error}") from error
