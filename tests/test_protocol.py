@@ -220,6 +220,28 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
     assert protocol.parse_policy(str(path)).paths == (str(path),)  # the whole text is one path
     assert protocol.parse_policy(f"mine={path}").paths == (str(path),)
     only_five = [protocol.Cell("easy", 0.0, 0.0, 5, 0)]
-    with pytest.raises(ValueError, match=r"n_uavs=\[3\], and no cell of the grid has that team size"):
+    with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors\)=\[\(3, 8\)\], and no cell of the grid has them"):
         protocol.evaluate([protocol.parse_policy(f"mine={path}")], episodes=1, workers=1, progress=False,
                           cells=only_five)
+
+
+def test_the_sectors_grid_and_a_model_that_plays_only_its_own_sector_count(tmp_path):
+    import envs
+    from sb3_murppo import MURPPO
+    from tests.conftest import TINY_ENV
+
+    cells = protocol.grid_cells("sectors")
+    assert [(c.scenario, c.n_sectors) for c in cells] == [(s, n) for s in ("paper", "hard") for n in (4, 8, 16, 32)]
+    assert cells[1].name == "paper,sigma=0,density=0.12,m=3,city=0"  # 8 sectors: the name as before
+    assert cells[2].name == "paper,sigma=0,density=0.12,m=3,city=0,sectors=16"
+    assert all(protocol.cell_from_name(cell.name) == cell for cell in cells)
+    assert cells[2].env_kwargs({"n_sectors": 4, "scan_memory": 0.9})["n_sectors"] == 16
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, n_sectors=16)
+    MURPPO("MlpPolicy", venv, n_steps=20, batch_size=20, seed=0).save(tmp_path / "m16.zip")
+    assert protocol.saved_n_sectors(str(tmp_path / "m16.zip")) == 16
+    evaluation = protocol.evaluate([protocol.parse_policy(f"m16={tmp_path / 'm16.zip'}")], grid="sectors", episodes=1,
+                                   workers=1, progress=False)
+    assert [cell.name for cell in evaluation.cells] == [cells[2].name, cells[6].name]
+    with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors\)=\[\(3, 16\)\]"):
+        protocol.evaluate([protocol.parse_policy(str(tmp_path / "m16.zip"))], grid="smoke", episodes=1, workers=1,
+                          progress=False)

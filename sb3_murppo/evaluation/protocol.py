@@ -66,20 +66,25 @@ class Cell:
     obstacle_density: float
     n_uavs: int
     city: int
+    n_sectors: int = 8
+    """The scanner's sectors (docs/model.md §3): 8, the paper's, in every grid but ``sectors``."""
 
     @property
     def name(self) -> str:
+        # the paper's 8 sectors leave the name as it was, so results written before the axis still read
+        sectors = "" if self.n_sectors == 8 else f",sectors={self.n_sectors}"
         return (f"{self.scenario},sigma={self.shadowing_sigma_db:g},density={self.obstacle_density:g},"
-                f"m={self.n_uavs},city={self.city}")
+                f"m={self.n_uavs},city={self.city}{sectors}")
 
     def env_kwargs(self, base: dict[str, Any]) -> dict[str, Any]:
         """The env config of this cell over the policy's training kwargs ``base`` (its city, its options)."""
         kwargs = {k: v for k, v in base.items() if k not in ("scenario", "shadowing_sigma_db", "obstacle_density",
-                                                             "n_uavs", "city_seed", "track_sensing_table")}
+                                                             "n_uavs", "city_seed", "track_sensing_table",
+                                                             "n_sectors")}
         city_seed = int(base.get("city_seed", 0)) + (0 if self.city == 0 else OTHER_CITIES[self.city - 1])
         return {**kwargs, "scenario": self.scenario, "shadowing_sigma_db": self.shadowing_sigma_db,
                 "obstacle_density": self.obstacle_density, "n_uavs": self.n_uavs, "city_seed": city_seed,
-                "track_sensing_table": False}
+                "n_sectors": self.n_sectors, "track_sensing_table": False}
 
 
 def preset_cell(scenario: str, n_uavs: int | None = None) -> Cell:
@@ -92,6 +97,9 @@ def preset_cell(scenario: str, n_uavs: int | None = None) -> Cell:
 
 PRESET_GRID = "presets"
 """Each preset exactly as it is (its own noise and obstacles) on the training city and the two others."""
+SECTORS_GRID = "sectors"
+"""``paper`` and ``hard`` as they are, on the training city, with 4, 8, 16 and 32 scan sectors."""
+GRID_NAMES = (*GRIDS, PRESET_GRID, SECTORS_GRID)
 
 
 def grid_cells(grid: str) -> list[Cell]:
@@ -100,8 +108,13 @@ def grid_cells(grid: str) -> list[Cell]:
 
         return [dataclasses.replace(preset_cell(scenario), city=city) for scenario in envs.SCENARIOS
                 for city in (0, 1, 2)]
+    if grid == SECTORS_GRID:
+        from envs.contract import SECTOR_COUNTS
+
+        return [dataclasses.replace(preset_cell(scenario), n_sectors=n) for scenario in ("paper", "hard")
+                for n in SECTOR_COUNTS]
     if grid not in GRIDS:
-        raise ValueError(f"--grid {grid!r} is unknown: allowed are {sorted([*GRIDS, PRESET_GRID])}")
+        raise ValueError(f"--grid {grid!r} is unknown: allowed are {sorted(GRID_NAMES)}")
     axes = GRIDS[grid]
     return [Cell(*values) for values in itertools.product(*axes.values())]
 
@@ -197,6 +210,14 @@ def saved_team_size(path: str) -> int:
     if team_size is None:
         raise ValueError(f"POLICY {path}: not a model of this plugin (no n_uavs saved)")
     return team_size
+
+
+def saved_n_sectors(path: str) -> int:
+    """The scanner's sector count a saved model acts with (its ``observation_kwargs``; 8 for a file that does not
+    record it)."""
+    from sb3_murppo.common.model_files.model_file import ModelFile
+
+    return int(ModelFile(path).observation_kwargs.get("n_sectors", 8))
 
 
 def load_model(path: str, trust: bool = False):
@@ -319,17 +340,19 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
     max_steps = envs.make_config().max_steps
     specs = {p.name: p for p in [PolicySpec("random"), PolicySpec("oracle"), *policies]}
     team_sizes = {path: saved_team_size(path) for spec in policies for path in spec.paths}
+    sectors = {path: saved_n_sectors(path) for spec in policies for path in spec.paths}
 
     def plays(spec: PolicySpec, cell: Cell) -> bool:
-        """A reference policy plays every cell; a model only those of its own team size."""
-        return all(team_sizes[path] == cell.n_uavs for path in spec.paths)
+        """A reference policy plays every cell; a model only those of its own team size and sector count."""
+        return all(team_sizes[path] == cell.n_uavs and sectors[path] == cell.n_sectors for path in spec.paths)
 
-    grid_sizes = sorted({cell.n_uavs for cell in cells})
+    grid_sizes = sorted({(cell.n_uavs, cell.n_sectors) for cell in cells})
     for spec in policies:
         if spec.learned and not any(plays(spec, cell) for cell in cells):
-            sizes = sorted({team_sizes[path] for path in spec.paths})
-            raise ValueError(f"POLICY {spec.name}: its models act for teams of n_uavs={sizes}, and no cell of the "
-                             f"grid has that team size (the grid's: {grid_sizes}); pick a grid with them (full)")
+            sizes = sorted({(team_sizes[path], sectors[path]) for path in spec.paths})
+            raise ValueError(f"POLICY {spec.name}: its models act for (n_uavs, n_sectors)={sizes}, and no cell of "
+                             f"the grid has them (the grid's: {grid_sizes}); pick a grid with them (full for "
+                             "n_uavs=5, sectors for n_sectors)")
     # A cell where none of the asked-for policies can play is skipped whole: its random and
     # oracle episodes (the normalization) would serve nothing.
     cells = [cell for cell in cells if any(plays(spec, cell) for spec in policies)] if policies else cells
@@ -391,11 +414,12 @@ def _episode_value(episode: dict, name: str, max_steps: int) -> float:
 
 
 def cell_from_name(name: str) -> Cell:
-    """The inverse of :attr:`Cell.name` (``paper,sigma=4,density=0.12,m=3,city=1``)."""
+    """The inverse of :attr:`Cell.name` (``paper,sigma=4,density=0.12,m=3,city=1[,sectors=16]``)."""
     scenario, *fields = name.split(",")
-    values = dict(field.split("=", 1) for field in fields)
     try:
-        return Cell(scenario, float(values["sigma"]), float(values["density"]), int(values["m"]), int(values["city"]))
+        values = dict(field.split("=", 1) for field in fields)
+        return Cell(scenario, float(values["sigma"]), float(values["density"]), int(values["m"]), int(values["city"]),
+                    int(values.get("sectors", 8)))
     except (KeyError, ValueError):
         raise ValueError(f"cell {name!r} is not a protocol cell name (scenario,sigma=..,density=..,m=..,city=..)"
                          ) from None

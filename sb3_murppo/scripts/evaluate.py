@@ -1,6 +1,6 @@
 """Evaluate policies on the frozen test grid (sb3_murppo.evaluation.protocol): scores.json, summary.md, figures.
 
-    sb3-murppo evaluate POLICY [POLICY ...] --grid smoke|full|presets --episodes N --out DIR [--workers N]
+    sb3-murppo evaluate POLICY [POLICY ...] --grid smoke|full|presets|sectors --episodes N --out DIR [--workers N]
                                   [--engine local|ray [--address ADDRESS] [--num-gpus G]]
 
 POLICY: ``random``, ``sweep``, ``oracle``, a model ``.zip``, a run folder, or ``NAME=PATH[,PATH...]``
@@ -29,8 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rescore", metavar="FOLDER", default=None,
                         help="compute the aggregates, tables and figures again from FOLDER's scores.json(.gz), "
                              "playing no episode (POLICY and the grid flags are then not used)")
-    parser.add_argument("--grid", default="smoke", choices=sorted([*protocol.GRIDS, protocol.PRESET_GRID]),
-                        help="full: the whole grid; smoke: 4 paper cells; presets: each preset on 3 cities")
+    parser.add_argument("--grid", default="smoke", choices=sorted(protocol.GRID_NAMES),
+                        help="full: the whole grid; smoke: 4 paper cells; presets: each preset on 3 cities; "
+                             "sectors: paper and hard with 4, 8, 16 and 32 scan sectors")
     parser.add_argument("--episodes", type=int, default=50, help="fixed episodes per cell")
     parser.add_argument("--out", type=str, default=None, help="output folder (required; with --rescore: FOLDER)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes")
