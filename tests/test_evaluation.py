@@ -109,3 +109,41 @@ def test_a_caller_that_never_resets_the_policy_gets_the_seeded_episodes(trained)
             team_reward += sum(rewards.values())
         assert infos["uav_0"]["episode_localization_rate"] == episode["localization_rate"]
         assert team_reward == pytest.approx(episode["team_reward"], abs=1e-9)
+
+
+def test_an_interrupted_enjoy_keeps_the_episodes_that_finished(tmp_path, monkeypatch, capsys):
+    """Ctrl-C after 3 of 50 episodes: the JSON holds those 3, marked interrupted, and enjoy exits 130."""
+    import json
+
+    from sb3_murppo.evaluation import episodes as episode_loops
+    from sb3_murppo.scripts import enjoy
+
+    played = []
+    real_run_episode = episode_loops.run_episode
+
+    def run_then_interrupt(*args, **kwargs):
+        if len(played) == 3:
+            raise KeyboardInterrupt
+        played.append(real_run_episode(*args, **kwargs))
+        return played[-1]
+
+    monkeypatch.setattr(episode_loops, "run_episode", run_then_interrupt)
+    out = tmp_path / "sweep.json"
+    assert enjoy.main(["--algo", "sweep", "--n-episodes", "50", "--no-render", "--scenario", "easy",
+                       "--json", str(out)]) == 130
+    summary = json.loads(out.read_text())
+    assert summary["interrupted"] is True and summary["episodes_asked"] == 50 and summary["n_episodes"] == 3
+    assert summary["episodes"] == played
+    assert "the 3 of 50 episodes that finished" in capsys.readouterr().err
+
+
+def test_a_model_evaluated_in_chunks_scores_as_in_one_batch(monkeypatch):
+    """evaluate_team plays a model's episodes in chunks; an episode's result does not depend on its chunk."""
+    from sb3_murppo.evaluation import episodes as episode_loops
+
+    model, env = _model("murppo")
+    policy = model_policy(model, env, deterministic=False)
+    whole = evaluate_team(env, policy, 6, seed=40)
+    monkeypatch.setattr(episode_loops, "EPISODE_CHUNK", 4)
+    chunked = evaluate_team(env, policy, 6, seed=40)
+    assert chunked["episodes"] == whole["episodes"] and len(whole["episodes"]) == 6

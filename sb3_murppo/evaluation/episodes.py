@@ -217,18 +217,42 @@ def summarize_episodes(episodes: list[dict[str, Any]], agents: list[str]) -> dic
     }
 
 
+EPISODE_CHUNK = 128
+"""Episodes a model plays at once in :func:`evaluate_team` (an interrupt loses at most one chunk's)."""
+
+
 def evaluate_team(env: RadiationSearchEnv, policy: Policy, n_episodes: int, seed: int | None = 0,
-                  frames: list | None = None, progress: bool = False, batched: bool = True) -> dict[str, Any]:
+                  frames: list | None = None, progress: bool = False, batched: bool = True,
+                  finished: list | None = None) -> dict[str, Any]:
     """Run ``n_episodes`` episodes (episode k seeded ``seed + k``) and summarize them (:func:`summarize_episodes`).
 
-    A :class:`ModelPolicy` plays them all at once (:func:`model_episodes`) unless ``frames`` are recorded
-    or ``batched`` is False; any other policy, one after the other (:func:`run_episode`)."""
+    A :class:`ModelPolicy` plays them at once (:func:`model_episodes`, in chunks of :data:`EPISODE_CHUNK`:
+    an episode's result does not depend on its batch) unless ``frames`` are recorded or ``batched`` is
+    False; any other policy, one after the other (:func:`run_episode`). ``finished``, a list, receives each
+    episode's fields as soon as it is done, so a caller interrupted midway still has those."""
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
         raise ValueError(f"n_episodes={n_episodes!r} is invalid: an integer >= 1")
     seeds = [None if seed is None else seed + k for k in range(n_episodes)]
+    episodes = finished if finished is not None else []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_episodes, desc="episodes", unit="ep")
     if batched and frames is None and isinstance(policy, ModelPolicy):
-        episodes = model_episodes(policy.model, env.config, seeds, policy.deterministic, progress=progress)
-        return summarize_episodes(episodes, list(env.possible_agents))
+        for start in range(0, n_episodes, EPISODE_CHUNK):
+            chunk = seeds[start:start + EPISODE_CHUNK]
+            episodes.extend(model_episodes(policy.model, env.config, chunk, policy.deterministic))
+            if bar is not None:
+                bar.update(len(chunk))
+    else:
+        for episode_seed in seeds:
+            episodes.append(run_episode(env, policy, seed=episode_seed, frames=frames))
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    return summarize_episodes(episodes, list(env.possible_agents))
     iterator = seeds
     if progress:
         from tqdm.auto import tqdm

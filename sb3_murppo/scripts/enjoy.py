@@ -168,9 +168,12 @@ def main(argv: list[str] | None = None) -> int:
     # all episodes scored (a model's at once, in the batched world); the recorded ones are replayed on the
     # rendering env with the same seeds, so the pictures are the first scored episodes
     frames: list = []
+    finished: list = []  # each episode's fields as soon as it is done: an interrupt keeps them
+    mode = "policy" if model is None else ("sampled" if args.stochastic else "greedy")
     try:
         metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, progress=progress,
-                                batched=render_mode != "human")  # a window shows the episodes one by one
+                                batched=render_mode != "human",  # a window shows the episodes one by one
+                                finished=finished)
         if args.record:
             from sb3_murppo.evaluation.episodes import run_episode
 
@@ -180,7 +183,18 @@ def main(argv: list[str] | None = None) -> int:
             for k in range(args.record_episodes):
                 run_episode(env, policy, seed=args.seed + k, frames=frames)
     except KeyboardInterrupt:
-        print("enjoy.py: interrupted before the episodes finished; nothing was written", file=sys.stderr)
+        if not (args.json and finished):
+            print("enjoy.py: interrupted before the episodes finished; nothing was written", file=sys.stderr)
+            return 130
+        from sb3_murppo.common.files import atomic_write
+        from sb3_murppo.evaluation.episodes import summarize_episodes
+
+        summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
+                   "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0, "interrupted": True,
+                   "episodes_asked": args.n_episodes, **summarize_episodes(finished, list(env.possible_agents))}
+        atomic_write(args.json, lambda partial: partial.write_text(json.dumps(summary, indent=2, default=float)))
+        print(f"enjoy.py: interrupted; the {len(finished)} of {args.n_episodes} episodes that finished are in "
+              f"{args.json} (\"interrupted\": true)", file=sys.stderr)
         return 130
     env.close()
     if args.record:
@@ -194,7 +208,6 @@ def main(argv: list[str] | None = None) -> int:
         # atomic: an interrupted or failed write leaves any earlier file whole, never a 0-byte one
         atomic_write(args.record, lambda partial: iio.imwrite(partial, frames, extension=suffix, **options))
         print(f"Recorded {args.record_episodes} episode(s), {len(frames)} frames, to {args.record}")
-    mode = "policy" if model is None else ("sampled" if args.stochastic else "greedy")
     summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
                "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0, **metrics}
     print(f"{args.algo}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
