@@ -28,6 +28,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
 
+from sb3_murppo.common.learning.validation import thread_count_error
+
 ENGINES = ("local", "ray")
 RAY_INSTALL_HINT = 'the ray engine needs Ray: pip install "sb3-murppo[distributed]" (or pip install "ray[default]")'
 
@@ -85,8 +87,8 @@ def add_engine_arguments(parser) -> None:
 
 def check_engine_arguments(parser, args) -> None:
     """``parser.error`` (one line, exit 2) for engine flags that cannot work, before any work starts."""
-    if args.num_threads < 1:
-        parser.error(f"--num-threads {args.num_threads}: an integer >= 1")
+    if thread_count_error(args.num_threads):
+        parser.error(thread_count_error(args.num_threads))
     if args.address is not None and args.engine != "ray":
         parser.error("--address: only the ray engine joins a cluster; add --engine ray")
     try:

@@ -25,6 +25,7 @@ import envs
 from envs.reference_policies import POLICIES
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
+from sb3_murppo.common.learning.validation import thread_count_error
 from sb3_murppo.common.model_files.model_file import check_observation_shape
 from sb3_murppo.evaluation.protocol import model_env_kwargs
 from sb3_murppo.scripts.help import command_parser
@@ -90,8 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--n-episodes {args.n_episodes}: an integer >= 1")
     if not 1 <= args.record_episodes <= args.n_episodes:
         return fail(f"--record-episodes {args.record_episodes}: an integer from 1 to --n-episodes ({args.n_episodes})")
-    if args.num_threads < 1:
-        return fail(f"--num-threads {args.num_threads}: an integer >= 1")
+    if thread_count_error(args.num_threads):
+        return fail(thread_count_error(args.num_threads))
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
     for flag, target in (("--record", args.record), ("--json", args.json)):

@@ -22,6 +22,7 @@ from stable_baselines3.common.utils import set_random_seed
 
 import envs
 from sb3_murppo import ALGOS
+from sb3_murppo.common.learning.validation import thread_count_error
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict
 
@@ -120,8 +121,8 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--sampler-seed {args.sampler_seed}: an integer in [0, 2**32)"
     if args.log_interval == 0 or args.log_interval < -1:
         return f"--log-interval {args.log_interval}: an integer >= 1 (rollouts between logs), or -1 for the default"
-    if args.num_threads < 1:
-        return f"--num-threads {args.num_threads}: an integer >= 1"
+    if thread_count_error(args.num_threads):
+        return thread_count_error(args.num_threads)
     for flag, folder in (("-f/--log-folder", args.log_folder), ("-tb/--tensorboard-log", args.tensorboard_log)):
         if folder and _blocked_by_a_file(Path(folder)):
             return f"{flag} {folder}: a file is in the way (the path or a folder above it is a file)"

@@ -69,6 +69,13 @@ def check_positive_int(value: Any, name: str) -> None:
         raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
 
 
+def thread_count_error(num_threads: Any) -> str | None:
+    """The one-line error of a command line's ``--num-threads`` (torch threads per process), or None."""
+    if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 1:
+        return f"--num-threads {num_threads}: an integer >= 1"
+    return None
+
+
 def infer_n_uavs(env: VecEnv | None, n_uavs: int | None) -> int | None:
     """m from the argument or the env's ``n_uavs`` attribute (``envs.make_vec_env`` sets it)."""
     found = getattr(env, "n_uavs", None) if env is not None else None
