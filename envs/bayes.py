@@ -116,22 +116,30 @@ class BayesPolicy:
         sigma = np.sqrt(self.sigma ** 2 + (DB_PER_NEPER * half / near) ** 2)
         return sigma, np.arctan2(half, near)
 
-    def detection_probability(self, position: np.ndarray, scan: int, distances: np.ndarray | None = None,
-                              power: np.ndarray | None = None, strict: bool = False) -> np.ndarray:
-        """P(a detection | source in cell c) for a UAV at ``position`` scanning sector ``scan``, per cell.
-
-        ``strict``: only cells whose whole extent lies in the sector count as covered (the non-detection
-        update); otherwise every cell the sector touches (the planning)."""
+    def _readings(self, position: np.ndarray, power: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What a reading from ``position`` depends on per cell, whatever the sector: the bearing of the cell,
+        σ and the angular half-extent (:meth:`_spreads`), and μ (``power``, if already known)."""
         offsets = self.cells - position
-        if distances is None:
-            distances = np.hypot(offsets[:, 0], offsets[:, 1])
+        distances = np.hypot(offsets[:, 0], offsets[:, 1])
         if power is None:
             power = self._expected_power(position, distances)
         sigma, extent = self._spreads(distances)
-        off_axis = np.abs(angle_difference(np.arctan2(offsets[:, 1], offsets[:, 0]), self.scan_angles[scan - 1]))
+        return np.arctan2(offsets[:, 1], offsets[:, 0]), sigma, extent, power
+
+    def _covered(self, bearing: np.ndarray, extent: np.ndarray, scan: int, strict: bool) -> np.ndarray:
+        """Which cells sector ``scan`` covers: ``strict``, only those whose whole extent lies in it (the
+        non-detection update); otherwise every cell it touches (a detection and the planning)."""
+        off_axis = np.abs(angle_difference(bearing, self.scan_angles[scan - 1]))
         half_angle = self.config.sector_half_angle
-        covered = off_axis <= (half_angle - extent if strict else half_angle + extent)
-        return covered * ndtr((power - self.radio.threshold) / sigma)
+        return off_axis <= (half_angle - extent if strict else half_angle + extent)
+
+    def detection_probability(self, position: np.ndarray, scan: int, power: np.ndarray | None = None,
+                              strict: bool = False) -> np.ndarray:
+        """P(a detection | source in cell c) for a UAV at ``position`` scanning sector ``scan``, per cell
+        (``strict`` as in :meth:`_covered`)."""
+        bearing, sigma, extent, power = self._readings(position, power)
+        return self._covered(bearing, extent, scan, strict) * ndtr((power - self.radio.threshold) / sigma)
 
     def update(self, position: np.ndarray, scan: int, distance: float | None, power: np.ndarray | None = None
                ) -> None:
@@ -139,17 +147,13 @@ class BayesPolicy:
         range d̂ it measured, or None for no detection; ``power``: μ from ``position``, if already known."""
         if scan == 0:
             return
-        offsets = self.cells - position
-        distances = np.hypot(offsets[:, 0], offsets[:, 1])
-        if power is None:
-            power = self._expected_power(position, distances)
+        bearing, sigma, extent, power = self._readings(position, power)
         if distance is None:
-            likelihood = 1.0 - self.detection_probability(position, scan, distances, power, strict=True)
+            above = ndtr((power - self.radio.threshold) / sigma)
+            likelihood = 1.0 - self._covered(bearing, extent, scan, strict=True) * above
         else:
-            sigma, extent = self._spreads(distances)
-            off_axis = np.abs(angle_difference(np.arctan2(offsets[:, 1], offsets[:, 0]), self.scan_angles[scan - 1]))
-            covered = off_axis <= self.config.sector_half_angle + extent
             rssi = self.radio.reference_power - 10.0 * self.config.path_loss_exponent * math.log10(max(distance, 1e-9))
+            covered = self._covered(bearing, extent, scan, strict=False)
             likelihood = covered * np.exp(-0.5 * ((rssi - power) / sigma) ** 2) / sigma
         posterior = self.posterior * np.maximum(likelihood, self.floor)
         total = posterior.sum()
@@ -196,11 +200,10 @@ class BayesPolicy:
         moves = [(k, p) for k, p in moves if k == HOVER or self._free(p[0], p[1], others)]
         best = []
         for k, candidate in moves:
-            offsets = self.cells - candidate
-            distances = np.hypot(offsets[:, 0], offsets[:, 1])
-            if power is None or self.config.nlos_db_per_cell == 0:
-                power = self._expected_power(candidate, distances)  # with NLOS: kept for the other moves
-            chances = [self.posterior @ self.detection_probability(candidate, s, distances, power)
+            keep = power if self.config.nlos_db_per_cell > 0 else None  # with NLOS: kept for the other moves
+            bearing, sigma, extent, power = self._readings(candidate, keep)
+            above = ndtr((power - self.radio.threshold) / sigma)  # the same for every sector: computed once
+            chances = [self.posterior @ (self._covered(bearing, extent, s, strict=False) * above)
                        for s in range(1, self.config.n_sectors + 1)]
             best.append((max(chances), k, int(np.argmax(chances)) + 1, candidate))
         stay = best[0]
@@ -229,8 +232,7 @@ class BayesPolicy:
             self.walk()
             for index, (_, position, scan, distance) in enumerate(readings):
                 if scan and self.config.nlos_db_per_cell > 0:
-                    offsets = self.cells - position
-                    powers[index] = self._expected_power(position, np.hypot(offsets[:, 0], offsets[:, 1]))
+                    powers[index] = self._expected_power(position, np.hypot(*(self.cells - position).T))
                 self.update(position, scan, distance, powers[index])
         self._steps += 1
         actions, placed = {}, [position for _, position, _, _ in readings]
