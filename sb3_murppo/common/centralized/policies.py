@@ -30,7 +30,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from envs.contract import check_team_size
-from sb3_murppo.common.networks.action_rules import branch_log_probs, sample_branches
+from sb3_murppo.common.networks.action_rules import sample_branches, stack_branches
 from sb3_murppo.common.networks.per_uav import BatchedLinear, BatchedTrunk
 from sb3_murppo.common.networks.policy_parts import (
     RelativeFramesMixin,
@@ -169,7 +169,7 @@ class SharedActorCentralCriticPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, A
         distribution = self.distribution(observations.float())
         if deterministic or uniform is None:
             return distribution.get_actions(deterministic=deterministic), None
-        move, scan = (branch.logits for branch in distribution.distribution)  # normalized log-probabilities
-        log_probs = th.stack([move, scan], dim=-2) if move.shape == scan.shape else branch_log_probs(move, scan)
+        # the Categoricals' logits are normalized log-probabilities already
+        log_probs = stack_branches(*(branch.logits for branch in distribution.distribution))
         n_actions = (int(self.action_space.nvec[0]), int(self.action_space.nvec[1]))
         return sample_branches(log_probs, n_actions, uniform.unsqueeze(-1)), None

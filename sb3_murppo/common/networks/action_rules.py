@@ -40,18 +40,22 @@ def sample_categorical(log_probs: th.Tensor, uniform: Optional[th.Tensor] = None
     return (cdf < uniform).sum(dim=-1).clamp_(max=log_probs.shape[-1] - 1)
 
 
-def branch_log_probs(move_logits: th.Tensor, scan_logits: th.Tensor) -> th.Tensor:
-    """Both branches' normalized log-probabilities in one (..., 2, K) tensor, K the wider branch's actions.
+def stack_branches(move: th.Tensor, scan: th.Tensor) -> th.Tensor:
+    """The two branches' rows (logits or log-probabilities) in one (..., 2, K) tensor, K the wider branch's
+    actions. With the paper's 8 sectors both have 9; with another ``n_sectors`` the narrower one is padded
+    with −inf: probability 0, never drawn (see :func:`sample_branches`) and never the argmax."""
+    width = max(move.shape[-1], scan.shape[-1])
+    if move.shape[-1] != width:
+        move = th.nn.functional.pad(move, (0, width - move.shape[-1]), value=-math.inf)
+    if scan.shape[-1] != width:
+        scan = th.nn.functional.pad(scan, (0, width - scan.shape[-1]), value=-math.inf)
+    return th.stack([move, scan], dim=-2)
 
-    With the paper's 8 sectors both branches have 9 actions and are normalized together in one kernel. With
-    another ``n_sectors`` the narrower branch is padded with −inf logits: probability 0, never drawn (see
-    :func:`sample_branches`) and never the argmax."""
-    width = max(move_logits.shape[-1], scan_logits.shape[-1])
-    if move_logits.shape[-1] != width:
-        move_logits = th.nn.functional.pad(move_logits, (0, width - move_logits.shape[-1]), value=-math.inf)
-    if scan_logits.shape[-1] != width:
-        scan_logits = th.nn.functional.pad(scan_logits, (0, width - scan_logits.shape[-1]), value=-math.inf)
-    return normalized_log_probs(th.stack([move_logits, scan_logits], dim=-2))
+
+def branch_log_probs(move_logits: th.Tensor, scan_logits: th.Tensor) -> th.Tensor:
+    """Both branches' normalized log-probabilities in one (..., 2, K) tensor (:func:`stack_branches`),
+    normalized together in one kernel."""
+    return normalized_log_probs(stack_branches(move_logits, scan_logits))
 
 
 def sample_branches(log_probs: th.Tensor, n_actions: tuple[int, int], uniform: Optional[th.Tensor] = None  # noqa: UP045
