@@ -483,6 +483,8 @@ class StackedSeedsVecEnv(VecEnvWrapper):
         self.copy_index = np.repeat(np.arange(n_envs), self.n_uavs)
         self.run_index = self.agent_index // self.team_size
         """Which run (index into ``seeds``) each slot belongs to."""
+        self.run_rows = [slice(run * self.team_size, (run + 1) * self.team_size) for run in range(self.stack_size)]
+        """Each run's agents s·m .. s·m + m − 1 of the stacked team (the leading rows of per-UAV tensors)."""
 
     def reset(self):
         return self.venv.reset()

@@ -121,11 +121,9 @@ class StackedSeedsMixin:
         if type(optimizer) is not th.optim.Adam:
             raise ValueError(f"optimizer_class={type(optimizer).__name__} cannot stack seeds: allowed is Adam "
                              "(the default), whose runs' rows are stepped as their own tensors")
-        team = self.env.team_size
-        rows = [slice(run * team, (run + 1) * team) for run in range(self.env.stack_size)]
         defaults = {key: value for key, value in optimizer.defaults.items() if key != "params"}
-        groups = [{key: value for key, value in group.items()} for group in optimizer.param_groups]
-        self.policy.optimizer = RunSlicedAdam(groups, rows, **defaults)
+        self.policy.optimizer = RunSlicedAdam([dict(group) for group in optimizer.param_groups], self.env.run_rows,
+                                              **defaults)
 
     def _setup_minibatch_generators(self) -> None:
         """UAV a of run s draws its minibatch order from ``default_rng([s, a])``, as in its lone run."""
@@ -202,23 +200,19 @@ class StackedSeeds:
         self._copy_into_stack()
 
     # ------------------------------------------------------------- weights
-    def _run_rows(self, run: int) -> slice:
-        team = self.env.team_size
-        return slice(run * team, (run + 1) * team)
+    def _per_uav(self, stacked: th.Tensor, lone: th.Tensor) -> bool:
+        """Whether a tensor has one row per UAV (S·m stacked, m lone); the others (the key-area buffers of
+        relative_move, Adam's step counts) are the same in every run."""
+        return stacked.shape[:1] == (self.env.n_uavs,) and lone.shape[:1] == (self.env.team_size,)
 
     def _copy_into_stack(self) -> None:
-        stacked = self.model.policy.state_dict()
-        for name, tensor in stacked.items():
-            parts = [model.policy.state_dict()[name] for model in self.models]
-            if tensor.shape[:1] == (self.env.n_uavs,) and parts[0].shape[:1] == (self.env.team_size,):
-                tensor.copy_(th.cat(parts))
-            else:  # not per UAV (the key-area buffers of relative_move): the same in every run
-                tensor.copy_(parts[0])
+        lone_states = [model.policy.state_dict() for model in self.models]
+        for name, tensor in self.model.policy.state_dict().items():
+            parts = [state[name] for state in lone_states]
+            tensor.copy_(th.cat(parts) if self._per_uav(tensor, parts[0]) else parts[0])
 
     def _split_tensor(self, stacked: th.Tensor, lone: th.Tensor, run: int) -> th.Tensor:
-        if stacked.shape[:1] == (self.env.n_uavs,) and lone.shape[:1] == (self.env.team_size,):
-            return stacked[self._run_rows(run)].clone()
-        return stacked.clone()
+        return (stacked[self.env.run_rows[run]] if self._per_uav(stacked, lone) else stacked).clone()
 
     # ------------------------------------------------------------ training
     def learn(self, total_timesteps: int, callback=None, log_interval: int = 1, progress_bar: bool = False
@@ -244,8 +238,7 @@ class StackedSeeds:
             lone_parameters = [p for group in model.policy.optimizer.param_groups for p in group["params"]]
             optimizer = model.policy.optimizer.state_dict()
             optimizer["state"] = {
-                index: {key: (self._split_tensor(value, lone_parameters[index], run) if value.dim() else value.clone())
-                        for key, value in state.items()}
+                index: {key: self._split_tensor(value, lone_parameters[index], run) for key, value in state.items()}
                 for index, state in stacked_optimizer["state"].items()}
             model.policy.optimizer.load_state_dict(optimizer)
             model.num_timesteps = self.model.num_timesteps // n_runs
