@@ -500,29 +500,28 @@ def main(argv: list[str] | None = None) -> int:
     results = list(done.values())
     if done:
         print(f"Reusing {len(done)} finished run(s) in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
-    missing = [k for k in keys if (k["run"], k["seed"]) not in done]
-    keys_of: dict[str, list[dict]] = {}  # task name → the (run, seed) keys it trains
-    for k in missing:
-        stacked = args.stack_seeds and can_stack(k["algo"], k["overrides"], k["learned_key"])
-        keys_of.setdefault(f"train {k['run']} stacked seeds" if stacked else f"train {k['run']} seed {k['seed']}",
-                           []).append(k)
-    tasks, task_keys = [], []
-    for name, group in keys_of.items():
-        k = group[0]
-        if not name.endswith("stacked seeds"):
-            tasks.append(Task(name, train_one, (k["run"], k["algo"], k["overrides"], k["seed"], k["scenario"],
-                                                k["episodes"], k["learned_key"], str(out), k.get("n_uavs"),
-                                                args.num_threads)))
-            task_keys.append(group)
-            continue
-        by_seed = {g["seed"]: g for g in group}
-        for seeds in seed_stacks(list(by_seed), args.workers):
-            stack = [by_seed[seed] for seed in seeds]
-            tasks.append(Task(f"train {k['run']} seeds {','.join(map(str, seeds))} stacked", train_stack,
-                              (k["run"], k["algo"], k["overrides"], seeds, k["scenario"], k["episodes"],
-                               k["learned_key"], str(out), k.get("n_uavs"), args.num_threads)))
-            task_keys.append(stack)
-    keys_of = {task.name: group for task, group in zip(tasks, task_keys)}
+    by_run: dict[str, list[dict]] = {}  # the (run, seed) keys still to train, run by run
+    for k in keys:
+        if (k["run"], k["seed"]) not in done:
+            by_run.setdefault(k["run"], []).append(k)
+    tasks, keys_of = [], {}  # keys_of: task name → the (run, seed) keys it trains
+    for run, group in by_run.items():
+        k = group[0]  # a run's keys differ only in the seed
+        if args.stack_seeds and can_stack(k["algo"], k["overrides"], k["learned_key"]):
+            by_seed = {g["seed"]: g for g in group}
+            for seeds in seed_stacks(list(by_seed), args.workers):
+                task = Task(f"train {run} seeds {','.join(map(str, seeds))} stacked", train_stack,
+                            (run, k["algo"], k["overrides"], seeds, k["scenario"], k["episodes"], k["learned_key"],
+                             str(out), k.get("n_uavs"), args.num_threads))
+                tasks.append(task)
+                keys_of[task.name] = [by_seed[seed] for seed in seeds]
+        else:
+            for g in group:
+                task = Task(f"train {run} seed {g['seed']}", train_one,
+                            (run, g["algo"], g["overrides"], g["seed"], g["scenario"], g["episodes"],
+                             g["learned_key"], str(out), g.get("n_uavs"), args.num_threads))
+                tasks.append(task)
+                keys_of[task.name] = [g]
     failed = []
     from sb3_murppo.common.files import sigterm_as_interrupt
 
