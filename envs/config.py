@@ -330,7 +330,12 @@ def load_obstacle_mask(path: str, shape: tuple[int, int]) -> np.ndarray:
 
 
 def observation_defaults() -> dict[str, Any]:
-    """The defaults of :data:`OBSERVATION_FIELDS` (what a model file that does not record a field was trained
-    with: a field added later had its default before)."""
+    """The defaults of :data:`OBSERVATION_FIELDS`."""
     defaults = {f.name: f.default for f in dataclasses.fields(RadiationSearchConfig)}
     return {name: defaults[name] for name in OBSERVATION_FIELDS}
+
+
+def complete_observation_kwargs(recorded: dict[str, Any] | None) -> dict[str, Any]:
+    """A model's recorded observation options with every field of :data:`OBSERVATION_FIELDS`: one it does not
+    record (a field added later) had its default when it was saved. {} (nothing recorded) stays {}."""
+    return {**observation_defaults(), **recorded} if recorded else {}

@@ -90,10 +90,9 @@ class ModelFile:
     def observation_kwargs(self) -> dict[str, Any]:
         """The env options that shaped the observations and actions (``scan_memory``, ``n_sectors``; a field the
         file does not record has its default, which it had when the file was saved); {} before any was recorded."""
-        from envs.config import observation_defaults
+        from envs.config import complete_observation_kwargs
 
-        saved = dict(self.plain("observation_kwargs") or {})
-        return {**observation_defaults(), **saved} if saved else {}
+        return complete_observation_kwargs(self.plain("observation_kwargs"))
 
     @property
     def observation_shape(self) -> tuple[int, ...] | None:
@@ -324,10 +323,9 @@ def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any
     """A ``ValueError`` where a model's observations (``saved_shape``, trained with ``observation_kwargs``)
     do not match the env's: another shape, or (where both are known) another ``scan_memory`` decay or
     ``n_sectors``, which can have the same shape. One line naming the options that decide it."""
-    from envs.config import observation_defaults
+    from envs.config import complete_observation_kwargs, observation_defaults
 
-    # a field the model does not record had its default when the model was saved
-    observation_kwargs = {**observation_defaults(), **observation_kwargs} if observation_kwargs else None
+    observation_kwargs = complete_observation_kwargs(observation_kwargs)
     trained = observation_kwargs or observation_defaults()
     if tuple(saved_shape) != tuple(env_shape):
         raise ValueError(f"{path} holds a model for observations of shape {tuple(saved_shape)} (trained with "
