@@ -471,9 +471,9 @@ class StackedSeedsVecEnv(VecEnvWrapper):
             raise ValueError(f"seeds={seeds!r} is invalid: one or more integers")
         if len(set(seeds)) != len(seeds):
             raise ValueError(f"seeds={seeds!r} is invalid: the seeds must be distinct (each is one run)")
-        world = _StackBatchedVecEnv([int(s) for s in seeds], n_envs, **env_kwargs)
-        super().__init__(VecMonitor(world) if monitor else world)
         self.seeds = [int(s) for s in seeds]
+        world = _StackBatchedVecEnv(self.seeds, n_envs, **env_kwargs)
+        super().__init__(VecMonitor(world) if monitor else world)
         self.stack_size = len(seeds)
         self.team_size = world.n_uavs
         self.config = world.config
