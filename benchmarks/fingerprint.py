@@ -46,7 +46,10 @@ def model_fingerprint(algo: str, n_uavs: int, extra: dict | None = None) -> str:
 
 
 def env_fingerprint() -> str:
+    """The paper model's physics: the observations, rewards and one-emitter infos (``PAPER_INFO_KEYS``; the
+    per-emitter keys, added with several emitters, repeat them) of seeded random episodes on the paper's presets."""
     import envs
+    from envs.infos import PAPER_INFO_KEYS
 
     digest = hashlib.sha256()
     for scenario in ("paper", "easy", "hard"):
@@ -60,7 +63,8 @@ def env_fingerprint() -> str:
                 for agent in env.possible_agents:
                     digest.update(observations[agent].tobytes())
                     digest.update(np.float64(rewards.get(agent, 0.0)).tobytes())
-                    digest.update(repr(sorted((k, v) for k, v in infos[agent].items() if k != "components")).encode())
+                    digest.update(repr(sorted((k, v) for k, v in infos[agent].items()
+                                              if k in PAPER_INFO_KEYS and k != "components")).encode())
             digest.update(env.sensing_table.tobytes())
     return digest.hexdigest()[:16]
 

@@ -15,6 +15,9 @@ updated every step from every UAV's scan with the env's own sensing model (docs/
   on cells of h m adds exactly (a Gaussian blur of that variance where p would exceed ½); mass stays inside
   the key areas, as the world reflects the walk there.
 
+With several emitters (docs/model.md §11) there is one such posterior per band, each updated from that band's
+reading with that emitter's power and frequency (:class:`MultiBayesPolicy`).
+
 The team then acts on the posterior (the searcher is one team-level policy, as ``oracle`` is; it reads only
 the UAVs' observations, the public city map and the scenario's public constants, never the source):
 
@@ -22,6 +25,7 @@ the UAVs' observations, the public city map and the scenario's public constants,
 * every other UAV takes, among the moves that are not blocked, the one whose best sector has the highest
   posterior probability of a detection, ``Σ_c p(c) P_det(c)``, and scans that sector; where no move raises
   it, the UAV flies towards the posterior mean until within ``approach_distance`` (d_max / 4, as the oracle).
+  With several emitters the chance is summed over the bands, and the mean is the nearest band's.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 from scipy.ndimage import convolve1d, gaussian_filter
 from scipy.special import ndtr
 
+from envs.config import check_distance
 from envs.contract import (
     HOVER,
     N_MOVES,
@@ -40,7 +45,10 @@ from envs.contract import (
     OBS_SCAN,
     OBS_X,
     OBS_Y,
+    band_field,
+    band_hold_of,
     held_action,
+    is_detecting,
     scan_from_feature,
 )
 from envs.geometry import HEADING_COS, HEADING_SIN, angle_difference, line_of_sight_cells, scan_angle_array
@@ -57,13 +65,18 @@ class BayesPolicy:
         of a detection (default d_max / 4).
     :param floor: the smallest likelihood a cell keeps from one reading (a guard against a reading the
         model calls impossible; the posterior starts again from the prior if it would vanish).
+    :param band: the emitter whose posterior this is (docs/model.md §11); 0 with one emitter.
     """
 
-    def __init__(self, env, cell_size: float = 10.0, approach_distance: float | None = None, floor: float = 1e-6):
-        if not cell_size > 0 or not math.isfinite(cell_size):
-            raise ValueError(f"cell_size={cell_size!r} is invalid: a length > 0 m")
+    def __init__(self, env, cell_size: float = 10.0, approach_distance: float | None = None, floor: float = 1e-6,
+                 band: int = 0):
+        check_distance("BayesPolicy", "cell_size", cell_size)
+        check_distance("BayesPolicy", "approach_distance", approach_distance, allow_zero=True, optional=True)
         cfg = env.config
-        self.config, self.radio, self.obstacles = cfg, env.radio, env.obstacles
+        self.config, self.radio, self.obstacles = cfg, env.radios[band], env.obstacles
+        self.band = band
+        self.distance_field = OBS_DISTANCE if cfg.n_sources == 1 else band_field(band, "d")
+        """Where this band's d̂ / d_max sits in a UAV's observation."""
         self.agents = list(env.possible_agents)
         self.cell_size = float(cell_size)
         self.approach_distance = cfg.d_max / 4.0 if approach_distance is None else float(approach_distance)
@@ -194,39 +207,31 @@ class BayesPolicy:
              ) -> tuple[int, int, np.ndarray]:
         """(move, scan, new position) of a UAV that is not detecting (the module docstring); ``power``: μ from
         ``position``, which stands for every move's with an NLOS loss (a 1 m move changes few lines of sight)."""
+        best = []
+        for k, candidate in self._moves(position, others):
+            keep = power if self.config.nlos_db_per_cell > 0 else None  # with NLOS: kept for the other moves
+            chances = self.sector_chances(candidate, keep)
+            best.append((float(chances.max()), k, int(np.argmax(chances)) + 1, candidate))
+        return choose_move(best, position, self.mean, self.approach_distance)
+
+    def sector_chances(self, position: np.ndarray, power: np.ndarray | None = None) -> np.ndarray:
+        """The posterior probability of a detection from ``position`` in each sector 1..n_sectors,
+        ``Σ_c p(c) P_det(c)``; ``power``: μ from ``position``, if already known."""
+        bearing, sigma, extent, power = self._readings(position, power)
+        above = ndtr((power - self.radio.threshold) / sigma)  # the same for every sector: computed once
+        return np.array([self.posterior @ (self._covered(bearing, extent, s, strict=False) * above)
+                         for s in range(1, self.config.n_sectors + 1)])
+
+    def _moves(self, position: np.ndarray, others: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
+        """Hover and every move that is not blocked, with the position each leads to."""
         speed = self.config.speed
         moves = [(HOVER, position)] + [
             (k, position + speed * np.array([HEADING_COS[k - 1], HEADING_SIN[k - 1]])) for k in range(1, N_MOVES)]
-        moves = [(k, p) for k, p in moves if k == HOVER or self._free(p[0], p[1], others)]
-        best = []
-        for k, candidate in moves:
-            keep = power if self.config.nlos_db_per_cell > 0 else None  # with NLOS: kept for the other moves
-            bearing, sigma, extent, power = self._readings(candidate, keep)
-            above = ndtr((power - self.radio.threshold) / sigma)  # the same for every sector: computed once
-            chances = [self.posterior @ (self._covered(bearing, extent, s, strict=False) * above)
-                       for s in range(1, self.config.n_sectors + 1)]
-            best.append((max(chances), k, int(np.argmax(chances)) + 1, candidate))
-        stay = best[0]
-        improving = [b for b in best if b[0] > stay[0] + 1e-9]
-        mean = self.mean
-        if improving:
-            chance, move, scan, new = max(improving, key=lambda b: (b[0], -math.dist(b[3], mean)))
-            return move, scan, new
-        if math.dist(position, mean) > self.approach_distance:
-            chance, move, scan, new = min(best, key=lambda b: math.dist(b[3], mean))
-            return move, scan, new
-        return HOVER, stay[2], position
+        return [(k, p) for k, p in moves if k == HOVER or self._free(p[0], p[1], others)]
 
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        readings = []
-        for agent in self.agents:
-            if agent not in observations:
-                continue
-            obs = observations[agent]
-            position = np.asarray(obs[[OBS_X, OBS_Y]], dtype=np.float64) * self.size
-            detected = obs[OBS_DISTANCE] < NOT_DETECTING
-            readings.append((agent, position, scan_from_feature(obs[OBS_SCAN], self.config.n_sectors),
-                             float(obs[OBS_DISTANCE]) * self.config.d_max if detected else None))
+        readings = [(agent, position, scan, distances[0]) for agent, position, scan, distances
+                    in uav_readings(observations, self.agents, self.config, [self.distance_field])]
         powers = [None] * len(readings)  # μ from each UAV's position, traced once a step (the NLOS loss)
         if self._steps > 0:  # the first observations of an episode follow no scan
             self.walk()
@@ -244,3 +249,125 @@ class BayesPolicy:
             move, scan, placed[index] = self._act(position, others, powers[index])
             actions[agent] = np.array([move, scan], dtype=np.int64)
         return actions
+
+
+def uav_readings(observations: dict[str, np.ndarray], agents: list[str], config, distance_fields: list[int]
+                 ) -> list[tuple[str, np.ndarray, int, list[float | None]]]:
+    """(agent, position in metres, scan action, d̂ in metres or None per field of ``distance_fields``) of every
+    UAV that has an observation, from what it observes (docs/model.md §6)."""
+    size = np.array([config.map_width, config.map_height], dtype=np.float64)
+    readings = []
+    for agent in agents:
+        if agent not in observations:
+            continue
+        obs = observations[agent]
+        position = np.asarray(obs[[OBS_X, OBS_Y]], dtype=np.float64) * size
+        distances = [float(obs[field]) * config.d_max if obs[field] < NOT_DETECTING else None
+                     for field in distance_fields]
+        readings.append((agent, position, scan_from_feature(obs[OBS_SCAN], config.n_sectors), distances))
+    return readings
+
+
+def choose_move(best: list[tuple[float, int, int, np.ndarray]], position: np.ndarray, mean: np.ndarray,
+                approach_distance: float) -> tuple[int, int, np.ndarray]:
+    """The searcher's choice (the module docstring) among ``best``, (chance, move, best sector, new position)
+    per move with hover first: the move raising the chance most (nearest ``mean`` among ties), else towards
+    ``mean`` until within ``approach_distance``, else hover with the best sector."""
+    stay = best[0]
+    improving = [b for b in best if b[0] > stay[0] + 1e-9]
+    if improving:
+        chance, move, scan, new = max(improving, key=lambda b: (b[0], -math.dist(b[3], mean)))
+        return move, scan, new
+    if math.dist(position, mean) > approach_distance:
+        chance, move, scan, new = min(best, key=lambda b: math.dist(b[3], mean))
+        return move, scan, new
+    return HOVER, stay[2], position
+
+
+class MultiBayesPolicy:
+    """``bayes`` with several emitters (docs/model.md §8.1, §11): one :class:`BayesPolicy` posterior per band,
+    each updated from its band's readings; the team acts on all of them.
+
+    A UAV holds while a band it detects needs it (the detection hold with several emitters,
+    ``envs.contract.holds``, docs/model.md §11). Every other UAV takes the unblocked move whose best sector
+    has the highest chance of a detection summed over the bands not yet localized at this step (all bands
+    where every one is), and flies towards the nearest band's posterior mean where no move raises it.
+    """
+
+    def __init__(self, env, **kwargs):
+        self.config = env.config
+        self.agents = list(env.possible_agents)
+        self.filters = [BayesPolicy(env, band=band, **kwargs) for band in range(env.config.n_sources)]
+        self.size = self.filters[0].size
+        self.approach_distance = self.filters[0].approach_distance
+        self.band_hold = band_hold_of(env.config)
+        self.reset()
+
+    def reset(self) -> None:
+        for band_filter in self.filters:
+            band_filter.reset()
+        self._steps = 0
+
+    def _weights(self, observations: dict[str, np.ndarray]) -> np.ndarray:
+        """1 for each band not localized at this step (its n field reaches min_detecting / m), all 1 where every
+        band is."""
+        cfg = self.config
+        any_obs = next(iter(observations.values()))
+        localized = np.array([any_obs[band_field(band, "n")] * cfg.n_uavs >= cfg.min_detecting - 1e-6
+                              for band in range(cfg.n_sources)])
+        return np.where(localized.all(), 1.0, (~localized).astype(np.float64))
+
+    def _act(self, position: np.ndarray, others: list[np.ndarray], weights: np.ndarray) -> tuple[int, int, np.ndarray]:
+        """(move, scan, new position) of a UAV that detects nothing: :meth:`BayesPolicy._act` over the bands."""
+        best = []
+        for k, candidate in self.filters[0]._moves(position, others):
+            chances = sum(weight * band_filter.sector_chances(candidate)
+                          for weight, band_filter in zip(weights, self.filters) if weight > 0)
+            best.append((float(chances.max()), k, int(np.argmax(chances)) + 1, candidate))
+        means = [band_filter.mean for weight, band_filter in zip(weights, self.filters) if weight > 0]
+        return choose_move(best, position, min(means, key=lambda m: math.dist(position, m)), self.approach_distance)
+
+    def _observe(self, readings: list) -> None:
+        """Bayes' rule on every band's posterior from this step's readings (after the walk)."""
+        if self._steps > 0:  # the first observations of an episode follow no scan
+            for band, band_filter in enumerate(self.filters):
+                band_filter.walk()
+                for _, position, scan, distances in readings:
+                    band_filter.update(position, scan, distances[band])
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        cfg = self.config
+        readings = uav_readings(observations, self.agents, cfg, [f.distance_field for f in self.filters])
+        self._observe(readings)
+        self._steps += 1
+        weights = self._weights(observations)
+        actions, placed = {}, [position for _, position, _, _ in readings]
+        for index, (agent, position, _, _) in enumerate(readings):
+            if is_detecting(observations[agent], self.band_hold):  # while a band it detects needs this UAV
+                actions[agent] = held_action(observations[agent], cfg.n_sectors)
+                continue
+            others = placed[:index] + placed[index + 1:]
+            move, scan, placed[index] = self._act(position, others, weights)
+            actions[agent] = np.array([move, scan], dtype=np.int64)
+        return actions
+
+
+class KnownSourcesPolicy(MultiBayesPolicy):
+    """``oracle`` with several emitters (docs/model.md §8, §11): :class:`MultiBayesPolicy`'s planner with every
+    posterior on the cell where its emitter truly is, read from the env at every step (privileged, as the
+    one-emitter oracle)."""
+
+    def __init__(self, env, **kwargs):
+        self.env = env
+        super().__init__(env, **kwargs)
+
+    def _observe(self, readings: list) -> None:
+        for band_filter, (x, y) in zip(self.filters, self.env.source_positions):
+            posterior = np.zeros_like(band_filter.prior)
+            posterior[np.argmin(np.hypot(band_filter.cells[:, 0] - x, band_filter.cells[:, 1] - y))] = 1.0
+            band_filter.posterior = posterior
+
+
+def make_bayes_policy(env, **kwargs):
+    """``bayes`` for ``env``: :class:`BayesPolicy` with one emitter, :class:`MultiBayesPolicy` with several."""
+    return BayesPolicy(env, **kwargs) if env.config.n_sources == 1 else MultiBayesPolicy(env, **kwargs)

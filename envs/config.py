@@ -22,11 +22,15 @@ from envs.contract import SECTOR_COUNTS, TEAM_SIZE_ALLOWED, is_team_size, observ
 # An area is (x_min, y_min, x_max, y_max) in metres.
 Area = tuple[float, float, float, float]
 
-SCENARIOS = ("paper", "easy", "hard")
-OBSERVATION_FIELDS = ("scan_memory", "n_sectors")
+SCENARIOS = ("paper", "easy", "hard", "multi")
+"""The presets (docs/model.md §5): the paper's three with one emitter, and ``multi`` with three (§11)."""
+OBSERVATION_FIELDS = ("scan_memory", "n_sectors", "n_sources")
 """The config fields that shape a UAV's observation and actions: saved with every model (``observation_kwargs``),
 so that the evaluation and ``enjoy.py`` build an env the model can act in."""
-"""The config fields that change what a UAV observes: every model saves them, and a replay applies them."""
+MAX_SOURCES = 8
+"""The most emitters ``n_sources`` allows (docs/model.md §11)."""
+MAX_MAP_CELLS = 10 ** 8
+"""The most cells a map may have (map_width × map_height): the tables are arrays of the map's size."""
 
 _warned_small_team = False
 
@@ -69,9 +73,17 @@ class RadiationSearchConfig:
 
     # --- Radio model (docs/model.md §2) ---
     transmit_power_dbm: float = 20.0
-    """Pt of the source, eq. (1); any finite number of dBm."""
+    """Pt of the source, eq. (1); any finite number of dBm. With several emitters, the reference emitter's: the
+    receiver's threshold RSSI_th is Pr(d_max) at this power and ``frequency_hz`` (docs/model.md §11)."""
     frequency_hz: float = 2.4e9
     """f, the carrier frequency, eq. (1); > 0 Hz."""
+    n_sources: int = 1
+    """k, the emitters, each on its own band (docs/model.md §11): 1 (the paper's) to ``MAX_SOURCES``."""
+    source_powers_dbm: tuple[float, ...] | None = None
+    """Pt of each emitter, k finite dBm values; None = ``transmit_power_dbm`` for every emitter. No emitter may
+    be heard beyond d_max (its Pr(d_max) is at most RSSI_th), so the beam's radius holds on every band."""
+    source_frequencies_hz: tuple[float, ...] | None = None
+    """f of each emitter, k values > 0 Hz; None = ``frequency_hz`` for every emitter."""
     path_loss_exponent: float = 2.0
     """n of the RSSI ranging model, eq. (11); > 0."""
     d_max: float = 200.0
@@ -159,10 +171,24 @@ class RadiationSearchConfig:
         return math.pi / self.n_sectors if self.beam_half_angle is None else float(self.beam_half_angle)
 
     @property
+    def source_powers(self) -> tuple[float, ...]:
+        """Pt of every emitter (``source_powers_dbm``, or ``transmit_power_dbm`` for each)."""
+        if self.source_powers_dbm is None:
+            return (float(self.transmit_power_dbm),) * self.n_sources
+        return tuple(float(v) for v in self.source_powers_dbm)
+
+    @property
+    def source_frequencies(self) -> tuple[float, ...]:
+        """f of every emitter (``source_frequencies_hz``, or ``frequency_hz`` for each)."""
+        if self.source_frequencies_hz is None:
+            return (float(self.frequency_hz),) * self.n_sources
+        return tuple(float(v) for v in self.source_frequencies_hz)
+
+    @property
     def observation_size(self) -> int:
-        """Floats in one UAV's observation: the paper's 9, plus n_sectors with the scan memory (docs/model.md
-        §6)."""
-        return len(observation_names(self.scan_memory, self.n_sectors))
+        """Floats in one UAV's observation: the paper's 9, one block per band with several emitters, plus
+        n_sectors with the scan memory (docs/model.md §6, §11)."""
+        return len(observation_names(self.scan_memory, self.n_sectors, self.n_sources))
 
     def observation_kwargs(self) -> dict[str, Any]:
         """The fields of :data:`OBSERVATION_FIELDS` as keyword arguments."""
@@ -197,6 +223,11 @@ class RadiationSearchConfig:
 
         need(isinstance(self.map_width, int) and self.map_width > 0, "map_width", "a positive integer")
         need(isinstance(self.map_height, int) and self.map_height > 0, "map_height", "a positive integer")
+        need(self.map_width * self.map_height <= MAX_MAP_CELLS, "map_width",
+             f"a map of at most {MAX_MAP_CELLS:.0e} cells (map_width × map_height; map_height={self.map_height})")
+        need(isinstance(self.track_sensing_table, (bool, np.bool_)), "track_sensing_table", "True or False")
+        need(self.obstacle_mask is None or isinstance(self.obstacle_mask, (str, Path)), "obstacle_mask",
+             "None or the path of a .npy or .png file")
         need(is_team_size(self.n_uavs), "n_uavs", TEAM_SIZE_ALLOWED)
         need(0.0 <= self.obstacle_density < 1.0, "obstacle_density", "a fraction in [0, 1)")
         diagonal = math.hypot(self.map_width, self.map_height)
@@ -207,6 +238,9 @@ class RadiationSearchConfig:
         need(self.nlos_db_per_cell >= 0, "nlos_db_per_cell", "an attenuation >= 0 dB per cell")
         need(0 < self.speed <= self.d_max, "speed", "a positive distance per step, at most d_max")
         need(self.n_sectors in SECTOR_COUNTS, "n_sectors", f"one of {SECTOR_COUNTS}")
+        need(isinstance(self.n_sources, int) and 1 <= self.n_sources <= MAX_SOURCES, "n_sources",
+             f"an integer in 1..{MAX_SOURCES}")
+        self._validate_bands(need)
         if self.beam_half_angle is not None:
             need(0 < self.beam_half_angle <= math.pi, "beam_half_angle", "an angle in (0, π], or None (π / n_sectors)")
         need(self.safe_distance >= 0, "safe_distance", "a distance >= 0 m")
@@ -243,6 +277,31 @@ class RadiationSearchConfig:
         if self.obstacle_mask is not None:
             need(Path(self.obstacle_mask).is_file(), "obstacle_mask", "the path of an existing .npy or .png file")
 
+    def _validate_bands(self, need) -> None:
+        """The emitters' powers and frequencies (docs/model.md §11): k finite numbers each, frequencies > 0, and
+        no emitter heard beyond d_max (its noise-free Pr(d_max) at most the receiver's RSSI_th)."""
+        from envs.radio import received_power
+
+        for name, allowed in (("source_powers_dbm", "finite powers in dBm"),
+                              ("source_frequencies_hz", "frequencies > 0 Hz")):
+            values = getattr(self, name)
+            if values is None:
+                continue
+            need(isinstance(values, tuple) and len(values) == self.n_sources
+                 and all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+                         and math.isfinite(v) for v in values), name,
+                 f"None or {self.n_sources} (n_sources) {allowed}")
+        need(self.source_frequencies_hz is None or min(self.source_frequencies_hz) > 0, "source_frequencies_hz",
+             f"None or {self.n_sources} (n_sources) frequencies > 0 Hz")
+        threshold = received_power(self.d_max, self.transmit_power_dbm, self.frequency_hz)
+        for j, (power, frequency) in enumerate(zip(self.source_powers, self.source_frequencies)):
+            heard = received_power(self.d_max, power, frequency)
+            need(heard <= threshold + 1e-9, "source_powers_dbm" if self.source_powers_dbm is not None
+                 else "source_frequencies_hz",
+                 f"emitter {j} ({power:g} dBm at {frequency:g} Hz) would be heard beyond d_max={self.d_max:g} m: "
+                 f"its Pr(d_max) = {heard:.2f} dBm must be <= RSSI_th = {threshold:.2f} dBm (lower its power or "
+                 "raise its frequency)")
+
     def _area_inside_map(self, area: Any) -> bool:
         try:
             x0, y0, x1, y1 = (float(v) for v in area)
@@ -263,25 +322,57 @@ def _preset(name: str, map_width: int, map_height: int) -> dict[str, Any]:
         return {"key_areas": (key,), "patrol_zone": centred_square(map_width, map_height, 400),
                 "obstacle_density": 0.12, "shadowing_sigma_db": 4.0, "nlos_db_per_cell": 1.0,
                 "source_speed": 0.5}
+    if name == "multi":  # docs/model.md §11: three emitters on their own bands, six UAVs, the paper's city
+        return {"key_areas": (key,), "patrol_zone": centred_square(map_width, map_height, 300),
+                "obstacle_density": 0.12, "n_uavs": 6, "n_sources": 3,
+                "source_powers_dbm": MULTI_SOURCE_POWERS_DBM, "source_frequencies_hz": MULTI_SOURCE_FREQUENCIES_HZ}
     raise ValueError(f"scenario={name!r} is unknown: allowed scenarios are {SCENARIOS}")
 
 
+MULTI_SOURCE_POWERS_DBM = (20.0, 20.0, 19.0)
+"""The ``multi`` preset's emitters: Pt in dBm (docs/model.md §11)."""
+MULTI_SOURCE_FREQUENCIES_HZ = (2.4e9, 2.6e9, 2.8e9)
+"""... and their bands: heard to 200, 185 and 153 m noise-free with RSSI_th = Pr(200 m) of 20 dBm at 2.4 GHz."""
+
+
+NORMALISED_FORMS = {
+    "key_areas": "a list of areas (x_min, y_min, x_max, y_max), four numbers each",
+    "patrol_zone": "an area (x_min, y_min, x_max, y_max) of four numbers",
+    "block_size": "(min_side, max_side), two integers",
+}
+"""The fields given as lists in YAML and on the command line, and the form each must have."""
+
+
 def _normalise(name: str, value: Any) -> Any:
-    """Turn YAML/CLI forms (lists) into the dataclass's tuple forms."""
-    if name == "key_areas" and value is not None:
-        value = [value] if len(value) == 4 and not isinstance(value[0], (list, tuple)) else value
-        return tuple(tuple(float(v) for v in area) for area in value)
-    if name in ("patrol_zone",) and value is not None:
-        return tuple(float(v) for v in value)
-    if name == "block_size":
-        return tuple(int(v) for v in value)
-    return value
+    """Turn YAML/CLI forms (lists) into the dataclass's tuple forms; a value of the wrong form is refused by name."""
+    if name not in NORMALISED_FORMS:
+        if name in ("source_powers_dbm", "source_frequencies_hz") and isinstance(value, list):
+            return tuple(value)  # YAML and the command line give lists; the values are checked by validate()
+        return value
+    try:
+        if name == "key_areas":
+            value = [value] if len(value) == 4 and not isinstance(value[0], (list, tuple)) else value
+            areas = tuple(tuple(float(v) for v in area) for area in value)
+            if not all(len(area) == 4 for area in areas):
+                raise ValueError
+            return areas
+        if name == "patrol_zone":
+            area = tuple(float(v) for v in value)
+            if len(area) != 4:
+                raise ValueError
+            return area
+        sides = tuple(value)
+        if len(sides) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in sides):
+            raise ValueError
+        return tuple(int(v) for v in sides)
+    except (TypeError, ValueError):
+        raise ValueError(f"RadiationSearchConfig.{name}={value!r} is invalid: {NORMALISED_FORMS[name]}") from None
 
 
 def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchConfig:
     """Build and validate a config from a preset name and field overrides.
 
-    :param scenario: ``paper`` (default), ``easy`` or ``hard`` (docs/model.md §5).
+    :param scenario: ``paper`` (default), ``easy``, ``hard`` (docs/model.md §5) or ``multi`` (§11).
     :param overrides: any field of :class:`RadiationSearchConfig`.
     :raises ValueError: for an unknown scenario or field, or an invalid value.
     """
@@ -295,6 +386,10 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
     map_width = overrides.get("map_width", RadiationSearchConfig.map_width)
     map_height = overrides.get("map_height", RadiationSearchConfig.map_height)
     values: dict[str, Any] = _preset(scenario, map_width, map_height)
+    if "n_sources" in overrides and isinstance(overrides["n_sources"], int):
+        for name in ("source_powers_dbm", "source_frequencies_hz"):  # a preset's bands: its first n_sources
+            if name in values and name not in overrides and overrides["n_sources"] <= len(values[name]):
+                values[name] = values[name][:overrides["n_sources"]]
     values.update({k: _normalise(k, v) for k, v in overrides.items()})
     config = RadiationSearchConfig(scenario=scenario, **values)  # validated in __post_init__
     if config.n_uavs < config.min_detecting and not _warned_small_team:
@@ -327,6 +422,18 @@ def load_obstacle_mask(path: str, shape: tuple[int, int]) -> np.ndarray:
             f"the allowed shape is (map_height, map_width) = {shape}"
         )
     return mask
+
+
+def check_distance(owner: str, name: str, value: Any, allow_zero: bool = False, optional: bool = False) -> None:
+    """A ``ValueError`` naming ``owner.name`` unless ``value`` is a finite distance in metres, > 0 (>= 0 with
+    ``allow_zero``), or None with ``optional``."""
+    if optional and value is None:
+        return
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not (number and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{owner}.{name}={value!r} is invalid: a finite distance {bound} m"
+                         + (", or None (the default)" if optional else ""))
 
 
 def observation_defaults() -> dict[str, Any]:

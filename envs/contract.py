@@ -25,6 +25,16 @@ def is_team_size(n_uavs: object) -> bool:
     return isinstance(n_uavs, (int, np.integer)) and not isinstance(n_uavs, bool) and n_uavs >= 1
 
 
+def check_seed(seed: object, name: str = "seed") -> int | None:
+    """A seed as an int (None stays None), or a ``ValueError`` naming ``name``: an integer >= 0, as
+    ``gymnasium.utils.seeding.np_random`` and ``numpy.random.SeedSequence`` need."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"{name}={seed!r} is invalid: an integer >= 0 or None")
+    return int(seed)
+
+
 def check_team_size(n_uavs: object) -> int:
     """``n_uavs`` as an int, or a ``ValueError`` naming it and what is allowed."""
     if not is_team_size(n_uavs):
@@ -91,9 +101,30 @@ SCAN_MEMORY_NAMES = scan_memory_names()
 """The scan memory's names with the paper's 8 sectors."""
 
 
-def observation_names(scan_memory: float = 0.0, n_sectors: int = N_HEADINGS) -> tuple[str, ...]:
-    """The names of a UAV's observation floats, in order: the paper's 9, then the scan memory if it is on."""
-    return OBS_NAMES + (scan_memory_names(n_sectors) if scan_memory > 0 else ())
+BAND_NAMES = ("d", "n", "x_v", "y_v", "d_v")
+"""The fields of one band's block in the observation with several emitters (docs/model.md §11): the paper's
+band-specific fields for that band alone."""
+
+
+def band_names(n_sources: int = 1) -> tuple[str, ...]:
+    """The band blocks of the observation: none with one emitter (the paper's 9 floats are its band); with
+    k > 1, ``d_j, n_j, x_v_j, y_v_j, d_v_j`` for every band j = 0..k−1, after the paper's 9, which then
+    summarise the bands (docs/model.md §11)."""
+    if n_sources <= 1:
+        return ()
+    return tuple(f"{name}_{band}" for band in range(n_sources) for name in BAND_NAMES)
+
+
+def band_field(band: int, name: str) -> int:
+    """The index in the observation of band ``band``'s field ``name`` (one of ``BAND_NAMES``), with several
+    emitters."""
+    return OBS_SIZE + len(BAND_NAMES) * band + BAND_NAMES.index(name)
+
+
+def observation_names(scan_memory: float = 0.0, n_sectors: int = N_HEADINGS, n_sources: int = 1) -> tuple[str, ...]:
+    """The names of a UAV's observation floats, in order: the paper's 9, the band blocks with several emitters,
+    then the scan memory if it is on."""
+    return OBS_NAMES + band_names(n_sources) + (scan_memory_names(n_sectors) if scan_memory > 0 else ())
 
 
 def scan_feature(scan: int, n_sectors: int = N_HEADINGS) -> float:
@@ -117,9 +148,39 @@ def next_heading(scan: int, turns: int = 1, n_headings: int = N_HEADINGS) -> int
     return (max(scan, 1) - 1 + turns) % n_headings + 1
 
 
-def is_detecting(observation: np.ndarray) -> bool:
-    """Does this observation show a detection at the last step (d̂/d_max < 1)?"""
-    return bool(observation[OBS_DISTANCE] < NOT_DETECTING)
+def band_hold_fields(n_sources: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The observation indices of every band's d and n, which the detection hold reads with several emitters
+    (docs/model.md §11); ``((), ())`` with one emitter."""
+    if n_sources <= 1:
+        return (), ()
+    return (tuple(band_field(band, "d") for band in range(n_sources)),
+            tuple(band_field(band, "n") for band in range(n_sources)))
+
+
+def band_team_at_most(n_uavs: int, min_detecting: int) -> float:
+    """The band hold's bound on a band's n field (|V_M^j| / m): at most min_detecting UAVs detect it, read
+    halfway to the next count so that float32 rounding cannot move it."""
+    return (min_detecting + 0.5) / n_uavs
+
+
+def holds(observations: np.ndarray, band_hold: tuple[int, int, int] | None = None) -> np.ndarray:
+    """Where the detection hold decides the action (docs/model.md §9.3): the observation shows a detection
+    (d̂/d_max < 1). With several emitters (``band_hold`` = (n_sources, n_uavs, min_detecting), docs/model.md
+    §11) only while a band the UAV detects needs it: one that at most min_detecting UAVs detect."""
+    observations = np.asarray(observations)
+    if band_hold is None or band_hold[0] <= 1:
+        return observations[..., OBS_DISTANCE] < NOT_DETECTING
+    n_sources, n_uavs, min_detecting = band_hold
+    distances, teams = band_hold_fields(n_sources)
+    needed = ((observations[..., list(distances)] < NOT_DETECTING)
+              & (observations[..., list(teams)] <= band_team_at_most(n_uavs, min_detecting)))
+    return needed.any(axis=-1)
+
+
+def is_detecting(observation: np.ndarray, band_hold: tuple[int, int, int] | None = None) -> bool:
+    """Does the detection hold act on this observation (:func:`holds`; with one emitter: a detection at the last
+    step, d̂/d_max < 1)?"""
+    return bool(holds(observation, band_hold))
 
 
 def held_action(observation: np.ndarray, n_sectors: int = N_HEADINGS) -> np.ndarray:
@@ -127,13 +188,20 @@ def held_action(observation: np.ndarray, n_sectors: int = N_HEADINGS) -> np.ndar
     return np.array([HOVER, scan_from_feature(observation[OBS_SCAN], n_sectors)], dtype=np.int64)
 
 
-def apply_detection_hold(observations: np.ndarray, actions: np.ndarray, n_sectors: int = N_HEADINGS) -> np.ndarray:
-    """The detection hold on numpy batches: rows whose observation shows a detection get :func:`held_action`.
+def apply_detection_hold(observations: np.ndarray, actions: np.ndarray, n_sectors: int = N_HEADINGS,
+                         band_hold: tuple[int, int, int] | None = None) -> np.ndarray:
+    """The detection hold on numpy batches: rows where :func:`holds` get :func:`held_action`.
 
-    ``observations`` (..., OBS_SIZE), ``actions`` (..., 2) integers; returns a new int64 array.
+    ``observations`` (..., observation size), ``actions`` (..., 2) integers; returns a new int64 array.
     """
     observations = np.asarray(observations)
-    detecting = observations[..., OBS_DISTANCE] < NOT_DETECTING
+    detecting = holds(observations, band_hold)
     held = np.stack([np.full(detecting.shape, HOVER, dtype=np.int64),
                      np.rint(observations[..., OBS_SCAN] * n_sectors).astype(np.int64)], axis=-1)
     return np.where(detecting[..., None], held, np.asarray(actions, dtype=np.int64))
+
+
+def band_hold_of(config) -> tuple[int, int, int] | None:
+    """``band_hold`` for a ``RadiationSearchConfig``: (n_sources, n_uavs, min_detecting) with several emitters,
+    None with one (the paper's hold)."""
+    return None if config.n_sources == 1 else (config.n_sources, config.n_uavs, config.min_detecting)

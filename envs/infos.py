@@ -1,9 +1,18 @@
-"""The per-UAV infos of a step, read off the world's arrays (docs/model.md §4, §6-7); one definition for
+"""The per-UAV infos of a step, read off the world's arrays (docs/model.md §4, §6-7, §11); one definition for
 every view of the env: the ParallelEnv's info dicts and the vector env's per-slot infos.
 
 * ``position``, ``scan``, ``rssi``, ``detected``, ``distance_est``, ``collided``, ``components``: the UAV's;
 * ``source_position``, ``localized``, ``estimate``, ``error``, ``degenerate``, ``n_detecting``: its team's;
-* ``episode_localization_rate``, ``episode_mean_error``, ``first_localized_step``: the episode so far.
+* ``episode_localization_rate``, ``episode_mean_error``, ``first_localized_step``: the episode so far;
+* per emitter, k entries each (docs/model.md §11): ``detected_sources`` and ``source_distances_est`` (the
+  UAV's), ``source_positions``, ``localized_sources``, ``source_estimates``, ``source_errors`` and
+  ``episode_source_localization_rates`` (the team's).
+
+With one emitter the first three groups are the paper model's. With k > 1 they summarise the bands:
+``detected`` is any band, ``distance_est`` the nearest detected emitter's d̂ and ``rssi`` the strongest
+reading; ``localized`` means every emitter is localized at this step, and ``error`` is then the emitters' mean
+error; ``source_position`` and ``estimate`` are emitter 0's; ``n_detecting`` counts the UAVs that detect
+any emitter; ``degenerate`` is any emitter's trilateration.
 
 ``rssi`` is None while the sensor is off or the source is outside the beam; ``distance_est``, ``estimate``,
 ``error`` and ``episode_mean_error`` are None while undefined (None rather than NaN, so that equal episodes
@@ -19,9 +28,14 @@ import numpy as np
 from envs.rewards import REWARD_COMPONENTS
 from envs.world import NO_STEP, World
 
-INFO_KEYS = ("position", "scan", "rssi", "detected", "distance_est", "collided", "components", "source_position",
-             "localized", "estimate", "error", "degenerate", "n_detecting", "episode_localization_rate",
-             "episode_mean_error", "first_localized_step")
+PAPER_INFO_KEYS = ("position", "scan", "rssi", "detected", "distance_est", "collided", "components",
+                   "source_position", "localized", "estimate", "error", "degenerate", "n_detecting",
+                   "episode_localization_rate", "episode_mean_error", "first_localized_step")
+"""The keys of the one-emitter model, whose values are the paper model's (the env fingerprint hashes these)."""
+SOURCE_INFO_KEYS = ("detected_sources", "source_distances_est", "source_positions", "localized_sources",
+                    "source_estimates", "source_errors", "episode_source_localization_rates")
+"""The per-emitter keys (docs/model.md §11), k entries each."""
+INFO_KEYS = PAPER_INFO_KEYS + SOURCE_INFO_KEYS
 
 
 def _optional(value: float) -> float | None:
@@ -35,19 +49,22 @@ class StepInfos:
     def __init__(self, world: World, copies: np.ndarray | None = None):
         pick = slice(None) if copies is None else copies
         self.max_steps = world.config.max_steps
-        # one (copies, UAVs, 6) float block and one per-copy block: two copies of the state per step
-        self._uav = np.stack([world.x[pick], world.y[pick], world.scan[pick], world.rssi[pick],
-                              world.distance_estimate[pick],
-                              world.detected[pick] + 2 * world.collided[pick]], axis=-1)
+        detected = world.detected[pick]
+        # the UAV's summary over the bands: with one band, exactly that band's numbers
+        rssi = np.fmax.reduce(world.rssi[pick], axis=-1)
+        distance = np.fmin.reduce(world.distance_estimate[pick], axis=-1)
+        # one (copies, UAVs, 6) float block, the bands' block and one per-copy block: a few copies per step
+        self._uav = np.stack([world.x[pick], world.y[pick], world.scan[pick], rssi, distance,
+                              detected.any(axis=-1) + 2 * world.collided[pick]], axis=-1)
+        self._uav_bands = np.stack([detected, world.distance_estimate[pick]], axis=-1)
         self._components = world.components[pick].copy()
-        self._team = np.concatenate([world.source[pick], world.team_estimate[pick], world.error[pick, None],
-                                     world.localized[pick, None], world.degenerate[pick, None],
-                                     world.n_detecting[pick, None], world.localized_steps[pick, None],
+        self._team = np.concatenate([world.sources[pick, 0], world.team_estimate[pick, 0], world.error[pick, None],
+                                     world.localized[pick, None], world.degenerate[pick].any(axis=1)[:, None],
+                                     detected.any(axis=-1).sum(axis=1)[:, None], world.localized_steps[pick, None],
                                      world.error_sum[pick, None], world.first_localized_step[pick, None]], axis=1)
-
-    @property
-    def first_localized_step(self) -> list[int | None]:
-        return [None if step == NO_STEP else int(step) for step in self._team[:, 11].tolist()]
+        self._team_bands = np.concatenate([world.sources[pick], world.team_estimate[pick],
+                                           world.errors[pick][..., None], world.localized_sources[pick][..., None],
+                                           world.source_localized_steps[pick][..., None]], axis=-1)
 
     def uav_info(self, copy: int, agent: int) -> dict[str, Any]:
         """The info dict of UAV ``agent`` in copy ``copy`` (an index into this snapshot's copies)."""
@@ -56,6 +73,8 @@ class StepInfos:
          error_sum, first) = self._team[copy].tolist()
         localized_steps = int(localized_steps)
         localized = bool(localized)
+        bands = self._team_bands[copy].tolist()
+        uav_bands = self._uav_bands[copy, agent].tolist()
         return {
             "position": (x, y),
             "scan": int(scan),
@@ -66,7 +85,7 @@ class StepInfos:
             "components": dict(zip(REWARD_COMPONENTS, self._components[copy, agent].tolist())),
             "source_position": (source_x, source_y),
             "localized": localized,
-            "estimate": (estimate_x, estimate_y) if localized else None,
+            "estimate": (estimate_x, estimate_y) if bands[0][5] else None,
             "error": _optional(error),
             "degenerate": bool(degenerate),
             "n_detecting": int(n_detecting),
@@ -74,6 +93,13 @@ class StepInfos:
             "episode_localization_rate": localized_steps / self.max_steps,
             "episode_mean_error": error_sum / localized_steps if localized_steps else None,
             "first_localized_step": None if first == NO_STEP else int(first),
+            "detected_sources": [bool(seen) for seen, _ in uav_bands],
+            "source_distances_est": [_optional(d) for _, d in uav_bands],
+            "source_positions": [(sx, sy) for sx, sy, *_ in bands],
+            "localized_sources": [bool(band[5]) for band in bands],
+            "source_estimates": [(band[2], band[3]) if band[5] else None for band in bands],
+            "source_errors": [_optional(band[4]) for band in bands],
+            "episode_source_localization_rates": [int(band[6]) / self.max_steps for band in bands],
         }
 
     def copy_infos(self, copy: int, agents: list[str]) -> dict[str, dict[str, Any]]:

@@ -10,7 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 from envs.config import RadiationSearchConfig
-from envs.contract import NOT_DETECTING, OBS_SIZE
+from envs.contract import (
+    BAND_NAMES,
+    NOT_DETECTING,
+    OBS_DISTANCE,
+    OBS_ESTIMATE_DISTANCE,
+    OBS_ESTIMATE_X,
+    OBS_ESTIMATE_Y,
+    OBS_SIZE,
+    OBS_TEAM,
+)
 
 
 def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: np.ndarray,
@@ -36,6 +45,35 @@ def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: n
     observations[..., 7] = estimate_y / height
     observations[..., 8] = np.minimum(np.hypot(estimate_x - x, estimate_y - y) / d_max, 1.0)
     return observations.astype(np.float32)
+
+
+BAND_FIELDS = (OBS_DISTANCE, OBS_TEAM, OBS_ESTIMATE_X, OBS_ESTIMATE_Y, OBS_ESTIMATE_DISTANCE)
+"""Where each field of a band block (``envs.contract.BAND_NAMES``) sits in the paper's 9 floats."""
+assert len(BAND_FIELDS) == len(BAND_NAMES)
+
+
+def band_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: np.ndarray,
+                      distance_estimate: np.ndarray, estimate_x: np.ndarray, estimate_y: np.ndarray,
+                      time_step: np.ndarray, config: RadiationSearchConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The observation with k > 1 emitters (docs/model.md §11): the paper's 9 floats as a summary of the bands,
+    and the band blocks, float32 (..., 9) and (..., 5 k). The band arrays have a last axis of the k bands.
+
+    The summary: d̂ of the nearest emitter the UAV detects (``NOT_DETECTING`` if none, so the detection hold
+    reads it unchanged), n = the UAVs detecting any emitter over m, and (x_v, y_v) the centroid of the UAV's
+    k estimates, with its distance. Band j's block is the paper's d, n, x_v, y_v, d_v for band j alone.
+    """
+    n_bands = detected.shape[-1]
+    n_detecting = detected.sum(axis=-2)  # (..., k): |V_M| of each band
+    summary = uav_observations(x, y, scan, detected.any(axis=-1), np.fmin.reduce(distance_estimate, axis=-1),
+                               estimate_x.mean(axis=-1), estimate_y.mean(axis=-1), time_step,
+                               detected.any(axis=-1).sum(axis=-1, keepdims=True), config)
+    blocks = np.empty((*np.shape(x), n_bands, len(BAND_FIELDS)), dtype=np.float32)
+    for band in range(n_bands):
+        view = uav_observations(x, y, scan, detected[..., band], distance_estimate[..., band],
+                                estimate_x[..., band], estimate_y[..., band], time_step,
+                                n_detecting[..., band, None], config)
+        blocks[..., band, :] = view[..., BAND_FIELDS]
+    return summary, blocks.reshape(*np.shape(x), n_bands * len(BAND_FIELDS))
 
 
 def update_scan_traces(traces: np.ndarray, scan: np.ndarray, decay: float) -> None:

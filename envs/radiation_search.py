@@ -40,11 +40,11 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.config import RadiationSearchConfig, make_config
-from envs.contract import N_MOVES, action_nvec
+from envs.contract import N_MOVES, action_nvec, check_seed
 from envs.infos import StepInfos
 from envs.world import NO_STEP, World
 
-RESET_OPTIONS = ("uav_positions", "source_position")
+RESET_OPTIONS = ("uav_positions", "source_position", "source_positions")
 
 
 class WorldCopyView:
@@ -57,9 +57,9 @@ class WorldCopyView:
 
     def _init_view(self, world: World, copy: int) -> None:
         self.world, self._copy = world, copy
-        self.radio, self.obstacles = world.radio, world.obstacles
+        self.radio, self.radios, self.obstacles = world.radio, world.radios, world.obstacles
         self._radiation_table: np.ndarray | None = None
-        self._radiation_source: tuple[float, float] | None = None
+        self._radiation_source: list[tuple[float, float]] | None = None
 
     @property
     def position_table(self) -> np.ndarray:
@@ -81,16 +81,22 @@ class WorldCopyView:
     @property
     def radiation_table(self) -> np.ndarray:
         """RT (float32 dBm, read-only): eq. (1) at every cell centre; computed on first read after the source moved."""
-        if self._radiation_table is None or self._radiation_source != self.source_position:
+        if self._radiation_table is None or self._radiation_source != self.source_positions:
             self._radiation_table = self.world.radiation_table(self._copy)
             self._radiation_table.setflags(write=False)
-            self._radiation_source = self.source_position
+            self._radiation_source = self.source_positions
         return self._radiation_table
 
     @property
     def source_position(self) -> tuple[float, float]:
-        x, y = self.world.source[self._copy].tolist()
+        """The source's (x, y); with several emitters, emitter 0's (``source_positions`` has them all)."""
+        x, y = self.world.sources[self._copy, 0].tolist()
         return x, y
+
+    @property
+    def source_positions(self) -> list[tuple[float, float]]:
+        """Every emitter's (x, y), in band order (docs/model.md §11)."""
+        return [(x, y) for x, y in self.world.sources[self._copy].tolist()]
 
     @property
     def uav_positions(self) -> np.ndarray:
@@ -183,10 +189,11 @@ class RadiationSearchEnv(WorldCopyView, ParallelEnv):
     # ---------------------------------------------------------------- episode
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``options`` may place the team and the source for analysis or tests:
-        ``{"uav_positions": [(x, y), ...], "source_position": (x, y)}`` (random draws still happen,
-        so a seed gives the same stream with or without them)."""
+        ``{"uav_positions": [(x, y), ...], "source_position": (x, y)}``, or with several emitters
+        ``"source_positions": [(x, y), ...]``, one per emitter (random draws still happen, so a seed gives the
+        same stream with or without them)."""
         if seed is not None:
-            self.world.seed([seed])
+            self.world.seed([check_seed(seed, "reset seed")])
         if options is not None and not isinstance(options, dict):
             raise TypeError(f"reset options must be a dict with keys from {list(RESET_OPTIONS)} or None, "
                             f"got {type(options).__name__}")
@@ -197,16 +204,12 @@ class RadiationSearchEnv(WorldCopyView, ParallelEnv):
                 raise ValueError(f"reset option {key!r} is unknown: did you mean {close[0]!r}? allowed are "
                                  f"{list(RESET_OPTIONS)}")
             gymnasium.logger.warn(f"reset option {key!r} is not one this env reads ({list(RESET_OPTIONS)}); ignored")
-        source = uavs = None
-        if options.get("source_position") is not None:
-            source = self._checked_point(options["source_position"], "source_position")
-            if self.obstacles[int(source[1]), int(source[0])]:
-                raise ValueError(f"reset option source_position={source} is inside a building: the source "
-                                 "must be in a free cell")
+        sources = self._checked_sources(options)
+        uavs = None
         if options.get("uav_positions") is not None:
             uavs = self._checked_uav_positions(options["uav_positions"])
         self.agents = list(self.possible_agents)
-        self.world.reset([0], source_positions=None if source is None else np.array([source]),
+        self.world.reset([0], source_positions=None if sources is None else np.array([sources]),
                          uav_positions=None if uavs is None else np.array([uavs]))
         self._trajectories = [[(x, y)] for x, y in zip(self.world.x[0].tolist(), self.world.y[0].tolist())]
         self._radiation_table = None
@@ -218,15 +221,48 @@ class RadiationSearchEnv(WorldCopyView, ParallelEnv):
 
     def _checked_point(self, point, name: str) -> tuple[float, float]:
         cfg = self.config
-        x, y = (float(v) for v in point)
+        try:
+            x, y = (float(v) for v in point)
+        except (TypeError, ValueError):
+            raise ValueError(f"reset option {name}={point!r} is invalid: a point (x, y) of two numbers") from None
         if not (0 <= x < cfg.map_width and 0 <= y < cfg.map_height):
             raise ValueError(f"reset option {name}={point!r} is outside the map: 0 <= x < {cfg.map_width}, "
                              f"0 <= y < {cfg.map_height}")
         return x, y
 
+    def _checked_sources(self, options: dict) -> list[tuple[float, float]] | None:
+        """The emitters' positions from ``source_position`` (one emitter) or ``source_positions`` (one per
+        emitter), each in the map and in a free cell; None where neither is given."""
+        single, several = options.get("source_position"), options.get("source_positions")
+        k = self.config.n_sources
+        if single is not None and several is not None:
+            raise ValueError("reset options source_position and source_positions are both given: give one")
+        if single is not None:
+            if k != 1:
+                raise ValueError(f"reset option source_position places one emitter; n_sources={k}: give "
+                                 f"source_positions, {k} points (x, y)")
+            several, name = [single], "source_position"
+        elif several is not None:
+            name = "source_positions"
+            if isinstance(several, (str, bytes)) or not hasattr(several, "__len__") or len(several) != k:
+                raise ValueError(f"reset option source_positions={several!r} is invalid: {k} points (x, y), one "
+                                 f"per emitter (n_sources={k})")
+        else:
+            return None
+        points = []
+        for point in several:
+            x, y = self._checked_point(point, name)
+            if self.obstacles[int(y), int(x)]:
+                raise ValueError(f"reset option {name}={(x, y)} is inside a building: the source must be in a "
+                                 "free cell")
+            points.append((x, y))
+        return points
+
     def _checked_uav_positions(self, positions) -> list[tuple[float, float]]:
         """Validate user-placed start positions: in the map, free cells, distinct cells, >= D apart."""
         cfg = self.config
+        if isinstance(positions, (str, bytes)) or not hasattr(positions, "__iter__"):
+            raise ValueError(f"reset option uav_positions={positions!r} is invalid: n_uavs={cfg.n_uavs} points (x, y)")
         points = [self._checked_point(p, "uav_positions") for p in positions]
         if len(points) != cfg.n_uavs:
             raise ValueError(f"reset option uav_positions has {len(points)} positions: n_uavs={cfg.n_uavs} needed")

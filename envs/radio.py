@@ -35,9 +35,13 @@ def rssi_to_distance(rssi_dbm: float | np.ndarray, reference_power_dbm: float, p
 
 
 class RadioModel:
-    """The numbers of eqs. (1), (11)-(13) for one configuration, precomputed once."""
+    """The numbers of eqs. (1), (11)-(13) for one configuration, precomputed once.
 
-    def __init__(self, transmit_power_dbm: float, frequency_hz: float, path_loss_exponent: float, d_max: float):
+    ``threshold_dbm``: the receiver's RSSI_th; None = Pr(d_max) of this emitter (eq. 12). With several emitters
+    every band is read against the reference emitter's threshold (docs/model.md §11)."""
+
+    def __init__(self, transmit_power_dbm: float, frequency_hz: float, path_loss_exponent: float, d_max: float,
+                 threshold_dbm: float | None = None):
         self.transmit_power_dbm = float(transmit_power_dbm)
         self.frequency_hz = float(frequency_hz)
         self.path_loss_exponent = float(path_loss_exponent)
@@ -46,7 +50,7 @@ class RadioModel:
         # P0 = Pr(1 m), the reference power of eq. (11).
         self.reference_power = self.power_at(1.0)
         # RSSI_th = Pr(d_max): RSSI > RSSI_th  <=>  d < d_max without noise (eqs. 12-13).
-        self.threshold = self.power_at(self.d_max)
+        self.threshold = self.power_at(self.d_max) if threshold_dbm is None else float(threshold_dbm)
 
     def power_at(self, distance: float) -> float:
         """Eq. (1) for one distance (float arithmetic, no numpy overhead)."""
@@ -63,3 +67,14 @@ class RadioModel:
     def distance_from_rssi(self, rssi: float | np.ndarray) -> float | np.ndarray:
         """Eq. (11), for one reading or an array of them."""
         return rssi_to_distance(rssi, self.reference_power, self.path_loss_exponent)
+
+
+def band_radios(config) -> list[RadioModel]:
+    """One radio model per emitter of a ``RadiationSearchConfig`` (docs/model.md §11): its own power and
+    frequency, ranged with its own P0 (eq. 11), read against the reference emitter's threshold; with one emitter
+    the paper's model itself."""
+    reference = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent, config.d_max)
+    if config.n_sources == 1 and config.source_powers_dbm is None and config.source_frequencies_hz is None:
+        return [reference]
+    return [RadioModel(power, frequency, config.path_loss_exponent, config.d_max, threshold_dbm=reference.threshold)
+            for power, frequency in zip(config.source_powers, config.source_frequencies)]

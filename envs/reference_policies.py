@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from envs.bayes import BayesPolicy
+from envs.bayes import KnownSourcesPolicy, make_bayes_policy
+from envs.config import check_distance
 from envs.contract import (
     HOVER,
     N_MOVES,
@@ -25,6 +26,7 @@ from envs.contract import (
     OBS_X,
     OBS_Y,
     action_nvec,
+    band_hold_of,
     heading_towards,
     held_action,
     is_detecting,
@@ -56,11 +58,13 @@ class SweepPolicy:
     """
 
     def __init__(self, env: RadiationSearchEnv, arrive_radius: float = 30.0):
+        check_distance("SweepPolicy", "arrive_radius", arrive_radius, allow_zero=True)
         cfg = env.config
         self.size = np.array([cfg.map_width, cfg.map_height], dtype=np.float64)
         self.centres = np.array(key_area_centres(cfg.key_areas))
         self.arrive_radius = arrive_radius
         self.n_sectors = cfg.n_sectors
+        self.band_hold = band_hold_of(cfg)
         self.reset()
 
     def reset(self) -> None:
@@ -73,7 +77,7 @@ class SweepPolicy:
         for agent, obs in observations.items():
             scan = scan_from_feature(obs[OBS_SCAN], self.n_sectors)
             position = np.asarray(obs[[OBS_X, OBS_Y]], dtype=np.float64) * self.size
-            if is_detecting(obs):  # hover and keep the beam (the detection hold)
+            if is_detecting(obs, self.band_hold):  # hover and keep the beam (the detection hold)
                 actions[agent] = held_action(obs, self.n_sectors)
                 continue
             last = self._last.get(agent)
@@ -98,6 +102,7 @@ class OraclePolicy:
     """
 
     def __init__(self, env: RadiationSearchEnv, approach_distance: float | None = None):
+        check_distance("OraclePolicy", "approach_distance", approach_distance, allow_zero=True, optional=True)
         self.env = env
         cfg = env.config
         self.approach_distance = cfg.d_max / 4.0 if approach_distance is None else approach_distance
@@ -138,7 +143,13 @@ class OraclePolicy:
         return actions
 
 
-POLICIES = {"random": RandomPolicy, "sweep": SweepPolicy, "bayes": BayesPolicy, "oracle": OraclePolicy}
+def make_oracle_policy(env: RadiationSearchEnv, **kwargs: Any):
+    """``oracle`` for ``env``: :class:`OraclePolicy` with one emitter; with several, ``bayes``'s planner on the
+    true positions (:class:`envs.bayes.KnownSourcesPolicy`)."""
+    return OraclePolicy(env, **kwargs) if env.config.n_sources == 1 else KnownSourcesPolicy(env, **kwargs)
+
+
+POLICIES = {"random": RandomPolicy, "sweep": SweepPolicy, "bayes": make_bayes_policy, "oracle": make_oracle_policy}
 """The reference policies by name: the one list the commands and the evaluation offer."""
 
 

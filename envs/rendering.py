@@ -104,7 +104,7 @@ class Renderer:
         cfg = env.config
         x0, y0, x1, y1 = self.window
         positions = env.uav_positions
-        source = np.array([env.source_position])
+        source = np.array(env.source_positions)  # every emitter (docs/model.md §11)
         for artist in self._uavs:
             artist.set_offsets(positions)
         for artist in self._source:
@@ -127,8 +127,10 @@ class Renderer:
                               facecolor=colour, edgecolor=colour, animated=True)
                 self.axes[1].add_patch(wedge)
                 self._beams.append(wedge)
-            if info["detected"]:
-                circle = Circle(tuple(positions[i]), info["distance_est"], fill=False, edgecolor="tab:red",
+            for distance in info["source_distances_est"]:  # a range circle per band it detects
+                if distance is None:
+                    continue
+                circle = Circle(tuple(positions[i]), distance, fill=False, edgecolor="tab:red",
                                 linewidth=1.0, animated=True)
                 self.axes[3].add_patch(circle)
                 self._circles.append(circle)
@@ -137,13 +139,12 @@ class Renderer:
             if len(trajectory):
                 path.set_data(trajectory[:, 0], trajectory[:, 1])
         team = infos[env.possible_agents[0]]
-        if team["localized"]:
-            self._estimate.set_offsets(np.array([team["estimate"]]))
-        else:
-            self._estimate.set_offsets(np.empty((0, 2)))
+        estimates = [estimate for estimate in team["source_estimates"] if estimate is not None]
+        self._estimate.set_offsets(np.array(estimates) if estimates else np.empty((0, 2)))
         error = f", error {team['error']:.2f} m" if team["localized"] else ""
+        emitters = (f" ({sum(team['localized_sources'])}/{cfg.n_sources} emitters)" if cfg.n_sources > 1 else "")
         self._status.set_text(f"t = {env.time_step}/{cfg.max_steps}   detecting {team['n_detecting']}/"
-                              f"{cfg.n_uavs}   localized {team['localized']}{error}")
+                              f"{cfg.n_uavs}   localized {team['localized']}{emitters}{error}")
         canvas = self.figure.canvas
         if self.interactive:
             for artist in self._dynamic_artists():

@@ -24,28 +24,44 @@ def perception_reward(distance_estimate, config: RadiationSearchConfig):
     return config.r_perception * (1.0 - np.exp(-3.0 * (1.0 - (np.subtract(distance_estimate, d_min)) / d_span)))
 
 
+def _summed_over_bands(values: np.ndarray) -> np.ndarray:
+    """Σ over the last (band) axis, added one band after the other: with one emitter exactly the band's value."""
+    total = values[..., 0]
+    for band in range(1, values.shape[-1]):
+        total = total + values[..., band]
+    return total
+
+
 def reward_components(detected: np.ndarray, was_detecting: np.ndarray, ever_detected: np.ndarray,
                       localized: np.ndarray, collided: np.ndarray, distance_estimate: np.ndarray,
                       config: RadiationSearchConfig, approach: np.ndarray | float = 0.0) -> np.ndarray:
-    """The UAVs' reward terms for one step (Table 3, docs/model.md §7.1): shape (..., 7), ``REWARD_COMPONENTS``
-    order along the last axis.
+    """The UAVs' reward terms for one step (Table 3, docs/model.md §7.1, generalised to k emitters in §11):
+    shape (..., 7), ``REWARD_COMPONENTS`` order along the last axis.
 
-    ``was_detecting``: the UAV detected on the previous step (the lost-track penalty); ``ever_detected``: at
-    any earlier step of the episode (the first-perception bonus); ``localized`` broadcasts against the UAVs
-    (one value per copy, shape (..., 1)); ``distance_estimate``: d̂, read where ``detected``; ``approach``:
-    the shaping term (§7.2).
+    The band arrays have a last axis of the k emitters (k = 1: the paper's reward): ``detected``;
+    ``was_detecting``, the UAV detected that band on the previous step (the lost-track penalty);
+    ``ever_detected``, at any earlier step of the episode (the first-perception bonus); ``localized``, each
+    emitter's I(t), broadcasting against the UAVs (shape (..., 1, k)); ``distance_estimate``, d̂, read where
+    ``detected``. ``collided`` has the UAVs' shape; ``approach``: the shaping term (§7.2).
+
+    The terms tied to an emitter (perception, first perception, localization, lost track) are summed over
+    the emitters; the no-detection penalty is paid once, by a UAV that detects no emitter (docs/model.md §11).
     """
     detected = np.asarray(detected, dtype=bool)
-    shape = detected.shape
-    perception = np.zeros(shape)
+    band_shape = detected.shape
+    shape = band_shape[:-1]
+    perception = np.zeros(band_shape)
     if detected.any():
         perception[detected] = perception_reward(np.asarray(distance_estimate)[detected], config)
+    first = np.where(detected & ~np.asarray(ever_detected, dtype=bool), config.r_first_perception, 0.0)
+    localization = np.broadcast_to(np.where(localized, config.r_localization, 0.0), band_shape)
+    lost = np.where(np.asarray(was_detecting, dtype=bool) & ~detected, config.p_lost_track, 0.0)
     terms = (
-        perception,
-        np.where(detected & ~np.asarray(ever_detected, dtype=bool), config.r_first_perception, 0.0),
-        np.broadcast_to(np.where(localized, config.r_localization, 0.0), shape),
-        np.where(detected, 0.0, config.p_no_detection),
-        np.where(np.asarray(was_detecting, dtype=bool) & ~detected, config.p_lost_track, 0.0),
+        _summed_over_bands(perception),
+        _summed_over_bands(first),
+        _summed_over_bands(localization),
+        np.where(detected.any(axis=-1), 0.0, config.p_no_detection),
+        _summed_over_bands(lost),
         np.where(collided, config.p_collision, 0.0),
         np.broadcast_to(np.asarray(approach, dtype=np.float64), shape),
     )

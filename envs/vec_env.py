@@ -59,7 +59,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
-from envs.contract import action_nvec
+from envs.contract import action_nvec, check_seed
 from envs.infos import StepInfos
 from envs.radiation_search import RadiationSearchEnv, WorldCopyView
 from envs.world import World
@@ -508,6 +508,7 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is invalid: allowed are {list(BACKENDS)}")
+    seed = check_seed(seed)
     if backend == "batched":
         if not isinstance(num_cpus, int) or isinstance(num_cpus, bool) or not 0 <= num_cpus <= 1:
             raise ValueError(f"num_cpus={num_cpus!r} is invalid with backend='batched' (one process steps every "

@@ -15,6 +15,9 @@ Two things are not arrays over copies, each for a reason:
   the walking source and one shadowing draw per covering beam (one generator call per copy). This keeps
   each copy's stream the stream of a lone env, so the two vector backends agree bit for bit on every
   preset, ``hard`` included.
+* **The emitters' bands** (docs/model.md §11): the readings and the trilateration loop over the k emitters (k is
+  a handful of bands, each over all copies and UAVs at once); with one emitter the loop runs once and every
+  number is the paper model's.
 * **The safety rule**, eqs. (8)-(10), is sequential in agent order (a UAV is checked against the UAVs
   already moved this step): it runs agent by agent, each over all copies at once. m is a team, not a batch.
 
@@ -35,8 +38,8 @@ from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
 from envs.contract import OBS_SIZE
 from envs.geometry import HEADING_COS, HEADING_SIN, SectorMasks, scan_angle_array, trilaterate_batch
-from envs.observation import scan_memory_features, uav_observations, update_scan_traces
-from envs.radio import RadioModel
+from envs.observation import band_observations, scan_memory_features, uav_observations, update_scan_traces
+from envs.radio import band_radios
 from envs.rewards import (
     REWARD_COMPONENTS,
     approach_potential,
@@ -71,14 +74,17 @@ class World:
     :param config: the scenario, one for all copies (one city: the obstacle grid is shared).
     :param n_copies: N.
 
-    State, per copy and UAV (float64 unless said): ``x``, ``y`` (N, m) positions; ``scan`` (N, m) int, the
-    last scan action; ``detected``, ``ever_detected``, ``collided`` (N, m) bool; ``rssi`` and
-    ``distance_estimate`` (N, m), NaN while undefined; ``estimate_x``, ``estimate_y`` (N, m), the UAVs'
-    (x_v, y_v); ``scan_traces`` (N, m, 8); ``components`` (N, m, 7) the last reward terms; per copy:
-    ``source`` (N, 2), ``source_area`` (N, 4), ``t`` (N,) int, ``n_detecting`` (N,) int, ``localized``,
-    ``degenerate`` (N,) bool, ``team_estimate`` (N, 2) and ``error`` (N,), NaN while not localized, and the
-    episode counters ``localized_steps``, ``error_sum`` and ``first_localized_step`` (``NO_STEP`` until it
-    localizes).
+    State, per copy and UAV (float64 unless said), with k = ``n_sources`` bands (docs/model.md §11; k = 1 is
+    the paper's model): ``x``, ``y`` (N, m) positions; ``scan`` (N, m) int, the last scan action;
+    ``collided`` (N, m) bool; per band, ``detected``, ``ever_detected`` (N, m, k) bool, ``rssi`` and
+    ``distance_estimate`` (N, m, k), NaN while undefined, ``estimate_x``, ``estimate_y`` (N, m, k), the
+    UAVs' (x_v, y_v); ``scan_traces`` (N, m, n_sectors); ``components`` (N, m, 7) the last reward terms;
+    per copy and emitter: ``sources`` (N, k, 2), ``source_areas`` (N, k, 4), ``n_detecting`` (N, k) int,
+    ``localized_sources``, ``degenerate`` (N, k) bool, ``team_estimate`` (N, k, 2) and ``errors`` (N, k),
+    NaN while not localized, ``source_localized_steps`` (N, k) int; per copy: ``t`` (N,) int, ``localized``
+    (N,) bool (every emitter localized at this step), ``error`` (N,), the emitters' mean error, NaN while
+    not localized, and the episode counters ``localized_steps``, ``error_sum`` and ``first_localized_step``
+    (``NO_STEP`` until it localizes).
     """
 
     def __init__(self, config: RadiationSearchConfig, n_copies: int = 1):
@@ -87,8 +93,10 @@ class World:
         self.config = config
         self.n_copies = n = int(n_copies)
         self.n_uavs = m = config.n_uavs
-        self.radio = RadioModel(config.transmit_power_dbm, config.frequency_hz, config.path_loss_exponent,
-                                config.d_max)
+        self.n_sources = k = config.n_sources
+        self.radios = band_radios(config)
+        """One radio model per emitter (docs/model.md §11); ``radio`` is the reference emitter's."""
+        self.radio = self.radios[0]
         self.obstacles = generate_city(config)
         self.obstacles.setflags(write=False)
         self.start_cells = self._free_cells(config.patrol_zone)
@@ -111,26 +119,29 @@ class World:
         self.sensing_tables = (np.zeros((n, *self.obstacles.shape), dtype=np.uint8)
                                if config.track_sensing_table else None)
         x0, y0, x1, y1 = config.key_areas[0]
-        self.source = np.tile([(x0 + x1) / 2.0, (y0 + y1) / 2.0], (n, 1))  # placeholder until reset() draws it
-        self.source_area = np.tile(areas[0], (n, 1))
+        self.sources = np.tile([(x0 + x1) / 2.0, (y0 + y1) / 2.0], (n, k, 1))  # placeholder until reset() draws
+        self.source_areas = np.tile(areas[0], (n, k, 1))
         self.x = np.full((n, m), 0.5)
         self.y = np.full((n, m), 0.5)
         self.scan = np.zeros((n, m), dtype=np.int64)
         self.scan_traces = np.zeros((n, m, config.n_sectors))
-        self.detected = np.zeros((n, m), dtype=bool)
-        self.ever_detected = np.zeros((n, m), dtype=bool)
+        self.detected = np.zeros((n, m, k), dtype=bool)
+        self.ever_detected = np.zeros((n, m, k), dtype=bool)
         self.collided = np.zeros((n, m), dtype=bool)
-        self.rssi = np.full((n, m), np.nan)
-        self.distance_estimate = np.full((n, m), np.nan)
-        self.estimate_x = np.full((n, m), 0.5)
-        self.estimate_y = np.full((n, m), 0.5)
+        self.rssi = np.full((n, m, k), np.nan)
+        self.distance_estimate = np.full((n, m, k), np.nan)
+        self.estimate_x = np.full((n, m, k), 0.5)
+        self.estimate_y = np.full((n, m, k), 0.5)
         self.components = np.zeros((n, m, len(REWARD_COMPONENTS)))
         self.t = np.zeros(n, dtype=np.int64)
-        self.n_detecting = np.zeros(n, dtype=np.int64)
+        self.n_detecting = np.zeros((n, k), dtype=np.int64)
+        self.localized_sources = np.zeros((n, k), dtype=bool)
         self.localized = np.zeros(n, dtype=bool)
-        self.degenerate = np.zeros(n, dtype=bool)
-        self.team_estimate = np.full((n, 2), np.nan)
+        self.degenerate = np.zeros((n, k), dtype=bool)
+        self.team_estimate = np.full((n, k, 2), np.nan)
+        self.errors = np.full((n, k), np.nan)
         self.error = np.full(n, np.nan)
+        self.source_localized_steps = np.zeros((n, k), dtype=np.int64)
         self.localized_steps = np.zeros(n, dtype=np.int64)
         self.error_sum = np.zeros(n)
         self.first_localized_step = np.full(n, NO_STEP, dtype=np.int64)
@@ -153,50 +164,53 @@ class World:
               uav_positions: np.ndarray | None = None) -> None:
         """Start a new episode in ``copies`` (default: all).
 
-        Each copy draws from its own generator, as the single env does (docs/model.md §5): a key area
-        uniformly by area and a uniform point in it for the source, then m distinct free cells of the patrol
+        Each copy draws from its own generator, as the single env does (docs/model.md §5): for every emitter in
+        turn a key area uniformly by area and a uniform point in it, then m distinct free cells of the patrol
         zone for the UAVs (at cell centres, redrawn until ``safe_distance`` apart). ``source_positions``
-        (k, 2) and ``uav_positions`` (k, m, 2), already checked by the caller, then replace the draws (which
-        still happen, so a seed gives the same stream with or without them).
+        (copies, n_sources, 2) and ``uav_positions`` (copies, m, 2), already checked by the caller, then
+        replace the draws (which still happen, so a seed gives the same stream with or without them).
         """
         cfg = self.config
         copies = np.arange(self.n_copies) if copies is None else np.asarray(copies, dtype=np.int64)
-        k = len(copies)
-        if k == 0:
+        count = len(copies)
+        if count == 0:
             return
-        sources = np.empty((k, 2))
-        source_areas = np.empty((k, 4))
-        starts = np.empty((k, self.n_uavs, 2))
+        sources = np.empty((count, self.n_sources, 2))
+        source_areas = np.empty((count, self.n_sources, 4))
+        starts = np.empty((count, self.n_uavs, 2))
         for row, copy in enumerate(copies):  # each copy's own generator, in the single env's order
             rng = self.rngs[copy]
-            area = self._areas[rng.choice(len(self._areas), p=self._area_probabilities)]
-            source_areas[row] = area
-            sources[row] = (float(rng.uniform(area[0], area[2])), float(rng.uniform(area[1], area[3])))
+            for band in range(self.n_sources):
+                area = self._areas[rng.choice(len(self._areas), p=self._area_probabilities)]
+                source_areas[row, band] = area
+                sources[row, band] = (float(rng.uniform(area[0], area[2])), float(rng.uniform(area[1], area[3])))
             picks = rng.choice(len(self.start_cells), size=self.n_uavs, replace=False)
             if cfg.safe_distance > 1.0:  # distinct cells are >= 1 m apart; a larger D needs redraws
                 picks = self._spread_picks(picks, rng)
             starts[row] = self.start_cells[picks] + 0.5
         if source_positions is not None:
-            sources = np.asarray(source_positions, dtype=np.float64).reshape(k, 2)
+            sources = np.asarray(source_positions, dtype=np.float64).reshape(count, self.n_sources, 2)
         if uav_positions is not None:
-            starts = np.asarray(uav_positions, dtype=np.float64).reshape(k, self.n_uavs, 2)
-        self.source[copies] = sources
-        self.source_area[copies] = source_areas
+            starts = np.asarray(uav_positions, dtype=np.float64).reshape(count, self.n_uavs, 2)
+        self.sources[copies] = sources
+        self.source_areas[copies] = source_areas
         self.x[copies] = starts[..., 0]
         self.y[copies] = starts[..., 1]
-        self.estimate_x[copies] = starts[..., 0]  # docs/model.md §6: the UAV's own position before any scan
-        self.estimate_y[copies] = starts[..., 1]
+        self.estimate_x[copies] = starts[..., 0:1]  # docs/model.md §6: the UAV's own position before any scan
+        self.estimate_y[copies] = starts[..., 1:2]
         self.scan[copies] = 0
         self.scan_traces[copies] = 0.0
         for flags in (self.detected, self.ever_detected, self.collided):
             flags[copies] = False
-        for undefined in (self.rssi, self.distance_estimate, self.team_estimate, self.error):
+        for undefined in (self.rssi, self.distance_estimate, self.team_estimate, self.errors, self.error):
             undefined[copies] = np.nan
         self.components[copies] = 0.0
         self.t[copies] = 0
         self.n_detecting[copies] = 0
+        self.localized_sources[copies] = False
         self.localized[copies] = False
         self.degenerate[copies] = False
+        self.source_localized_steps[copies] = 0
         self.localized_steps[copies] = 0
         self.error_sum[copies] = 0.0
         self.first_localized_step[copies] = NO_STEP
@@ -225,7 +239,9 @@ class World:
 
         The order is the model's (docs/model.md §2-7): the source walks, the UAVs move (eqs. 4, 8-10), scan
         (eqs. 1, 11-14), the team trilaterates where |V_M| >= min_detecting (eq. 16, §4), the rewards are
-        paid (§7), the estimates (x_v, y_v) and the episode counters are updated.
+        paid (§7), the estimates (x_v, y_v) and the episode counters are updated. With several emitters each
+        band is read, detected and trilaterated on its own, and the step is localized when every emitter is
+        (docs/model.md §11).
         """
         cfg = self.config
         if cfg.source_speed > 0:
@@ -237,27 +253,36 @@ class World:
         self.scan = np.array(scans, dtype=np.int64)
         if cfg.scan_memory > 0:
             update_scan_traces(self.scan_traces, self.scan, cfg.scan_memory)
-        source_x, source_y = self.source[:, 0:1], self.source[:, 1:2]
-        covered = beam_covers(self.x, self.y, self.scan, source_x, source_y, cfg)
+        source_x, source_y = self.sources[:, None, :, 0], self.sources[:, None, :, 1]  # (N, 1, k)
+        covered = beam_covers(self.x[..., None], self.y[..., None], self.scan[..., None], source_x, source_y, cfg)
         shadowing = self._draw_shadowing(covered) if cfg.shadowing_sigma_db > 0 else None
-        self.rssi, self.distance_estimate = scan_readings(self.x, self.y, covered, source_x, source_y, self.radio,
-                                                          cfg, self.obstacles, shadowing)
-        detected = ~np.isnan(self.distance_estimate)  # i in V_M(t), eq. (13)
+        self.rssi = np.empty((self.n_copies, self.n_uavs, self.n_sources))
+        self.distance_estimate = np.empty_like(self.rssi)
+        for band, radio in enumerate(self.radios):  # every band of the scan (docs/model.md §11)
+            self.rssi[..., band], self.distance_estimate[..., band] = scan_readings(
+                self.x, self.y, covered[..., band], source_x[..., band], source_y[..., band], radio, cfg,
+                self.obstacles, None if shadowing is None else shadowing[..., band])
+        detected = ~np.isnan(self.distance_estimate)  # i in V_M(t) of each band, eq. (13)
         n_detecting = detected.sum(axis=1)
-        localized = n_detecting >= cfg.min_detecting  # I(t), eq. (16)
+        localized_sources = n_detecting >= cfg.min_detecting  # I(t) of each emitter, eq. (16)
+        localized = localized_sources.all(axis=1)
         approach = (potential_shaping(potentials_before, self._approach_potentials(), cfg.shaping_gamma)
                     if shaping else 0.0)
-        self.components = reward_components(detected, self.detected, self.ever_detected, localized[:, None],
-                                            self.collided, self.distance_estimate, cfg, approach)
+        self.components = reward_components(detected, self.detected, self.ever_detected,
+                                            localized_sources[:, None, :], self.collided, self.distance_estimate,
+                                            cfg, approach)
         rewards = reward_total(self.components)
         self.ever_detected |= detected
-        self._update_estimates(detected, localized)
+        self._update_estimates(detected, localized_sources)
         self.detected = detected
         self.n_detecting = n_detecting
         if self.sensing_tables is not None:
             self._update_sensing_tables(detected)
         self.t += 1
+        self.localized_sources = localized_sources
         self.localized = localized
+        self.error = np.where(localized, self.errors.mean(axis=1), np.nan)  # the emitters' mean (§11)
+        self.source_localized_steps += localized_sources
         self.localized_steps += localized
         self.error_sum[localized] += self.error[localized]
         first = localized & (self.first_localized_step == NO_STEP)
@@ -265,20 +290,22 @@ class World:
         return StepResult(rewards=rewards, truncated=self.t >= cfg.max_steps)
 
     def _move_source(self) -> None:
-        """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5)."""
-        headings = np.array([rng.uniform(0.0, 2.0 * math.pi) for rng in self.rngs])
-        x0, y0, x1, y1 = self.source_area.T
-        x = self.source[:, 0] + self.config.source_speed * np.cos(headings)
-        y = self.source[:, 1] + self.config.source_speed * np.sin(headings)
+        """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5); every
+        emitter walks, one heading each, drawn in emitter order."""
+        headings = np.array([[rng.uniform(0.0, 2.0 * math.pi) for _ in range(self.n_sources)] for rng in self.rngs])
+        x0, y0, x1, y1 = np.moveaxis(self.source_areas, -1, 0)
+        x = self.sources[..., 0] + self.config.source_speed * np.cos(headings)
+        y = self.sources[..., 1] + self.config.source_speed * np.sin(headings)
         x = np.where(x < x0, 2 * x0 - x, np.where(x > x1, 2 * x1 - x, x))
         y = np.where(y < y0, 2 * y0 - y, np.where(y > y1, 2 * y1 - y, y))
-        self.source = np.stack([np.minimum(np.maximum(x, x0), x1), np.minimum(np.maximum(y, y0), y1)], axis=1)
+        self.sources = np.stack([np.minimum(np.maximum(x, x0), x1), np.minimum(np.maximum(y, y0), y1)], axis=-1)
 
     def _draw_shadowing(self, covered: np.ndarray) -> np.ndarray:
-        """N(0, σ²) dB for every covering beam, drawn from its copy's generator in agent order (docs/model.md §2)."""
+        """N(0, σ²) dB for every covering beam and band (``covered`` (N, m, k)), drawn from its copy's generator in
+        agent order, then band order (docs/model.md §2, §11)."""
         shadowing = np.zeros(covered.shape)
         sigma = self.config.shadowing_sigma_db
-        counts = covered.sum(axis=1)
+        counts = covered.sum(axis=(1, 2))
         for copy in np.flatnonzero(counts):
             shadowing[copy, covered[copy]] = self.rngs[copy].normal(0.0, sigma, size=int(counts[copy]))
         return shadowing
@@ -339,33 +366,38 @@ class World:
         return approach_potential(self.x, self.y, self.key_centres, cfg.approach_shaping, cfg.d_max)
 
     def _update_estimates(self, detected: np.ndarray, localized: np.ndarray) -> None:
-        """Trilaterate where the team localizes (§4), then every UAV's (x_v, y_v) of its most recent effective
-        scan (docs/model.md §6): the team's estimate where it localized, else a detecting UAV's own
-        ``p + d̂·[cos ψ, sin ψ]``; kept inside the map."""
+        """Trilaterate each emitter where the team localizes it (§4), then every UAV's (x_v, y_v) of each band's
+        most recent effective scan (docs/model.md §6, §11): the team's estimate where it localized, else a
+        detecting UAV's own ``p + d̂·[cos ψ, sin ψ]``; kept inside the map. ``detected`` (N, m, k),
+        ``localized`` (N, k)."""
         cfg = self.config
-        self.team_estimate = np.full((self.n_copies, 2), np.nan)
-        self.error = np.full(self.n_copies, np.nan)
-        self.degenerate = np.zeros(self.n_copies, dtype=bool)
+        self.team_estimate = np.full((self.n_copies, self.n_sources, 2), np.nan)
+        self.errors = np.full((self.n_copies, self.n_sources), np.nan)
+        self.degenerate = np.zeros((self.n_copies, self.n_sources), dtype=bool)
         heading = np.maximum(self.scan, 1) - 1
         ranged = np.nan_to_num(self.distance_estimate)
         angles = scan_angle_array(cfg.n_sectors)
-        ex = np.where(detected, self.x + ranged * np.cos(angles[heading]), self.estimate_x)
-        ey = np.where(detected, self.y + ranged * np.sin(angles[heading]), self.estimate_y)
-        if localized.any():
-            team = np.flatnonzero(localized)
-            result = trilaterate_batch(np.stack([self.x[team], self.y[team]], axis=-1), ranged[team], detected[team],
-                                       cfg.gauss_newton_steps, cfg.degenerate_condition, bounds=self._bounds)
-            self.team_estimate[team] = result.estimate
-            self.degenerate[team] = result.degenerate
-            self.error[team] = np.hypot(result.estimate[:, 0] - self.source[team, 0],
-                                        result.estimate[:, 1] - self.source[team, 1])
-            ex[team] = result.estimate[:, 0:1]
-            ey[team] = result.estimate[:, 1:2]
+        ex = np.where(detected, self.x[..., None] + ranged * np.cos(angles[heading])[..., None], self.estimate_x)
+        ey = np.where(detected, self.y[..., None] + ranged * np.sin(angles[heading])[..., None], self.estimate_y)
+        for band in range(self.n_sources):
+            if not localized[:, band].any():
+                continue
+            team = np.flatnonzero(localized[:, band])
+            result = trilaterate_batch(np.stack([self.x[team], self.y[team]], axis=-1), ranged[team, :, band],
+                                       detected[team, :, band], cfg.gauss_newton_steps, cfg.degenerate_condition,
+                                       bounds=self._bounds)
+            self.team_estimate[team, band] = result.estimate
+            self.degenerate[team, band] = result.degenerate
+            self.errors[team, band] = np.hypot(result.estimate[:, 0] - self.sources[team, band, 0],
+                                               result.estimate[:, 1] - self.sources[team, band, 1])
+            ex[team, :, band] = result.estimate[:, 0:1]
+            ey[team, :, band] = result.estimate[:, 1:2]
         self.estimate_x = np.minimum(np.maximum(ex, 0.0), float(cfg.map_width))
         self.estimate_y = np.minimum(np.maximum(ey, 0.0), float(cfg.map_height))
 
     def _update_sensing_tables(self, detected: np.ndarray) -> None:
-        """ST: active sectors become >= 1; a detecting sector's arc at d̂ ± 10 m becomes 5 (docs/model.md §3)."""
+        """ST: active sectors become >= 1; a detecting sector's arc at d̂ ± 10 m becomes 5 (docs/model.md §3), on
+        every band the UAV detects."""
         cfg = self.config
         sectors = self._sectors
         for copy, i in zip(*np.nonzero(self.scan)):
@@ -374,22 +406,36 @@ class World:
                                                       cfg.map_height)
             view = self.sensing_tables[copy][rows, cols]
             np.maximum(view, self._sector_u8[scan - 1][mrows, mcols], out=view)
-            if detected[copy, i]:
-                arc = np.abs(sectors.distance[mrows, mcols] - self.distance_estimate[copy, i]) <= cfg.arc_halfwidth
+            for band in np.flatnonzero(detected[copy, i]):
+                arc = (np.abs(sectors.distance[mrows, mcols] - self.distance_estimate[copy, i, band])
+                       <= cfg.arc_halfwidth)
                 arc &= sectors.masks[scan - 1][mrows, mcols]
                 view[arc] = SIGNAL
 
     # ---------------------------------------------------------------- observing
     def observations(self) -> np.ndarray:
-        """(N, m, observation_size) float32: every UAV's observation (docs/model.md §6), the scan memory last."""
+        """(N, m, observation_size) float32: every UAV's observation (docs/model.md §6), the band blocks with
+        several emitters (§11), the scan memory last."""
         cfg = self.config
-        paper = uav_observations(self.x, self.y, self.scan, self.detected, self.distance_estimate, self.estimate_x,
-                                 self.estimate_y, self.t[:, None], self.n_detecting[:, None], cfg)
-        if cfg.scan_memory <= 0:
+        time_step = self.t[:, None]
+        if self.n_sources == 1:
+            paper = uav_observations(self.x, self.y, self.scan, self.detected[..., 0], self.distance_estimate[..., 0],
+                                     self.estimate_x[..., 0], self.estimate_y[..., 0], time_step,
+                                     self.n_detecting[:, None, 0], cfg)
+            bands = None
+        else:
+            paper, bands = band_observations(self.x, self.y, self.scan, self.detected, self.distance_estimate,
+                                             self.estimate_x, self.estimate_y, time_step, cfg)
+        if cfg.scan_memory <= 0 and bands is None:
             return paper
         observations = np.empty((self.n_copies, self.n_uavs, cfg.observation_size), dtype=np.float32)
         observations[..., :OBS_SIZE] = paper
-        observations[..., OBS_SIZE:] = scan_memory_features(self.scan_traces, self.scan)
+        end = OBS_SIZE
+        if bands is not None:
+            end += bands.shape[-1]
+            observations[..., OBS_SIZE:end] = bands
+        if cfg.scan_memory > 0:
+            observations[..., end:] = scan_memory_features(self.scan_traces, self.scan)
         return observations
 
     def position_table(self, copy: int) -> np.ndarray:
@@ -399,8 +445,13 @@ class World:
         return table
 
     def radiation_table(self, copy: int) -> np.ndarray:
-        """RT of one copy (float32 dBm): eq. (1) at every cell centre for its source now."""
+        """RT of one copy (float32 dBm): eq. (1) at every cell centre for its source now; with several emitters
+        the strongest band's power at each cell (docs/model.md §11)."""
         cfg = self.config
-        xs = np.arange(cfg.map_width, dtype=np.float32) + 0.5 - np.float32(self.source[copy, 0])
-        ys = np.arange(cfg.map_height, dtype=np.float32) + 0.5 - np.float32(self.source[copy, 1])
-        return self.radio.table(np.hypot(xs[None, :], ys[:, None]))
+        table = None
+        for (source_x, source_y), radio in zip(self.sources[copy], self.radios):
+            xs = np.arange(cfg.map_width, dtype=np.float32) + 0.5 - np.float32(source_x)
+            ys = np.arange(cfg.map_height, dtype=np.float32) + 0.5 - np.float32(source_y)
+            band = radio.table(np.hypot(xs[None, :], ys[:, None]))
+            table = band if table is None else np.maximum(table, band)
+        return table

@@ -40,6 +40,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCa
 from torch import nn
 
 import envs
+from envs.config import OBSERVATION_FIELDS
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import sigterm_as_interrupt
 from sb3_murppo.common.learning.training_output import CompactLogCallback
@@ -290,6 +291,10 @@ class TeamExperimentManager(ExperimentManager):
         if not isinstance(section.get("env_kwargs", {}) or {}, dict):
             raise ValueError(f"-conf {path}: env_kwargs must be a mapping of config fields (e.g. scenario: hard), "
                              f"got {type(section['env_kwargs']).__name__}")
+        copies = _number_or_itself(section.get("n_envs", 1))
+        if isinstance(copies, bool) or not isinstance(copies, int) or copies < 1:
+            raise ValueError(f"-conf {path}: n_envs={section.get('n_envs')!r} is invalid: an integer >= 1 (copies of "
+                             "the env)")
         steps = _number_or_itself(section["n_timesteps"])
         if isinstance(steps, bool) or not isinstance(steps, (int, float)) or not math.isfinite(steps) or steps < 1:
             raise ValueError(f"-conf {path}: n_timesteps={section.get('n_timesteps')!r} is invalid: a number of "
@@ -318,6 +323,11 @@ class TeamExperimentManager(ExperimentManager):
         if evaluated.n_uavs != trained.n_uavs:
             raise ValueError(f"--eval-env-kwargs n_uavs:{evaluated.n_uavs} cannot evaluate a team trained with "
                              f"n_uavs={trained.n_uavs}: a model acts for the team size it was trained with")
+        for name in OBSERVATION_FIELDS:  # what a UAV observes and can do must match too
+            if getattr(evaluated, name) != getattr(trained, name):
+                raise ValueError(f"--eval-env-kwargs {name}:{getattr(evaluated, name)!r} cannot evaluate a team "
+                                 f"trained with {name}={getattr(trained, name)!r}: a model acts on the observations "
+                                 "and actions it was trained with")
         self.env_kwargs = merged
         if self.verbose > 0:
             print(f"Hyperparameters from {self.config}" + (", with the command line's overrides" if cli or

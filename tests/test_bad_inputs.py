@@ -52,6 +52,9 @@ BAD_YAML = {  # -conf files that rl-zoo3 alone would answer with a traceback or 
     "word_rate": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  learning_rate: fast\n",
     "huge_rate": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  learning_rate: 1000.0\n",
     "bad_schedule": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  learning_rate: lin_abc\n",
+    "no_copies": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  n_envs: 0\n",
+    "no_emitter": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  env_kwargs:\n    n_sources: 0\n",
+    "zero_layer": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  policy_kwargs: \"dict(net_arch=[0])\"\n",
 }
 
 
@@ -126,6 +129,26 @@ CLI_CASES = [
     ("train", ["--device", "bogus"], "--device bogus"),
     ("train", ["--num-threads", "0"], "--num-threads 0"),
     ("train", ["-i", "{logs}/corrupt.zip"], "corrupt.zip"),
+    # audit round 3: inputs the earlier rounds did not name
+    ("train", ["--env-kwargs", "n_sources:0"], "n_sources=0"),
+    ("train", ["--env-kwargs", "n_sources:2", "source_powers_dbm:[20]"], "source_powers_dbm=(20,)"),
+    ("train", ["--env-kwargs", "source_frequencies_hz:[1e9]"], "heard beyond d_max"),
+    ("train", ["--env-kwargs", "key_areas:[[0,0,10]]"], "key_areas=[[0, 0, 10]]"),
+    ("train", ["--env-kwargs", "block_size:[2.5,8]"], "block_size=[2.5, 8]"),
+    ("train", ["--env-kwargs", "track_sensing_table:'no'"], "track_sensing_table='no'"),
+    ("train", ["--env-kwargs", "map_width:100000", "map_height:100000"], "map_width=100000"),
+    ("train", ["--scenario", "multi", "--env-kwargs", "n_sources:4"], "None or 4 (n_sources)"),
+    ("train", ["-params", "policy_kwargs:'dict(band_hold=(3,3))'"], "band_hold=(3, 3)"),
+    ("train", ["-params", "policy_kwargs:'dict(net_arch=[-1])'"], "net_arch="),
+    ("train", ["-conf", "{logs}/no_copies.yml"], "n_envs=0"),
+    ("train", ["-conf", "{logs}/no_emitter.yml"], "n_sources=0"),
+    ("train", ["-conf", "{logs}/zero_layer.yml"], "net_arch="),
+    ("train", ["--seed", "-3"], "--seed -3"),
+    ("train", ["--eval-env-kwargs", "n_sources:3"], "--eval-env-kwargs n_sources:3"),
+    ("train", ["--eval-env-kwargs", "n_sectors:16"], "--eval-env-kwargs n_sectors:16"),
+    ("enjoy", ["--algo", "bayes", "--env-kwargs", "n_sources:9"], "n_sources=9"),
+    ("enjoy", ["--algo", "sweep", "--seed", "-1"], "--seed -1"),
+    ("enjoy", ["--algo", "oracle", "--n-episodes", "-2"], "--n-episodes -2"),
     ("enjoy", ["--n-episodes", "0"], "--n-episodes 0"),
     ("enjoy", ["--deterministic", "--stochastic"], "--deterministic and --stochastic"),
     ("enjoy", ["--algo", "sweep", "--record", "replay.avi"], "replay.avi"),
@@ -222,7 +245,94 @@ LIBRARY_CASES = [
     ("MURPPO: warm_start teacher", lambda: _tiny_model(warm_start={"teacher": "random"}), "'random'"),
     ("MURPPO: clip_range", lambda: _tiny_model(clip_range=0.0), "clip_range=0.0"),
     ("MURPPO: learning_rate string", lambda: _tiny_model(learning_rate="lin_1e-3"), "learning_rate='lin_1e-3'"),
+    # audit round 3: inputs the earlier rounds did not name
+    ("config: n_sources bool", lambda: envs.make_config(n_sources=True), "n_sources=True"),
+    ("config: powers a string", lambda: envs.make_config(source_powers_dbm="20"), "source_powers_dbm='20'"),
+    ("config: powers nested", lambda: envs.make_config(n_sources=2, source_powers_dbm=[[20.0], [20.0]]),
+     "source_powers_dbm"),
+    ("config: key area of 3 numbers", lambda: envs.make_config(key_areas=[[0, 0, 10]]), "key_areas"),
+    ("config: no key areas", lambda: envs.make_config(key_areas=[]), "key_areas"),
+    ("config: patrol zone a word", lambda: envs.make_config(patrol_zone="centre"), "patrol_zone='centre'"),
+    ("config: block_size a word", lambda: envs.make_config(block_size="big"), "block_size='big'"),
+    ("config: block_size floats", lambda: envs.make_config(block_size=(2.5, 7.5)), "block_size"),
+    ("config: obstacle_mask a number", lambda: envs.make_config(obstacle_mask=123), "obstacle_mask=123"),
+    ("config: track_sensing_table a word", lambda: envs.make_config(track_sensing_table="yes"),
+     "track_sensing_table='yes'"),
+    ("config: a map too big to hold", lambda: envs.make_config(map_width=10**7, map_height=10**7), "map_width"),
+    ("config: n_sectors 12", lambda: envs.make_config(n_sectors=12), "n_sectors=12"),
+    ("config: max_steps 1.5", lambda: envs.make_config(max_steps=1.5), "max_steps=1.5"),
+    ("reset: uav_positions a word", lambda: _reset({"uav_positions": "abc"}), "uav_positions='abc'"),
+    ("reset: uav points of 3", lambda: _reset({"uav_positions": [(1, 2, 3)] * 3}), "a point (x, y)"),
+    ("reset: source a word", lambda: _reset({"source_position": "centre"}), "source_position='centre'"),
+    ("reset: source_positions of one emitter flat",
+     lambda: _reset({"source_positions": [500, 500]}), "source_positions"),
+    ("reset: seed a word", lambda: envs.RadiationSearchEnv().reset(seed="abc"), "reset seed='abc'"),
+    ("reset: seed negative", lambda: envs.RadiationSearchEnv().reset(seed=-1), "reset seed=-1"),
+    ("vec env: seed a word", lambda: envs.make_vec_env(n_envs=1, seed="x"), "seed='x'"),
+    ("bayes: approach negative", lambda: _bayes(approach_distance=-5.0), "approach_distance=-5.0"),
+    ("bayes: cell_size nan", lambda: _bayes(cell_size=float("nan")), "cell_size=nan"),
+    ("oracle: approach nan", lambda: _oracle(approach_distance=float("nan")), "approach_distance=nan"),
+    ("sweep: arrive negative", lambda: _sweep(arrive_radius=-1.0), "arrive_radius=-1.0"),
+    ("MURPPO: a negative layer", lambda: _tiny_model(policy_kwargs={"net_arch": [-4]}), "net_arch="),
+    ("MURPPO: band_hold of two", lambda: _tiny_model(policy_kwargs={"band_hold": (3, 3)}), "band_hold=(3, 3)"),
+    ("MURPPO: learn -10", lambda: _tiny_model().learn(-10), "total_timesteps=-10"),
 ]
+
+
+def _reference(name: str, **kwargs):
+    from envs.reference_policies import make_reference_policy
+
+    return make_reference_policy(name, envs.RadiationSearchEnv(track_sensing_table=False), **kwargs)
+
+
+def _bayes(**kwargs):
+    return _reference("bayes", **kwargs)
+
+
+def _oracle(**kwargs):
+    return _reference("oracle", **kwargs)
+
+
+def _sweep(**kwargs):
+    return _reference("sweep", **kwargs)
+
+
+# audit round 3: the other commands, in-process (sb3-murppo's main), each before any work starts
+COMMAND_CASES = [
+    (["evaluate", "sweep", "--episodes", "-1", "--out", "{tmp}/e"], "--episodes -1"),
+    (["evaluate", "sweep", "--grid", "bogus", "--out", "{tmp}/e"], "'bogus'"),
+    (["evaluate", "sweep", "--out", "{tmp}/plain.txt"], "--out {tmp}/plain.txt"),
+    (["evaluate", "{tmp}/plain.txt", "--out", "{tmp}/e"], "POLICY {tmp}/plain.txt"),
+    (["evaluate", "--rescore", "{tmp}/shapeless"], "a mapping"),
+    (["evaluate", "--rescore", "{tmp}/garbled"], "not a readable scores file"),
+    (["evaluate", "--rescore", "{tmp}/nothing"], "no scores.json"),
+    (["compare", "--out", "{tmp}/plain.txt"], "--out {tmp}/plain.txt"),
+    (["compare", "--n-uavs", "0", "--out", "{tmp}/c"], "--n-uavs 0"),
+    (["plot", "{tmp}/nothing"], "{tmp}/nothing"),
+    (["bogus"], "subcommand 'bogus'"),
+]
+
+
+@pytest.mark.parametrize("arguments, expected", COMMAND_CASES, ids=[" ".join(c[0]) for c in COMMAND_CASES])
+def test_commands_refuse_bad_input(arguments, expected, tmp_path, capsys):
+    from sb3_murppo.scripts import cli
+
+    (tmp_path / "plain.txt").write_text("a file, not a folder")
+    (tmp_path / "shapeless").mkdir()
+    (tmp_path / "shapeless" / "scores.json").write_text('{"RadiationSearch-v0": 1}')
+    (tmp_path / "garbled").mkdir()
+    (tmp_path / "garbled" / "scores.json").write_text("not json")
+    before = checksums(tmp_path)
+    arguments = [a.replace("{tmp}", str(tmp_path)) for a in arguments]
+    try:
+        code = cli.main(arguments)
+    except SystemExit as exit_:
+        code = exit_.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code not in (0, None), (code, err)
+    assert err and expected.replace("{tmp}", str(tmp_path)) in err[-1], err
+    assert "Traceback" not in "\n".join(err)
+    assert checksums(tmp_path) == before
 
 
 @pytest.mark.parametrize("name, call, expected", LIBRARY_CASES, ids=[c[0] for c in LIBRARY_CASES])

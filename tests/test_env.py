@@ -245,8 +245,12 @@ def test_reward_components_by_hand():
     from envs.rewards import REWARD_COMPONENTS, perception_reward, reward_components, reward_total
 
     config = envs.make_config()
-    terms = reward_components(np.array([True, False]), np.array([False, True]), np.array([False, True]),
-                              np.array(True), np.array([False, True]), np.array([config.reward_d_min, np.nan]),
+
+    def one_band(values):  # the band axis: one emitter
+        return np.array(values)[:, None]
+
+    terms = reward_components(one_band([True, False]), one_band([False, True]), one_band([False, True]),
+                              np.array([True]), np.array([False, True]), one_band([config.reward_d_min, np.nan]),
                               config, approach=np.array([0.0, 0.25]))
     assert terms.shape == (2, len(REWARD_COMPONENTS))
     first, lost = (dict(zip(REWARD_COMPONENTS, row)) for row in terms.tolist())

@@ -95,7 +95,7 @@ def test_a_bare_model_file_brings_its_observation_options(tmp_path):
     path = tmp_path / "memory.zip"  # no run folder, no config.yml: the model file alone says what it observes
     MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, scan_memory=0.9), n_steps=20,
            batch_size=20).save(path)
-    assert protocol.model_env_kwargs(str(path)) == {"scan_memory": 0.9, "n_sectors": 8}
+    assert protocol.model_env_kwargs(str(path)) == {"scan_memory": 0.9, "n_sectors": 8, "n_sources": 1}
     evaluation = protocol.evaluate([protocol.parse_policy(f"memory={path}")], episodes=1, workers=1, progress=False,
                                    cells=[protocol.Cell("easy", 0.0, 0.0, 3, 0)])
     assert {"memory/greedy", "memory/sampled"} <= set(evaluation.rows[evaluation.cells[0].name])
@@ -220,7 +220,8 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
     assert protocol.parse_policy(str(path)).paths == (str(path),)  # the whole text is one path
     assert protocol.parse_policy(f"mine={path}").paths == (str(path),)
     only_five = [protocol.Cell("easy", 0.0, 0.0, 5, 0)]
-    with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors\)=\[\(3, 8\)\], and no cell of the grid has them"):
+    no_cell = r"\(n_uavs, n_sectors, n_sources\)=\[\(3, 8, 1\)\], and no cell of the grid has them"
+    with pytest.raises(ValueError, match=no_cell):
         protocol.evaluate([protocol.parse_policy(f"mine={path}")], episodes=1, workers=1, progress=False,
                           cells=only_five)
 
@@ -242,6 +243,6 @@ def test_the_sectors_grid_and_a_model_that_plays_only_its_own_sector_count(tmp_p
     evaluation = protocol.evaluate([protocol.parse_policy(f"m16={tmp_path / 'm16.zip'}")], grid="sectors", episodes=1,
                                    workers=1, progress=False)
     assert [cell.name for cell in evaluation.cells] == [cells[2].name, cells[6].name]
-    with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors\)=\[\(3, 16\)\]"):
+    with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors, n_sources\)=\[\(3, 16, 1\)\]"):
         protocol.evaluate([protocol.parse_policy(str(tmp_path / "m16.zip"))], grid="smoke", episodes=1, workers=1,
                           progress=False)

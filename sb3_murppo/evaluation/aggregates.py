@@ -90,4 +90,6 @@ def cell_statistics(episodes: list[dict], max_steps: int) -> dict[str, Any]:
         "localization_error_mean": float(errors.mean()) if len(errors) else None,
         "localization_error_median": float(np.median(errors)) if len(errors) else None,
         "collisions_per_episode": float(np.mean([e["collisions"] for e in episodes])),
+        "emitter_localization_rate": float(np.mean([e.get("emitter_localization_rate", e["localization_rate"])
+                                                    for e in episodes])),
     }

@@ -8,6 +8,8 @@ with the same names:
 * ``localized``: whether the episode had at least one localized step;
 * ``first_localization_step``: the first step t (1..T) with I(t) = 1, None if none;
 * ``localization_error``: mean trilateration error over the localized steps (m), None if none;
+* ``emitter_localization_rate``: the emitters' mean of the fraction of steps each is localized (docs/model.md
+  §11; with one emitter, ``localization_rate``);
 * ``collisions``: blocked moves summed over the UAVs;
 * ``team_reward`` and ``uav_rewards``: episode returns.
 
@@ -37,8 +39,8 @@ from envs.radiation_search import RadiationSearchEnv
 from envs.world import World
 
 Policy = Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]
-EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "localization_error", "collisions",
-                  "team_reward", "uav_rewards")
+EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "localization_error",
+                  "emitter_localization_rate", "collisions", "team_reward", "uav_rewards")
 SAMPLING_STREAM = 0x5A3D
 """The first word of every sampled episode's ``SeedSequence`` (the episode's seed is the second)."""
 EVALUATION_SEED = 10_000
@@ -137,8 +139,10 @@ def _episode_fields(last_info: dict[str, Any], collisions: int, per_uav: dict[st
     """The per-episode fields of the module docstring from a UAV's info at the episode's last step (the
     env's ``episode_*`` infos, docs/model.md §4), its blocked moves and the UAVs' returns."""
     first = last_info["first_localized_step"]
+    rates = last_info["episode_source_localization_rates"]
     return {"localization_rate": last_info["episode_localization_rate"], "localized": first is not None,
             "first_localization_step": first, "localization_error": last_info["episode_mean_error"],
+            "emitter_localization_rate": rates[0] if len(rates) == 1 else float(np.mean(rates)),
             "collisions": collisions, "team_reward": float(sum(per_uav.values())), "uav_rewards": per_uav}
 
 
@@ -210,6 +214,7 @@ def summarize_episodes(episodes: list[dict[str, Any]], agents: list[str]) -> dic
         "first_localization_step": float(np.mean(firsts)) if firsts else None,
         "first_localization_step_median": float(np.median(firsts)) if firsts else None,
         "localization_error": float(np.mean(errors)) if errors else None,
+        "emitter_localization_rate": float(np.mean([e["emitter_localization_rate"] for e in episodes])),
         "collisions": float(np.mean([e["collisions"] for e in episodes])),
         "team_reward": float(np.mean([e["team_reward"] for e in episodes])),
         "uav_rewards": {a: float(np.mean([e["uav_rewards"][a] for e in episodes])) for a in agents},

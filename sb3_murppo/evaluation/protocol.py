@@ -47,7 +47,8 @@ EPISODE_SEED = 500_000
 """Episode k of every cell is seeded EPISODE_SEED + k: apart from training (0..) and evaluation (10000..) seeds."""
 OTHER_CITIES = (1_000, 2_000)
 """Offsets of the two unseen cities' ``city_seed`` from the training city's."""
-METRICS = ("localization_rate", "localized", "first_localization_step", "collisions", "team_reward")
+METRICS = ("localization_rate", "localized", "first_localization_step", "collisions", "team_reward",
+           "emitter_localization_rate")
 """Per-episode metrics written for every episode (``first_localization_step`` is T + 1 when never localized)."""
 GRIDS: dict[str, dict[str, tuple]] = {
     "full": {"scenario": ("paper", "easy", "hard"), "shadowing_sigma_db": (0.0, 2.0, 4.0),
@@ -68,23 +69,28 @@ class Cell:
     city: int
     n_sectors: int = 8
     """The scanner's sectors (docs/model.md §3): 8, the paper's, in every grid but ``sectors``."""
+    n_sources: int = 1
+    """The emitters (docs/model.md §11): 1, the paper's, in every grid but ``emitters``."""
 
     @property
     def name(self) -> str:
-        # the paper's 8 sectors leave the name as it was, so results written before the axis still read
+        # the paper's 8 sectors and one emitter leave the name as it was, so results written before these
+        # axes still read
         sectors = "" if self.n_sectors == 8 else f",sectors={self.n_sectors}"
+        sources = "" if self.n_sources == 1 else f",sources={self.n_sources}"
         return (f"{self.scenario},sigma={self.shadowing_sigma_db:g},density={self.obstacle_density:g},"
-                f"m={self.n_uavs},city={self.city}{sectors}")
+                f"m={self.n_uavs},city={self.city}{sectors}{sources}")
 
     def env_kwargs(self, base: dict[str, Any]) -> dict[str, Any]:
         """The env config of this cell over the policy's training kwargs ``base`` (its city, its options)."""
         kwargs = {k: v for k, v in base.items() if k not in ("scenario", "shadowing_sigma_db", "obstacle_density",
                                                              "n_uavs", "city_seed", "track_sensing_table",
-                                                             "n_sectors")}
+                                                             "n_sectors", "n_sources", "source_powers_dbm",
+                                                             "source_frequencies_hz")}
         city_seed = int(base.get("city_seed", 0)) + (0 if self.city == 0 else OTHER_CITIES[self.city - 1])
         return {**kwargs, "scenario": self.scenario, "shadowing_sigma_db": self.shadowing_sigma_db,
                 "obstacle_density": self.obstacle_density, "n_uavs": self.n_uavs, "city_seed": city_seed,
-                "n_sectors": self.n_sectors, "track_sensing_table": False}
+                "n_sectors": self.n_sectors, "n_sources": self.n_sources, "track_sensing_table": False}
 
 
 def preset_cell(scenario: str, n_uavs: int | None = None) -> Cell:
@@ -92,22 +98,31 @@ def preset_cell(scenario: str, n_uavs: int | None = None) -> Cell:
     import envs
 
     config = envs.make_config(scenario=scenario, **({} if n_uavs is None else {"n_uavs": n_uavs}))
-    return Cell(scenario, config.shadowing_sigma_db, config.obstacle_density, config.n_uavs, 0)
+    return Cell(scenario, config.shadowing_sigma_db, config.obstacle_density, config.n_uavs, 0,
+                n_sources=config.n_sources)
 
 
 PRESET_GRID = "presets"
-"""Each preset exactly as it is (its own noise and obstacles) on the training city and the two others."""
+"""Each one-emitter preset exactly as it is (its own noise and obstacles) on the training city and the two
+others."""
+PRESET_SCENARIOS = ("paper", "easy", "hard")
+"""The presets of the ``presets`` grid: the paper's one-emitter task (``multi`` has its own grid)."""
 SECTORS_GRID = "sectors"
 """``paper`` and ``hard`` as they are, on the training city, with 4, 8, 16 and 32 scan sectors."""
-GRID_NAMES = (*GRIDS, PRESET_GRID, SECTORS_GRID)
+EMITTERS_GRID = "emitters"
+"""``multi`` as it is with 1, 2 and 3 of its emitters on the training city, and with 3 on the two others."""
+GRID_NAMES = (*GRIDS, PRESET_GRID, SECTORS_GRID, EMITTERS_GRID)
 
 
 def grid_cells(grid: str) -> list[Cell]:
     if grid == PRESET_GRID:
-        import envs
 
-        return [dataclasses.replace(preset_cell(scenario), city=city) for scenario in envs.SCENARIOS
+        return [dataclasses.replace(preset_cell(scenario), city=city) for scenario in PRESET_SCENARIOS
                 for city in (0, 1, 2)]
+    if grid == EMITTERS_GRID:
+        multi = preset_cell("multi")
+        return ([dataclasses.replace(multi, n_sources=k) for k in range(1, multi.n_sources + 1)]
+                + [dataclasses.replace(multi, city=city) for city in (1, 2)])
     if grid == SECTORS_GRID:
         from envs.contract import SECTOR_COUNTS
 
@@ -218,6 +233,13 @@ def saved_n_sectors(path: str) -> int:
     from sb3_murppo.common.model_files.model_file import ModelFile
 
     return int(ModelFile(path).observation_kwargs.get("n_sectors", 8))
+
+
+def saved_n_sources(path: str) -> int:
+    """The emitters a saved model observes (its ``observation_kwargs``; 1 for a file that does not record it)."""
+    from sb3_murppo.common.model_files.model_file import ModelFile
+
+    return int(ModelFile(path).observation_kwargs.get("n_sources", 1))
 
 
 def load_model(path: str, trust: bool = False):
@@ -339,20 +361,21 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
 
     max_steps = envs.make_config().max_steps
     specs = {p.name: p for p in [PolicySpec("random"), PolicySpec("oracle"), *policies]}
-    team_sizes = {path: saved_team_size(path) for spec in policies for path in spec.paths}
-    sectors = {path: saved_n_sectors(path) for spec in policies for path in spec.paths}
+    shapes = {path: (saved_team_size(path), saved_n_sectors(path), saved_n_sources(path))
+              for spec in policies for path in spec.paths}
 
     def plays(spec: PolicySpec, cell: Cell) -> bool:
-        """A reference policy plays every cell; a model only those of its own team size and sector count."""
-        return all(team_sizes[path] == cell.n_uavs and sectors[path] == cell.n_sectors for path in spec.paths)
+        """A reference policy plays every cell; a model only those of its own team size, sector count and
+        emitter count."""
+        return all(shapes[path] == (cell.n_uavs, cell.n_sectors, cell.n_sources) for path in spec.paths)
 
-    grid_sizes = sorted({(cell.n_uavs, cell.n_sectors) for cell in cells})
+    grid_sizes = sorted({(cell.n_uavs, cell.n_sectors, cell.n_sources) for cell in cells})
     for spec in policies:
         if spec.learned and not any(plays(spec, cell) for cell in cells):
-            sizes = sorted({(team_sizes[path], sectors[path]) for path in spec.paths})
-            raise ValueError(f"POLICY {spec.name}: its models act for (n_uavs, n_sectors)={sizes}, and no cell of "
-                             f"the grid has them (the grid's: {grid_sizes}); pick a grid with them (full for "
-                             "n_uavs=5, sectors for n_sectors)")
+            sizes = sorted({shapes[path] for path in spec.paths})
+            raise ValueError(f"POLICY {spec.name}: its models act for (n_uavs, n_sectors, n_sources)={sizes}, and "
+                             f"no cell of the grid has them (the grid's: {grid_sizes}); pick a grid with them (full "
+                             "for n_uavs=5, sectors for n_sectors, emitters for n_sources)")
     # A cell where none of the asked-for policies can play is skipped whole: its random and
     # oracle episodes (the normalization) would serve nothing.
     cells = [cell for cell in cells if any(plays(spec, cell) for spec in policies)] if policies else cells
@@ -414,12 +437,12 @@ def _episode_value(episode: dict, name: str, max_steps: int) -> float:
 
 
 def cell_from_name(name: str) -> Cell:
-    """The inverse of :attr:`Cell.name` (``paper,sigma=4,density=0.12,m=3,city=1[,sectors=16]``)."""
+    """The inverse of :attr:`Cell.name` (``paper,sigma=4,density=0.12,m=3,city=1[,sectors=16][,sources=3]``)."""
     scenario, *fields = name.split(",")
     try:
         values = dict(field.split("=", 1) for field in fields)
         return Cell(scenario, float(values["sigma"]), float(values["density"]), int(values["m"]), int(values["city"]),
-                    int(values.get("sectors", 8)))
+                    int(values.get("sectors", 8)), int(values.get("sources", 1)))
     except (KeyError, ValueError):
         raise ValueError(f"cell {name!r} is not a protocol cell name (scenario,sigma=..,density=..,m=..,city=..)"
                          ) from None
@@ -433,9 +456,24 @@ def read_scores(path: str | Path) -> Evaluation:
         path = path / "scores.json" if (path / "scores.json").is_file() else path / "scores.json.gz"
     if not path.is_file():
         raise ValueError(f"{path}: no scores.json or scores.json.gz there (an sb3-murppo evaluate --out folder)")
-    data = json.loads(gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text())
-    validate_marl_eval(data)
+    try:
+        data = json.loads(gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text())
+    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: not a readable scores file ({error})") from None
+    try:
+        validate_marl_eval(data)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
+    if ENV_NAME not in data:
+        raise ValueError(f"{path}: no {ENV_NAME} scores (an sb3-murppo evaluate output)")
     tasks = data[ENV_NAME]
+    for task, labels in tasks.items():  # the protocol's metrics (emitter_localization_rate: newer scores only)
+        for label, runs in labels.items():
+            for run, steps in runs.items():
+                missing = [m for m in METRICS
+                           if m != "emitter_localization_rate" and m not in steps["absolute_metrics"]]
+                if missing:
+                    raise ValueError(f"{path}: {task}/{label}/{run} has no {missing} (an sb3-murppo evaluate output)")
     cells = [cell_from_name(name) for name in tasks]
     rows: dict[str, dict[str, dict[int, list[dict]]]] = {cell.name: {} for cell in cells}
     episodes = max_steps = 0
@@ -446,27 +484,36 @@ def read_scores(path: str | Path) -> Evaluation:
                 episodes = len(metrics["localization_rate"])
                 max_steps = steps["step_1"]["step_count"] // episodes
                 errors = iter(metrics.get("localization_error", []))
+                # scores written before the emitters axis hold one emitter: its rate is the localization rate
+                emitter_rates = metrics.get("emitter_localization_rate", metrics["localization_rate"])
                 rows[cell.name].setdefault(label, {})[int(run_name.split("_")[1]) - 1] = [
                     {"localization_rate": rate, "localized": bool(localized),
                      "first_localization_step": int(first) if localized else None,
                      "localization_error": next(errors) if localized else None,
-                     "collisions": collisions, "team_reward": reward}
-                    for rate, localized, first, collisions, reward in zip(
+                     "emitter_localization_rate": emitter_rate, "collisions": collisions, "team_reward": reward}
+                    for rate, localized, first, collisions, reward, emitter_rate in zip(
                         metrics["localization_rate"], metrics["localized"], metrics["first_localization_step"],
-                        metrics["collisions"], metrics["team_reward"])]
+                        metrics["collisions"], metrics["team_reward"], emitter_rates)]
     return Evaluation(cells, episodes, max_steps, rows)
 
 
 def validate_marl_eval(data: dict[str, Any]) -> None:
     """Raise ``ValueError`` unless ``data`` has the layout marl-eval's ``data_process_pipeline`` reads."""
-    for env_name, tasks in data.items():
-        for task, algos in tasks.items():
-            for algo, runs in algos.items():
-                for run, steps in runs.items():
+    def mapping(value: Any, where: str) -> dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"{where}: a mapping (marl-eval's env/task/algorithm/run/step layout), got "
+                             f"{type(value).__name__}")
+        return value
+
+    for env_name, tasks in mapping(data, "scores").items():
+        for task, algos in mapping(tasks, env_name).items():
+            for algo, runs in mapping(algos, f"{env_name}/{task}").items():
+                for run, steps in mapping(runs, f"{env_name}/{task}/{algo}").items():
                     where = f"{env_name}/{task}/{algo}/{run}"
-                    if not run.startswith("run_") or "absolute_metrics" not in steps:
+                    if not run.startswith("run_") or "absolute_metrics" not in mapping(steps, where):
                         raise ValueError(f"{where}: runs are named run_<i> and hold absolute_metrics")
                     for step, values in steps.items():
+                        values = mapping(values, f"{where}/{step}")
                         if step != "absolute_metrics" and not (step.startswith("step_")
                                                                and isinstance(values.get("step_count"), int)):
                             raise ValueError(f"{where}/{step}: steps are step_<k> with an int step_count")
@@ -538,13 +585,17 @@ def summary_markdown(evaluation: Evaluation, result: dict[str, Any], per_cell: d
         lines += [f"| {label} | {row(values)} |" for label, values in result["aggregates_per_episode"].items()]
     lines += ["", "## Per cell", "",
               "| cell | policy / mode | rate (fraction of steps) | localized episodes | first localization: median "
-              "[2.5, 97.5 %] | error mean / median (m) | collisions per episode |", "|---|---|---|---|---|---|---|"]
+              "[2.5, 97.5 %] | error mean / median (m) | collisions per episode | rate per emitter |",
+              "|---|---|---|---|---|---|---|---|"]
     for cell, labels in per_cell.items():
         for label, s in labels.items():
             error = ("–" if s["localization_error_mean"] is None else
                      f"{s['localization_error_mean']:.1f} / {s['localization_error_median']:.1f}")
             lines.append(f"| {cell} | {label} | {s['localization_rate']:.3f} | {s['localized_episode_fraction']:.2f} | "
                          f"{s['first_localization_step_median']:.0f} [{s['first_localization_step_p2_5']:.0f}, "
-                         f"{s['first_localization_step_p97_5']:.0f}] | {error} | {s['collisions_per_episode']:.1f} |")
-    lines += ["", f"A first-localization step of {evaluation.max_steps + 1} means never localized (censored)."]
+                         f"{s['first_localization_step_p97_5']:.0f}] | {error} | {s['collisions_per_episode']:.1f} | "
+                         f"{s['emitter_localization_rate']:.3f} |")
+    lines += ["", f"A first-localization step of {evaluation.max_steps + 1} means never localized (censored). "
+              "The rate counts the steps where every emitter is localized; the rate per emitter is the emitters' "
+              "mean of the fraction of steps each is (the same with one emitter; docs/model.md §11)."]
     return "\n".join(lines) + "\n"

@@ -218,6 +218,7 @@ class MURPPO(MultiAgentMixin, PPO):
     def _setup_model(self) -> None:
         self._resolve_team_size()
         self._resolve_move_frame()
+        self._resolve_band_hold()
         if not isinstance(self.action_space, spaces.MultiDiscrete):
             raise ValueError(f"MURPPO needs a MultiDiscrete([9, 9]) action space, got {self.action_space}")
         self.rollout_buffer_kwargs = {"n_uavs": self.n_uavs}

@@ -47,9 +47,11 @@ from sb3_murppo.common.networks.action_rules import (
 )
 from sb3_murppo.common.networks.per_uav import BatchedGRUCell, BatchedLinear, BatchedTrunk
 from sb3_murppo.common.networks.policy_parts import (
+    BandHoldMixin,
     RelativeFramesMixin,
     TwoGroupPolicyMixin,
     check_action_space,
+    check_band_hold,
     check_finite_observation,
     default_optimizer_kwargs,
     normalize_net_arch,
@@ -63,7 +65,7 @@ def check_memory_size(memory_size) -> int:
     return memory_size
 
 
-class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPolicy):
+class DualBranchPolicy(BandHoldMixin, RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPolicy):
     """Independent per-UAV dual-branch actor-critics for ``MultiDiscrete([9, 9])``.
 
     :param observation_space: a per-UAV ``Box`` observation space.
@@ -82,6 +84,9 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
     :param key_area_centres: the key-area centres in metres, ``[(x, y), ...]``, for ``relative_move``
         (MURPPO and IPPO fill them from their env's config; saved with the model).
     :param map_size: ``(map_width, map_height)`` in metres, for ``relative_move`` (filled likewise).
+    :param band_hold: ``(n_sources, n_uavs, min_detecting)`` with several emitters: the detection hold acts only
+        while a band the UAV detects needs it (``envs.contract.holds``, docs/model.md §11); None with one
+        emitter (MURPPO and IPPO fill it from their env's config; saved with the model).
     :param optimizer_class: optimizer; one instance with an actor and a critic param group.
     :param optimizer_kwargs: extra optimizer arguments (default for Adam: SB3's ``eps=1e-5``, fused).
     """
@@ -102,6 +107,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         relative_move: bool = False,
         key_area_centres: list[tuple[float, float]] | None = None,
         map_size: tuple[float, float] | None = None,
+        band_hold: tuple[int, int, int] | None = None,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
@@ -122,6 +128,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         kwargs.pop("share_features_extractor", None)
         self.n_uavs = n_uavs
         self.detection_hold = detection_hold
+        self.band_hold = check_band_hold(band_hold, observation_space)
         self._init_frames(relative_scan, relative_move, key_area_centres, map_size)
         net_arch = normalize_net_arch(net_arch)
         optimizer_kwargs = default_optimizer_kwargs(optimizer_class, optimizer_kwargs)
@@ -143,6 +150,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         self.value_head = BatchedLinear(m, self.critic_trunk.out_features, 1, gain=1.0)
         self.action_dist = MultiCategoricalDistribution(list(self.action_space.nvec))
         self._register_move_frame()
+        self._register_band_hold()
         self._finish_build(lr_schedule)
 
     def _build_actor_memory(self, latent_size: int) -> int:
@@ -151,7 +159,7 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return self._constructor_parameters_with(n_uavs=self.n_uavs, detection_hold=self.detection_hold,
-                                                 **self._frame_parameters())
+                                                 band_hold=self.band_hold, **self._frame_parameters())
 
     # ------------------------------------------------------------ reshaping
     def to_agent_major(self, x: th.Tensor) -> th.Tensor:
@@ -239,8 +247,11 @@ class DualBranchPolicy(RelativeFramesMixin, TwoGroupPolicyMixin, ActorCriticPoli
         n_actions = (int(self.action_space.nvec[0]), int(self.action_space.nvec[1]))
         actions = log_probs.argmax(dim=-1) if deterministic else sample_branches(log_probs, n_actions, uniform)
         if self.detection_hold:
-            held = detection_held(observations)
-            actions = apply_detection_hold(observations, actions, n_sectors=self.n_sectors)
+            held = detection_held(observations, self.hold_distance_fields, self.hold_team_fields,
+                                  self.hold_team_at_most)
+            actions = apply_detection_hold(observations, actions, n_sectors=self.n_sectors,
+                                           distance_fields=self.hold_distance_fields,
+                                           team_fields=self.hold_team_fields, team_at_most=self.hold_team_at_most)
         else:
             held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
         return actions, log_probs, held, memory

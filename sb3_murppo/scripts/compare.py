@@ -490,11 +490,16 @@ def main(argv: list[str] | None = None) -> int:
         episodes = None if key is not None and not episodes_given else args.episodes
         keys += [run_key(run, algo, overrides, seed, args.scenario, episodes, key, block, args.n_uavs)
                  for seed in range(args.seeds)]
+    from sb3_murppo.common.files import ensure_writable
+
+    try:
+        ensure_writable(out)
+    except OSError as error:
+        parser.error(f"--out {args.out or out}: cannot write there ({error.strerror})")
     try:
         done = finished_runs(out, keys)
     except ValueError as error:
         parser.error(str(error))
-    out.mkdir(parents=True, exist_ok=True)
     command = "sb3-murppo compare " + " ".join(argv if argv is not None else sys.argv[1:])
     start = time.perf_counter()
     results = list(done.values())

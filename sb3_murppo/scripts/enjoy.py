@@ -89,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
     if args.n_episodes < 1:
         return fail(f"--n-episodes {args.n_episodes}: an integer >= 1")
+    if args.seed < 0:
+        return fail(f"--seed {args.seed}: an integer >= 0 (episode k is seeded seed + k)")
     if not 1 <= args.record_episodes <= args.n_episodes:
         return fail(f"--record-episodes {args.record_episodes}: an integer from 1 to --n-episodes ({args.n_episodes})")
     if thread_count_error(args.num_threads):

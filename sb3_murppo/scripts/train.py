@@ -117,6 +117,8 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--objective-batches {args.objective_batches}: an integer >= 1"
     if args.storage is not None and args.study_name is None:
         return f"--storage {args.storage}: a shared study needs --study-name"
+    if args.seed < -1:
+        return f"--seed {args.seed}: an integer >= 0, or -1 for a random seed"
     if args.sampler_seed is not None and not 0 <= args.sampler_seed < 2**32:
         return f"--sampler-seed {args.sampler_seed}: an integer in [0, 2**32)"
     if args.log_interval == 0 or args.log_interval < -1:

@@ -21,7 +21,7 @@ import numpy as np
 import torch as th
 
 from envs.config import RadiationSearchConfig
-from envs.contract import NOT_DETECTING, OBS_DISTANCE
+from envs.contract import band_hold_of, holds
 from envs.radiation_search import RadiationSearchEnv
 from envs.reference_policies import POLICIES, make_reference_policy
 
@@ -101,7 +101,7 @@ def collect_demonstrations(config: RadiationSearchConfig, teacher: str, episodes
     return {"observations": obs_array,
             "actions": np.concatenate(actions).swapaxes(0, 1),
             "returns": np.concatenate(returns).swapaxes(0, 1).astype(np.float32),
-            "policy_chosen": obs_array[..., OBS_DISTANCE] >= NOT_DETECTING}
+            "policy_chosen": ~holds(obs_array, band_hold_of(config))}
 
 
 def behaviour_clone(policy, demonstrations: dict[str, np.ndarray], warm: WarmStart, seed: int | None = None

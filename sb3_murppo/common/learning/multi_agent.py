@@ -19,9 +19,10 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import obs_as_tensor, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
+from envs.contract import band_hold_of
 from envs.rewards import key_area_centres
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
-from sb3_murppo.common.learning.validation import as_schedule, infer_n_uavs
+from sb3_murppo.common.learning.validation import as_schedule, check_positive_int, infer_n_uavs
 from sb3_murppo.common.model_files.model_file import ModelFilesMixin
 
 
@@ -70,6 +71,21 @@ class MultiAgentMixin(ModelFilesMixin):
                              "vec env of envs.make_vec_env (it has a config) to read them from")
         self.policy_kwargs["key_area_centres"] = key_area_centres(config.key_areas)
         self.policy_kwargs.setdefault("map_size", (float(config.map_width), float(config.map_height)))
+
+    def learn(self, total_timesteps: int, *args, **kwargs):
+        """SB3's ``learn``, with ``total_timesteps`` checked first (SB3 takes a negative one silently)."""
+        check_positive_int(total_timesteps, "total_timesteps")
+        return super().learn(total_timesteps, *args, **kwargs)
+
+    def _resolve_band_hold(self) -> None:
+        """The detection hold with several emitters (docs/model.md §11): ``band_hold`` from the env's config,
+        unless given or saved with the model; nothing with one emitter."""
+        config = getattr(self.env, "config", None)
+        if "band_hold" in self.policy_kwargs or config is None:
+            return
+        band_hold = band_hold_of(config)
+        if band_hold is not None:
+            self.policy_kwargs["band_hold"] = band_hold
 
     def _minibatch_seed(self) -> int:
         """Seed of the minibatch order: the run seed, or fresh entropy when unseeded."""

@@ -26,7 +26,8 @@ class UAVActor(nn.Module):
 
     def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool,
                  id_features: th.Tensor | None = None, relative_scan: bool = False,
-                 move_frame: tuple[th.Tensor, th.Tensor] | None = None):
+                 move_frame: tuple[th.Tensor, th.Tensor] | None = None,
+                 band_hold: tuple[th.Tensor, th.Tensor, float] | None = None):
         super().__init__()
         # A shared actor with agent-id input reads [obs, one-hot id]: the id is fixed per file.
         self.register_buffer("id_features", th.zeros(0) if id_features is None else id_features.float().clone())
@@ -40,6 +41,11 @@ class UAVActor(nn.Module):
         self.relative_move = move_frame is not None
         self.register_buffer("move_frame_centres", th.zeros(1, 2) if move_frame is None else move_frame[0].clone())
         self.register_buffer("move_frame_size", th.ones(2) if move_frame is None else move_frame[1].clone())
+        # the detection hold with several emitters (docs/model.md §11): the bands' d and n indices; empty = one
+        empty = th.zeros(0, dtype=th.long)
+        self.register_buffer("hold_distance_fields", empty if band_hold is None else band_hold[0].clone())
+        self.register_buffer("hold_team_fields", empty.clone() if band_hold is None else band_hold[1].clone())
+        self.hold_team_at_most = 1.0 if band_hold is None else float(band_hold[2])
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         single = obs.dim() == 1
@@ -59,7 +65,9 @@ class UAVActor(nn.Module):
                                                          self.move_frame_size, self.n_sectors)
         actions = th.stack([move_logits.argmax(dim=-1), scan_logits.argmax(dim=-1)], dim=-1)
         if self.detection_hold:
-            actions = apply_detection_hold(x, actions, n_sectors=self.n_sectors)
+            actions = apply_detection_hold(x, actions, n_sectors=self.n_sectors,
+                                           distance_fields=self.hold_distance_fields,
+                                           team_fields=self.hold_team_fields, team_at_most=self.hold_team_at_most)
         return actions
 
     @classmethod
@@ -81,9 +89,12 @@ class UAVActor(nn.Module):
         ids = policy.agent_ids[agent] if getattr(policy, "agent_id_input", False) else None
         move_frame = ((policy.move_frame_centres.cpu(), policy.move_frame_size.cpu())
                       if getattr(policy, "relative_move", False) else None)
+        band_hold = None
+        if getattr(policy, "band_hold", None) is not None:
+            band_hold = (policy.hold_distance_fields.cpu(), policy.hold_team_fields.cpu(), policy.hold_team_at_most)
         return cls(nn.Sequential(*layers), linear(policy.move_branch, index), linear(policy.scan_branch, index),
                    detection_hold, ids, relative_scan=getattr(policy, "relative_scan", False),
-                   move_frame=move_frame).cpu().eval()
+                   move_frame=move_frame, band_hold=band_hold).cpu().eval()
 
 
 class RecurrentUAVActor(UAVActor):
@@ -94,7 +105,9 @@ class RecurrentUAVActor(UAVActor):
 
     def __init__(self, actor: UAVActor, cell: nn.GRUCell):
         super().__init__(actor.trunk, actor.move, actor.scan, actor.detection_hold, None, actor.relative_scan,
-                         (actor.move_frame_centres, actor.move_frame_size) if actor.relative_move else None)
+                         (actor.move_frame_centres, actor.move_frame_size) if actor.relative_move else None,
+                         (actor.hold_distance_fields, actor.hold_team_fields, actor.hold_team_at_most)
+                         if actor.hold_distance_fields.numel() else None)
         self.id_features = actor.id_features
         self.cell = cell
         self.memory_size = cell.hidden_size
@@ -163,12 +176,14 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
     n_sectors = n_sectors_of(nvec)
     manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths],
                 "observation_size": int(policy.observation_space.shape[0]),
-                "observation": list(observation_names(observation_kwargs.get("scan_memory", 0.0), n_sectors)),
+                "observation": list(observation_names(observation_kwargs.get("scan_memory", 0.0), n_sectors,
+                                                      observation_kwargs.get("n_sources", 1))),
                 "observation_kwargs": observation_kwargs,
                 "action_nvec": nvec,
                 "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)",
                            f"scan (0 off, 1..{n_sectors} heading (s-1)*{360 / n_sectors:g} deg)"],
                 "detection_hold": bool(policy.detection_hold),
+                "band_hold": (None if getattr(policy, "band_hold", None) is None else list(policy.band_hold)),
                 "relative_scan": bool(getattr(policy, "relative_scan", False)),
                 "relative_move": bool(getattr(policy, "relative_move", False)),
                 "recurrent_actor": recurrent,

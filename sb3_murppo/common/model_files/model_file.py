@@ -330,10 +330,11 @@ def check_observation_shape(path, saved_shape, observation_kwargs: dict[str, Any
     if tuple(saved_shape) != tuple(env_shape):
         raise ValueError(f"{path} holds a model for observations of shape {tuple(saved_shape)} (trained with "
                          f"{trained}); the env's observations have shape {tuple(env_shape)}: make the env with "
-                         "the model's scan_memory and n_sectors")
+                         "the model's scan_memory, n_sectors and n_sources")
     if observation_kwargs and env_observation_kwargs is not None and observation_kwargs != env_observation_kwargs:
         raise ValueError(f"{path} holds a model trained with {observation_kwargs}; the env has "
-                         f"{env_observation_kwargs}: make the env with the model's scan_memory and n_sectors")
+                         f"{env_observation_kwargs}: make the env with the model's scan_memory, n_sectors and "
+                         "n_sources")
 
 
 class ModelFilesMixin:

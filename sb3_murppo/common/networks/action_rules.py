@@ -80,21 +80,33 @@ def scan_heading(observations: th.Tensor, obs_scan: int = OBS_SCAN, n_headings: 
     return th.round(observations[..., obs_scan] * float(n_headings)).long()
 
 
-def detection_held(observations: th.Tensor, obs_distance: int = OBS_DISTANCE,
-                   not_detecting: float = NOT_DETECTING) -> th.Tensor:
-    """Where the detection hold decides the action: the observation shows a detection (d̂/d_max < 1)."""
-    return observations[..., obs_distance] < not_detecting
+def detection_held(observations: th.Tensor, distance_fields: Optional[th.Tensor] = None,  # noqa: UP045
+                   team_fields: Optional[th.Tensor] = None, team_at_most: float = 1.0,  # noqa: UP045
+                   obs_distance: int = OBS_DISTANCE, not_detecting: float = NOT_DETECTING) -> th.Tensor:
+    """Where the detection hold decides the action (``envs.contract.holds``): the observation shows a detection
+    (d̂/d_max < 1). With several emitters (``distance_fields`` and ``team_fields``, the bands' d and n
+    indices, ``envs.contract.band_hold_fields``; docs/model.md §11), only while a band it detects has
+    n <= ``team_at_most``."""
+    if distance_fields is None or team_fields is None or distance_fields.numel() == 0:
+        return observations[..., obs_distance] < not_detecting
+    distances = observations.index_select(-1, distance_fields)
+    teams = observations.index_select(-1, team_fields)
+    return ((distances < not_detecting) & (teams <= team_at_most)).any(dim=-1)
 
 
 def apply_detection_hold(observations: th.Tensor, actions: th.Tensor, hover: int = HOVER,
-                         n_sectors: int = N_HEADINGS, obs_scan: int = OBS_SCAN) -> th.Tensor:
-    """Hover and keep the scan heading where the observation shows a detection (``docs/model.md`` §9.3).
+                         n_sectors: int = N_HEADINGS, obs_scan: int = OBS_SCAN,
+                         distance_fields: Optional[th.Tensor] = None,  # noqa: UP045
+                         team_fields: Optional[th.Tensor] = None, team_at_most: float = 1.0  # noqa: UP045
+                         ) -> th.Tensor:
+    """Hover and keep the scan heading where :func:`detection_held` (``docs/model.md`` §9.3, §11).
 
-    ``observations`` (..., 9), ``actions`` (..., 2) int64; returns a new action tensor.
+    ``observations`` (..., n), ``actions`` (..., 2) int64; returns a new action tensor.
     """
     held_scan = scan_heading(observations, obs_scan, n_sectors)
     held = th.stack([th.full_like(held_scan, hover), held_scan], dim=-1)
-    return th.where(detection_held(observations).unsqueeze(-1), held, actions)
+    holding = detection_held(observations, distance_fields, team_fields, team_at_most)
+    return th.where(holding.unsqueeze(-1), held, actions)
 
 
 def relative_scan_index(observations: th.Tensor, n_headings: int = N_HEADINGS, obs_scan: int = OBS_SCAN) -> th.Tensor:

@@ -10,7 +10,7 @@ from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from envs.contract import N_MOVES, SECTOR_COUNTS, n_sectors_of
+from envs.contract import N_MOVES, SECTOR_COUNTS, band_hold_fields, band_team_at_most, n_sectors_of, observation_names
 from sb3_murppo.common.networks.action_rules import absolute_frame_logits
 from sb3_murppo.common.networks.per_uav import BatchedLinear
 
@@ -26,8 +26,10 @@ def normalize_net_arch(net_arch: list[int] | dict[str, list[int]] | None) -> dic
     elif isinstance(net_arch, list):
         net_arch = dict(pi=list(net_arch), vf=list(net_arch))
     if (not isinstance(net_arch, dict) or set(net_arch) != {"pi", "vf"}
-            or not all(isinstance(v, list) and v for v in net_arch.values())):
-        raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes or "
+            or not all(isinstance(v, list) and v for v in net_arch.values())
+            or not all(isinstance(size, int) and not isinstance(size, bool) and size >= 1
+                       for v in net_arch.values() for size in v)):
+        raise ValueError(f"net_arch={net_arch!r} is invalid: a non-empty list of layer sizes (integers >= 1) or "
                          "dict(pi=[...], vf=[...])")
     return net_arch
 
@@ -57,6 +59,42 @@ def check_move_frame(relative_move: bool, key_area_centres, map_size
         raise ValueError(f"relative_move=True needs at least one key-area centre and a positive map size, got "
                          f"key_area_centres={key_area_centres!r}, map_size={map_size!r}")
     return centres, size
+
+
+def check_band_hold(band_hold, observation_space: spaces.Space) -> tuple[int, int, int] | None:
+    """The detection hold's band rule ``(n_sources, n_uavs, min_detecting)`` as ints (docs/model.md §11), None
+    for one emitter, or a ``ValueError`` naming ``band_hold``."""
+    if band_hold is None:
+        return None
+    try:
+        n_sources, n_uavs, min_detecting = (int(v) for v in band_hold)
+        whole = all(float(v) == int(v) for v in band_hold)
+    except (TypeError, ValueError):
+        n_sources = n_uavs = min_detecting = whole = 0
+    size = int(np.prod(observation_space.shape))
+    if not whole or n_sources < 1 or n_uavs < 1 or min_detecting < 3 or size < len(observation_names(0, 8, n_sources)):
+        raise ValueError(f"band_hold={band_hold!r} is invalid: None, or (n_sources, n_uavs, min_detecting) integers "
+                         f"with n_sources >= 1, n_uavs >= 1, min_detecting >= 3 and an observation of at least "
+                         "9 + 5 n_sources floats (the algorithms fill it from their env's config)")
+    return None if n_sources == 1 else (n_sources, n_uavs, min_detecting)
+
+
+class BandHoldMixin:
+    """The detection hold with several emitters (docs/model.md §11) for a policy with ``band_hold``: the bands'
+    d and n indices as tensors that move with the module, not in the state dict (a constructor parameter)."""
+
+    band_hold: tuple[int, int, int] | None = None
+    hold_team_at_most: float = 1.0
+
+    def _register_band_hold(self) -> None:
+        if self.band_hold is None:  # one emitter: the paper's hold reads d alone
+            self.hold_distance_fields = self.hold_team_fields = None
+            return
+        n_sources, n_uavs, min_detecting = self.band_hold
+        distances, teams = band_hold_fields(n_sources)
+        self.register_buffer("hold_distance_fields", th.tensor(distances, dtype=th.long), persistent=False)
+        self.register_buffer("hold_team_fields", th.tensor(teams, dtype=th.long), persistent=False)
+        self.hold_team_at_most = band_team_at_most(n_uavs, min_detecting)
 
 
 class RelativeFramesMixin:
