@@ -512,3 +512,48 @@ def test_predict_refuses_a_non_finite_observation(recurrent):
             model.predict(obs, deterministic=True)
         obs[1, 2] = 0.5
         model.predict(obs, deterministic=True)  # finite again: it acts
+
+
+def test_an_experiment_stops_on_ctrl_c_with_one_line(capsys):
+    from sb3_murppo.scripts.help import run_command
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    assert run_command(interrupted, "reference_rates.py") == 130
+    assert capsys.readouterr().err.strip() == "reference_rates.py: interrupted; nothing was written"
+    assert run_command(lambda: None, "x") == 0
+
+
+def test_sigterm_stops_an_optimization_with_its_report(tmp_path, capsys):
+    """rl-zoo3 writes the study's report when the optimization is interrupted; SIGTERM now interrupts it too."""
+    import os
+    import signal
+
+    class Manager:  # rl-zoo3's hyperparameters_optimization: trials, then the report, also after a Ctrl-C
+        log_path = str(tmp_path)
+        reported = False
+
+        def hyperparameters_optimization(self):
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                raise AssertionError("SIGTERM did not interrupt the trials")
+            except KeyboardInterrupt:
+                pass
+            self.reported = True
+
+    class EarlyManager(Manager):  # interrupted before any trial finished: rl-zoo3 then reads a best trial
+        def hyperparameters_optimization(self):
+            super().hyperparameters_optimization()
+            raise ValueError("No trials are completed yet.")
+
+    previous = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    try:
+        manager = Manager()
+        assert train.optimize(manager) == 130 and manager.reported
+        assert "the study's report of the finished trials" in capsys.readouterr().err
+        assert train.optimize(EarlyManager()) == 130
+        assert "before any trial finished" in capsys.readouterr().err
+    finally:
+        signal.signal(signal.SIGTERM, previous[0])
+        signal.signal(signal.SIGINT, previous[1])

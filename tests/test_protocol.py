@@ -246,3 +246,42 @@ def test_the_sectors_grid_and_a_model_that_plays_only_its_own_sector_count(tmp_p
     with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors, n_sources\)=\[\(3, 16, 1\)\]"):
         protocol.evaluate([protocol.parse_policy(str(tmp_path / "m16.zip"))], grid="smoke", episodes=1, workers=1,
                           progress=False)
+
+
+def test_an_interrupted_evaluation_keeps_its_finished_cells_and_resumes(tmp_path, monkeypatch, capsys):
+    """Ctrl-C writes the cells whose every task finished and exits 130; the same command then plays only the
+    other cells, and the result equals an uninterrupted run's."""
+    import json
+
+    import sb3_murppo.engines as engines
+    from sb3_murppo.scripts import cli
+
+    real = engines.run_tasks
+    played: list[str] = []
+
+    def interrupted_after(count):
+        def run(tasks, **kwargs):
+            for index, outcome in enumerate(real(tasks, **kwargs)):
+                if index == count:
+                    raise KeyboardInterrupt
+                played.append(outcome.task.name)
+                yield outcome
+        return run
+
+    command = ["evaluate", "sweep", "--grid", "smoke", "--episodes", "2", "--workers", "1", "--no-plots"]
+    monkeypatch.setattr(engines, "run_tasks", interrupted_after(7))  # 3 tasks a cell: 2 cells and a task
+    assert cli.main([*command, "--out", str(tmp_path / "run")]) == 130
+    assert "2 of 4 cells that finished" in capsys.readouterr().err
+    marker = json.loads((tmp_path / "run" / "interrupted.json").read_text())
+    assert len(marker["finished_cells"]) == 2 and marker["cells"] == 4
+    assert len(protocol.read_scores(tmp_path / "run").cells) == 2
+    first = list(played)
+    played.clear()
+    monkeypatch.setattr(engines, "run_tasks", interrupted_after(10 ** 6))
+    assert cli.main([*command, "--out", str(tmp_path / "run")]) == 0
+    assert len(played) == 12 - 6 and not set(played) & set(first[:6])  # only the unfinished cells' tasks
+    assert not (tmp_path / "run" / "interrupted.json").exists()
+    assert cli.main([*command, "--out", str(tmp_path / "whole")]) == 0
+    resumed, whole = protocol.read_scores(tmp_path / "run"), protocol.read_scores(tmp_path / "whole")
+    assert [c.name for c in resumed.cells] == [c.name for c in whole.cells]
+    assert resumed.rows == whole.rows

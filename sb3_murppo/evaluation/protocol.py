@@ -340,17 +340,28 @@ class Evaluation:
         return names
 
 
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during :func:`evaluate`: ``partial`` holds the cells whose every task had finished
+    (``total_cells`` were asked for), so that a caller can write them and a rerun can finish the others."""
+
+    def __init__(self, partial: Evaluation, total_cells: int):
+        super().__init__(f"interrupted with {len(partial.cells)} of {total_cells} cells finished")
+        self.partial, self.total_cells = partial, total_cells
+
+
 def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50, workers: int | None = None,
              progress: bool = True, cells: list[Cell] | None = None, engine: str = "local",
              address: str | None = None, num_gpus: float = 0.0, trust: bool = False,
-             num_threads: int = 1) -> Evaluation:
+             num_threads: int = 1, finished: Evaluation | None = None) -> Evaluation:
     """Run every policy (and random and oracle, for the normalization) on every cell of ``grid`` (or ``cells``).
 
     Each (cell, policy, run, mode) is one task on ``engine`` (``sb3_murppo.engines``: ``local`` or ``ray``,
     with ``address`` and ``num_gpus``); the scores do not depend on the engine. A task that still fails
     after its retry raises a ``RuntimeError`` naming it, once the others have finished. ``trust`` lets the
     models' load unpickle what it cannot rebuild safely (``sb3_murppo.common.model_files.model_file``); ``num_threads``
-    is each task's torch thread count.
+    is each task's torch thread count. ``finished``: an interrupted run's :class:`EvaluationInterrupted` partial
+    (the same policies, grid and episodes); its cells are kept and not played again. An interrupt raises
+    :class:`EvaluationInterrupted` once the workers are stopped.
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"--episodes {episodes!r} is invalid: an integer >= 1")
@@ -392,23 +403,36 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
                                   num_threads),))
                     tasks.append(task)
                     keys[task.name] = (cell.name, f"{spec.name}/{mode}", run)
-    rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in cells}
     results, failed = {}, []
-    outcomes = run_tasks(tasks, engine=engine, workers=workers, address=address, num_gpus=num_gpus,
-                         progress=progress, desc="cells x policies")
-    with contextlib.closing(outcomes):  # an interrupt stops the workers (sb3_murppo.engines)
-        for outcome in outcomes:
-            if outcome.ok:
-                results[outcome.task.name] = outcome.result
-            else:
-                failed.append(f"{outcome.task.name}: {outcome.error}")
+    for task in tasks:  # an interrupted run's finished cells: their episodes, not played again
+        cell_name, label, run = keys[task.name]
+        if finished is not None and run in finished.rows.get(cell_name, {}).get(label, {}):
+            results[task.name] = finished.rows[cell_name][label][run]
+    outcomes = run_tasks([task for task in tasks if task.name not in results], engine=engine, workers=workers,
+                         address=address, num_gpus=num_gpus, progress=progress, desc="cells x policies")
+
+    def collected(done_cells: list[Cell]) -> Evaluation:
+        rows: dict[str, dict[str, dict[int, list[dict]]]] = {c.name: {} for c in done_cells}
+        for task in tasks:  # in task order, whatever order they finished in
+            cell_name, label, run = keys[task.name]
+            if cell_name in rows and results[task.name] is not None:
+                rows[cell_name].setdefault(label, {})[run] = results[task.name]
+        return Evaluation(done_cells, episodes, max_steps, rows)
+
+    try:
+        with contextlib.closing(outcomes):  # an interrupt stops the workers (sb3_murppo.engines)
+            for outcome in outcomes:
+                if outcome.ok:
+                    results[outcome.task.name] = outcome.result
+                else:
+                    failed.append(f"{outcome.task.name}: {outcome.error}")
+    except KeyboardInterrupt:
+        complete = [cell for cell in cells
+                    if all(name in results for name, key in keys.items() if key[0] == cell.name)]
+        raise EvaluationInterrupted(collected(complete), len(cells)) from None
     if failed:
         raise RuntimeError(f"{len(failed)} evaluation task(s) failed after a retry: " + "; ".join(failed))
-    for task in tasks:  # in task order, whatever order they finished in
-        cell_name, label, run = keys[task.name]
-        if results[task.name] is not None:
-            rows[cell_name].setdefault(label, {})[run] = results[task.name]
-    return Evaluation(cells, episodes, max_steps, rows)
+    return collected(cells)
 
 
 # -------------------------------------------------------------------- outputs
@@ -525,18 +549,26 @@ def validate_marl_eval(data: dict[str, Any]) -> None:
                                 raise ValueError(f"{where}/{step}/{metric}: a list of finite numbers")
 
 
-def write_outputs(evaluation: Evaluation, out: str | Path, command: str = "", elapsed: float | None = None,
-                  plots: bool = True) -> dict[str, Any]:
-    """scores.json, summary.md and the figures into ``out``; returns the aggregates."""
+def write_scores(evaluation: Evaluation, out: str | Path) -> Path:
+    """``scores.json`` (marl-eval's layout) into ``out``, atomically; a slimmed folder's ``scores.json.gz``
+    (``sb3_murppo.experiments.slim_results``) is written in that one, gzipped, form."""
+    from sb3_murppo.common.files import atomic_write
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     scores = marl_eval_scores(evaluation)
     validate_marl_eval(scores)
     if (out / "scores.json.gz").is_file() and not (out / "scores.json").is_file():
-        # a slimmed folder (sb3_murppo.experiments.slim_results) keeps its scores in the one, gzipped, form
-        (out / "scores.json.gz").write_bytes(gzip.compress(json.dumps(scores).encode(), compresslevel=9, mtime=0))
-    else:
-        (out / "scores.json").write_text(json.dumps(scores))
+        data = gzip.compress(json.dumps(scores).encode(), compresslevel=9, mtime=0)
+        return atomic_write(out / "scores.json.gz", lambda partial: partial.write_bytes(data))
+    return atomic_write(out / "scores.json", lambda partial: partial.write_text(json.dumps(scores)))
+
+
+def write_outputs(evaluation: Evaluation, out: str | Path, command: str = "", elapsed: float | None = None,
+                  plots: bool = True) -> dict[str, Any]:
+    """scores.json, summary.md and the figures into ``out``; returns the aggregates."""
+    out = Path(out)
+    write_scores(evaluation, out)
     result = aggregate(evaluation)
     matrices = result.pop("_matrices")
     per_cell = {cell.name: {label: cell_statistics([e for run in runs.values() for e in run], evaluation.max_steps)
@@ -557,7 +589,8 @@ def summary_markdown(evaluation: Evaluation, result: dict[str, Any], per_cell: d
         lines.append(f"Command: `{command}`" + (f" ({elapsed / 60:.1f} min)" if elapsed is not None else ""))
         lines.append("")
     lines += [f"{len(evaluation.cells)} cells (those the policies asked for can play: a model plays the cells of its "
-              f"own team size), {evaluation.episodes} fixed episodes each (seeds {EPISODE_SEED}.."
+              f"own team size, sector count and emitter count), {evaluation.episodes} fixed episodes each (seeds "
+              f"{EPISODE_SEED}.."
               f"{EPISODE_SEED + evaluation.episodes - 1}); ε = 0 for every policy; `greedy` = argmax actions, "
               "`sampled` = actions drawn from the policy. Rates are the **fraction of steps localized** (I(t) = 1); "
               "\"localized episodes\" is the fraction of episodes localized at least once.", "",

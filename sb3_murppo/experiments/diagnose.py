@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, run_command
 
 
 def diagnose(env, policy, episodes: int, seed: int) -> dict[str, float]:
@@ -98,4 +98,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "diagnose.py"))

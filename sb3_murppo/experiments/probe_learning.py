@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED as EVAL_SEED
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, run_command
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -83,4 +83,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "probe_learning.py"))

@@ -9,13 +9,15 @@ scores. Prints mean ± 95 % confidence interval (t distribution over episodes).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 import envs
 from envs.reference_policies import POLICIES, make_reference_policy
 from sb3_murppo.evaluation.episodes import evaluate_team
 from sb3_murppo.evaluation.intervals import mean_confidence_interval
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, run_command
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -56,4 +58,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command(main, "reference_rates.py"))

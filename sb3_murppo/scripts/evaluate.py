@@ -11,12 +11,34 @@ normalization's floor and ceiling. Every (cell, policy, run, mode) is one task o
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
 from pathlib import Path
 
 from sb3_murppo.scripts.help import command_parser
+
+INTERRUPTED = "interrupted.json"
+"""What an interrupted evaluation wrote beside its partial ``scores.json``: its grid, episodes, policies and
+finished cells, so that the same command resumes it."""
+
+
+def resumable(out: Path, run: dict, protocol):
+    """The finished cells of an interrupted run of the same grid, episodes and policies in ``out``, or None (no
+    interrupted run there, or another one: it is then played again whole, and said so)."""
+    marker = out / INTERRUPTED
+    if not marker.is_file():
+        return None
+    try:
+        recorded = json.loads(marker.read_text())
+        same = all(recorded.get(key) == value for key, value in run.items())
+        finished = protocol.read_scores(out) if same else None
+    except (OSError, ValueError):
+        same, finished = False, None
+    if not same:
+        print(f"{marker}: an interrupted run with other policies, grid or episodes; this one plays every cell")
+    return finished
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,21 +85,37 @@ def main(argv: list[str] | None = None) -> int:
         out = ensure_writable(args.out)
     except OSError as error:
         parser.error(f"--out {args.out}: cannot write there ({error.strerror})")
-    from sb3_murppo.common.files import sigterm_as_interrupt
+    from sb3_murppo.common.files import atomic_write, sigterm_as_interrupt
 
     sigterm_as_interrupt()
     start = time.perf_counter()
+    command = "sb3-murppo evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
+    run = {"grid": args.grid, "episodes": args.episodes, "policies": {p.name: list(p.paths) for p in policies}}
+    finished = resumable(out, run, protocol)
+    if finished is not None:
+        print(f"Resuming: {len(finished.cells)} cells finished by the interrupted run in {out} are kept")
     try:
         evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
                                        engine=args.engine, address=args.address, num_gpus=args.num_gpus,
-                                       trust=args.trust_model, num_threads=args.num_threads)
-    except KeyboardInterrupt:
-        print(f"sb3-murppo evaluate: interrupted after {time.perf_counter() - start:.1f} s; the workers are stopped "
-              f"and nothing was written to {out} (an evaluation's outputs need every cell)", file=sys.stderr)
+                                       trust=args.trust_model, num_threads=args.num_threads, finished=finished)
+    except protocol.EvaluationInterrupted as interrupt:
+        elapsed = time.perf_counter() - start
+        done = interrupt.partial
+        if not done.cells:
+            print(f"sb3-murppo evaluate: interrupted after {elapsed:.1f} s; the workers are stopped and no cell had "
+                  f"finished, so nothing was written to {out}", file=sys.stderr)
+            return 130
+        protocol.write_scores(done, out)  # the summary waits for every cell (or --rescore): this stops at once
+        marker = json.dumps({**run, "finished_cells": [c.name for c in done.cells], "cells": interrupt.total_cells},
+                            indent=2)
+        atomic_write(out / INTERRUPTED, lambda partial: partial.write_text(marker))
+        print(f"sb3-murppo evaluate: interrupted after {elapsed:.1f} s; the workers are stopped. The "
+              f"{len(done.cells)} of {interrupt.total_cells} cells that finished are in {out / 'scores.json'}; the "
+              "same command again plays only the others (--rescore summarizes these)", file=sys.stderr)
         return 130
-    command = "sb3-murppo evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
     result = protocol.write_outputs(evaluation, out, command=command, elapsed=time.perf_counter() - start,
                                     plots=not args.no_plots)
+    (out / INTERRUPTED).unlink(missing_ok=True)
     print_aggregates(result)
     print(f"Wrote {out / 'scores.json'}, {out / 'summary.md'} in {(time.perf_counter() - start) / 60:.1f} min")
     return 0

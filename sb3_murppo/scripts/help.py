@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
+from collections.abc import Callable
 
 _ROLE = re.compile(r":(?:func|class|meth|mod|attr|data|obj):`~?([^`]+)`")
 _LITERAL = re.compile(r"``([^`]+)``")
@@ -27,3 +29,16 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefau
 def command_parser(doc: str | None, **kwargs) -> argparse.ArgumentParser:
     """An ``ArgumentParser`` with the module docstring as its description, in this help style."""
     return argparse.ArgumentParser(description=plain_text(doc), formatter_class=HelpFormatter, **kwargs)
+
+
+def run_command(main: Callable[[], int | None], name: str) -> int:
+    """``main()``'s exit status; Ctrl-C or SIGTERM ends it with one line and status 130, not a traceback (for the
+    experiments, which write nothing until they finish)."""
+    from sb3_murppo.common.files import sigterm_as_interrupt
+
+    sigterm_as_interrupt()
+    try:
+        return main() or 0
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted; nothing was written", file=sys.stderr)
+        return 130

@@ -10,7 +10,9 @@ Runs land in ``logs/<algo>/RadiationSearch-v0_<n>/``.
 from __future__ import annotations
 
 import argparse
+import logging
 import shutil
+import signal
 import sys
 import time
 import uuid
@@ -191,8 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train.py: error: {error}", file=sys.stderr)
         return 2
     if results is None:
-        manager.hyperparameters_optimization()
-        return 0
+        return optimize(manager)
     model, _ = results
     from sb3_murppo.common.learning.multi_agent import NonFiniteTrainingError
 
@@ -217,6 +218,40 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     print(f"Finished {model.num_timesteps} timesteps.")
     print_summary(manager, model, time.perf_counter() - start)
+    return 0
+
+
+def _interrupt_without_traceback(record: logging.LogRecord) -> bool:
+    """A logging filter: a record of an interrupted trial keeps its message and drops the traceback."""
+    if record.exc_info and record.exc_info[0] is KeyboardInterrupt:
+        record.exc_info, record.exc_text = None, None
+    return True
+
+
+def optimize(manager) -> int:
+    """rl-zoo3's ``-optimize``, with SIGTERM handled as Ctrl-C: rl-zoo3 then stops the study and writes the
+    report of the trials that finished (SIGTERM killed the process with no report before); exit 130 if so."""
+    interrupted = []
+
+    def count_interrupts(signum, frame):
+        interrupted.append(signum)
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGINT, count_interrupts)
+    signal.signal(signal.SIGTERM, count_interrupts)
+    for handler in logging.getLogger("optuna").handlers:  # the interrupted trial's warning: one line, no traceback
+        handler.addFilter(_interrupt_without_traceback)
+    try:
+        manager.hyperparameters_optimization()  # catches the KeyboardInterrupt, then writes its report
+    except ValueError:  # rl-zoo3 reads the best trial of a study that has none
+        if not interrupted:
+            raise
+        print("train.py: interrupted before any trial finished; no report was written", file=sys.stderr)
+        return 130
+    if interrupted:
+        print(f"train.py: interrupted; the study's report of the finished trials is in {manager.log_path}",
+              file=sys.stderr)
+        return 130
     return 0
 
 
