@@ -66,15 +66,21 @@ class BayesPolicy:
     :param floor: the smallest likelihood a cell keeps from one reading (a guard against a reading the
         model calls impossible; the posterior starts again from the prior if it would vanish).
     :param band: the emitter whose posterior this is (docs/model.md §11); 0 with one emitter.
+    :param own_readings: every UAV keeps a posterior of its own, updated from its own readings only: the
+        information a per-UAV policy has (docs/model.md §8.1); False (the default): one posterior from every
+        UAV's readings.
     """
 
     def __init__(self, env, cell_size: float = 10.0, approach_distance: float | None = None, floor: float = 1e-6,
-                 band: int = 0):
+                 band: int = 0, own_readings: bool = False):
         check_distance("BayesPolicy", "cell_size", cell_size)
         check_distance("BayesPolicy", "approach_distance", approach_distance, allow_zero=True, optional=True)
         cfg = env.config
         self.config, self.radio, self.obstacles = cfg, env.radios[band], env.obstacles
         self.band = band
+        if not isinstance(own_readings, bool):
+            raise ValueError(f"BayesPolicy.own_readings={own_readings!r} is invalid: True or False")
+        self.own_readings = own_readings
         self.distance_field = OBS_DISTANCE if cfg.n_sources == 1 else band_field(band, "d")
         """Where this band's d̂ / d_max sits in a UAV's observation."""
         self.agents = list(env.possible_agents)
@@ -107,6 +113,7 @@ class BayesPolicy:
     def reset(self) -> None:
         """A new episode: the prior again (the episode loop calls it at every reset)."""
         self.posterior = self.prior.copy()
+        self._own = {agent: self.prior.copy() for agent in self.agents}  # with own_readings
         self._steps = 0
 
     # ----------------------------------------------------------- the filter
@@ -234,17 +241,25 @@ class BayesPolicy:
                     in uav_readings(observations, self.agents, self.config, [self.distance_field])]
         powers = [None] * len(readings)  # μ from each UAV's position, traced once a step (the NLOS loss)
         if self._steps > 0:  # the first observations of an episode follow no scan
-            self.walk()
-            for index, (_, position, scan, distance) in enumerate(readings):
+            if not self.own_readings:
+                self.walk()
+            for index, (agent, position, scan, distance) in enumerate(readings):
+                if self.own_readings:  # this UAV's posterior, from its own readings only
+                    self.posterior = self._own[agent]
+                    self.walk()
                 if scan and self.config.nlos_db_per_cell > 0:
                     powers[index] = self._expected_power(position, np.hypot(*(self.cells - position).T))
                 self.update(position, scan, distance, powers[index])
+                if self.own_readings:
+                    self._own[agent] = self.posterior
         self._steps += 1
         actions, placed = {}, [position for _, position, _, _ in readings]
         for index, (agent, position, scan, distance) in enumerate(readings):
             if distance is not None:  # the detection hold: hover, keep the beam
                 actions[agent] = held_action(observations[agent], self.config.n_sectors)
                 continue
+            if self.own_readings:
+                self.posterior = self._own[agent]
             others = placed[:index] + placed[index + 1:]
             move, scan, placed[index] = self._act(position, others, powers[index])
             actions[agent] = np.array([move, scan], dtype=np.int64)
@@ -295,6 +310,8 @@ class MultiBayesPolicy:
     """
 
     def __init__(self, env, **kwargs):
+        if kwargs.get("own_readings"):
+            raise ValueError("BayesPolicy.own_readings=True is invalid with several emitters: one emitter only")
         self.config = env.config
         self.agents = list(env.possible_agents)
         self.filters = [BayesPolicy(env, band=band, **kwargs) for band in range(env.config.n_sources)]

@@ -152,3 +152,27 @@ def test_enjoy_and_the_evaluation_take_bayes_by_name(tmp_path, capsys):
     episodes = json.loads(out.read_text())
     assert "bayes: mean localization rate" in capsys.readouterr().out
     assert len(episodes["episodes"] if isinstance(episodes, dict) else episodes) == 2
+
+
+def test_with_own_readings_each_uav_learns_only_from_its_own_scans():
+    """own_readings (the information a per-UAV policy has): UAV i's posterior is the shared filter fed UAV i's
+    readings alone."""
+    env = envs.RadiationSearchEnv(scenario="easy", track_sensing_table=False)
+    own = BayesPolicy(env, own_readings=True)
+    observations, _ = env.reset(seed=4)
+    own.reset()
+    own(observations)
+    observations, *_ = env.step({a: np.array([0, 1 + i]) for i, a in enumerate(env.agents)})
+    own(observations)
+    for agent in env.possible_agents:
+        alone = BayesPolicy(env)
+        obs = observations[agent]
+        position = np.asarray(obs[[OBS_X, OBS_Y]], dtype=np.float64) * 1000.0
+        distance = float(obs[OBS_DISTANCE]) * env.config.d_max if obs[OBS_DISTANCE] < 1.0 else None
+        alone.update(position, int(round(obs[OBS_SCAN] * 8)), distance)
+        np.testing.assert_allclose(own._own[agent], alone.posterior, rtol=1e-12)
+    assert not np.allclose(own._own["uav_0"], own._own["uav_1"])  # different sectors, different posteriors
+    with pytest.raises(ValueError, match="own_readings='yes'"):
+        BayesPolicy(env, own_readings="yes")
+    with pytest.raises(ValueError, match="own_readings=True is invalid with several emitters"):
+        make_reference_policy("bayes", envs.RadiationSearchEnv(scenario="multi"), own_readings=True)

@@ -1,7 +1,10 @@
 """Localization rate of the reference policies on every preset (docs/model.md §5 and 8).
 
     python -m sb3_murppo.experiments.reference_rates [--episodes 200] [--scenarios paper easy hard]
-        [--n-sectors 8 ...] [--markdown]
+        [--n-sectors 8 ...] [--policies random sweep bayes oracle] [--bayes-own-readings] [--markdown]
+
+``--bayes-own-readings`` adds ``bayes-own``: bayes with a posterior per UAV from its own readings only,
+the information a per-UAV policy has (docs/model.md §8.1).
 
 Episode k is seeded k for every policy and preset, the same episodes ``enjoy.py --seed 0``
 scores. Prints mean ± 95 % confidence interval (t distribution over episodes).
@@ -26,6 +29,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenarios", nargs="+", default=list(envs.SCENARIOS), choices=list(envs.SCENARIOS))
     parser.add_argument("--n-sectors", nargs="+", type=int, default=[8], metavar="N",
                         help="scanner sector counts (the config's n_sectors), one row block each")
+    parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
+    parser.add_argument("--bayes-own-readings", action="store_true",
+                        help="also bayes-own: a posterior per UAV from its own readings only")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -37,8 +43,11 @@ def main(argv: list[str] | None = None) -> None:
                 env = envs.RadiationSearchEnv(scenario=scenario, track_sensing_table=False, n_sectors=n_sectors)
             except ValueError as error:
                 parser.error(str(error))
-            for name in POLICIES:
-                policy = make_reference_policy(name, env, **({"seed": 0} if name == "random" else {}))
+            variants = [(name, name, {"seed": 0} if name == "random" else {}) for name in args.policies]
+            if args.bayes_own_readings:
+                variants.append(("bayes-own", "bayes", {"own_readings": True}))
+            for name, reference, kwargs in variants:
+                policy = make_reference_policy(reference, env, **kwargs)
                 metrics = evaluate_team(env, policy, args.episodes, seed=0)
                 mean, half = mean_confidence_interval(np.array(metrics["localization_rate_per_episode"]))
                 rows.append((scenario, n_sectors, name, mean, half, metrics["episodes_localized"],
