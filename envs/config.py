@@ -24,7 +24,7 @@ Area = tuple[float, float, float, float]
 
 SCENARIOS = ("paper", "easy", "hard", "multi")
 """The presets (docs/model.md §5): the paper's three with one emitter, and ``multi`` with three (§11)."""
-OBSERVATION_FIELDS = ("scan_memory", "n_sectors", "n_sources")
+OBSERVATION_FIELDS = ("scan_memory", "n_sectors", "n_sources", "team_coverage")
 """The config fields that shape a UAV's observation and actions: saved with every model (``observation_kwargs``),
 so that the evaluation and ``enjoy.py`` build an env the model can act in."""
 MAX_SOURCES = 8
@@ -148,6 +148,9 @@ class RadiationSearchConfig:
     scan_memory: float = 0.0
     """Decay per step of the scan memory appended to each observation (``docs/model.md`` §6): n_sectors more
     floats, one trace per sector; 0 = off, the paper's 9 floats."""
+    team_coverage: float = 0.0
+    """Decay per step of the team coverage appended to each observation (``docs/model.md`` §6): 64 more floats,
+    where the team's beams swept the key areas without a detection; in [0, 1), 0 = off."""
 
     scenario: str = "paper"
     """Name of the preset this config was made from (informational)."""
@@ -188,7 +191,7 @@ class RadiationSearchConfig:
     def observation_size(self) -> int:
         """Floats in one UAV's observation: the paper's 9, one block per band with several emitters, plus
         n_sectors with the scan memory (docs/model.md §6, §11)."""
-        return len(observation_names(self.scan_memory, self.n_sectors, self.n_sources))
+        return len(observation_names(**self.observation_kwargs()))
 
     def observation_kwargs(self) -> dict[str, Any]:
         """The fields of :data:`OBSERVATION_FIELDS` as keyword arguments."""
@@ -272,6 +275,7 @@ class RadiationSearchConfig:
         need(self.approach_shaping >= 0, "approach_shaping", "a coefficient >= 0 (0 = off)")
         need(0.0 <= self.shaping_gamma <= 1.0, "shaping_gamma", "a discount in [0, 1]")
         need(0.0 <= self.scan_memory < 1.0, "scan_memory", "a decay in [0, 1) (0 = off)")
+        need(0.0 <= self.team_coverage < 1.0, "team_coverage", "a decay in [0, 1) (0 = off)")
         if self.reward_d_max is not None:
             need(self.reward_d_max > self.reward_d_min, "reward_d_max", "a distance > reward_d_min")
         if self.obstacle_mask is not None:

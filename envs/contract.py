@@ -121,10 +121,21 @@ def band_field(band: int, name: str) -> int:
     return OBS_SIZE + len(BAND_NAMES) * band + BAND_NAMES.index(name)
 
 
-def observation_names(scan_memory: float = 0.0, n_sectors: int = N_HEADINGS, n_sources: int = 1) -> tuple[str, ...]:
+COVERAGE_SIDE = 8
+"""The team coverage (env option ``team_coverage``, docs/model.md §6) splits the key areas' bounding box into
+COVERAGE_SIDE × COVERAGE_SIDE cells."""
+TEAM_COVERAGE_NAMES = tuple(f"swept_{row}_{col}" for row in range(COVERAGE_SIDE) for col in range(COVERAGE_SIDE))
+"""The team coverage's floats, row by row (row 0 at the smallest y): 1 where a beam that detected nothing
+swept the cell's centre at this step, times the decay per step since, 0 if not this episode."""
+
+
+def observation_names(scan_memory: float = 0.0, n_sectors: int = N_HEADINGS, n_sources: int = 1,
+                      team_coverage: float = 0.0) -> tuple[str, ...]:
     """The names of a UAV's observation floats, in order: the paper's 9, the band blocks with several emitters,
-    then the scan memory if it is on."""
-    return OBS_NAMES + band_names(n_sources) + (scan_memory_names(n_sectors) if scan_memory > 0 else ())
+    the scan memory if it is on, then the team coverage if it is on. The keywords are the config's
+    observation fields (``envs.config.OBSERVATION_FIELDS``)."""
+    return (OBS_NAMES + band_names(n_sources) + (scan_memory_names(n_sectors) if scan_memory > 0 else ())
+            + (TEAM_COVERAGE_NAMES if team_coverage > 0 else ()))
 
 
 def scan_feature(scan: int, n_sectors: int = N_HEADINGS) -> float:

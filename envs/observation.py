@@ -12,6 +12,7 @@ import numpy as np
 from envs.config import RadiationSearchConfig
 from envs.contract import (
     BAND_NAMES,
+    COVERAGE_SIDE,
     NOT_DETECTING,
     OBS_DISTANCE,
     OBS_ESTIMATE_DISTANCE,
@@ -20,6 +21,7 @@ from envs.contract import (
     OBS_SIZE,
     OBS_TEAM,
 )
+from envs.geometry import in_beam
 
 
 def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: np.ndarray,
@@ -83,6 +85,30 @@ def update_scan_traces(traces: np.ndarray, scan: np.ndarray, decay: float) -> No
     traces *= decay
     scanning = scan > 0
     traces[scanning, scan[scanning] - 1] = 1.0
+
+
+def coverage_cells(key_areas) -> np.ndarray:
+    """(COVERAGE_SIDE², 2) centres of the team coverage's cells over the key areas' bounding box, row by row
+    (``envs.contract.TEAM_COVERAGE_NAMES``; docs/model.md §6)."""
+    x0, y0 = min(a[0] for a in key_areas), min(a[1] for a in key_areas)
+    x1, y1 = max(a[2] for a in key_areas), max(a[3] for a in key_areas)
+    fractions = (np.arange(COVERAGE_SIDE) + 0.5) / COVERAGE_SIDE
+    xs, ys = x0 + fractions * (x1 - x0), y0 + fractions * (y1 - y0)
+    gx, gy = np.meshgrid(xs, ys)  # [row = y, col = x]
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+def update_coverage_traces(traces: np.ndarray, x: np.ndarray, y: np.ndarray, scan: np.ndarray,
+                           detecting: np.ndarray, cells: np.ndarray, config: RadiationSearchConfig) -> None:
+    """One step of the team coverage (docs/model.md §6), in place: ``traces`` (copies, cells) times the decay,
+    then 1 for every cell whose centre a beam swept within d_max while that UAV detected nothing.
+    ``x``, ``y``, ``scan``, ``detecting`` (copies, UAVs); ``cells`` from :func:`coverage_cells`."""
+    inside = in_beam(x[..., None], y[..., None], scan[..., None], cells[:, 0], cells[:, 1], config.sector_half_angle,
+                     config.n_sectors)
+    near = np.hypot(cells[:, 0] - x[..., None], cells[:, 1] - y[..., None]) <= config.d_max
+    swept = (inside & near & ~detecting[..., None]).any(axis=-2)
+    traces *= config.team_coverage
+    traces[swept] = 1.0
 
 
 def scan_memory_features(traces: np.ndarray, scan: np.ndarray) -> np.ndarray:

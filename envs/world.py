@@ -38,7 +38,14 @@ from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
 from envs.contract import OBS_SIZE
 from envs.geometry import HEADING_COS, HEADING_SIN, SectorMasks, scan_angle_array, trilaterate_batch
-from envs.observation import band_observations, scan_memory_features, uav_observations, update_scan_traces
+from envs.observation import (
+    band_observations,
+    coverage_cells,
+    scan_memory_features,
+    uav_observations,
+    update_coverage_traces,
+    update_scan_traces,
+)
 from envs.radio import band_radios
 from envs.rewards import (
     REWARD_COMPONENTS,
@@ -125,6 +132,9 @@ class World:
         self.y = np.full((n, m), 0.5)
         self.scan = np.zeros((n, m), dtype=np.int64)
         self.scan_traces = np.zeros((n, m, config.n_sectors))
+        self.coverage_cells = coverage_cells(config.key_areas)
+        self.coverage_traces = np.zeros((n, len(self.coverage_cells)))
+        """The team coverage (docs/model.md §6), kept only with ``team_coverage`` > 0."""
         self.detected = np.zeros((n, m, k), dtype=bool)
         self.ever_detected = np.zeros((n, m, k), dtype=bool)
         self.collided = np.zeros((n, m), dtype=bool)
@@ -200,6 +210,7 @@ class World:
         self.estimate_y[copies] = starts[..., 1:2]
         self.scan[copies] = 0
         self.scan_traces[copies] = 0.0
+        self.coverage_traces[copies] = 0.0
         for flags in (self.detected, self.ever_detected, self.collided):
             flags[copies] = False
         for undefined in (self.rssi, self.distance_estimate, self.team_estimate, self.errors, self.error):
@@ -263,6 +274,9 @@ class World:
                 self.x, self.y, covered[..., band], source_x[..., band], source_y[..., band], radio, cfg,
                 self.obstacles, None if shadowing is None else shadowing[..., band])
         detected = ~np.isnan(self.distance_estimate)  # i in V_M(t) of each band, eq. (13)
+        if cfg.team_coverage > 0:
+            update_coverage_traces(self.coverage_traces, self.x, self.y, self.scan, detected.any(axis=-1),
+                                   self.coverage_cells, cfg)
         n_detecting = detected.sum(axis=1)
         localized_sources = n_detecting >= cfg.min_detecting  # I(t) of each emitter, eq. (16)
         localized = localized_sources.all(axis=1)
@@ -426,7 +440,7 @@ class World:
         else:
             paper, bands = band_observations(self.x, self.y, self.scan, self.detected, self.distance_estimate,
                                              self.estimate_x, self.estimate_y, time_step, cfg)
-        if cfg.scan_memory <= 0 and bands is None:
+        if cfg.scan_memory <= 0 and cfg.team_coverage <= 0 and bands is None:
             return paper
         observations = np.empty((self.n_copies, self.n_uavs, cfg.observation_size), dtype=np.float32)
         observations[..., :OBS_SIZE] = paper
@@ -435,7 +449,10 @@ class World:
             end += bands.shape[-1]
             observations[..., OBS_SIZE:end] = bands
         if cfg.scan_memory > 0:
-            observations[..., end:] = scan_memory_features(self.scan_traces, self.scan)
+            observations[..., end:end + cfg.n_sectors] = scan_memory_features(self.scan_traces, self.scan)
+            end += cfg.n_sectors
+        if cfg.team_coverage > 0:  # the same for every UAV of a copy: shared over the team link
+            observations[..., end:] = self.coverage_traces[:, None, :]
         return observations
 
     def position_table(self, copy: int) -> np.ndarray:

@@ -577,3 +577,35 @@ def test_safety_rule_in_agent_order_on_crowded_teams():
             np.testing.assert_array_equal(world.x, xs)
             np.testing.assert_array_equal(world.y, ys)
         assert blocked_by_others > 20  # the UAVs did get in each other's way
+
+
+def test_team_coverage_by_hand():
+    """docs/model.md §6: 64 shared traces of where the team's beams swept the key area without a detection."""
+    from envs.contract import COVERAGE_SIDE, OBS_SIZE, TEAM_COVERAGE_NAMES, observation_names
+    from envs.geometry import in_beam
+
+    env = envs.RadiationSearchEnv(scenario="easy", team_coverage=0.5, track_sensing_table=False)
+    cells = env.world.coverage_cells
+    assert len(TEAM_COVERAGE_NAMES) == COVERAGE_SIDE ** 2 == len(cells)
+    assert observation_names(team_coverage=0.5) == observation_names() + TEAM_COVERAGE_NAMES
+    assert env.config.observation_size == OBS_SIZE + len(cells)
+    assert cells[0] == pytest.approx((412.5, 412.5)) and cells[-1] == pytest.approx((587.5, 587.5))
+    uavs = [(405.5, 405.5), (595.5, 405.5), (500.5, 595.5)]
+    obs, _ = env.reset(seed=0, options={"source_position": (590.0, 590.0), "uav_positions": uavs})
+    assert (obs["uav_0"][OBS_SIZE:] == 0).all()
+    obs, *_ = env.step({"uav_0": np.array([0, 1]), "uav_1": np.array([0, 0]), "uav_2": np.array([0, 7])})
+    obs, _, _, _, infos = env.step({"uav_0": np.array([0, 3]), "uav_1": np.array([0, 0]), "uav_2": np.array([0, 0])})
+    coverage = obs["uav_0"][OBS_SIZE:]
+    assert all((obs[a][OBS_SIZE:] == coverage).all() for a in env.agents)  # shared over the team link
+    expected = np.zeros(len(cells))
+    assert not any(infos[a]["detected"] for a in env.agents)  # the source is in none of these beams
+    for step, (i, scan) in enumerate([(0, 1), (2, 7), (0, 3)]):  # (UAV, scan); the last step's weigh 1
+        x, y = uavs[i]
+        swept = in_beam(x, y, scan, cells[:, 0], cells[:, 1], env.config.sector_half_angle)
+        swept &= np.hypot(cells[:, 0] - x, cells[:, 1] - y) <= env.config.d_max
+        expected[swept] = np.maximum(expected[swept], 0.5 if step < 2 else 1.0)
+    np.testing.assert_allclose(coverage, expected)
+    assert coverage.max() == 1.0 and (coverage == 0).any()
+    obs, _ = env.reset(seed=1)
+    assert (obs["uav_0"][OBS_SIZE:] == 0).all()
+    parallel_api_test(envs.RadiationSearchEnv(scenario="easy", team_coverage=0.9, scan_memory=0.9), num_cycles=30)

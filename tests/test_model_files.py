@@ -15,6 +15,7 @@ import pytest
 import torch as th
 
 import envs
+from envs.config import observation_defaults
 from sb3_murppo import ALGOS, MAPPO, MURPPO
 from sb3_murppo.common.model_files.model_file import ModelFile, UnsafeModelFile
 from sb3_murppo.evaluation import protocol
@@ -138,7 +139,7 @@ def test_the_reader_gives_what_the_commands_need_without_loading(saved):
     model_file = ModelFile(saved / "murppo.zip")
     assert model_file.algorithm == "murppo" and model_file.team_size == 3
     assert model_file.observation_shape == (9,)
-    assert model_file.observation_kwargs == {"scan_memory": 0.0, "n_sectors": 8, "n_sources": 1}
+    assert model_file.observation_kwargs == observation_defaults()
     assert model_file.num_timesteps >= 120
     assert protocol.saved_team_size(str(saved / "mappo.zip")) == 3
     assert protocol.saved_algorithm(str(saved / "mappo.zip")) == "mappo"
@@ -192,10 +193,10 @@ def test_a_file_saved_before_n_sectors_plays_as_an_eight_sector_model(tmp_path, 
 
     path = COMMITTED[0]
     assert ModelFile(path).raw["observation_kwargs"] == {"scan_memory": 0.97}
-    assert ModelFile(path).observation_kwargs == {"scan_memory": 0.97, "n_sectors": 8, "n_sources": 1}
+    assert ModelFile(path).observation_kwargs == {**observation_defaults(), "scan_memory": 0.97}
     venv = envs.make_vec_env(n_envs=1, seed=0, scan_memory=0.97)
     model = MURPPO.load(path, env=venv)
-    assert model.observation_kwargs == {"scan_memory": 0.97, "n_sectors": 8, "n_sources": 1}
+    assert model.observation_kwargs == {**observation_defaults(), "scan_memory": 0.97}
     check_observation_shape(path, (17,), {"scan_memory": 0.97}, (17,), venv.config.observation_kwargs())
     with pytest.raises(ValueError, match="n_sectors"):
         check_observation_shape(path, (25,), {"scan_memory": 0.97}, (25,), {"scan_memory": 0.97, "n_sectors": 16})

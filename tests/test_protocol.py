@@ -89,13 +89,14 @@ def test_evaluate_refuses_an_out_folder_it_cannot_write(tmp_path, capsys):
 
 def test_a_bare_model_file_brings_its_observation_options(tmp_path):
     import envs
+    from envs.config import observation_defaults
     from sb3_murppo import MURPPO
     from tests.conftest import TINY_ENV
 
     path = tmp_path / "memory.zip"  # no run folder, no config.yml: the model file alone says what it observes
     MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, scan_memory=0.9), n_steps=20,
            batch_size=20).save(path)
-    assert protocol.model_env_kwargs(str(path)) == {"scan_memory": 0.9, "n_sectors": 8, "n_sources": 1}
+    assert protocol.model_env_kwargs(str(path)) == {**observation_defaults(), "scan_memory": 0.9}
     evaluation = protocol.evaluate([protocol.parse_policy(f"memory={path}")], episodes=1, workers=1, progress=False,
                                    cells=[protocol.Cell("easy", 0.0, 0.0, 3, 0)])
     assert {"memory/greedy", "memory/sampled"} <= set(evaluation.rows[evaluation.cells[0].name])

@@ -15,6 +15,7 @@ from pathlib import Path
 import torch as th
 from torch import nn
 
+from envs.config import complete_observation_kwargs
 from envs.contract import n_sectors_of, observation_names
 from sb3_murppo.common.files import atomic_write
 from sb3_murppo.common.networks.action_rules import absolute_frame_logits, apply_detection_hold
@@ -176,8 +177,8 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
     n_sectors = n_sectors_of(nvec)
     manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths],
                 "observation_size": int(policy.observation_space.shape[0]),
-                "observation": list(observation_names(observation_kwargs.get("scan_memory", 0.0), n_sectors,
-                                                      observation_kwargs.get("n_sources", 1))),
+                "observation": list(observation_names(**{**complete_observation_kwargs(observation_kwargs),
+                                                         "n_sectors": n_sectors})),
                 "observation_kwargs": observation_kwargs,
                 "action_nvec": nvec,
                 "action": ["move (0 hover, 1..8 heading (k-1)*45 deg)",
