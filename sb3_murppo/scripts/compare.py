@@ -417,12 +417,13 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import envs
     from sb3_murppo.common.files import atomic_write
     from sb3_murppo.engines import Task, add_engine_arguments, check_engine_arguments, run_tasks
     from sb3_murppo.zoo import CheckedStoreDict, hyperparams_block, hyperparams_path
 
     parser = command_parser(__doc__)
-    parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
+    parser.add_argument("--scenario", default="paper", choices=list(envs.SCENARIOS))
     parser.add_argument("--n-uavs", type=int, default=None, help="team size m (default: the preset's, 3)")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--episodes", type=int, default=1000,
