@@ -46,12 +46,21 @@ from envs.contract import (
     OBS_X,
     OBS_Y,
     band_field,
+    band_hold_fields,
     band_hold_of,
+    band_team_at_most,
     held_action,
     is_detecting,
     scan_from_feature,
 )
-from envs.geometry import HEADING_COS, HEADING_SIN, angle_difference, line_of_sight_cells, scan_angle_array
+from envs.geometry import (
+    HEADING_COS,
+    HEADING_SIN,
+    angle_difference,
+    key_areas_bounds,
+    line_of_sight_cells,
+    scan_angle_array,
+)
 
 DB_PER_NEPER = 20.0 / math.log(10.0)
 """d(20 log10 d) / d(ln d): a relative change δ of the distance is δ · 8.686 dB of received power."""
@@ -96,8 +105,7 @@ class BayesPolicy:
     def _grid(self, areas) -> tuple[np.ndarray, np.ndarray]:
         """Cell centres (N, 2) covering the key areas, and the prior: each area as likely as its size (the
         world draws the area so, then a uniform point in it), uniform inside."""
-        x0, y0 = min(a[0] for a in areas), min(a[1] for a in areas)
-        x1, y1 = max(a[2] for a in areas), max(a[3] for a in areas)
+        x0, y0, x1, y1 = key_areas_bounds(areas)
         self.shape = (max(int(math.ceil((y1 - y0) / self.cell_size)), 1),
                       max(int(math.ceil((x1 - x0) / self.cell_size)), 1))
         xs = x0 + (np.arange(self.shape[1]) + 0.5) * self.cell_size
@@ -315,7 +323,6 @@ class MultiBayesPolicy:
         self.config = env.config
         self.agents = list(env.possible_agents)
         self.filters = [BayesPolicy(env, band=band, **kwargs) for band in range(env.config.n_sources)]
-        self.size = self.filters[0].size
         self.approach_distance = self.filters[0].approach_distance
         self.band_hold = band_hold_of(env.config)
         self.reset()
@@ -326,12 +333,12 @@ class MultiBayesPolicy:
         self._steps = 0
 
     def _weights(self, observations: dict[str, np.ndarray]) -> np.ndarray:
-        """1 for each band not localized at this step (its n field reaches min_detecting / m), all 1 where every
-        band is."""
+        """1 for each band not localized at this step (at least min_detecting UAVs on it: its n field above the
+        hold's bound for min_detecting − 1), all 1 where every band is."""
         cfg = self.config
+        _, teams = band_hold_fields(cfg.n_sources)
         any_obs = next(iter(observations.values()))
-        localized = np.array([any_obs[band_field(band, "n")] * cfg.n_uavs >= cfg.min_detecting - 1e-6
-                              for band in range(cfg.n_sources)])
+        localized = any_obs[list(teams)] > band_team_at_most(cfg.n_uavs, cfg.min_detecting - 1)
         return np.where(localized.all(), 1.0, (~localized).astype(np.float64))
 
     def _act(self, position: np.ndarray, others: list[np.ndarray], weights: np.ndarray) -> tuple[int, int, np.ndarray]:

@@ -284,7 +284,7 @@ class RadiationSearchConfig:
     def _validate_bands(self, need) -> None:
         """The emitters' powers and frequencies (docs/model.md §11): k finite numbers each, frequencies > 0, and
         no emitter heard beyond d_max (its noise-free Pr(d_max) at most the receiver's RSSI_th)."""
-        from envs.radio import received_power
+        from envs.radio import band_radios
 
         for name, allowed in (("source_powers_dbm", "finite powers in dBm"),
                               ("source_frequencies_hz", "frequencies > 0 Hz")):
@@ -297,14 +297,13 @@ class RadiationSearchConfig:
                  f"None or {self.n_sources} (n_sources) {allowed}")
         need(self.source_frequencies_hz is None or min(self.source_frequencies_hz) > 0, "source_frequencies_hz",
              f"None or {self.n_sources} (n_sources) frequencies > 0 Hz")
-        threshold = received_power(self.d_max, self.transmit_power_dbm, self.frequency_hz)
-        for j, (power, frequency) in enumerate(zip(self.source_powers, self.source_frequencies)):
-            heard = received_power(self.d_max, power, frequency)
-            need(heard <= threshold + 1e-9, "source_powers_dbm" if self.source_powers_dbm is not None
+        for j, radio in enumerate(band_radios(self)):  # the receiver's threshold lives there, once
+            heard = radio.power_at(self.d_max)
+            need(heard <= radio.threshold + 1e-9, "source_powers_dbm" if self.source_powers_dbm is not None
                  else "source_frequencies_hz",
-                 f"emitter {j} ({power:g} dBm at {frequency:g} Hz) would be heard beyond d_max={self.d_max:g} m: "
-                 f"its Pr(d_max) = {heard:.2f} dBm must be <= RSSI_th = {threshold:.2f} dBm (lower its power or "
-                 "raise its frequency)")
+                 f"emitter {j} ({radio.transmit_power_dbm:g} dBm at {radio.frequency_hz:g} Hz) would be heard beyond "
+                 f"d_max={self.d_max:g} m: its Pr(d_max) = {heard:.2f} dBm must be <= RSSI_th = "
+                 f"{radio.threshold:.2f} dBm (lower its power or raise its frequency)")
 
     def _area_inside_map(self, area: Any) -> bool:
         try:

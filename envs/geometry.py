@@ -40,6 +40,12 @@ def scan_angle_array(n_sectors: int = N_HEADINGS) -> np.ndarray:
     return angles
 
 
+def key_areas_bounds(areas) -> tuple[float, float, float, float]:
+    """The bounding box (x_min, y_min, x_max, y_max) of the key areas ``(x_min, y_min, x_max, y_max)``: the
+    region the Bayesian searcher's grid and the team coverage's cells cover."""
+    return (min(a[0] for a in areas), min(a[1] for a in areas), max(a[2] for a in areas), max(a[3] for a in areas))
+
+
 def in_beam(ux, uy, scan, sx, sy, half_angle: float, n_sectors: int = N_HEADINGS):
     """Is the point (sx, sy) inside the sector of scan action ``scan`` (1..n_sectors) at (ux, uy)? Any leading
     shape.

@@ -21,7 +21,7 @@ from envs.contract import (
     OBS_SIZE,
     OBS_TEAM,
 )
-from envs.geometry import in_beam
+from envs.geometry import in_beam, key_areas_bounds
 
 
 def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: np.ndarray,
@@ -90,8 +90,7 @@ def update_scan_traces(traces: np.ndarray, scan: np.ndarray, decay: float) -> No
 def coverage_cells(key_areas) -> np.ndarray:
     """(COVERAGE_SIDE², 2) centres of the team coverage's cells over the key areas' bounding box, row by row
     (``envs.contract.TEAM_COVERAGE_NAMES``; docs/model.md §6)."""
-    x0, y0 = min(a[0] for a in key_areas), min(a[1] for a in key_areas)
-    x1, y1 = max(a[2] for a in key_areas), max(a[3] for a in key_areas)
+    x0, y0, x1, y1 = key_areas_bounds(key_areas)
     fractions = (np.arange(COVERAGE_SIDE) + 0.5) / COVERAGE_SIDE
     xs, ys = x0 + fractions * (x1 - x0), y0 + fractions * (y1 - y0)
     gx, gy = np.meshgrid(xs, ys)  # [row = y, col = x]

@@ -170,15 +170,20 @@ def test_cli_refuses_bad_input(script, arguments, expected, saved_run, capsys):
     defaults = ["-f", str(logs), "--verbose", "0"] if script == "train" else ["--no-render"]
     if script == "enjoy" and "-f" not in arguments:
         defaults += ["-f", str(logs)]
+    assert_refused(main, [*defaults, *arguments], expected, capsys)
+    assert checksums(logs) == before  # nothing saved was touched, no run folder added
+
+
+def assert_refused(main, arguments: list[str], expected: str, capsys) -> None:
+    """``main(arguments)`` exits non-zero with ``expected`` in its last stderr line and no traceback."""
     try:
-        code = main([*defaults, *arguments])
+        code = main(arguments)
     except SystemExit as exit_:  # argparse's usage errors
         code = exit_.code
     err = capsys.readouterr().err.strip().splitlines()
     assert code not in (0, None), (code, err)
     assert err and expected in err[-1], err
     assert "Traceback" not in "\n".join(err)
-    assert checksums(logs) == before  # nothing saved was touched, no run folder added
 
 
 @pytest.mark.slow
@@ -324,14 +329,7 @@ def test_commands_refuse_bad_input(arguments, expected, tmp_path, capsys):
     (tmp_path / "garbled" / "scores.json").write_text("not json")
     before = checksums(tmp_path)
     arguments = [a.replace("{tmp}", str(tmp_path)) for a in arguments]
-    try:
-        code = cli.main(arguments)
-    except SystemExit as exit_:
-        code = exit_.code
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code not in (0, None), (code, err)
-    assert err and expected.replace("{tmp}", str(tmp_path)) in err[-1], err
-    assert "Traceback" not in "\n".join(err)
+    assert_refused(cli.main, arguments, expected.replace("{tmp}", str(tmp_path)), capsys)
     assert checksums(tmp_path) == before
 
 

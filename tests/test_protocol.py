@@ -240,7 +240,7 @@ def test_the_sectors_grid_and_a_model_that_plays_only_its_own_sector_count(tmp_p
     assert cells[2].env_kwargs({"n_sectors": 4, "scan_memory": 0.9})["n_sectors"] == 16
     venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, n_sectors=16)
     MURPPO("MlpPolicy", venv, n_steps=20, batch_size=20, seed=0).save(tmp_path / "m16.zip")
-    assert protocol.saved_n_sectors(str(tmp_path / "m16.zip")) == 16
+    assert protocol.saved_cell_shape(str(tmp_path / "m16.zip")) == (3, 16, 1)
     evaluation = protocol.evaluate([protocol.parse_policy(f"m16={tmp_path / 'm16.zip'}")], grid="sectors", episodes=1,
                                    workers=1, progress=False)
     assert [cell.name for cell in evaluation.cells] == [cells[2].name, cells[6].name]

@@ -217,29 +217,22 @@ def saved_algorithm(path: str) -> str:
     return name
 
 
-def saved_team_size(path: str) -> int:
-    """The team size a saved model acts for (read from the zip, without building the model)."""
+def saved_cell_shape(path: str) -> tuple[int, int, int]:
+    """(n_uavs, n_sectors, n_sources) a saved model acts with: the cells it can play (read from the zip once,
+    without building the model; a file that records no observation options has their defaults)."""
+    from envs.config import observation_defaults
     from sb3_murppo.common.model_files.model_file import ModelFile
 
-    team_size = ModelFile(path).team_size
-    if team_size is None:
+    model_file = ModelFile(path)
+    if model_file.team_size is None:
         raise ValueError(f"POLICY {path}: not a model of this plugin (no n_uavs saved)")
-    return team_size
+    options = model_file.observation_kwargs or observation_defaults()
+    return model_file.team_size, int(options["n_sectors"]), int(options["n_sources"])
 
 
-def saved_n_sectors(path: str) -> int:
-    """The scanner's sector count a saved model acts with (its ``observation_kwargs``; 8 for a file that does not
-    record it)."""
-    from sb3_murppo.common.model_files.model_file import ModelFile
-
-    return int(ModelFile(path).observation_kwargs.get("n_sectors", 8))
-
-
-def saved_n_sources(path: str) -> int:
-    """The emitters a saved model observes (its ``observation_kwargs``; 1 for a file that does not record it)."""
-    from sb3_murppo.common.model_files.model_file import ModelFile
-
-    return int(ModelFile(path).observation_kwargs.get("n_sources", 1))
+def saved_team_size(path: str) -> int:
+    """The team size a saved model acts for (:func:`saved_cell_shape`)."""
+    return saved_cell_shape(path)[0]
 
 
 def load_model(path: str, trust: bool = False):
@@ -372,8 +365,7 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
 
     max_steps = envs.make_config().max_steps
     specs = {p.name: p for p in [PolicySpec("random"), PolicySpec("oracle"), *policies]}
-    shapes = {path: (saved_team_size(path), saved_n_sectors(path), saved_n_sources(path))
-              for spec in policies for path in spec.paths}
+    shapes = {path: saved_cell_shape(path) for spec in policies for path in spec.paths}
 
     def plays(spec: PolicySpec, cell: Cell) -> bool:
         """A reference policy plays every cell; a model only those of its own team size, sector count and

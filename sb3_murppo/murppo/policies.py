@@ -249,9 +249,7 @@ class DualBranchPolicy(BandHoldMixin, RelativeFramesMixin, TwoGroupPolicyMixin, 
         if self.detection_hold:
             held = detection_held(observations, self.hold_distance_fields, self.hold_team_fields,
                                   self.hold_team_at_most)
-            actions = apply_detection_hold(observations, actions, n_sectors=self.n_sectors,
-                                           distance_fields=self.hold_distance_fields,
-                                           team_fields=self.hold_team_fields, team_at_most=self.hold_team_at_most)
+            actions = apply_detection_hold(observations, actions, n_sectors=self.n_sectors, holding=held)
         else:
             held = th.zeros(actions.shape[:-1], dtype=th.bool, device=actions.device)
         return actions, log_probs, held, memory

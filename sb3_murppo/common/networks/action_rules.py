@@ -97,15 +97,18 @@ def detection_held(observations: th.Tensor, distance_fields: Optional[th.Tensor]
 def apply_detection_hold(observations: th.Tensor, actions: th.Tensor, hover: int = HOVER,
                          n_sectors: int = N_HEADINGS, obs_scan: int = OBS_SCAN,
                          distance_fields: Optional[th.Tensor] = None,  # noqa: UP045
-                         team_fields: Optional[th.Tensor] = None, team_at_most: float = 1.0  # noqa: UP045
+                         team_fields: Optional[th.Tensor] = None, team_at_most: float = 1.0,  # noqa: UP045
+                         holding: Optional[th.Tensor] = None  # noqa: UP045
                          ) -> th.Tensor:
-    """Hover and keep the scan heading where :func:`detection_held` (``docs/model.md`` §9.3, §11).
+    """Hover and keep the scan heading where :func:`detection_held` (``docs/model.md`` §9.3, §11); ``holding``:
+    that mask, where the caller has it already.
 
     ``observations`` (..., n), ``actions`` (..., 2) int64; returns a new action tensor.
     """
     held_scan = scan_heading(observations, obs_scan, n_sectors)
     held = th.stack([th.full_like(held_scan, hover), held_scan], dim=-1)
-    holding = detection_held(observations, distance_fields, team_fields, team_at_most)
+    if holding is None:
+        holding = detection_held(observations, distance_fields, team_fields, team_at_most)
     return th.where(holding.unsqueeze(-1), held, actions)
 
 
