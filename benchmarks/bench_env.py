@@ -1,6 +1,7 @@
 """Agent-steps per second of the radiation-search env, and the env's share of a learned MURPPO run.
 
     python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--copies 256] [--learn-episodes 200]
+                                   [--learn-backends batched supersuit] [--skip-rates]
 
 All rows are measured in this one run on this machine, so their ratios compare like with like (random
 actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
@@ -80,7 +81,9 @@ class StepTimer(VecEnvWrapper):
 
 def bench_learned(scenario: str, backend: str, episodes: int) -> tuple[float, float, str]:
     """Wall seconds of ``learn`` with the learned MURPPO configuration, the vec env's share of them, and a
-    hash of the trained parameters (equal hashes: both backends trained the same bits)."""
+    hash of the trained parameters (equal hashes: both backends trained the same bits). On the batched
+    backend it also prints how many trilateration problems the world was asked and how many it solved (the
+    others were a copy's last problem again, ``geometry.TrilaterationMemo``)."""
     import hashlib
 
     import torch as th
@@ -99,6 +102,11 @@ def bench_learned(scenario: str, backend: str, episodes: int) -> tuple[float, fl
     start = time.perf_counter()
     model.learn(episodes * config.max_steps * config.n_uavs)
     total = time.perf_counter() - start
+    world = getattr(venv.unwrapped, "world", None)
+    if world is not None:
+        asked = sum(memo.asked for memo in world.trilaterations)
+        solved = sum(memo.solved for memo in world.trilaterations)
+        print(f"trilateration problems in the {backend} run: {asked:,} asked, {solved:,} solved", flush=True)
     digest = hashlib.sha256()
     for tensor in model.policy.state_dict().values():
         digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
@@ -112,24 +120,29 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--copies", type=int, default=256, help="copies of the large vec env rows (default: 256)")
     parser.add_argument("--learn-episodes", type=int, default=200,
                         help="episodes of the learned-configuration runs, 0 to skip them (default: 200)")
+    parser.add_argument("--learn-backends", nargs="+", default=list(envs.BACKENDS), choices=envs.BACKENDS,
+                        help="backends of the learned-configuration runs (default: both)")
+    parser.add_argument("--skip-rates", action="store_true", help="skip the agent-steps/s rows")
     args = parser.parse_args(argv)
-    print(f"scenario={args.scenario}, {args.steps} agent-steps per row, random actions, sensing table off")
-    plain = bench_parallel(args.scenario, args.steps)
-    print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}")
-    print(f"{'ParallelEnv (1 copy)':<42}{plain:>14,.0f}{1.0:>15.1f}")
-    for backend in envs.BACKENDS:
-        for n_envs in (8, args.copies):
-            rate = bench_vec(args.scenario, backend, n_envs, max(args.steps, 4 * n_envs * 3))
-            print(f"{f'make_vec_env({n_envs}, backend={backend})':<42}{rate:>14,.0f}{rate / plain:>15.1f}",
-                  flush=True)
+    if not args.skip_rates:
+        print(f"scenario={args.scenario}, {args.steps} agent-steps per row, random actions, sensing table off")
+        plain = bench_parallel(args.scenario, args.steps)
+        print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}")
+        print(f"{'ParallelEnv (1 copy)':<42}{plain:>14,.0f}{1.0:>15.1f}")
+        for backend in envs.BACKENDS:
+            for n_envs in (8, args.copies):
+                rate = bench_vec(args.scenario, backend, n_envs, max(args.steps, 4 * n_envs * 3))
+                print(f"{f'make_vec_env({n_envs}, backend={backend})':<42}{rate:>14,.0f}{rate / plain:>15.1f}",
+                      flush=True)
     if args.learn_episodes > 0:
         walls = {}
-        for backend in envs.BACKENDS:
+        for backend in dict.fromkeys(args.learn_backends):
             wall, share, params = bench_learned(args.scenario, backend, args.learn_episodes)
             walls[backend] = wall
             print(f"learned MURPPO, {args.learn_episodes} episodes, {backend:<9}: learn {wall:7.1f} s, "
                   f"vec env step {100 * share:4.1f} % of it, parameters {params}", flush=True)
-        print(f"wall time batched / supersuit: {walls['batched'] / walls['supersuit']:.2f}")
+        if len(walls) == 2:
+            print(f"wall time batched / supersuit: {walls['batched'] / walls['supersuit']:.2f}")
 
 
 if __name__ == "__main__":

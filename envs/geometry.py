@@ -246,7 +246,7 @@ def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.nda
     estimate = np.where(np.isfinite(condition)[:, None], np.stack([x, y], axis=-1), centroid)
     low, high = (None, None) if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
     if bounds is not None:
-        estimate = np.clip(estimate, low, high)
+        estimate = np.minimum(np.maximum(estimate, low), high)  # np.clip's floats, without its overhead
 
     def cost(points: np.ndarray) -> np.ndarray:  # points (..., 2) broadcast against (B, [S,] m)
         diff = points[..., None, :] - (positions if points.ndim == 2 else positions[:, None])
@@ -267,7 +267,7 @@ def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.nda
         step = np.stack([sx, sy], axis=-1)
         candidates = estimate[:, None, :] - _BACKTRACK_SCALES[None, :, None] * step[:, None, :]
         if bounds is not None:
-            candidates = np.clip(candidates, low, high)
+            candidates = np.minimum(np.maximum(candidates, low), high)
         candidate_costs = cost(candidates)
         lower = candidate_costs < best[:, None]
         found = lower.any(axis=1) & active
@@ -279,6 +279,51 @@ def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.nda
         active = found & ~(moved < 1e-9)
     return BatchTrilateration(estimate=estimate, condition_number=condition,
                               degenerate=~(condition < degenerate_condition), residual=np.sqrt(best / n_used))
+
+
+class TrilaterationMemo:
+    """:func:`trilaterate_batch` for the copies of a world, each copy remembering its last problem: a copy whose
+    UAV positions, ranges and used UAVs equal its last problem's bit for bit gets the last answer back without
+    solving (a team that hovers while it holds its beams asks the same problem step after step).
+
+    The answer is the same floats :func:`trilaterate_batch` gives: its rows are independent of each other, and
+    a problem is a pure function of its inputs and of the fixed ``gauss_newton_steps``, ``degenerate_condition``
+    and ``bounds`` given here.
+
+    :param n_rows: the copies; :param n_uavs: m.
+    """
+
+    def __init__(self, n_rows: int, n_uavs: int, gauss_newton_steps: int, degenerate_condition: float,
+                 bounds: tuple[tuple[float, float], tuple[float, float]]):
+        self._settings = (gauss_newton_steps, degenerate_condition, bounds)
+        self._positions = np.zeros((n_rows, n_uavs, 2))
+        self._distances = np.zeros((n_rows, n_uavs))
+        self._used = np.zeros((n_rows, n_uavs), dtype=bool)  # no problem uses no UAV: nothing matches at first
+        self._estimate = np.zeros((n_rows, 2))
+        self._degenerate = np.zeros(n_rows, dtype=bool)
+        self.asked = 0
+        """Problems asked so far."""
+        self.solved = 0
+        """Problems solved so far (the others were answered from the memo)."""
+
+    def solve(self, rows: np.ndarray, positions: np.ndarray, distances: np.ndarray,
+              used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(estimate (B, 2), degenerate (B,))`` of :func:`trilaterate_batch` for the problems of copies ``rows``
+        (B,), with ``positions`` (B, m, 2), ``distances`` and ``used`` (B, m) as it takes them."""
+        self.asked += len(rows)
+        same = ((self._used[rows] == used).all(axis=1) & (self._distances[rows] == distances).all(axis=1)
+                & (self._positions[rows] == positions).all(axis=(1, 2)))
+        if not same.all():
+            new = ~same
+            result = trilaterate_batch(positions[new], distances[new], used[new], *self._settings)
+            changed = rows[new]
+            self._positions[changed] = positions[new]
+            self._distances[changed] = distances[new]
+            self._used[changed] = used[new]
+            self._estimate[changed] = result.estimate
+            self._degenerate[changed] = result.degenerate
+            self.solved += len(changed)
+        return self._estimate[rows], self._degenerate[rows]
 
 
 def trilaterate(positions: np.ndarray, distances: np.ndarray, gauss_newton_steps: int = 5,

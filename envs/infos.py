@@ -36,6 +36,7 @@ SOURCE_INFO_KEYS = ("detected_sources", "source_distances_est", "source_position
                     "source_estimates", "source_errors", "episode_source_localization_rates")
 """The per-emitter keys (docs/model.md §11), k entries each."""
 INFO_KEYS = PAPER_INFO_KEYS + SOURCE_INFO_KEYS
+_INFO_KEY_SET = frozenset(INFO_KEYS)  # SlotInfo asks "an env key?" for every slot at every step
 
 
 def _optional(value: float) -> float | None:
@@ -51,8 +52,11 @@ class StepInfos:
         self.max_steps = world.config.max_steps
         detected = world.detected[pick]
         # the UAV's summary over the bands: with one band, exactly that band's numbers
-        rssi = np.fmax.reduce(world.rssi[pick], axis=-1)
-        distance = np.fmin.reduce(world.distance_estimate[pick], axis=-1)
+        if world.n_sources == 1:
+            rssi, distance = world.rssi[pick, :, 0], world.distance_estimate[pick, :, 0]
+        else:
+            rssi = np.fmax.reduce(world.rssi[pick], axis=-1)
+            distance = np.fmin.reduce(world.distance_estimate[pick], axis=-1)
         # one (copies, UAVs, 6) float block, the bands' block and one per-copy block: a few copies per step
         self._uav = np.stack([world.x[pick], world.y[pick], world.scan[pick], rssi, distance,
                               detected.any(axis=-1) + 2 * world.collided[pick]], axis=-1)
@@ -144,7 +148,7 @@ class SlotInfo(dict):
             dict.update(self, own)
 
     def get(self, key, default=None):
-        if self._source is not None and key not in INFO_KEYS and not dict.__contains__(self, key):
+        if self._source is not None and key not in _INFO_KEY_SET and not dict.__contains__(self, key):
             return default
         self._fill()
         return dict.get(self, key, default)
@@ -165,7 +169,7 @@ class SlotInfo(dict):
     del _name, _filled
 
     def __setitem__(self, key, value) -> None:
-        if self._source is not None and key not in INFO_KEYS:
+        if self._source is not None and key not in _INFO_KEY_SET:
             dict.__setitem__(self, key, value)  # kept over the env's keys when it fills
             return
         self._fill()

@@ -38,7 +38,8 @@ def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: n
     observations = np.empty((*np.shape(x), OBS_SIZE))
     observations[..., 0] = x / width
     observations[..., 1] = y / height
-    d_hat = np.where(detected, np.nan_to_num(distance_estimate, nan=0.0) / d_max, NOT_DETECTING)
+    d_hat = np.where(detected, np.where(np.isnan(distance_estimate), 0.0, distance_estimate) / d_max,
+                     NOT_DETECTING)
     observations[..., 2] = np.minimum(d_hat, 1.0)
     observations[..., 3] = scan / float(config.n_sectors)  # envs.contract.scan_feature
     observations[..., 4] = np.asarray(time_step, dtype=np.float64) / config.max_steps

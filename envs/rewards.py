@@ -56,16 +56,15 @@ def reward_components(detected: np.ndarray, was_detecting: np.ndarray, ever_dete
     first = np.where(detected & ~np.asarray(ever_detected, dtype=bool), config.r_first_perception, 0.0)
     localization = np.broadcast_to(np.where(localized, config.r_localization, 0.0), band_shape)
     lost = np.where(np.asarray(was_detecting, dtype=bool) & ~detected, config.p_lost_track, 0.0)
-    terms = (
-        _summed_over_bands(perception),
-        _summed_over_bands(first),
-        _summed_over_bands(localization),
-        np.where(detected.any(axis=-1), 0.0, config.p_no_detection),
-        _summed_over_bands(lost),
-        np.where(collided, config.p_collision, 0.0),
-        np.broadcast_to(np.asarray(approach, dtype=np.float64), shape),
-    )
-    return np.stack(terms, axis=-1)
+    components = np.empty((*shape, len(REWARD_COMPONENTS)))
+    components[..., 0] = _summed_over_bands(perception)
+    components[..., 1] = _summed_over_bands(first)
+    components[..., 2] = _summed_over_bands(localization)
+    components[..., 3] = np.where(detected.any(axis=-1), 0.0, config.p_no_detection)
+    components[..., 4] = _summed_over_bands(lost)
+    components[..., 5] = np.where(collided, config.p_collision, 0.0)
+    components[..., 6] = approach
+    return components
 
 
 def reward_total(components: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ from gymnasium.utils import seeding
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
 from envs.contract import OBS_SIZE
-from envs.geometry import HEADING_COS, HEADING_SIN, SectorMasks, scan_angle_array, trilaterate_batch
+from envs.geometry import HEADING_COS, HEADING_SIN, SectorMasks, TrilaterationMemo, scan_angle_array
 from envs.observation import (
     band_observations,
     coverage_cells,
@@ -155,6 +155,14 @@ class World:
         self.localized_steps = np.zeros(n, dtype=np.int64)
         self.error_sum = np.zeros(n)
         self.first_localized_step = np.full(n, NO_STEP, dtype=np.int64)
+        self.trilaterations = [TrilaterationMemo(n, m, config.gauss_newton_steps, config.degenerate_condition,
+                                                 self._bounds) for _ in range(k)]
+        """Each emitter's trilateration of every copy, with the copy's last problem remembered (§4)."""
+        self._kept_potentials: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._observation_size = config.observation_size
+        self._move_dx = np.concatenate([[0.0], config.speed * HEADING_COS])  # by move action: 0 hovers (eq. 4)
+        self._move_dy = np.concatenate([[0.0], config.speed * HEADING_SIN])
+        self._others = ~np.eye(m, dtype=bool)
 
     # ------------------------------------------------------------------ seeding
     def seed(self, seeds: Sequence[int | None], copies: Sequence[int] | None = None) -> None:
@@ -295,7 +303,8 @@ class World:
         self.t += 1
         self.localized_sources = localized_sources
         self.localized = localized
-        self.error = np.where(localized, self.errors.mean(axis=1), np.nan)  # the emitters' mean (§11)
+        mean_error = self.errors[:, 0] if self.n_sources == 1 else self.errors.mean(axis=1)  # the emitters' mean (§11)
+        self.error = np.where(localized, mean_error, np.nan)
         self.source_localized_steps += localized_sources
         self.localized_steps += localized
         self.error_sum[localized] += self.error[localized]
@@ -338,15 +347,14 @@ class World:
         xs, ys = self.x, self.y
         moves = np.asarray(moves, dtype=np.int64)
         moving = moves != 0
-        heading = np.maximum(moves, 1) - 1
-        nx = np.where(moving, xs + cfg.speed * HEADING_COS[heading], xs)
-        ny = np.where(moving, ys + cfg.speed * HEADING_SIN[heading], ys)
+        nx = xs + self._move_dx[moves]  # eq. (4); a hover adds 0.0, which leaves every position as it is
+        ny = ys + self._move_dy[moves]
         outside = ~((0.0 <= nx) & (nx < width) & (0.0 <= ny) & (ny < height))  # eq. (10)
         col = np.minimum(np.maximum(nx, 0), width - 1).astype(np.int64)
         row = np.minimum(np.maximum(ny, 0), height - 1).astype(np.int64)
         static = moving & (outside | self.obstacles[row, col])
         cell_x, cell_y = xs.astype(np.int64), ys.astype(np.int64)
-        others = ~np.eye(self.n_uavs, dtype=bool)
+        others = self._others
 
         def near(px, py, pcol, prow):  # (N, m, m): target of i against point j
             return ((((nx[:, :, None] - px[:, None, :]) ** 2 + (ny[:, :, None] - py[:, None, :]) ** 2) < d2)
@@ -356,9 +364,9 @@ class World:
                        & moving[:, :, None]).any(axis=(1, 2))
         go = moving & ~static
         self.collided = static.copy()
-        free = ~interacting
-        xs[free] = np.where(go[free], nx[free], xs[free])
-        ys[free] = np.where(go[free], ny[free], ys[free])
+        moved = go & ~interacting[:, None]
+        xs[moved] = nx[moved]
+        ys[moved] = ny[moved]
         for copy in np.flatnonzero(interacting):  # UAVs close together: the rule in agent order
             for i in range(self.n_uavs):
                 if not moving[copy, i]:
@@ -375,9 +383,15 @@ class World:
                     cell_x[copy, i], cell_y[copy, i] = col[copy, i], row[copy, i]
 
     def _approach_potentials(self) -> np.ndarray:
-        """Φ of every UAV for the approach shaping (docs/model.md §7.2)."""
+        """Φ of every UAV for the approach shaping (docs/model.md §7.2). The last answer is kept with the
+        positions it was computed at: the step's Φ(s) is the previous step's Φ(s') unless a reset moved UAVs."""
         cfg = self.config
-        return approach_potential(self.x, self.y, self.key_centres, cfg.approach_shaping, cfg.d_max)
+        kept = self._kept_potentials
+        if kept is not None and np.array_equal(kept[0], self.x) and np.array_equal(kept[1], self.y):
+            return kept[2]
+        potentials = approach_potential(self.x, self.y, self.key_centres, cfg.approach_shaping, cfg.d_max)
+        self._kept_potentials = (self.x.copy(), self.y.copy(), potentials)
+        return potentials
 
     def _update_estimates(self, detected: np.ndarray, localized: np.ndarray) -> None:
         """Trilaterate each emitter where the team localizes it (§4), then every UAV's (x_v, y_v) of each band's
@@ -389,7 +403,7 @@ class World:
         self.errors = np.full((self.n_copies, self.n_sources), np.nan)
         self.degenerate = np.zeros((self.n_copies, self.n_sources), dtype=bool)
         heading = np.maximum(self.scan, 1) - 1
-        ranged = np.nan_to_num(self.distance_estimate)
+        ranged = np.where(detected, self.distance_estimate, 0.0)  # d̂ where detected (never NaN there)
         angles = scan_angle_array(cfg.n_sectors)
         ex = np.where(detected, self.x[..., None] + ranged * np.cos(angles[heading])[..., None], self.estimate_x)
         ey = np.where(detected, self.y[..., None] + ranged * np.sin(angles[heading])[..., None], self.estimate_y)
@@ -397,15 +411,14 @@ class World:
             if not localized[:, band].any():
                 continue
             team = np.flatnonzero(localized[:, band])
-            result = trilaterate_batch(np.stack([self.x[team], self.y[team]], axis=-1), ranged[team, :, band],
-                                       detected[team, :, band], cfg.gauss_newton_steps, cfg.degenerate_condition,
-                                       bounds=self._bounds)
-            self.team_estimate[team, band] = result.estimate
-            self.degenerate[team, band] = result.degenerate
-            self.errors[team, band] = np.hypot(result.estimate[:, 0] - self.sources[team, band, 0],
-                                               result.estimate[:, 1] - self.sources[team, band, 1])
-            ex[team, :, band] = result.estimate[:, 0:1]
-            ey[team, :, band] = result.estimate[:, 1:2]
+            estimate, degenerate = self.trilaterations[band].solve(
+                team, np.stack([self.x[team], self.y[team]], axis=-1), ranged[team, :, band], detected[team, :, band])
+            self.team_estimate[team, band] = estimate
+            self.degenerate[team, band] = degenerate
+            self.errors[team, band] = np.hypot(estimate[:, 0] - self.sources[team, band, 0],
+                                               estimate[:, 1] - self.sources[team, band, 1])
+            ex[team, :, band] = estimate[:, 0:1]
+            ey[team, :, band] = estimate[:, 1:2]
         self.estimate_x = np.minimum(np.maximum(ex, 0.0), float(cfg.map_width))
         self.estimate_y = np.minimum(np.maximum(ey, 0.0), float(cfg.map_height))
 
@@ -442,7 +455,7 @@ class World:
                                              self.estimate_x, self.estimate_y, time_step, cfg)
         if cfg.scan_memory <= 0 and cfg.team_coverage <= 0 and bands is None:
             return paper
-        observations = np.empty((self.n_copies, self.n_uavs, cfg.observation_size), dtype=np.float32)
+        observations = np.empty((self.n_copies, self.n_uavs, self._observation_size), dtype=np.float32)
         observations[..., :OBS_SIZE] = paper
         end = OBS_SIZE
         if bands is not None:

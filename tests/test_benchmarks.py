@@ -94,6 +94,13 @@ def test_bench_env_runs():
     assert "wall time batched / supersuit:" in result.stdout
 
 
+def test_bench_env_learned_row_alone():
+    result = benchmark("bench_env", "--skip-rates", "--learn-backends", "batched", "--learn-episodes", "2")
+    rows = result.stdout.strip().splitlines()
+    assert len(rows) == 2 and rows[0].startswith("trilateration problems in the batched run: ")
+    assert rows[1].startswith("learned MURPPO, 2 episodes, batched") and "% of it, parameters " in rows[1]
+
+
 def test_bench_stacked_runs_in_two_processes():
     result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "16", "--processes", "2")
     assert "3 seeds stacked (2 + 1 in 2 processes)" in result.stdout

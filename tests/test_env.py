@@ -516,6 +516,47 @@ def test_trilateration_stays_bounded_with_noisy_near_collinear_ranges():
     assert np.isfinite(worst)
 
 
+def test_trilateration_memo_answers_as_the_batch_does():
+    from envs.geometry import TrilaterationMemo, trilaterate_batch
+
+    rng = np.random.default_rng(1)
+    bounds = ((0.0, 0.0), (1000.0, 1000.0))
+    memo = TrilaterationMemo(5, 4, 5, 1e3, bounds)
+    positions = rng.uniform(0, 1000, size=(5, 4, 2))
+    distances = rng.uniform(50, 150, size=(5, 4))
+    used = np.ones((5, 4), dtype=bool)
+    used[2, 3] = False
+    distances[2, 3] = 0.0
+    rows = np.array([0, 2, 4])
+    for step in range(4):
+        if step == 2:  # copy 2's UAVs move and copy 4's ranges change; copy 0 asks the same problem again
+            positions[2] += 1.5
+            distances[4, 1] += 0.25
+        estimate, degenerate = memo.solve(rows, positions[rows], distances[rows], used[rows])
+        expected = trilaterate_batch(positions[rows], distances[rows], used[rows], 5, 1e3, bounds)
+        assert np.array_equal(estimate, expected.estimate) and np.array_equal(degenerate, expected.degenerate)
+    assert memo.asked == 4 * 3 and memo.solved == 3 + 2  # all three at first; then only the two changed ones
+
+
+def test_approach_shaping_reads_the_positions_after_a_reset():
+    from envs.rewards import approach_potential, potential_shaping
+    from envs.world import World
+
+    config = envs.make_config(scenario="paper", approach_shaping=30.0, shaping_gamma=1.0, track_sensing_table=False)
+    world = World(config, 2)
+    world.seed([3, 4])
+    world.reset()
+    world.step(np.ones((2, config.n_uavs), dtype=np.int64), np.zeros((2, config.n_uavs), dtype=np.int64))
+    starts = np.array([[[700.5, 700.5], [702.5, 700.5], [704.5, 700.5]]])
+    world.reset(copies=[1], uav_positions=starts)
+    x0, y0 = world.x.copy(), world.y.copy()
+    moves = np.full((2, config.n_uavs), 3, dtype=np.int64)
+    world.step(moves, np.zeros((2, config.n_uavs), dtype=np.int64))
+    expected = potential_shaping(approach_potential(x0, y0, world.key_centres, 30.0, config.d_max),
+                                 approach_potential(world.x, world.y, world.key_centres, 30.0, config.d_max), 1.0)
+    assert np.array_equal(world.components[..., -1], expected)
+
+
 def test_render_human_mode_headless(monkeypatch):
     import matplotlib
 
