@@ -1,7 +1,7 @@
 """Agent-steps per second of the radiation-search env, and the env's share of a learned MURPPO run.
 
     python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--copies 256] [--learn-episodes 200]
-                                   [--learn-backends batched supersuit] [--skip-rates]
+                                   [--learn-backends batched supersuit] [--skip-rates] [--world-device cuda]
 
 All rows are measured in this one run on this machine, so their ratios compare like with like (random
 actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
@@ -9,6 +9,8 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
 * the PettingZoo ParallelEnv, one copy, stepped with action dicts;
 * ``make_vec_env(backend="supersuit")`` (the reference adapter) and ``backend="batched"`` (the array world)
   with 8 and ``--copies`` copies, each with its ratio to the ParallelEnv;
+* with ``--world-device``, the batched world with its state on that torch device beside the numpy world, with
+  8, ``--copies`` and 16 × ``--copies`` copies: through the vec env, and ``World.step`` alone (no infos);
 * ``hyperparams/learned/murppo.yml`` trained for ``--learn-episodes`` episodes on each backend: wall time of
   ``learn`` and the share of it spent inside the vec env's ``step`` (timed inside the same run), and the
   batched/supersuit ratio of the wall times.
@@ -42,8 +44,9 @@ def bench_parallel(scenario: str, agent_steps: int) -> float:
     return done / (time.perf_counter() - start)
 
 
-def bench_vec(scenario: str, backend: str, n_envs: int, agent_steps: int) -> float:
-    venv = envs.make_vec_env(n_envs=n_envs, seed=0, scenario=scenario, track_sensing_table=False, backend=backend)
+def bench_vec(scenario: str, backend: str, n_envs: int, agent_steps: int, world_device: str | None = None) -> float:
+    venv = envs.make_vec_env(n_envs=n_envs, seed=0, scenario=scenario, track_sensing_table=False, backend=backend,
+                             world_device=world_device)
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 9, size=(100, venv.num_envs, 2))
     venv.reset()
@@ -55,6 +58,29 @@ def bench_vec(scenario: str, backend: str, n_envs: int, agent_steps: int) -> flo
     rate = done / (time.perf_counter() - start)
     venv.close()
     return rate
+
+
+def bench_world(scenario: str, n_copies: int, agent_steps: int, device: str | None) -> float:
+    """Agent-steps/s of ``World.step`` and ``World.observations`` alone (no vec env, no infos), with resets."""
+    from envs.arrays import to_numpy
+    from envs.world import World
+
+    world = World(envs.make_config(scenario=scenario, track_sensing_table=False), n_copies, device=device)
+    world.seed(list(range(n_copies)))
+    world.reset()
+    rng = np.random.default_rng(0)
+    m = world.n_uavs
+    actions = rng.integers(0, 9, size=(100, 2, n_copies, m))
+    done, t, start = 0, 0, time.perf_counter()
+    while done < agent_steps:
+        result = world.step(actions[t % 100, 0], actions[t % 100, 1])
+        world.observations()
+        finished = np.flatnonzero(to_numpy(result.truncated))
+        if len(finished):
+            world.reset(finished)
+        t += 1
+        done += n_copies * m
+    return done / (time.perf_counter() - start)
 
 
 class StepTimer(VecEnvWrapper):
@@ -123,6 +149,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--learn-backends", nargs="+", default=list(envs.BACKENDS), choices=envs.BACKENDS,
                         help="backends of the learned-configuration runs (default: both)")
     parser.add_argument("--skip-rates", action="store_true", help="skip the agent-steps/s rows")
+    parser.add_argument("--world-device", default=None,
+                        help="also step the batched world on this torch device (cpu, cuda) with 8, --copies and 16 x "
+                             "--copies copies, beside the numpy world with as many")
     args = parser.parse_args(argv)
     if not args.skip_rates:
         print(f"scenario={args.scenario}, {args.steps} agent-steps per row, random actions, sensing table off")
@@ -134,6 +163,17 @@ def main(argv: list[str] | None = None) -> None:
                 rate = bench_vec(args.scenario, backend, n_envs, max(args.steps, 4 * n_envs * 3))
                 print(f"{f'make_vec_env({n_envs}, backend={backend})':<42}{rate:>14,.0f}{rate / plain:>15.1f}",
                       flush=True)
+        if args.world_device is not None:
+            for n_envs in (8, args.copies, 16 * args.copies):
+                steps = max(args.steps, 4 * n_envs * 3)
+                for device in (None, args.world_device):
+                    rate = bench_vec(args.scenario, "batched", n_envs, steps, world_device=device)
+                    label = f"make_vec_env({n_envs}, world_device={device})"
+                    print(f"{label:<42}{rate:>14,.0f}{rate / plain:>15.1f}", flush=True)
+                for device in (None, args.world_device):
+                    rate = bench_world(args.scenario, n_envs, steps, device)
+                    label = f"World({n_envs}, device={device}).step alone"
+                    print(f"{label:<42}{rate:>14,.0f}{rate / plain:>15.1f}", flush=True)
     if args.learn_episodes > 0:
         walls = {}
         for backend in dict.fromkeys(args.learn_backends):

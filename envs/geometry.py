@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.arrays import argsort_stable, astype, constant, copy, namespace
 from envs.contract import HEADING_ANGLES, N_HEADINGS, SENSOR_OFF, scan_angles
 
 TWO_PI = 2.0 * math.pi
@@ -54,10 +55,11 @@ def in_beam(ux, uy, scan, sx, sy, half_angle: float, n_sectors: int = N_HEADINGS
     radius is enforced by the RSSI threshold, not here. ``scan = 0`` (sensor off) sees nothing.
     A point at the UAV's own position is inside every active sector.
     """
-    scan = np.asarray(scan)
-    dx, dy = np.subtract(sx, ux), np.subtract(sy, uy)
-    heading = scan_angle_array(n_sectors)[np.maximum(scan, 1) - 1]
-    inside = np.abs(angle_difference(np.arctan2(dy, dx), heading)) <= half_angle + 1e-12
+    xp = namespace(ux, sx, scan)
+    scan = xp.asarray(scan)
+    dx, dy = xp.subtract(sx, ux), xp.subtract(sy, uy)
+    heading = constant(xp, scan_angle_array(n_sectors))[xp.maximum(scan, 1) - 1]
+    inside = xp.abs(angle_difference(xp.arctan2(dy, dx), heading)) <= half_angle + 1e-12
     inside |= (dx == 0.0) & (dy == 0.0)
     result = inside & (scan != SENSOR_OFF)
     return bool(result) if result.ndim == 0 else result
@@ -106,36 +108,37 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
     samples are consecutive and "distinct cells" is "cells where the sampled cell changes": no sort, and the
     segments of all UAVs are one padded array (in chunks of at most ``_LINE_OF_SIGHT_CHUNK`` samples).
     """
-    x0, y0, x1, y1 = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x0, y0, x1, y1))
-    counts = np.zeros(x0.shape, dtype=np.int64)
-    if x0.size == 0:
+    xp = namespace(x0, x1, obstacles)
+    x0, y0, x1, y1 = (xp.atleast_1d(xp.asarray(v, dtype=xp.float64)) for v in (x0, y0, x1, y1))
+    counts = xp.zeros(x0.shape, dtype=xp.int64)
+    if math.prod(x0.shape) == 0:
         return counts
     height, width = obstacles.shape
     flat_obstacles = obstacles.ravel()
     dx, dy = x1 - x0, y1 - y0
-    n = np.maximum(np.ceil(np.hypot(dx, dy) * LINE_OF_SIGHT_SAMPLES_PER_M).astype(np.int64), 1) + 1
-    order = np.argsort(n, kind="stable")
+    n = xp.maximum(astype(xp.ceil(xp.hypot(dx, dy) * LINE_OF_SIGHT_SAMPLES_PER_M), xp.int64), 1) + 1
+    order = argsort_stable(xp, n)
     sorted_n = n[order]
     start = 0
     while start < len(order):  # chunks of segments of similar length, so that padding stays small
         # the padded size (stop − start) · n of the longest grows with stop: take the longest run that fits
-        padded = np.arange(1, len(order) - start + 1) * sorted_n[start:]
-        stop = start + max(int(np.searchsorted(padded, _LINE_OF_SIGHT_CHUNK, side="right")), 1)
+        padded = xp.arange(1, len(order) - start + 1) * sorted_n[start:]
+        stop = start + max(int(xp.searchsorted(padded, _LINE_OF_SIGHT_CHUNK, side="right")), 1)
         rows_of = order[start:stop]
         lengths = n[rows_of]
         width_k = int(lengths.max())
-        k = np.arange(width_k, dtype=np.float64)
+        k = xp.arange(width_k, dtype=xp.float64)
         # np.linspace(0, 1, n): k * (1 / (n − 1)), and exactly 1 at the end
-        step = 1.0 / np.maximum(lengths - 1, 1).astype(np.float64)
+        step = 1.0 / astype(xp.maximum(lengths - 1, 1), xp.float64)
         t = k[None, :] * step[:, None]
-        t[np.arange(len(rows_of)), lengths - 1] = 1.0
-        cols = np.floor(x0[rows_of, None] + t * dx[rows_of, None]).astype(np.int64)
-        rows = np.floor(y0[rows_of, None] + t * dy[rows_of, None]).astype(np.int64)
-        np.clip(cols, 0, width - 1, out=cols)
-        np.clip(rows, 0, height - 1, out=rows)
+        t[xp.arange(len(rows_of)), lengths - 1] = 1.0
+        cols = astype(xp.floor(x0[rows_of, None] + t * dx[rows_of, None]), xp.int64)
+        rows = astype(xp.floor(y0[rows_of, None] + t * dy[rows_of, None]), xp.int64)
+        cols = xp.minimum(xp.maximum(cols, 0), width - 1)
+        rows = xp.minimum(xp.maximum(rows, 0), height - 1)
         cells = rows * width + cols
         valid = k[None, :] < lengths[:, None]
-        new_cell = np.ones_like(valid)
+        new_cell = xp.ones_like(valid)
         new_cell[:, 1:] = cells[:, 1:] != cells[:, :-1]
         counts[rows_of] = (flat_obstacles[cells] & new_cell & valid).sum(axis=1)
         start = stop
@@ -166,35 +169,36 @@ def _solve_least_squares(a: np.ndarray, b: np.ndarray, n_rows: np.ndarray):
     and the closed-form singular values of its 2 × 2 R, so that every copy of the world is solved at once
     (numpy's lstsq takes one matrix per call).
     """
-    norms = np.sqrt(np.sum(a ** 2, axis=1))  # (B, 2) column norms
+    xp = namespace(a)
+    norms = xp.sqrt(xp.sum(a ** 2, axis=1))  # (B, 2) column norms
     swap = norms[:, 1] > norms[:, 0]
-    first = np.where(swap[:, None], a[..., 1], a[..., 0])
-    second = np.where(swap[:, None], a[..., 0], a[..., 1])
-    r00 = norms.max(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q0 = np.where(r00[:, None] > 0, first / r00[:, None], 0.0)
-        r01 = np.sum(q0 * second, axis=1)
+    first = xp.where(swap[:, None], a[..., 1], a[..., 0])
+    second = xp.where(swap[:, None], a[..., 0], a[..., 1])
+    r00 = xp.amax(norms, axis=1)
+    with xp.errstate(divide="ignore", invalid="ignore"):
+        q0 = xp.where(r00[:, None] > 0, first / r00[:, None], 0.0)
+        r01 = xp.sum(q0 * second, axis=1)
         rest = second - r01[:, None] * q0
-        r11 = np.sqrt(np.sum(rest ** 2, axis=1))
-        q1 = np.where(r11[:, None] > 0, rest / r11[:, None], 0.0)
+        r11 = xp.sqrt(xp.sum(rest ** 2, axis=1))
+        q1 = xp.where(r11[:, None] > 0, rest / r11[:, None], 0.0)
         # singular values of R = [[r00, r01], [0, r11]]: σ_max σ_min = r00 r11, σ_max² + σ_min² = ‖R‖²
         frobenius = r00 ** 2 + r01 ** 2 + r11 ** 2
-        sigma_max = np.sqrt(0.5 * (frobenius + np.sqrt(np.maximum(frobenius ** 2 - 4.0 * (r00 * r11) ** 2, 0.0))))
-        sigma_min = np.where(sigma_max > 0, r00 * r11 / sigma_max, 0.0)
-        condition = np.where(sigma_min > 0, sigma_max / sigma_min, np.inf)
-        tolerance = np.finfo(np.float64).eps * np.maximum(n_rows, 2) * sigma_max
-        qb0, qb1 = np.sum(q0 * b, axis=1), np.sum(q1 * b, axis=1)
+        sigma_max = xp.sqrt(0.5 * (frobenius + xp.sqrt(xp.maximum(frobenius ** 2 - 4.0 * (r00 * r11) ** 2, 0.0))))
+        sigma_min = xp.where(sigma_max > 0, r00 * r11 / sigma_max, 0.0)
+        condition = xp.where(sigma_min > 0, sigma_max / sigma_min, xp.inf)
+        tolerance = np.finfo(np.float64).eps * xp.maximum(n_rows, 2) * sigma_max
+        qb0, qb1 = xp.sum(q0 * b, axis=1), xp.sum(q1 * b, axis=1)
         full_rank = sigma_min > tolerance
         # full rank: back substitution of R x = Qᵀ b
         full_second = qb1 / r11
         full_first = (qb0 - r01 * full_second) / r00
         # rank 1: A ≈ q0 [r00, r01], so x = [r00, r01] (q0 · b) / (r00² + r01²)
         row_norm2 = r00 ** 2 + r01 ** 2
-        scale = np.where(row_norm2 > 0, qb0 / row_norm2, 0.0)
-    x_first = np.where(full_rank, full_first, scale * r00)
-    x_second = np.where(full_rank, full_second, scale * r01)
-    x = np.where(swap, x_second, x_first)
-    y = np.where(swap, x_first, x_second)
+        scale = xp.where(row_norm2 > 0, qb0 / row_norm2, 0.0)
+    x_first = xp.where(full_rank, full_first, scale * r00)
+    x_second = xp.where(full_rank, full_second, scale * r01)
+    x = xp.where(swap, x_second, x_first)
+    y = xp.where(swap, x_first, x_second)
     return x, y, condition
 
 
@@ -225,60 +229,63 @@ def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.nda
     system's condition number exceeds ``degenerate_condition`` (near-collinear UAVs, where the mirror image
     fits too).
     """
-    positions = np.asarray(positions, dtype=np.float64)
-    distances = np.asarray(distances, dtype=np.float64)
-    used = np.asarray(used, dtype=bool)
+    xp = namespace(positions, distances, used)
+    positions = xp.asarray(positions, dtype=xp.float64)
+    distances = xp.asarray(distances, dtype=xp.float64)
+    used = xp.asarray(used, dtype=xp.bool_)
     n_used = used.sum(axis=-1)
     if (positions.ndim != 3 or positions.shape[-1] != 2 or distances.shape != used.shape
-            or used.shape != positions.shape[:2] or np.any(n_used < 3)):
+            or used.shape != positions.shape[:2] or bool((n_used < 3).any())):
         raise ValueError(f"trilaterate_batch needs positions (B, m, 2), distances and used (B, m) with at least 3 "
                          f"UAVs used per problem, got {positions.shape}, {distances.shape}, {used.shape}")
-    rows = np.arange(len(positions))
-    first = np.argmax(used, axis=-1)
+    rows = xp.arange(len(positions))
+    first = xp.argmax(used, axis=-1)
     p0, d0 = positions[rows, first], distances[rows, first]
-    weight = used.copy()
+    weight = copy(used)
     weight[rows, first] = False
     a = 2.0 * (positions - p0[:, None, :]) * weight[..., None]
-    b = (d0[:, None] ** 2 - distances ** 2 + np.sum(positions ** 2, axis=-1)
-         - np.sum(p0 ** 2, axis=-1)[:, None]) * weight
+    b = (d0[:, None] ** 2 - distances ** 2 + xp.sum(positions ** 2, axis=-1)
+         - xp.sum(p0 ** 2, axis=-1)[:, None]) * weight
     x, y, condition = _solve_least_squares(a, b, n_used - 1)
-    centroid = np.sum(positions * used[..., None], axis=1) / n_used[:, None]
-    estimate = np.where(np.isfinite(condition)[:, None], np.stack([x, y], axis=-1), centroid)
-    low, high = (None, None) if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
+    centroid = xp.sum(positions * used[..., None], axis=1) / n_used[:, None]
+    estimate = xp.where(xp.isfinite(condition)[:, None], xp.stack([x, y], axis=-1), centroid)
+    low, high = ((None, None) if bounds is None
+                 else (xp.asarray(bounds[0], dtype=xp.float64), xp.asarray(bounds[1], dtype=xp.float64)))
     if bounds is not None:
-        estimate = np.minimum(np.maximum(estimate, low), high)  # np.clip's floats, without its overhead
+        estimate = xp.minimum(xp.maximum(estimate, low), high)  # np.clip's floats, without its overhead
 
     def cost(points: np.ndarray) -> np.ndarray:  # points (..., 2) broadcast against (B, [S,] m)
         diff = points[..., None, :] - (positions if points.ndim == 2 else positions[:, None])
-        residuals = np.hypot(diff[..., 0], diff[..., 1]) - (distances if points.ndim == 2 else distances[:, None])
+        residuals = xp.hypot(diff[..., 0], diff[..., 1]) - (distances if points.ndim == 2 else distances[:, None])
         mask = used if points.ndim == 2 else used[:, None]
-        return np.sum(np.where(mask, residuals ** 2, 0.0), axis=-1)
+        return xp.sum(xp.where(mask, residuals ** 2, 0.0), axis=-1)
 
     best = cost(estimate)
-    active = np.ones(len(positions), dtype=bool)
+    active = xp.ones(len(positions), dtype=xp.bool_)
+    scales = constant(xp, _BACKTRACK_SCALES)
     for _ in range(gauss_newton_steps):
         if not active.any():
             break
         diff = estimate[:, None, :] - positions
-        ranges = np.maximum(np.hypot(diff[..., 0], diff[..., 1]), 1e-9)
+        ranges = xp.maximum(xp.hypot(diff[..., 0], diff[..., 1]), 1e-9)
         jacobian = diff / ranges[..., None] * used[..., None]
         residual = (ranges - distances) * used
         sx, sy, _ = _solve_least_squares(jacobian, residual, n_used)
-        step = np.stack([sx, sy], axis=-1)
-        candidates = estimate[:, None, :] - _BACKTRACK_SCALES[None, :, None] * step[:, None, :]
+        step = xp.stack([sx, sy], axis=-1)
+        candidates = estimate[:, None, :] - scales[None, :, None] * step[:, None, :]
         if bounds is not None:
-            candidates = np.minimum(np.maximum(candidates, low), high)
+            candidates = xp.minimum(xp.maximum(candidates, low), high)
         candidate_costs = cost(candidates)
         lower = candidate_costs < best[:, None]
         found = lower.any(axis=1) & active
-        pick = np.argmax(lower, axis=1)
+        pick = xp.argmax(lower, axis=1)
         chosen = candidates[rows, pick]
-        moved = np.hypot(*(chosen - estimate).T)
-        estimate = np.where(found[:, None], chosen, estimate)
-        best = np.where(found, candidate_costs[rows, pick], best)
+        moved = xp.hypot(*(chosen - estimate).T)
+        estimate = xp.where(found[:, None], chosen, estimate)
+        best = xp.where(found, candidate_costs[rows, pick], best)
         active = found & ~(moved < 1e-9)
     return BatchTrilateration(estimate=estimate, condition_number=condition,
-                              degenerate=~(condition < degenerate_condition), residual=np.sqrt(best / n_used))
+                              degenerate=~(condition < degenerate_condition), residual=xp.sqrt(best / n_used))
 
 
 class TrilaterationMemo:
@@ -290,17 +297,17 @@ class TrilaterationMemo:
     a problem is a pure function of its inputs and of the fixed ``gauss_newton_steps``, ``degenerate_condition``
     and ``bounds`` given here.
 
-    :param n_rows: the copies; :param n_uavs: m.
+    :param n_rows: the copies; :param n_uavs: m; :param xp: the array namespace (``envs.arrays``).
     """
 
     def __init__(self, n_rows: int, n_uavs: int, gauss_newton_steps: int, degenerate_condition: float,
-                 bounds: tuple[tuple[float, float], tuple[float, float]]):
+                 bounds: tuple[tuple[float, float], tuple[float, float]], xp=np):
         self._settings = (gauss_newton_steps, degenerate_condition, bounds)
-        self._positions = np.zeros((n_rows, n_uavs, 2))
-        self._distances = np.zeros((n_rows, n_uavs))
-        self._used = np.zeros((n_rows, n_uavs), dtype=bool)  # no problem uses no UAV: nothing matches at first
-        self._estimate = np.zeros((n_rows, 2))
-        self._degenerate = np.zeros(n_rows, dtype=bool)
+        self._positions = xp.zeros((n_rows, n_uavs, 2))
+        self._distances = xp.zeros((n_rows, n_uavs))
+        self._used = xp.zeros((n_rows, n_uavs), dtype=xp.bool_)  # no problem uses no UAV: nothing matches at first
+        self._estimate = xp.zeros((n_rows, 2))
+        self._degenerate = xp.zeros(n_rows, dtype=xp.bool_)
         self.asked = 0
         """Problems asked so far."""
         self.solved = 0

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.arrays import to_numpy
 from envs.rewards import REWARD_COMPONENTS
 from envs.world import NO_STEP, World
 
@@ -48,6 +49,8 @@ class StepInfos:
     (:meth:`uav_info`, :meth:`copy_infos`), so a step of many copies builds no dict nobody reads."""
 
     def __init__(self, world: World, copies: np.ndarray | None = None):
+        if world.xp is not np:
+            world = _HostArrays(world)
         pick = slice(None) if copies is None else copies
         self.max_steps = world.config.max_steps
         detected = world.detected[pick]
@@ -121,6 +124,19 @@ class StepInfos:
                 info._source, info._where = self, (copy, agent)
                 infos.append(info)
         return infos
+
+
+class _HostArrays:
+    """The arrays :class:`StepInfos` reads, copied off a torch world's device."""
+
+    NAMES = ("x", "y", "scan", "collided", "detected", "rssi", "distance_estimate", "components", "sources",
+             "team_estimate", "error", "errors", "localized", "localized_sources", "degenerate", "localized_steps",
+             "source_localized_steps", "error_sum", "first_localized_step")
+
+    def __init__(self, world: World):
+        self.config, self.n_sources = world.config, world.n_sources
+        for name in self.NAMES:
+            setattr(self, name, to_numpy(getattr(world, name)))
 
 
 class SlotInfo(dict):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.arrays import astype, fmin_reduce, namespace
 from envs.config import RadiationSearchConfig
 from envs.contract import (
     BAND_NAMES,
@@ -34,20 +35,21 @@ def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: n
     heading by ``scan_feature``, t over T, n = |V_M| over m, the estimate (x_v, y_v) over the map size and
     its distance from the UAV over d_max (both distances capped at 1). Computed in float64 and rounded once.
     """
+    xp = namespace(x)
     width, height, d_max = float(config.map_width), float(config.map_height), config.d_max
-    observations = np.empty((*np.shape(x), OBS_SIZE))
+    observations = xp.empty((*np.shape(x), OBS_SIZE))
     observations[..., 0] = x / width
     observations[..., 1] = y / height
-    d_hat = np.where(detected, np.where(np.isnan(distance_estimate), 0.0, distance_estimate) / d_max,
+    d_hat = xp.where(detected, xp.where(xp.isnan(distance_estimate), 0.0, distance_estimate) / d_max,
                      NOT_DETECTING)
-    observations[..., 2] = np.minimum(d_hat, 1.0)
-    observations[..., 3] = scan / float(config.n_sectors)  # envs.contract.scan_feature
-    observations[..., 4] = np.asarray(time_step, dtype=np.float64) / config.max_steps
-    observations[..., 5] = np.asarray(n_detecting, dtype=np.float64) / config.n_uavs
+    observations[..., 2] = xp.minimum(d_hat, 1.0)
+    observations[..., 3] = astype(scan, xp.float64) / float(config.n_sectors)  # envs.contract.scan_feature
+    observations[..., 4] = xp.asarray(time_step, dtype=xp.float64) / config.max_steps
+    observations[..., 5] = xp.asarray(n_detecting, dtype=xp.float64) / config.n_uavs
     observations[..., 6] = estimate_x / width
     observations[..., 7] = estimate_y / height
-    observations[..., 8] = np.minimum(np.hypot(estimate_x - x, estimate_y - y) / d_max, 1.0)
-    return observations.astype(np.float32)
+    observations[..., 8] = xp.minimum(xp.hypot(estimate_x - x, estimate_y - y) / d_max, 1.0)
+    return astype(observations, xp.float32)
 
 
 BAND_FIELDS = (OBS_DISTANCE, OBS_TEAM, OBS_ESTIMATE_X, OBS_ESTIMATE_Y, OBS_ESTIMATE_DISTANCE)
@@ -65,17 +67,18 @@ def band_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: 
     reads it unchanged), n = the UAVs detecting any emitter over m, and (x_v, y_v) the centroid of the UAV's
     k estimates, with its distance. Band j's block is the paper's d, n, x_v, y_v, d_v for band j alone.
     """
+    xp = namespace(x)
     n_bands = detected.shape[-1]
     n_detecting = detected.sum(axis=-2)  # (..., k): |V_M| of each band
-    summary = uav_observations(x, y, scan, detected.any(axis=-1), np.fmin.reduce(distance_estimate, axis=-1),
+    summary = uav_observations(x, y, scan, detected.any(axis=-1), fmin_reduce(xp, distance_estimate, axis=-1),
                                estimate_x.mean(axis=-1), estimate_y.mean(axis=-1), time_step,
-                               detected.any(axis=-1).sum(axis=-1, keepdims=True), config)
-    blocks = np.empty((*np.shape(x), n_bands, len(BAND_FIELDS)), dtype=np.float32)
+                               detected.any(axis=-1).sum(axis=-1)[..., None], config)
+    blocks = xp.empty((*np.shape(x), n_bands, len(BAND_FIELDS)), dtype=xp.float32)
     for band in range(n_bands):
         view = uav_observations(x, y, scan, detected[..., band], distance_estimate[..., band],
                                 estimate_x[..., band], estimate_y[..., band], time_step,
                                 n_detecting[..., band, None], config)
-        blocks[..., band, :] = view[..., BAND_FIELDS]
+        blocks[..., band, :] = view[..., list(BAND_FIELDS)]
     return summary, blocks.reshape(*np.shape(x), n_bands * len(BAND_FIELDS))
 
 
@@ -103,9 +106,10 @@ def update_coverage_traces(traces: np.ndarray, x: np.ndarray, y: np.ndarray, sca
     """One step of the team coverage (docs/model.md §6), in place: ``traces`` (copies, cells) times the decay,
     then 1 for every cell whose centre a beam swept within d_max while that UAV detected nothing.
     ``x``, ``y``, ``scan``, ``detecting`` (copies, UAVs); ``cells`` from :func:`coverage_cells`."""
+    xp = namespace(x)
     inside = in_beam(x[..., None], y[..., None], scan[..., None], cells[:, 0], cells[:, 1], config.sector_half_angle,
                      config.n_sectors)
-    near = np.hypot(cells[:, 0] - x[..., None], cells[:, 1] - y[..., None]) <= config.d_max
+    near = xp.hypot(cells[:, 0] - x[..., None], cells[:, 1] - y[..., None]) <= config.d_max
     swept = (inside & near & ~detecting[..., None]).any(axis=-2)
     traces *= config.team_coverage
     traces[swept] = 1.0
@@ -115,6 +119,7 @@ def scan_memory_features(traces: np.ndarray, scan: np.ndarray) -> np.ndarray:
     """The scan memory as the observation shows it: rotated so that slot o is the heading o sectors
     counter-clockwise of the current one (an idle sensor counts as heading 1), the frame of the relative scan
     (docs/model.md §9.5). ``traces`` (..., n_sectors), ``scan`` (...)."""
+    xp = namespace(traces)
     n_sectors = traces.shape[-1]
-    offsets = (np.arange(n_sectors) + (np.maximum(scan, 1) - 1)[..., None]) % n_sectors
-    return np.take_along_axis(traces, offsets, axis=-1)
+    offsets = (xp.arange(n_sectors) + (xp.maximum(scan, 1) - 1)[..., None]) % n_sectors
+    return xp.take_along_axis(traces, offsets, axis=-1)

@@ -1,7 +1,7 @@
 """Radio model: Friis received power, RSSI ranging and the detection threshold (docs/model.md §2).
 
-Plain ``math`` for scalars and ``numpy`` for the arrays of the batched world and for tables; both
-evaluate the same formulas, so a reading at a cell centre equals that cell's RT entry.
+Plain ``math`` for scalars, and ``numpy`` (or torch, ``envs.arrays``) for the arrays of the batched world and for
+tables; both evaluate the same formulas, so a reading at a cell centre equals that cell's RT entry.
 """
 
 from __future__ import annotations
@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from envs.arrays import is_torch, namespace
 
 SPEED_OF_LIGHT = 3e8  # c in eq. (1), m/s
 
@@ -24,8 +26,9 @@ def received_power(distance: float | np.ndarray, transmit_power_dbm: float, freq
     The distance is clipped to at least 1 m (docs/model.md §2). Works on floats and arrays.
     """
     constant = free_space_loss_constant(frequency_hz)
-    if isinstance(distance, np.ndarray):
-        return transmit_power_dbm - (20.0 * np.log10(np.maximum(distance, 1.0)) + constant)
+    if isinstance(distance, np.ndarray) or is_torch(distance):
+        xp = namespace(distance)
+        return transmit_power_dbm - (20.0 * xp.log10(xp.maximum(distance, 1.0)) + constant)
     return transmit_power_dbm - (20.0 * math.log10(max(float(distance), 1.0)) + constant)
 
 

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from envs.arrays import namespace
 from envs.config import RadiationSearchConfig
 
 REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detection", "lost_track", "collision",
@@ -20,8 +21,9 @@ REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detec
 
 def perception_reward(distance_estimate, config: RadiationSearchConfig):
     """R(d) = r_p (1 − exp(−3 (1 − (d − d_min) / (d_max^m − d_min)))) at the estimated distance (§7.1)."""
+    xp = namespace(distance_estimate)
     d_min, d_span = config.reward_d_min, config.reward_distance_max - config.reward_d_min
-    return config.r_perception * (1.0 - np.exp(-3.0 * (1.0 - (np.subtract(distance_estimate, d_min)) / d_span)))
+    return config.r_perception * (1.0 - xp.exp(-3.0 * (1.0 - (xp.subtract(distance_estimate, d_min)) / d_span)))
 
 
 def _summed_over_bands(values: np.ndarray) -> np.ndarray:
@@ -47,22 +49,23 @@ def reward_components(detected: np.ndarray, was_detecting: np.ndarray, ever_dete
     The terms tied to an emitter (perception, first perception, localization, lost track) are summed over
     the emitters; the no-detection penalty is paid once, by a UAV that detects no emitter (docs/model.md §11).
     """
-    detected = np.asarray(detected, dtype=bool)
-    band_shape = detected.shape
+    xp = namespace(detected, distance_estimate)
+    detected = xp.asarray(detected, dtype=xp.bool_)
+    band_shape = tuple(detected.shape)
     shape = band_shape[:-1]
-    perception = np.zeros(band_shape)
+    perception = xp.zeros(band_shape)
     if detected.any():
-        perception[detected] = perception_reward(np.asarray(distance_estimate)[detected], config)
-    first = np.where(detected & ~np.asarray(ever_detected, dtype=bool), config.r_first_perception, 0.0)
-    localization = np.broadcast_to(np.where(localized, config.r_localization, 0.0), band_shape)
-    lost = np.where(np.asarray(was_detecting, dtype=bool) & ~detected, config.p_lost_track, 0.0)
-    components = np.empty((*shape, len(REWARD_COMPONENTS)))
+        perception[detected] = perception_reward(xp.asarray(distance_estimate)[detected], config)
+    first = xp.where(detected & ~xp.asarray(ever_detected, dtype=xp.bool_), config.r_first_perception, 0.0)
+    localization = xp.broadcast_to(xp.where(xp.asarray(localized), config.r_localization, 0.0), band_shape)
+    lost = xp.where(xp.asarray(was_detecting, dtype=xp.bool_) & ~detected, config.p_lost_track, 0.0)
+    components = xp.empty((*shape, len(REWARD_COMPONENTS)))
     components[..., 0] = _summed_over_bands(perception)
     components[..., 1] = _summed_over_bands(first)
     components[..., 2] = _summed_over_bands(localization)
-    components[..., 3] = np.where(detected.any(axis=-1), 0.0, config.p_no_detection)
+    components[..., 3] = xp.where(detected.any(axis=-1), 0.0, config.p_no_detection)
     components[..., 4] = _summed_over_bands(lost)
-    components[..., 5] = np.where(collided, config.p_collision, 0.0)
+    components[..., 5] = xp.where(xp.asarray(collided), config.p_collision, 0.0)
     components[..., 6] = approach
     return components
 
@@ -86,9 +89,10 @@ def approach_potential(x, y, centres: Sequence[tuple[float, float]], coefficient
 
     Built only from what a UAV knows (its own position and the public key areas), never the source.
     """
-    centres = np.asarray(centres, dtype=np.float64)
-    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    distance = np.min(np.hypot(centres[:, 0] - x[..., None], centres[:, 1] - y[..., None]), axis=-1)
+    xp = namespace(x, y)
+    centres = xp.asarray(centres, dtype=xp.float64)
+    x, y = xp.asarray(x, dtype=xp.float64), xp.asarray(y, dtype=xp.float64)
+    distance = xp.amin(xp.hypot(centres[:, 0] - x[..., None], centres[:, 1] - y[..., None]), axis=-1)
     return -coefficient * distance / scale
 
 

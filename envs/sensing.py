@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.arrays import copy, namespace
 from envs.config import RadiationSearchConfig
 from envs.geometry import in_beam, line_of_sight_cells
 from envs.radio import RadioModel
@@ -20,8 +21,9 @@ def beam_covers(uav_x: np.ndarray, uav_y: np.ndarray, scan: np.ndarray, source_x
 
     The shadowing of docs/model.md §2 is drawn for exactly these UAVs, in agent order, before
     :func:`scan_readings` runs."""
-    return np.asarray(in_beam(uav_x, uav_y, scan, source_x, source_y, config.sector_half_angle, config.n_sectors),
-                      dtype=bool)
+    xp = namespace(uav_x, source_x)
+    return xp.asarray(in_beam(uav_x, uav_y, scan, source_x, source_y, config.sector_half_angle, config.n_sectors),
+                      dtype=xp.bool_)
 
 
 def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, source_x: np.ndarray,
@@ -35,20 +37,21 @@ def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, sou
     of sight and plus the shadowing ``shadowing_db`` (N(0, σ²) draws, docs/model.md §2). A UAV is in V_M(t)
     when RSSI > RSSI_th (eq. 13), and d̂ is eq. (11).
     """
-    source_x = np.broadcast_to(source_x, uav_x.shape)
-    source_y = np.broadcast_to(source_y, uav_y.shape)
-    rssi = np.full(uav_x.shape, np.nan)
+    xp = namespace(uav_x)
+    source_x = xp.broadcast_to(source_x, uav_x.shape)
+    source_y = xp.broadcast_to(source_y, uav_y.shape)
+    rssi = xp.full(uav_x.shape, xp.nan)
     if not covered.any():
-        return rssi, rssi.copy()
+        return rssi, copy(rssi)
     ux, uy, sx, sy = uav_x[covered], uav_y[covered], source_x[covered], source_y[covered]
-    power = radio.powers_at(np.hypot(sx - ux, sy - uy))
+    power = radio.powers_at(xp.hypot(sx - ux, sy - uy))
     if config.nlos_db_per_cell > 0:
         power = power - config.nlos_db_per_cell * line_of_sight_cells(ux, uy, sx, sy, obstacles)
     if shadowing_db is not None:
         power = power + shadowing_db[covered]
     rssi[covered] = power
-    detected = np.zeros(uav_x.shape, dtype=bool)
+    detected = xp.zeros(uav_x.shape, dtype=xp.bool_)
     detected[covered] = power > radio.threshold
-    distance = np.full(uav_x.shape, np.nan)
+    distance = xp.full(uav_x.shape, xp.nan)
     distance[detected] = radio.distance_from_rssi(rssi[detected])
     return rssi, distance

@@ -59,6 +59,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
+from envs.arrays import to_numpy, world_namespace
 from envs.contract import action_nvec, check_seed
 from envs.infos import StepInfos
 from envs.radiation_search import RadiationSearchEnv, WorldCopyView
@@ -312,13 +313,20 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
 
     :param n_envs: number of environment copies.
     :param render_mode: ``None`` or ``"rgb_array"``: ``render()`` draws copy 0.
+    :param world_device: ``None``: the world's state is numpy arrays; a torch device (``"cuda"``, ``"cpu"``):
+        torch tensors there (``envs.arrays``). The vec env hands SB3 numpy arrays either way.
     :param env_kwargs: ``scenario=``, ``config=`` and config fields, as for :class:`RadiationSearchEnv`.
     """
 
-    def __init__(self, n_envs: int = 1, render_mode: str | None = None, **env_kwargs: Any):
+    def __init__(self, n_envs: int = 1, render_mode: str | None = None, world_device: str | None = None,
+                 **env_kwargs: Any):
+        world_namespace(world_device, field="world_device")
+        if world_device is not None and render_mode is not None:
+            raise ValueError(f"render_mode={render_mode!r} is invalid with world_device={world_device!r}: the "
+                             "renderer draws the numpy world; allowed is render_mode=None")
         probe = self._probe(n_envs, render_mode, env_kwargs)
         self.render_mode = render_mode
-        self.world = World(probe.config, n_envs)
+        self.world = World(probe.config, n_envs, device=world_device)
         super().__init__(n_envs * self.n_uavs, probe.observation_space(self.possible_agents[0]),
                          probe.action_space(self.possible_agents[0]))
         self._high = np.array(action_nvec(probe.config.n_sectors))
@@ -338,7 +346,7 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         self.world.reset()
         self._restart_trajectories()
         self.reset_infos = self._slot_infos()
-        return self.world.observations().reshape(self.num_envs, -1)
+        return to_numpy(self.world.observations()).reshape(self.num_envs, -1)
 
     # ------------------------------------------------------------------- step
     def step_async(self, actions: np.ndarray) -> None:
@@ -358,10 +366,11 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         actions, self._actions = self._actions, None
         result = self.world.step(actions[..., 0], actions[..., 1])
         self._extend_trajectories()
-        observations = self.world.observations().reshape(self.num_envs, -1)
+        observations = to_numpy(self.world.observations()).reshape(self.num_envs, -1)
         infos = self._slot_infos()
-        dones = np.repeat(result.truncated, self.n_uavs)
-        finished = np.flatnonzero(result.truncated)
+        truncated = to_numpy(result.truncated)
+        dones = np.repeat(truncated, self.n_uavs)
+        finished = np.flatnonzero(truncated)
         if len(finished):
             for slot in np.flatnonzero(dones):
                 infos[slot]["terminal_observation"] = observations[slot]
@@ -369,12 +378,12 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
             self.world.reset(finished)
             if finished[0] == 0:
                 self._restart_trajectories()
-            observations = self.world.observations().reshape(self.num_envs, -1)
+            observations = to_numpy(self.world.observations()).reshape(self.num_envs, -1)
             reset_infos = self._slot_infos(finished)
             m = self.n_uavs
             for row, copy in enumerate(finished):
                 self.reset_infos[copy * m:(copy + 1) * m] = reset_infos[row * m:(row + 1) * m]
-        return observations, result.rewards.reshape(-1).astype(np.float32), dones, infos
+        return observations, to_numpy(result.rewards).reshape(-1).astype(np.float32), dones, infos
 
     # ------------------------------------------------------------ attributes
     def _restart_trajectories(self) -> None:
@@ -494,7 +503,7 @@ class StackedSeedsVecEnv(VecEnvWrapper):
 
 
 def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, monitor: bool = True,
-                 backend: str = "batched", **env_kwargs: Any) -> VecEnv:
+                 backend: str = "batched", world_device: str | None = None, **env_kwargs: Any) -> VecEnv:
     """SB3 ``VecEnv`` with ``n_envs × m`` per-UAV slots, ``slot = copy * m + agent``.
 
     :param n_envs: copies of the environment.
@@ -503,6 +512,8 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
         the batched backend steps every copy in this process.
     :param monitor: wrap in SB3's ``VecMonitor`` (episode return/length in infos).
     :param backend: ``"batched"`` (one array world, the default) or ``"supersuit"`` (the reference adapter).
+    :param world_device: with ``backend="batched"``, a torch device for the world's state (``"cuda"``, ``"cpu"``;
+        the same episodes as the numpy world to float rounding); ``None``, the default, keeps it in numpy.
     :param env_kwargs: ``scenario=``, ``render_mode=`` and any :class:`RadiationSearchConfig` field.
     :returns: the vector env; ``venv.agent_index``, ``venv.copy_index``, ``venv.n_uavs`` describe the slots.
     """
@@ -513,8 +524,11 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
         if not isinstance(num_cpus, int) or isinstance(num_cpus, bool) or not 0 <= num_cpus <= 1:
             raise ValueError(f"num_cpus={num_cpus!r} is invalid with backend='batched' (one process steps every "
                              "copy): allowed are 0 and 1, or backend='supersuit' for worker processes")
-        venv = BatchedVecEnv(n_envs=n_envs, **env_kwargs)
+        venv = BatchedVecEnv(n_envs=n_envs, world_device=world_device, **env_kwargs)
     else:
+        if world_device is not None:
+            raise ValueError(f"world_device={world_device!r} is invalid with backend='supersuit' (one numpy env "
+                             "per copy): allowed is None, or backend='batched'")
         venv = RadiationSearchVecEnv(n_envs=n_envs, num_cpus=num_cpus, **env_kwargs)
     if seed is not None:
         venv.seed(seed)

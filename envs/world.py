@@ -34,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium.utils import seeding
 
+from envs.arrays import astype, constant, to_numpy, world_namespace
+from envs.arrays import copy as array_copy
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
 from envs.contract import OBS_SIZE
@@ -94,9 +96,15 @@ class World:
     (``NO_STEP`` until it localizes).
     """
 
-    def __init__(self, config: RadiationSearchConfig, n_copies: int = 1):
+    def __init__(self, config: RadiationSearchConfig, n_copies: int = 1, device: str | None = None):
         if not isinstance(n_copies, (int, np.integer)) or isinstance(n_copies, bool) or n_copies < 1:
             raise ValueError(f"n_copies={n_copies!r} is invalid: an integer >= 1")
+        self.xp = xp = world_namespace(device)
+        """The array library of the state: ``numpy``, or torch on ``device`` (``envs.arrays``)."""
+        self.device = device
+        if device is not None and config.track_sensing_table:
+            raise ValueError(f"track_sensing_table=True is invalid with device={device!r}: the sensing table is a "
+                             "picture aid of the numpy world; allowed is track_sensing_table=False")
         self.config = config
         self.n_copies = n = int(n_copies)
         self.n_uavs = m = config.n_uavs
@@ -106,6 +114,8 @@ class World:
         self.radio = self.radios[0]
         self.obstacles = generate_city(config)
         self.obstacles.setflags(write=False)
+        self._grid = self.obstacles if xp is np else xp.asarray(self.obstacles)
+        """The obstacle grid where the state lives (the numpy grid itself for the numpy world)."""
         self.start_cells = self._free_cells(config.patrol_zone)
         if len(self.start_cells) < m:
             raise ValueError(f"RadiationSearchConfig.n_uavs={m} is invalid: the patrol zone has only "
@@ -126,43 +136,45 @@ class World:
         self.sensing_tables = (np.zeros((n, *self.obstacles.shape), dtype=np.uint8)
                                if config.track_sensing_table else None)
         x0, y0, x1, y1 = config.key_areas[0]
-        self.sources = np.tile([(x0 + x1) / 2.0, (y0 + y1) / 2.0], (n, k, 1))  # placeholder until reset() draws
-        self.source_areas = np.tile(areas[0], (n, k, 1))
-        self.x = np.full((n, m), 0.5)
-        self.y = np.full((n, m), 0.5)
-        self.scan = np.zeros((n, m), dtype=np.int64)
-        self.scan_traces = np.zeros((n, m, config.n_sectors))
-        self.coverage_cells = coverage_cells(config.key_areas)
-        self.coverage_traces = np.zeros((n, len(self.coverage_cells)))
+        self.sources = xp.tile(np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0]), (n, k, 1))  # until reset() draws
+        self.source_areas = xp.tile(areas[0], (n, k, 1))
+        self.x = xp.full((n, m), 0.5)
+        self.y = xp.full((n, m), 0.5)
+        self.scan = xp.zeros((n, m), dtype=xp.int64)
+        self.scan_traces = xp.zeros((n, m, config.n_sectors))
+        cells = coverage_cells(config.key_areas)
+        self.coverage_cells = cells if xp is np else xp.asarray(cells)
+        self.coverage_traces = xp.zeros((n, len(cells)))
         """The team coverage (docs/model.md §6), kept only with ``team_coverage`` > 0."""
-        self.detected = np.zeros((n, m, k), dtype=bool)
-        self.ever_detected = np.zeros((n, m, k), dtype=bool)
-        self.collided = np.zeros((n, m), dtype=bool)
-        self.rssi = np.full((n, m, k), np.nan)
-        self.distance_estimate = np.full((n, m, k), np.nan)
-        self.estimate_x = np.full((n, m, k), 0.5)
-        self.estimate_y = np.full((n, m, k), 0.5)
-        self.components = np.zeros((n, m, len(REWARD_COMPONENTS)))
-        self.t = np.zeros(n, dtype=np.int64)
-        self.n_detecting = np.zeros((n, k), dtype=np.int64)
-        self.localized_sources = np.zeros((n, k), dtype=bool)
-        self.localized = np.zeros(n, dtype=bool)
-        self.degenerate = np.zeros((n, k), dtype=bool)
-        self.team_estimate = np.full((n, k, 2), np.nan)
-        self.errors = np.full((n, k), np.nan)
-        self.error = np.full(n, np.nan)
-        self.source_localized_steps = np.zeros((n, k), dtype=np.int64)
-        self.localized_steps = np.zeros(n, dtype=np.int64)
-        self.error_sum = np.zeros(n)
-        self.first_localized_step = np.full(n, NO_STEP, dtype=np.int64)
+        self.detected = xp.zeros((n, m, k), dtype=xp.bool_)
+        self.ever_detected = xp.zeros((n, m, k), dtype=xp.bool_)
+        self.collided = xp.zeros((n, m), dtype=xp.bool_)
+        self.rssi = xp.full((n, m, k), xp.nan)
+        self.distance_estimate = xp.full((n, m, k), xp.nan)
+        self.estimate_x = xp.full((n, m, k), 0.5)
+        self.estimate_y = xp.full((n, m, k), 0.5)
+        self.components = xp.zeros((n, m, len(REWARD_COMPONENTS)))
+        self.t = xp.zeros(n, dtype=xp.int64)
+        self.n_detecting = xp.zeros((n, k), dtype=xp.int64)
+        self.localized_sources = xp.zeros((n, k), dtype=xp.bool_)
+        self.localized = xp.zeros(n, dtype=xp.bool_)
+        self.degenerate = xp.zeros((n, k), dtype=xp.bool_)
+        self.team_estimate = xp.full((n, k, 2), xp.nan)
+        self.errors = xp.full((n, k), xp.nan)
+        self.error = xp.full(n, xp.nan)
+        self.source_localized_steps = xp.zeros((n, k), dtype=xp.int64)
+        self.localized_steps = xp.zeros(n, dtype=xp.int64)
+        self.error_sum = xp.zeros(n)
+        self.first_localized_step = xp.full(n, NO_STEP, dtype=xp.int64)
         self.trilaterations = [TrilaterationMemo(n, m, config.gauss_newton_steps, config.degenerate_condition,
-                                                 self._bounds) for _ in range(k)]
+                                                 self._bounds, xp) for _ in range(k)]
         """Each emitter's trilateration of every copy, with the copy's last problem remembered (§4)."""
         self._kept_potentials: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._observation_size = config.observation_size
-        self._move_dx = np.concatenate([[0.0], config.speed * HEADING_COS])  # by move action: 0 hovers (eq. 4)
-        self._move_dy = np.concatenate([[0.0], config.speed * HEADING_SIN])
-        self._others = ~np.eye(m, dtype=bool)
+        # by move action, eq. (4): 0 hovers
+        self._move_dx = xp.asarray(np.concatenate([[0.0], config.speed * HEADING_COS]))
+        self._move_dy = xp.asarray(np.concatenate([[0.0], config.speed * HEADING_SIN]))
+        self._others = xp.asarray(~np.eye(m, dtype=bool))
 
     # ------------------------------------------------------------------ seeding
     def seed(self, seeds: Sequence[int | None], copies: Sequence[int] | None = None) -> None:
@@ -210,6 +222,10 @@ class World:
             sources = np.asarray(source_positions, dtype=np.float64).reshape(count, self.n_sources, 2)
         if uav_positions is not None:
             starts = np.asarray(uav_positions, dtype=np.float64).reshape(count, self.n_uavs, 2)
+        sensing_copies = copies
+        if self.xp is not np:  # the draws were made on the host, from each copy's numpy generator
+            copies, sources, source_areas, starts = (self.xp.asarray(a) for a in (copies, sources, source_areas,
+                                                                                  starts))
         self.sources[copies] = sources
         self.source_areas[copies] = source_areas
         self.x[copies] = starts[..., 0]
@@ -234,7 +250,7 @@ class World:
         self.error_sum[copies] = 0.0
         self.first_localized_step[copies] = NO_STEP
         if self.sensing_tables is not None:
-            self.sensing_tables[copies] = 0
+            self.sensing_tables[sensing_copies] = 0
 
     def _spread_picks(self, picks: np.ndarray, rng: np.random.Generator, tries: int = 10_000) -> np.ndarray:
         """Redraw start cells until every pair of UAVs is at least ``safe_distance`` apart (docs/model.md §5)."""
@@ -262,26 +278,26 @@ class World:
         band is read, detected and trilaterated on its own, and the step is localized when every emitter is
         (docs/model.md §11).
         """
-        cfg = self.config
+        cfg, xp = self.config, self.xp
         if cfg.source_speed > 0:
             self._move_source()
         shaping = cfg.approach_shaping != 0
         if shaping:
             potentials_before = self._approach_potentials()
         self._resolve_moves(moves)
-        self.scan = np.array(scans, dtype=np.int64)
+        self.scan = array_copy(xp.asarray(scans, dtype=xp.int64))
         if cfg.scan_memory > 0:
             update_scan_traces(self.scan_traces, self.scan, cfg.scan_memory)
         source_x, source_y = self.sources[:, None, :, 0], self.sources[:, None, :, 1]  # (N, 1, k)
         covered = beam_covers(self.x[..., None], self.y[..., None], self.scan[..., None], source_x, source_y, cfg)
         shadowing = self._draw_shadowing(covered) if cfg.shadowing_sigma_db > 0 else None
-        self.rssi = np.empty((self.n_copies, self.n_uavs, self.n_sources))
-        self.distance_estimate = np.empty_like(self.rssi)
+        self.rssi = xp.empty((self.n_copies, self.n_uavs, self.n_sources))
+        self.distance_estimate = xp.empty_like(self.rssi)
         for band, radio in enumerate(self.radios):  # every band of the scan (docs/model.md §11)
             self.rssi[..., band], self.distance_estimate[..., band] = scan_readings(
                 self.x, self.y, covered[..., band], source_x[..., band], source_y[..., band], radio, cfg,
-                self.obstacles, None if shadowing is None else shadowing[..., band])
-        detected = ~np.isnan(self.distance_estimate)  # i in V_M(t) of each band, eq. (13)
+                self._grid, None if shadowing is None else shadowing[..., band])
+        detected = ~xp.isnan(self.distance_estimate)  # i in V_M(t) of each band, eq. (13)
         if cfg.team_coverage > 0:
             update_coverage_traces(self.coverage_traces, self.x, self.y, self.scan, detected.any(axis=-1),
                                    self.coverage_cells, cfg)
@@ -304,7 +320,7 @@ class World:
         self.localized_sources = localized_sources
         self.localized = localized
         mean_error = self.errors[:, 0] if self.n_sources == 1 else self.errors.mean(axis=1)  # the emitters' mean (§11)
-        self.error = np.where(localized, mean_error, np.nan)
+        self.error = xp.where(localized, mean_error, xp.nan)
         self.source_localized_steps += localized_sources
         self.localized_steps += localized
         self.error_sum[localized] += self.error[localized]
@@ -315,23 +331,29 @@ class World:
     def _move_source(self) -> None:
         """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5); every
         emitter walks, one heading each, drawn in emitter order."""
+        xp = self.xp
         headings = np.array([[rng.uniform(0.0, 2.0 * math.pi) for _ in range(self.n_sources)] for rng in self.rngs])
-        x0, y0, x1, y1 = np.moveaxis(self.source_areas, -1, 0)
-        x = self.sources[..., 0] + self.config.source_speed * np.cos(headings)
-        y = self.sources[..., 1] + self.config.source_speed * np.sin(headings)
-        x = np.where(x < x0, 2 * x0 - x, np.where(x > x1, 2 * x1 - x, x))
-        y = np.where(y < y0, 2 * y0 - y, np.where(y > y1, 2 * y1 - y, y))
-        self.sources = np.stack([np.minimum(np.maximum(x, x0), x1), np.minimum(np.maximum(y, y0), y1)], axis=-1)
+        step_x = self.config.source_speed * np.cos(headings)  # on the host, where the headings were drawn
+        step_y = self.config.source_speed * np.sin(headings)
+        if xp is not np:
+            step_x, step_y = xp.asarray(step_x), xp.asarray(step_y)
+        x0, y0, x1, y1 = xp.moveaxis(self.source_areas, -1, 0)
+        x = self.sources[..., 0] + step_x
+        y = self.sources[..., 1] + step_y
+        x = xp.where(x < x0, 2 * x0 - x, xp.where(x > x1, 2 * x1 - x, x))
+        y = xp.where(y < y0, 2 * y0 - y, xp.where(y > y1, 2 * y1 - y, y))
+        self.sources = xp.stack([xp.minimum(xp.maximum(x, x0), x1), xp.minimum(xp.maximum(y, y0), y1)], axis=-1)
 
     def _draw_shadowing(self, covered: np.ndarray) -> np.ndarray:
         """N(0, σ²) dB for every covering beam and band (``covered`` (N, m, k)), drawn from its copy's generator in
-        agent order, then band order (docs/model.md §2, §11)."""
+        agent order, then band order (docs/model.md §2, §11); on the host, then put where the state lives."""
+        covered = to_numpy(covered)
         shadowing = np.zeros(covered.shape)
         sigma = self.config.shadowing_sigma_db
         counts = covered.sum(axis=(1, 2))
-        for copy in np.flatnonzero(counts):
-            shadowing[copy, covered[copy]] = self.rngs[copy].normal(0.0, sigma, size=int(counts[copy]))
-        return shadowing
+        for row in np.flatnonzero(counts):
+            shadowing[row, covered[row]] = self.rngs[row].normal(0.0, sigma, size=int(counts[row]))
+        return shadowing if self.xp is np else self.xp.asarray(shadowing)
 
     def _resolve_moves(self, moves: np.ndarray) -> None:
         """Kinematics, eq. (4), and the safety rule, eqs. (8)-(10), in agent order (docs/model.md §3).
@@ -339,21 +361,22 @@ class World:
         A move is blocked when it leaves the map, enters an obstacle or another UAV's cell, or comes closer
         than D to a UAV (checked against the positions already resolved this step). Where no UAV's target is
         near another UAV's position or target (the common case), the order cannot matter and every UAV of
-        those copies is resolved at once; the copies left go through the rule agent by agent.
+        those copies is resolved at once; the copies left go through the rule agent by agent, each agent
+        over all of those copies at once.
         """
-        cfg = self.config
+        cfg, xp = self.config, self.xp
         width, height = cfg.map_width, cfg.map_height
         d2 = cfg.safe_distance ** 2
         xs, ys = self.x, self.y
-        moves = np.asarray(moves, dtype=np.int64)
+        moves = xp.asarray(moves, dtype=xp.int64)
         moving = moves != 0
         nx = xs + self._move_dx[moves]  # eq. (4); a hover adds 0.0, which leaves every position as it is
         ny = ys + self._move_dy[moves]
         outside = ~((0.0 <= nx) & (nx < width) & (0.0 <= ny) & (ny < height))  # eq. (10)
-        col = np.minimum(np.maximum(nx, 0), width - 1).astype(np.int64)
-        row = np.minimum(np.maximum(ny, 0), height - 1).astype(np.int64)
-        static = moving & (outside | self.obstacles[row, col])
-        cell_x, cell_y = xs.astype(np.int64), ys.astype(np.int64)
+        col = astype(xp.minimum(xp.maximum(nx, 0), width - 1), xp.int64)
+        row = astype(xp.minimum(xp.maximum(ny, 0), height - 1), xp.int64)
+        static = moving & (outside | self._grid[row, col])
+        cell_x, cell_y = astype(xs, xp.int64), astype(ys, xp.int64)
         others = self._others
 
         def near(px, py, pcol, prow):  # (N, m, m): target of i against point j
@@ -363,34 +386,36 @@ class World:
         interacting = ((near(xs, ys, cell_x, cell_y) | near(nx, ny, col, row)) & others
                        & moving[:, :, None]).any(axis=(1, 2))
         go = moving & ~static
-        self.collided = static.copy()
+        self.collided = array_copy(static)
         moved = go & ~interacting[:, None]
         xs[moved] = nx[moved]
         ys[moved] = ny[moved]
-        for copy in np.flatnonzero(interacting):  # UAVs close together: the rule in agent order
-            for i in range(self.n_uavs):
-                if not moving[copy, i]:
-                    continue
-                blocked = bool(static[copy, i])
-                if not blocked:
-                    other = others[i]
-                    blocked = bool(((cell_x[copy, other] == col[copy, i]) & (cell_y[copy, other] == row[copy, i])).any()
-                                   or (((nx[copy, i] - xs[copy, other]) ** 2
-                                        + (ny[copy, i] - ys[copy, other]) ** 2) < d2).any())
-                self.collided[copy, i] = blocked
-                if not blocked:
-                    xs[copy, i], ys[copy, i] = nx[copy, i], ny[copy, i]
-                    cell_x[copy, i], cell_y[copy, i] = col[copy, i], row[copy, i]
+        rows = xp.flatnonzero(interacting)
+        if len(rows) == 0:
+            return
+        for i in range(self.n_uavs):  # UAVs close together: the rule in agent order, over those copies at once
+            other = others[i]
+            target_x, target_y, target_col, target_row = nx[rows, i], ny[rows, i], col[rows, i], row[rows, i]
+            same_cell = ((cell_x[rows][:, other] == target_col[:, None])
+                         & (cell_y[rows][:, other] == target_row[:, None])).any(axis=1)
+            too_close = (((target_x[:, None] - xs[rows][:, other]) ** 2
+                          + (target_y[:, None] - ys[rows][:, other]) ** 2) < d2).any(axis=1)
+            trying = moving[rows, i]
+            blocked = static[rows, i] | same_cell | too_close
+            self.collided[rows, i] = trying & blocked
+            going = rows[trying & ~blocked]
+            xs[going, i], ys[going, i] = nx[going, i], ny[going, i]
+            cell_x[going, i], cell_y[going, i] = col[going, i], row[going, i]
 
     def _approach_potentials(self) -> np.ndarray:
         """Φ of every UAV for the approach shaping (docs/model.md §7.2). The last answer is kept with the
         positions it was computed at: the step's Φ(s) is the previous step's Φ(s') unless a reset moved UAVs."""
-        cfg = self.config
+        cfg, xp = self.config, self.xp
         kept = self._kept_potentials
-        if kept is not None and np.array_equal(kept[0], self.x) and np.array_equal(kept[1], self.y):
+        if kept is not None and xp.array_equal(kept[0], self.x) and xp.array_equal(kept[1], self.y):
             return kept[2]
         potentials = approach_potential(self.x, self.y, self.key_centres, cfg.approach_shaping, cfg.d_max)
-        self._kept_potentials = (self.x.copy(), self.y.copy(), potentials)
+        self._kept_potentials = (array_copy(self.x), array_copy(self.y), potentials)
         return potentials
 
     def _update_estimates(self, detected: np.ndarray, localized: np.ndarray) -> None:
@@ -398,29 +423,29 @@ class World:
         most recent effective scan (docs/model.md §6, §11): the team's estimate where it localized, else a
         detecting UAV's own ``p + d̂·[cos ψ, sin ψ]``; kept inside the map. ``detected`` (N, m, k),
         ``localized`` (N, k)."""
-        cfg = self.config
-        self.team_estimate = np.full((self.n_copies, self.n_sources, 2), np.nan)
-        self.errors = np.full((self.n_copies, self.n_sources), np.nan)
-        self.degenerate = np.zeros((self.n_copies, self.n_sources), dtype=bool)
-        heading = np.maximum(self.scan, 1) - 1
-        ranged = np.where(detected, self.distance_estimate, 0.0)  # d̂ where detected (never NaN there)
-        angles = scan_angle_array(cfg.n_sectors)
-        ex = np.where(detected, self.x[..., None] + ranged * np.cos(angles[heading])[..., None], self.estimate_x)
-        ey = np.where(detected, self.y[..., None] + ranged * np.sin(angles[heading])[..., None], self.estimate_y)
+        cfg, xp = self.config, self.xp
+        self.team_estimate = xp.full((self.n_copies, self.n_sources, 2), xp.nan)
+        self.errors = xp.full((self.n_copies, self.n_sources), xp.nan)
+        self.degenerate = xp.zeros((self.n_copies, self.n_sources), dtype=xp.bool_)
+        heading = xp.maximum(self.scan, 1) - 1
+        ranged = xp.where(detected, self.distance_estimate, 0.0)  # d̂ where detected (never NaN there)
+        angles = constant(xp, scan_angle_array(cfg.n_sectors))
+        ex = xp.where(detected, self.x[..., None] + ranged * xp.cos(angles[heading])[..., None], self.estimate_x)
+        ey = xp.where(detected, self.y[..., None] + ranged * xp.sin(angles[heading])[..., None], self.estimate_y)
         for band in range(self.n_sources):
             if not localized[:, band].any():
                 continue
-            team = np.flatnonzero(localized[:, band])
+            team = xp.flatnonzero(localized[:, band])
             estimate, degenerate = self.trilaterations[band].solve(
-                team, np.stack([self.x[team], self.y[team]], axis=-1), ranged[team, :, band], detected[team, :, band])
+                team, xp.stack([self.x[team], self.y[team]], axis=-1), ranged[team, :, band], detected[team, :, band])
             self.team_estimate[team, band] = estimate
             self.degenerate[team, band] = degenerate
-            self.errors[team, band] = np.hypot(estimate[:, 0] - self.sources[team, band, 0],
+            self.errors[team, band] = xp.hypot(estimate[:, 0] - self.sources[team, band, 0],
                                                estimate[:, 1] - self.sources[team, band, 1])
             ex[team, :, band] = estimate[:, 0:1]
             ey[team, :, band] = estimate[:, 1:2]
-        self.estimate_x = np.minimum(np.maximum(ex, 0.0), float(cfg.map_width))
-        self.estimate_y = np.minimum(np.maximum(ey, 0.0), float(cfg.map_height))
+        self.estimate_x = xp.minimum(xp.maximum(ex, 0.0), float(cfg.map_width))
+        self.estimate_y = xp.minimum(xp.maximum(ey, 0.0), float(cfg.map_height))
 
     def _update_sensing_tables(self, detected: np.ndarray) -> None:
         """ST: active sectors become >= 1; a detecting sector's arc at d̂ ± 10 m becomes 5 (docs/model.md §3), on
@@ -455,7 +480,7 @@ class World:
                                              self.estimate_x, self.estimate_y, time_step, cfg)
         if cfg.scan_memory <= 0 and cfg.team_coverage <= 0 and bands is None:
             return paper
-        observations = np.empty((self.n_copies, self.n_uavs, self._observation_size), dtype=np.float32)
+        observations = self.xp.empty((self.n_copies, self.n_uavs, self._observation_size), dtype=self.xp.float32)
         observations[..., :OBS_SIZE] = paper
         end = OBS_SIZE
         if bands is not None:
@@ -471,7 +496,8 @@ class World:
     def position_table(self, copy: int) -> np.ndarray:
         """PT of one copy (int16): 0 free, −1 obstacle, i + 1 the cell of UAV i (docs/model.md §1)."""
         table = np.where(self.obstacles, OBSTACLE, EMPTY).astype(np.int16)
-        table[self.y[copy].astype(np.int64), self.x[copy].astype(np.int64)] = np.arange(1, self.n_uavs + 1)
+        x, y = to_numpy(self.x[copy]), to_numpy(self.y[copy])
+        table[y.astype(np.int64), x.astype(np.int64)] = np.arange(1, self.n_uavs + 1)
         return table
 
     def radiation_table(self, copy: int) -> np.ndarray:
@@ -479,7 +505,7 @@ class World:
         the strongest band's power at each cell (docs/model.md §11)."""
         cfg = self.config
         table = None
-        for (source_x, source_y), radio in zip(self.sources[copy], self.radios):
+        for (source_x, source_y), radio in zip(to_numpy(self.sources[copy]).tolist(), self.radios):
             xs = np.arange(cfg.map_width, dtype=np.float32) + 0.5 - np.float32(source_x)
             ys = np.arange(cfg.map_height, dtype=np.float32) + 0.5 - np.float32(source_y)
             band = radio.table(np.hypot(xs[None, :], ys[:, None]))

@@ -40,6 +40,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCa
 from torch import nn
 
 import envs
+from envs.arrays import world_namespace
 from envs.config import OBSERVATION_FIELDS
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import sigterm_as_interrupt
@@ -234,11 +235,18 @@ class TeamExperimentManager(ExperimentManager):
     """rl-zoo3's ExperimentManager for the per-agent radiation-search vec env (module docstring)."""
 
     def __init__(self, *args: Any, sampler_seed: int | None = None, objective_batches: int = OBJECTIVE_BATCHES,
-                 vec_env_backend: str = "batched", trust_model: bool = False, **kwargs: Any):
+                 vec_env_backend: str = "batched", world_device: str | None = None, trust_model: bool = False,
+                 **kwargs: Any):
         register()
         if vec_env_backend not in envs.BACKENDS:
             raise ValueError(f"vec_env_backend={vec_env_backend!r} is invalid: allowed are {list(envs.BACKENDS)}")
+        if world_device is not None:
+            if vec_env_backend != "batched":
+                raise ValueError(f"world_device={world_device!r} is invalid with vec_env_backend="
+                                 f"{vec_env_backend!r}: allowed is None, or the batched backend")
+            world_namespace(world_device)  # a device this machine has, or a one-line error before any work
         self.vec_env_backend = vec_env_backend
+        self.world_device = world_device
         self.trust_model = trust_model  # -i: let the load unpickle what it cannot rebuild (model_files)
         algo = kwargs.get("algo", args[1] if len(args) > 1 else None)
         if kwargs.get("config") is None:
@@ -413,7 +421,7 @@ class TeamExperimentManager(ExperimentManager):
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False):
         env_kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
         venv = envs.make_vec_env(n_envs=n_envs, seed=self.seed + (1_000 if eval_env else 0), monitor=False,
-                                 backend=self.vec_env_backend, **env_kwargs)
+                                 backend=self.vec_env_backend, world_device=self.world_device, **env_kwargs)
         from stable_baselines3.common.vec_env import VecMonitor
 
         log_dir = None if eval_env or no_log else self.save_path

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 import envs
+from envs.world import World
 from sb3_murppo import MAPPO, MURPPO
 from sb3_murppo.scripts import enjoy, train
 from tests.conftest import TINY_ENV
@@ -88,6 +89,8 @@ CLI_CASES = [
     ("train", ["--env-kwargs", "bogus_field:1"], "bogus_field"),
     ("train", ["--env-kwargs", "scenario:'moon'"], "moon"),
     ("train", ["--env-kwargs", "approach_shaping:-1.0"], "approach_shaping=-1.0"),
+    ("train", ["--world-device", "tpu"], "--world-device tpu: not a torch device"),
+    ("train", ["--world-device", "cpu", "--vec-env", "supersuit"], "only with --vec-env batched"),
     ("train", ["-params", "lerning_rate:0.1"], "lerning_rate"),
     ("train", ["-params", "policy_kwargs:'dict(net_arch=[64'"], "policy_kwargs"),
     ("train", ["-params", "n_epochs:0"], "n_epochs=0"),
@@ -228,6 +231,13 @@ def _tiny_model(**kwargs):
 
 
 LIBRARY_CASES = [
+    ("vec env: world_device not a device", lambda: envs.make_vec_env(world_device="gpu0"), "world_device"),
+    ("vec env: world_device with supersuit",
+     lambda: envs.make_vec_env(world_device="cpu", backend="supersuit"), "world_device='cpu'"),
+    ("vec env: world_device with a render mode",
+     lambda: envs.make_vec_env(world_device="cpu", render_mode="rgb_array"), "render_mode='rgb_array'"),
+    ("world: a sensing table on a torch device",
+     lambda: World(envs.make_config(track_sensing_table=True), 2, device="cpu"), "track_sensing_table=True"),
     ("config built directly, key area off the map",
      lambda: envs.RadiationSearchConfig(key_areas=((900.0, 900.0, 1200.0, 1200.0),)), "key_areas"),
     ("config: n_uavs=0", lambda: envs.make_config(n_uavs=0), "n_uavs=0"),

@@ -94,6 +94,15 @@ def test_bench_env_runs():
     assert "wall time batched / supersuit:" in result.stdout
 
 
+def test_bench_env_steps_a_torch_world():
+    result = benchmark("bench_env", "--steps", "300", "--copies", "4", "--learn-episodes", "0",
+                       "--world-device", "cpu")
+    for n_envs in (8, 4, 64):
+        assert f"make_vec_env({n_envs}, world_device=None)" in result.stdout
+        assert f"make_vec_env({n_envs}, world_device=cpu)" in result.stdout
+        assert f"World({n_envs}, device=cpu).step alone" in result.stdout
+
+
 def test_bench_env_learned_row_alone():
     result = benchmark("bench_env", "--skip-rates", "--learn-backends", "batched", "--learn-episodes", "2")
     rows = result.stdout.strip().splitlines()

@@ -40,9 +40,20 @@ def offending(paths, forbidden: tuple[str, ...]) -> dict[str, list[str]]:
 
 def test_the_world_imports_no_rl_framework():
     world = [p for p in (ROOT / "envs").glob("*.py") if p.name not in ("vec_env.py", "__init__.py")]
-    assert offending(world, ("stable_baselines3", "supersuit", "torch", "sb3_murppo", "rl_zoo3")) == {}
+    assert offending(world, ("stable_baselines3", "supersuit", "sb3_murppo", "rl_zoo3")) == {}
+    # torch is an array library of the world's, through envs/arrays.py only
+    assert offending([p for p in world if p.name != "arrays.py"], ("torch",)) == {}
     # the package's __init__ reaches the SB3 view lazily only
     assert offending([ROOT / "envs" / "__init__.py"], ("stable_baselines3", "supersuit", "torch")) == {}
+
+
+def test_a_numpy_world_never_imports_torch():
+    code = ("import sys, numpy as np, envs\n"
+            "env = envs.parallel_env(scenario='hard', max_steps=5)\n"
+            "env.reset(seed=0)\n"
+            "env.step({a: np.array([1, 1]) for a in env.agents})\n"
+            "assert 'torch' not in sys.modules, 'torch was imported'\n")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)
 
 
 def test_common_parts_know_no_algorithm_and_no_rl_zoo():

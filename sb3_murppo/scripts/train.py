@@ -23,6 +23,7 @@ import torch as th
 from stable_baselines3.common.utils import set_random_seed
 
 import envs
+from envs.arrays import world_namespace
 from sb3_murppo import ALGOS
 from sb3_murppo.common.learning.validation import thread_count_error
 from sb3_murppo.scripts.help import command_parser
@@ -89,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--vec-env", type=str, default="batched", choices=list(envs.BACKENDS),
                         help="vector env backend: batched (every copy in one array world, the default) or supersuit "
                              "(the reference adapter: per-agent SuperSuit views of separate envs)")
+    parser.add_argument("--world-device", type=str, default=None,
+                        help="with --vec-env batched: a torch device for the world's state (cuda, cpu); default: "
+                             "numpy arrays on the CPU")
     parser.add_argument("-uuid", "--uuid", action="store_true", default=False, help="unique run folder name")
     parser.add_argument("--verbose", type=int, default=1, choices=[0, 1, 2],
                         help="0 nothing, 1 one line per log interval (rate, ε, steps/s), 2 SB3's full tables and debug")
@@ -121,6 +125,13 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--storage {args.storage}: a shared study needs --study-name"
     if args.seed < -1:
         return f"--seed {args.seed}: an integer >= 0, or -1 for a random seed"
+    if args.world_device is not None:
+        if args.vec_env != "batched":
+            return f"--world-device {args.world_device}: only with --vec-env batched (the array world)"
+        try:
+            world_namespace(args.world_device)
+        except ValueError as error:
+            return f"--world-device {args.world_device}: {str(error).split(': ', 1)[1]}"
     if args.sampler_seed is not None and not 0 <= args.sampler_seed < 2**32:
         return f"--sampler-seed {args.sampler_seed}: an integer in [0, 2**32)"
     if args.log_interval == 0 or args.log_interval < -1:
@@ -184,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         show_progress=sys.stdout.isatty() if args.progress is None else args.progress, trial_id=args.trial_id,
         config=args.conf_file,
         sampler_seed=args.sampler_seed, objective_batches=args.objective_batches, vec_env_backend=args.vec_env,
-        trust_model=args.trust_model,
+        world_device=args.world_device, trust_model=args.trust_model,
     )
     try:
         results = manager.setup_experiment()
