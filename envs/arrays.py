@@ -203,6 +203,9 @@ class TorchNamespace:
             value = value.to(self.uint8)
         return self.torch.argmax(value, dim=axis)
 
+    def argmin(self, value, axis):
+        return self.torch.argmin(value, dim=axis)
+
     def argsort_stable(self, value):
         return self.torch.argsort(value, stable=True)
 

@@ -24,7 +24,7 @@ Area = tuple[float, float, float, float]
 
 SCENARIOS = ("paper", "easy", "hard", "multi")
 """The presets (docs/model.md §5): the paper's three with one emitter, and ``multi`` with three (§11)."""
-OBSERVATION_FIELDS = ("scan_memory", "n_sectors", "n_sources", "team_coverage")
+OBSERVATION_FIELDS = ("scan_memory", "n_sectors", "n_sources", "team_coverage", "team_bearing")
 """The config fields that shape a UAV's observation and actions: saved with every model (``observation_kwargs``),
 so that the evaluation and ``enjoy.py`` build an env the model can act in."""
 MAX_SOURCES = 8
@@ -151,6 +151,9 @@ class RadiationSearchConfig:
     team_coverage: float = 0.0
     """Decay per step of the team coverage appended to each observation (``docs/model.md`` §6): 64 more floats,
     where the team's beams swept the key areas without a detection; in [0, 1), 0 = off."""
+    team_bearing: bool = False
+    """Append the team bearing to each observation (``docs/model.md`` §6): 6 floats per emitter, the bearing and
+    distance from the UAV to the team's pooled estimate of the emitter; False = off."""
 
     scenario: str = "paper"
     """Name of the preset this config was made from (informational)."""
@@ -229,6 +232,7 @@ class RadiationSearchConfig:
         need(self.map_width * self.map_height <= MAX_MAP_CELLS, "map_width",
              f"a map of at most {MAX_MAP_CELLS:.0e} cells (map_width × map_height; map_height={self.map_height})")
         need(isinstance(self.track_sensing_table, (bool, np.bool_)), "track_sensing_table", "True or False")
+        need(isinstance(self.team_bearing, (bool, np.bool_)), "team_bearing", "True or False")
         need(self.obstacle_mask is None or isinstance(self.obstacle_mask, (str, Path)), "obstacle_mask",
              "None or the path of a .npy or .png file")
         need(is_team_size(self.n_uavs), "n_uavs", TEAM_SIZE_ALLOWED)

@@ -129,13 +129,29 @@ TEAM_COVERAGE_NAMES = tuple(f"swept_{row}_{col}" for row in range(COVERAGE_SIDE)
 swept the cell's centre at this step, times the decay per step since, 0 if not this episode."""
 
 
+TEAM_BEARING_FIELDS = ("seen", "move_cos", "move_sin", "scan_cos", "scan_sin", "distance")
+"""The team bearing of one emitter (env option ``team_bearing``, docs/model.md §6): 1 once a UAV of the team
+has detected it this episode, else 0; then the target, the team's pooled estimate once it has one, else this
+UAV's nearest key-area centre: cos and sin of the bearing from this UAV to the target, measured from the
+bearing to that centre (the relative move's frame) and from its scan heading (the relative scan's frame),
+each v as (1 + v) / 2, and the target's distance over d_max, capped at 1."""
+
+
+def team_bearing_names(n_sources: int = 1) -> tuple[str, ...]:
+    """The team bearing's floats: ``team_<field>`` with one emitter, ``team_<field>_<j>`` per band with k > 1."""
+    if n_sources <= 1:
+        return tuple(f"team_{field}" for field in TEAM_BEARING_FIELDS)
+    return tuple(f"team_{field}_{band}" for band in range(n_sources) for field in TEAM_BEARING_FIELDS)
+
+
 def observation_names(scan_memory: float = 0.0, n_sectors: int = N_HEADINGS, n_sources: int = 1,
-                      team_coverage: float = 0.0) -> tuple[str, ...]:
+                      team_coverage: float = 0.0, team_bearing: bool = False) -> tuple[str, ...]:
     """The names of a UAV's observation floats, in order: the paper's 9, the band blocks with several emitters,
-    the scan memory if it is on, then the team coverage if it is on. The keywords are the config's
-    observation fields (``envs.config.OBSERVATION_FIELDS``)."""
+    the scan memory if it is on, the team coverage if it is on, then the team bearing if it is on. The keywords
+    are the config's observation fields (``envs.config.OBSERVATION_FIELDS``)."""
     return (OBS_NAMES + band_names(n_sources) + (scan_memory_names(n_sectors) if scan_memory > 0 else ())
-            + (TEAM_COVERAGE_NAMES if team_coverage > 0 else ()))
+            + (TEAM_COVERAGE_NAMES if team_coverage > 0 else ())
+            + (team_bearing_names(n_sources) if team_bearing else ()))
 
 
 def scan_feature(scan: int, n_sectors: int = N_HEADINGS) -> float:

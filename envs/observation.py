@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.arrays import astype, fmin_reduce, namespace
+from envs.arrays import astype, constant, fmin_reduce, namespace
 from envs.config import RadiationSearchConfig
 from envs.contract import (
     BAND_NAMES,
@@ -22,7 +22,7 @@ from envs.contract import (
     OBS_SIZE,
     OBS_TEAM,
 )
-from envs.geometry import in_beam, key_areas_bounds
+from envs.geometry import in_beam, key_areas_bounds, scan_angle_array
 
 
 def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: np.ndarray,
@@ -113,6 +113,50 @@ def update_coverage_traces(traces: np.ndarray, x: np.ndarray, y: np.ndarray, sca
     swept = (inside & near & ~detecting[..., None]).any(axis=-2)
     traces *= config.team_coverage
     traces[swept] = 1.0
+
+
+def update_team_pool(pooled_x: np.ndarray, pooled_y: np.ndarray, seen: np.ndarray, detected: np.ndarray,
+                     estimate_x: np.ndarray, estimate_y: np.ndarray) -> None:
+    """One step of the team's pooled estimate of every emitter (docs/model.md §6), in place: ``pooled_x``,
+    ``pooled_y``, ``seen`` (copies, k). Where UAVs detect band j now, the pooled estimate is the mean of their
+    (x_v, y_v) of band j (``detected``, ``estimate_x``, ``estimate_y`` (copies, UAVs, k)); elsewhere it keeps
+    its last value, and ``seen`` says whether the team has one this episode."""
+    xp = namespace(detected)
+    count = detected.sum(axis=1)
+    now = count > 0
+    divisor = xp.maximum(count, 1)
+    pooled_x[now] = (xp.where(detected, estimate_x, 0.0).sum(axis=1) / divisor)[now]
+    pooled_y[now] = (xp.where(detected, estimate_y, 0.0).sum(axis=1) / divisor)[now]
+    seen |= now
+
+
+def team_bearing_features(x: np.ndarray, y: np.ndarray, scan: np.ndarray, pooled_x: np.ndarray,
+                          pooled_y: np.ndarray, seen: np.ndarray, key_centres: np.ndarray,
+                          config: RadiationSearchConfig) -> np.ndarray:
+    """The team bearing (``envs.contract.TEAM_BEARING_FIELDS``, docs/model.md §6) of every UAV and emitter:
+    float32 (copies, UAVs, 6 k). ``x``, ``y``, ``scan`` (copies, UAVs); ``pooled_x``, ``pooled_y``, ``seen``
+    (copies, k) from :func:`update_team_pool`; ``key_centres`` (A, 2).
+
+    The target is the team's pooled estimate of the emitter once it has one this episode, else the UAV's
+    nearest key-area centre. The move reference is the bearing from the UAV to that centre (the relative
+    move's, docs/model.md §9.5), the scan reference the scan heading ψ (an idle sensor counts as heading 1)."""
+    xp = namespace(x)
+    to_centre_x = key_centres[:, 0] - x[..., None]
+    to_centre_y = key_centres[:, 1] - y[..., None]
+    nearest = xp.argmin(xp.hypot(to_centre_x, to_centre_y), axis=-1)[..., None]
+    move_reference = xp.arctan2(xp.take_along_axis(to_centre_y, nearest, axis=-1),
+                                xp.take_along_axis(to_centre_x, nearest, axis=-1))  # (copies, UAVs, 1)
+    scan_reference = constant(xp, scan_angle_array(config.n_sectors))[xp.maximum(scan, 1) - 1][..., None]
+    seen = xp.broadcast_to(seen[:, None, :], (*x.shape, seen.shape[-1]))  # (copies, UAVs, k)
+    # the target: the pooled estimate once the team has one, else the nearest key-area centre
+    dx = xp.where(seen, pooled_x[:, None, :] - x[..., None], xp.take_along_axis(to_centre_x, nearest, axis=-1))
+    dy = xp.where(seen, pooled_y[:, None, :] - y[..., None], xp.take_along_axis(to_centre_y, nearest, axis=-1))
+    bearing = xp.arctan2(dy, dx)
+    move, scan_offset = bearing - move_reference, bearing - scan_reference
+    features = xp.stack([astype(seen, xp.float64), (1.0 + xp.cos(move)) / 2.0, (1.0 + xp.sin(move)) / 2.0,
+                         (1.0 + xp.cos(scan_offset)) / 2.0, (1.0 + xp.sin(scan_offset)) / 2.0,
+                         xp.minimum(xp.hypot(dx, dy) / config.d_max, 1.0)], axis=-1)
+    return astype(features.reshape(*features.shape[:-2], -1), xp.float32)
 
 
 def scan_memory_features(traces: np.ndarray, scan: np.ndarray) -> np.ndarray:

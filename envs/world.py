@@ -44,9 +44,11 @@ from envs.observation import (
     band_observations,
     coverage_cells,
     scan_memory_features,
+    team_bearing_features,
     uav_observations,
     update_coverage_traces,
     update_scan_traces,
+    update_team_pool,
 )
 from envs.radio import band_radios
 from envs.rewards import (
@@ -146,6 +148,11 @@ class World:
         self.coverage_cells = cells if xp is np else xp.asarray(cells)
         self.coverage_traces = xp.zeros((n, len(cells)))
         """The team coverage (docs/model.md §6), kept only with ``team_coverage`` > 0."""
+        self.pooled_x = xp.zeros((n, k))
+        self.pooled_y = xp.zeros((n, k))
+        self.pooled_seen = xp.zeros((n, k), dtype=xp.bool_)
+        """The team's pooled estimate of each emitter (docs/model.md §6), kept only with ``team_bearing``."""
+        self._key_centres = xp.asarray(np.asarray(self.key_centres, dtype=np.float64))
         self.detected = xp.zeros((n, m, k), dtype=xp.bool_)
         self.ever_detected = xp.zeros((n, m, k), dtype=xp.bool_)
         self.collided = xp.zeros((n, m), dtype=xp.bool_)
@@ -235,6 +242,9 @@ class World:
         self.scan[copies] = 0
         self.scan_traces[copies] = 0.0
         self.coverage_traces[copies] = 0.0
+        self.pooled_x[copies] = 0.0
+        self.pooled_y[copies] = 0.0
+        self.pooled_seen[copies] = False
         for flags in (self.detected, self.ever_detected, self.collided):
             flags[copies] = False
         for undefined in (self.rssi, self.distance_estimate, self.team_estimate, self.errors, self.error):
@@ -312,6 +322,9 @@ class World:
         rewards = reward_total(self.components)
         self.ever_detected |= detected
         self._update_estimates(detected, localized_sources)
+        if cfg.team_bearing:
+            update_team_pool(self.pooled_x, self.pooled_y, self.pooled_seen, detected, self.estimate_x,
+                             self.estimate_y)
         self.detected = detected
         self.n_detecting = n_detecting
         if self.sensing_tables is not None:
@@ -478,7 +491,7 @@ class World:
         else:
             paper, bands = band_observations(self.x, self.y, self.scan, self.detected, self.distance_estimate,
                                              self.estimate_x, self.estimate_y, time_step, cfg)
-        if cfg.scan_memory <= 0 and cfg.team_coverage <= 0 and bands is None:
+        if cfg.scan_memory <= 0 and cfg.team_coverage <= 0 and not cfg.team_bearing and bands is None:
             return paper
         observations = self.xp.empty((self.n_copies, self.n_uavs, self._observation_size), dtype=self.xp.float32)
         observations[..., :OBS_SIZE] = paper
@@ -490,7 +503,11 @@ class World:
             observations[..., end:end + cfg.n_sectors] = scan_memory_features(self.scan_traces, self.scan)
             end += cfg.n_sectors
         if cfg.team_coverage > 0:  # the same for every UAV of a copy: shared over the team link
-            observations[..., end:] = self.coverage_traces[:, None, :]
+            observations[..., end:end + len(self.coverage_cells)] = self.coverage_traces[:, None, :]
+            end += len(self.coverage_cells)
+        if cfg.team_bearing:  # the team's pooled estimate, shared over the team link, seen from each UAV
+            observations[..., end:] = team_bearing_features(self.x, self.y, self.scan, self.pooled_x, self.pooled_y,
+                                                            self.pooled_seen, self._key_centres, cfg)
         return observations
 
     def position_table(self, copy: int) -> np.ndarray:

@@ -108,7 +108,8 @@ def test_save_load_predict_and_export(cls, env_kwargs, policy_kwargs, tmp_path):
     from sb3_murppo.evaluation.protocol import model_env_kwargs
 
     assert model_env_kwargs(str(tmp_path / "model.zip")) == {"scan_memory": env_kwargs.get("scan_memory", 0.0),
-                                                            "n_sectors": 8, "n_sources": 1, "team_coverage": 0.0}
+                                                            "n_sectors": 8, "n_sources": 1, "team_coverage": 0.0,
+                                                            "team_bearing": False}
     loaded = cls.load(tmp_path / "model.zip", env=envs.make_vec_env(n_envs=1, seed=1, **TINY_ENV, **env_kwargs))
     for p1, p2 in zip(model.policy.state_dict().values(), loaded.policy.state_dict().values()):
         assert th.allclose(p1, p2)

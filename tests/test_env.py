@@ -650,3 +650,41 @@ def test_team_coverage_by_hand():
     obs, _ = env.reset(seed=1)
     assert (obs["uav_0"][OBS_SIZE:] == 0).all()
     parallel_api_test(envs.RadiationSearchEnv(scenario="easy", team_coverage=0.9, scan_memory=0.9), num_cycles=30)
+
+
+def test_team_bearing_by_hand():
+    """docs/model.md §6: the bearing and distance to the team's pooled estimate, else to the nearest key-area
+    centre, in the relative move's and the relative scan's frames."""
+    from envs.contract import OBS_ESTIMATE_X, OBS_ESTIMATE_Y, OBS_SIZE, observation_names, team_bearing_names
+
+    env = envs.RadiationSearchEnv(scenario="easy", team_bearing=True, track_sensing_table=False)
+    assert observation_names(team_bearing=True) == observation_names() + team_bearing_names()
+    assert env.config.observation_size == OBS_SIZE + 6
+    (centre,) = env.world.key_centres
+    d_max = env.config.d_max
+
+    def expected(position, target, scan, seen):
+        bearing = math.atan2(target[1] - position[1], target[0] - position[0])
+        reference = math.atan2(centre[1] - position[1], centre[0] - position[0])
+        heading = (max(scan, 1) - 1) * 2 * math.pi / 8
+        return [float(seen), (1 + math.cos(bearing - reference)) / 2, (1 + math.sin(bearing - reference)) / 2,
+                (1 + math.cos(bearing - heading)) / 2, (1 + math.sin(bearing - heading)) / 2,
+                min(math.hypot(target[0] - position[0], target[1] - position[1]) / d_max, 1.0)]
+
+    uavs = [(440.5, 500.5), (360.5, 300.5), (300.5, 700.5)]
+    obs, _ = env.reset(seed=0, options={"source_position": (470.0, 500.0), "uav_positions": uavs})
+    for agent, position in zip(env.agents, uavs):  # nothing detected yet: the target is the key area's centre
+        np.testing.assert_allclose(obs[agent][OBS_SIZE:], expected(position, centre, 0, False), atol=1e-6)
+    obs, _, _, _, infos = env.step({"uav_0": np.array([0, 1]), "uav_1": np.array([0, 3]), "uav_2": np.array([0, 0])})
+    assert infos["uav_0"]["detected"] and not infos["uav_1"]["detected"] and not infos["uav_2"]["detected"]
+    width, height = env.config.map_width, env.config.map_height
+    pooled = (float(obs["uav_0"][OBS_ESTIMATE_X]) * width, float(obs["uav_0"][OBS_ESTIMATE_Y]) * height)
+    assert pooled == pytest.approx((470.0, 500.0), abs=1.0)  # the one detecting UAV's own estimate
+    for agent, position, scan in zip(env.agents, uavs, (1, 3, 0)):
+        np.testing.assert_allclose(obs[agent][OBS_SIZE:], expected(position, pooled, scan, True), atol=1e-4)
+    for _ in range(3):  # nobody detects any more: the pooled estimate stays
+        obs, *_ = env.step({a: np.array([0, 5]) for a in env.agents})
+    np.testing.assert_allclose(obs["uav_1"][OBS_SIZE:], expected(uavs[1], pooled, 5, True), atol=1e-4)
+    obs, _ = env.reset(seed=1)
+    assert obs["uav_0"][OBS_SIZE] == 0.0
+    parallel_api_test(envs.RadiationSearchEnv(scenario="multi", team_bearing=True, max_steps=30), num_cycles=30)

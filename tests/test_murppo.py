@@ -602,7 +602,7 @@ def test_export_uav_policies_match_predict(tmp_path, policy_kwargs, env_kwargs):
     manifest = json.loads((tmp_path / "export" / "manifest.json").read_text())
     assert manifest["observation_size"] == len(manifest["observation"]) == obs.shape[1]
     assert manifest["observation_kwargs"] == {"scan_memory": env_kwargs.get("scan_memory", 0.0), "n_sectors": 8,
-                                              "n_sources": 1, "team_coverage": 0.0}
+                                              "n_sources": 1, "team_coverage": 0.0, "team_bearing": False}
 
 
 def test_exported_file_runs_without_sb3(tmp_path):

@@ -91,7 +91,7 @@ def test_the_archive_holds_the_superseded_runs_and_learned_only_the_current_ones
     from sb3_murppo.scripts.compare import learned_runs
     from sb3_murppo.zoo import algorithm_hyperparams
 
-    assert set(learned_runs()) == {"murppo-learned", "ippo-learned", "mappo-learned", "maa2c-learned"}
+    assert set(learned_runs()) == {"murppo-learned", "murppo-bearing", "ippo-learned", "mappo-learned", "maa2c-learned"}
     archived = learned_runs(archived=True)
     assert archived == {name: ("murppo", f"archive/{name}")
                         for name in ("murppo-executed", "murppo-scratch", "murppo-warm")}

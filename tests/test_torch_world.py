@@ -21,7 +21,9 @@ CASES = {
     "hard": {"scenario": "hard"},
     "multi": {"scenario": "multi"},
     "learned options, 16 sectors": {"scenario": "paper", "scan_memory": 0.97, "approach_shaping": 30.0,
-                                    "shaping_gamma": 1.0, "team_coverage": 0.9, "n_sectors": 16},
+                                    "shaping_gamma": 1.0, "team_coverage": 0.9, "n_sectors": 16,
+                                    "team_bearing": True},
+    "multi, team bearing": {"scenario": "multi", "team_bearing": True},
 }
 
 

@@ -34,7 +34,7 @@ def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str
         ax.set_yticks(y, labels)
         ax.axvline(0.0, color="grey", lw=0.8, ls="--")
         ax.axvline(1.0, color="grey", lw=0.8, ls="--")
-        ax.set_xlabel("IQM of the normalized score (0 = random, 1 = oracle), 95 % CI over runs")
+        ax.set_xlabel("IQM of the normalized score (0 = random, 1 = oracle)\n95 % CI over runs")
         ax.set_title("Aggregate over grid cells")
         fig.tight_layout()
         paths.append(_save(fig, out / "iqm.png"))
@@ -42,6 +42,7 @@ def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str
         if profile:
             fig, ax = plt.subplots(figsize=(7, 4.5))
             thresholds = np.asarray(profile["thresholds"])
+            _distinct_colours(ax, len(labels))
             for label in labels:
                 ax.plot(thresholds, profile[label], label=label)
                 band = np.asarray(result["performance_profile_ci"][label])
@@ -52,6 +53,8 @@ def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str
             paths.append(_save(fig, out / "performance_profile.png"))
     steps = np.arange(1, evaluation.max_steps + 1)
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for ax in (left, right):
+        _distinct_colours(ax, len(evaluation.labels()))
     for label in evaluation.labels():
         episodes = [e for cell in evaluation.rows.values() for run in cell.get(label, {}).values() for e in run]
         if not episodes:
@@ -68,6 +71,14 @@ def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str
     fig.tight_layout()
     paths.append(_save(fig, out / "localization_curves.png"))
     return paths
+
+
+def _distinct_colours(ax, n_lines: int) -> None:
+    """Past matplotlib's 10 default colours a line would share its colour with another: use tab20's 20."""
+    if n_lines > 10:
+        import matplotlib.pyplot as plt
+
+        ax.set_prop_cycle(color=plt.get_cmap("tab20").colors)
 
 
 def _labels(ax, xlabel: str, ylabel: str, title: str) -> None:
