@@ -110,8 +110,9 @@ class StepInfos:
         }
 
     def copy_infos(self, copy: int, agents: list[str]) -> dict[str, dict[str, Any]]:
-        """``{agent name: info}`` of one copy, as the ParallelEnv returns them."""
-        return {name: self.uav_info(copy, i) for i, name in enumerate(agents)}
+        """``{agent name: info}`` of one copy, as the ParallelEnv returns them: :class:`SlotInfo` dicts, which
+        read themselves on first use (a training loop that reads no info builds none)."""
+        return {name: SlotInfo(self, copy, i) for i, name in enumerate(agents)}
 
     def slot_infos(self) -> list[SlotInfo]:
         """One :class:`SlotInfo` per slot (copy-major, as the vector env's slots)."""
@@ -140,7 +141,8 @@ class _HostArrays:
 
 
 class SlotInfo(dict):
-    """A vector env slot's info dict that reads itself from its step's :class:`StepInfos` on first use.
+    """A UAV's info dict (a vector env slot's, or a ParallelEnv agent's) that reads itself from its step's
+    :class:`StepInfos` on first use.
 
     SB3 touches every slot's info each step (``info.get("episode")``), but reads the env's keys only where
     an episode ended; building all the dicts of 256 copies would cost more than the batched step itself.

@@ -688,3 +688,20 @@ def test_team_bearing_by_hand():
     obs, _ = env.reset(seed=1)
     assert obs["uav_0"][OBS_SIZE] == 0.0
     parallel_api_test(envs.RadiationSearchEnv(scenario="multi", team_bearing=True, max_steps=30), num_cycles=30)
+
+
+def test_parallel_env_infos_read_themselves_on_first_use():
+    import json
+
+    from envs.infos import PAPER_INFO_KEYS, SlotInfo
+
+    env = envs.parallel_env(scenario="hard", max_steps=5, track_sensing_table=False)
+    env.reset(seed=0)
+    *_, infos = env.step({a: np.array([1, 1]) for a in env.agents})
+    info = infos["uav_1"]
+    assert isinstance(info, SlotInfo) and info.get("episode") is None  # a key the env never sets: not filled
+    assert set(PAPER_INFO_KEYS) <= set(info) and dict(info) == info.copy()
+    decoded = json.loads(json.dumps(info))
+    assert decoded["scan"] == 1 and decoded["position"] == list(info["position"])
+    env.step({a: np.array([0, 0]) for a in env.agents})
+    assert info["scan"] == 1  # a step's infos keep that step's values
