@@ -116,8 +116,6 @@ class TorchNamespace:
             dtype = self.float64
         return torch.as_tensor(array, dtype=None if dtype is None else self._dtype(dtype), device=self.device)
 
-    array = asarray
-
     def full(self, shape, value, dtype=None):
         return self.torch.full(tuple(np.atleast_1d(shape)) if not isinstance(shape, tuple) else shape, value,
                                dtype=self._dtype(dtype, value), device=self.device)
@@ -134,9 +132,6 @@ class TorchNamespace:
     def arange(self, *args, dtype=None):
         return self.torch.arange(*args, dtype=self._dtype(dtype, 0) if dtype is not None else None,
                                  device=self.device)
-
-    def empty_like(self, value):
-        return self.torch.empty_like(value)
 
     # ------------------------------------------------------------ element-wise
     def _tensor(self, value, like):
@@ -188,9 +183,6 @@ class TorchNamespace:
         return self.torch.tile(self._tensor(value, self.torch.zeros((), dtype=self.float64, device=self.device)),
                                reps)
 
-    def broadcast_to(self, value, shape):
-        return self.torch.broadcast_to(value, shape)
-
     def amax(self, value, axis):
         return self.torch.amax(value, dim=axis)
 
@@ -221,29 +213,17 @@ class TorchNamespace:
             cached = self._constants[key] = (array, self.asarray(array))
         return cached[1]
 
-    def _nan_ignoring(self, value, axis, fill: float, reduce):
-        torch = self.torch
-        missing = torch.isnan(value)
-        reduced = reduce(torch.where(missing, torch.full_like(value, fill), value), dim=axis)
-        return torch.where(missing.all(dim=axis), torch.full_like(reduced, math.nan), reduced)
-
     def fmin_reduce(self, value, axis):
         """numpy's ``fmin.reduce``: the smallest value along ``axis``, NaN only where all are NaN."""
-        return self._nan_ignoring(value, axis, math.inf, self.torch.amin)
-
-    def fmax_reduce(self, value, axis):
-        """numpy's ``fmax.reduce``: the largest value along ``axis``, NaN only where all are NaN."""
-        return self._nan_ignoring(value, axis, -math.inf, self.torch.amax)
+        torch = self.torch
+        missing = torch.isnan(value)
+        smallest = torch.where(missing, torch.full_like(value, math.inf), value).amin(dim=axis)
+        return torch.where(missing.all(dim=axis), torch.full_like(smallest, math.nan), smallest)
 
 
 def fmin_reduce(xp, value, axis):
     """``numpy.fmin.reduce(value, axis)`` on either library."""
     return np.fmin.reduce(value, axis=axis) if xp is np else xp.fmin_reduce(value, axis)
-
-
-def fmax_reduce(xp, value, axis):
-    """``numpy.fmax.reduce(value, axis)`` on either library."""
-    return np.fmax.reduce(value, axis=axis) if xp is np else xp.fmax_reduce(value, axis)
 
 
 def constant(xp, array: np.ndarray):
