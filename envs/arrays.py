@@ -180,8 +180,7 @@ class TorchNamespace:
         return self.torch.movedim(value, source, destination)
 
     def tile(self, value, reps):
-        return self.torch.tile(self._tensor(value, self.torch.zeros((), dtype=self.float64, device=self.device)),
-                               reps)
+        return self.torch.tile(self.asarray(value), reps)
 
     def amax(self, value, axis):
         return self.torch.amax(value, dim=axis)

@@ -144,13 +144,14 @@ def team_bearing_features(x: np.ndarray, y: np.ndarray, scan: np.ndarray, pooled
     to_centre_x = key_centres[:, 0] - x[..., None]
     to_centre_y = key_centres[:, 1] - y[..., None]
     nearest = xp.argmin(xp.hypot(to_centre_x, to_centre_y), axis=-1)[..., None]
-    move_reference = xp.arctan2(xp.take_along_axis(to_centre_y, nearest, axis=-1),
-                                xp.take_along_axis(to_centre_x, nearest, axis=-1))  # (copies, UAVs, 1)
+    centre_x = xp.take_along_axis(to_centre_x, nearest, axis=-1)  # (copies, UAVs, 1): to the nearest centre
+    centre_y = xp.take_along_axis(to_centre_y, nearest, axis=-1)
+    move_reference = xp.arctan2(centre_y, centre_x)
     scan_reference = constant(xp, scan_angle_array(config.n_sectors))[xp.maximum(scan, 1) - 1][..., None]
     seen = xp.broadcast_to(seen[:, None, :], (*x.shape, seen.shape[-1]))  # (copies, UAVs, k)
     # the target: the pooled estimate once the team has one, else the nearest key-area centre
-    dx = xp.where(seen, pooled_x[:, None, :] - x[..., None], xp.take_along_axis(to_centre_x, nearest, axis=-1))
-    dy = xp.where(seen, pooled_y[:, None, :] - y[..., None], xp.take_along_axis(to_centre_y, nearest, axis=-1))
+    dx = xp.where(seen, pooled_x[:, None, :] - x[..., None], centre_x)
+    dy = xp.where(seen, pooled_y[:, None, :] - y[..., None], centre_y)
     bearing = xp.arctan2(dy, dx)
     move, scan_offset = bearing - move_reference, bearing - scan_reference
     features = xp.stack([astype(seen, xp.float64), (1.0 + xp.cos(move)) / 2.0, (1.0 + xp.sin(move)) / 2.0,

@@ -502,6 +502,17 @@ class StackedSeedsVecEnv(VecEnvWrapper):
         return self.venv.step_wait()
 
 
+def check_world_device(world_device: str | None, backend: str) -> None:
+    """``world_device`` is None, or a torch device this machine has with ``backend="batched"`` (the SuperSuit
+    backend steps one numpy env per copy); else a one-line error naming the field."""
+    if world_device is None:
+        return
+    if backend != "batched":
+        raise ValueError(f"world_device={world_device!r} is invalid with backend={backend!r} (one numpy env per "
+                         "copy): allowed is None, or backend='batched'")
+    world_namespace(world_device, field="world_device")
+
+
 def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, monitor: bool = True,
                  backend: str = "batched", world_device: str | None = None, **env_kwargs: Any) -> VecEnv:
     """SB3 ``VecEnv`` with ``n_envs × m`` per-UAV slots, ``slot = copy * m + agent``.
@@ -519,6 +530,7 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is invalid: allowed are {list(BACKENDS)}")
+    check_world_device(world_device, backend)
     seed = check_seed(seed)
     if backend == "batched":
         if not isinstance(num_cpus, int) or isinstance(num_cpus, bool) or not 0 <= num_cpus <= 1:
@@ -526,9 +538,6 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
                              "copy): allowed are 0 and 1, or backend='supersuit' for worker processes")
         venv = BatchedVecEnv(n_envs=n_envs, world_device=world_device, **env_kwargs)
     else:
-        if world_device is not None:
-            raise ValueError(f"world_device={world_device!r} is invalid with backend='supersuit' (one numpy env "
-                             "per copy): allowed is None, or backend='batched'")
         venv = RadiationSearchVecEnv(n_envs=n_envs, num_cpus=num_cpus, **env_kwargs)
     if seed is not None:
         venv.seed(seed)

@@ -427,7 +427,7 @@ class World:
         kept = self._kept_potentials
         if kept is not None and xp.array_equal(kept[0], self.x) and xp.array_equal(kept[1], self.y):
             return kept[2]
-        potentials = approach_potential(self.x, self.y, self.key_centres, cfg.approach_shaping, cfg.d_max)
+        potentials = approach_potential(self.x, self.y, self._key_centres, cfg.approach_shaping, cfg.d_max)
         self._kept_potentials = (array_copy(self.x), array_copy(self.y), potentials)
         return potentials
 
@@ -491,7 +491,7 @@ class World:
         else:
             paper, bands = band_observations(self.x, self.y, self.scan, self.detected, self.distance_estimate,
                                              self.estimate_x, self.estimate_y, time_step, cfg)
-        if cfg.scan_memory <= 0 and cfg.team_coverage <= 0 and not cfg.team_bearing and bands is None:
+        if self._observation_size == OBS_SIZE:  # no band blocks and no option: the paper's 9 floats
             return paper
         observations = self.xp.empty((self.n_copies, self.n_uavs, self._observation_size), dtype=self.xp.float32)
         observations[..., :OBS_SIZE] = paper

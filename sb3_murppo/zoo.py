@@ -40,8 +40,8 @@ from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCa
 from torch import nn
 
 import envs
-from envs.arrays import world_namespace
 from envs.config import OBSERVATION_FIELDS
+from envs.vec_env import check_world_device
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import sigterm_as_interrupt
 from sb3_murppo.common.learning.training_output import CompactLogCallback
@@ -240,11 +240,7 @@ class TeamExperimentManager(ExperimentManager):
         register()
         if vec_env_backend not in envs.BACKENDS:
             raise ValueError(f"vec_env_backend={vec_env_backend!r} is invalid: allowed are {list(envs.BACKENDS)}")
-        if world_device is not None:
-            if vec_env_backend != "batched":
-                raise ValueError(f"world_device={world_device!r} is invalid with vec_env_backend="
-                                 f"{vec_env_backend!r}: allowed is None, or the batched backend")
-            world_namespace(world_device)  # a device this machine has, or a one-line error before any work
+        check_world_device(world_device, vec_env_backend)  # before any work (the run folder is claimed below)
         self.vec_env_backend = vec_env_backend
         self.world_device = world_device
         self.trust_model = trust_model  # -i: let the load unpickle what it cannot rebuild (model_files)
