@@ -23,7 +23,8 @@ def _register_gym_id() -> None:
 
 
 _register_gym_id()
-_SB3_VIEW = ("BACKENDS", "BatchedVecEnv", "RadiationSearchVecEnv", "StackedSeedsVecEnv", "make_vec_env")
+_SB3_VIEW = ("BACKENDS", "BatchedVecEnv", "RadiationSearchVecEnv", "SlotVecMonitor", "StackedSeedsVecEnv",
+             "make_vec_env")
 
 
 def __getattr__(name: str):
@@ -41,6 +42,7 @@ __all__ = [
     "RadiationSearchConfig",
     "RadiationSearchEnv",
     "RadiationSearchVecEnv",
+    "SlotVecMonitor",
     "StackedSeedsVecEnv",
     "env",
     "make_config",

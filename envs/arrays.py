@@ -22,9 +22,18 @@ import numpy as np
 TORCH_MODULE = "torch"
 
 
+_TORCH_TYPES: dict[type, bool] = {np.ndarray: False, float: False, int: False, bool: False}
+"""Is a type torch's? Cached per type: the world asks for every array of every step, and a dict lookup costs
+less than reading the type's module name each time."""
+
+
 def is_torch(value: Any) -> bool:
     """Is ``value`` a torch tensor (without importing torch)?"""
-    return type(value).__module__.split(".", 1)[0] == TORCH_MODULE
+    kind = type(value)
+    known = _TORCH_TYPES.get(kind)
+    if known is None:
+        known = _TORCH_TYPES[kind] = kind.__module__.split(".", 1)[0] == TORCH_MODULE
+    return known
 
 
 def namespace(*arrays: Any):

@@ -53,6 +53,7 @@ class StepInfos:
             world = _HostArrays(world)
         pick = slice(None) if copies is None else copies
         self.max_steps = world.config.max_steps
+        self.n_uavs = world.config.n_uavs
         detected = world.detected[pick]
         # the UAV's summary over the bands: with one band, exactly that band's numbers
         if world.n_sources == 1:
@@ -116,14 +117,14 @@ class StepInfos:
 
     def slot_infos(self) -> list[SlotInfo]:
         """One :class:`SlotInfo` per slot (copy-major, as the vector env's slots)."""
-        new = dict.__new__
+        new = dict.__new__  # no __init__ call: this runs for every slot of every step
         infos = []
-        n_copies, n_uavs = self._uav.shape[:2]
-        for copy in range(n_copies):
-            for agent in range(n_uavs):
-                info = new(SlotInfo)
-                info._source, info._where = self, (copy, agent)
-                infos.append(info)
+        append = infos.append
+        for slot in range(self._uav.shape[0] * self._uav.shape[1]):
+            info = new(SlotInfo)
+            info._source = self
+            info._slot = slot
+            append(info)
         return infos
 
 
@@ -150,19 +151,19 @@ class SlotInfo(dict):
     first); a ``get`` of a key the env never sets answers without filling.
     """
 
-    __slots__ = ("_source", "_where")
+    __slots__ = ("_source", "_slot")
 
     def __init__(self, source: StepInfos, copy: int, agent: int):
         super().__init__()
         self._source: StepInfos | None = source
-        self._where = (copy, agent)
+        self._slot = copy * source.n_uavs + agent
 
     def _fill(self) -> None:
         if self._source is not None:
             source, self._source = self._source, None
             own = dict(self)
             dict.clear(self)
-            dict.update(self, source.uav_info(*self._where))
+            dict.update(self, source.uav_info(*divmod(self._slot, source.n_uavs)))
             dict.update(self, own)
 
     def get(self, key, default=None):

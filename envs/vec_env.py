@@ -42,7 +42,8 @@ reset at T) and the copies are joined by SuperSuit's ``ConcatVecEnv`` (in-proces
 8. With worker processes, ``reset()``'s infos come back compressed per worker; they are
    expanded to one dict per slot.
 
-Episode returns and lengths come from SB3's ``VecMonitor``, which wraps the adapter; the
+Episode returns and lengths come from SB3's ``VecMonitor`` (:class:`SlotVecMonitor`, which visits only
+the slots that ended), wrapping either backend; the
 team's episode metrics are the env's ``episode_localization_rate``, ``episode_mean_error``
 and ``first_localized_step`` infos on the step where ``done`` is set.
 """
@@ -50,6 +51,7 @@ and ``first_localized_step`` infos on the step where ``done`` is set.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -482,7 +484,7 @@ class StackedSeedsVecEnv(VecEnvWrapper):
             raise ValueError(f"seeds={seeds!r} is invalid: the seeds must be distinct (each is one run)")
         self.seeds = [int(s) for s in seeds]
         world = _StackBatchedVecEnv(self.seeds, n_envs, **env_kwargs)
-        super().__init__(VecMonitor(world) if monitor else world)
+        super().__init__(SlotVecMonitor(world) if monitor else world)
         self.stack_size = len(seeds)
         self.team_size = world.n_uavs
         self.config = world.config
@@ -500,6 +502,35 @@ class StackedSeedsVecEnv(VecEnvWrapper):
 
     def step_wait(self):
         return self.venv.step_wait()
+
+
+class SlotVecMonitor(VecMonitor):
+    """SB3's ``VecMonitor`` whose step visits only the slots whose episode ended.
+
+    SB3's loop reads ``dones[i]`` for every slot in Python at every step: about 50 µs a step at 768 slots,
+    a tenth of the batched world's step there. Here the ended slots come from one ``np.flatnonzero``, and
+    each gets the record SB3's loop gives it (the same ``episode`` dict, counters and monitor file rows).
+    """
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.episode_returns += rewards
+        self.episode_lengths += 1
+        new_infos = list(infos)
+        for i in np.flatnonzero(dones).tolist():
+            info = infos[i].copy()
+            episode_info = {"r": self.episode_returns[i], "l": self.episode_lengths[i],
+                            "t": round(time.time() - self.t_start, 6)}
+            for key in self.info_keywords:
+                episode_info[key] = info[key]
+            info["episode"] = episode_info
+            self.episode_count += 1
+            self.episode_returns[i] = 0
+            self.episode_lengths[i] = 0
+            if self.results_writer:
+                self.results_writer.write_row(episode_info)
+            new_infos[i] = info
+        return obs, rewards, dones, new_infos
 
 
 def check_world_device(world_device: str | None, backend: str) -> None:
@@ -521,7 +552,7 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
     :param seed: run seed; copy ``c`` gets the ``c``-th child of ``SeedSequence(seed)``.
     :param num_cpus: worker processes for the copies of the ``supersuit`` backend (0 or 1: in-process);
         the batched backend steps every copy in this process.
-    :param monitor: wrap in SB3's ``VecMonitor`` (episode return/length in infos).
+    :param monitor: wrap in SB3's ``VecMonitor`` (episode return/length in infos; :class:`SlotVecMonitor`).
     :param backend: ``"batched"`` (one array world, the default) or ``"supersuit"`` (the reference adapter).
     :param world_device: with ``backend="batched"``, a torch device for the world's state (``"cuda"``, ``"cpu"``;
         the same episodes as the numpy world to float rounding); ``None``, the default, keeps it in numpy.
@@ -541,4 +572,4 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
         venv = RadiationSearchVecEnv(n_envs=n_envs, num_cpus=num_cpus, **env_kwargs)
     if seed is not None:
         venv.seed(seed)
-    return VecMonitor(venv) if monitor else venv
+    return SlotVecMonitor(venv) if monitor else venv

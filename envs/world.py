@@ -391,12 +391,13 @@ class World:
         static = moving & (outside | self._grid[row, col])
         cell_x, cell_y = astype(xs, xp.int64), astype(ys, xp.int64)
         others = self._others
+        target_cell = row * width + col  # one id per cell: equal ids, equal (column, row)
+        to_x, to_y, to_cell = nx[:, :, None], ny[:, :, None], target_cell[:, :, None]
 
-        def near(px, py, pcol, prow):  # (N, m, m): target of i against point j
-            return ((((nx[:, :, None] - px[:, None, :]) ** 2 + (ny[:, :, None] - py[:, None, :]) ** 2) < d2)
-                    | ((col[:, :, None] == pcol[:, None, :]) & (row[:, :, None] == prow[:, None, :])))
+        def near(px, py, pcell):  # (N, m, m): target of i against point j (closer than D, or the same cell)
+            return (((to_x - px[:, None, :]) ** 2 + (to_y - py[:, None, :]) ** 2) < d2) | (to_cell == pcell[:, None, :])
 
-        interacting = ((near(xs, ys, cell_x, cell_y) | near(nx, ny, col, row)) & others
+        interacting = ((near(xs, ys, cell_y * width + cell_x) | near(nx, ny, target_cell)) & others
                        & moving[:, :, None]).any(axis=(1, 2))
         go = moving & ~static
         self.collided = array_copy(static)

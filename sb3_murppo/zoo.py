@@ -418,13 +418,11 @@ class TeamExperimentManager(ExperimentManager):
         env_kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
         venv = envs.make_vec_env(n_envs=n_envs, seed=self.seed + (1_000 if eval_env else 0), monitor=False,
                                  backend=self.vec_env_backend, world_device=self.world_device, **env_kwargs)
-        from stable_baselines3.common.vec_env import VecMonitor
-
         log_dir = None if eval_env or no_log else self.save_path
         filename = None if log_dir is None else os.path.join(log_dir, "monitor.csv")
         if filename is not None:
             os.makedirs(log_dir, exist_ok=True)
-        return VecMonitor(venv, filename=filename)
+        return envs.SlotVecMonitor(venv, filename=filename)
 
     def _eval_env(self) -> envs.RadiationSearchEnv:
         return envs.RadiationSearchEnv(**self.eval_env_kwargs)

@@ -184,3 +184,57 @@ def test_slot_info_reads_like_a_dict():
 def test_bad_env_kwarg_in_vec_env():
     with pytest.raises(ValueError, match="not_a_field"):
         envs.make_vec_env(n_envs=1, not_a_field=3)
+
+
+def test_slot_vec_monitor_is_sb3s_vec_monitor(tmp_path):
+    """SlotVecMonitor visits only the ended slots; SB3's VecMonitor around the same env gives the same
+    observations, rewards, dones, infos (``episode`` records but the wall-clock ``t``), counters and file rows."""
+    import csv
+
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    kwargs = {"n_envs": 2, "seed": 5, "monitor": False, "scenario": "easy", "max_steps": 7}
+    ours = envs.SlotVecMonitor(envs.make_vec_env(**kwargs), filename=str(tmp_path / "ours"))
+    sb3 = VecMonitor(envs.make_vec_env(**kwargs), filename=str(tmp_path / "sb3"))
+    np.testing.assert_array_equal(ours.reset(), sb3.reset())
+    rng = np.random.default_rng(1)
+    ended = 0
+    for _ in range(20):
+        actions = rng.integers(0, 9, size=(ours.num_envs, 2))
+        (obs, rewards, dones, infos), expected = ours.step(actions), sb3.step(actions)
+        for k in range(3):
+            np.testing.assert_array_equal(expected[k], (obs, rewards, dones)[k])
+        for a, b in zip(expected[3], infos):
+            a, b = dict(a), dict(b)
+            if "episode" in a:
+                ended += 1
+                assert {k: v for k, v in a.pop("episode").items() if k != "t"} == \
+                    {k: v for k, v in b.pop("episode").items() if k != "t"}
+            assert "episode" not in b and _same(a, b)
+    assert ended == 2 * ours.num_envs and ours.episode_count == sb3.episode_count == ended
+    ours.close(), sb3.close()
+    rows = [[row[:2] for row in csv.reader(open(tmp_path / f"{name}.monitor.csv"))][1:] for name in ("ours", "sb3")]
+    assert rows[0] == rows[1] and len(rows[0]) == ended + 1  # the header row, then one row per episode
+
+
+def test_episode_buffer_is_sb3s():
+    """The algorithms read SB3's episode buffer from the ended slots only: the same records as SB3's own loop
+    over every slot."""
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from sb3_murppo import MURPPO
+
+    model = MURPPO("MlpPolicy", envs.make_vec_env(n_envs=2, seed=0, **TINY), n_steps=10, batch_size=10, seed=0)
+    from collections import deque
+
+    venv = model.get_env()
+    venv.reset()
+    model.ep_info_buffer, model.ep_success_buffer = deque(maxlen=100), deque(maxlen=100)  # as SB3's learn sets them
+    reference = deque(maxlen=100)
+    for _ in range(25):
+        _, _, dones, infos = venv.step(np.zeros((venv.num_envs, 2), dtype=np.int64))
+        model._update_info_buffer(infos, dones)
+        saved, model.ep_info_buffer = model.ep_info_buffer, reference
+        BaseAlgorithm._update_info_buffer(model, infos, dones)
+        reference, model.ep_info_buffer = model.ep_info_buffer, saved
+    assert len(reference) == 2 * venv.num_envs and list(model.ep_info_buffer) == list(reference)

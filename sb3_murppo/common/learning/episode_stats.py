@@ -37,9 +37,7 @@ class TeamEpisodeStats:
         """Record every team whose episode ended this step; returns how many ended."""
         m = self.n_uavs
         finished = 0
-        for start in range(0, len(dones), m):
-            if not dones[start]:
-                continue
+        for start in (np.flatnonzero(dones[::m]) * m).tolist():  # a team's slots end together
             team = infos[start : start + m]
             rewards = [float(info["episode"]["r"]) if "episode" in info else math.nan for info in team]
             rate = team[0].get("episode_localization_rate")

@@ -127,9 +127,8 @@ class MultiAgentMixin(ModelFilesMixin):
 
     def _bootstrap_truncation(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict]) -> None:
         """r += γ V(s_T) where the episode was truncated at T (SB3 issue #633), batched over slots."""
-        truncated = [i for i, done in enumerate(dones)
-                     if done and infos[i].get("TimeLimit.truncated", False) and
-                     infos[i].get("terminal_observation") is not None]
+        truncated = [i for i in np.flatnonzero(dones).tolist()
+                     if infos[i].get("TimeLimit.truncated", False) and infos[i].get("terminal_observation") is not None]
         if not truncated:
             return
         terminal = np.array(self._last_obs, copy=True)
@@ -138,6 +137,21 @@ class MultiAgentMixin(ModelFilesMixin):
         with th.no_grad():
             values = self.policy.predict_values(obs_as_tensor(terminal, self.device)).cpu().numpy().ravel()
         rewards[truncated] += self.gamma * values[truncated]
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        """SB3's episode and success buffers, read from the slots whose episode ended: SB3's ``Monitor`` and
+        ``VecMonitor`` write ``episode`` there only, and SB3 keeps ``is_success`` only there. SB3's own loop
+        calls ``info.get`` twice for every slot of every step (1,536 calls a step at 256 copies of 3 UAVs)."""
+        if dones is None:
+            super()._update_info_buffer(infos, dones)
+            return
+        for index in np.flatnonzero(dones).tolist():
+            info = infos[index]
+            episode, success = info.get("episode"), info.get("is_success")
+            if episode is not None:
+                self.ep_info_buffer.extend([episode])
+            if success is not None:
+                self.ep_success_buffer.append(success)
 
     def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer,
                          n_rollout_steps: int) -> bool:
