@@ -21,6 +21,7 @@ have equal infos).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,10 @@ SOURCE_INFO_KEYS = ("detected_sources", "source_distances_est", "source_position
                     "source_estimates", "source_errors", "episode_source_localization_rates")
 """The per-emitter keys (docs/model.md §11), k entries each."""
 INFO_KEYS = PAPER_INFO_KEYS + SOURCE_INFO_KEYS
+SNAPSHOT_ARRAYS = ("x", "y", "scan", "collided", "detected", "rssi", "distance_estimate", "components", "sources",
+                   "team_estimate", "error", "errors", "localized", "localized_sources", "degenerate",
+                   "localized_steps", "source_localized_steps", "error_sum", "first_localized_step")
+"""The world's arrays the infos are read from."""
 _INFO_KEY_SET = frozenset(INFO_KEYS)  # SlotInfo asks "an env key?" for every slot at every step
 
 
@@ -46,43 +51,59 @@ def _optional(value: float) -> float | None:
 
 class StepInfos:
     """The infos of one step of every copy: a snapshot of the world's arrays, read into dicts on demand
-    (:meth:`uav_info`, :meth:`copy_infos`), so a step of many copies builds no dict nobody reads."""
+    (:meth:`uav_info`, :meth:`copy_infos`), so a step of many copies builds no dict nobody reads.
+
+    The snapshot copies the arrays the infos read (the world changes them in place at its next step or
+    reset); the blocks :meth:`uav_info` reads them through are built on its first call."""
 
     def __init__(self, world: World, copies: np.ndarray | None = None):
         if world.xp is not np:
             world = _HostArrays(world)
-        pick = slice(None) if copies is None else copies
         self.max_steps = world.config.max_steps
         self.n_uavs = world.config.n_uavs
-        detected = world.detected[pick]
-        # the UAV's summary over the bands: with one band, exactly that band's numbers
-        if world.n_sources == 1:
-            rssi, distance = world.rssi[pick, :, 0], world.distance_estimate[pick, :, 0]
-        else:
-            rssi = np.fmax.reduce(world.rssi[pick], axis=-1)
-            distance = np.fmin.reduce(world.distance_estimate[pick], axis=-1)
-        # one (copies, UAVs, 6) float block, the bands' block and one per-copy block: a few copies per step
-        self._uav = np.stack([world.x[pick], world.y[pick], world.scan[pick], rssi, distance,
-                              detected.any(axis=-1) + 2 * world.collided[pick]], axis=-1)
-        self._uav_bands = np.stack([detected, world.distance_estimate[pick]], axis=-1)
-        self._components = world.components[pick].copy()
-        self._team = np.concatenate([world.sources[pick, 0], world.team_estimate[pick, 0], world.error[pick, None],
-                                     world.localized[pick, None], world.degenerate[pick].any(axis=1)[:, None],
-                                     detected.any(axis=-1).sum(axis=1)[:, None], world.localized_steps[pick, None],
-                                     world.error_sum[pick, None], world.first_localized_step[pick, None]], axis=1)
-        self._team_bands = np.concatenate([world.sources[pick], world.team_estimate[pick],
-                                           world.errors[pick][..., None], world.localized_sources[pick][..., None],
-                                           world.source_localized_steps[pick][..., None]], axis=-1)
+        self.n_copies = world.x.shape[0] if copies is None else len(copies)
+        self._n_sources = world.n_sources
+        self._arrays: dict[str, np.ndarray] | None = (  # fancy indexing copies already
+            {name: getattr(world, name).copy() for name in SNAPSHOT_ARRAYS} if copies is None
+            else {name: getattr(world, name)[copies] for name in SNAPSHOT_ARRAYS})
+        self._blocks: tuple[np.ndarray, ...] | None = None
+
+    def _read_blocks(self) -> tuple[np.ndarray, ...]:
+        """The snapshot as a (copies, UAVs, 6) float block, the bands' block, the reward terms and two team
+        blocks, so that a dict is a few ``tolist`` calls."""
+        if self._blocks is None:
+            world, self._arrays = SimpleNamespace(**self._arrays), None
+            detected = world.detected
+            # the UAV's summary over the bands: with one band, exactly that band's numbers
+            if self._n_sources == 1:
+                rssi, distance = world.rssi[:, :, 0], world.distance_estimate[:, :, 0]
+            else:
+                rssi = np.fmax.reduce(world.rssi, axis=-1)
+                distance = np.fmin.reduce(world.distance_estimate, axis=-1)
+            self._blocks = (
+                np.stack([world.x, world.y, world.scan, rssi, distance,
+                          detected.any(axis=-1) + 2 * world.collided], axis=-1),
+                np.stack([detected, world.distance_estimate], axis=-1),
+                world.components,
+                np.concatenate([world.sources[:, 0], world.team_estimate[:, 0], world.error[:, None],
+                                world.localized[:, None], world.degenerate.any(axis=1)[:, None],
+                                detected.any(axis=-1).sum(axis=1)[:, None], world.localized_steps[:, None],
+                                world.error_sum[:, None], world.first_localized_step[:, None]], axis=1),
+                np.concatenate([world.sources, world.team_estimate, world.errors[..., None],
+                                world.localized_sources[..., None], world.source_localized_steps[..., None]],
+                               axis=-1))
+        return self._blocks
 
     def uav_info(self, copy: int, agent: int) -> dict[str, Any]:
         """The info dict of UAV ``agent`` in copy ``copy`` (an index into this snapshot's copies)."""
-        x, y, scan, rssi, distance, flags = self._uav[copy, agent].tolist()
+        uav, uav_bands, components, team, team_bands = self._read_blocks()
+        x, y, scan, rssi, distance, flags = uav[copy, agent].tolist()
         (source_x, source_y, estimate_x, estimate_y, error, localized, degenerate, n_detecting, localized_steps,
-         error_sum, first) = self._team[copy].tolist()
+         error_sum, first) = team[copy].tolist()
         localized_steps = int(localized_steps)
         localized = bool(localized)
-        bands = self._team_bands[copy].tolist()
-        uav_bands = self._uav_bands[copy, agent].tolist()
+        bands = team_bands[copy].tolist()
+        uav_bands = uav_bands[copy, agent].tolist()
         return {
             "position": (x, y),
             "scan": int(scan),
@@ -90,7 +111,7 @@ class StepInfos:
             "detected": bool(int(flags) & 1),
             "distance_est": _optional(distance),
             "collided": bool(int(flags) & 2),
-            "components": dict(zip(REWARD_COMPONENTS, self._components[copy, agent].tolist())),
+            "components": dict(zip(REWARD_COMPONENTS, components[copy, agent].tolist())),
             "source_position": (source_x, source_y),
             "localized": localized,
             "estimate": (estimate_x, estimate_y) if bands[0][5] else None,
@@ -120,7 +141,7 @@ class StepInfos:
         new = dict.__new__  # no __init__ call: this runs for every slot of every step
         infos = []
         append = infos.append
-        for slot in range(self._uav.shape[0] * self._uav.shape[1]):
+        for slot in range(self.n_copies * self.n_uavs):
             info = new(SlotInfo)
             info._source = self
             info._slot = slot
@@ -131,13 +152,9 @@ class StepInfos:
 class _HostArrays:
     """The arrays :class:`StepInfos` reads, copied off a torch world's device."""
 
-    NAMES = ("x", "y", "scan", "collided", "detected", "rssi", "distance_estimate", "components", "sources",
-             "team_estimate", "error", "errors", "localized", "localized_sources", "degenerate", "localized_steps",
-             "source_localized_steps", "error_sum", "first_localized_step")
-
     def __init__(self, world: World):
         self.config, self.n_sources = world.config, world.n_sources
-        for name in self.NAMES:
+        for name in SNAPSHOT_ARRAYS:
             setattr(self, name, to_numpy(getattr(world, name)))
 
 

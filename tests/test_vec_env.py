@@ -238,3 +238,23 @@ def test_episode_buffer_is_sb3s():
         BaseAlgorithm._update_info_buffer(model, infos, dones)
         reference, model.ep_info_buffer = model.ep_info_buffer, saved
     assert len(reference) == 2 * venv.num_envs and list(model.ep_info_buffer) == list(reference)
+
+
+def test_slot_infos_are_a_snapshot_of_their_step():
+    """A slot info first read after later steps and resets still tells of its own step: the world's arrays it
+    reads are copied at the step, not read where the world keeps changing them."""
+    from envs.infos import StepInfos
+
+    venv = envs.make_vec_env(n_envs=2, seed=3, backend="batched", monitor=False, **TINY)
+    venv.reset()
+    rng = np.random.default_rng(2)
+    unread, read_at_once = [], []
+    for _ in range(2 * TINY["max_steps"] - 1):
+        _, _, dones, infos = venv.step(rng.integers(0, 9, size=(venv.num_envs, 2)))
+        if not dones.any():  # (a step that ends episodes resets them before it returns)
+            unread.append(infos)
+            read_at_once.append([dict(info) for info in StepInfos(venv.world).slot_infos()])
+    assert len(unread) == 2 * TINY["max_steps"] - 2  # all but the step that ended the episodes
+    for infos, expected in zip(unread, read_at_once):
+        assert all(_same(dict(info), reference) for info, reference in zip(infos, expected))
+    assert unread[0][0]["position"] != read_at_once[-1][0]["position"]  # the UAV had moved meanwhile
