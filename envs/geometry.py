@@ -106,7 +106,8 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
     Each segment is sampled at ``t = linspace(0, 1, n)``, ``n = ceil(2 · length) + 1`` (every 0.5 m), and the
     cells of the samples are counted once each. Both coordinates are monotone along a segment, so a cell's
     samples are consecutive and "distinct cells" is "cells where the sampled cell changes": no sort, and the
-    segments of all UAVs are one padded array (in chunks of at most ``_LINE_OF_SIGHT_CHUNK`` samples).
+    segments of all UAVs are a few padded arrays (chunks of at most ``_LINE_OF_SIGHT_CHUNK`` samples, each of
+    segments within a factor 2 in length).
     """
     xp = namespace(x0, x1, obstacles)
     x0, y0, x1, y1 = (xp.atleast_1d(xp.asarray(v, dtype=xp.float64)) for v in (x0, y0, x1, y1))
@@ -121,9 +122,11 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
     sorted_n = n[order]
     start = 0
     while start < len(order):  # chunks of segments of similar length, so that padding stays small
-        # the padded size (stop − start) · n of the longest grows with stop: take the longest run that fits
+        # the padded size (stop − start) · n of the longest grows with stop: take the longest run that fits,
+        # and no segment over twice the chunk's shortest (padding at most half of a chunk)
         padded = xp.arange(1, len(order) - start + 1) * sorted_n[start:]
         stop = start + max(int(xp.searchsorted(padded, _LINE_OF_SIGHT_CHUNK, side="right")), 1)
+        stop = min(stop, int(xp.searchsorted(sorted_n, 2 * int(sorted_n[start]), side="right")))
         rows_of = order[start:stop]
         lengths = n[rows_of]
         width_k = int(lengths.max())

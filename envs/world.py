@@ -345,7 +345,13 @@ class World:
         """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5); every
         emitter walks, one heading each, drawn in emitter order."""
         xp = self.xp
-        headings = np.array([[rng.uniform(0.0, 2.0 * math.pi) for _ in range(self.n_sources)] for rng in self.rngs])
+        # U[0, 2π) per emitter from each copy's generator: 2π · random() is bit for bit numpy's uniform(0, 2π)
+        # (its low + (high − low) · u with low 0), at a third of its per-call cost; one call per copy
+        if self.n_sources == 1:
+            headings = (2.0 * math.pi) * np.fromiter((rng.random() for rng in self.rngs), np.float64,
+                                                    count=self.n_copies)[:, None]
+        else:
+            headings = (2.0 * math.pi) * np.array([rng.random(self.n_sources) for rng in self.rngs])
         step_x = self.config.source_speed * np.cos(headings)  # on the host, where the headings were drawn
         step_y = self.config.source_speed * np.sin(headings)
         if xp is not np:
