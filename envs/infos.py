@@ -67,6 +67,7 @@ class StepInfos:
             {name: getattr(world, name).copy() for name in SNAPSHOT_ARRAYS} if copies is None
             else {name: getattr(world, name)[copies] for name in SNAPSHOT_ARRAYS})
         self._blocks: tuple[np.ndarray, ...] | None = None
+        self._teams: dict[int, tuple[dict[str, Any], tuple[tuple, ...]]] = {}
 
     def _read_blocks(self) -> tuple[np.ndarray, ...]:
         """The snapshot as a (copies, UAVs, 6) float block, the bands' block, the reward terms and two team
@@ -96,14 +97,10 @@ class StepInfos:
 
     def uav_info(self, copy: int, agent: int) -> dict[str, Any]:
         """The info dict of UAV ``agent`` in copy ``copy`` (an index into this snapshot's copies)."""
-        uav, uav_bands, components, team, team_bands = self._read_blocks()
+        uav, uav_bands, components, _, _ = self._read_blocks()
         x, y, scan, rssi, distance, flags = uav[copy, agent].tolist()
-        (source_x, source_y, estimate_x, estimate_y, error, localized, degenerate, n_detecting, localized_steps,
-         error_sum, first) = team[copy].tolist()
-        localized_steps = int(localized_steps)
-        localized = bool(localized)
-        bands = team_bands[copy].tolist()
         uav_bands = uav_bands[copy, agent].tolist()
+        team, (positions, localized_sources, estimates, errors, rates) = self._team_info(copy)
         return {
             "position": (x, y),
             "scan": int(scan),
@@ -112,24 +109,45 @@ class StepInfos:
             "distance_est": _optional(distance),
             "collided": bool(int(flags) & 2),
             "components": dict(zip(REWARD_COMPONENTS, components[copy, agent].tolist())),
-            "source_position": (source_x, source_y),
-            "localized": localized,
-            "estimate": (estimate_x, estimate_y) if bands[0][5] else None,
-            "error": _optional(error),
-            "degenerate": bool(degenerate),
-            "n_detecting": int(n_detecting),
-            # docs/model.md §4: the rate (1/T) Σ I(t), the mean error over the localized steps so far
-            "episode_localization_rate": localized_steps / self.max_steps,
-            "episode_mean_error": error_sum / localized_steps if localized_steps else None,
-            "first_localized_step": None if first == NO_STEP else int(first),
+            **team,
             "detected_sources": [bool(seen) for seen, _ in uav_bands],
             "source_distances_est": [_optional(d) for _, d in uav_bands],
-            "source_positions": [(sx, sy) for sx, sy, *_ in bands],
-            "localized_sources": [bool(band[5]) for band in bands],
-            "source_estimates": [(band[2], band[3]) if band[5] else None for band in bands],
-            "source_errors": [_optional(band[4]) for band in bands],
-            "episode_source_localization_rates": [int(band[6]) / self.max_steps for band in bands],
+            # the team's per-emitter entries: a list of its own for every dict (of shared immutable items)
+            "source_positions": list(positions),
+            "localized_sources": list(localized_sources),
+            "source_estimates": list(estimates),
+            "source_errors": list(errors),
+            "episode_source_localization_rates": list(rates),
         }
+
+    def _team_info(self, copy: int) -> tuple[dict[str, Any], tuple[tuple, ...]]:
+        """Copy ``copy``'s team entries (the same for its UAVs, read once per copy): the scalar ones in key
+        order, and the per-emitter ones as tuples."""
+        cached = self._teams.get(copy)
+        if cached is None:
+            _, _, _, team, team_bands = self._read_blocks()
+            (source_x, source_y, estimate_x, estimate_y, error, localized, degenerate, n_detecting,
+             localized_steps, error_sum, first) = team[copy].tolist()
+            localized_steps = int(localized_steps)
+            bands = team_bands[copy].tolist()
+            scalars = {
+                "source_position": (source_x, source_y),
+                "localized": bool(localized),
+                "estimate": (estimate_x, estimate_y) if bands[0][5] else None,
+                "error": _optional(error),
+                "degenerate": bool(degenerate),
+                "n_detecting": int(n_detecting),
+                # docs/model.md §4: the rate (1/T) Σ I(t), the mean error over the localized steps so far
+                "episode_localization_rate": localized_steps / self.max_steps,
+                "episode_mean_error": error_sum / localized_steps if localized_steps else None,
+                "first_localized_step": None if first == NO_STEP else int(first),
+            }
+            per_emitter = (tuple((sx, sy) for sx, sy, *_ in bands), tuple(bool(band[5]) for band in bands),
+                           tuple((band[2], band[3]) if band[5] else None for band in bands),
+                           tuple(_optional(band[4]) for band in bands),
+                           tuple(int(band[6]) / self.max_steps for band in bands))
+            cached = self._teams[copy] = (scalars, per_emitter)
+        return cached
 
     def copy_infos(self, copy: int, agents: list[str]) -> dict[str, dict[str, Any]]:
         """``{agent name: info}`` of one copy, as the ParallelEnv returns them: :class:`SlotInfo` dicts, which
@@ -212,7 +230,10 @@ class SlotInfo(dict):
         dict.__setitem__(self, key, value)
 
     def copy(self) -> dict:
-        self._fill()
+        if self._source is not None:  # a copy of a dict not read yet: the env's keys, then the keys set on it
+            filled = self._source.uav_info(*divmod(self._slot, self._source.n_uavs))
+            filled.update(dict.items(self))
+            return filled
         return dict(dict.items(self))
 
     __copy__ = copy

@@ -170,6 +170,8 @@ def test_slot_info_reads_like_a_dict():
     """A batched slot info fills itself on first use: reads, writes, copies and pickles see the env's keys."""
     import pickle
 
+    from envs.infos import INFO_KEYS
+
     venv = envs.make_vec_env(n_envs=1, seed=0, backend="batched", monitor=False, **TINY)
     venv.reset()
     _, _, _, infos = venv.step(np.zeros((3, 2), dtype=np.int64))
@@ -179,6 +181,14 @@ def test_slot_info_reads_like_a_dict():
     assert set(info) >= {"position", "detected", "extra"} and info["extra"] == 1
     assert pickle.loads(pickle.dumps(info)) == info.copy() == dict(info) == {**info}
     assert type(info.copy()) is dict and info["scan"] == 0
+    # a copy of a dict not read yet: the env's keys in their order, then the keys set on it
+    unread = infos[2]
+    unread["terminal_observation"] = "last"
+    copied = unread.copy()
+    assert list(copied) == [*INFO_KEYS, "terminal_observation"] and dict(unread) == copied
+    # the team's entries are the same for a copy's UAVs, but every dict owns its lists
+    infos[0]["source_positions"].append((0.0, 0.0))
+    assert len(infos[1]["source_positions"]) == 1 and infos[0]["source_position"] == infos[1]["source_position"]
 
 
 def test_bad_env_kwarg_in_vec_env():
