@@ -6,7 +6,9 @@
 All rows are measured in this one run on this machine, so their ratios compare like with like (random
 actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
 
-* the PettingZoo ParallelEnv, one copy, stepped with action dicts;
+* the PettingZoo ParallelEnv, one copy, stepped with action dicts, for ``--steps`` agent-steps (every other row
+  takes at least as many, and at least one whole episode of every copy: few steps of many copies would
+  time only the episodes' first steps);
 * ``make_vec_env(backend="supersuit")`` (the reference adapter) and ``backend="batched"`` (the array world)
   with 8 and ``--copies`` copies, each with its ratio to the ParallelEnv;
 * with ``--world-device``, the batched world with its state on that torch device beside the numpy world, with
@@ -154,18 +156,24 @@ def main(argv: list[str] | None = None) -> None:
                              "--copies copies, beside the numpy world with as many")
     args = parser.parse_args(argv)
     if not args.skip_rates:
-        print(f"scenario={args.scenario}, {args.steps} agent-steps per row, random actions, sensing table off")
+        config = envs.make_config(scenario=args.scenario)
+
+        def row_steps(n_envs: int) -> int:  # a row of many copies covers a whole episode, its resets too
+            return max(args.steps, config.max_steps * n_envs * config.n_uavs)
+
+        print(f"scenario={args.scenario}, {args.steps} agent-steps per row (a vec env row at least one whole "
+              f"episode of T = {config.max_steps} steps), random actions, sensing table off")
         plain = bench_parallel(args.scenario, args.steps)
         print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}")
         print(f"{'ParallelEnv (1 copy)':<42}{plain:>14,.0f}{1.0:>15.1f}")
         for backend in envs.BACKENDS:
             for n_envs in (8, args.copies):
-                rate = bench_vec(args.scenario, backend, n_envs, max(args.steps, 4 * n_envs * 3))
+                rate = bench_vec(args.scenario, backend, n_envs, row_steps(n_envs))
                 print(f"{f'make_vec_env({n_envs}, backend={backend})':<42}{rate:>14,.0f}{rate / plain:>15.1f}",
                       flush=True)
         if args.world_device is not None:
             for n_envs in (8, args.copies, 16 * args.copies):
-                steps = max(args.steps, 4 * n_envs * 3)
+                steps = row_steps(n_envs)
                 for device in (None, args.world_device):
                     rate = bench_vec(args.scenario, "batched", n_envs, steps, world_device=device)
                     label = f"make_vec_env({n_envs}, world_device={device})"
