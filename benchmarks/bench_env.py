@@ -2,6 +2,7 @@
 
     python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--copies 256] [--learn-episodes 200]
                                    [--learn-backends batched supersuit] [--skip-rates] [--world-device cuda]
+                                   [--freeze-gc]
 
 All rows are measured in this one run on this machine, so their ratios compare like with like (random
 actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
@@ -16,6 +17,11 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
 * ``hyperparams/learned/murppo.yml`` trained for ``--learn-episodes`` episodes on each backend: wall time of
   ``learn`` and the share of it spent inside the vec env's ``step`` (timed inside the same run), and the
   batched/supersuit ratio of the wall times.
+
+Many copies make many short-lived objects (one info dict per slot per step, and at every episode end a full
+one per slot), so Python's garbage collector runs often, and its full passes walk every object of the
+process (torch's and SB3's too). ``--freeze-gc`` moves the objects that exist before the rows out of those
+passes (``gc.freeze()``), to show what they cost.
 """
 
 from __future__ import annotations
@@ -154,7 +160,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--world-device", default=None,
                         help="also step the batched world on this torch device (cpu, cuda) with 8, --copies and 16 x "
                              "--copies copies, beside the numpy world with as many")
+    parser.add_argument("--freeze-gc", action="store_true",
+                        help="gc.freeze() before the rows: the objects of the imports (torch, SB3) leave the garbage "
+                             "collector's full passes")
     args = parser.parse_args(argv)
+    if args.freeze_gc:
+        import gc
+
+        gc.freeze()
     if not args.skip_rates:
         config = envs.make_config(scenario=args.scenario)
 

@@ -103,6 +103,11 @@ def test_bench_env_steps_a_torch_world():
         assert f"World({n_envs}, device=cpu).step alone" in result.stdout
 
 
+def test_bench_env_with_the_collector_frozen():
+    result = benchmark("bench_env", "--steps", "300", "--copies", "4", "--learn-episodes", "0", "--freeze-gc")
+    assert "make_vec_env(4, backend=batched)" in result.stdout
+
+
 def test_bench_env_learned_row_alone():
     result = benchmark("bench_env", "--skip-rates", "--learn-backends", "batched", "--learn-episodes", "2")
     rows = result.stdout.strip().splitlines()
