@@ -617,3 +617,27 @@ def test_exported_file_runs_without_sb3(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert math.isfinite(sum(eval(out.stdout)))
+
+
+def test_learn_leaves_the_objects_before_it_out_of_full_collections():
+    """While ``learn`` runs, the objects made before it are frozen (``gc.freeze``); after it, or where the
+    caller froze objects already, the collector is as the caller left it."""
+    import gc
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class FreezeCount(BaseCallback):
+        def _on_step(self) -> bool:
+            self.count = gc.get_freeze_count()
+            return True
+
+    model = MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=8, batch_size=8, seed=0)
+    during = FreezeCount()
+    model.learn(8, callback=during)
+    assert during.count > 0 and gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        model.learn(8, callback=during)
+        assert during.count > 0 and gc.get_freeze_count() > 0  # the caller's freeze stands after learn
+    finally:
+        gc.unfreeze()

@@ -6,7 +6,9 @@ Slots of the vector env are ``copy * m + agent`` (``envs.make_vec_env``). Argume
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import gc
 import sys
 from typing import Any
 
@@ -24,6 +26,27 @@ from envs.rewards import key_area_centres
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
 from sb3_murppo.common.learning.validation import as_schedule, check_positive_int, infer_n_uavs
 from sb3_murppo.common.model_files.model_file import ModelFilesMixin
+
+
+@contextlib.contextmanager
+def objects_before_frozen():
+    """``gc.freeze()`` for the block, ``gc.unfreeze()`` after it: the objects that exist when it starts (torch's,
+    SB3's, the caller's) are left out of the collector's full passes until it ends.
+
+    A training step makes many short-lived objects (an info dict per slot per step, a full one per slot at
+    every episode end), so the collector runs often, and each full pass walks every object of the process:
+    at 256 copies of the world the full passes cost about as much as the world's steps (docs/benchmarks.md).
+    Objects made inside the block are collected as usual. Nothing happens where the caller froze objects
+    already or turned the collector off: their choice stands.
+    """
+    if gc.get_freeze_count() or not gc.isenabled():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 class NonFiniteTrainingError(RuntimeError):
@@ -73,9 +96,12 @@ class MultiAgentMixin(ModelFilesMixin):
         self.policy_kwargs.setdefault("map_size", (float(config.map_width), float(config.map_height)))
 
     def learn(self, total_timesteps: int, *args, **kwargs):
-        """SB3's ``learn``, with ``total_timesteps`` checked first (SB3 takes a negative one silently)."""
+        """SB3's ``learn``, with ``total_timesteps`` checked first (SB3 takes a negative one silently), and the
+        objects that exist before it out of the garbage collector's full passes while it runs
+        (:func:`objects_before_frozen`)."""
         check_positive_int(total_timesteps, "total_timesteps")
-        return super().learn(total_timesteps, *args, **kwargs)
+        with objects_before_frozen():
+            return super().learn(total_timesteps, *args, **kwargs)
 
     def _resolve_band_hold(self) -> None:
         """The detection hold with several emitters (docs/model.md §11): ``band_hold`` from the env's config,
