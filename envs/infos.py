@@ -120,6 +120,10 @@ class StepInfos:
             "episode_source_localization_rates": list(rates),
         }
 
+    def slot_info(self, slot: int) -> dict[str, Any]:
+        """:meth:`uav_info` of a slot ``copy * n_uavs + agent`` of this snapshot."""
+        return self.uav_info(*divmod(slot, self.n_uavs))
+
     def _team_info(self, copy: int) -> tuple[dict[str, Any], tuple[tuple, ...]]:
         """Copy ``copy``'s team entries (the same for its UAVs, read once per copy): the scalar ones in key
         order, and the per-emitter ones as tuples."""
@@ -198,7 +202,7 @@ class SlotInfo(dict):
             source, self._source = self._source, None
             own = dict(self)
             dict.clear(self)
-            dict.update(self, source.uav_info(*divmod(self._slot, source.n_uavs)))
+            dict.update(self, source.slot_info(self._slot))
             dict.update(self, own)
 
     def get(self, key, default=None):
@@ -231,7 +235,7 @@ class SlotInfo(dict):
 
     def copy(self) -> dict:
         if self._source is not None:  # a copy of a dict not read yet: the env's keys, then the keys set on it
-            filled = self._source.uav_info(*divmod(self._slot, self._source.n_uavs))
+            filled = self._source.slot_info(self._slot)
             filled.update(dict.items(self))
             return filled
         return dict(dict.items(self))

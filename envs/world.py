@@ -395,16 +395,16 @@ class World:
         col = astype(xp.minimum(xp.maximum(nx, 0), width - 1), xp.int64)
         row = astype(xp.minimum(xp.maximum(ny, 0), height - 1), xp.int64)
         static = moving & (outside | self._grid[row, col])
-        cell_x, cell_y = astype(xs, xp.int64), astype(ys, xp.int64)
+        # one id per cell (equal ids, equal column and row): the UAVs' cells and their targets' cells
+        cell = astype(ys, xp.int64) * width + astype(xs, xp.int64)
+        target_cell = row * width + col
         others = self._others
-        target_cell = row * width + col  # one id per cell: equal ids, equal (column, row)
         to_x, to_y, to_cell = nx[:, :, None], ny[:, :, None], target_cell[:, :, None]
 
         def near(px, py, pcell):  # (N, m, m): target of i against point j (closer than D, or the same cell)
             return (((to_x - px[:, None, :]) ** 2 + (to_y - py[:, None, :]) ** 2) < d2) | (to_cell == pcell[:, None, :])
 
-        interacting = ((near(xs, ys, cell_y * width + cell_x) | near(nx, ny, target_cell)) & others
-                       & moving[:, :, None]).any(axis=(1, 2))
+        interacting = ((near(xs, ys, cell) | near(nx, ny, target_cell)) & others & moving[:, :, None]).any(axis=(1, 2))
         go = moving & ~static
         self.collided = array_copy(static)
         moved = go & ~interacting[:, None]
@@ -415,9 +415,8 @@ class World:
             return
         for i in range(self.n_uavs):  # UAVs close together: the rule in agent order, over those copies at once
             other = others[i]
-            target_x, target_y, target_col, target_row = nx[rows, i], ny[rows, i], col[rows, i], row[rows, i]
-            same_cell = ((cell_x[rows][:, other] == target_col[:, None])
-                         & (cell_y[rows][:, other] == target_row[:, None])).any(axis=1)
+            target_x, target_y = nx[rows, i], ny[rows, i]
+            same_cell = (cell[rows][:, other] == target_cell[rows, i][:, None]).any(axis=1)
             too_close = (((target_x[:, None] - xs[rows][:, other]) ** 2
                           + (target_y[:, None] - ys[rows][:, other]) ** 2) < d2).any(axis=1)
             trying = moving[rows, i]
@@ -425,7 +424,7 @@ class World:
             self.collided[rows, i] = trying & blocked
             going = rows[trying & ~blocked]
             xs[going, i], ys[going, i] = nx[going, i], ny[going, i]
-            cell_x[going, i], cell_y[going, i] = col[going, i], row[going, i]
+            cell[going, i] = target_cell[going, i]
 
     def _approach_potentials(self) -> np.ndarray:
         """Φ of every UAV for the approach shaping (docs/model.md §7.2). The last answer is kept with the
