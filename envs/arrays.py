@@ -78,6 +78,11 @@ def copy(value):
     return value.clone() if is_torch(value) else value.copy()
 
 
+def transposed(value):
+    """A 2-D array's transpose as a C-contiguous array (so that element-wise loops run along its last axis)."""
+    return value.T.contiguous() if is_torch(value) else np.ascontiguousarray(value.T)
+
+
 class TorchNamespace:
     """numpy's names, answered with torch on one device (float64 unless a dtype is given). Only the names the
     world uses are bridged; any other attribute is torch's own."""
@@ -242,3 +247,21 @@ def constant(xp, array: np.ndarray):
 def argsort_stable(xp, value):
     """Indices that sort ``value``, equal values in their order (numpy's ``kind="stable"``)."""
     return np.argsort(value, kind="stable") if xp is np else xp.argsort_stable(value)
+
+
+def repeat(xp, values, counts, axis: int | None = None):
+    """Each of ``values`` (1-D, or along ``axis``) ``counts[i]`` (or ``counts``) times in a row, contiguous:
+    ``numpy.repeat`` or ``torch.repeat_interleave``."""
+    return np.repeat(values, counts, axis=axis) if xp is np else xp.repeat_interleave(values, counts, dim=axis)
+
+
+def segment_sums(xp, values, starts):
+    """The sums (int64) of ``values`` (1-D) over the runs that begin at ``starts`` (increasing, the first 0, none
+    empty), the last run to the end: ``numpy.add.reduceat``; torch has no reduceat, so differences of a
+    cumulative sum there."""
+    if xp is np:
+        return np.add.reduceat(values.view(np.uint8) if values.dtype == np.bool_ else values, starts,
+                               dtype=np.int64)
+    totals = xp.cumsum(xp.asarray(values, dtype=xp.int64), 0)
+    ends = xp.cat([starts[1:], xp.asarray([len(values)], dtype=xp.int64)]) - 1
+    return totals[ends] - xp.where(starts > 0, totals[xp.maximum(starts - 1, 0)], 0)

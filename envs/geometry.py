@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.arrays import argsort_stable, astype, constant, copy, namespace
+from envs.arrays import astype, constant, copy, namespace, repeat, segment_sums
 from envs.contract import HEADING_ANGLES, N_HEADINGS, SENSOR_OFF, scan_angles
 
 TWO_PI = 2.0 * math.pi
@@ -97,7 +97,7 @@ class SectorMasks:
 LINE_OF_SIGHT_SAMPLES_PER_M = 2.0
 """The segment UAV-source is sampled every 0.5 m, dense enough for 1 m cells (docs/model.md §2)."""
 _LINE_OF_SIGHT_CHUNK = 1 << 21
-"""Samples held at once by :func:`line_of_sight_cells` (about 50 MB of work arrays)."""
+"""Samples held at once by :func:`line_of_sight_cells` (about 70 MB of work arrays)."""
 
 
 def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
@@ -105,47 +105,59 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
 
     Each segment is sampled at ``t = linspace(0, 1, n)``, ``n = ceil(2 · length) + 1`` (every 0.5 m), and the
     cells of the samples are counted once each. Both coordinates are monotone along a segment, so a cell's
-    samples are consecutive and "distinct cells" is "cells where the sampled cell changes": no sort, and the
-    segments of all UAVs are a few padded arrays (chunks of at most ``_LINE_OF_SIGHT_CHUNK`` samples, each of
-    segments within a factor 2 in length).
+    samples are consecutive and "distinct cells" is "cells where the sampled cell changes": no sort. The
+    samples of all segments lie end to end in one flat array (no padding), in runs of whole segments of at
+    most ``_LINE_OF_SIGHT_CHUNK`` samples.
     """
     xp = namespace(x0, x1, obstacles)
     x0, y0, x1, y1 = (xp.atleast_1d(xp.asarray(v, dtype=xp.float64)) for v in (x0, y0, x1, y1))
+    shape = tuple(x0.shape)
+    x0, y0, x1, y1 = (v.reshape(-1) for v in (x0, y0, x1, y1))
     counts = xp.zeros(x0.shape, dtype=xp.int64)
-    if math.prod(x0.shape) == 0:
-        return counts
+    if len(x0) == 0:
+        return counts.reshape(shape)
     height, width = obstacles.shape
-    flat_obstacles = obstacles.ravel()
+    flat_obstacles = obstacles.reshape(-1)
     dx, dy = x1 - x0, y1 - y0
     n = xp.maximum(astype(xp.ceil(xp.hypot(dx, dy) * LINE_OF_SIGHT_SAMPLES_PER_M), xp.int64), 1) + 1
-    order = argsort_stable(xp, n)
-    sorted_n = n[order]
-    start = 0
-    while start < len(order):  # chunks of segments of similar length, so that padding stays small
-        # the padded size (stop − start) · n of the longest grows with stop: take the longest run that fits,
-        # and no segment over twice the chunk's shortest (padding at most half of a chunk)
-        padded = xp.arange(1, len(order) - start + 1) * sorted_n[start:]
-        stop = start + max(int(xp.searchsorted(padded, _LINE_OF_SIGHT_CHUNK, side="right")), 1)
-        stop = min(stop, int(xp.searchsorted(sorted_n, 2 * int(sorted_n[start]), side="right")))
-        rows_of = order[start:stop]
-        lengths = n[rows_of]
-        width_k = int(lengths.max())
-        k = xp.arange(width_k, dtype=xp.float64)
-        # np.linspace(0, 1, n): k * (1 / (n − 1)), and exactly 1 at the end
-        step = 1.0 / astype(xp.maximum(lengths - 1, 1), xp.float64)
-        t = k[None, :] * step[:, None]
-        t[xp.arange(len(rows_of)), lengths - 1] = 1.0
-        cols = astype(xp.floor(x0[rows_of, None] + t * dx[rows_of, None]), xp.int64)
-        rows = astype(xp.floor(y0[rows_of, None] + t * dy[rows_of, None]), xp.int64)
-        cols = xp.minimum(xp.maximum(cols, 0), width - 1)
-        rows = xp.minimum(xp.maximum(rows, 0), height - 1)
-        cells = rows * width + cols
-        valid = k[None, :] < lengths[:, None]
-        new_cell = xp.ones_like(valid)
-        new_cell[:, 1:] = cells[:, 1:] != cells[:, :-1]
-        counts[rows_of] = (flat_obstacles[cells] & new_cell & valid).sum(axis=1)
-        start = stop
-    return counts
+    # np.linspace(0, 1, n): k * (1 / (n − 1)), and exactly 1 at the end
+    step = 1.0 / astype(n - 1, xp.float64)
+    # x0 + t·dx is monotone in t, rounding included, so a segment's samples lie between its two ends: where
+    # every end is on the map (always, but for rounding at its edge), the samples need no clipping
+    ends_x, ends_y = xp.floor(x0 + dx), xp.floor(y0 + dy)
+    low_x, low_y = xp.minimum(xp.floor(x0), ends_x), xp.minimum(xp.floor(y0), ends_y)
+    high_x, high_y = xp.maximum(xp.floor(x0), ends_x), xp.maximum(xp.floor(y0), ends_y)
+    on_map = bool((low_x.min() >= 0) & (high_x.max() <= width - 1) & (low_y.min() >= 0)
+                  & (high_y.max() <= height - 1))
+    sample_ends = xp.cumsum(n, 0)
+    first = 0
+    while first < len(n):  # runs of whole segments of at most _LINE_OF_SIGHT_CHUNK samples (at least one)
+        before = int(sample_ends[first - 1]) if first else 0
+        last = max(int(xp.searchsorted(sample_ends, before + _LINE_OF_SIGHT_CHUNK, side="right")), first + 1)
+        run = slice(first, last)
+        lengths, ends = n[run], sample_ends[run] - before
+        starts = ends - lengths
+        t = xp.arange(int(ends[-1]), dtype=xp.float64)
+        t -= repeat(xp, astype(starts, xp.float64), lengths)  # k, the sample's index in its segment
+        t *= repeat(xp, step[run], lengths)
+        t[ends - 1] = 1.0
+        cols = repeat(xp, dx[run], lengths)
+        cols *= t
+        cols += repeat(xp, x0[run], lengths)
+        rows = repeat(xp, dy[run], lengths)
+        rows *= t
+        rows += repeat(xp, y0[run], lengths)
+        cols, rows = xp.floor(cols), xp.floor(rows)
+        if not on_map:
+            cols = xp.minimum(xp.maximum(cols, 0.0), float(width - 1))
+            rows = xp.minimum(xp.maximum(rows, 0.0), float(height - 1))
+        cells = astype(rows * width + cols, xp.int64)  # exact: whole numbers far below 2**53
+        crossed = flat_obstacles[cells]
+        crossed[1:] &= cells[1:] != cells[:-1]
+        crossed[starts] = flat_obstacles[cells[starts]]  # a segment's first sample is a new cell
+        counts[run] = segment_sums(xp, crossed, starts)
+        first = last
+    return counts.reshape(shape)
 
 
 @dataclass(frozen=True)

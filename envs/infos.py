@@ -242,6 +242,16 @@ class SlotInfo(dict):
 
     __copy__ = copy
 
+    def unread_copy(self) -> SlotInfo | dict:
+        """A copy that reads itself on first use too, if this dict is not read yet (else :meth:`copy`): what
+        ``VecMonitor`` copies at every episode end, so that the ended slots nobody reads build no dict."""
+        if self._source is None:
+            return self.copy()
+        twin = dict.__new__(SlotInfo)
+        dict.update(twin, dict.items(self))
+        twin._source, twin._slot = self._source, self._slot
+        return twin
+
     def __reduce__(self):
         return dict, (self.copy(),)
 

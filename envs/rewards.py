@@ -57,7 +57,7 @@ def reward_components(detected: np.ndarray, was_detecting: np.ndarray, ever_dete
     if detected.any():
         perception[detected] = perception_reward(xp.asarray(distance_estimate)[detected], config)
     first = xp.where(detected & ~xp.asarray(ever_detected, dtype=xp.bool_), config.r_first_perception, 0.0)
-    localization = xp.broadcast_to(xp.where(xp.asarray(localized), config.r_localization, 0.0), band_shape)
+    localization = xp.where(xp.asarray(localized), config.r_localization, 0.0)  # broadcasts where it is written
     lost = xp.where(xp.asarray(was_detecting, dtype=xp.bool_) & ~detected, config.p_lost_track, 0.0)
     components = xp.empty((*shape, len(REWARD_COMPONENTS)))
     components[..., 0] = _summed_over_bands(perception)

@@ -38,8 +38,9 @@ def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, sou
     when RSSI > RSSI_th (eq. 13), and d̂ is eq. (11).
     """
     xp = namespace(uav_x)
-    source_x = xp.broadcast_to(source_x, uav_x.shape)
-    source_y = xp.broadcast_to(source_y, uav_y.shape)
+    if tuple(source_x.shape) != tuple(uav_x.shape):  # broadcast_to's own cost is a tenth of this function's
+        source_x = xp.broadcast_to(source_x, uav_x.shape)
+        source_y = xp.broadcast_to(source_y, uav_y.shape)
     rssi = xp.full(uav_x.shape, xp.nan)
     if not covered.any():
         return rssi, copy(rssi)

@@ -63,7 +63,7 @@ from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
 from envs.arrays import to_numpy, world_namespace
 from envs.contract import action_nvec, check_seed
-from envs.infos import StepInfos
+from envs.infos import SlotInfo, StepInfos
 from envs.radiation_search import RadiationSearchEnv, WorldCopyView
 from envs.world import World
 
@@ -353,7 +353,9 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
     # ------------------------------------------------------------------- step
     def step_async(self, actions: np.ndarray) -> None:
         actions = check_actions(actions, self.num_envs, self.n_copies, self.n_uavs)
-        bad = np.flatnonzero(((actions < 0) | (actions >= self._high)).any(axis=1))
+        # one reduction per column first (a test over the (slots, 2) array at once loops over pairs)
+        in_range = actions.min() >= 0 and all(actions[:, k].max() < high for k, high in enumerate(self._high.tolist()))
+        bad = [] if in_range else np.flatnonzero(((actions < 0) | (actions >= self._high)).any(axis=1))
         if len(bad):
             slot = int(bad[0])
             move, scan = (int(a) for a in actions[slot])
@@ -510,6 +512,8 @@ class SlotVecMonitor(VecMonitor):
     SB3's loop reads ``dones[i]`` for every slot in Python at every step: about 50 µs a step at 768 slots,
     a tenth of the batched world's step there. Here the ended slots come from one ``np.flatnonzero``, and
     each gets the record SB3's loop gives it (the same ``episode`` dict, counters and monitor file rows).
+    SB3 copies each ended slot's info; a batched slot's info not read yet is copied unread
+    (:meth:`envs.infos.SlotInfo.unread_copy`), so an episode end of many copies builds no dict nobody reads.
     """
 
     def step_wait(self):
@@ -518,7 +522,7 @@ class SlotVecMonitor(VecMonitor):
         self.episode_lengths += 1
         new_infos = list(infos)
         for i in np.flatnonzero(dones).tolist():
-            info = infos[i].copy()
+            info = infos[i].unread_copy() if isinstance(infos[i], SlotInfo) else infos[i].copy()
             episode_info = {"r": self.episode_returns[i], "l": self.episode_lengths[i],
                             "t": round(time.time() - self.t_start, 6)}
             for key in self.info_keywords:

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium.utils import seeding
 
-from envs.arrays import astype, constant, to_numpy, world_namespace
+from envs.arrays import astype, constant, repeat, to_numpy, transposed, world_namespace
 from envs.arrays import copy as array_copy
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
@@ -298,7 +298,9 @@ class World:
         self.scan = array_copy(xp.asarray(scans, dtype=xp.int64))
         if cfg.scan_memory > 0:
             update_scan_traces(self.scan_traces, self.scan, cfg.scan_memory)
-        source_x, source_y = self.sources[:, None, :, 0], self.sources[:, None, :, 1]  # (N, 1, k)
+        # (N, m, k): each UAV's own copy of its team's sources, contiguous, so that numpy's loops over them run
+        # over every UAV of every copy at once (a broadcast (N, 1, k) would loop over teams of a few UAVs)
+        source_x, source_y = (repeat(xp, self.sources[:, None, :, axis], self.n_uavs, axis=1) for axis in (0, 1))
         covered = beam_covers(self.x[..., None], self.y[..., None], self.scan[..., None], source_x, source_y, cfg)
         shadowing = self._draw_shadowing(covered) if cfg.shadowing_sigma_db > 0 else None
         self.rssi = xp.empty((self.n_copies, self.n_uavs, self.n_sources))
@@ -348,7 +350,7 @@ class World:
         # U[0, 2π) per emitter from each copy's generator: 2π · random() is bit for bit numpy's uniform(0, 2π)
         # (its low + (high − low) · u with low 0), at a third of its per-call cost; one call per copy
         if self.n_sources == 1:
-            headings = (2.0 * math.pi) * np.fromiter((rng.random() for rng in self.rngs), np.float64,
+            headings = (2.0 * math.pi) * np.fromiter(map(np.random.Generator.random, self.rngs), np.float64,
                                                     count=self.n_copies)[:, None]
         else:
             headings = (2.0 * math.pi) * np.array([rng.random(self.n_sources) for rng in self.rngs])
@@ -368,10 +370,12 @@ class World:
         agent order, then band order (docs/model.md §2, §11); on the host, then put where the state lives."""
         covered = to_numpy(covered)
         shadowing = np.zeros(covered.shape)
-        sigma = self.config.shadowing_sigma_db
+        sigma, rngs = self.config.shadowing_sigma_db, self.rngs
         counts = covered.sum(axis=(1, 2))
-        for row in np.flatnonzero(counts):
-            shadowing[row, covered[row]] = self.rngs[row].normal(0.0, sigma, size=int(counts[row]))
+        rows = np.flatnonzero(counts)
+        if len(rows):  # a boolean mask enumerates (copy, agent, band) in that order: each copy's draws in a row
+            shadowing[covered] = np.concatenate([rngs[row].normal(0.0, sigma, size=count)
+                                                 for row, count in zip(rows.tolist(), counts[rows].tolist())])
         return shadowing if self.xp is np else self.xp.asarray(shadowing)
 
     def _resolve_moves(self, moves: np.ndarray) -> None:
@@ -399,12 +403,16 @@ class World:
         cell = astype(ys, xp.int64) * width + astype(xs, xp.int64)
         target_cell = row * width + col
         others = self._others
-        to_x, to_y, to_cell = nx[:, :, None], ny[:, :, None], target_cell[:, :, None]
+        # the pairs as (m, m, N) arrays, the copies innermost: numpy's loops run over the copies, not over a
+        # team of a few UAVs (which made the (N, m, m) form of the same test cost 2.5 times as much)
+        to_x, to_y, to_cell = (transposed(a)[:, None, :] for a in (nx, ny, target_cell))
 
-        def near(px, py, pcell):  # (N, m, m): target of i against point j (closer than D, or the same cell)
-            return (((to_x - px[:, None, :]) ** 2 + (to_y - py[:, None, :]) ** 2) < d2) | (to_cell == pcell[:, None, :])
+        def near(px, py, pcell):  # target of i (axis 0) against point j (axis 1): closer than D, or the same cell
+            px, py, pcell = (transposed(a)[None, :, :] for a in (px, py, pcell))
+            return (((to_x - px) ** 2 + (to_y - py) ** 2) < d2) | (to_cell == pcell)
 
-        interacting = ((near(xs, ys, cell) | near(nx, ny, target_cell)) & others & moving[:, :, None]).any(axis=(1, 2))
+        interacting = ((near(xs, ys, cell) | near(nx, ny, target_cell)) & self._others[:, :, None]
+                       & transposed(moving)[:, None, :]).any(axis=(0, 1))
         go = moving & ~static
         self.collided = array_copy(static)
         moved = go & ~interacting[:, None]

@@ -222,21 +222,29 @@ def test_scan_readings_pure_function():
     assert rssi[0] == pytest.approx(radio.power_at(50.0) - 10.0)
 
 
-def test_line_of_sight_counts_distinct_cells():
-    """The batched line-of-sight count equals a plain per-segment count of the distinct sampled cells."""
+@pytest.mark.parametrize("chunk", [1 << 21, 97, 1])
+@pytest.mark.parametrize("edge", [False, True])
+def test_line_of_sight_counts_distinct_cells(monkeypatch, chunk, edge):
+    """The batched line-of-sight count equals a plain per-segment count of the distinct sampled cells, in one
+    run of samples or in many (down to one segment a run), and with segments that end on the map's edge
+    (whose last samples are clipped back onto the map)."""
+    import envs.geometry
     from envs.geometry import line_of_sight_cells
 
+    monkeypatch.setattr(envs.geometry, "_LINE_OF_SIGHT_CHUNK", chunk)
     rng = np.random.default_rng(3)
     obstacles = rng.random((60, 80)) < 0.3
     x0, x1 = rng.uniform(0, 80, 200), rng.uniform(0, 80, 200)
     y0, y1 = rng.uniform(0, 60, 200), rng.uniform(0, 60, 200)
     x1[:5], y1[:5] = x0[:5], y0[:5]  # zero-length segments: the UAV's own cell
+    if edge:
+        x1[5:40], y1[40:80] = 80.0, 60.0
     expected = []
     for a, b, c, d in zip(x0, y0, x1, y1):
         n = max(int(math.ceil(math.hypot(c - a, d - b) * 2.0)), 1) + 1
         t = np.linspace(0.0, 1.0, n)
-        cells = {(int(math.floor(a + s * (c - a))), int(math.floor(b + s * (d - b)))) for s in t}
-        expected.append(sum(bool(obstacles[min(r, 59), min(q, 79)]) for q, r in cells))
+        cells = {(min(int(math.floor(a + s * (c - a))), 79), min(int(math.floor(b + s * (d - b))), 59)) for s in t}
+        expected.append(sum(bool(obstacles[r, q]) for q, r in cells))  # a sample off the map: the edge cell
     np.testing.assert_array_equal(line_of_sight_cells(x0, y0, x1, y1, obstacles), expected)
 
 

@@ -122,8 +122,12 @@ def test_bad_vec_actions(backend):
         venv.step(np.zeros((2, 2), dtype=np.int64))
     with pytest.raises(TypeError, match="integers"):
         venv.step(np.zeros((3, 2), dtype=np.float32))
-    with pytest.raises(ValueError, match="out of range"):
-        venv.step(np.full((3, 2), 9, dtype=np.int64))
+    for slot, action in ((0, (9, 0)), (2, (0, 9)), (1, (-1, 0)), (2, (0, -1))):  # each column, each bound
+        actions = np.zeros((3, 2), dtype=np.int64)
+        actions[slot] = action
+        message = rf"= \({action[0]}, {action[1]}\) is out of range"
+        with pytest.raises(ValueError, match=message):
+            venv.step(actions)
 
 
 def test_bad_backend_and_batched_workers():
@@ -215,6 +219,8 @@ def test_slot_vec_monitor_is_sb3s_vec_monitor(tmp_path):
         for k in range(3):
             np.testing.assert_array_equal(expected[k], (obs, rewards, dones)[k])
         for a, b in zip(expected[3], infos):
+            if "episode" in a:  # the ended slot's copy is not read yet: only the keys set on it are there
+                assert sorted(dict.keys(b)) == ["TimeLimit.truncated", "episode", "terminal_observation"]
             a, b = dict(a), dict(b)
             if "episode" in a:
                 ended += 1
