@@ -1,15 +1,15 @@
 """Agent-steps per second of the radiation-search env, and the env's share of a learned MURPPO run.
 
-    python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--copies 256] [--learn-episodes 200]
-                                   [--learn-backends batched supersuit] [--skip-rates] [--world-device cuda]
-                                   [--freeze-gc]
+    python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--episodes 20] [--copies 256]
+                                   [--learn-episodes 200] [--learn-backends batched supersuit] [--skip-rates]
+                                   [--world-device cuda] [--freeze-gc]
 
 All rows are measured in this one run on this machine, so their ratios compare like with like (random
 actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
 
 * the PettingZoo ParallelEnv, one copy, stepped with action dicts, for ``--steps`` agent-steps (every other row
-  takes at least as many, and at least one whole episode of every copy: few steps of many copies would
-  time only the episodes' first steps);
+  takes at least as many, and whole episodes of every copy: ``--episodes`` of them in a batched row, one in a
+  SuperSuit row; few steps of many copies would time only the episodes' first steps);
 * ``make_vec_env(backend="supersuit")`` (the reference adapter) and ``backend="batched"`` (the array world)
   with 8 and ``--copies`` copies, each with its ratio to the ParallelEnv;
 * with ``--world-device``, the batched world with its state on that torch device beside the numpy world, with
@@ -18,10 +18,12 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
   ``learn`` and the share of it spent inside the vec env's ``step`` (timed inside the same run), and the
   batched/supersuit ratio of the wall times.
 
-Many copies make many short-lived objects (one info dict per slot per step, and at every episode end a full
-one per slot), so Python's garbage collector runs often, and its full passes walk every object of the
-process (torch's and SB3's too). ``--freeze-gc`` moves the objects that exist before the rows out of those
-passes (``gc.freeze()``), to show what they cost.
+Many copies make many short-lived objects (one info dict per slot per step), so Python's garbage collector
+runs often, and now and then a full pass walks every object of the process (torch's and SB3's too): at 256
+copies about one step in 500, each as long as a hundred steps. A batched row of many episodes has them at
+their long-run rate (one episode of 256 copies has none or one, which swings the row by half). ``--freeze-gc``
+moves the objects that exist before the rows out of those passes (``gc.freeze()``, as ``learn`` does), to show
+what they cost.
 """
 
 from __future__ import annotations
@@ -151,6 +153,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__)
     parser.add_argument("--scenario", default="paper", choices=envs.SCENARIOS, help="preset (default: paper)")
     parser.add_argument("--steps", type=int, default=30_000, help="agent-steps per row (default: 30000)")
+    parser.add_argument("--episodes", type=int, default=20,
+                        help="whole episodes of every copy in a batched row, at least (default: 20)")
     parser.add_argument("--copies", type=int, default=256, help="copies of the large vec env rows (default: 256)")
     parser.add_argument("--learn-episodes", type=int, default=200,
                         help="episodes of the learned-configuration runs, 0 to skip them (default: 200)")
@@ -164,6 +168,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="gc.freeze() before the rows: the objects of the imports (torch, SB3) leave the garbage "
                              "collector's full passes")
     args = parser.parse_args(argv)
+    for flag in ("steps", "episodes", "copies"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag} {getattr(args, flag)} is invalid: an integer >= 1")
     if args.freeze_gc:
         import gc
 
@@ -171,22 +178,24 @@ def main(argv: list[str] | None = None) -> None:
     if not args.skip_rates:
         config = envs.make_config(scenario=args.scenario)
 
-        def row_steps(n_envs: int) -> int:  # a row of many copies covers a whole episode, its resets too
-            return max(args.steps, config.max_steps * n_envs * config.n_uavs)
+        def row_steps(n_envs: int, episodes: int) -> int:  # whole episodes of every copy, their resets too
+            return max(args.steps, episodes * config.max_steps * n_envs * config.n_uavs)
 
-        print(f"scenario={args.scenario}, {args.steps} agent-steps per row (a vec env row at least one whole "
-              f"episode of T = {config.max_steps} steps), random actions, sensing table off")
+        print(f"scenario={args.scenario}, {args.steps} agent-steps per row (a batched row at least {args.episodes} "
+              f"whole episodes of T = {config.max_steps} steps, a SuperSuit row one), random actions, sensing "
+              "table off")
         plain = bench_parallel(args.scenario, args.steps)
         print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}")
         print(f"{'ParallelEnv (1 copy)':<42}{plain:>14,.0f}{1.0:>15.1f}")
         for backend in envs.BACKENDS:
             for n_envs in (8, args.copies):
-                rate = bench_vec(args.scenario, backend, n_envs, row_steps(n_envs))
+                steps = row_steps(n_envs, args.episodes if backend == "batched" else 1)
+                rate = bench_vec(args.scenario, backend, n_envs, steps)
                 print(f"{f'make_vec_env({n_envs}, backend={backend})':<42}{rate:>14,.0f}{rate / plain:>15.1f}",
                       flush=True)
         if args.world_device is not None:
             for n_envs in (8, args.copies, 16 * args.copies):
-                steps = row_steps(n_envs)
+                steps = row_steps(n_envs, args.episodes)
                 for device in (None, args.world_device):
                     rate = bench_vec(args.scenario, "batched", n_envs, steps, world_device=device)
                     label = f"make_vec_env({n_envs}, world_device={device})"

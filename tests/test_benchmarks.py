@@ -85,7 +85,7 @@ def benchmark(name: str, *arguments: str) -> subprocess.CompletedProcess:
 
 
 def test_bench_env_runs():
-    result = benchmark("bench_env", "--steps", "600", "--copies", "16", "--learn-episodes", "4")
+    result = benchmark("bench_env", "--steps", "600", "--episodes", "2", "--copies", "16", "--learn-episodes", "4")
     assert "ParallelEnv (1 copy)" in result.stdout
     for backend in ("batched", "supersuit"):
         assert f"make_vec_env(16, backend={backend})" in result.stdout
@@ -95,7 +95,7 @@ def test_bench_env_runs():
 
 
 def test_bench_env_steps_a_torch_world():
-    result = benchmark("bench_env", "--steps", "300", "--copies", "4", "--learn-episodes", "0",
+    result = benchmark("bench_env", "--steps", "300", "--episodes", "1", "--copies", "4", "--learn-episodes", "0",
                        "--world-device", "cpu")
     for n_envs in (8, 4, 64):
         assert f"make_vec_env({n_envs}, world_device=None)" in result.stdout
@@ -104,8 +104,16 @@ def test_bench_env_steps_a_torch_world():
 
 
 def test_bench_env_with_the_collector_frozen():
-    result = benchmark("bench_env", "--steps", "300", "--copies", "4", "--learn-episodes", "0", "--freeze-gc")
+    result = benchmark("bench_env", "--steps", "300", "--episodes", "1", "--copies", "4", "--learn-episodes", "0",
+                       "--freeze-gc")
     assert "make_vec_env(4, backend=batched)" in result.stdout
+
+
+@pytest.mark.parametrize("flag", ["--episodes", "--steps", "--copies"])
+def test_bench_env_refuses_a_row_of_nothing(flag):
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_env.py"), flag, "0"],
+                            capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 2 and f"{flag} 0 is invalid: an integer >= 1" in result.stderr
 
 
 def test_bench_env_learned_row_alone():
