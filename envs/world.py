@@ -358,12 +358,13 @@ class World:
         step_y = self.config.source_speed * np.sin(headings)
         if xp is not np:
             step_x, step_y = xp.asarray(step_x), xp.asarray(step_y)
-        x0, y0, x1, y1 = xp.moveaxis(self.source_areas, -1, 0)
+        x0, y0, x1, y1 = (self.source_areas[..., side] for side in range(4))
         x = self.sources[..., 0] + step_x
         y = self.sources[..., 1] + step_y
         x = xp.where(x < x0, 2 * x0 - x, xp.where(x > x1, 2 * x1 - x, x))
         y = xp.where(y < y0, 2 * y0 - y, xp.where(y > y1, 2 * y1 - y, y))
-        self.sources = xp.stack([xp.minimum(xp.maximum(x, x0), x1), xp.minimum(xp.maximum(y, y0), y1)], axis=-1)
+        self.sources[..., 0] = xp.minimum(xp.maximum(x, x0), x1)  # in place, as reset() writes it (every
+        self.sources[..., 1] = xp.minimum(xp.maximum(y, y0), y1)  # reader copies it: the infos, the views)
 
     def _draw_shadowing(self, covered: np.ndarray) -> np.ndarray:
         """N(0, σ²) dB for every covering beam and band (``covered`` (N, m, k)), drawn from its copy's generator in
