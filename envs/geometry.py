@@ -97,7 +97,8 @@ class SectorMasks:
 LINE_OF_SIGHT_SAMPLES_PER_M = 2.0
 """The segment UAV-source is sampled every 0.5 m, dense enough for 1 m cells (docs/model.md §2)."""
 _LINE_OF_SIGHT_CHUNK = 1 << 21
-"""Samples held at once by :func:`line_of_sight_cells` (about 70 MB of work arrays)."""
+"""Samples held at once by :func:`line_of_sight_cells` (about 90 MB of work arrays: five float64 or int64
+arrays and two boolean ones of that length)."""
 
 
 def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
