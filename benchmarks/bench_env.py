@@ -23,11 +23,12 @@ runs often, and now and then a full pass walks every object of the process (torc
 copies about one step in 500, each as long as a hundred steps. A batched row of many episodes has them at
 their long-run rate (one episode of 256 copies has none or one, which swings the row by half). ``--freeze-gc``
 moves the objects that exist before the rows out of those passes (``gc.freeze()``, as ``learn`` does), to show
-what they cost.
+what they cost; the last column counts the full passes in each row.
 """
 
 from __future__ import annotations
 
+import gc
 import time
 
 import numpy as np
@@ -172,8 +173,6 @@ def main(argv: list[str] | None = None) -> None:
         if getattr(args, flag) < 1:
             parser.error(f"--{flag} {getattr(args, flag)} is invalid: an integer >= 1")
     if args.freeze_gc:
-        import gc
-
         gc.freeze()
     if not args.skip_rates:
         config = envs.make_config(scenario=args.scenario)
@@ -181,29 +180,34 @@ def main(argv: list[str] | None = None) -> None:
         def row_steps(n_envs: int, episodes: int) -> int:  # whole episodes of every copy, their resets too
             return max(args.steps, episodes * config.max_steps * n_envs * config.n_uavs)
 
-        print(f"scenario={args.scenario}, {args.steps} agent-steps per row (a batched row at least {args.episodes} "
-              f"whole episodes of T = {config.max_steps} steps, a SuperSuit row one), random actions, sensing "
-              "table off")
-        plain = bench_parallel(args.scenario, args.steps)
-        print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}")
-        print(f"{'ParallelEnv (1 copy)':<42}{plain:>14,.0f}{1.0:>15.1f}")
+        episodes = f"{args.episodes} whole episode{'s' if args.episodes > 1 else ''}"
+        print(f"scenario={args.scenario}, {args.steps} agent-steps per row (a batched row at least {episodes} of "
+              f"T = {config.max_steps} steps, a SuperSuit row one), random actions, sensing table off")
+        plain = 0.0
+
+        def row(label: str, measure, *arguments, **keywords) -> None:  # its rate, ratio and full gc passes
+            nonlocal plain
+            passes = gc.get_stats()[2]["collections"]
+            rate = measure(*arguments, **keywords)
+            passes = gc.get_stats()[2]["collections"] - passes
+            plain = plain or rate
+            print(f"{label:<42}{rate:>14,.0f}{rate / plain:>15.1f}{passes:>17}", flush=True)
+
+        print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}{'full gc passes':>17}")
+        row("ParallelEnv (1 copy)", bench_parallel, args.scenario, args.steps)
         for backend in envs.BACKENDS:
             for n_envs in (8, args.copies):
                 steps = row_steps(n_envs, args.episodes if backend == "batched" else 1)
-                rate = bench_vec(args.scenario, backend, n_envs, steps)
-                print(f"{f'make_vec_env({n_envs}, backend={backend})':<42}{rate:>14,.0f}{rate / plain:>15.1f}",
-                      flush=True)
+                row(f"make_vec_env({n_envs}, backend={backend})", bench_vec, args.scenario, backend, n_envs, steps)
         if args.world_device is not None:
             for n_envs in (8, args.copies, 16 * args.copies):
                 steps = row_steps(n_envs, args.episodes)
                 for device in (None, args.world_device):
-                    rate = bench_vec(args.scenario, "batched", n_envs, steps, world_device=device)
-                    label = f"make_vec_env({n_envs}, world_device={device})"
-                    print(f"{label:<42}{rate:>14,.0f}{rate / plain:>15.1f}", flush=True)
+                    row(f"make_vec_env({n_envs}, world_device={device})", bench_vec, args.scenario, "batched",
+                        n_envs, steps, world_device=device)
                 for device in (None, args.world_device):
-                    rate = bench_world(args.scenario, n_envs, steps, device)
-                    label = f"World({n_envs}, device={device}).step alone"
-                    print(f"{label:<42}{rate:>14,.0f}{rate / plain:>15.1f}", flush=True)
+                    row(f"World({n_envs}, device={device}).step alone", bench_world, args.scenario, n_envs, steps,
+                        device)
     if args.learn_episodes > 0:
         walls = {}
         for backend in dict.fromkeys(args.learn_backends):

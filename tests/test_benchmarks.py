@@ -107,6 +107,8 @@ def test_bench_env_with_the_collector_frozen():
     result = benchmark("bench_env", "--steps", "300", "--episodes", "1", "--copies", "4", "--learn-episodes", "0",
                        "--freeze-gc")
     assert "make_vec_env(4, backend=batched)" in result.stdout
+    rows = [line.split() for line in result.stdout.splitlines() if line.startswith(("ParallelEnv", "make_vec_env"))]
+    assert len(rows) == 5 and all(row[-1].isdigit() for row in rows)  # the collector's full passes in the row
 
 
 @pytest.mark.parametrize("flag", ["--episodes", "--steps", "--copies"])
