@@ -20,7 +20,7 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
 
 Many copies make many short-lived objects (one info dict per slot per step), so Python's garbage collector
 runs often, and now and then a full pass walks every object of the process (torch's and SB3's too): at 256
-copies about one step in 500, each as long as a hundred steps. A batched row of many episodes has them at
+copies a few in 2,000 steps, each as long as a hundred steps. A batched row of many episodes has them at
 their long-run rate (one episode of 256 copies has none or one, which swings the row by half). ``--freeze-gc``
 moves the objects that exist before the rows out of those passes (``gc.freeze()``, as ``learn`` does), to show
 what they cost; the last column counts the full passes in each row.

@@ -125,9 +125,9 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
     step = 1.0 / astype(n - 1, xp.float64)
     # x0 + t·dx is monotone in t, rounding included, so a segment's samples lie between its two ends: where
     # every end is on the map (always, but for rounding at its edge), the samples need no clipping
-    ends_x, ends_y = xp.floor(x0 + dx), xp.floor(y0 + dy)
-    low_x, low_y = xp.minimum(xp.floor(x0), ends_x), xp.minimum(xp.floor(y0), ends_y)
-    high_x, high_y = xp.maximum(xp.floor(x0), ends_x), xp.maximum(xp.floor(y0), ends_y)
+    start_x, start_y, end_x, end_y = xp.floor(x0), xp.floor(y0), xp.floor(x0 + dx), xp.floor(y0 + dy)
+    low_x, low_y = xp.minimum(start_x, end_x), xp.minimum(start_y, end_y)
+    high_x, high_y = xp.maximum(start_x, end_x), xp.maximum(start_y, end_y)
     on_map = bool((low_x.min() >= 0) & (high_x.max() <= width - 1) & (low_y.min() >= 0)
                   & (high_y.max() <= height - 1))
     sample_ends = xp.cumsum(n, 0)

@@ -406,13 +406,14 @@ class World:
         others = self._others
         # the pairs as (m, m, N) arrays, the copies innermost: numpy's loops run over the copies, not over a
         # team of a few UAVs (which made the (N, m, m) form of the same test cost 2.5 times as much)
-        to_x, to_y, to_cell = (transposed(a)[:, None, :] for a in (nx, ny, target_cell))
+        to_x, to_y, to_cell = (transposed(a) for a in (nx, ny, target_cell))  # (m, N) each
 
         def near(px, py, pcell):  # target of i (axis 0) against point j (axis 1): closer than D, or the same cell
-            px, py, pcell = (transposed(a)[None, :, :] for a in (px, py, pcell))
-            return (((to_x - px) ** 2 + (to_y - py) ** 2) < d2) | (to_cell == pcell)
+            return ((((to_x[:, None] - px[None]) ** 2 + (to_y[:, None] - py[None]) ** 2) < d2)
+                    | (to_cell[:, None] == pcell[None]))
 
-        interacting = ((near(xs, ys, cell) | near(nx, ny, target_cell)) & self._others[:, :, None]
+        from_x, from_y, from_cell = (transposed(a) for a in (xs, ys, cell))
+        interacting = ((near(from_x, from_y, from_cell) | near(to_x, to_y, to_cell)) & others[:, :, None]
                        & transposed(moving)[:, None, :]).any(axis=(0, 1))
         go = moving & ~static
         self.collided = array_copy(static)
