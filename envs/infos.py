@@ -45,6 +45,19 @@ SNAPSHOT_ARRAYS = ("x", "y", "scan", "collided", "detected", "rssi", "distance_e
 _INFO_KEY_SET = frozenset(INFO_KEYS)  # SlotInfo asks "an env key?" for every slot at every step
 
 
+def _filling(base: type, name: str):
+    """``base``'s method ``name`` after ``self._fill()``: for the containers below, which fill themselves on
+    first use."""
+    method = getattr(base, name)
+
+    def filled(self, *args, **kwargs):
+        self._fill()
+        return method(self, *args, **kwargs)
+
+    filled.__name__ = name
+    return filled
+
+
 def _optional(value: float) -> float | None:
     return None if value != value else value  # NaN -> None
 
@@ -158,9 +171,16 @@ class StepInfos:
         read themselves on first use (a training loop that reads no info builds none)."""
         return {name: SlotInfo(self, copy, i) for i, name in enumerate(agents)}
 
-    def slot_infos(self) -> list[SlotInfo]:
-        """One :class:`SlotInfo` per slot (copy-major, as the vector env's slots)."""
-        new = dict.__new__  # no __init__ call: this runs for every slot of every step
+    def slot_infos(self) -> SlotInfos:
+        """One :class:`SlotInfo` per slot (copy-major, as the vector env's slots), in a list that makes them on
+        first use (:class:`SlotInfos`)."""
+        infos = list.__new__(SlotInfos)
+        infos._source = self
+        return infos
+
+    def make_slot_infos(self) -> list[SlotInfo]:
+        """The :class:`SlotInfo` of every slot, copy-major."""
+        new = dict.__new__  # no __init__ call: this runs for every slot of a step whose infos are read
         infos = []
         append = infos.append
         for slot in range(self.n_copies * self.n_uavs):
@@ -169,6 +189,52 @@ class StepInfos:
             info._slot = slot
             append(info)
         return infos
+
+
+class SlotInfos(list):
+    """The vector env's infos of one step: a list of one :class:`SlotInfo` per slot, made on first use.
+
+    A step of 256 copies has 768 slots, and SB3's ``VecEnv`` API returns one dict per slot; a training loop
+    reads them only where an episode ended (one step in T). Making 768 objects at every other step cost a
+    sixth of the batched step, and their collection by Python's garbage collector as much again
+    (docs/benchmarks.md). Until it is used, this list holds nothing and knows its length; its first use of
+    any kind (an index, a loop, a comparison, a write, ``repr``) fills it with the step's dicts, and from then
+    on it is a plain list of them. ``len`` alone does not fill it.
+    """
+
+    __slots__ = ("_source",)
+
+    def __init__(self, *args):  # a list of given items (the vector env makes its lists without __init__)
+        super().__init__(*args)
+        self._source = None
+
+    def _fill(self) -> None:
+        source = self._source
+        if source is not None:
+            self._source = None
+            list.extend(self, source.make_slot_infos())
+
+    def __len__(self) -> int:
+        source = self._source
+        return source.n_copies * source.n_uavs if source is not None else list.__len__(self)
+
+    for _name in ("__getitem__", "__setitem__", "__delitem__", "__iter__", "__reversed__", "__contains__", "__eq__",
+                  "__ne__", "__lt__", "__le__", "__gt__", "__ge__", "__repr__", "__add__", "__mul__", "__rmul__",
+                  "__iadd__", "__imul__", "append", "extend", "insert", "pop", "remove", "clear", "index", "count",
+                  "sort", "reverse", "copy"):
+        locals()[_name] = _filling(list, _name)
+    del _name
+
+    def __radd__(self, other):  # plain + this: list's own concatenation would read the unfilled storage
+        self._fill()
+        if not isinstance(other, list):
+            return NotImplemented
+        return list(other) + list.copy(self)
+
+    def __reduce__(self):
+        return list, (list(self),)
+
+    __hash__ = None
 
 
 class _HostArrays:
@@ -211,20 +277,10 @@ class SlotInfo(dict):
         self._fill()
         return dict.get(self, key, default)
 
-    def _filled(name: str):  # noqa: N805 (a decorator factory used in the class body)
-        method = getattr(dict, name)
-
-        def filled(self, *args, **kwargs):
-            self._fill()
-            return method(self, *args, **kwargs)
-
-        filled.__name__ = name
-        return filled
-
     for _name in ("__getitem__", "__contains__", "__iter__", "__len__", "__eq__", "__ne__", "__repr__", "keys",
                   "values", "items", "pop", "popitem", "setdefault", "update", "__delitem__", "__or__", "__ior__"):
-        locals()[_name] = _filled(_name)
-    del _name, _filled
+        locals()[_name] = _filling(dict, _name)
+    del _name
 
     def __setitem__(self, key, value) -> None:
         if self._source is not None and key not in _INFO_KEY_SET:

@@ -63,7 +63,7 @@ from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
 from envs.arrays import to_numpy, world_namespace
 from envs.contract import action_nvec, check_seed
-from envs.infos import SlotInfo, StepInfos
+from envs.infos import SlotInfo, SlotInfos, StepInfos
 from envs.radiation_search import RadiationSearchEnv, WorldCopyView
 from envs.world import World
 
@@ -311,7 +311,8 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
 
     One ``step`` is one ``World.step`` for every copy. The slots, spaces, seeding, infos and automatic
     reset at T are those of the SuperSuit backend (module docstring); infos are :class:`envs.infos.SlotInfo`
-    dicts that read themselves on first use, and :attr:`world` holds the state as arrays.
+    dicts that read themselves on first use, in a list that makes them on first use
+    (:class:`envs.infos.SlotInfos`), and :attr:`world` holds the state as arrays.
 
     :param n_envs: number of environment copies.
     :param render_mode: ``None`` or ``"rgb_array"``: ``render()`` draws copy 0.
@@ -337,7 +338,7 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         self._trajectories: list[list[tuple[float, float]]] | None = [] if render_mode is not None else None
         self._renderer = None
 
-    def _slot_infos(self, copies: np.ndarray | None = None) -> list:
+    def _slot_infos(self, copies: np.ndarray | None = None) -> SlotInfos:
         """One self-filling info dict per slot of ``copies`` (default: all), copy-major."""
         return StepInfos(self.world, copies).slot_infos()
 
@@ -514,14 +515,19 @@ class SlotVecMonitor(VecMonitor):
     each gets the record SB3's loop gives it (the same ``episode`` dict, counters and monitor file rows).
     SB3 copies each ended slot's info; a batched slot's info not read yet is copied unread
     (:meth:`envs.infos.SlotInfo.unread_copy`), so an episode end of many copies builds no dict nobody reads.
+    A step where no episode ended leaves the batched backend's list of infos unfilled
+    (:class:`envs.infos.SlotInfos`): it is that step's own new list, as SB3's copy would be.
     """
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         self.episode_returns += rewards
         self.episode_lengths += 1
+        ended = np.flatnonzero(dones).tolist()
+        if not ended:  # SB3 returns a new list; a batched step's own new list is kept unfilled (SlotInfos)
+            return obs, rewards, dones, infos if isinstance(infos, SlotInfos) else list(infos)
         new_infos = list(infos)
-        for i in np.flatnonzero(dones).tolist():
+        for i in ended:
             info = infos[i].unread_copy() if isinstance(infos[i], SlotInfo) else infos[i].copy()
             episode_info = {"r": self.episode_returns[i], "l": self.episode_lengths[i],
                             "t": round(time.time() - self.t_start, 6)}

@@ -274,3 +274,91 @@ def test_slot_infos_are_a_snapshot_of_their_step():
     for infos, expected in zip(unread, read_at_once):
         assert all(_same(dict(info), reference) for info, reference in zip(infos, expected))
     assert unread[0][0]["position"] != read_at_once[-1][0]["position"]  # the UAV had moved meanwhile
+
+
+def _fresh_slot_infos(venv):
+    from envs.infos import StepInfos
+
+    return StepInfos(venv.world).slot_infos()
+
+
+def test_slot_info_list_fills_on_first_use_and_is_the_list_of_its_dicts():
+    """A batched step's list of infos holds nothing until it is used and knows its length; any use fills it
+    with the step's dicts, and it answers as the plain list of them: reads, loops, comparisons, writes,
+    concatenation, copies and pickles."""
+    import copy
+    import pickle
+
+    from envs.infos import SlotInfo, SlotInfos
+
+    venv = envs.make_vec_env(n_envs=2, seed=0, backend="batched", monitor=False, **TINY)
+    venv.reset()
+    venv.step(np.ones((venv.num_envs, 2), dtype=np.int64))
+    plain = [dict(info) for info in _fresh_slot_infos(venv)]
+    infos = _fresh_slot_infos(venv)
+    assert isinstance(infos, SlotInfos) and isinstance(infos, list)
+    assert len(infos) == venv.num_envs and list.__len__(infos) == 0  # len() alone does not fill it
+    assert bool(infos)
+    assert infos[-1] == plain[-1] and list.__len__(infos) == venv.num_envs  # the first use filled it
+    assert isinstance(infos[0], SlotInfo) and infos[0] is infos[0]
+
+    uses = {
+        "iterate": lambda x: [dict(i) for i in x],
+        "reversed": lambda x: [dict(i) for i in reversed(x)],
+        "slice": lambda x: [dict(i) for i in x[1:4]],
+        "equal": lambda x: (x == plain, plain == x, x != plain, plain != x),
+        "contains": lambda x: plain[2] in x,
+        "index": lambda x: x.index(plain[3]),
+        "count": lambda x: x.count(plain[0]),
+        "add": lambda x: [dict(i) for i in x + [{}]],
+        "radd": lambda x: [dict(i) for i in [{}] + x],
+        "repeat": lambda x: (len(x * 2), len(2 * x)),
+        "list": lambda x: [dict(i) for i in list(x)],
+        "extend": lambda x: len([*x]),
+        "pickle": lambda x: [dict(i) for i in pickle.loads(pickle.dumps(x))],
+        "deepcopy": lambda x: [dict(i) for i in copy.deepcopy(x)],
+        "copy": lambda x: [dict(i) for i in copy.copy(x)],
+        "method copy": lambda x: [dict(i) for i in x.copy()],
+        "repr": lambda x: repr(x) == repr(plain),
+        "write": lambda x: (x.__setitem__(1, {"mine": 1}), x[1], len(x))[1:],
+        "append": lambda x: (x.append({"mine": 2}), len(x), x[-1])[1:],
+        "insert": lambda x: (x.insert(0, {"mine": 3}), len(x), x[0], dict(x[1]))[1:],
+        "pop": lambda x: (dict(x.pop()), len(x)),
+        "delete": lambda x: (x.__delitem__(0), len(x), dict(x[0]))[1:],
+        "clear": lambda x: (x.clear(), len(x))[1],
+        "in place add": lambda x: len(x.__iadd__([{}])),
+        "in place repeat": lambda x: len(x.__imul__(2)),
+    }
+    for name, use in uses.items():
+        ours, reference = _fresh_slot_infos(venv), [dict(info) for info in _fresh_slot_infos(venv)]
+        assert use(ours) == use(reference), name
+    assert type(pickle.loads(pickle.dumps(_fresh_slot_infos(venv)))) is list
+    assert SlotInfos([{"a": 1}]) == [{"a": 1}] and len(SlotInfos([{"a": 1}, {}])) == 2  # a list of given items
+
+
+def test_steps_where_no_episode_ended_hand_back_unfilled_infos():
+    """Through the monitor, a step of the batched backend where no episode ended returns its list of infos
+    unfilled (a training loop reads infos only where episodes end); the SuperSuit backend's are a new plain
+    list each step, as SB3's VecMonitor makes them; both read the same dicts."""
+    from envs.infos import SlotInfos
+
+    batched = envs.make_vec_env(n_envs=2, seed=4, backend="batched", **TINY)
+    supersuit = envs.make_vec_env(n_envs=2, seed=4, backend="supersuit", **TINY)
+    batched.reset(), supersuit.reset()
+    rng = np.random.default_rng(5)
+    kept = []
+    for _ in range(TINY["max_steps"] + 2):
+        actions = rng.integers(0, 9, size=(batched.num_envs, 2))
+        _, _, dones, infos = batched.step(actions)
+        _, _, _, reference = supersuit.step(actions)
+        assert type(reference) is list and (reference is not kept[-1][1] if kept else True)
+        if not dones.any():
+            assert isinstance(infos, SlotInfos) and list.__len__(infos) == 0
+        else:
+            assert all("episode" in info and "terminal_observation" in info for info in infos)
+        kept.append((infos, reference))
+    for infos, reference in kept:
+        assert len(infos) == len(reference)
+        for ours, theirs in zip(infos, reference):
+            assert _same({k: v for k, v in ours.items() if k not in ("terminal_observation", "episode")},
+                         {k: v for k, v in theirs.items() if k not in ("terminal_observation", "episode")})
