@@ -28,6 +28,7 @@ update loops over the UAVs that scanned.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -124,9 +125,14 @@ class World:
                              f"{len(self.start_cells)} free cells; allowed is n_uavs <= {len(self.start_cells)}")
         self.key_centres = key_area_centres(config.key_areas)
         areas = np.asarray(config.key_areas, dtype=np.float64)
-        self._areas = areas
         sizes = (areas[:, 2] - areas[:, 0]) * (areas[:, 3] - areas[:, 1])
-        self._area_probabilities = sizes / sizes.sum()
+        self.area_probabilities = sizes / sizes.sum()
+        """A source's key area is drawn with these probabilities, by area (docs/model.md §5)."""
+        # Generator.choice(len(areas), p=area_probabilities)'s own table, made once as it makes it at every call:
+        # the cumulative sum over its last entry
+        cumulative = np.cumsum(self.area_probabilities)
+        self._area_cdf = (cumulative / cumulative[-1]).tolist()
+        self._area_rows = areas.tolist()
         self._bounds = ((0.0, 0.0), (float(config.map_width), float(config.map_height)))
         self._sectors = (SectorMasks(config.d_max, config.sector_half_angle, config.n_sectors)
                          if config.track_sensing_table else None)
@@ -212,19 +218,25 @@ class World:
         count = len(copies)
         if count == 0:
             return
-        sources = np.empty((count, self.n_sources, 2))
-        source_areas = np.empty((count, self.n_sources, 4))
-        starts = np.empty((count, self.n_uavs, 2))
-        for row, copy in enumerate(copies):  # each copy's own generator, in the single env's order
+        sources, source_areas, picked = [], [], []
+        area_cdf, area_rows, n_cells = self._area_cdf, self._area_rows, len(self.start_cells)
+        for copy in copies.tolist():  # each copy's own generator, in the single env's order
             rng = self.rngs[copy]
-            for band in range(self.n_sources):
-                area = self._areas[rng.choice(len(self._areas), p=self._area_probabilities)]
-                source_areas[row, band] = area
-                sources[row, band] = (float(rng.uniform(area[0], area[2])), float(rng.uniform(area[1], area[3])))
-            picks = rng.choice(len(self.start_cells), size=self.n_uavs, replace=False)
+            for _ in range(self.n_sources):
+                # rng.choice(len(areas), p=probabilities) and rng.uniform(low, high), bit for bit and draw for
+                # draw, at a fraction of their per-call cost: choice looks one random() up in its cumulative
+                # table (side="right"), uniform is low + (high − low) · random() (tests/test_world.py)
+                area = area_rows[bisect_right(area_cdf, rng.random())]
+                x0, y0, x1, y1 = area
+                source_areas.append(area)
+                sources.append((x0 + (x1 - x0) * rng.random(), y0 + (y1 - y0) * rng.random()))
+            picks = rng.choice(n_cells, size=self.n_uavs, replace=False)
             if cfg.safe_distance > 1.0:  # distinct cells are >= 1 m apart; a larger D needs redraws
                 picks = self._spread_picks(picks, rng)
-            starts[row] = self.start_cells[picks] + 0.5
+            picked.append(picks)
+        sources = np.array(sources).reshape(count, self.n_sources, 2)
+        source_areas = np.array(source_areas).reshape(count, self.n_sources, 4)
+        starts = self.start_cells[np.concatenate(picked)].reshape(count, self.n_uavs, 2) + 0.5
         if source_positions is not None:
             sources = np.asarray(source_positions, dtype=np.float64).reshape(count, self.n_sources, 2)
         if uav_positions is not None:

@@ -713,3 +713,37 @@ def test_parallel_env_infos_read_themselves_on_first_use():
     assert decoded["scan"] == 1 and decoded["position"] == list(info["position"])
     env.step({a: np.array([0, 0]) for a in env.agents})
     assert info["scan"] == 1  # a step's infos keep that step's values
+
+
+@pytest.mark.parametrize("overrides", [{"scenario": "paper"},
+                                       {"scenario": "multi"},
+                                       {"scenario": "paper", "n_sources": 2,
+                                        "key_areas": ((100.0, 100.0, 300.0, 250.0), (500.0, 600.0, 900.0, 700.0),
+                                                      (700.0, 100.0, 730.0, 500.0))}])
+def test_reset_draws_are_numpys_choice_and_uniform(overrides):
+    """The world's reset draws each source's key area and point as ``Generator.choice(p=...)`` and
+    ``Generator.uniform`` draw them (its cheaper form of the same arithmetic): the same areas, the same
+    floats, and each copy's generator left in the same state, over many seeds."""
+    from gymnasium.utils import seeding
+
+    from envs.world import World
+
+    config = envs.make_config(track_sensing_table=False, **overrides)
+    world = World(config, n_copies=64)
+    world.seed(list(range(100, 164)))
+    references = [seeding.np_random(seed)[0] for seed in range(100, 164)]
+    for _ in range(3):  # successive resets of the same streams
+        world.reset()
+        for copy, rng in enumerate(references):
+            for band in range(config.n_sources):
+                area = np.asarray(config.key_areas, dtype=np.float64)[
+                    rng.choice(len(config.key_areas), p=world.area_probabilities)]
+                point = (rng.uniform(area[0], area[2]), rng.uniform(area[1], area[3]))
+                assert world.source_areas[copy, band].tolist() == area.tolist()
+                assert world.sources[copy, band].tolist() == [float(point[0]), float(point[1])]
+            picks = rng.choice(len(world.start_cells), size=config.n_uavs, replace=False)
+            if config.safe_distance > 1.0:
+                picks = world._spread_picks(picks, rng)
+            assert world.x[copy].tolist() == (world.start_cells[picks, 0] + 0.5).tolist()
+            assert world.rngs[copy].bit_generator.state == rng.bit_generator.state
+    assert len(set(world.source_areas[:, :, 0].ravel().tolist())) == len(config.key_areas)  # every area drawn
