@@ -45,6 +45,21 @@ SNAPSHOT_ARRAYS = ("x", "y", "scan", "collided", "detected", "rssi", "distance_e
 _INFO_KEY_SET = frozenset(INFO_KEYS)  # SlotInfo asks "an env key?" for every slot at every step
 
 
+class _Unread:
+    """The type of :data:`UNREAD`."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return "UNREAD"
+
+
+UNREAD = _Unread()
+"""The one entry a :class:`SlotInfo` holds until it is read, besides the keys set on it: readers of a dict's own
+storage that pass over an empty one without asking it for its items (json's C encoder writes ``{}`` for a dict
+of size 0) then ask, and the dict fills itself first."""
+
+
 def _filling(base: type, name: str):
     """``base``'s method ``name`` after ``self._fill()``: for the containers below, which fill themselves on
     first use."""
@@ -185,6 +200,7 @@ class StepInfos:
         append = infos.append
         for slot in range(self.n_copies * self.n_uavs):
             info = new(SlotInfo)
+            dict.__setitem__(info, UNREAD, None)
             info._source = self
             info._slot = slot
             append(info)
@@ -252,21 +268,22 @@ class SlotInfo(dict):
 
     SB3 touches every slot's info each step (``info.get("episode")``), but reads the env's keys only where
     an episode ended; building all the dicts of 256 copies would cost more than the batched step itself.
-    It behaves as the dict :meth:`StepInfos.uav_info` returns (every read, write, copy or pickle fills it
-    first); a ``get`` of a key the env never sets answers without filling.
+    It behaves as the dict :meth:`StepInfos.uav_info` returns (every read, write, copy, pickle or ``json.dumps``
+    fills it first); a ``get`` of a key the env never sets answers without filling. Until it is read, its own
+    storage holds the keys set on it and :data:`UNREAD`.
     """
 
     __slots__ = ("_source", "_slot")
 
     def __init__(self, source: StepInfos, copy: int, agent: int):
-        super().__init__()
+        dict.__setitem__(self, UNREAD, None)
         self._source: StepInfos | None = source
         self._slot = copy * source.n_uavs + agent
 
     def _fill(self) -> None:
         if self._source is not None:
             source, self._source = self._source, None
-            own = dict(self)
+            own = {key: value for key, value in dict.items(self) if key is not UNREAD}
             dict.clear(self)
             dict.update(self, source.slot_info(self._slot))
             dict.update(self, own)
@@ -292,7 +309,7 @@ class SlotInfo(dict):
     def copy(self) -> dict:
         if self._source is not None:  # a copy of a dict not read yet: the env's keys, then the keys set on it
             filled = self._source.slot_info(self._slot)
-            filled.update(dict.items(self))
+            filled.update((key, value) for key, value in dict.items(self) if key is not UNREAD)
             return filled
         return dict(dict.items(self))
 

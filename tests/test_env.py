@@ -708,6 +708,8 @@ def test_parallel_env_infos_read_themselves_on_first_use():
     *_, infos = env.step({a: np.array([1, 1]) for a in env.agents})
     info = infos["uav_1"]
     assert isinstance(info, SlotInfo) and info.get("episode") is None  # a key the env never sets: not filled
+    unread = json.loads(json.dumps(infos["uav_0"]))  # json's C encoder, first to read it
+    assert set(PAPER_INFO_KEYS) <= set(unread) and unread["position"] == list(infos["uav_0"]["position"])
     assert set(PAPER_INFO_KEYS) <= set(info) and dict(info) == info.copy()
     decoded = json.loads(json.dumps(info))
     assert decoded["scan"] == 1 and decoded["position"] == list(info["position"])

@@ -207,6 +207,8 @@ def test_slot_vec_monitor_is_sb3s_vec_monitor(tmp_path):
 
     from stable_baselines3.common.vec_env import VecMonitor
 
+    from envs.infos import UNREAD
+
     kwargs = {"n_envs": 2, "seed": 5, "monitor": False, "scenario": "easy", "max_steps": 7}
     ours = envs.SlotVecMonitor(envs.make_vec_env(**kwargs), filename=str(tmp_path / "ours"))
     sb3 = VecMonitor(envs.make_vec_env(**kwargs), filename=str(tmp_path / "sb3"))
@@ -220,7 +222,8 @@ def test_slot_vec_monitor_is_sb3s_vec_monitor(tmp_path):
             np.testing.assert_array_equal(expected[k], (obs, rewards, dones)[k])
         for a, b in zip(expected[3], infos):
             if "episode" in a:  # the ended slot's copy is not read yet: only the keys set on it are there
-                assert sorted(dict.keys(b)) == ["TimeLimit.truncated", "episode", "terminal_observation"]
+                assert sorted(key for key in dict.keys(b) if key is not UNREAD) == [
+                    "TimeLimit.truncated", "episode", "terminal_observation"]
             a, b = dict(a), dict(b)
             if "episode" in a:
                 ended += 1
@@ -287,6 +290,7 @@ def test_slot_info_list_fills_on_first_use_and_is_the_list_of_its_dicts():
     with the step's dicts, and it answers as the plain list of them: reads, loops, comparisons, writes,
     concatenation, copies and pickles."""
     import copy
+    import json
     import pickle
 
     from envs.infos import SlotInfo, SlotInfos
@@ -314,6 +318,7 @@ def test_slot_info_list_fills_on_first_use_and_is_the_list_of_its_dicts():
         "radd": lambda x: [dict(i) for i in [{}] + x],
         "repeat": lambda x: (len(x * 2), len(2 * x)),
         "list": lambda x: [dict(i) for i in list(x)],
+        "json": lambda x: json.loads(json.dumps(x)),  # json's C encoder, which writes {} for an empty dict
         "extend": lambda x: len([*x]),
         "pickle": lambda x: [dict(i) for i in pickle.loads(pickle.dumps(x))],
         "deepcopy": lambda x: [dict(i) for i in copy.deepcopy(x)],
