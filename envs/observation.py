@@ -33,11 +33,12 @@ def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: n
 
     Positions over the map size, d̂ over d_max (``NOT_DETECTING`` while the UAV does not detect), the scan
     heading by ``scan_feature``, t over T, n = |V_M| over m, the estimate (x_v, y_v) over the map size and
-    its distance from the UAV over d_max (both distances capped at 1). Computed in float64 and rounded once.
+    its distance from the UAV over d_max (both distances capped at 1). Computed in float64 and rounded once, as
+    each column is written into the float32 array (the rounding ``astype`` would do).
     """
     xp = namespace(x)
     width, height, d_max = float(config.map_width), float(config.map_height), config.d_max
-    observations = xp.empty((*np.shape(x), OBS_SIZE))
+    observations = xp.empty((*np.shape(x), OBS_SIZE), dtype=xp.float32)
     observations[..., 0] = x / width
     observations[..., 1] = y / height
     d_hat = xp.where(detected, xp.where(xp.isnan(distance_estimate), 0.0, distance_estimate) / d_max,
@@ -49,7 +50,7 @@ def uav_observations(x: np.ndarray, y: np.ndarray, scan: np.ndarray, detected: n
     observations[..., 6] = estimate_x / width
     observations[..., 7] = estimate_y / height
     observations[..., 8] = xp.minimum(xp.hypot(estimate_x - x, estimate_y - y) / d_max, 1.0)
-    return astype(observations, xp.float32)
+    return observations
 
 
 BAND_FIELDS = (OBS_DISTANCE, OBS_TEAM, OBS_ESTIMATE_X, OBS_ESTIMATE_Y, OBS_ESTIMATE_DISTANCE)

@@ -385,9 +385,12 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
                 self._restart_trajectories()
             observations = to_numpy(self.world.observations()).reshape(self.num_envs, -1)
             reset_infos = self._slot_infos(finished)
-            m = self.n_uavs
-            for row, copy in enumerate(finished):
-                self.reset_infos[copy * m:(copy + 1) * m] = reset_infos[row * m:(row + 1) * m]
+            if len(finished) == self.n_copies:  # every copy restarted (as copies reset together do, T steps apart)
+                self.reset_infos = reset_infos
+            else:
+                m = self.n_uavs
+                for row, copy in enumerate(finished.tolist()):
+                    self.reset_infos[copy * m:(copy + 1) * m] = reset_infos[row * m:(row + 1) * m]
         return observations, to_numpy(result.rewards).reshape(-1).astype(np.float32), dones, infos
 
     # ------------------------------------------------------------ attributes

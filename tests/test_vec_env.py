@@ -367,3 +367,22 @@ def test_steps_where_no_episode_ended_hand_back_unfilled_infos():
         for ours, theirs in zip(infos, reference):
             assert _same({k: v for k, v in ours.items() if k not in ("terminal_observation", "episode")},
                          {k: v for k, v in theirs.items() if k not in ("terminal_observation", "episode")})
+
+
+def test_reset_infos_of_copies_out_of_step():
+    """Copies reset together end together, and the reset infos are replaced whole; a copy whose clock is out of
+    step with the others (put there by hand: the batched world keeps them in step) replaces only its own."""
+    from envs.infos import StepInfos
+
+    venv = envs.make_vec_env(n_envs=3, seed=2, backend="batched", monitor=False, **TINY)
+    venv.reset()
+    venv.world.t[1] += 4  # copy 1 ends its episode 4 steps before the others
+    zeros = np.zeros((venv.num_envs, 2), dtype=np.int64)
+    before = [dict(info) for info in venv.reset_infos]
+    for _ in range(TINY["max_steps"] - 4):
+        _, _, dones, _ = venv.step(zeros)
+    assert dones.tolist() == [False] * 3 + [True] * 3 + [False] * 3
+    after = [dict(info) for info in venv.reset_infos]
+    assert len(after) == venv.num_envs
+    assert after[:3] == before[:3] and after[6:] == before[6:] and after[3:6] != before[3:6]
+    assert after[3:6] == [dict(info) for info in StepInfos(venv.world).slot_infos()][3:6]  # copy 1's new start
