@@ -377,9 +377,12 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         dones = np.repeat(truncated, self.n_uavs)
         finished = np.flatnonzero(truncated)
         if len(finished):
-            for slot in np.flatnonzero(dones):
-                infos[slot]["terminal_observation"] = observations[slot]
-                infos[slot]["TimeLimit.truncated"] = True
+            # SB3's keys of an ended slot (not env keys: a SlotInfo stores them as a dict does, read or not)
+            ended = zip(infos, observations) if len(finished) == self.n_copies else (
+                (infos[slot], observations[slot]) for slot in np.flatnonzero(dones).tolist())
+            for info, terminal_observation in ended:
+                dict.__setitem__(info, "terminal_observation", terminal_observation)
+                dict.__setitem__(info, "TimeLimit.truncated", True)
             self.world.reset(finished)
             if finished[0] == 0:
                 self._restart_trajectories()
@@ -515,7 +518,8 @@ class SlotVecMonitor(VecMonitor):
 
     SB3's loop reads ``dones[i]`` for every slot in Python at every step: about 50 µs a step at 768 slots,
     a tenth of the batched world's step there. Here the ended slots come from one ``np.flatnonzero``, and
-    each gets the record SB3's loop gives it (the same ``episode`` dict, counters and monitor file rows).
+    each gets the record SB3's loop gives it (the same ``episode`` dict, counters and monitor file rows; the
+    wall time ``t`` is read once per step, where SB3 reads the clock again for every ended slot).
     SB3 copies each ended slot's info; a batched slot's info not read yet is copied unread
     (:meth:`envs.infos.SlotInfo.unread_copy`), so an episode end of many copies builds no dict nobody reads.
     A step where no episode ended leaves the batched backend's list of infos unfilled
@@ -526,23 +530,26 @@ class SlotVecMonitor(VecMonitor):
         obs, rewards, dones, infos = self.venv.step_wait()
         self.episode_returns += rewards
         self.episode_lengths += 1
-        ended = np.flatnonzero(dones).tolist()
-        if not ended:  # SB3 returns a new list; a batched step's own new list is kept unfilled (SlotInfos)
+        ended = np.flatnonzero(dones)
+        if not len(ended):  # SB3 returns a new list; a batched step's own new list is kept unfilled (SlotInfos)
             return obs, rewards, dones, infos if isinstance(infos, SlotInfos) else list(infos)
         new_infos = list(infos)
-        for i in ended:
-            info = infos[i].unread_copy() if isinstance(infos[i], SlotInfo) else infos[i].copy()
-            episode_info = {"r": self.episode_returns[i], "l": self.episode_lengths[i],
-                            "t": round(time.time() - self.t_start, 6)}
+        # SB3's records: the return and length as the numpy scalars it reads, the wall time once per step
+        returns, lengths = list(self.episode_returns[ended]), list(self.episode_lengths[ended])
+        self.episode_returns[ended] = 0
+        self.episode_lengths[ended] = 0
+        elapsed = round(time.time() - self.t_start, 6)
+        for i, episode_return, episode_length in zip(ended.tolist(), returns, lengths):
+            info = new_infos[i]
+            info = info.unread_copy() if type(info) is SlotInfo else info.copy()
+            episode_info = {"r": episode_return, "l": episode_length, "t": elapsed}
             for key in self.info_keywords:
                 episode_info[key] = info[key]
-            info["episode"] = episode_info
-            self.episode_count += 1
-            self.episode_returns[i] = 0
-            self.episode_lengths[i] = 0
+            dict.__setitem__(info, "episode", episode_info)  # not an env key: stored as a dict does, read or not
             if self.results_writer:
                 self.results_writer.write_row(episode_info)
             new_infos[i] = info
+        self.episode_count += len(returns)
         return obs, rewards, dones, new_infos
 
 
