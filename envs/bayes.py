@@ -59,6 +59,7 @@ from envs.geometry import (
     angle_difference,
     key_areas_bounds,
     line_of_sight_cells,
+    obstacle_table,
     scan_angle_array,
 )
 
@@ -100,6 +101,7 @@ class BayesPolicy:
         self.scan_angles = scan_angle_array(cfg.n_sectors)
         self.size = np.array([cfg.map_width, cfg.map_height], dtype=np.float64)
         self.cells, self.prior = self._grid(cfg.key_areas)
+        self._obstacle_counts: tuple[np.ndarray, np.ndarray] | None = None  # (grid, its obstacle_table)
         self.reset()
 
     def _grid(self, areas) -> tuple[np.ndarray, np.ndarray]:
@@ -132,9 +134,21 @@ class BayesPolicy:
         if self.config.nlos_db_per_cell > 0:
             alive = np.flatnonzero(self.posterior > 1e-12 * self.posterior.max())
             cells = line_of_sight_cells(np.full(len(alive), position[0]), np.full(len(alive), position[1]),
-                                        self.cells[alive, 0], self.cells[alive, 1], self.obstacles)
+                                        self.cells[alive, 0], self.cells[alive, 1], self.obstacles,
+                                        self._obstacle_table())
             power[alive] -= self.config.nlos_db_per_cell * cells
         return power
+
+    def _obstacle_table(self) -> np.ndarray | None:
+        """``geometry.obstacle_table`` of the obstacle grid, which lets the line of sight skip the rays with no
+        obstacle near them; made once per grid, and only for a read-only grid (the env's: one that can change
+        in place is sampled every time)."""
+        obstacles = self.obstacles
+        if obstacles.flags.writeable:
+            return None
+        if self._obstacle_counts is None or self._obstacle_counts[0] is not obstacles:
+            self._obstacle_counts = (obstacles, obstacle_table(obstacles))
+        return self._obstacle_counts[1]
 
     def _spreads(self, distances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The σ in dB of a reading of each cell (shadowing and the cell's extent in range) and the cell's

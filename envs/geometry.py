@@ -101,7 +101,18 @@ _LINE_OF_SIGHT_CHUNK = 1 << 21
 arrays and two boolean ones of that length)."""
 
 
-def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
+def obstacle_table(obstacles: np.ndarray) -> np.ndarray:
+    """The summed-area table of an obstacle grid (H, W): ``table[r, c]`` counts the obstacle cells of rows
+    ``< r`` and columns ``< c``, shape (H + 1, W + 1), int64, in the grid's array library. With it
+    :func:`line_of_sight_cells` counts the obstacles of a rectangle of cells in four reads."""
+    xp = namespace(obstacles)
+    height, width = obstacles.shape
+    table = xp.zeros((height + 1, width + 1), dtype=xp.int64)
+    table[1:, 1:] = xp.cumsum(xp.cumsum(astype(obstacles, xp.int64), 0), 1)
+    return table
+
+
+def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray, table: np.ndarray | None = None) -> np.ndarray:
     """Number of distinct obstacle cells crossed by each segment (x0, y0)-(x1, y1); arrays of one shape K.
 
     Each segment is sampled at ``t = linspace(0, 1, n)``, ``n = ceil(2 · length) + 1`` (every 0.5 m), and the
@@ -109,6 +120,10 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
     samples are consecutive and "distinct cells" is "cells where the sampled cell changes": no sort. The
     samples of all segments lie end to end in one flat array (no padding), in runs of whole segments of at
     most ``_LINE_OF_SIGHT_CHUNK`` samples.
+
+    With ``table``, the grid's :func:`obstacle_table`, a segment whose rectangle of cells (from its first
+    sample's cell to its last's) holds no obstacle counts 0 without being sampled: its samples lie in that
+    rectangle. In a city of a few obstacles most beams are such (the same counts, a fraction of the work).
     """
     xp = namespace(x0, x1, obstacles)
     x0, y0, x1, y1 = (xp.atleast_1d(xp.asarray(v, dtype=xp.float64)) for v in (x0, y0, x1, y1))
@@ -120,16 +135,41 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
     height, width = obstacles.shape
     flat_obstacles = obstacles.reshape(-1)
     dx, dy = x1 - x0, y1 - y0
-    n = xp.maximum(astype(xp.ceil(xp.hypot(dx, dy) * LINE_OF_SIGHT_SAMPLES_PER_M), xp.int64), 1) + 1
-    # np.linspace(0, 1, n): k * (1 / (n − 1)), and exactly 1 at the end
-    step = 1.0 / astype(n - 1, xp.float64)
     # x0 + t·dx is monotone in t, rounding included, so a segment's samples lie between its two ends: where
     # every end is on the map (always, but for rounding at its edge), the samples need no clipping
     start_x, start_y, end_x, end_y = xp.floor(x0), xp.floor(y0), xp.floor(x0 + dx), xp.floor(y0 + dy)
     low_x, low_y = xp.minimum(start_x, end_x), xp.minimum(start_y, end_y)
     high_x, high_y = xp.maximum(start_x, end_x), xp.maximum(start_y, end_y)
+    if table is not None:  # the rectangle of each segment's cells (clipped onto the map as its samples are)
+        first_col, last_col = (astype(xp.minimum(xp.maximum(v, 0.0), float(width - 1)), xp.int64)
+                               for v in (low_x, high_x))
+        first_row, last_row = (astype(xp.minimum(xp.maximum(v, 0.0), float(height - 1)), xp.int64)
+                               for v in (low_y, high_y))
+        inside = (table[last_row + 1, last_col + 1] - table[first_row, last_col + 1]
+                  - table[last_row + 1, first_col] + table[first_row, first_col])
+        sampled = xp.flatnonzero(inside > 0)
+        if len(sampled) == 0:
+            return counts.reshape(shape)
+        if len(sampled) < len(x0):  # the segments left, each with its own numbers (none is recomputed)
+            x0, y0, dx, dy, low_x, low_y, high_x, high_y = (v[sampled] for v in (x0, y0, dx, dy, low_x, low_y,
+                                                                                 high_x, high_y))
+            counts[sampled] = _sampled_cells(xp, x0, y0, dx, dy, low_x, low_y, high_x, high_y, flat_obstacles,
+                                             width, height)
+            return counts.reshape(shape)
+    return _sampled_cells(xp, x0, y0, dx, dy, low_x, low_y, high_x, high_y, flat_obstacles, width,
+                          height).reshape(shape)
+
+
+def _sampled_cells(xp, x0, y0, dx, dy, low_x, low_y, high_x, high_y, flat_obstacles, width: int,
+                   height: int) -> np.ndarray:
+    """:func:`line_of_sight_cells` of K segments by their samples: starts ``x0``, ``y0`` (K,), offsets ``dx``,
+    ``dy`` and the floors ``low_*`` and ``high_*`` of their ends, on the flattened grid (width × height)."""
+    counts = xp.zeros(x0.shape, dtype=xp.int64)
     on_map = bool((low_x.min() >= 0) & (high_x.max() <= width - 1) & (low_y.min() >= 0)
                   & (high_y.max() <= height - 1))
+    n = xp.maximum(astype(xp.ceil(xp.hypot(dx, dy) * LINE_OF_SIGHT_SAMPLES_PER_M), xp.int64), 1) + 1
+    # np.linspace(0, 1, n): k * (1 / (n − 1)), and exactly 1 at the end
+    step = 1.0 / astype(n - 1, xp.float64)
     sample_ends = xp.cumsum(n, 0)
     first = 0
     while first < len(n):  # runs of whole segments of at most _LINE_OF_SIGHT_CHUNK samples (at least one)
@@ -158,7 +198,7 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray) -> np.ndarray:
         crossed[starts] = flat_obstacles[cells[starts]]  # a segment's first sample is a new cell
         counts[run] = segment_sums(xp, crossed, starts)
         first = last
-    return counts.reshape(shape)
+    return counts
 
 
 @dataclass(frozen=True)

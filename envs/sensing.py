@@ -28,14 +28,16 @@ def beam_covers(uav_x: np.ndarray, uav_y: np.ndarray, scan: np.ndarray, source_x
 
 def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, source_x: np.ndarray,
                   source_y: np.ndarray, radio: RadioModel, config: RadiationSearchConfig, obstacles: np.ndarray,
-                  shadowing_db: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  shadowing_db: np.ndarray | None = None,
+                  obstacle_counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(RSSI, d̂)`` of every UAV, arrays of the UAVs' shape: RSSI NaN where the beam does not cover the source
     (``covered`` from :func:`beam_covers`), d̂ NaN where the reading is at or below the threshold: a UAV detects
     iff its d̂ is not NaN.
 
     RSSI is eq. (1) at the UAV's exact position, minus ``nlos_db_per_cell`` dB per obstacle cell on the line
     of sight and plus the shadowing ``shadowing_db`` (N(0, σ²) draws, docs/model.md §2). A UAV is in V_M(t)
-    when RSSI > RSSI_th (eq. 13), and d̂ is eq. (11).
+    when RSSI > RSSI_th (eq. 13), and d̂ is eq. (11). ``obstacle_counts``, the grid's
+    :func:`envs.geometry.obstacle_table`, lets the line of sight skip the beams with no obstacle near them.
     """
     xp = namespace(uav_x)
     if tuple(source_x.shape) != tuple(uav_x.shape):  # broadcast_to's own cost is a tenth of this function's
@@ -47,7 +49,7 @@ def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, sou
     ux, uy, sx, sy = uav_x[covered], uav_y[covered], source_x[covered], source_y[covered]
     power = radio.powers_at(xp.hypot(sx - ux, sy - uy))
     if config.nlos_db_per_cell > 0:
-        power = power - config.nlos_db_per_cell * line_of_sight_cells(ux, uy, sx, sy, obstacles)
+        power = power - config.nlos_db_per_cell * line_of_sight_cells(ux, uy, sx, sy, obstacles, obstacle_counts)
     if shadowing_db is not None:
         power = power + shadowing_db[covered]
     rssi[covered] = power

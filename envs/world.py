@@ -40,7 +40,14 @@ from envs.arrays import copy as array_copy
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
 from envs.contract import OBS_SIZE
-from envs.geometry import HEADING_COS, HEADING_SIN, SectorMasks, TrilaterationMemo, scan_angle_array
+from envs.geometry import (
+    HEADING_COS,
+    HEADING_SIN,
+    SectorMasks,
+    TrilaterationMemo,
+    obstacle_table,
+    scan_angle_array,
+)
 from envs.observation import (
     band_observations,
     coverage_cells,
@@ -68,6 +75,7 @@ SIGNAL = 5
 """Sensing-table value of the cells on a detecting sector's arc (docs/model.md §3); scanned cells hold 1."""
 NO_STEP = -1
 """``first_localized_step`` of a copy that has not localized yet."""
+_standard_normal = np.random.Generator.standard_normal  # unbound, called once per copy and step
 
 
 @dataclass
@@ -119,6 +127,8 @@ class World:
         self.obstacles.setflags(write=False)
         self._grid = self.obstacles if xp is np else xp.asarray(self.obstacles)
         """The obstacle grid where the state lives (the numpy grid itself for the numpy world)."""
+        self._obstacle_counts = obstacle_table(self._grid) if config.nlos_db_per_cell > 0 else None
+        """Its summed-area table, for the line of sight (``geometry.obstacle_table``)."""
         self.start_cells = self._free_cells(config.patrol_zone)
         if len(self.start_cells) < m:
             raise ValueError(f"RadiationSearchConfig.n_uavs={m} is invalid: the patrol zone has only "
@@ -320,7 +330,7 @@ class World:
         for band, radio in enumerate(self.radios):  # every band of the scan (docs/model.md §11)
             self.rssi[..., band], self.distance_estimate[..., band] = scan_readings(
                 self.x, self.y, covered[..., band], source_x[..., band], source_y[..., band], radio, cfg,
-                self._grid, None if shadowing is None else shadowing[..., band])
+                self._grid, None if shadowing is None else shadowing[..., band], self._obstacle_counts)
         detected = ~xp.isnan(self.distance_estimate)  # i in V_M(t) of each band, eq. (13)
         if cfg.team_coverage > 0:
             update_coverage_traces(self.coverage_traces, self.x, self.y, self.scan, detected.any(axis=-1),
@@ -387,8 +397,11 @@ class World:
         counts = covered.sum(axis=(1, 2))
         rows = np.flatnonzero(counts)
         if len(rows):  # a boolean mask enumerates (copy, agent, band) in that order: each copy's draws in a row
-            shadowing[covered] = np.concatenate([rngs[row].normal(0.0, sigma, size=count)
-                                                 for row, count in zip(rows.tolist(), counts[rows].tolist())])
+            standard = np.concatenate([_standard_normal(rngs[row], count)
+                                       for row, count in zip(rows.tolist(), counts[rows].tolist())])
+            # Generator.normal(0, σ, size) is 0 + σ·z of these draws, bit for bit (tests/test_env.py), at less
+            # per-call cost: one call per copy and step
+            shadowing[covered] = 0.0 + sigma * standard
         return shadowing if self.xp is np else self.xp.asarray(shadowing)
 
     def _resolve_moves(self, moves: np.ndarray) -> None:

@@ -176,3 +176,21 @@ def test_with_own_readings_each_uav_learns_only_from_its_own_scans():
         BayesPolicy(env, own_readings="yes")
     with pytest.raises(ValueError, match="own_readings=True is invalid with several emitters"):
         make_reference_policy("bayes", envs.RadiationSearchEnv(scenario="multi"), own_readings=True)
+
+
+def test_the_line_of_sight_table_follows_the_grid():
+    """The searcher's line of sight uses an obstacle table made once for the env's read-only grid, a new one
+    for a new read-only grid, and none for a grid that can change in place; the same powers either way."""
+    policy = coarse_policy(nlos_db_per_cell=1.5)
+    position = np.array([350.5, 450.5])
+    distances = np.hypot(*(policy.cells - position).T)
+    assert not policy.obstacles.flags.writeable  # the env's grid
+    table = policy._obstacle_table()
+    assert table is not None and policy._obstacle_table() is table
+    sampled = policy.obstacles.copy()  # writeable: no table
+    policy.obstacles = sampled
+    assert policy._obstacle_table() is None
+    expected = policy._expected_power(position, distances)
+    sampled.setflags(write=False)
+    assert policy._obstacle_table() is not table
+    np.testing.assert_array_equal(policy._expected_power(position, distances), expected)

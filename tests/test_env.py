@@ -224,16 +224,19 @@ def test_scan_readings_pure_function():
 
 @pytest.mark.parametrize("chunk", [1 << 21, 97, 1])
 @pytest.mark.parametrize("edge", [False, True])
-def test_line_of_sight_counts_distinct_cells(monkeypatch, chunk, edge):
+@pytest.mark.parametrize("density", [0.3, 0.01])
+@pytest.mark.parametrize("with_table", [False, True])
+def test_line_of_sight_counts_distinct_cells(monkeypatch, chunk, edge, density, with_table):
     """The batched line-of-sight count equals a plain per-segment count of the distinct sampled cells, in one
     run of samples or in many (down to one segment a run), and with segments that end on the map's edge
-    (whose last samples are clipped back onto the map)."""
+    (whose last samples are clipped back onto the map); with the grid's obstacle table too, which skips the
+    segments with no obstacle in their rectangle of cells (most of them in the sparse city)."""
     import envs.geometry
-    from envs.geometry import line_of_sight_cells
+    from envs.geometry import line_of_sight_cells, obstacle_table
 
     monkeypatch.setattr(envs.geometry, "_LINE_OF_SIGHT_CHUNK", chunk)
     rng = np.random.default_rng(3)
-    obstacles = rng.random((60, 80)) < 0.3
+    obstacles = rng.random((60, 80)) < density
     x0, x1 = rng.uniform(0, 80, 200), rng.uniform(0, 80, 200)
     y0, y1 = rng.uniform(0, 60, 200), rng.uniform(0, 60, 200)
     x1[:5], y1[:5] = x0[:5], y0[:5]  # zero-length segments: the UAV's own cell
@@ -245,7 +248,25 @@ def test_line_of_sight_counts_distinct_cells(monkeypatch, chunk, edge):
         t = np.linspace(0.0, 1.0, n)
         cells = {(min(int(math.floor(a + s * (c - a))), 79), min(int(math.floor(b + s * (d - b))), 59)) for s in t}
         expected.append(sum(bool(obstacles[r, q]) for q, r in cells))  # a sample off the map: the edge cell
-    np.testing.assert_array_equal(line_of_sight_cells(x0, y0, x1, y1, obstacles), expected)
+    table = obstacle_table(obstacles) if with_table else None
+    np.testing.assert_array_equal(line_of_sight_cells(x0, y0, x1, y1, obstacles, table), expected)
+    if density < 0.1:
+        assert 0 < sum(count > 0 for count in expected) < len(expected) // 2  # both kinds of segment
+
+
+def test_obstacle_table_counts_rectangles():
+    """``obstacle_table``: the obstacles of any rectangle of cells in four reads, as a direct count."""
+    from envs.geometry import obstacle_table
+
+    rng = np.random.default_rng(8)
+    obstacles = rng.random((30, 45)) < 0.2
+    table = obstacle_table(obstacles)
+    assert table.shape == (31, 46) and table[-1, -1] == obstacles.sum()
+    for _ in range(200):
+        r0, r1 = sorted(rng.integers(0, 30, size=2))
+        c0, c1 = sorted(rng.integers(0, 45, size=2))
+        count = table[r1 + 1, c1 + 1] - table[r0, c1 + 1] - table[r1 + 1, c0] + table[r0, c0]
+        assert count == obstacles[r0:r1 + 1, c0:c1 + 1].sum()
 
 
 def test_reward_components_by_hand():
@@ -749,3 +770,26 @@ def test_reset_draws_are_numpys_choice_and_uniform(overrides):
             assert world.x[copy].tolist() == (world.start_cells[picks, 0] + 0.5).tolist()
             assert world.rngs[copy].bit_generator.state == rng.bit_generator.state
     assert len(set(world.source_areas[:, :, 0].ravel().tolist())) == len(config.key_areas)  # every area drawn
+
+
+def test_shadowing_draws_are_numpys_normal():
+    """The world draws each copy's shadowing as ``Generator.normal(0, σ, size)`` draws it (its cheaper form of
+    the same arithmetic): the same floats for every covering beam, each copy's generator left in the same
+    state."""
+    from gymnasium.utils import seeding
+
+    from envs.world import World
+
+    config = envs.make_config(scenario="hard", track_sensing_table=False)
+    world = World(config, n_copies=40)
+    world.seed(list(range(40)))
+    references = [seeding.np_random(seed)[0] for seed in range(40)]
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        covered = rng.random((40, config.n_uavs, 1)) < 0.6
+        shadowing = world._draw_shadowing(covered)
+        for copy, reference in enumerate(references):
+            expected = reference.normal(0.0, config.shadowing_sigma_db, size=int(covered[copy].sum()))
+            assert shadowing[copy][covered[copy]].tolist() == expected.tolist()
+            assert (shadowing[copy][~covered[copy]] == 0.0).all()
+            assert world.rngs[copy].bit_generator.state == reference.bit_generator.state
