@@ -18,12 +18,12 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
   ``learn`` and the share of it spent inside the vec env's ``step`` (timed inside the same run), and the
   batched/supersuit ratio of the wall times.
 
-Many copies make many short-lived objects (one info dict per slot per step), so Python's garbage collector
-runs often, and now and then a full pass walks every object of the process (torch's and SB3's too): at 256
-copies a few in 2,000 steps, each as long as a hundred steps. A batched row of many episodes has them at
-their long-run rate (one episode of 256 copies has none or one, which swings the row by half). ``--freeze-gc``
-moves the objects that exist before the rows out of those passes (``gc.freeze()``, as ``learn`` does), to show
-what they cost; the last column counts the full passes in each row.
+Objects made per slot (the SuperSuit backend's info dicts every step, the batched backend's where episodes
+end) make Python's garbage collector run, and now and then a full pass walks every object of the process
+(torch's and SB3's too), each as long as a hundred steps of 256 copies. A row of many episodes has them at
+their long-run rate. ``--freeze-gc`` moves the objects that exist before the rows out of those passes
+(``gc.freeze()``, as ``learn`` does), to show what they cost; the last column counts the full passes in each
+row.
 """
 
 from __future__ import annotations
