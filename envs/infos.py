@@ -211,11 +211,11 @@ class SlotInfos(list):
     """The vector env's infos of one step: a list of one :class:`SlotInfo` per slot, made on first use.
 
     A step of 256 copies has 768 slots, and SB3's ``VecEnv`` API returns one dict per slot; a training loop
-    reads them only where an episode ended (one step in T). Making 768 objects at every other step cost a
-    sixth of the batched step, and their collection by Python's garbage collector as much again
-    (docs/benchmarks.md). Until it is used, this list holds nothing and knows its length; its first use of
-    any kind (an index, a loop, a comparison, a write, ``repr``) fills it with the step's dicts, and from then
-    on it is a plain list of them. ``len`` alone does not fill it.
+    reads them only where an episode ended (one step in T). Making 768 objects at every other step, and
+    the garbage collector's passes over them, were a large part of the batched step (docs/benchmarks.md,
+    the full passes of the last release's rows). Until it is used, this list holds nothing and knows its
+    length; its first use of any kind (an index, a loop, a comparison, a write, ``repr``) fills it with the
+    step's dicts, and from then on it is a plain list of them. ``len`` alone does not fill it.
     """
 
     __slots__ = ("_source",)
