@@ -112,7 +112,8 @@ def obstacle_table(obstacles: np.ndarray) -> np.ndarray:
     return table
 
 
-def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray, table: np.ndarray | None = None) -> np.ndarray:
+def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray,
+                        obstacle_counts: np.ndarray | None = None) -> np.ndarray:
     """Number of distinct obstacle cells crossed by each segment (x0, y0)-(x1, y1); arrays of one shape K.
 
     Each segment is sampled at ``t = linspace(0, 1, n)``, ``n = ceil(2 · length) + 1`` (every 0.5 m), and the
@@ -121,7 +122,7 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray, table: np.ndarray
     samples of all segments lie end to end in one flat array (no padding), in runs of whole segments of at
     most ``_LINE_OF_SIGHT_CHUNK`` samples.
 
-    With ``table``, the grid's :func:`obstacle_table`, a segment whose rectangle of cells (from its first
+    With ``obstacle_counts``, the grid's :func:`obstacle_table`, a segment whose rectangle of cells (from its first
     sample's cell to its last's) holds no obstacle counts 0 without being sampled: its samples lie in that
     rectangle. In a city of a few obstacles most beams are such (the same counts, a fraction of the work).
     """
@@ -140,24 +141,24 @@ def line_of_sight_cells(x0, y0, x1, y1, obstacles: np.ndarray, table: np.ndarray
     start_x, start_y, end_x, end_y = xp.floor(x0), xp.floor(y0), xp.floor(x0 + dx), xp.floor(y0 + dy)
     low_x, low_y = xp.minimum(start_x, end_x), xp.minimum(start_y, end_y)
     high_x, high_y = xp.maximum(start_x, end_x), xp.maximum(start_y, end_y)
-    if table is not None:  # the rectangle of each segment's cells (clipped onto the map as its samples are)
+    sampled = slice(None)  # the segments to sample: all of them, or those the table cannot settle
+    if obstacle_counts is not None:  # each segment's rectangle of cells (clipped onto the map as its samples are)
         first_col, last_col = (astype(xp.minimum(xp.maximum(v, 0.0), float(width - 1)), xp.int64)
                                for v in (low_x, high_x))
         first_row, last_row = (astype(xp.minimum(xp.maximum(v, 0.0), float(height - 1)), xp.int64)
                                for v in (low_y, high_y))
+        table = obstacle_counts
         inside = (table[last_row + 1, last_col + 1] - table[first_row, last_col + 1]
                   - table[last_row + 1, first_col] + table[first_row, first_col])
         sampled = xp.flatnonzero(inside > 0)
         if len(sampled) == 0:
             return counts.reshape(shape)
-        if len(sampled) < len(x0):  # the segments left, each with its own numbers (none is recomputed)
-            x0, y0, dx, dy, low_x, low_y, high_x, high_y = (v[sampled] for v in (x0, y0, dx, dy, low_x, low_y,
-                                                                                 high_x, high_y))
-            counts[sampled] = _sampled_cells(xp, x0, y0, dx, dy, low_x, low_y, high_x, high_y, flat_obstacles,
-                                             width, height)
-            return counts.reshape(shape)
-    return _sampled_cells(xp, x0, y0, dx, dy, low_x, low_y, high_x, high_y, flat_obstacles, width,
-                          height).reshape(shape)
+        # the segments left, each with its own numbers (none is recomputed from its ends)
+        x0, y0, dx, dy, low_x, low_y, high_x, high_y = (v[sampled] for v in (x0, y0, dx, dy, low_x, low_y, high_x,
+                                                                             high_y))
+    counts[sampled] = _sampled_cells(xp, x0, y0, dx, dy, low_x, low_y, high_x, high_y, flat_obstacles, width,
+                                     height)
+    return counts.reshape(shape)
 
 
 def _sampled_cells(xp, x0, y0, dx, dy, low_x, low_y, high_x, high_y, flat_obstacles, width: int,

@@ -283,10 +283,14 @@ class SlotInfo(dict):
     def _fill(self) -> None:
         if self._source is not None:
             source, self._source = self._source, None
-            own = {key: value for key, value in dict.items(self) if key is not UNREAD}
+            own = self._set_items()
             dict.clear(self)
             dict.update(self, source.slot_info(self._slot))
             dict.update(self, own)
+
+    def _set_items(self) -> dict:
+        """The keys set on this dict while it was not read yet (its storage less :data:`UNREAD`)."""
+        return {key: value for key, value in dict.items(self) if key is not UNREAD}
 
     def get(self, key, default=None):
         if self._source is not None and key not in _INFO_KEY_SET and not dict.__contains__(self, key):
@@ -309,7 +313,7 @@ class SlotInfo(dict):
     def copy(self) -> dict:
         if self._source is not None:  # a copy of a dict not read yet: the env's keys, then the keys set on it
             filled = self._source.slot_info(self._slot)
-            filled.update((key, value) for key, value in dict.items(self) if key is not UNREAD)
+            filled.update(self._set_items())
             return filled
         return dict(dict.items(self))
 

@@ -235,7 +235,7 @@ class World:
             for _ in range(self.n_sources):
                 # rng.choice(len(areas), p=probabilities) and rng.uniform(low, high), bit for bit and draw for
                 # draw, at a fraction of their per-call cost: choice looks one random() up in its cumulative
-                # table (side="right"), uniform is low + (high − low) · random() (tests/test_world.py)
+                # table (side="right"), uniform is low + (high − low) · random() (tests/test_env.py)
                 area = area_rows[bisect_right(area_cdf, rng.random())]
                 x0, y0, x1, y1 = area
                 source_areas.append(area)
