@@ -276,6 +276,11 @@ class RadiationSearchConfig:
                  f"0 <= y_min < y_max <= {self.map_height}; got {area}")
         need(self._area_inside_map(self.patrol_zone), "patrol_zone",
              f"an area (x_min, y_min, x_max, y_max) inside the {self.map_width} x {self.map_height} map")
+        if self.n_uavs >= 2:
+            widest = self._widest_spacing()
+            need(self.safe_distance <= widest, "safe_distance",
+                 f"a distance >= 0 m at which n_uavs={self.n_uavs} UAVs can start in the patrol zone: at most "
+                 f"{widest:.4g} m here")
         need(self.approach_shaping >= 0, "approach_shaping", "a coefficient >= 0 (0 = off)")
         need(0.0 <= self.shaping_gamma <= 1.0, "shaping_gamma", "a discount in [0, 1]")
         need(0.0 <= self.scan_memory < 1.0, "scan_memory", "a decay in [0, 1) (0 = off)")
@@ -284,6 +289,17 @@ class RadiationSearchConfig:
             need(self.reward_d_max > self.reward_d_min, "reward_d_max", "a distance > reward_d_min")
         if self.obstacle_mask is not None:
             need(Path(self.obstacle_mask).is_file(), "obstacle_mask", "the path of an existing .npy or .png file")
+
+    def _widest_spacing(self) -> float:
+        """An upper bound on the start spacing D of the team in the patrol zone (docs/model.md §5), a w × h
+        rectangle: two points in it are at most its diagonal apart, and m discs of diameter D centred in it
+        lie in the (w + D) × (h + D) rectangle, so m π D² / 4 <= (w + D)(h + D). A D above the bound can never
+        be met (the reset's redraws would give up); one below it can still be too tight for a crowded zone."""
+        x0, y0, x1, y1 = self.patrol_zone
+        w, h = x1 - x0, y1 - y0
+        a = self.n_uavs * math.pi / 4 - 1.0  # > 0 for m >= 2: the quadratic a D² − (w + h) D − w h <= 0
+        area_bound = ((w + h) + math.sqrt((w + h) ** 2 + 4.0 * a * w * h)) / (2.0 * a)
+        return min(math.hypot(w, h), area_bound)
 
     def _validate_bands(self, need) -> None:
         """The emitters' powers and frequencies (docs/model.md §11): k finite numbers each, frequencies > 0, and

@@ -298,7 +298,8 @@ class World:
                 return picks
             picks[close[-1]] = rng.integers(len(cells))  # a duplicate cell counts as too close: redrawn too
         raise ValueError(f"RadiationSearchConfig.safe_distance={self.config.safe_distance} is invalid for this "
-                         f"patrol zone: could not place n_uavs={self.config.n_uavs} UAVs that far apart")
+                         f"patrol zone: could not place n_uavs={self.config.n_uavs} UAVs that far apart in {tries} "
+                         f"draws; allowed is a smaller distance, or a larger patrol_zone={self.config.patrol_zone}")
 
     # --------------------------------------------------------------------- step
     def step(self, moves: np.ndarray, scans: np.ndarray) -> StepResult:

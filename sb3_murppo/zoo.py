@@ -152,12 +152,18 @@ def _number_or_itself(value: Any) -> Any:
 
 
 class CheckedStoreDict(StoreDict):
-    """rl-zoo3's ``key:value`` argparse action; a value that is not a Python expression is a one-line usage error."""
+    """rl-zoo3's ``key:value`` argparse action; a value that is not a Python expression, or a key given twice, is a
+    one-line usage error."""
 
     def __call__(self, parser, namespace, values, option_string=None):
+        keys = set()
         for argument in values:
             if ":" not in argument:
                 parser.error(f"{option_string} {argument}: expected key:value")
+            key = argument.split(":", 1)[0]
+            if key in keys:  # StoreDict would keep the last one silently
+                parser.error(f"{option_string}: {key} is given twice; give each key once")
+            keys.add(key)
         try:
             super().__call__(parser, namespace, values, option_string)
         except Exception as error:

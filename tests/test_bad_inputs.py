@@ -20,7 +20,7 @@ import pytest
 
 import envs
 from envs.world import World
-from sb3_murppo import MAPPO, MURPPO
+from sb3_murppo import MAA2C, MAPPO, MURPPO
 from sb3_murppo.scripts import enjoy, train
 from tests.conftest import TINY_ENV
 
@@ -149,6 +149,19 @@ CLI_CASES = [
     ("train", ["--seed", "-3"], "--seed -3"),
     ("train", ["--eval-env-kwargs", "n_sources:3"], "--eval-env-kwargs n_sources:3"),
     ("train", ["--eval-env-kwargs", "n_sectors:16"], "--eval-env-kwargs n_sectors:16"),
+    # audit round 4
+    ("train", ["--env-kwargs", "safe_distance:1e9"], "at most 424.3 m here"),
+    ("train", ["--env-kwargs", "safe_distance:400.0"], "could not place n_uavs=3 UAVs"),
+    ("train", ["--env-kwargs", "n_uavs:3", "n_uavs:4"], "n_uavs is given twice"),
+    ("train", ["-params", "clip_range_vf:-1.0"], "clip_range_vf=-1.0"),
+    ("train", ["-params", "ent_coef:'auto'"], "ent_coef='auto'"),
+    ("train", ["--seed", "4294967296"], "--seed 4294967296"),
+    ("train", ["-optimize", "--n-jobs", "0"], "--n-jobs 0"),
+    ("train", ["-optimize", "--n-evaluations", "0"], "--n-evaluations 0"),
+    ("train", ["-optimize", "--n-startup-trials", "-1"], "--n-startup-trials -1"),
+    ("train", ["-optimize", "--max-total-trials", "0"], "--max-total-trials 0"),
+    ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--device", "bogus"], "--device bogus"),
+    ("enjoy", ["--algo", "sweep", "--env-kwargs", "safe_distance:400.0"], "could not place n_uavs=3 UAVs"),
     ("enjoy", ["--algo", "bayes", "--env-kwargs", "n_sources:9"], "n_sources=9"),
     ("enjoy", ["--algo", "sweep", "--seed", "-1"], "--seed -1"),
     ("enjoy", ["--algo", "oracle", "--n-episodes", "-2"], "--n-episodes -2"),
@@ -291,6 +304,14 @@ LIBRARY_CASES = [
     ("MURPPO: a negative layer", lambda: _tiny_model(policy_kwargs={"net_arch": [-4]}), "net_arch="),
     ("MURPPO: band_hold of two", lambda: _tiny_model(policy_kwargs={"band_hold": (3, 3)}), "band_hold=(3, 3)"),
     ("MURPPO: learn -10", lambda: _tiny_model().learn(-10), "total_timesteps=-10"),
+    # audit round 4
+    ("MURPPO: ent_coef a word", lambda: _tiny_model(ent_coef="auto"), "ent_coef='auto'"),
+    ("MURPPO: clip_range_vf 0", lambda: _tiny_model(clip_range_vf=0.0), "clip_range_vf=0.0"),
+    ("MAA2C: n_steps 0", lambda: MAA2C("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=0),
+     "n_steps=0"),
+    ("config: safe_distance inf", lambda: envs.make_config(safe_distance=float("inf")), "safe_distance=inf"),
+    ("config: safe_distance past the zone", lambda: envs.make_config(n_uavs=2, safe_distance=500.0),
+     "at most 424.3 m here"),
 ]
 
 
@@ -324,6 +345,8 @@ COMMAND_CASES = [
     (["compare", "--out", "{tmp}/plain.txt"], "--out {tmp}/plain.txt"),
     (["compare", "--n-uavs", "0", "--out", "{tmp}/c"], "--n-uavs 0"),
     (["plot", "{tmp}/nothing"], "{tmp}/nothing"),
+    (["plot", "{tmp}/nothing", "--window", "0"], "--window 0"),
+    (["plot", "{tmp}/nothing", "--scenario", "moon"], "moon"),
     (["bogus"], "subcommand 'bogus'"),
 ]
 

@@ -31,8 +31,10 @@ def test_confidence_interval_by_hand():
 
 def test_compare_end_to_end(tmp_path):
     out = tmp_path / "cmp"
+    # a team of 4, not the preset's 3: every table, curve and the snapshot follow --n-uavs
     result = subprocess.run([sys.executable, "-m", "sb3_murppo", "compare", "--seeds", "2", "--episodes", "4",
-                             "--eval-episodes", "2", "--workers", "2", "--scenario", "easy", "--out", str(out)],
+                             "--eval-episodes", "2", "--workers", "2", "--scenario", "easy", "--n-uavs", "4",
+                             "--out", str(out)],
                             capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
     for name in ("curves.csv", "kl.csv", "final_eval.csv", "results.md", "figure6_rewards.png",
@@ -43,6 +45,7 @@ def test_compare_end_to_end(tmp_path):
         assert f"| {run}" in results
     curves = (out / "curves.csv").read_text().splitlines()
     assert curves[0].startswith("run,algo,seed,episode,localization_rate,team_reward,reward_uav_0")
+    assert "reward_uav_3" in curves[0] and "reward_uav_4" not in curves[0]
     assert len(curves) >= 1 + 4 * 2 * 4
     kl = (out / "kl.csv").read_text().splitlines()
     assert len(kl) > 1 and kl[0].startswith("run,algo,seed,update,timesteps,approx_kl_uav_0")

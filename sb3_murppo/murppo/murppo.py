@@ -167,7 +167,7 @@ class MURPPO(MultiAgentMixin, PPO):
         check_positive_int(sequence_length, "sequence_length")
         check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
                               gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
-                              clip_range=clip_range)
+                              clip_range=clip_range, clip_range_vf=clip_range_vf)
         self.n_uavs = infer_n_uavs(env if isinstance(env, VecEnv) else None, n_uavs)
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs.setdefault("detection_hold", detection_hold)

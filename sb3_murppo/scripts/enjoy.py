@@ -25,7 +25,7 @@ import envs
 from envs.reference_policies import POLICIES
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
-from sb3_murppo.common.learning.validation import thread_count_error
+from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
 from sb3_murppo.common.model_files.model_file import check_observation_shape
 from sb3_murppo.evaluation.protocol import model_env_kwargs
 from sb3_murppo.scripts.help import command_parser
@@ -95,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--record-episodes {args.record_episodes}: an integer from 1 to --n-episodes ({args.n_episodes})")
     if thread_count_error(args.num_threads):
         return fail(thread_count_error(args.num_threads))
+    if torch_device_error(args.device):
+        return fail(torch_device_error(args.device))
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
     for flag, target in (("--record", args.record), ("--json", args.json)):
@@ -137,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         render_mode = None
     try:
         env = envs.RadiationSearchEnv(render_mode=render_mode, **env_kwargs)
+        env.reset(seed=args.seed)  # a team the patrol zone cannot hold at safe_distance is refused here
     except ValueError as error:
         return fail(f"--env-kwargs/--scenario: {error}")
 

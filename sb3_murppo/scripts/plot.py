@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from envs.config import SCENARIOS
 from sb3_murppo.scripts.help import command_parser
 
 EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
@@ -173,7 +174,9 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
         from sb3_murppo.evaluation.episodes import EVALUATION_SEED, model_policy
 
         model = MURPPO.load(snapshot, device="cpu")
-        env = envs.RadiationSearchEnv(scenario=scenario, render_mode="rgb_array", **saved_observation_kwargs(snapshot))
+        # the model's own team (compare --n-uavs trains teams of other sizes than the preset's)
+        env = envs.RadiationSearchEnv(scenario=scenario, render_mode="rgb_array", n_uavs=model.n_uavs,
+                                      **saved_observation_kwargs(snapshot))
         policy = model_policy(model, env, deterministic=snapshot_mode == "greedy")
         observations, _ = env.reset(seed=EVALUATION_SEED)
         best = None
@@ -192,13 +195,16 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 def main(argv: list[str] | None = None) -> int:
     parser = command_parser(__doc__)
     parser.add_argument("folder", type=str)
-    parser.add_argument("--scenario", default="paper")
-    parser.add_argument("--window", type=int, default=20)
+    parser.add_argument("--scenario", default="paper", choices=SCENARIOS,
+                        help="the preset the runs trained on (titles; the snapshot's env)")
+    parser.add_argument("--window", type=int, default=20, help="episodes of the moving averages (default: 20)")
     parser.add_argument("--add", nargs="+", default=[], metavar="FOLDER",
                         help="other sb3-murppo compare output folders whose runs Figure 7 draws too")
     parser.add_argument("--snapshot", default=None, help="the model of the Figure 5-style snapshot")
     parser.add_argument("--snapshot-mode", default="sampled", choices=["sampled", "greedy"])
     args = parser.parse_args(argv)
+    if args.window < 1:
+        parser.error(f"--window {args.window}: an integer >= 1 (episodes)")
     for folder in [args.folder, *args.add]:
         if not has_csv(Path(folder) / "curves.csv"):
             parser.error(f"{folder}: no curves.csv there (give a sb3-murppo compare output folder)")

@@ -25,7 +25,7 @@ from stable_baselines3.common.utils import set_random_seed
 import envs
 from envs.arrays import world_namespace
 from sb3_murppo import ALGOS
-from sb3_murppo.common.learning.validation import thread_count_error
+from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict
 
@@ -121,10 +121,18 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--n-trials {args.n_trials}: an integer >= 1"
     if args.objective_batches < 1:
         return f"--objective-batches {args.objective_batches}: an integer >= 1"
+    if args.n_jobs < 1:
+        return f"--n-jobs {args.n_jobs}: an integer >= 1 (parallel Optuna jobs)"
+    if args.n_startup_trials < 0:
+        return f"--n-startup-trials {args.n_startup_trials}: an integer >= 0"
+    if args.n_evaluations is not None and args.n_evaluations < 1:
+        return f"--n-evaluations {args.n_evaluations}: an integer >= 1 (evaluations per trial)"
+    if args.max_total_trials is not None and args.max_total_trials < 1:
+        return f"--max-total-trials {args.max_total_trials}: an integer >= 1"
     if args.storage is not None and args.study_name is None:
         return f"--storage {args.storage}: a shared study needs --study-name"
-    if args.seed < -1:
-        return f"--seed {args.seed}: an integer >= 0, or -1 for a random seed"
+    if not -1 <= args.seed < 2**32:  # numpy's and SB3's seeding take [0, 2**32)
+        return f"--seed {args.seed}: an integer in [0, 2**32), or -1 for a random seed"
     if args.world_device is not None:
         if args.vec_env != "batched":
             return f"--world-device {args.world_device}: only with --vec-env batched (the array world)"
@@ -141,12 +149,7 @@ def check_arguments(args: argparse.Namespace) -> str | None:
     for flag, folder in (("-f/--log-folder", args.log_folder), ("-tb/--tensorboard-log", args.tensorboard_log)):
         if folder and _blocked_by_a_file(Path(folder)):
             return f"{flag} {folder}: a file is in the way (the path or a folder above it is a file)"
-    if args.device != "auto":
-        try:
-            th.device(args.device)
-        except (RuntimeError, ValueError):
-            return f"--device {args.device}: allowed are auto, cpu, cuda, cuda:<index>"
-    return None
+    return torch_device_error(args.device)
 
 
 def _blocked_by_a_file(path: Path) -> bool:
@@ -217,6 +220,13 @@ def main(argv: list[str] | None = None) -> int:
         if failed is None:
             print(f"train.py: error: {error}; that model is saved to {path}", file=sys.stderr)
         return 1
+    except ValueError as error:
+        discard_empty_run(manager, created)
+        if model.num_timesteps > 0:
+            raise
+        # refused at the first reset (e.g. a safe_distance the patrol zone cannot give the team): nothing trained
+        print(f"train.py: error: {error}", file=sys.stderr)
+        return 2
     except Exception:
         discard_empty_run(manager, created)
         raise

@@ -41,6 +41,8 @@ class StackedEpisodeStats:
     def update(self, infos: list[dict], dones: np.ndarray, num_timesteps: int) -> int:
         """Each run's episodes that ended this step; returns how many teams of one run ended (the runs move
         in step, so every run ends as many)."""
+        if not dones.any():  # most steps: the step's infos are left unread (envs.infos.SlotInfos makes none)
+            return 0
         finished = [stats.update([infos[i] for i in slots], dones[slots], num_timesteps // len(self.runs))
                     for stats, slots in zip(self.runs, self.slots)]
         return finished[0]

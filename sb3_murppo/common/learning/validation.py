@@ -41,16 +41,24 @@ _RANGES: dict[str, tuple[float, float, bool, str]] = {
     "vf_coef": (0.0, math.inf, True, "a finite coefficient >= 0"),
     "max_grad_norm": (0.0, math.inf, False, "a finite gradient norm > 0"),
     "clip_range": (0.0, 1.0, False, "a clip range in (0, 1], or a schedule of one"),
+    "clip_range_vf": (0.0, math.inf, False, "None (no value clipping, the paper's), a finite clip range > 0 of the "
+                      "value, or a schedule of one"),
 }
+_NONE_ALLOWED = ("critic_learning_rate", "clip_range_vf")
+"""The hyperparameters whose ``None`` means a default (the actor's rate; no value clipping)."""
+_SCHEDULES = ("learning_rate", "critic_learning_rate", "clip_range", "clip_range_vf")
+"""The hyperparameters that may be schedules, and so rl-zoo3's ``lin_<x>`` strings (read by :func:`as_schedule`
+or the rl-zoo integration); every other one must be a number."""
 
 
 def check_hyperparameters(**values: Any) -> None:
     """Every named hyperparameter a finite number in its range (``_RANGES``); a schedule is checked at the
-    start and the end of training (progress 1 and 0). ``None`` passes where it means "the default" (the
-    critic's rate); strings are left to :func:`as_schedule`, which names them."""
+    start and the end of training (progress 1 and 0). ``None`` passes where it means a default
+    (``_NONE_ALLOWED``); a string of a schedule (``_SCHEDULES``) is left to :func:`as_schedule`, which names it,
+    and any other string is refused here."""
     for name, value in values.items():
         low, high, low_included, allowed = _RANGES[name]
-        if value is None and name == "critic_learning_rate" or isinstance(value, str):
+        if value is None and name in _NONE_ALLOWED or isinstance(value, str) and name in _SCHEDULES:
             continue
         try:
             samples = [value(1.0), value(0.0)] if callable(value) else [value]
@@ -73,6 +81,20 @@ def thread_count_error(num_threads: Any) -> str | None:
     """The one-line error of a command line's ``--num-threads`` (torch threads per process), or None."""
     if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 1:
         return f"--num-threads {num_threads}: an integer >= 1"
+    return None
+
+
+def torch_device_error(device: str, flag: str = "--device") -> str | None:
+    """The one-line error of a command line's torch device for the networks (``auto`` or a name torch reads),
+    or None."""
+    if device == "auto":
+        return None
+    import torch as th
+
+    try:
+        th.device(device)
+    except (RuntimeError, ValueError):
+        return f"{flag} {device}: allowed are auto, cpu, cuda, cuda:<index>"
     return None
 
 
