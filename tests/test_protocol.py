@@ -212,7 +212,7 @@ def test_rescoring_a_slimmed_folder_twice_keeps_its_form_and_its_command(smoke, 
 def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
     import envs
     from sb3_murppo import MURPPO
-    from tests.conftest import TINY_ENV
+    from tests.conftest import TINY_ENV, load_script
 
     folder = tmp_path / "run=1,a"
     folder.mkdir()
@@ -222,9 +222,20 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
     assert protocol.parse_policy(f"mine={path}").paths == (str(path),)
     only_five = [protocol.Cell("easy", 0.0, 0.0, 5, 0)]
     no_cell = r"\(n_uavs, n_sectors, n_sources\)=\[\(3, 8, 1\)\], and no cell of the grid has them"
-    with pytest.raises(ValueError, match=no_cell):
+    with pytest.raises(ValueError, match=no_cell + r" \(the grid's: \[\(5, 8, 1\)\]\); pick a grid with "
+                                         r"them: --grid full or presets or sectors or smoke$"):
         protocol.evaluate([protocol.parse_policy(f"mine={path}")], episodes=1, workers=1, progress=False,
                           cells=only_five)
+    # a team of 4: no named grid has it; the command refuses it in one line before making --out
+    four = folder / "four.zip"
+    MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, n_uavs=4), n_steps=20,
+           batch_size=20).save(four)
+    with pytest.raises(ValueError, match=r"=\[\(4, 8, 1\)\].*no named grid has them"):
+        protocol.check_policies_fit([protocol.parse_policy(str(four))], "full")
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as exit_:
+        load_script("evaluate").main([str(four), "--grid", "smoke", "--episodes", "1", "--out", str(out)])
+    assert exit_.value.code == 2 and not out.exists()
 
 
 def test_the_sectors_grid_and_a_model_that_plays_only_its_own_sector_count(tmp_path):

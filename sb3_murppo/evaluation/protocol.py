@@ -342,6 +342,32 @@ class EvaluationInterrupted(KeyboardInterrupt):
         self.partial, self.total_cells = partial, total_cells
 
 
+def _plays(spec: PolicySpec, cell: Cell, shapes: dict[str, tuple[int, int, int]]) -> bool:
+    """A reference policy plays every cell; a model only those of its own team size, sector count and emitter
+    count (``shapes``: :func:`saved_cell_shape` of each model path)."""
+    return all(shapes[path] == (cell.n_uavs, cell.n_sectors, cell.n_sources) for path in spec.paths)
+
+
+def check_policies_fit(policies: list[PolicySpec], cells: list[Cell] | str,
+                       shapes: dict[str, tuple[int, int, int]] | None = None) -> None:
+    """A one-line ``ValueError`` for a learned policy that no cell of ``cells`` (or of the grid of that name)
+    can play: its models act for a team size, sector count or emitter count the grid does not have. The
+    message names the grids that have them, if any."""
+    cells = grid_cells(cells) if isinstance(cells, str) else cells
+    if shapes is None:
+        shapes = {path: saved_cell_shape(path) for spec in policies for path in spec.paths}
+    grid_sizes = sorted({(cell.n_uavs, cell.n_sectors, cell.n_sources) for cell in cells})
+    for spec in policies:
+        if spec.learned and not any(_plays(spec, cell, shapes) for cell in cells):
+            sizes = sorted({shapes[path] for path in spec.paths})
+            fitting = [name for name in sorted(GRID_NAMES)
+                       if any(_plays(spec, cell, shapes) for cell in grid_cells(name))]
+            where = (f"pick a grid with them: --grid {' or '.join(fitting)}" if fitting else
+                     "no named grid has them: score it with enjoy.py, or pass protocol.evaluate cells of its size")
+            raise ValueError(f"POLICY {spec.name}: its models act for (n_uavs, n_sectors, n_sources)={sizes}, and "
+                             f"no cell of the grid has them (the grid's: {grid_sizes}); {where}")
+
+
 def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50, workers: int | None = None,
              progress: bool = True, cells: list[Cell] | None = None, engine: str = "local",
              address: str | None = None, num_gpus: float = 0.0, trust: bool = False,
@@ -366,19 +392,10 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
     max_steps = envs.make_config().max_steps
     specs = {p.name: p for p in [PolicySpec("random"), PolicySpec("oracle"), *policies]}
     shapes = {path: saved_cell_shape(path) for spec in policies for path in spec.paths}
+    check_policies_fit(policies, cells, shapes)
 
     def plays(spec: PolicySpec, cell: Cell) -> bool:
-        """A reference policy plays every cell; a model only those of its own team size, sector count and
-        emitter count."""
-        return all(shapes[path] == (cell.n_uavs, cell.n_sectors, cell.n_sources) for path in spec.paths)
-
-    grid_sizes = sorted({(cell.n_uavs, cell.n_sectors, cell.n_sources) for cell in cells})
-    for spec in policies:
-        if spec.learned and not any(plays(spec, cell) for cell in cells):
-            sizes = sorted({shapes[path] for path in spec.paths})
-            raise ValueError(f"POLICY {spec.name}: its models act for (n_uavs, n_sectors, n_sources)={sizes}, and "
-                             f"no cell of the grid has them (the grid's: {grid_sizes}); pick a grid with them (full "
-                             "for n_uavs=5, sectors for n_sectors, emitters for n_sources)")
+        return _plays(spec, cell, shapes)
     # A cell where none of the asked-for policies can play is skipped whole: its random and
     # oracle episodes (the normalization) would serve nothing.
     cells = [cell for cell in cells if any(plays(spec, cell) for spec in policies)] if policies else cells

@@ -79,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         for spec in policies:
             for path in spec.paths:
                 protocol.saved_algorithm(path)
+        protocol.check_policies_fit(policies, args.grid)  # before the --out folder is made
     except ValueError as error:
         parser.error(str(error))
     try:
