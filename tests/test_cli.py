@@ -219,6 +219,20 @@ def test_enjoy_replays_a_scan_memory_model_and_refuses_an_env_without_it(tmp_pat
     assert result.returncode == 2 and "scan_memory" in result.stderr.strip().splitlines()[-1]
 
 
+def test_enjoy_replays_a_run_with_tuple_env_options_and_refuses_an_unreadable_config(tmp_path):
+    # a tuple on the command line is dumped as !!python/tuple into the run's config.yml
+    run_ok("train.py", "--algo", "murppo", "-n", "600", "--seed", "0", "-f", str(tmp_path), "--eval-freq", "-1",
+           "--verbose", "0", "--env-kwargs", "scenario:'easy'", "map_width:400", "map_height:600",
+           "key_areas:[[100,100,300,300]]", "patrol_zone:(50,50,350,550)", "scan_memory:0.9")
+    config = tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0" / "config.yml"
+    assert "!!python/tuple" in config.read_text()
+    metrics = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "1")
+    assert metrics["env_kwargs"]["patrol_zone"] == [50, 50, 350, 550] and metrics["env_kwargs"]["map_width"] == 400
+    config.write_text("!!python/object/apply:os.system ['true']\n")
+    result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--no-render")
+    assert result.returncode == 2 and "not a readable run config" in result.stderr.strip().splitlines()[-1]
+
+
 @pytest.mark.parametrize("trial, learning_rate, n_epochs", [(0, 3e-4, 4), (1, 5e-5, 10)])
 def test_trial_id_retrains_a_stored_trial(trial, learning_rate, n_epochs, tmp_path):
     """``--trial-id N`` trains with trial N's parameters of a shared Optuna study (trial 0 included)."""

@@ -169,6 +169,9 @@ def test_a_run_config_is_read_without_building_python_objects(tmp_path):
     config.write_text("!!python/object/apply:collections.OrderedDict\n- - - env_kwargs\n    - scenario: easy\n"
                       "  - - n_envs\n    - 4\n")
     assert read_run_config(config) == {"env_kwargs": {"scenario": "easy"}, "n_envs": 4}
+    config.write_text("!!python/object/apply:collections.OrderedDict\n- - - env_kwargs\n    - patrol_zone: "
+                      "!!python/tuple [0, 0, 10, 10]\n")
+    assert read_run_config(config) == {"env_kwargs": {"patrol_zone": (0, 0, 10, 10)}}
     marker = tmp_path / "ran"
     config.write_text(f"!!python/object/apply:pathlib.Path.touch\n- !!python/object/apply:pathlib.Path ['{marker}']\n")
     with pytest.raises(ValueError, match="not a readable run config"):

@@ -26,7 +26,7 @@ from envs.reference_policies import POLICIES
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import ensure_writable
 from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
-from sb3_murppo.common.model_files.model_file import check_observation_shape
+from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
 from sb3_murppo.evaluation.protocol import model_env_kwargs
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import CheckedStoreDict
@@ -125,8 +125,10 @@ def main(argv: list[str] | None = None) -> int:
                         f"`python train.py --algo {args.algo}`")
         try:  # the run folder's env options, and what the model file says it observes (scan_memory)
             env_kwargs.update(model_env_kwargs(model_path))
+        except RunConfigError as error:  # the env the model trained on is unknown: no replay on a guess
+            return fail(str(error))
         except (ValueError, OSError, zipfile.BadZipFile, EOFError, KeyError):
-            pass  # a corrupt file: loading it below says so, in the algorithm's words
+            pass  # a corrupt model file: loading it below says so, in the algorithm's words
     env_kwargs.update(args.env_kwargs or {})
     if args.scenario is not None:
         env_kwargs["scenario"] = args.scenario

@@ -287,10 +287,15 @@ def _rebuild(key: str, value: dict[str, Any], algorithm: type) -> Any:
     raise ValueError(f"no rule rebuilds a {kind}")
 
 
+class RunConfigError(ValueError):
+    """A run folder's ``config.yml`` that :func:`read_run_config` cannot read."""
+
+
 def read_run_config(path: str | pathlib.Path) -> dict[str, Any]:
     """A run folder's ``config.yml`` (rl-zoo3 writes it as a ``!!python/object/apply:collections.OrderedDict``),
-    read with YAML's safe loader: the OrderedDict tag becomes a dict, and any other Python tag is refused
-    (PyYAML's unsafe loader would build whatever object a tag names)."""
+    read with YAML's safe loader: the OrderedDict tag becomes a dict and the ``!!python/tuple`` tag (PyYAML's
+    dump of a tuple, e.g. ``--env-kwargs patrol_zone:(50,50,350,550)``) a tuple; any other Python tag is
+    refused with a :class:`RunConfigError` (PyYAML's unsafe loader would build whatever object a tag names)."""
     import yaml
 
     class RunConfigLoader(yaml.SafeLoader):
@@ -300,15 +305,19 @@ def read_run_config(path: str | pathlib.Path) -> dict[str, Any]:
         pairs = loader.construct_sequence(node.value[0], deep=True) if node.value else []
         return {key: value for key, value in pairs}
 
+    def plain_tuple(loader: yaml.SafeLoader, node: yaml.Node) -> tuple:
+        return tuple(loader.construct_sequence(node, deep=True))
+
     RunConfigLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", ordered_dict)
+    RunConfigLoader.add_constructor("tag:yaml.org,2002:python/tuple", plain_tuple)
     try:
         data = yaml.load(pathlib.Path(path).read_text(), Loader=RunConfigLoader)
     except yaml.YAMLError as error:
         problem = str(error).splitlines()[0]
-        raise ValueError(f"{path} is not a readable run config ({problem}); a run folder's config.yml "
-                         "holds rl-zoo3's hyperparameters and env_kwargs") from None
+        raise RunConfigError(f"{path} is not a readable run config ({problem}); a run folder's config.yml "
+                             "holds rl-zoo3's hyperparameters and env_kwargs") from None
     if data is not None and not isinstance(data, dict):
-        raise ValueError(f"{path} is not a readable run config: not a mapping of hyperparameters")
+        raise RunConfigError(f"{path} is not a readable run config: not a mapping of hyperparameters")
     return dict(data or {})
 
 
