@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from envs.config import RadiationSearchConfig, load_obstacle_mask
@@ -29,7 +31,9 @@ def generate_city(config: RadiationSearchConfig) -> np.ndarray:
 
     Blocks are drawn with ``city_seed`` until ``obstacle_density`` of the map is covered;
     key areas are cleared afterwards so no obstacle lies inside one (docs/model.md §1). One slice
-    assignment per block: a few hundred at most, run once per environment.
+    assignment per block: a few hundred at most, run once per environment. A density the key areas leave
+    no room for is a ``ValueError``; one the draws give up on (100 000 blocks) is a warning naming the
+    density reached.
     """
     shape = (config.map_height, config.map_width)
     if config.obstacle_mask is not None:
@@ -40,6 +44,11 @@ def generate_city(config: RadiationSearchConfig) -> np.ndarray:
             rng = np.random.default_rng(config.city_seed)
             target = config.obstacle_density * mask.size
             keep_out = key_area_mask(config)
+            room = mask.size - int(keep_out.sum())
+            if target > room:
+                raise ValueError(f"RadiationSearchConfig.obstacle_density={config.obstacle_density} is invalid for "
+                                 f"these key_areas: no obstacle lies in a key area, so at most {room / mask.size:.4g} "
+                                 "of the map can be covered")
             lo, hi = config.block_size
             covered = 0
             for _ in range(100_000):
@@ -53,6 +62,11 @@ def generate_city(config: RadiationSearchConfig) -> np.ndarray:
                     continue
                 covered += int((~mask[block]).sum())
                 mask[block] = True
+            else:  # the draws gave up short of the target
+                if covered < target:
+                    warnings.warn(f"RadiationSearchConfig.obstacle_density={config.obstacle_density}: the city "
+                                  f"covers only {covered / mask.size:.4g} of the map (blocks of "
+                                  f"block_size={config.block_size} seldom fit between the key areas)", stacklevel=2)
     mask = mask.copy()
     mask[key_area_mask(config)] = False
     return mask

@@ -258,7 +258,8 @@ def test_a_multi_model_records_its_emitters_and_plays_only_their_cells(tmp_path)
     model.save(tmp_path / "multi.zip")
     assert protocol.saved_cell_shape(str(tmp_path / "multi.zip")) == (6, 8, 3)
     assert protocol.model_env_kwargs(str(tmp_path / "multi.zip"))["n_sources"] == 3
-    with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors, n_sources\)=\[\(6, 8, 3\)\].*emitters for n_sources"):
+    with pytest.raises(ValueError, match=r"\(n_uavs, n_sectors, n_sources\)=\[\(6, 8, 3\)\].*pick a grid with "
+                                         r"them: --grid emitters$"):
         protocol.evaluate([protocol.parse_policy(str(tmp_path / "multi.zip"))], grid="presets", episodes=1)
 
 
