@@ -151,19 +151,35 @@ def _number_or_itself(value: Any) -> Any:
     return value
 
 
+_UNSUPPORTED_WRAPPING = {
+    "normalize": "VecNormalize would rescale the observation fields the policy's rules read (docs/model.md §3, §6)",
+    "frame_stack": "stacked frames would move the observation fields the policy's rules read (docs/model.md §3, §6)",
+    "env_wrapper": "the team's vec env is one batched world (or SuperSuit's per-agent views), not Gymnasium envs "
+                   "to wrap",
+    "vec_env_wrapper": "the team's vec env and its SlotVecMonitor are built by the plugin (make_vec_env); wrap it in "
+                       "your own script",
+    "monitor_kwargs": "the team's episodes are recorded by SlotVecMonitor, with the env's infos",
+}
+"""rl-zoo3's hyperparameters that wrap the env, which this integration does not apply: each with why."""
+
+
 class CheckedStoreDict(StoreDict):
     """rl-zoo3's ``key:value`` argparse action; a value that is not a Python expression, or a key given twice, is a
     one-line usage error."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         keys = set()
+        quoted = []
         for argument in values:
             if ":" not in argument:
                 parser.error(f"{option_string} {argument}: expected key:value")
-            key = argument.split(":", 1)[0]
+            key, value = argument.split(":", 1)
             if key in keys:  # StoreDict would keep the last one silently
                 parser.error(f"{option_string}: {key} is given twice; give each key once")
             keys.add(key)
+            # a bare rl-zoo3 schedule (learning_rate:lin_3e-4) is the string it names: eval would read a name
+            quoted.append(f"{key}:{value!r}" if _LINEAR_SCHEDULE.fullmatch(value) else argument)
+        values = quoted
         try:
             super().__call__(parser, namespace, values, option_string)
         except Exception as error:
@@ -381,7 +397,16 @@ class TeamExperimentManager(ExperimentManager):
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]):
         """rl-zoo3's preprocessing, then every key checked against the algorithm's constructor (a typo such as
-        ``lerning_rate`` is named with the allowed keys before any work starts)."""
+        ``lerning_rate`` is named with the allowed keys before any work starts). rl-zoo3's wrapper keys
+        (``_UNSUPPORTED_WRAPPING``) are refused by name: :meth:`create_envs` builds the team's vec env, which
+        they would not reach, and the policy reads the observation's fields by position and value."""
+        for key, reason in _UNSUPPORTED_WRAPPING.items():
+            if hyperparams.get(key) not in (None, False, 0, {}, ""):
+                raise ValueError(f"{key}={hyperparams[key]!r} is not supported: {reason}; allowed is leaving it out")
+        if "ParallelTrainCallback" in str(hyperparams.get("callback", "")):
+            raise ValueError(f"callback={hyperparams['callback']!r} is not supported: rl-zoo3's "
+                             "ParallelTrainCallback trains an off-policy algorithm's replay buffer in a second "
+                             "process, and the plugin's algorithms are on-policy; allowed are other SB3 callbacks")
         if isinstance(hyperparams.get("policy_kwargs"), str):
             policy_kwargs_from_string(hyperparams["policy_kwargs"])  # a clear error before rl-zoo3's eval
         processed, *rest = super()._preprocess_hyperparams(hyperparams)

@@ -56,6 +56,11 @@ BAD_YAML = {  # -conf files that rl-zoo3 alone would answer with a traceback or 
     "no_copies": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  n_envs: 0\n",
     "no_emitter": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  env_kwargs:\n    n_sources: 0\n",
     "zero_layer": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  policy_kwargs: \"dict(net_arch=[0])\"\n",
+    "normalize": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  normalize: true\n",
+    "frame_stack": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  frame_stack: 4\n",
+    "env_wrapper": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  env_wrapper: gymnasium.wrappers.TimeLimit\n",
+    "parallel_callback": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n"
+                         "  callback: rl_zoo3.callbacks.ParallelTrainCallback\n",
 }
 
 
@@ -151,6 +156,12 @@ CLI_CASES = [
     ("train", ["--eval-env-kwargs", "n_sectors:16"], "--eval-env-kwargs n_sectors:16"),
     # audit round 4
     ("train", ["--env-kwargs", "safe_distance:1e9"], "at most 424.3 m here"),
+    ("train", ["-conf", "{logs}/normalize.yml"], "normalize=True is not supported"),
+    ("train", ["-conf", "{logs}/frame_stack.yml"], "frame_stack=4 is not supported"),
+    ("train", ["-conf", "{logs}/env_wrapper.yml"], "env_wrapper='gymnasium.wrappers.TimeLimit' is not supported"),
+    ("train", ["-conf", "{logs}/parallel_callback.yml"], "the plugin's algorithms are on-policy"),
+    ("train", ["-params", "clip_range:lin_0.0"], "clip_range=SimpleLinearSchedule(initial_value=0.0)"),
+    ("train", ["-params", "ent_coef:lin_0.01"], "ent_coef='lin_0.01'"),
     ("train", ["--env-kwargs", "safe_distance:400.0"], "could not place n_uavs=3 UAVs"),
     ("train", ["--env-kwargs", "n_uavs:3", "n_uavs:4"], "n_uavs is given twice"),
     ("train", ["-params", "clip_range_vf:-1.0"], "clip_range_vf=-1.0"),
@@ -372,6 +383,18 @@ def test_library_refuses_bad_input(name, call, expected):
         call()
     message = str(error.value)
     assert expected in message and "\n" not in message, message
+
+
+def test_bare_linear_schedules_on_the_command_line_train(tmp_path):
+    """``-params learning_rate:lin_3e-4 clip_range:lin_0.2`` (unquoted, as the README writes it) are rl-zoo3's
+    linear schedules; the clip range's may end at 0, where the last update never reaches."""
+    logs = tmp_path / "logs"
+    assert train.main(["--scenario", "easy", "-n", "120", "--seed", "0", "-f", str(logs), "--eval-freq", "-1",
+                       "--verbose", "0", "--env-kwargs", "max_steps:20", "-params", "learning_rate:lin_3e-4",
+                       "clip_range:lin_0.2"]) == 0
+    model = MURPPO.load(logs / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip")
+    assert model.clip_range(1.0) == pytest.approx(0.2) and model.clip_range(0.5) == pytest.approx(0.1)
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4) and model.lr_schedule(0.0) == 0.0
 
 
 def test_gym_make_explains_how_to_build_the_env():

@@ -53,20 +53,21 @@ or the rl-zoo integration); every other one must be a number."""
 
 def check_hyperparameters(**values: Any) -> None:
     """Every named hyperparameter a finite number in its range (``_RANGES``); a schedule is checked at the
-    start and the end of training (progress 1 and 0). ``None`` passes where it means a default
-    (``_NONE_ALLOWED``); a string of a schedule (``_SCHEDULES``) is left to :func:`as_schedule`, which names it,
-    and any other string is refused here."""
+    start and the end of training (progress 1 and 0), where it may reach the range's low end. ``None``
+    passes where it means a default (``_NONE_ALLOWED``); a string of a schedule (``_SCHEDULES``) is left to
+    :func:`as_schedule`, which names it, and any other string is refused here."""
     for name, value in values.items():
         low, high, low_included, allowed = _RANGES[name]
         if value is None and name in _NONE_ALLOWED or isinstance(value, str) and name in _SCHEDULES:
             continue
-        try:
-            samples = [value(1.0), value(0.0)] if callable(value) else [value]
+        try:  # (value, whether the range's low end is allowed): a schedule may end on it (rl-zoo3's lin_<x>
+            # decays to 0 at progress 0, which the last update never reaches)
+            samples = [(value(1.0), low_included), (value(0.0), True)] if callable(value) else [(value, low_included)]
         except Exception as error:  # a schedule that cannot be evaluated
             raise ValueError(f"{name}={value!r} is invalid: {allowed} (calling it failed: {error})") from None
-        for sample in samples:
+        for sample, low_allowed in samples:
             number = isinstance(sample, (int, float, np.integer, np.floating)) and not isinstance(sample, bool)
-            if not (number and math.isfinite(sample) and (low <= sample if low_included else low < sample)
+            if not (number and math.isfinite(sample) and (low <= sample if low_allowed else low < sample)
                     and sample <= high):
                 raise ValueError(f"{name}={value!r} is invalid: {allowed}")
 
