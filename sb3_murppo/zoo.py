@@ -243,6 +243,26 @@ OBJECTIVE_BATCHES = 3
 """Evaluation batches (of ``--eval-episodes`` episodes) that a finished trial's objective averages."""
 
 
+def storage_error(storage: str) -> str | None:
+    """Why ``--storage`` cannot hold an Optuna study, in one line, or None: rl-zoo3 takes a path ending in
+    ``.log`` as a journal file and anything else as an RDB URL, which SQLAlchemy must parse and whose
+    database driver must be installed (checked here, before any work, without connecting)."""
+    if storage.endswith(".log"):
+        path = Path(storage)
+        if path.is_dir() or any(parent.exists() and not parent.is_dir() for parent in path.parents):
+            return f"--storage {storage}: a journal file path (*.log) whose folder can hold it"
+        return None
+    from sqlalchemy.engine import make_url
+
+    try:
+        make_url(storage).get_dialect().import_dbapi()
+    except Exception as error:  # a string SQLAlchemy cannot parse, or a driver that is not installed
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        return (f"--storage {storage}: a journal file (*.log) or an RDB URL whose driver is installed "
+                f"(sqlite:///study.db, postgresql://...); {type(error).__name__}: {reason}")
+    return None
+
+
 def worker_sampler_seed(seed: int) -> int:
     """A sampler seed of this worker's own: the training seed mixed with the host name and process id.
 

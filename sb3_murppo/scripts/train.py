@@ -27,7 +27,7 @@ from envs.arrays import world_namespace
 from sb3_murppo import ALGOS
 from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
 from sb3_murppo.scripts.help import command_parser
-from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict
+from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict, storage_error
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,6 +131,10 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--max-total-trials {args.max_total_trials}: an integer >= 1"
     if args.storage is not None and args.study_name is None:
         return f"--storage {args.storage}: a shared study needs --study-name"
+    if args.storage is not None and storage_error(args.storage):
+        return storage_error(args.storage)
+    if args.trial_id is not None and (args.storage is None or args.study_name is None):
+        return f"--trial-id {args.trial_id}: needs --storage and --study-name (the study that holds the trial)"
     if not -1 <= args.seed < 2**32:  # numpy's and SB3's seeding take [0, 2**32)
         return f"--seed {args.seed}: an integer in [0, 2**32), or -1 for a random seed"
     if args.world_device is not None:
