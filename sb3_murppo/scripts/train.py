@@ -333,7 +333,7 @@ def print_summary(manager, model, seconds: float) -> None:
         print("Note: the greedy team scores well below the sampled training rate. That is usual for a short run: "
               "greedy actions repeat one choice where the policy is still unsure. Train longer, or replay with "
               "enjoy.py --stochastic.")
-    print(f"Wall time: {seconds / 60:.1f} min")
+    print(f"Wall time: {seconds:.1f} s" if seconds < 60 else f"Wall time: {seconds / 60:.1f} min")
 
 
 if __name__ == "__main__":
