@@ -176,6 +176,8 @@ CLI_CASES = [
     ("train", ["-optimize", "--n-startup-trials", "-1"], "--n-startup-trials -1"),
     ("train", ["-optimize", "--max-total-trials", "0"], "--max-total-trials 0"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--device", "bogus"], "--device bogus"),
+    ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--load-checkpoint", "7"], "it has no checkpoints"),
+    ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--load-best"], "has no best_model.zip"),
     ("enjoy", ["--algo", "sweep", "--env-kwargs", "safe_distance:400.0"], "could not place n_uavs=3 UAVs"),
     ("enjoy", ["--algo", "bayes", "--env-kwargs", "n_sources:9"], "n_sources=9"),
     ("enjoy", ["--algo", "sweep", "--seed", "-1"], "--seed -1"),
@@ -379,6 +381,20 @@ def test_commands_refuse_bad_input(arguments, expected, tmp_path, capsys):
     arguments = [a.replace("{tmp}", str(tmp_path)) for a in arguments]
     assert_refused(cli.main, arguments, expected.replace("{tmp}", str(tmp_path)), capsys)
     assert checksums(tmp_path) == before
+
+
+@pytest.mark.parametrize("policies, expected", [
+    (["a={model}", "a={mappo}"], "POLICY name 'a' is given to two policies"),
+    (["oracle={model}"], "'oracle' is a reference policy's name"),
+])
+def test_evaluate_refuses_policies_that_share_a_name(policies, expected, saved_run, tmp_path, capsys):
+    from sb3_murppo.scripts import cli
+
+    paths = {"model": model_path(saved_run), "mappo": str(saved_run / "mappo.zip")}
+    out = tmp_path / "never"
+    assert_refused(cli.main, ["evaluate", *[p.format(**paths) for p in policies], "--out", str(out)], expected,
+                   capsys)
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("name, call, expected", LIBRARY_CASES, ids=[c[0] for c in LIBRARY_CASES])

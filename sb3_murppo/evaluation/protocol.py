@@ -348,6 +348,21 @@ def _plays(spec: PolicySpec, cell: Cell, shapes: dict[str, tuple[int, int, int]]
     return all(shapes[path] == (cell.n_uavs, cell.n_sectors, cell.n_sources) for path in spec.paths)
 
 
+def check_policy_names(policies: list[PolicySpec]) -> None:
+    """A one-line ``ValueError`` where two asked-for policies share a name (the scores are kept by name: one
+    would replace the other), or a model takes a reference policy's name."""
+    seen: dict[str, PolicySpec] = {}
+    for spec in policies:
+        if spec.learned and spec.name in REFERENCE_POLICIES:
+            raise ValueError(f"POLICY {spec.name}={','.join(spec.paths)}: {spec.name!r} is a reference policy's "
+                             "name; give the model another (NAME=PATH)")
+        if spec.name in seen and seen[spec.name] != spec:
+            first, second = (", ".join(other.paths) or other.name for other in (seen[spec.name], spec))
+            raise ValueError(f"POLICY name {spec.name!r} is given to two policies ({first}; {second}): name each "
+                             "one (NAME=PATH)")
+        seen[spec.name] = spec
+
+
 def check_policies_fit(policies: list[PolicySpec], cells: list[Cell] | str,
                        shapes: dict[str, tuple[int, int, int]] | None = None) -> None:
     """A one-line ``ValueError`` for a learned policy that no cell of ``cells`` (or of the grid of that name)
@@ -392,6 +407,7 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
     max_steps = envs.make_config().max_steps
     specs = {p.name: p for p in [PolicySpec("random"), PolicySpec("oracle"), *policies]}
     shapes = {path: saved_cell_shape(path) for spec in policies for path in spec.paths}
+    check_policy_names(policies)
     check_policies_fit(policies, cells, shapes)
 
     def plays(spec: PolicySpec, cell: Cell) -> bool:

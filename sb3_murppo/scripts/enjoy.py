@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import zipfile
 from pathlib import Path
@@ -78,6 +79,24 @@ def latest_run_with_model(folder: Path, env_id: str) -> int:
     return max(found, default=0)
 
 
+def _missing_saved_model(args: argparse.Namespace) -> str | None:
+    """For a run folder that exists but lacks the asked-for checkpoint or best model: what it has instead."""
+    run = Path(args.folder) / args.algo / f"{args.env}_{args.exp_id}"
+    if not run.is_dir():
+        return None
+    if args.load_checkpoint is not None or args.load_last_checkpoint:
+        steps = sorted(int(match.group(1)) for path in run.glob("rl_model_*_steps.zip")
+                       if (match := re.fullmatch(r"rl_model_(\d+)_steps\.zip", path.name)))
+        has = (f"its checkpoints are at {steps} timesteps" if steps
+               else "it has no checkpoints (train.py --save-freq N saves them)")
+        asked = ("--load-last-checkpoint" if args.load_checkpoint is None
+                 else f"--load-checkpoint {args.load_checkpoint}")
+        return f"{asked}: {run} holds no such checkpoint; {has}"
+    if args.load_best:
+        return f"--load-best: {run} has no best_model.zip (train.py --eval-freq N saves the best evaluated model)"
+    return None
+
+
 def fail(message: str) -> int:
     print(f"enjoy.py: error: {message}", file=sys.stderr)
     return 2
@@ -121,8 +140,9 @@ def main(argv: list[str] | None = None) -> int:
                                                      None if args.load_checkpoint is None
                                                      else str(args.load_checkpoint), args.load_last_checkpoint)
         except (AssertionError, ValueError) as error:
-            return fail(f"no trained {args.algo} model found ({error}); train one with "
-                        f"`python train.py --algo {args.algo}`")
+            missing = _missing_saved_model(args)
+            return fail(missing or f"no trained {args.algo} model found ({error}); train one with "
+                                   f"`python train.py --algo {args.algo}`")
         try:  # the run folder's env options, and what the model file says it observes (scan_memory)
             env_kwargs.update(model_env_kwargs(model_path))
         except RunConfigError as error:  # the env the model trained on is unknown: no replay on a guess

@@ -79,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         for spec in policies:
             for path in spec.paths:
                 protocol.saved_algorithm(path)
-        protocol.check_policies_fit(policies, args.grid)  # before the --out folder is made
+        protocol.check_policy_names(policies)  # before the --out folder is made
+        protocol.check_policies_fit(policies, args.grid)
     except ValueError as error:
         parser.error(str(error))
     try:
