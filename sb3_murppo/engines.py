@@ -97,6 +97,10 @@ def check_engine_arguments(parser, args) -> None:
         parser.error(str(error))
 
 
+class EngineError(RuntimeError):
+    """The engine could not start (a Ray cluster that cannot be joined): one line, before any task ran."""
+
+
 def run_tasks(tasks: Sequence[Task], engine: str = "local", workers: int | None = None, address: str | None = None,
               num_gpus: float = 0.0, retries: int = 1, progress: bool = True, desc: str = "tasks"
               ) -> Iterator[Outcome]:
@@ -167,7 +171,12 @@ def _run_ray(tasks: Sequence[Task], workers: int, address: str | None, num_gpus:
     if not ray.is_initialized():
         address = address or os.environ.get("RAY_ADDRESS")
         if address:
-            ray.init(address=address, log_to_driver=False)
+            try:
+                ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as error:  # no cluster there, or not Ray's
+                raise EngineError(f"--address {address}: could not join a Ray cluster there "
+                                  f"({str(error).strip().splitlines()[0]}); start one with `ray start --head`, or "
+                                  "leave --address and RAY_ADDRESS out for a local Ray instance") from None
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True

@@ -79,6 +79,24 @@ def test_engine_arguments_are_checked():
         check_engine("ray", num_gpus=-1)
 
 
+def test_a_ray_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_folder(tmp_path, monkeypatch, capsys):
+    ray = pytest.importorskip("ray", reason='the ray engine needs pip install "sb3-murppo[distributed]"')
+    from sb3_murppo.scripts import cli
+
+    def refuse(*args, **kwargs):  # what ray.init says where nothing listens (after its connect timeout)
+        raise ConnectionError("Failed to connect to Ray cluster at 10.255.255.1:6379")
+
+    monkeypatch.setattr(ray, "init", refuse)
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    for command in (["evaluate", "sweep", "--grid", "smoke", "--episodes", "1"],
+                    ["compare", *TINY_COMPARE]):
+        out = tmp_path / command[0]
+        assert cli.main([*command, "--engine", "ray", "--address", "10.255.255.1:6379", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert "--address 10.255.255.1:6379: could not join a Ray cluster there" in err[-1], err
+        assert not out.exists()
+
+
 def compare(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "sb3_murppo", "compare", *args], capture_output=True,
                           text=True, timeout=600, cwd=ROOT)

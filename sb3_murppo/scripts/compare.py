@@ -419,7 +419,7 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
 def main(argv: list[str] | None = None) -> int:
     import envs
     from sb3_murppo.common.files import atomic_write
-    from sb3_murppo.engines import Task, add_engine_arguments, check_engine_arguments, run_tasks
+    from sb3_murppo.engines import EngineError, Task, add_engine_arguments, check_engine_arguments, run_tasks
     from sb3_murppo.zoo import CheckedStoreDict, hyperparams_block, hyperparams_path
 
     parser = command_parser(__doc__)
@@ -493,6 +493,7 @@ def main(argv: list[str] | None = None) -> int:
                  for seed in range(args.seeds)]
     from sb3_murppo.common.files import ensure_writable
 
+    created = not Path(out).exists()
     try:
         ensure_writable(out)
     except OSError as error:
@@ -553,6 +554,11 @@ def main(argv: list[str] | None = None) -> int:
                     atomic_write(run_record(out, result["run"], result["seed"]),
                                  lambda path, record=record: path.write_text(json.dumps(record)))
                     results.append(result)
+    except EngineError as error:  # before any run was trained
+        if created and not any(Path(out).iterdir()):
+            Path(out).rmdir()
+        print(f"sb3-murppo compare: error: {error}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"sb3-murppo compare: interrupted; the workers are stopped. The {len(results)} run(s) that finished are "
               f"kept in {out}/runs: the same command trains only the missing ones", file=sys.stderr)

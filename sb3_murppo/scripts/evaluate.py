@@ -43,7 +43,7 @@ def resumable(out: Path, run: dict, protocol):
 
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import ensure_writable
-    from sb3_murppo.engines import add_engine_arguments, check_engine_arguments
+    from sb3_murppo.engines import EngineError, add_engine_arguments, check_engine_arguments
     from sb3_murppo.evaluation import protocol
 
     parser = command_parser(__doc__)
@@ -83,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         protocol.check_policies_fit(policies, args.grid)
     except ValueError as error:
         parser.error(str(error))
+    created = not Path(args.out).exists()
     try:
         out = ensure_writable(args.out)
     except OSError as error:
@@ -100,6 +101,11 @@ def main(argv: list[str] | None = None) -> int:
         evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
                                        engine=args.engine, address=args.address, num_gpus=args.num_gpus,
                                        trust=args.trust_model, num_threads=args.num_threads, finished=finished)
+    except EngineError as error:  # before any cell was played
+        if created and not any(out.iterdir()):
+            out.rmdir()
+        print(f"sb3-murppo evaluate: error: {error}", file=sys.stderr)
+        return 2
     except protocol.EvaluationInterrupted as interrupt:
         elapsed = time.perf_counter() - start
         done = interrupt.partial
