@@ -186,6 +186,40 @@ def test_evaluate_rescore_writes_the_outputs_again(smoke, tmp_path, capsys):
         load_script("evaluate").main(["--rescore", str(tmp_path / "nothing")])
 
 
+def test_the_figures_leave_matplotlib_settings_as_they_were(smoke, tmp_path):
+    import matplotlib.pyplot as plt
+
+    evaluation, result, _ = smoke
+    size = plt.rcParams["font.size"]
+    with plt.rc_context({"font.size": 7.0}):
+        protocol.write_outputs(evaluation, tmp_path, plots=True)
+        assert plt.rcParams["font.size"] == 7.0  # a caller's own setting (a notebook's) survives
+    assert plt.rcParams["font.size"] == size
+
+
+def test_evaluate_refuses_to_replace_another_evaluation_in_out(smoke, tmp_path, capsys):
+    """A finished evaluation in --out is replaced only by the same one (which writes the same scores)."""
+    import shutil
+
+    from tests.conftest import load_script
+
+    _, _, out = smoke  # sweep on smoke, 3 episodes
+    folder = tmp_path / "done"
+    shutil.copytree(out, folder)
+    before = (folder / "scores.json").read_bytes()
+    for arguments, differs in ((["bayes", "--episodes", "3"], "policies ['oracle', 'random', 'sweep']"),
+                               (["sweep", "--episodes", "4"], "3 episodes per cell"),
+                               (["sweep", "--episodes", "3", "--grid", "presets"], "cells of another grid")):
+        with pytest.raises(SystemExit) as exit_:
+            load_script("evaluate").main([*arguments, "--out", str(folder), "--no-plots"])
+        assert exit_.value.code == 2
+        assert f"holds the scores of another evaluation ({differs})" in capsys.readouterr().err
+        assert (folder / "scores.json").read_bytes() == before
+    assert load_script("evaluate").main(["sweep", "--episodes", "3", "--out", str(folder), "--no-plots",
+                                         "--workers", "1"]) == 0
+    assert protocol.read_scores(folder).rows == protocol.read_scores(out).rows
+
+
 def test_rescoring_a_slimmed_folder_twice_keeps_its_form_and_its_command(smoke, tmp_path):
     """A folder whose scores were gzipped (slim_results) stays gzipped, byte for byte, and its summary keeps
     naming the command that played the episodes, however often it is re-scored."""

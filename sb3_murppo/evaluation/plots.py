@@ -16,12 +16,20 @@ FONT_SIZE = 12
 
 def make_protocol_figures(evaluation, result: dict[str, Any], matrices: dict[str, np.ndarray], out: Path
                           ) -> list[Path]:
+    """The protocol's figures into ``out``, at ``FONT_SIZE`` for them only (matplotlib's settings are the
+    caller's again afterwards: a notebook's, or the next figures' of the same process)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plt.rcParams.update({"font.size": FONT_SIZE})
+    with plt.rc_context({"font.size": FONT_SIZE}):
+        return _protocol_figures(evaluation, result, out)
+
+
+def _protocol_figures(evaluation, result: dict[str, Any], out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
     paths = []
     labels = list(result["aggregates"])
     if labels:

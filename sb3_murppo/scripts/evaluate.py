@@ -41,6 +41,26 @@ def resumable(out: Path, run: dict, protocol):
     return finished
 
 
+def other_evaluation(out: Path, policies: list, grid: str, episodes: int, protocol) -> str | None:
+    """How the finished evaluation in ``out`` (its ``scores.json``, no interrupted run) differs from this one
+    (other policies, other cells than the grid's, or another episode count), or None: none there, or the same
+    one (played again, it writes the same scores)."""
+    if (out / INTERRUPTED).is_file() or not any((out / name).is_file() for name in ("scores.json", "scores.json.gz")):
+        return None
+    try:
+        finished = protocol.read_scores(out)
+    except ValueError:
+        return "a scores file it cannot read"
+    played = {label.split("/")[0] for label in finished.labels()}
+    if played - {"random", "oracle"} != {spec.name for spec in policies} - {"random", "oracle"}:
+        return f"policies {sorted(played)}"
+    if finished.episodes != episodes:
+        return f"{finished.episodes} episodes per cell"
+    if not {cell.name for cell in finished.cells} <= {cell.name for cell in protocol.grid_cells(grid)}:
+        return "cells of another grid"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.engines import EngineError, add_engine_arguments, check_engine_arguments
@@ -83,6 +103,10 @@ def main(argv: list[str] | None = None) -> int:
         protocol.check_policies_fit(policies, args.grid)
     except ValueError as error:
         parser.error(str(error))
+    other = other_evaluation(Path(args.out), policies, args.grid, args.episodes, protocol)
+    if other is not None:
+        parser.error(f"--out {args.out}: it holds the scores of another evaluation ({other}), which this one would "
+                     f"replace; give another --out (--rescore {args.out} summarizes those again)")
     created = not Path(args.out).exists()
     try:
         out = ensure_writable(args.out)
