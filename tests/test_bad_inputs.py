@@ -397,6 +397,29 @@ def test_evaluate_refuses_policies_that_share_a_name(policies, expected, saved_r
     assert not out.exists()
 
 
+EXPERIMENT_CASES = [  # the research commands of sb3_murppo.experiments, each before any training
+    ("probe_learning", ["--algo", "bogus"], "--algo bogus: allowed are"),
+    ("probe_learning", ["--episodes", "0"], "--episodes 0"),
+    ("probe_learning", ["--eval", "0"], "--eval 0"),
+    ("probe_learning", ["--config", "/missing/conf.yml"], "--config /missing/conf.yml: no such YAML file"),
+    ("probe_learning", ["--params", "{'lerning_rate': 1}"], "unknown hyperparameter(s) ['lerning_rate']"),
+    ("probe_learning", ["--params", "[1]"], "must be Python dict literals"),
+    ("probe_learning", ["--env", "{'n_uavs': 0}"], "n_uavs=0"),
+    ("probe_learning", ["--save", "{tmp}/plain.txt/model.zip"], "its folder cannot be written"),
+    ("diagnose", ["sweep", "--seed", "-1"], "--seed -1"),
+]
+
+
+@pytest.mark.parametrize("module, arguments, expected", EXPERIMENT_CASES,
+                         ids=[f"{c[0]} {' '.join(c[1])}" for c in EXPERIMENT_CASES])
+def test_experiment_commands_refuse_bad_input(module, arguments, expected, tmp_path, capsys):
+    import importlib
+
+    (tmp_path / "plain.txt").write_text("a file, not a folder")
+    main = importlib.import_module(f"sb3_murppo.experiments.{module}").main
+    assert_refused(main, [a.replace("{tmp}", str(tmp_path)) for a in arguments], expected, capsys)
+
+
 @pytest.mark.parametrize("name, call, expected", LIBRARY_CASES, ids=[c[0] for c in LIBRARY_CASES])
 def test_library_refuses_bad_input(name, call, expected):
     with pytest.raises((ValueError, TypeError)) as error:

@@ -65,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes {args.episodes}: an integer >= 1")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: an integer >= 0 (episode k is seeded seed + k)")
     import torch as th
 
     import envs

@@ -18,6 +18,7 @@ import ast
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -42,22 +43,47 @@ def main(argv: list[str] | None = None) -> int:
 
     import envs
     from sb3_murppo import ALGOS
+    from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
-    from sb3_murppo.zoo import algorithm_hyperparams
+    from sb3_murppo.zoo import algorithm_hyperparams, constructor_arguments
 
     th.set_num_threads(1)
+    if args.algo not in ALGOS:
+        parser.error(f"--algo {args.algo}: allowed are {sorted(ALGOS)}")
+    for flag, value in (("--episodes", args.episodes), ("--eval", args.eval)):
+        if value < 1:
+            parser.error(f"{flag} {value}: an integer >= 1")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: an integer >= 0")
+    if args.config is not None and not Path(args.config).is_file():
+        parser.error(f"--config {args.config}: no such YAML file")
     try:
         params_override, env_override = ast.literal_eval(args.params), ast.literal_eval(args.env)
     except (ValueError, SyntaxError) as error:
         parser.error(f"--params/--env must be Python dict literals: {error}")
-    params = algorithm_hyperparams(args.config or args.algo)
-    params.update(params_override)
-    env_kwargs = {**params.pop("env_kwargs", {}), "scenario": args.scenario, **env_override}
-    n_envs = params.pop("n_envs", 1)
-    params.pop("n_timesteps", None)
-    config = envs.make_config(**env_kwargs)
-    venv = envs.make_vec_env(n_envs=n_envs, seed=args.seed, **env_kwargs)
-    model = ALGOS[args.algo](env=venv, seed=args.seed, verbose=0, **params)
+    if not isinstance(params_override, dict) or not isinstance(env_override, dict):
+        parser.error("--params/--env must be Python dict literals, e.g. \"{'n_epochs': 4}\"")
+    try:  # every check before the training: the file, the fields, the constructor's arguments, --save
+        params = algorithm_hyperparams(args.config or args.algo)
+        params.update(params_override)
+        env_kwargs = {**params.pop("env_kwargs", {}), "scenario": args.scenario, **env_override}
+        n_envs = params.pop("n_envs", 1)
+        params.pop("n_timesteps", None)
+        allowed = {name for name in constructor_arguments(ALGOS[args.algo]) if not name.startswith("_")} - {
+            "self", "env", "seed", "verbose"}
+        unknown = sorted(set(params) - allowed)
+        if unknown:
+            raise ValueError(f"--params: unknown hyperparameter(s) {unknown} for --algo {args.algo}: allowed are "
+                             f"{sorted(allowed)}")
+        config = envs.make_config(**env_kwargs)
+        venv = envs.make_vec_env(n_envs=n_envs, seed=args.seed, **env_kwargs)
+        model = ALGOS[args.algo](env=venv, seed=args.seed, verbose=0, **params)
+        if args.save:
+            ensure_writable(Path(args.save).resolve().parent)
+    except (ValueError, TypeError, FileNotFoundError) as error:
+        parser.error(str(error).splitlines()[0])
+    except OSError as error:
+        parser.error(f"--save {args.save}: its folder cannot be written ({error.strerror})")
     eval_env = envs.RadiationSearchEnv(**{**env_kwargs, "track_sensing_table": False})
 
     def score(deterministic: bool) -> float:
