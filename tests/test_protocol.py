@@ -218,6 +218,12 @@ def test_evaluate_refuses_to_replace_another_evaluation_in_out(smoke, tmp_path, 
     assert load_script("evaluate").main(["sweep", "--episodes", "3", "--out", str(folder), "--no-plots",
                                          "--workers", "1"]) == 0
     assert protocol.read_scores(folder).rows == protocol.read_scores(out).rows
+    # an interrupted evaluation of other policies keeps its finished cells too
+    marker = folder / load_script("evaluate").INTERRUPTED
+    marker.write_text(json.dumps({"grid": "smoke", "episodes": 3, "policies": {"bayes": []}}))
+    with pytest.raises(SystemExit):
+        load_script("evaluate").main(["sweep", "--episodes", "3", "--out", str(folder), "--no-plots"])
+    assert "an interrupted one of other policies" in capsys.readouterr().err and marker.is_file()
 
 
 def test_rescoring_a_slimmed_folder_twice_keeps_its_form_and_its_command(smoke, tmp_path):

@@ -24,28 +24,34 @@ INTERRUPTED = "interrupted.json"
 finished cells, so that the same command resumes it."""
 
 
-def resumable(out: Path, run: dict, protocol):
-    """The finished cells of an interrupted run of the same grid, episodes and policies in ``out``, or None (no
-    interrupted run there, or another one: it is then played again whole, and said so)."""
+def resumable(out: Path, protocol):
+    """The finished cells of this evaluation's interrupted run in ``out`` (:func:`other_evaluation` has refused
+    any other), or None: none there, or scores it cannot read (every cell is then played again, and said so)."""
     marker = out / INTERRUPTED
     if not marker.is_file():
         return None
     try:
-        recorded = json.loads(marker.read_text())
-        same = all(recorded.get(key) == value for key, value in run.items())
-        finished = protocol.read_scores(out) if same else None
-    except (OSError, ValueError):
-        same, finished = False, None
-    if not same:
-        print(f"{marker}: an interrupted run with other policies, grid or episodes; this one plays every cell")
-    return finished
+        return protocol.read_scores(out)
+    except ValueError as error:
+        print(f"{marker}: the interrupted run's scores cannot be read ({error}); this one plays every cell")
+        return None
 
 
-def other_evaluation(out: Path, policies: list, grid: str, episodes: int, protocol) -> str | None:
-    """How the finished evaluation in ``out`` (its ``scores.json``, no interrupted run) differs from this one
-    (other policies, other cells than the grid's, or another episode count), or None: none there, or the same
-    one (played again, it writes the same scores)."""
-    if (out / INTERRUPTED).is_file() or not any((out / name).is_file() for name in ("scores.json", "scores.json.gz")):
+def other_evaluation(out: Path, run: dict, policies: list, grid: str, episodes: int, protocol) -> str | None:
+    """How the evaluation in ``out`` differs from this one (``run``: its grid, episodes and policies), or None:
+    none there, the same one interrupted (it is resumed), or the same one finished (played again, it writes the
+    same scores). A finished one is compared by its ``scores.json`` (its policies, cells and episodes), an
+    interrupted one by its marker."""
+    marker = out / INTERRUPTED
+    if marker.is_file():
+        try:
+            recorded = json.loads(marker.read_text())
+        except (OSError, ValueError):
+            return f"an interrupted one whose {INTERRUPTED} it cannot read"
+        if not isinstance(recorded, dict) or any(recorded.get(key) != value for key, value in run.items()):
+            return "an interrupted one of other policies, grid or episodes, whose finished cells are kept there"
+        return None
+    if not any((out / name).is_file() for name in ("scores.json", "scores.json.gz")):
         return None
     try:
         finished = protocol.read_scores(out)
@@ -103,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         protocol.check_policies_fit(policies, args.grid)
     except ValueError as error:
         parser.error(str(error))
-    other = other_evaluation(Path(args.out), policies, args.grid, args.episodes, protocol)
+    run = {"grid": args.grid, "episodes": args.episodes, "policies": {p.name: list(p.paths) for p in policies}}
+    other = other_evaluation(Path(args.out), run, policies, args.grid, args.episodes, protocol)
     if other is not None:
         parser.error(f"--out {args.out}: it holds the scores of another evaluation ({other}), which this one would "
                      f"replace; give another --out (--rescore {args.out} summarizes those again)")
@@ -117,8 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     sigterm_as_interrupt()
     start = time.perf_counter()
     command = "sb3-murppo evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
-    run = {"grid": args.grid, "episodes": args.episodes, "policies": {p.name: list(p.paths) for p in policies}}
-    finished = resumable(out, run, protocol)
+    finished = resumable(out, protocol)
     if finished is not None:
         print(f"Resuming: {len(finished.cells)} cells finished by the interrupted run in {out} are kept")
     try:
