@@ -87,8 +87,8 @@ def add_engine_arguments(parser) -> None:
 
 def check_engine_arguments(parser, args) -> None:
     """``parser.error`` (one line, exit 2) for engine flags that cannot work, before any work starts."""
-    if thread_count_error(args.num_threads):
-        parser.error(thread_count_error(args.num_threads))
+    if problem := thread_count_error(args.num_threads):
+        parser.error(problem)
     if args.address is not None and args.engine != "ray":
         parser.error("--address: only the ray engine joins a cluster; add --engine ray")
     try:

@@ -139,6 +139,12 @@ def constructor_arguments(cls: type) -> set[str]:
     return names
 
 
+def hyperparameter_names(cls: type) -> set[str]:
+    """The keywords of ``cls(...)`` that a YAML file or ``-params`` may set: its constructor's arguments less
+    ``self``, ``env`` and SB3's private ones (``_init_setup_model`` is no hyperparameter)."""
+    return {name for name in constructor_arguments(cls) - {"self", "env"} if not name.startswith("_")}
+
+
 _LINEAR_SCHEDULE = re.compile(r"lin_[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
@@ -430,8 +436,7 @@ class TeamExperimentManager(ExperimentManager):
         if isinstance(hyperparams.get("policy_kwargs"), str):
             policy_kwargs_from_string(hyperparams["policy_kwargs"])  # a clear error before rl-zoo3's eval
         processed, *rest = super()._preprocess_hyperparams(hyperparams)
-        allowed = {name for name in constructor_arguments(ALGOS[self.algo]) - {"self", "env"}
-                   if not name.startswith("_")}  # SB3's private _init_setup_model is no hyperparameter
+        allowed = hyperparameter_names(ALGOS[self.algo])
         unknown = sorted(set(processed) - allowed)
         if unknown:
             raise ValueError(f"unknown hyperparameter(s) {unknown} for --algo {self.algo}: allowed are "

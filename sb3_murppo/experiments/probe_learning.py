@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo import ALGOS
     from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
-    from sb3_murppo.zoo import algorithm_hyperparams, constructor_arguments
+    from sb3_murppo.zoo import algorithm_hyperparams, hyperparameter_names
 
     th.set_num_threads(1)
     if args.algo not in ALGOS:
@@ -69,8 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs = {**params.pop("env_kwargs", {}), "scenario": args.scenario, **env_override}
         n_envs = params.pop("n_envs", 1)
         params.pop("n_timesteps", None)
-        allowed = {name for name in constructor_arguments(ALGOS[args.algo]) if not name.startswith("_")} - {
-            "self", "env", "seed", "verbose"}
+        allowed = hyperparameter_names(ALGOS[args.algo]) - {"seed", "verbose"}  # set by this command
         unknown = sorted(set(params) - allowed)
         if unknown:
             raise ValueError(f"--params: unknown hyperparameter(s) {unknown} for --algo {args.algo}: allowed are "

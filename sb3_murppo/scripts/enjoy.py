@@ -112,10 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--seed {args.seed}: an integer >= 0 (episode k is seeded seed + k)")
     if not 1 <= args.record_episodes <= args.n_episodes:
         return fail(f"--record-episodes {args.record_episodes}: an integer from 1 to --n-episodes ({args.n_episodes})")
-    if thread_count_error(args.num_threads):
-        return fail(thread_count_error(args.num_threads))
-    if torch_device_error(args.device):
-        return fail(torch_device_error(args.device))
+    if problem := thread_count_error(args.num_threads) or torch_device_error(args.device):
+        return fail(problem)
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
     for flag, target in (("--record", args.record), ("--json", args.json)):

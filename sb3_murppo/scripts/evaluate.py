@@ -37,7 +37,7 @@ def resumable(out: Path, protocol):
         return None
 
 
-def other_evaluation(out: Path, run: dict, policies: list, grid: str, episodes: int, protocol) -> str | None:
+def other_evaluation(out: Path, run: dict, protocol) -> str | None:
     """How the evaluation in ``out`` differs from this one (``run``: its grid, episodes and policies), or None:
     none there, the same one interrupted (it is resumed), or the same one finished (played again, it writes the
     same scores). A finished one is compared by its ``scores.json`` (its policies, cells and episodes), an
@@ -58,11 +58,11 @@ def other_evaluation(out: Path, run: dict, policies: list, grid: str, episodes: 
     except ValueError:
         return "a scores file it cannot read"
     played = {label.split("/")[0] for label in finished.labels()}
-    if played - {"random", "oracle"} != {spec.name for spec in policies} - {"random", "oracle"}:
+    if played - {"random", "oracle"} != set(run["policies"]) - {"random", "oracle"}:
         return f"policies {sorted(played)}"
-    if finished.episodes != episodes:
+    if finished.episodes != run["episodes"]:
         return f"{finished.episodes} episodes per cell"
-    if not {cell.name for cell in finished.cells} <= {cell.name for cell in protocol.grid_cells(grid)}:
+    if not {cell.name for cell in finished.cells} <= {cell.name for cell in protocol.grid_cells(run["grid"])}:
         return "cells of another grid"
     return None
 
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         parser.error(str(error))
     run = {"grid": args.grid, "episodes": args.episodes, "policies": {p.name: list(p.paths) for p in policies}}
-    other = other_evaluation(Path(args.out), run, policies, args.grid, args.episodes, protocol)
+    other = other_evaluation(Path(args.out), run, protocol)
     if other is not None:
         parser.error(f"--out {args.out}: it holds the scores of another evaluation ({other}), which this one would "
                      f"replace; give another --out (--rescore {args.out} summarizes those again)")

@@ -131,8 +131,8 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--max-total-trials {args.max_total_trials}: an integer >= 1"
     if args.storage is not None and args.study_name is None:
         return f"--storage {args.storage}: a shared study needs --study-name"
-    if args.storage is not None and storage_error(args.storage):
-        return storage_error(args.storage)
+    if args.storage is not None and (problem := storage_error(args.storage)):
+        return problem
     if args.trial_id is not None and (args.storage is None or args.study_name is None):
         return f"--trial-id {args.trial_id}: needs --storage and --study-name (the study that holds the trial)"
     if not -1 <= args.seed < 2**32:  # numpy's and SB3's seeding take [0, 2**32)
@@ -148,8 +148,8 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--sampler-seed {args.sampler_seed}: an integer in [0, 2**32)"
     if args.log_interval == 0 or args.log_interval < -1:
         return f"--log-interval {args.log_interval}: an integer >= 1 (rollouts between logs), or -1 for the default"
-    if thread_count_error(args.num_threads):
-        return thread_count_error(args.num_threads)
+    if problem := thread_count_error(args.num_threads):
+        return problem
     for flag, folder in (("-f/--log-folder", args.log_folder), ("-tb/--tensorboard-log", args.tensorboard_log)):
         if folder and _blocked_by_a_file(Path(folder)):
             return f"{flag} {folder}: a file is in the way (the path or a folder above it is a file)"
