@@ -239,6 +239,32 @@ def fmin_reduce(xp, value, axis):
     return np.fmin.reduce(value, axis=axis) if xp is np else xp.fmin_reduce(value, axis)
 
 
+def filled(xp, shape, value):
+    """A new float64 array of ``shape`` holding ``value`` everywhere: ``numpy.full`` without its Python wrapper
+    (``empty`` then ``fill``, two C calls), or the namespace's ``full``."""
+    if xp is not np:
+        return xp.full(shape, value)
+    array = np.empty(shape)
+    array.fill(value)
+    return array
+
+
+def nonzero_1d(xp, value):
+    """The indices of the true entries of a 1-D array: ``numpy.flatnonzero`` without its Python wrapper."""
+    return value.nonzero()[0] if xp is np else xp.flatnonzero(value)
+
+
+def add_reduce(xp, value, axis):
+    """``numpy.add.reduce(value, axis)``, the loop of ``numpy.sum`` without its Python wrapper (a few µs a call,
+    more than the sum of a few numbers), on either library."""
+    return np.add.reduce(value, axis=axis) if xp is np else xp.sum(value, axis=axis)
+
+
+def max_reduce(xp, value, axis):
+    """``numpy.maximum.reduce(value, axis)``, the loop of ``numpy.amax`` without its Python wrapper."""
+    return np.maximum.reduce(value, axis=axis) if xp is np else xp.amax(value, axis)
+
+
 def constant(xp, array: np.ndarray):
     """A module-level numpy constant (a table of angles, say) in namespace ``xp``: itself for numpy."""
     return array if xp is np else xp.constant(array)

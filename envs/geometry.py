@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.arrays import astype, constant, copy, namespace, repeat, segment_sums
+from envs.arrays import add_reduce, astype, constant, copy, max_reduce, namespace, repeat, segment_sums
 from envs.contract import HEADING_ANGLES, N_HEADINGS, SENSOR_OFF, scan_angles
 
 TWO_PI = 2.0 * math.pi
@@ -41,6 +41,16 @@ def scan_angle_array(n_sectors: int = N_HEADINGS) -> np.ndarray:
     return angles
 
 
+@functools.cache
+def _scan_heading_table(n_sectors: int) -> np.ndarray:
+    """ψ indexed by the scan action itself, 0..n_sectors: entry s is sector s's ψ (``scan_angle_array``), and
+    entry 0 (the sensor off, which sees nothing) repeats sector 1's, so a lookup needs no shift. Read-only."""
+    angles = scan_angle_array(n_sectors)
+    table = np.concatenate([angles[:1], angles])
+    table.flags.writeable = False
+    return table
+
+
 def key_areas_bounds(areas) -> tuple[float, float, float, float]:
     """The bounding box (x_min, y_min, x_max, y_max) of the key areas ``(x_min, y_min, x_max, y_max)``: the
     region the Bayesian searcher's grid and the team coverage's cells cover."""
@@ -58,7 +68,7 @@ def in_beam(ux, uy, scan, sx, sy, half_angle: float, n_sectors: int = N_HEADINGS
     xp = namespace(ux, sx, scan)
     scan = xp.asarray(scan)
     dx, dy = xp.subtract(sx, ux), xp.subtract(sy, uy)
-    heading = constant(xp, scan_angle_array(n_sectors))[xp.maximum(scan, 1) - 1]
+    heading = constant(xp, _scan_heading_table(n_sectors))[scan]
     inside = xp.abs(angle_difference(xp.arctan2(dy, dx), heading)) <= half_angle + 1e-12
     inside |= (dx == 0.0) & (dy == 0.0)
     result = inside & (scan != SENSOR_OFF)
@@ -212,6 +222,7 @@ class Trilateration:
     residual: float
 
 
+_EPS = float(np.finfo(np.float64).eps)
 _BACKTRACK_SCALES = 0.5 ** np.arange(10)
 """Step scales 1, 1/2, ..., 1/512 of the backtracked Gauss-Newton refinement (all of them > 1e-3)."""
 
@@ -227,31 +238,31 @@ def _solve_least_squares(a: np.ndarray, b: np.ndarray, n_rows: np.ndarray):
     (numpy's lstsq takes one matrix per call).
     """
     xp = namespace(a)
-    norms = xp.sqrt(xp.sum(a ** 2, axis=1))  # (B, 2) column norms
+    # (the caller silences the divisions by zero of rank-deficient rows: their results are not taken)
+    norms = xp.sqrt(add_reduce(xp, a ** 2, axis=1))  # (B, 2) column norms
     swap = norms[:, 1] > norms[:, 0]
     first = xp.where(swap[:, None], a[..., 1], a[..., 0])
     second = xp.where(swap[:, None], a[..., 0], a[..., 1])
-    r00 = xp.amax(norms, axis=1)
-    with xp.errstate(divide="ignore", invalid="ignore"):
-        q0 = xp.where(r00[:, None] > 0, first / r00[:, None], 0.0)
-        r01 = xp.sum(q0 * second, axis=1)
-        rest = second - r01[:, None] * q0
-        r11 = xp.sqrt(xp.sum(rest ** 2, axis=1))
-        q1 = xp.where(r11[:, None] > 0, rest / r11[:, None], 0.0)
-        # singular values of R = [[r00, r01], [0, r11]]: σ_max σ_min = r00 r11, σ_max² + σ_min² = ‖R‖²
-        frobenius = r00 ** 2 + r01 ** 2 + r11 ** 2
-        sigma_max = xp.sqrt(0.5 * (frobenius + xp.sqrt(xp.maximum(frobenius ** 2 - 4.0 * (r00 * r11) ** 2, 0.0))))
-        sigma_min = xp.where(sigma_max > 0, r00 * r11 / sigma_max, 0.0)
-        condition = xp.where(sigma_min > 0, sigma_max / sigma_min, xp.inf)
-        tolerance = np.finfo(np.float64).eps * xp.maximum(n_rows, 2) * sigma_max
-        qb0, qb1 = xp.sum(q0 * b, axis=1), xp.sum(q1 * b, axis=1)
-        full_rank = sigma_min > tolerance
-        # full rank: back substitution of R x = Qᵀ b
-        full_second = qb1 / r11
-        full_first = (qb0 - r01 * full_second) / r00
-        # rank 1: A ≈ q0 [r00, r01], so x = [r00, r01] (q0 · b) / (r00² + r01²)
-        row_norm2 = r00 ** 2 + r01 ** 2
-        scale = xp.where(row_norm2 > 0, qb0 / row_norm2, 0.0)
+    r00 = max_reduce(xp, norms, axis=1)
+    q0 = xp.where(r00[:, None] > 0, first / r00[:, None], 0.0)
+    r01 = add_reduce(xp, q0 * second, axis=1)
+    rest = second - r01[:, None] * q0
+    r11 = xp.sqrt(add_reduce(xp, rest ** 2, axis=1))
+    q1 = xp.where(r11[:, None] > 0, rest / r11[:, None], 0.0)
+    # singular values of R = [[r00, r01], [0, r11]]: σ_max σ_min = r00 r11, σ_max² + σ_min² = ‖R‖²
+    frobenius = r00 ** 2 + r01 ** 2 + r11 ** 2
+    sigma_max = xp.sqrt(0.5 * (frobenius + xp.sqrt(xp.maximum(frobenius ** 2 - 4.0 * (r00 * r11) ** 2, 0.0))))
+    sigma_min = xp.where(sigma_max > 0, r00 * r11 / sigma_max, 0.0)
+    condition = xp.where(sigma_min > 0, sigma_max / sigma_min, xp.inf)
+    tolerance = _EPS * xp.maximum(n_rows, 2) * sigma_max
+    qb0, qb1 = add_reduce(xp, q0 * b, axis=1), add_reduce(xp, q1 * b, axis=1)
+    full_rank = sigma_min > tolerance
+    # full rank: back substitution of R x = Qᵀ b
+    full_second = qb1 / r11
+    full_first = (qb0 - r01 * full_second) / r00
+    # rank 1: A ≈ q0 [r00, r01], so x = [r00, r01] (q0 · b) / (r00² + r01²)
+    row_norm2 = r00 ** 2 + r01 ** 2
+    scale = xp.where(row_norm2 > 0, qb0 / row_norm2, 0.0)
     x_first = xp.where(full_rank, full_first, scale * r00)
     x_second = xp.where(full_rank, full_second, scale * r01)
     x = xp.where(swap, x_second, x_first)
@@ -295,16 +306,24 @@ def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.nda
             or used.shape != positions.shape[:2] or bool((n_used < 3).any())):
         raise ValueError(f"trilaterate_batch needs positions (B, m, 2), distances and used (B, m) with at least 3 "
                          f"UAVs used per problem, got {positions.shape}, {distances.shape}, {used.shape}")
+    with xp.errstate(divide="ignore", invalid="ignore"):  # the rank-deficient rows' divisions (not taken)
+        return _trilaterate(xp, positions, distances, used, n_used, gauss_newton_steps, degenerate_condition,
+                            bounds)
+
+
+def _trilaterate(xp, positions, distances, used, n_used, gauss_newton_steps: int, degenerate_condition: float,
+                 bounds) -> BatchTrilateration:
+    """:func:`trilaterate_batch` of checked arrays, numpy's floating-point warnings silenced."""
     rows = xp.arange(len(positions))
     first = xp.argmax(used, axis=-1)
     p0, d0 = positions[rows, first], distances[rows, first]
     weight = copy(used)
     weight[rows, first] = False
     a = 2.0 * (positions - p0[:, None, :]) * weight[..., None]
-    b = (d0[:, None] ** 2 - distances ** 2 + xp.sum(positions ** 2, axis=-1)
-         - xp.sum(p0 ** 2, axis=-1)[:, None]) * weight
+    b = (d0[:, None] ** 2 - distances ** 2 + add_reduce(xp, positions ** 2, axis=-1)
+         - add_reduce(xp, p0 ** 2, axis=-1)[:, None]) * weight
     x, y, condition = _solve_least_squares(a, b, n_used - 1)
-    centroid = xp.sum(positions * used[..., None], axis=1) / n_used[:, None]
+    centroid = add_reduce(xp, positions * used[..., None], axis=1) / n_used[:, None]
     estimate = xp.where(xp.isfinite(condition)[:, None], xp.stack([x, y], axis=-1), centroid)
     low, high = ((None, None) if bounds is None
                  else (xp.asarray(bounds[0], dtype=xp.float64), xp.asarray(bounds[1], dtype=xp.float64)))
@@ -315,7 +334,7 @@ def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.nda
         diff = points[..., None, :] - (positions if points.ndim == 2 else positions[:, None])
         residuals = xp.hypot(diff[..., 0], diff[..., 1]) - (distances if points.ndim == 2 else distances[:, None])
         mask = used if points.ndim == 2 else used[:, None]
-        return xp.sum(xp.where(mask, residuals ** 2, 0.0), axis=-1)
+        return add_reduce(xp, xp.where(mask, residuals ** 2, 0.0), axis=-1)
 
     best = cost(estimate)
     active = xp.ones(len(positions), dtype=xp.bool_)

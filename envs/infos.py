@@ -81,8 +81,9 @@ class StepInfos:
     """The infos of one step of every copy: a snapshot of the world's arrays, read into dicts on demand
     (:meth:`uav_info`, :meth:`copy_infos`), so a step of many copies builds no dict nobody reads.
 
-    The snapshot copies the arrays the infos read (the world changes them in place at its next step or
-    reset); the blocks :meth:`uav_info` reads them through are built on its first call."""
+    The snapshot holds the world's arrays the infos read, which the world replaces at its next step or reset
+    and never writes into (``envs.world.REPLACED_STATE``), or copies of the rows of ``copies``; the blocks
+    :meth:`uav_info` reads them through are built on its first call."""
 
     def __init__(self, world: World, copies: np.ndarray | None = None):
         if world.xp is not np:
@@ -91,8 +92,10 @@ class StepInfos:
         self.n_uavs = world.config.n_uavs
         self.n_copies = world.x.shape[0] if copies is None else len(copies)
         self._n_sources = world.n_sources
-        self._arrays: dict[str, np.ndarray] | None = (  # fancy indexing copies already
-            {name: getattr(world, name).copy() for name in SNAPSHOT_ARRAYS} if copies is None
+        # the world replaces these arrays at its next step or reset, never writing into them
+        # (envs.world.REPLACED_STATE), so the snapshot of every copy is the arrays themselves; fancy indexing copies
+        self._arrays: dict[str, np.ndarray] | None = (
+            {name: getattr(world, name) for name in SNAPSHOT_ARRAYS} if copies is None
             else {name: getattr(world, name)[copies] for name in SNAPSHOT_ARRAYS})
         self._blocks: tuple[np.ndarray, ...] | None = None
         self._teams: dict[int, tuple[dict[str, Any], tuple[tuple, ...]]] = {}
@@ -254,7 +257,7 @@ class SlotInfos(list):
 
 
 class _HostArrays:
-    """The arrays :class:`StepInfos` reads, copied off a torch world's device."""
+    """The arrays :class:`StepInfos` reads, off a torch world's device (copied there, a view of a CPU tensor)."""
 
     def __init__(self, world: World):
         self.config, self.n_sources = world.config, world.n_sources

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.arrays import copy, namespace
+from envs.arrays import copy, filled, namespace
 from envs.config import RadiationSearchConfig
 from envs.geometry import in_beam, line_of_sight_cells
 from envs.radio import RadioModel
@@ -43,7 +43,7 @@ def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, sou
     if tuple(source_x.shape) != tuple(uav_x.shape):  # broadcast_to's own cost is a tenth of this function's
         source_x = xp.broadcast_to(source_x, uav_x.shape)
         source_y = xp.broadcast_to(source_y, uav_y.shape)
-    rssi = xp.full(uav_x.shape, xp.nan)
+    rssi = filled(xp, uav_x.shape, xp.nan)
     if not covered.any():
         return rssi, copy(rssi)
     ux, uy, sx, sy = uav_x[covered], uav_y[covered], source_x[covered], source_y[covered]
@@ -55,6 +55,6 @@ def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, sou
     rssi[covered] = power
     detected = xp.zeros(uav_x.shape, dtype=xp.bool_)
     detected[covered] = power > radio.threshold
-    distance = xp.full(uav_x.shape, xp.nan)
+    distance = filled(xp, uav_x.shape, xp.nan)
     distance[detected] = radio.distance_from_rssi(rssi[detected])
     return rssi, distance

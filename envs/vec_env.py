@@ -333,6 +333,8 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         super().__init__(n_envs * self.n_uavs, probe.observation_space(self.possible_agents[0]),
                          probe.action_space(self.possible_agents[0]))
         self._high = np.array(action_nvec(probe.config.n_sectors))
+        self._same_high = int(self._high[0]) if len(set(self._high.tolist())) == 1 else 0
+        """The actions' common high where the move and scan branches have as many actions, else 0."""
         self._init_slots()
         self._actions: np.ndarray | None = None
         self._trajectories: list[list[tuple[float, float]]] | None = [] if render_mode is not None else None
@@ -354,8 +356,12 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
     # ------------------------------------------------------------------- step
     def step_async(self, actions: np.ndarray) -> None:
         actions = check_actions(actions, self.num_envs, self.n_copies, self.n_uavs)
-        # one reduction per column first (a test over the (slots, 2) array at once loops over pairs)
-        in_range = actions.min() >= 0 and all(actions[:, k].max() < high for k, high in enumerate(self._high.tolist()))
+        # read as unsigned integers of the same size a negative action is larger than any high, so one maximum
+        # tests both bounds: over the whole array when the two columns share their high, else one per column
+        # (a test over the (slots, 2) array against both highs at once loops over pairs)
+        unsigned = actions.view(actions.dtype.str.replace("i", "u"))
+        in_range = (unsigned.max() < self._same_high if self._same_high
+                    else all(unsigned[:, k].max() < high for k, high in enumerate(self._high.tolist())))
         bad = [] if in_range else np.flatnonzero(((actions < 0) | (actions >= self._high)).any(axis=1))
         if len(bad):
             slot = int(bad[0])
@@ -374,9 +380,9 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         observations = to_numpy(self.world.observations()).reshape(self.num_envs, -1)
         infos = self._slot_infos()
         truncated = to_numpy(result.truncated)
-        dones = np.repeat(truncated, self.n_uavs)
-        finished = np.flatnonzero(truncated)
-        if len(finished):
+        dones = truncated.repeat(self.n_uavs)
+        if truncated.any():  # (one step in T)
+            finished = truncated.nonzero()[0]
             # SB3's keys of an ended slot (not env keys: a SlotInfo stores them as a dict does, read or not)
             ended = zip(infos, observations) if len(finished) == self.n_copies else (
                 (infos[slot], observations[slot]) for slot in np.flatnonzero(dones).tolist())
@@ -520,19 +526,24 @@ class SlotVecMonitor(VecMonitor):
     a tenth of the batched world's step there. Here the ended slots come from one ``np.flatnonzero``, and
     each gets the record SB3's loop gives it (the same ``episode`` dict, counters and monitor file rows; the
     wall time ``t`` is read once per step, where SB3 reads the clock again for every ended slot).
-    SB3 copies each ended slot's info; a batched slot's info not read yet is copied unread
-    (:meth:`envs.infos.SlotInfo.unread_copy`), so an episode end of many copies builds no dict nobody reads.
-    A step where no episode ended leaves the batched backend's list of infos unfilled
-    (:class:`envs.infos.SlotInfos`): it is that step's own new list, as SB3's copy would be.
+    SB3 copies each ended slot's info into a new list. The batched backend's list of infos
+    (:class:`envs.infos.SlotInfos`) is already that step's own new list, which nothing else holds: its
+    ended slots take their records in place, and a step where no episode ended leaves it unfilled. Other
+    backends' infos are copied as SB3 copies them (a batched slot's info not read yet is copied unread,
+    :meth:`envs.infos.SlotInfo.unread_copy`), so an episode end of many copies builds no dict nobody reads.
     """
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         self.episode_returns += rewards
         self.episode_lengths += 1
-        ended = np.flatnonzero(dones)
+        ended = dones.nonzero()[0]  # (np.flatnonzero of the 1-D dones, without its two Python calls)
         if not len(ended):  # SB3 returns a new list; a batched step's own new list is kept unfilled (SlotInfos)
             return obs, rewards, dones, infos if isinstance(infos, SlotInfos) else list(infos)
+        # SB3 copies each ended slot's info into a new list, so that the env's own list stays as it was. The
+        # batched backend's list is this step's own new list, held by no one else (its infos are not kept):
+        # its dicts take the records in place, as the copies would
+        in_place = isinstance(infos, SlotInfos)
         new_infos = list(infos)
         # SB3's records: the return and length as the numpy scalars it reads, the wall time once per step
         returns, lengths = list(self.episode_returns[ended]), list(self.episode_lengths[ended])
@@ -541,14 +552,16 @@ class SlotVecMonitor(VecMonitor):
         elapsed = round(time.time() - self.t_start, 6)
         for i, episode_return, episode_length in zip(ended.tolist(), returns, lengths):
             info = new_infos[i]
-            info = info.unread_copy() if type(info) is SlotInfo else info.copy()
+            if not in_place:
+                info = info.unread_copy() if type(info) is SlotInfo else info.copy()
             episode_info = {"r": episode_return, "l": episode_length, "t": elapsed}
             for key in self.info_keywords:
                 episode_info[key] = info[key]
             dict.__setitem__(info, "episode", episode_info)  # not an env key: stored as a dict does, read or not
             if self.results_writer:
                 self.results_writer.write_row(episode_info)
-            new_infos[i] = info
+            if not in_place:
+                new_infos[i] = info
         self.episode_count += len(returns)
         return obs, rewards, dones, new_infos
 

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium.utils import seeding
 
-from envs.arrays import astype, constant, repeat, to_numpy, transposed, world_namespace
+from envs.arrays import add_reduce, astype, filled, nonzero_1d, repeat, to_numpy, transposed, world_namespace
 from envs.arrays import copy as array_copy
 from envs.city import area_slices, generate_city
 from envs.config import RadiationSearchConfig
@@ -75,6 +75,11 @@ SIGNAL = 5
 """Sensing-table value of the cells on a detecting sector's arc (docs/model.md §3); scanned cells hold 1."""
 NO_STEP = -1
 """``first_localized_step`` of a copy that has not localized yet."""
+REPLACED_STATE = ("x", "y", "scan", "collided", "detected", "rssi", "distance_estimate", "components", "sources",
+                  "team_estimate", "error", "errors", "localized", "localized_sources", "degenerate", "localized_steps",
+                  "source_localized_steps", "error_sum", "first_localized_step")
+"""The state arrays :meth:`World.step` and :meth:`World.reset` replace by new ones and never write into once a step
+has returned them: a reader may keep them as that step's state without copying them (``envs.infos``)."""
 _standard_normal = np.random.Generator.standard_normal  # unbound, called once per copy and step
 
 
@@ -193,11 +198,20 @@ class World:
                                                  self._bounds, xp) for _ in range(k)]
         """Each emitter's trilateration of every copy, with the copy's last problem remembered (§4)."""
         self._kept_potentials: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._kept_sources_per_uav: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._observation_size = config.observation_size
         # by move action, eq. (4): 0 hovers
         self._move_dx = xp.asarray(np.concatenate([[0.0], config.speed * HEADING_COS]))
         self._move_dy = xp.asarray(np.concatenate([[0.0], config.speed * HEADING_SIN]))
         self._others = xp.asarray(~np.eye(m, dtype=bool))
+        self._pairs = tuple(xp.asarray(index) for index in np.triu_indices(m, 1))
+        """Every pair of UAVs i < j once, for the safety rule's test of which copies need it in agent order."""
+        # 2 v + max(D, √2), with room for the rounding of positions and squares (a wider test is as exact)
+        self._interaction_radius2 = ((2.0 * config.speed + max(config.safe_distance, math.sqrt(2.0))) * 1.001) ** 2
+        # cos ψ and sin ψ of scan actions 1..n_sectors (§6): numpy's cos and sin give every angle the same floats
+        # wherever it sits in an array, so a table lookup is the per-UAV computation, without computing it
+        angles = scan_angle_array(config.n_sectors)
+        self._scan_cos, self._scan_sin = xp.asarray(np.cos(angles)), xp.asarray(np.sin(angles))
 
     # ------------------------------------------------------------------ seeding
     def seed(self, seeds: Sequence[int | None], copies: Sequence[int] | None = None) -> None:
@@ -252,6 +266,8 @@ class World:
         if uav_positions is not None:
             starts = np.asarray(uav_positions, dtype=np.float64).reshape(count, self.n_uavs, 2)
         sensing_copies = copies
+        for name in REPLACED_STATE:  # new arrays for the new episodes: the last step's stay as they were
+            setattr(self, name, array_copy(getattr(self, name)))
         if self.xp is not np:  # the draws were made on the host, from each copy's numpy generator
             copies, sources, source_areas, starts = (self.xp.asarray(a) for a in (copies, sources, source_areas,
                                                                                   starts))
@@ -321,22 +337,22 @@ class World:
         self.scan = array_copy(xp.asarray(scans, dtype=xp.int64))
         if cfg.scan_memory > 0:
             update_scan_traces(self.scan_traces, self.scan, cfg.scan_memory)
-        # (N, m, k): each UAV's own copy of its team's sources, contiguous, so that numpy's loops over them run
-        # over every UAV of every copy at once (a broadcast (N, 1, k) would loop over teams of a few UAVs)
-        source_x, source_y = (repeat(xp, self.sources[:, None, :, axis], self.n_uavs, axis=1) for axis in (0, 1))
+        source_x, source_y = self._sources_per_uav()
         covered = beam_covers(self.x[..., None], self.y[..., None], self.scan[..., None], source_x, source_y, cfg)
         shadowing = self._draw_shadowing(covered) if cfg.shadowing_sigma_db > 0 else None
-        self.rssi = xp.empty((self.n_copies, self.n_uavs, self.n_sources))
-        self.distance_estimate = xp.empty_like(self.rssi)
-        for band, radio in enumerate(self.radios):  # every band of the scan (docs/model.md §11)
-            self.rssi[..., band], self.distance_estimate[..., band] = scan_readings(
-                self.x, self.y, covered[..., band], source_x[..., band], source_y[..., band], radio, cfg,
-                self._grid, None if shadowing is None else shadowing[..., band], self._obstacle_counts)
+        readings = [scan_readings(self.x, self.y, covered[..., band], source_x[..., band], source_y[..., band], radio,
+                                  cfg, self._grid, None if shadowing is None else shadowing[..., band],
+                                  self._obstacle_counts)
+                    for band, radio in enumerate(self.radios)]  # every band of the scan (docs/model.md §11)
+        if self.n_sources == 1:  # the band's new arrays themselves, with a band axis
+            self.rssi, self.distance_estimate = (reading[..., None] for reading in readings[0])
+        else:
+            self.rssi, self.distance_estimate = (xp.stack(band, axis=-1) for band in zip(*readings))
         detected = ~xp.isnan(self.distance_estimate)  # i in V_M(t) of each band, eq. (13)
         if cfg.team_coverage > 0:
             update_coverage_traces(self.coverage_traces, self.x, self.y, self.scan, detected.any(axis=-1),
                                    self.coverage_cells, cfg)
-        n_detecting = detected.sum(axis=1)
+        n_detecting = add_reduce(xp, detected, axis=1)
         localized_sources = n_detecting >= cfg.min_detecting  # I(t) of each emitter, eq. (16)
         localized = localized_sources.all(axis=1)
         approach = (potential_shaping(potentials_before, self._approach_potentials(), cfg.shaping_gamma)
@@ -359,12 +375,24 @@ class World:
         self.localized = localized
         mean_error = self.errors[:, 0] if self.n_sources == 1 else self.errors.mean(axis=1)  # the emitters' mean (§11)
         self.error = xp.where(localized, mean_error, xp.nan)
-        self.source_localized_steps += localized_sources
-        self.localized_steps += localized
-        self.error_sum[localized] += self.error[localized]
-        first = localized & (self.first_localized_step == NO_STEP)
-        self.first_localized_step[first] = self.t[first]
+        # the episode counters as new arrays (REPLACED_STATE); a copy that did not localize adds 0 to its sum
+        self.source_localized_steps = self.source_localized_steps + localized_sources
+        self.localized_steps = self.localized_steps + localized
+        self.error_sum = self.error_sum + xp.where(localized, self.error, 0.0)
+        self.first_localized_step = xp.where(localized & (self.first_localized_step == NO_STEP), self.t,
+                                             self.first_localized_step)
         return StepResult(rewards=rewards, truncated=self.t >= cfg.max_steps)
+
+    def _sources_per_uav(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, m, k) x and y of each copy's emitters, one row per UAV: each UAV's own copy of its team's sources,
+        contiguous, so that numpy's loops over them run over every UAV of every copy at once (a broadcast
+        (N, 1, k) would loop over teams of a few UAVs). Kept while ``sources`` is the same array: it is a new
+        one whenever the emitters move or a reset draws them (``REPLACED_STATE``)."""
+        kept = self._kept_sources_per_uav
+        if kept is None or kept[0] is not self.sources:
+            columns = (repeat(self.xp, self.sources[:, None, :, axis], self.n_uavs, axis=1) for axis in (0, 1))
+            kept = self._kept_sources_per_uav = (self.sources, *columns)
+        return kept[1], kept[2]
 
     def _move_source(self) -> None:
         """Random walk at ``source_speed`` m/step, reflected back inside its key area (docs/model.md §5); every
@@ -386,8 +414,7 @@ class World:
         y = self.sources[..., 1] + step_y
         x = xp.where(x < x0, 2 * x0 - x, xp.where(x > x1, 2 * x1 - x, x))
         y = xp.where(y < y0, 2 * y0 - y, xp.where(y > y1, 2 * y1 - y, y))
-        self.sources[..., 0] = xp.minimum(xp.maximum(x, x0), x1)  # in place, as reset() writes it (every
-        self.sources[..., 1] = xp.minimum(xp.maximum(y, y0), y1)  # reader copies it: the infos, the views)
+        self.sources = xp.stack([xp.minimum(xp.maximum(x, x0), x1), xp.minimum(xp.maximum(y, y0), y1)], axis=-1)
 
     def _draw_shadowing(self, covered: np.ndarray) -> np.ndarray:
         """N(0, σ²) dB for every covering beam and band (``covered`` (N, m, k)), drawn from its copy's generator in
@@ -409,15 +436,15 @@ class World:
         """Kinematics, eq. (4), and the safety rule, eqs. (8)-(10), in agent order (docs/model.md §3).
 
         A move is blocked when it leaves the map, enters an obstacle or another UAV's cell, or comes closer
-        than D to a UAV (checked against the positions already resolved this step). Where no UAV's target is
-        near another UAV's position or target (the common case), the order cannot matter and every UAV of
-        those copies is resolved at once; the copies left go through the rule agent by agent, each agent
-        over all of those copies at once.
+        than D to a UAV (checked against the positions already resolved this step). Where no two UAVs are
+        close enough for one's target to come near the other's position or target (the common case), the order
+        cannot matter and every UAV of those copies is resolved at once; the copies left go through the rule
+        agent by agent, each agent over all of those copies at once.
         """
         cfg, xp = self.config, self.xp
         width, height = cfg.map_width, cfg.map_height
         d2 = cfg.safe_distance ** 2
-        xs, ys = self.x, self.y
+        xs, ys = self.x, self.y  # the positions before the moves (REPLACED_STATE: new arrays take the new ones)
         moves = xp.asarray(moves, dtype=xp.int64)
         moving = moves != 0
         nx = xs + self._move_dx[moves]  # eq. (4); a hover adds 0.0, which leaves every position as it is
@@ -430,24 +457,27 @@ class World:
         cell = astype(ys, xp.int64) * width + astype(xs, xp.int64)
         target_cell = row * width + col
         others = self._others
-        # the pairs as (m, m, N) arrays, the copies innermost: numpy's loops run over the copies, not over a
-        # team of a few UAVs (which made the (N, m, m) form of the same test cost 2.5 times as much)
-        to_x, to_y, to_cell = (transposed(a) for a in (nx, ny, target_cell))  # (m, N) each
-
-        def near(px, py, pcell):  # target of i (axis 0) against point j (axis 1): closer than D, or the same cell
-            return ((((to_x[:, None] - px[None]) ** 2 + (to_y[:, None] - py[None]) ** 2) < d2)
-                    | (to_cell[:, None] == pcell[None]))
-
-        from_x, from_y, from_cell = (transposed(a) for a in (xs, ys, cell))
-        interacting = ((near(from_x, from_y, from_cell) | near(to_x, to_y, to_cell)) & others[:, :, None]
-                       & transposed(moving)[:, None, :]).any(axis=(0, 1))
+        # Order can matter only between UAVs within two moves and the rule's reach of each other: a target is
+        # within v of its UAV, and the rule looks at another UAV's position or target closer than D, or in the
+        # same cell (closer than √2). Copies with such a pair (a few) go through the rule in agent order below;
+        # in the others no move is blocked by another UAV, and all are resolved at once. The test is a superset
+        # of the exact one (a flagged copy gets the same answer from the rule), so one squared distance per pair
+        # of UAVs (m (m − 1) / 2 rows of copies) replaces the (m, m) tests of targets against points.
+        from_x, from_y = transposed(xs), transposed(ys)  # (m, N): the loops run over the copies
+        first, second = self._pairs
+        gap_x = from_x[first] - from_x[second]
+        gap_y = from_y[first] - from_y[second]
+        interacting = (gap_x * gap_x + gap_y * gap_y < self._interaction_radius2).any(axis=0)
         go = moving & ~static
         self.collided = array_copy(static)
         moved = go & ~interacting[:, None]
-        xs[moved] = nx[moved]
-        ys[moved] = ny[moved]
-        rows = xp.flatnonzero(interacting)
+        self.x = xs = xp.where(moved, nx, xs)
+        self.y = ys = xp.where(moved, ny, ys)
+        rows = nonzero_1d(xp, interacting)
         if len(rows) == 0:
+            return
+        if xp is np and len(rows) <= self.FEW_COPIES_IN_ORDER:
+            self._resolve_in_order_by_copy(rows, nx, ny, moving, static, cell, target_cell, d2)
             return
         for i in range(self.n_uavs):  # UAVs close together: the rule in agent order, over those copies at once
             other = others[i]
@@ -461,6 +491,33 @@ class World:
             going = rows[trying & ~blocked]
             xs[going, i], ys[going, i] = nx[going, i], ny[going, i]
             cell[going, i] = target_cell[going, i]
+
+    FEW_COPIES_IN_ORDER = 8
+    """Up to this many copies needing the safety rule in agent order are resolved one by one in Python floats
+    (:meth:`_resolve_in_order_by_copy`); more, agent by agent over those copies at once. The answers are the same."""
+
+    def _resolve_in_order_by_copy(self, rows, nx, ny, moving, static, cell, target_cell, d2: float) -> None:
+        """The safety rule in agent order (eqs. 8-10) for a few copies ``rows``, one copy at a time, in Python
+        floats: the same tests as the loop over agents (a square is ``d · d`` there too, numpy's ``d ** 2``), without
+        its dozen numpy calls per agent on arrays of a copy or two."""
+        m = self.n_uavs
+        for row in rows.tolist():
+            xs, ys, cells = self.x[row].tolist(), self.y[row].tolist(), cell[row].tolist()
+            to_x, to_y, to_cell = nx[row].tolist(), ny[row].tolist(), target_cell[row].tolist()
+            trying, blocked_by_map = moving[row].tolist(), static[row].tolist()
+            collided = [False] * m
+            for i in range(m):
+                if not trying[i]:
+                    continue
+                tx, ty, tc = to_x[i], to_y[i], to_cell[i]
+                blocked = blocked_by_map[i] or any(
+                    j != i and (cells[j] == tc or (tx - xs[j]) * (tx - xs[j]) + (ty - ys[j]) * (ty - ys[j]) < d2)
+                    for j in range(m))
+                if blocked:
+                    collided[i] = True
+                else:
+                    xs[i], ys[i], cells[i] = tx, ty, tc
+            self.x[row], self.y[row], self.collided[row] = xs, ys, collided
 
     def _approach_potentials(self) -> np.ndarray:
         """Φ of every UAV for the approach shaping (docs/model.md §7.2). The last answer is kept with the
@@ -479,18 +536,17 @@ class World:
         detecting UAV's own ``p + d̂·[cos ψ, sin ψ]``; kept inside the map. ``detected`` (N, m, k),
         ``localized`` (N, k)."""
         cfg, xp = self.config, self.xp
-        self.team_estimate = xp.full((self.n_copies, self.n_sources, 2), xp.nan)
-        self.errors = xp.full((self.n_copies, self.n_sources), xp.nan)
+        self.team_estimate = filled(xp, (self.n_copies, self.n_sources, 2), xp.nan)
+        self.errors = filled(xp, (self.n_copies, self.n_sources), xp.nan)
         self.degenerate = xp.zeros((self.n_copies, self.n_sources), dtype=xp.bool_)
         heading = xp.maximum(self.scan, 1) - 1
         ranged = xp.where(detected, self.distance_estimate, 0.0)  # d̂ where detected (never NaN there)
-        angles = constant(xp, scan_angle_array(cfg.n_sectors))
-        ex = xp.where(detected, self.x[..., None] + ranged * xp.cos(angles[heading])[..., None], self.estimate_x)
-        ey = xp.where(detected, self.y[..., None] + ranged * xp.sin(angles[heading])[..., None], self.estimate_y)
+        ex = xp.where(detected, self.x[..., None] + ranged * self._scan_cos[heading][..., None], self.estimate_x)
+        ey = xp.where(detected, self.y[..., None] + ranged * self._scan_sin[heading][..., None], self.estimate_y)
         for band in range(self.n_sources):
             if not localized[:, band].any():
                 continue
-            team = xp.flatnonzero(localized[:, band])
+            team = nonzero_1d(xp, localized[:, band])
             estimate, degenerate = self.trilaterations[band].solve(
                 team, xp.stack([self.x[team], self.y[team]], axis=-1), ranged[team, :, band], detected[team, :, band])
             self.team_estimate[team, band] = estimate

@@ -807,3 +807,72 @@ def test_shadowing_draws_are_numpys_normal():
             assert shadowing[copy][covered[copy]].tolist() == expected.tolist()
             assert (shadowing[copy][~covered[copy]] == 0.0).all()
             assert world.rngs[copy].bit_generator.state == reference.bit_generator.state
+
+
+@pytest.mark.parametrize("overrides", [{"scenario": "easy"}, {"scenario": "hard", "source_speed": 2.0, "n_sources": 2}])
+def test_world_replaces_the_state_it_has_returned(overrides):
+    """``World.step`` and ``World.reset`` give the arrays of ``REPLACED_STATE`` new objects and never write into the
+    ones a step returned, so the infos keep them as their step's snapshot without copying (``SNAPSHOT_ARRAYS``)."""
+    from envs.geometry import scan_angle_array
+    from envs.infos import SNAPSHOT_ARRAYS
+    from envs.world import REPLACED_STATE, World
+
+    assert set(SNAPSHOT_ARRAYS) <= set(REPLACED_STATE)
+    config = envs.make_config(track_sensing_table=False, max_steps=6, **overrides)
+    n, m, k = 6, config.n_uavs, config.n_sources
+    world = World(config, n_copies=n)
+    world.seed(list(range(n)))
+    centre = np.mean(np.asarray(config.key_areas[0]).reshape(2, 2), axis=0) + 0.37
+    around = centre + 8.0 * np.stack([np.cos(np.arange(m)), np.sin(np.arange(m))], axis=1)  # the team near it
+
+    def restart(copies):  # every emitter at the first key area's centre, the team around it: it localizes
+        world.reset(copies, source_positions=np.tile(centre, (len(copies), k, 1)),
+                    uav_positions=np.tile(around, (len(copies), 1, 1)))
+
+    restart(np.arange(n))
+    rng = np.random.default_rng(0)
+    sector = 2 * np.pi / config.n_sectors
+    changed = dict.fromkeys(REPLACED_STATE, 0)
+    for step in range(14):
+        kept = {name: getattr(world, name) for name in REPLACED_STATE}
+        values = {name: array.copy() for name, array in kept.items()}
+        bearing = np.arctan2(centre[1] - world.y, centre[0] - world.x)  # each UAV's beam on the emitters
+        scans = (np.round(bearing / sector).astype(np.int64) % config.n_sectors) + 1
+        assert np.allclose(np.cos(scan_angle_array(config.n_sectors)[scans - 1] - bearing), 1.0, atol=0.1)
+        result = world.step(rng.integers(0, 9, (n, m)) * (rng.random((n, m)) < 0.3), scans)
+        if step % 4 == 3:
+            restart(np.array([1, 4]))  # some copies start again, as the vector env resets them
+        if result.truncated.any():
+            restart(np.flatnonzero(result.truncated))
+        for name, array in kept.items():
+            np.testing.assert_array_equal(array, values[name], err_msg=name)  # as the step returned it
+            changed[name] += not np.array_equal(getattr(world, name), array, equal_nan=True)
+    still = ("collided", "degenerate") + (() if config.source_speed > 0 else ("sources",))  # no collision, no walk,
+    still += () if config.shadowing_sigma_db > 0 else ("error_sum",)  # and exact ranges: no error
+    assert all(changed[name] for name in REPLACED_STATE if name not in still), str(changed)
+
+
+@pytest.mark.parametrize("overrides", [
+    {"scenario": "paper", "n_uavs": 8, "patrol_zone": (490.0, 490.0, 506.0, 506.0), "safe_distance": 2.0, "speed": 3.0},
+    {"scenario": "easy", "n_uavs": 5, "patrol_zone": (495.0, 495.0, 505.0, 505.0), "speed": 0.7, "safe_distance": 0.5}])
+def test_safety_rule_in_order_is_the_same_copy_by_copy_and_over_copies(overrides):
+    """The copies that need the safety rule in agent order (eqs. 8-10) get the same positions and collisions
+    whether they are resolved one by one in Python floats or agent by agent over all of them at once."""
+    from envs.world import World
+
+    config = envs.make_config(track_sensing_table=False, **overrides)
+    by_copy, over_copies = World(config, n_copies=24), World(config, n_copies=24)
+    by_copy.FEW_COPIES_IN_ORDER, over_copies.FEW_COPIES_IN_ORDER = 10 ** 9, 0
+    for world in (by_copy, over_copies):
+        world.seed(list(range(24)))
+        world.reset()
+    rng = np.random.default_rng(0)
+    collisions = 0
+    for _ in range(60):
+        moves, scans = rng.integers(0, 9, (2, 24, config.n_uavs))
+        for world in (by_copy, over_copies):
+            world.step(moves, scans)
+        for name in ("x", "y", "collided"):
+            np.testing.assert_array_equal(getattr(by_copy, name), getattr(over_copies, name), err_msg=name)
+        collisions += int(by_copy.collided.sum())
+    assert collisions > 20  # the teams are crowded: the rule blocks moves
