@@ -306,9 +306,135 @@ def trilaterate_batch(positions: np.ndarray, distances: np.ndarray, used: np.nda
             or used.shape != positions.shape[:2] or bool((n_used < 3).any())):
         raise ValueError(f"trilaterate_batch needs positions (B, m, 2), distances and used (B, m) with at least 3 "
                          f"UAVs used per problem, got {positions.shape}, {distances.shape}, {used.shape}")
+    if xp is np and len(positions) <= FEW_PROBLEMS_IN_FLOATS and positions.shape[1] <= _SEQUENTIAL_SUM:
+        estimates, conditions, degenerate, residuals = zip(*(
+            _trilaterate_in_floats(*problem, gauss_newton_steps, degenerate_condition, bounds)
+            for problem in zip(positions.tolist(), distances.tolist(), used.tolist())))
+        return BatchTrilateration(estimate=np.array(estimates, dtype=np.float64).reshape(-1, 2),
+                                  condition_number=np.array(conditions, dtype=np.float64),
+                                  degenerate=np.array(degenerate, dtype=bool),
+                                  residual=np.array(residuals, dtype=np.float64))
     with xp.errstate(divide="ignore", invalid="ignore"):  # the rank-deficient rows' divisions (not taken)
         return _trilaterate(xp, positions, distances, used, n_used, gauss_newton_steps, degenerate_condition,
                             bounds)
+
+
+FEW_PROBLEMS_IN_FLOATS = 3
+"""Up to this many problems (of at most ``_SEQUENTIAL_SUM`` UAVs) are solved one by one in Python floats
+(:func:`_trilaterate_in_floats`), more as arrays; the answers are the same floats."""
+_SEQUENTIAL_SUM = 7
+"""numpy adds up to 7 numbers along an axis one after the other from 0.0 (from 8 on, in 8 interleaved partial
+sums), so the float path reproduces its sums over the UAVs of teams up to this size."""
+
+
+def _maximum(a: float, b: float) -> float:
+    """``numpy.maximum`` of two floats: NaN if either is, else the larger, and ``b`` when they are equal (±0)."""
+    return a if a > b or a != a else b
+
+
+def _minimum(a: float, b: float) -> float:
+    """``numpy.minimum`` of two floats: NaN if either is, else the smaller, and ``b`` when they are equal (±0)."""
+    return a if a < b or a != a else b
+
+
+def _sum(values) -> float:
+    """numpy's sum of at most ``_SEQUENTIAL_SUM`` floats: from 0.0, one after the other."""
+    total = 0.0
+    for value in values:
+        total = total + value
+    return total
+
+
+def _solve_least_squares_in_floats(a: list, b: list, n_rows: int) -> tuple[float, float, float]:
+    """:func:`_solve_least_squares` of one system, ``a`` a list of K rows ``[a_k0, a_k1]``, ``b`` K floats: the same
+    operations in the same order on Python floats (IEEE double, as numpy's), each branch numpy's ``where`` takes."""
+    norm_0 = math.sqrt(_sum([row[0] * row[0] for row in a]))
+    norm_1 = math.sqrt(_sum([row[1] * row[1] for row in a]))
+    swap = norm_1 > norm_0
+    first, second = ([row[1] for row in a], [row[0] for row in a]) if swap else ([row[0] for row in a],
+                                                                               [row[1] for row in a])
+    r00 = _maximum(norm_0, norm_1)
+    q0 = [value / r00 for value in first] if r00 > 0 else [0.0] * len(first)
+    r01 = _sum([q * value for q, value in zip(q0, second)])
+    rest = [value - r01 * q for value, q in zip(second, q0)]
+    r11 = math.sqrt(_sum([value * value for value in rest]))
+    q1 = [value / r11 for value in rest] if r11 > 0 else [0.0] * len(rest)
+    frobenius = r00 * r00 + r01 * r01 + r11 * r11
+    product = r00 * r11
+    sigma_max = math.sqrt(0.5 * (frobenius + math.sqrt(_maximum(frobenius * frobenius - 4.0 * (product * product),
+                                                                 0.0))))
+    sigma_min = product / sigma_max if sigma_max > 0 else 0.0
+    condition = sigma_max / sigma_min if sigma_min > 0 else math.inf
+    tolerance = _EPS * max(n_rows, 2) * sigma_max
+    qb0 = _sum([q * value for q, value in zip(q0, b)])
+    qb1 = _sum([q * value for q, value in zip(q1, b)])
+    if sigma_min > tolerance:  # full rank (then r00 and r11 > 0): back substitution
+        x_second = qb1 / r11
+        x_first = (qb0 - r01 * x_second) / r00
+    else:  # rank 1
+        row_norm2 = r00 * r00 + r01 * r01
+        scale = qb0 / row_norm2 if row_norm2 > 0 else 0.0
+        x_first, x_second = scale * r00, scale * r01
+    return (x_second, x_first, condition) if swap else (x_first, x_second, condition)
+
+
+def _trilaterate_in_floats(positions: list, distances: list, used: list, gauss_newton_steps: int,
+                           degenerate_condition: float, bounds) -> tuple[tuple[float, float], float, bool, float]:
+    """One problem of :func:`_trilaterate` (``positions`` m pairs, ``distances`` m floats, ``used`` m bools) as the
+    same operations on Python floats: the answer is its floats bit for bit (tests/test_env.py), without its hundred
+    or so numpy calls on arrays of a few numbers. The distances are numpy's ``hypot`` (Python's ``math.hypot``
+    rounds differently), asked for all of a step's points at once."""
+    m = len(positions)
+    n_used = sum(used)
+    first = used.index(True)
+    x0, y0 = positions[first]
+    d0 = distances[first]
+    weight = [1.0 if use and k != first else 0.0 for k, use in enumerate(used)]
+    a = [[2.0 * (x - x0) * w, 2.0 * (y - y0) * w] for (x, y), w in zip(positions, weight)]
+    p0_square = x0 * x0 + y0 * y0
+    b = [(d0 * d0 - d * d + (x * x + y * y) - p0_square) * w for (x, y), d, w in zip(positions, distances, weight)]
+    ex, ey, condition = _solve_least_squares_in_floats(a, b, n_used - 1)
+    if not math.isfinite(condition):  # the centroid of the UAVs used
+        ex = _sum([x * use for (x, _), use in zip(positions, used)]) / n_used
+        ey = _sum([y * use for (_, y), use in zip(positions, used)]) / n_used
+    if bounds is not None:
+        (low_x, low_y), (high_x, high_y) = bounds
+        low_x, low_y, high_x, high_y = float(low_x), float(low_y), float(high_x), float(high_y)
+        ex, ey = _minimum(_maximum(ex, low_x), high_x), _minimum(_maximum(ey, low_y), high_y)
+    xs = [x for x, _ in positions]
+    ys = [y for _, y in positions]
+
+    def costs(points):  # Σ over the UAVs used of (|point − p_k| − d_k)², for each point
+        ranges = np.hypot([px - x for px, _ in points for x in xs], [py - y for _, py in points for y in ys]).tolist()
+        answers = []
+        for start in range(0, len(ranges), m):
+            residuals = [r - d for r, d in zip(ranges[start:start + m], distances)]
+            answers.append(_sum([r * r if use else 0.0 for r, use in zip(residuals, used)]))
+        return answers
+
+    best = costs([(ex, ey)])[0]
+    scales = _BACKTRACK_SCALES.tolist()
+    for _ in range(gauss_newton_steps):
+        diff = [(ex - x, ey - y) for x, y in positions]
+        ranges = [_maximum(r, 1e-9) for r in np.hypot([dx for dx, _ in diff], [dy for _, dy in diff]).tolist()]
+        jacobian = [[dx / r * use, dy / r * use] for (dx, dy), r, use in zip(diff, ranges, used)]
+        residual = [(r - d) * use for r, d, use in zip(ranges, distances, used)]
+        sx, sy, _ = _solve_least_squares_in_floats(jacobian, residual, n_used)
+        candidates = [(ex - scale * sx, ey - scale * sy) for scale in scales]
+        if bounds is not None:
+            candidates = [(_minimum(_maximum(cx, low_x), high_x), _minimum(_maximum(cy, low_y), high_y))
+                          for cx, cy in candidates]
+        candidate_costs = costs(candidates)
+        lower = [cost < best for cost in candidate_costs]
+        if not any(lower):
+            break
+        pick = lower.index(True)
+        cx, cy = candidates[pick]
+        moved = float(np.hypot(cx - ex, cy - ey))
+        ex, ey, best = cx, cy, candidate_costs[pick]
+        if moved < 1e-9:
+            break
+    return (ex, ey), condition, not condition < degenerate_condition, math.sqrt(best / n_used)
 
 
 def _trilaterate(xp, positions, distances, used, n_used, gauss_newton_steps: int, degenerate_condition: float,

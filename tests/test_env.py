@@ -581,6 +581,59 @@ def test_trilateration_memo_answers_as_the_batch_does():
     assert memo.asked == 4 * 3 and memo.solved == 3 + 2  # all three at first; then only the two changed ones
 
 
+def _trilateration_problems(rng, count: int):
+    """Random problems of 3 to 7 UAVs: spread, at cell centres, collinear, in one point, in a corner of the map,
+    at very small and very large scales; exact and noisy ranges, none at all; some UAVs not used."""
+    for trial in range(count):
+        m, rows, kind = int(rng.integers(3, 8)), int(rng.integers(1, 6)), trial % 6
+        source = rng.uniform(0, 1000, size=(rows, 1, 2))
+        if kind == 0:
+            positions = source + rng.normal(size=(rows, m, 2)) * 50
+        elif kind == 1:
+            positions = np.round(source + rng.normal(size=(rows, m, 2)) * 20) + 0.5
+        elif kind == 2:
+            along = rng.normal(size=(rows, m, 1))
+            positions = source + np.concatenate([along * 30, along * 30 * rng.normal()], axis=-1)
+        elif kind == 3:
+            positions = np.repeat(source + rng.normal(size=(rows, 1, 2)), m, axis=1)
+        elif kind == 4:
+            positions = np.clip(rng.uniform(-5, 8, size=(rows, m, 2)), 0, 1000)
+        else:
+            positions = source + rng.normal(size=(rows, m, 2)) * rng.choice([1e-6, 1.0, 1e3])
+        distances = np.hypot(*(positions - source).transpose(2, 0, 1))
+        if trial % 3 == 0:
+            distances = distances * np.exp(rng.normal(size=distances.shape) * 0.2)
+        if trial % 7 == 0:
+            distances = distances * 0
+        used = np.ones((rows, m), dtype=bool)
+        for row in range(rows):
+            used[row, rng.choice(m, size=int(rng.integers(0, m - 2)), replace=False)] = False
+        yield positions, np.where(used, distances, 0.0), used
+
+
+def test_trilateration_in_floats_is_the_array_trilateration(monkeypatch):
+    """A few problems are solved one by one in Python floats, more as arrays: the same estimates, condition
+    numbers, degenerate flags and residuals, bit for bit, whatever the geometry (docs/model.md §4)."""
+    import envs.geometry as geometry
+
+    rng = np.random.default_rng(0)
+    compared = 0
+    for positions, distances, used in _trilateration_problems(rng, 600):
+        for bounds in (((0.0, 0.0), (1000.0, 1000.0)), None):
+            for steps in (0, 1, 5):
+                answers = []
+                for few in (10 ** 9, 0):  # every problem in floats, then every problem as arrays
+                    monkeypatch.setattr(geometry, "FEW_PROBLEMS_IN_FLOATS", few)
+                    answers.append(geometry.trilaterate_batch(positions, distances, used, steps, 1e3, bounds))
+                in_floats, as_arrays = answers
+                for name in ("estimate", "condition_number", "residual", "degenerate"):
+                    expected, got = getattr(as_arrays, name), getattr(in_floats, name)
+                    assert got.dtype == expected.dtype and got.shape == expected.shape
+                    assert got.tobytes() == expected.tobytes(), (name, positions, distances, used, bounds, steps)
+                compared += 1
+    assert compared == 600 * 6
+
+
 def test_approach_shaping_reads_the_positions_after_a_reset():
     from envs.rewards import approach_potential, potential_shaping
     from envs.world import World
