@@ -21,6 +21,7 @@ have equal infos).
 
 from __future__ import annotations
 
+import operator
 from types import SimpleNamespace
 from typing import Any
 
@@ -42,6 +43,7 @@ SNAPSHOT_ARRAYS = ("x", "y", "scan", "collided", "detected", "rssi", "distance_e
                    "team_estimate", "error", "errors", "localized", "localized_sources", "degenerate",
                    "localized_steps", "source_localized_steps", "error_sum", "first_localized_step")
 """The world's arrays the infos are read from."""
+_snapshot_arrays = operator.attrgetter(*SNAPSHOT_ARRAYS)  # all of them in one call, at every step
 _INFO_KEY_SET = frozenset(INFO_KEYS)  # SlotInfo asks "an env key?" for every slot at every step
 
 
@@ -94,9 +96,9 @@ class StepInfos:
         self._n_sources = world.n_sources
         # the world replaces these arrays at its next step or reset, never writing into them
         # (envs.world.REPLACED_STATE), so the snapshot of every copy is the arrays themselves; fancy indexing copies
-        self._arrays: dict[str, np.ndarray] | None = (
-            {name: getattr(world, name) for name in SNAPSHOT_ARRAYS} if copies is None
-            else {name: getattr(world, name)[copies] for name in SNAPSHOT_ARRAYS})
+        arrays = _snapshot_arrays(world)
+        self._arrays: tuple[np.ndarray, ...] | None = (arrays if copies is None
+                                                       else tuple(array[copies] for array in arrays))
         self._blocks: tuple[np.ndarray, ...] | None = None
         self._teams: dict[int, tuple[dict[str, Any], tuple[tuple, ...]]] = {}
 
@@ -104,7 +106,7 @@ class StepInfos:
         """The snapshot as a (copies, UAVs, 6) float block, the bands' block, the reward terms and two team
         blocks, so that a dict is a few ``tolist`` calls."""
         if self._blocks is None:
-            world, self._arrays = SimpleNamespace(**self._arrays), None
+            world, self._arrays = SimpleNamespace(**dict(zip(SNAPSHOT_ARRAYS, self._arrays))), None
             detected = world.detected
             # the UAV's summary over the bands: with one band, exactly that band's numbers
             if self._n_sources == 1:

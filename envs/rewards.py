@@ -63,7 +63,8 @@ def reward_components(detected: np.ndarray, was_detecting: np.ndarray, ever_dete
     components[..., 0] = _summed_over_bands(perception)
     components[..., 1] = _summed_over_bands(first)
     components[..., 2] = _summed_over_bands(localization)
-    components[..., 3] = xp.where(detected.any(axis=-1), 0.0, config.p_no_detection)
+    detecting_any = detected[..., 0] if band_shape[-1] == 1 else detected.any(axis=-1)  # (one band: that band)
+    components[..., 3] = xp.where(detecting_any, 0.0, config.p_no_detection)
     components[..., 4] = _summed_over_bands(lost)
     components[..., 5] = xp.where(xp.asarray(collided), config.p_collision, 0.0)
     components[..., 6] = approach

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.arrays import copy, filled, namespace
+from envs.arrays import copy, filled, namespace, nonzero_1d
 from envs.config import RadiationSearchConfig
 from envs.geometry import in_beam, line_of_sight_cells
 from envs.radio import RadioModel
@@ -46,15 +46,17 @@ def scan_readings(uav_x: np.ndarray, uav_y: np.ndarray, covered: np.ndarray, sou
     rssi = filled(xp, uav_x.shape, xp.nan)
     if not covered.any():
         return rssi, copy(rssi)
-    ux, uy, sx, sy = uav_x[covered], uav_y[covered], source_x[covered], source_y[covered]
+    # the covering beams as flat indices, found once for every read and write below (a boolean mask is
+    # counted again at each use), in the mask's order
+    beams = nonzero_1d(xp, covered.reshape(-1))
+    ux, uy, sx, sy = (values.reshape(-1)[beams] for values in (uav_x, uav_y, source_x, source_y))
     power = radio.powers_at(xp.hypot(sx - ux, sy - uy))
     if config.nlos_db_per_cell > 0:
         power = power - config.nlos_db_per_cell * line_of_sight_cells(ux, uy, sx, sy, obstacles, obstacle_counts)
     if shadowing_db is not None:
-        power = power + shadowing_db[covered]
-    rssi[covered] = power
-    detected = xp.zeros(uav_x.shape, dtype=xp.bool_)
-    detected[covered] = power > radio.threshold
+        power = power + shadowing_db.reshape(-1)[beams]
+    rssi.reshape(-1)[beams] = power
+    heard = power > radio.threshold  # eq. (13), of the covering beams
     distance = filled(xp, uav_x.shape, xp.nan)
-    distance[detected] = radio.distance_from_rssi(rssi[detected])
+    distance.reshape(-1)[beams[heard]] = radio.distance_from_rssi(power[heard])
     return rssi, distance

@@ -132,6 +132,8 @@ class World:
         self.obstacles.setflags(write=False)
         self._grid = self.obstacles if xp is np else xp.asarray(self.obstacles)
         """The obstacle grid where the state lives (the numpy grid itself for the numpy world)."""
+        self._grid_cells = self._grid.reshape(-1)
+        """The grid by cell id ``row · map_width + column`` (a view: one index per lookup)."""
         self._obstacle_counts = obstacle_table(self._grid) if config.nlos_db_per_cell > 0 else None
         """Its summed-area table, for the line of sight (``geometry.obstacle_table``)."""
         self.start_cells = self._free_cells(config.patrol_zone)
@@ -354,7 +356,7 @@ class World:
                                    self.coverage_cells, cfg)
         n_detecting = add_reduce(xp, detected, axis=1)
         localized_sources = n_detecting >= cfg.min_detecting  # I(t) of each emitter, eq. (16)
-        localized = localized_sources.all(axis=1)
+        localized = localized_sources[:, 0] if self.n_sources == 1 else localized_sources.all(axis=1)
         approach = (potential_shaping(potentials_before, self._approach_potentials(), cfg.shaping_gamma)
                     if shaping else 0.0)
         self.components = reward_components(detected, self.detected, self.ever_detected,
@@ -452,10 +454,10 @@ class World:
         outside = ~((0.0 <= nx) & (nx < width) & (0.0 <= ny) & (ny < height))  # eq. (10)
         col = astype(xp.minimum(xp.maximum(nx, 0), width - 1), xp.int64)
         row = astype(xp.minimum(xp.maximum(ny, 0), height - 1), xp.int64)
-        static = moving & (outside | self._grid[row, col])
-        # one id per cell (equal ids, equal column and row): the UAVs' cells and their targets' cells
+        # one id per cell (equal ids, equal column and row, the grid's flat index): the UAVs' and their targets'
         cell = astype(ys, xp.int64) * width + astype(xs, xp.int64)
         target_cell = row * width + col
+        static = moving & (outside | self._grid_cells[target_cell])
         others = self._others
         # Order can matter only between UAVs within two moves and the rule's reach of each other: a target is
         # within v of its UAV, and the rule looks at another UAV's position or target closer than D, or in the
