@@ -2,7 +2,7 @@
 
     python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--episodes 20] [--copies 256]
                                    [--learn-episodes 200] [--learn-backends batched supersuit] [--skip-rates]
-                                   [--world-device cuda] [--freeze-gc]
+                                   [--world-device cuda] [--step-parts] [--freeze-gc]
 
 All rows are measured in this one run on this machine, so their ratios compare like with like (random
 actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
@@ -14,6 +14,9 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
   with 8 and ``--copies`` copies, each with its ratio to the ParallelEnv;
 * with ``--world-device``, the batched world with its state on that torch device beside the numpy world, with
   8, ``--copies`` and 16 × ``--copies`` copies: through the vec env, and ``World.step`` alone (no infos);
+* with ``--step-parts``, the microseconds per step of each part of a ``--copies``-copy batched step (the move and
+  the safety rule, the beam test, the readings, the rewards, the estimates and the trilateration, the
+  observations, the resets, the vec env around them), timers put around the world's functions for the run;
 * ``hyperparams/learned/murppo.yml`` trained for ``--learn-episodes`` episodes on each backend: wall time of
   ``learn`` and the share of it spent inside the vec env's ``step`` (timed inside the same run), and the
   batched/supersuit ratio of the wall times.
@@ -94,6 +97,71 @@ def bench_world(scenario: str, n_copies: int, agent_steps: int, device: str | No
     return done / (time.perf_counter() - start)
 
 
+STEP_PARTS = (
+    ("move and safety rule (eqs. 4, 8-10)", "envs.world:World._resolve_moves"),
+    ("beam test", "envs.world:beam_covers"),
+    ("readings (eqs. 1, 11-13)", "envs.world:scan_readings"),
+    ("reward terms (Table 3)", "envs.world:reward_components"),
+    ("reward sum", "envs.world:reward_total"),
+    ("estimates, with the trilateration", "envs.world:World._update_estimates"),
+    ("  of which the trilateration (§4)", "envs.geometry:TrilaterationMemo.solve"),
+    ("observations (§6)", "envs.world:World.observations"),
+    ("resets", "envs.world:World.reset"),
+    ("World.step, all of it", "envs.world:World.step"),
+)
+"""The parts of a batched step that ``--step-parts`` times: a label, and ``module:name`` of the function or method
+the world calls for it."""
+
+
+def bench_step_parts(scenario: str, n_copies: int, episodes: int) -> None:
+    """Microseconds per step of each part of a ``n_copies``-copy batched step (``STEP_PARTS``), random actions,
+    over ``episodes`` whole episodes of every copy: a timer is put around each part's function for the run and
+    taken off after it. The timers cost a little each, so the parts add up to somewhat more than an untimed step."""
+    import importlib
+
+    seconds = dict.fromkeys([label for label, _ in STEP_PARTS], 0.0)
+    originals = []
+    for label, where in STEP_PARTS:
+        module_name, _, path = where.partition(":")
+        owner = importlib.import_module(module_name)
+        *owners, name = path.split(".")
+        for attribute in owners:
+            owner = getattr(owner, attribute)
+        function = getattr(owner, name)
+
+        def timed(*args, _function=function, _label=label, **kwargs):
+            start = time.perf_counter()
+            try:
+                return _function(*args, **kwargs)
+            finally:
+                seconds[_label] += time.perf_counter() - start
+
+        originals.append((owner, name, function))
+        setattr(owner, name, timed)
+    try:
+        venv = envs.make_vec_env(n_envs=n_copies, seed=0, scenario=scenario, track_sensing_table=False)
+        actions = np.random.default_rng(0).integers(0, 9, size=(100, venv.num_envs, 2))
+        venv.reset()
+        for label in seconds:
+            seconds[label] = 0.0
+        steps = episodes * envs.make_config(scenario=scenario).max_steps
+        start = time.perf_counter()
+        for t in range(steps):
+            venv.step(actions[t % 100])
+        total = time.perf_counter() - start
+    finally:
+        for owner, name, function in originals:
+            setattr(owner, name, function)
+    per_step = {label: 1e6 * value / steps for label, value in seconds.items()}
+    print(f"one step of {n_copies} batched copies on {scenario}, {episodes} episodes of random actions, "
+          "timers around each part:")
+    for label, value in per_step.items():
+        print(f"  {label:<40}{value:>8.1f} µs")
+    rest = 1e6 * total / steps - per_step["World.step, all of it"] - per_step["observations (§6)"] - per_step["resets"]
+    print(f"  {'vec env, infos and monitor (the rest)':<40}{rest:>8.1f} µs")
+    print(f"  {'the whole vec env step':<40}{1e6 * total / steps:>8.1f} µs", flush=True)
+
+
 class StepTimer(VecEnvWrapper):
     """Seconds spent inside the wrapped vec env's ``step`` (for SuperSuit: SuperSuit, the adapter and the envs)."""
 
@@ -165,6 +233,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--world-device", default=None,
                         help="also step the batched world on this torch device (cpu, cuda) with 8, --copies and 16 x "
                              "--copies copies, beside the numpy world with as many")
+    parser.add_argument("--step-parts", action="store_true",
+                        help="also time the parts of a --copies-copy batched step (the move, the readings, the "
+                             "rewards, the trilateration, ...) over --episodes episodes")
     parser.add_argument("--freeze-gc", action="store_true",
                         help="gc.freeze() before the rows: the objects of the imports (torch, SB3) leave the garbage "
                              "collector's full passes")
@@ -208,6 +279,8 @@ def main(argv: list[str] | None = None) -> None:
                 for device in (None, args.world_device):
                     row(f"World({n_envs}, device={device}).step alone", bench_world, args.scenario, n_envs, steps,
                         device)
+    if args.step_parts:
+        bench_step_parts(args.scenario, args.copies, args.episodes)
     if args.learn_episodes > 0:
         walls = {}
         for backend in dict.fromkeys(args.learn_backends):

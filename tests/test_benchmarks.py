@@ -1,6 +1,7 @@
 """The experiment scripts end to end on tiny budgets, and the statistics by hand."""
 
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -95,6 +96,16 @@ def test_bench_env_runs():
     hashes = {line.rsplit(" ", 1)[1] for line in result.stdout.splitlines() if line.startswith("learned MURPPO")}
     assert len(hashes) == 1  # both backends trained the same parameters
     assert "wall time batched / supersuit:" in result.stdout
+
+
+def test_bench_env_times_the_parts_of_a_step():
+    """``--step-parts`` prints every part of the batched step with its time."""
+    result = benchmark("bench_env", "--skip-rates", "--learn-episodes", "0", "--step-parts", "--copies", "8",
+                       "--episodes", "1")
+    parts = dict(re.findall(r"^\s+(\S.*?)\s+([0-9.]+) µs$", result.stdout, flags=re.M))
+    assert {"move and safety rule (eqs. 4, 8-10)", "of which the trilateration (§4)", "resets",
+            "the whole vec env step"} <= set(parts), result.stdout
+    assert float(parts["the whole vec env step"]) >= float(parts["World.step, all of it"]) > 0
 
 
 def test_bench_env_steps_a_torch_world():
