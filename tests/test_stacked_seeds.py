@@ -58,6 +58,47 @@ def test_the_relative_frames_and_scan_memory_stack_too():
         assert_same_run(lone_run(MURPPO, seed, 240, {"scan_memory": 0.9}, **kwargs), stacked)
 
 
+@pytest.mark.parametrize("rows, out_features", [(1, 9), (2, 9), (3, 9), (2, 64), (16, 9)])
+def test_a_stacked_layer_computes_each_run_as_its_lone_layer(rows, out_features):
+    """Shapes where a BLAS library picks its batched kernel by the batch count (MKL on AVX2: 9 outputs, a
+    few rows): each run's rows of the stacked product are its lone layer's, forward and backward."""
+    from sb3_murppo.common.networks.per_uav import BatchedLinear
+
+    th.manual_seed(0)
+    team, runs = 3, 5
+    stacked = BatchedLinear(team * runs, 64, out_features)
+    stacked.run_rows = [slice(run * team, (run + 1) * team) for run in range(runs)]
+    x = th.randn(rows, team * runs, 64).transpose(0, 1)  # agent-major view of slot-major rows, as in a rollout
+    output = stacked(x)
+    output.pow(2).sum().backward()
+    for run, block in enumerate(stacked.run_rows):
+        lone = BatchedLinear(team, 64, out_features)
+        with th.no_grad():
+            lone.weight.copy_(stacked.weight[block])
+            lone.bias.copy_(stacked.bias[block])
+        lone_x = x.transpose(0, 1)[:, block].contiguous().transpose(0, 1)
+        lone_output = lone(lone_x)
+        lone_output.pow(2).sum().backward()
+        assert th.equal(output[block], lone_output), run
+        assert th.equal(stacked.weight.grad[block], lone.weight.grad), run
+        assert th.equal(stacked.bias.grad[block], lone.bias.grad), run
+
+
+def test_a_stacked_seeds_logged_figures_per_uav_are_its_lone_runs():
+    """The per-UAV means over an update's minibatches (``train/approx_kl/uav_i``, ...), run by run."""
+    from sb3_murppo.common.learning.stacked_seeds import StackedSeedsMixin
+
+    class Stack:
+        env = type("Env", (), {"run_rows": [slice(run * 3, (run + 1) * 3) for run in range(5)]})()
+
+    th.manual_seed(1)
+    logs = {"approx_kl": [th.rand(15) * 1e-2 for _ in range(40)]}
+    stacked = StackedSeedsMixin._per_uav_means(Stack(), logs)["approx_kl"]
+    for block in Stack.env.run_rows:
+        lone = MURPPO._per_uav_means(None, {"approx_kl": [value[block].clone() for value in logs["approx_kl"]]})
+        np.testing.assert_array_equal(stacked[block], lone["approx_kl"])
+
+
 def test_an_update_of_one_seed_leaves_the_other_seeds_bit_identical():
     """Seed 1 trains to the same bits beside seed 0 or beside seed 7: nothing of one run enters another's."""
     beside_0 = train_stacked_seeds(MURPPO, [0, 1], 240, n_envs=2, env_kwargs=TINY_ENV, **TINY)[1]

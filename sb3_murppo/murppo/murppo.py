@@ -417,7 +417,7 @@ class MURPPO(MultiAgentMixin, PPO):
                 for name, value in terms.items():
                     logs.setdefault(name, []).append(value.detach())
             self._n_updates += 1
-        means = {name: th.stack(values).mean(dim=0).cpu().numpy() for name, values in logs.items()}
+        means = self._per_uav_means(logs)
         values = self.rollout_buffer.values.flatten()
         returns = self.rollout_buffer.returns.flatten()
         self.logger.record("train/entropy_loss", float(means["entropy_loss"].mean()))
@@ -438,6 +438,10 @@ class MURPPO(MultiAgentMixin, PPO):
         self.logger.record("train/clip_range", clip_range)
         if clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def _per_uav_means(self, logs: dict[str, list[th.Tensor]]) -> dict[str, np.ndarray]:
+        """Each logged term's mean over the update's minibatches, per UAV: name → (m,)."""
+        return {name: th.stack(values).mean(dim=0).cpu().numpy() for name, values in logs.items()}
 
     def run_warm_start(self) -> dict[str, float]:
         """Clone every UAV's actor from the ``warm_start`` teacher and fit its critic (docs/model.md §9.6)."""

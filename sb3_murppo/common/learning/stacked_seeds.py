@@ -29,6 +29,7 @@ import numpy as np
 import torch as th
 
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
+from sb3_murppo.common.networks.per_uav import BatchedLinear
 
 
 class StackedEpisodeStats:
@@ -119,6 +120,9 @@ class StackedSeedsMixin:
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        for module in self.policy.modules():  # each run's products at its lone run's batch count
+            if isinstance(module, BatchedLinear):
+                module.run_rows = self.env.run_rows
         optimizer = self.policy.optimizer
         if type(optimizer) is not th.optim.Adam:
             raise ValueError(f"optimizer_class={type(optimizer).__name__} cannot stack seeds: allowed is Adam "
@@ -126,6 +130,13 @@ class StackedSeedsMixin:
         defaults = {key: value for key, value in optimizer.defaults.items() if key != "params"}
         self.policy.optimizer = RunSlicedAdam([dict(group) for group in optimizer.param_groups], self.env.run_rows,
                                               **defaults)
+
+    def _per_uav_means(self, logs: dict[str, list[th.Tensor]]) -> dict[str, np.ndarray]:
+        """Each run's UAVs averaged as a table of their own, as in the lone run: a mean over the rows of a
+        (minibatches, S·m) table takes its columns in vector lanes and the last few one by one, which round
+        differently, so a UAV's mean would depend on where its column falls."""
+        return {name: np.concatenate([th.stack([value[rows] for value in values]).mean(dim=0).cpu().numpy()
+                                      for rows in self.env.run_rows]) for name, values in logs.items()}
 
     def _setup_minibatch_generators(self) -> None:
         """UAV a of run s draws its minibatch order from ``default_rng([s, a])``, as in its lone run."""

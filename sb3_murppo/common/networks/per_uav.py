@@ -18,7 +18,16 @@ from torch.nn import functional as F
 
 
 class BatchedLinear(nn.Module):
-    """``m`` independent affine maps ``y_i = x_i W_i + b_i``; weight (m, in, out), bias (m, 1, out)."""
+    """``m`` independent affine maps ``y_i = x_i W_i + b_i``; weight (m, in, out), bias (m, 1, out).
+
+    ``run_rows`` (None: one product for all rows) is set on the networks of a seed stack
+    (:mod:`sb3_murppo.common.learning.stacked_seeds`): the rows of each run, whose product is then taken on
+    its own. A BLAS library may choose its kernel for a batched product by the batch count (MKL on an AVX2
+    machine does for an output of 9 columns and a few rows), and the kernels round differently; one product
+    per run has the lone run's batch count, so each run's floats are its lone run's.
+    """
+
+    run_rows: list[slice] | None = None
 
     def __init__(self, n_uavs: int, in_features: int, out_features: int, gain: float = math.sqrt(2.0)):
         super().__init__()
@@ -42,6 +51,8 @@ class BatchedLinear(nn.Module):
             # which changes float rounding with m; a product and sum keeps each UAV's gradient
             # bit-identical whatever the team size (tests/test_murppo.py checks this).
             return (x * self.weight.transpose(1, 2)).sum(dim=-1, keepdim=True) + self.bias
+        if self.run_rows is not None:
+            return th.cat([th.baddbmm(self.bias[rows], x[rows], self.weight[rows]) for rows in self.run_rows])
         return th.baddbmm(self.bias, x, self.weight)
 
     def extra_repr(self) -> str:
