@@ -13,6 +13,13 @@ from pathlib import Path
 os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY", tempfile.mkdtemp(prefix="sb3-murppo-hypothesis-"))
 
 import numpy as np
+import torch as th
+
+# One torch thread, as every command of the package runs by default (--num-threads 1): torch's intra-op
+# threads split a batched product by its batch, so the bit-for-bit tests (a UAV's update whatever the team
+# size, a stacked seed and its lone run) hold with one thread; without this line they would hold only after
+# an earlier test in the same process had set it.
+th.set_num_threads(1)
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -84,6 +84,37 @@ def test_a_stacked_layer_computes_each_run_as_its_lone_layer(rows, out_features)
         assert th.equal(stacked.bias.grad[block], lone.bias.grad), run
 
 
+def test_a_stacked_layer_takes_its_product_run_by_run_where_one_product_rounds_otherwise(monkeypatch):
+    """A BLAS whose kernel for a batch of more than one run's rows rounds otherwise (here: by a factor): the
+    shape's probe finds it, and the layer takes each run's product on its own; an exact one keeps one product."""
+    from sb3_murppo.common.networks import per_uav
+
+    one_product = th.baddbmm
+
+    def rounding_by_batch_count(bias, x, weight):
+        output = one_product(bias, x, weight)
+        return output * 1.001 if weight.shape[0] > 3 else output
+
+    monkeypatch.setattr(per_uav, "_ONE_PRODUCT_IS_EXACT", {})
+    th.manual_seed(2)
+    stacked = per_uav.BatchedLinear(12, 16, 8)
+    stacked.run_rows = [slice(run * 3, (run + 1) * 3) for run in range(4)]
+    x = th.randn(12, 5, 16)
+    assert per_uav.one_product_is_exact(stacked.bias, x, stacked.weight, [3] * 4)  # torch's own product
+    monkeypatch.setattr(per_uav, "_ONE_PRODUCT_IS_EXACT", {})
+    monkeypatch.setattr(per_uav.th, "baddbmm", rounding_by_batch_count)
+    output = stacked(x)
+    assert not per_uav.one_product_is_exact(stacked.bias, x, stacked.weight, [3] * 4)
+    for block in stacked.run_rows:
+        lone = per_uav.BatchedLinear(3, 16, 8)
+        with th.no_grad():
+            lone.weight.copy_(stacked.weight[block])
+            lone.bias.copy_(stacked.bias[block])
+        assert th.equal(output[block], lone(x[block]))
+    stacked.run_rows = None
+    assert not th.equal(stacked(x)[:3], output[:3])  # one product for all rows: this BLAS's other rounding
+
+
 def test_a_stacked_seeds_logged_figures_per_uav_are_its_lone_runs():
     """The per-UAV means over an update's minibatches (``train/approx_kl/uav_i``, ...), run by run."""
     from sb3_murppo.common.learning.stacked_seeds import StackedSeedsMixin

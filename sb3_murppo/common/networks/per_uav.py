@@ -17,14 +17,59 @@ from torch import nn
 from torch.nn import functional as F
 
 
+def product_by_runs(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes: list[int]) -> th.Tensor:
+    """``baddbmm(bias, x, weight)`` taken run by run: one product per block of ``run_sizes`` rows."""
+    return th.cat([th.baddbmm(*parts) for parts in zip(bias.split(run_sizes), x.split(run_sizes),
+                                                        weight.split(run_sizes))])
+
+
+_ONE_PRODUCT_IS_EXACT: dict[tuple, bool] = {}
+
+
+def one_product_is_exact(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes: list[int]) -> bool:
+    """Whether one batched product over all runs' rows gives each run's rows the floats of its own product,
+    forward and backward, for this shape and layout on this machine (tried once per shape, then kept).
+
+    A BLAS library chooses its kernel by the call's shape, the batch count included (MKL on an AVX2
+    machine does for an output of 9 columns and a few rows), never by the numbers, and two kernels
+    round differently. So a product of random numbers of the same shape and strides, taken both ways
+    with the same output gradient, answers for every product of that shape. The numbers come from a
+    generator of its own, so no run's draws move.
+    """
+    key = (tuple(bias.shape), bias.stride(), tuple(x.shape), x.stride(), tuple(weight.shape), weight.stride(),
+           tuple(run_sizes), x.dtype, str(x.device))
+    exact = _ONE_PRODUCT_IS_EXACT.get(key)
+    if exact is None:
+        generator = th.Generator(device=x.device).manual_seed(0)
+
+        def draw(like: th.Tensor) -> th.Tensor:
+            return th.empty_strided(like.shape, like.stride(), dtype=like.dtype, device=like.device).normal_(
+                generator=generator)
+
+        inputs = (draw(bias), draw(x), draw(weight))
+        output_gradient = None
+        results = []
+        with th.enable_grad():
+            for product in (th.baddbmm, lambda *parts: product_by_runs(*parts, run_sizes)):
+                leaves = [tensor.detach().clone().requires_grad_() for tensor in inputs]
+                output = product(*leaves)
+                if output_gradient is None:
+                    output_gradient = draw(output)
+                output.backward(output_gradient)
+                results.append([output.detach(), *(leaf.grad for leaf in leaves)])
+        exact = all(th.equal(one, by_runs) for one, by_runs in zip(*results))
+        _ONE_PRODUCT_IS_EXACT[key] = exact
+    return exact
+
+
 class BatchedLinear(nn.Module):
     """``m`` independent affine maps ``y_i = x_i W_i + b_i``; weight (m, in, out), bias (m, 1, out).
 
     ``run_rows`` (None: one product for all rows) is set on the networks of a seed stack
-    (:mod:`sb3_murppo.common.learning.stacked_seeds`): the rows of each run, whose product is then taken on
-    its own. A BLAS library may choose its kernel for a batched product by the batch count (MKL on an AVX2
-    machine does for an output of 9 columns and a few rows), and the kernels round differently; one product
-    per run has the lone run's batch count, so each run's floats are its lone run's.
+    (:mod:`sb3_murppo.common.learning.stacked_seeds`): the rows of each run, consecutive blocks. Where one
+    product over all rows would round a run's rows otherwise than the run's own product
+    (:func:`one_product_is_exact`), the product is taken run by run, at the lone run's batch count, so
+    each run's floats are its lone run's.
     """
 
     run_rows: list[slice] | None = None
@@ -52,7 +97,9 @@ class BatchedLinear(nn.Module):
             # bit-identical whatever the team size (tests/test_murppo.py checks this).
             return (x * self.weight.transpose(1, 2)).sum(dim=-1, keepdim=True) + self.bias
         if self.run_rows is not None:
-            return th.cat([th.baddbmm(self.bias[rows], x[rows], self.weight[rows]) for rows in self.run_rows])
+            run_sizes = [rows.stop - rows.start for rows in self.run_rows]
+            if not one_product_is_exact(self.bias, x, self.weight, run_sizes):
+                return product_by_runs(self.bias, x, self.weight, run_sizes)
         return th.baddbmm(self.bias, x, self.weight)
 
     def extra_repr(self) -> str:
