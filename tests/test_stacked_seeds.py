@@ -67,11 +67,11 @@ def test_a_stacked_layer_computes_each_run_as_its_lone_layer(rows, out_features)
     th.manual_seed(0)
     team, runs = 3, 5
     stacked = BatchedLinear(team * runs, 64, out_features)
-    stacked.run_rows = [slice(run * team, (run + 1) * team) for run in range(runs)]
+    stacked.run_sizes = (team,) * runs
     x = th.randn(rows, team * runs, 64).transpose(0, 1)  # agent-major view of slot-major rows, as in a rollout
     output = stacked(x)
     output.pow(2).sum().backward()
-    for run, block in enumerate(stacked.run_rows):
+    for run, block in enumerate(slice(run * team, (run + 1) * team) for run in range(runs)):
         lone = BatchedLinear(team, 64, out_features)
         with th.no_grad():
             lone.weight.copy_(stacked.weight[block])
@@ -98,20 +98,20 @@ def test_a_stacked_layer_takes_its_product_run_by_run_where_one_product_rounds_o
     monkeypatch.setattr(per_uav, "_ONE_PRODUCT_IS_EXACT", {})
     th.manual_seed(2)
     stacked = per_uav.BatchedLinear(12, 16, 8)
-    stacked.run_rows = [slice(run * 3, (run + 1) * 3) for run in range(4)]
+    stacked.run_sizes = (3,) * 4
     x = th.randn(12, 5, 16)
-    assert per_uav.one_product_is_exact(stacked.bias, x, stacked.weight, [3] * 4)  # torch's own product
+    assert per_uav.one_product_is_exact(stacked.bias, x, stacked.weight, (3,) * 4)  # torch's own product
     monkeypatch.setattr(per_uav, "_ONE_PRODUCT_IS_EXACT", {})
     monkeypatch.setattr(per_uav.th, "baddbmm", rounding_by_batch_count)
     output = stacked(x)
-    assert not per_uav.one_product_is_exact(stacked.bias, x, stacked.weight, [3] * 4)
-    for block in stacked.run_rows:
+    assert not per_uav.one_product_is_exact(stacked.bias, x, stacked.weight, (3,) * 4)
+    for block in (slice(run * 3, (run + 1) * 3) for run in range(4)):
         lone = per_uav.BatchedLinear(3, 16, 8)
         with th.no_grad():
             lone.weight.copy_(stacked.weight[block])
             lone.bias.copy_(stacked.bias[block])
         assert th.equal(output[block], lone(x[block]))
-    stacked.run_rows = None
+    stacked.run_sizes = None
     assert not th.equal(stacked(x)[:3], output[:3])  # one product for all rows: this BLAS's other rounding
 
 

@@ -120,9 +120,10 @@ class StackedSeedsMixin:
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        run_sizes = tuple(rows.stop - rows.start for rows in self.env.run_rows)
         for module in self.policy.modules():  # each run's products at its lone run's batch count
             if isinstance(module, BatchedLinear):
-                module.run_rows = self.env.run_rows
+                module.run_sizes = run_sizes
         optimizer = self.policy.optimizer
         if type(optimizer) is not th.optim.Adam:
             raise ValueError(f"optimizer_class={type(optimizer).__name__} cannot stack seeds: allowed is Adam "

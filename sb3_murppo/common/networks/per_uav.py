@@ -17,7 +17,7 @@ from torch import nn
 from torch.nn import functional as F
 
 
-def product_by_runs(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes: list[int]) -> th.Tensor:
+def product_by_runs(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes: tuple[int, ...]) -> th.Tensor:
     """``baddbmm(bias, x, weight)`` taken run by run: one product per block of ``run_sizes`` rows."""
     return th.cat([th.baddbmm(*parts) for parts in zip(bias.split(run_sizes), x.split(run_sizes),
                                                         weight.split(run_sizes))])
@@ -26,7 +26,7 @@ def product_by_runs(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes:
 _ONE_PRODUCT_IS_EXACT: dict[tuple, bool] = {}
 
 
-def one_product_is_exact(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes: list[int]) -> bool:
+def one_product_is_exact(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes: tuple[int, ...]) -> bool:
     """Whether one batched product over all runs' rows gives each run's rows the floats of its own product,
     forward and backward, for this shape and layout on this machine (tried once per shape, then kept).
 
@@ -37,7 +37,7 @@ def one_product_is_exact(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_s
     generator of its own, so no run's draws move.
     """
     key = (tuple(bias.shape), bias.stride(), tuple(x.shape), x.stride(), tuple(weight.shape), weight.stride(),
-           tuple(run_sizes), x.dtype, str(x.device))
+           run_sizes, x.dtype, x.device)
     exact = _ONE_PRODUCT_IS_EXACT.get(key)
     if exact is None:
         generator = th.Generator(device=x.device).manual_seed(0)
@@ -65,14 +65,14 @@ def one_product_is_exact(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_s
 class BatchedLinear(nn.Module):
     """``m`` independent affine maps ``y_i = x_i W_i + b_i``; weight (m, in, out), bias (m, 1, out).
 
-    ``run_rows`` (None: one product for all rows) is set on the networks of a seed stack
-    (:mod:`sb3_murppo.common.learning.stacked_seeds`): the rows of each run, consecutive blocks. Where one
+    ``run_sizes`` (None: one product for all rows) is set on the networks of a seed stack
+    (:mod:`sb3_murppo.common.learning.stacked_seeds`): how many rows each run has, in consecutive blocks. Where one
     product over all rows would round a run's rows otherwise than the run's own product
     (:func:`one_product_is_exact`), the product is taken run by run, at the lone run's batch count, so
     each run's floats are its lone run's.
     """
 
-    run_rows: list[slice] | None = None
+    run_sizes: tuple[int, ...] | None = None
 
     def __init__(self, n_uavs: int, in_features: int, out_features: int, gain: float = math.sqrt(2.0)):
         super().__init__()
@@ -96,10 +96,8 @@ class BatchedLinear(nn.Module):
             # which changes float rounding with m; a product and sum keeps each UAV's gradient
             # bit-identical whatever the team size (tests/test_murppo.py checks this).
             return (x * self.weight.transpose(1, 2)).sum(dim=-1, keepdim=True) + self.bias
-        if self.run_rows is not None:
-            run_sizes = [rows.stop - rows.start for rows in self.run_rows]
-            if not one_product_is_exact(self.bias, x, self.weight, run_sizes):
-                return product_by_runs(self.bias, x, self.weight, run_sizes)
+        if self.run_sizes is not None and not one_product_is_exact(self.bias, x, self.weight, self.run_sizes):
+            return product_by_runs(self.bias, x, self.weight, self.run_sizes)
         return th.baddbmm(self.bias, x, self.weight)
 
     def extra_repr(self) -> str:
