@@ -8,7 +8,8 @@ for seed 0 alone, then seeds 0..S-1 stacked (``sb3_murppo.common.learning.stacke
 thread, in one run, repeated ``--repeats`` times (the minimum of each is kept). With ``--processes P`` the
 seeds are split into P stacks of consecutive seeds trained at once in P worker processes, as
 ``sb3-murppo compare --stack-seeds --workers P`` does; the stacked time is then the slowest worker's
-(building its models and training; the process start is left out, as it is for the lone run). Prints
+(building its models and training; the process start and its one-time imports are left out, as they are
+for the lone run, whose minimum over repeats is one that had them already). Prints
 both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), and whether the
 stacked seed 0 ended with the lone run's parameters bit for bit.
 """
@@ -22,6 +23,16 @@ import time
 import torch as th
 
 from sb3_murppo.scripts.help import command_parser
+
+
+def warm_up() -> None:
+    """A worker's one-time costs, paid before its clock starts as the lone run's are (its first repeat
+    pays them): the imports, and the first optimizer's (``torch.optim`` imports ``torch._dynamo`` then,
+    about a second)."""
+    import envs  # noqa: F401
+    import sb3_murppo  # noqa: F401
+
+    th.optim.Adam([th.zeros(1, requires_grad=True)])
 
 
 def train_stack(algo: str, seeds: list[int], episodes: int) -> tuple[float, dict | None]:
@@ -77,7 +88,8 @@ def main(argv: list[str] | None = None) -> None:
             outcomes = [train_stack(args.algo, stacks[0], args.episodes)]
         else:
             context = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context) as pool:
+            with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context,
+                                                        initializer=warm_up) as pool:
                 outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
                                          [args.episodes] * len(stacks)))
         stacked_times.append(max(elapsed for elapsed, _ in outcomes))
