@@ -133,13 +133,18 @@ class DualBranchRolloutBuffer(RolloutBuffer):
         if sequence_length is not None:
             yield from self._get_sequences(batch_size, generators, sequence_length)
             return
-        fields = {name: self.agent_major(value) for name, value in self._sample_fields().items()}
-        samples = fields["advantages"].shape[1]
+        # Each field once as a tensor of all UAVs' samples in a row, (m·S, ...); a minibatch is then one
+        # index_select per field (a copy, so the same floats as indexing the arrays, at a fraction of the
+        # cost of numpy's two-dimensional fancy indexing once the team is a stack of seeds).
+        fields = {name: self.to_torch(self.agent_major(value)).flatten(0, 1)
+                  for name, value in self._sample_fields().items()}
+        samples = fields["advantages"].shape[0] // self.n_uavs
         order = np.stack([rng.permutation(samples) for rng in generators])  # (m, S)
-        rows = np.arange(self.n_uavs)[:, None]
+        rows = th.as_tensor(order + np.arange(self.n_uavs)[:, None] * samples, device=self.device)
         for start in range(0, samples, batch_size):
-            index = order[:, start:start + batch_size]
-            yield AgentMajorSamples(**{name: self.to_torch(value[rows, index]) for name, value in fields.items()})
+            index = rows[:, start:start + batch_size]
+            yield AgentMajorSamples(**{name: value.index_select(0, index.flatten()).view(*index.shape, *value.shape[1:])
+                                       for name, value in fields.items()})
 
     def _get_sequences(self, batch_size: int, generators: list[np.random.Generator], sequence_length: int
                        ) -> Generator[AgentMajorSamples, None, None]:
