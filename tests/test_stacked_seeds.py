@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import torch as th
 
 import envs
 from sb3_murppo import IPPO, MAA2C, MAPPO, MURPPO
-from sb3_murppo.common.learning.stacked_seeds import StackedSeeds, train_stacked_seeds
+from sb3_murppo.common.learning.stacked_seeds import RunSlicedAdam, StackedSeeds, train_stacked_seeds
 from tests.conftest import ROOT, TINY_ENV
 
 TINY = {"n_steps": 20, "batch_size": 20, "n_epochs": 2}  # two minibatches per UAV per epoch
@@ -48,6 +49,49 @@ def test_a_stacked_seed_is_its_lone_run_bit_for_bit(algorithm, scenario):
                                  **TINY)
     for seed, stacked in zip(seeds, models):
         assert_same_run(lone_run(algorithm, seed, timesteps, {"scenario": scenario}), stacked)
+
+
+@pytest.mark.parametrize("optimizer_kwargs", [{"fused": False, "foreach": True}, {"fused": False, "foreach": False}],
+                         ids=["foreach", "one-tensor-at-a-time"])
+def test_every_adam_kernel_steps_a_stacked_seed_as_its_lone_run(optimizer_kwargs):
+    """The stack steps every run's slices in one Adam call: each of Adam's kernels (fused, the default, is
+    the test above) must take each slice on its own."""
+    kwargs = {"policy_kwargs": {"optimizer_kwargs": {"eps": 1e-5, **optimizer_kwargs}}}
+    models = train_stacked_seeds(IPPO, [0, 3], 240, n_envs=2, env_kwargs=TINY_ENV, **TINY, **kwargs)
+    for seed, stacked in zip([0, 3], models):
+        assert stacked.policy.optimizer.defaults["fused"] is optimizer_kwargs["fused"]
+        assert_same_run(lone_run(IPPO, seed, 240, **kwargs), stacked)
+
+
+def test_the_stacks_adam_steps_each_runs_rows_as_that_runs_own_adam_after_its_state_is_reloaded():
+    """Its views of the runs' rows are kept between steps: after ``load_state_dict`` (new moment tensors) and
+    with two parameter groups, each run's rows must still move as a lone Adam moves that run's tensors."""
+    generator = th.Generator().manual_seed(0)
+    shapes, rows = [(6, 5, 7), (6, 1, 7), (6, 1, 1)], [slice(0, 2), slice(2, 6)]
+    stacked = [th.randn(shape, generator=generator).requires_grad_() for shape in shapes]
+    lone = [[tensor[part].detach().clone().requires_grad_() for tensor in stacked] for part in rows]
+    settings = {"lr": 1e-2, "eps": 1e-5, "fused": True}
+    optimizer = RunSlicedAdam([{"params": stacked[:2]}, {"params": stacked[2:], "lr": 3e-2}], rows, **settings)
+    lone_optimizers = [th.optim.Adam([{"params": run[:2]}, {"params": run[2:], "lr": 3e-2}], **settings)
+                       for run in lone]
+    for step in range(4):
+        if step == 2:
+            optimizer.load_state_dict(copy.deepcopy(optimizer.state_dict()))  # new moment tensors
+        gradients = [th.randn(shape, generator=generator) for shape in shapes]
+        for tensor, gradient in zip(stacked, gradients):
+            tensor.grad = gradient.clone()
+        for run, part in zip(lone, rows):
+            for tensor, gradient in zip(run, gradients):
+                tensor.grad = gradient[part].clone()
+        optimizer.step()
+        for lone_optimizer in lone_optimizers:
+            lone_optimizer.step()
+        for run, part, lone_optimizer in zip(lone, rows, lone_optimizers):
+            for stacked_tensor, lone_tensor in zip(stacked, run):
+                assert th.equal(stacked_tensor.detach()[part], lone_tensor.detach()), step
+                for moment in ("exp_avg", "exp_avg_sq"):
+                    assert th.equal(optimizer.state[stacked_tensor][moment][part],
+                                    lone_optimizer.state[lone_tensor][moment]), (step, moment)
 
 
 def test_the_relative_frames_and_scan_memory_stack_too():

@@ -81,6 +81,22 @@ class RunSlicedAdam(th.optim.Adam):
     def __init__(self, params, rows: list[slice], **kwargs: Any):
         super().__init__(params, **kwargs)
         self.rows = rows
+        self._sliced: dict[int, tuple[list[tuple[th.Tensor, int]], list[list[th.Tensor]]]] = {}
+
+    def _run_slices(self, group: int, params: list[th.Tensor]) -> list[list[th.Tensor]]:
+        """Every run's rows of a group's parameters and of their two moment tensors, in ``adam``'s list order
+        (run-major). They are views, so they are made again only when a tensor they view is another one or
+        holds other memory (another parameter list, state that ``load_state_dict`` replaced, a parameter
+        moved); taking them every step cost about a third of the step."""
+        bases = [(tensor, tensor.data_ptr()) for p in params
+                 for tensor in (p, self.state[p]["exp_avg"], self.state[p]["exp_avg_sq"])]
+        cached = self._sliced.get(group)
+        if cached is None or len(cached[0]) != len(bases) or any(
+                a is not b or a_memory != b_memory for (a, a_memory), (b, b_memory) in zip(cached[0], bases)):
+            tensors = [tensor for tensor, _ in bases]
+            cached = self._sliced[group] = (bases, [[tensor[rows] for rows in self.rows for tensor in tensors[kind::3]]
+                                                     for kind in range(3)])
+        return cached[1]
 
     @th.no_grad()
     def step(self, closure=None):
@@ -88,7 +104,7 @@ class RunSlicedAdam(th.optim.Adam):
             raise ValueError("RunSlicedAdam.step takes no closure (the algorithms of this plugin pass none)")
         from torch.optim.adam import adam
 
-        for group in self.param_groups:
+        for index, group in enumerate(self.param_groups):
             if group["amsgrad"] or group["capturable"] or group["differentiable"]:
                 raise ValueError("stacked seeds use Adam without amsgrad, capturable or differentiable")
             params = [p for p in group["params"] if p.grad is not None]
@@ -99,15 +115,16 @@ class RunSlicedAdam(th.optim.Adam):
                     state["exp_avg"] = th.zeros_like(p, memory_format=th.preserve_format)
                     state["exp_avg_sq"] = th.zeros_like(p, memory_format=th.preserve_format)
             steps = [self.state[p]["step"] for p in params]
-            for rows in self.rows:
-                run_steps = [step.clone() for step in steps]  # adam advances them: each run counts once
-                adam([p[rows] for p in params], [p.grad[rows] for p in params],
-                     [self.state[p]["exp_avg"][rows] for p in params],
-                     [self.state[p]["exp_avg_sq"][rows] for p in params], [], run_steps,
-                     foreach=group["foreach"], fused=group["fused"], amsgrad=False, beta1=group["betas"][0],
-                     beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"],
-                     maximize=group["maximize"])
-            for step, advanced in zip(steps, run_steps):
+            # One call for every run's slices: the fused and foreach kernels take each tensor of the list on
+            # its own, so a slice is stepped as the lone run's tensor is, whatever else is in the list.
+            run_params, run_exp_avgs, run_exp_avg_sqs = self._run_slices(index, params)
+            run_steps = [step.clone() for _ in self.rows for step in steps]  # adam advances them: each run once
+            adam(run_params, [p.grad[rows] for rows in self.rows for p in params], run_exp_avgs, run_exp_avg_sqs,
+                 [], run_steps,
+                 foreach=group["foreach"], fused=group["fused"], amsgrad=False, beta1=group["betas"][0],
+                 beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"],
+                 maximize=group["maximize"])
+            for step, advanced in zip(steps, run_steps):  # every run advanced the same count
                 step.copy_(advanced)
         return None
 
