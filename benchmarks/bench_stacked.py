@@ -1,7 +1,7 @@
 """What stacking seeds costs: S seeds of a learned configuration in one process against one seed alone.
 
     python benchmarks/bench_stacked.py [--algo murppo] [--seeds 5] [--episodes 200] [--repeats 1]
-        [--processes 1]
+        [--processes 1] [--cost-model]
 
 Trains ``hyperparams/learned/<algo>.yml`` (its env, its copies) for ``--episodes`` training episodes: once
 for seed 0 alone, then seeds 0..S-1 stacked (``sb3_murppo.common.learning.stacked_seeds``), one torch
@@ -12,6 +12,12 @@ seeds are split into P stacks of consecutive seeds trained at once in P worker p
 for the lone run, whose minimum over repeats is one that had them already). Prints
 both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), and whether the
 stacked seed 0 ended with the lone run's parameters bit for bit.
+
+``--cost-model`` also trains, in this process after each lone run, one stack as large as the largest of
+the split (k seeds), and splits a run's time into what a seed added to a stack costs, c = (stack − lone)
+/ (k − 1), and the rest, r = lone − c. From them it prints the ratio the split can reach at best, with
+its workers not slowing each other, (r + k·c) / (r + c), and the ratio of the seeds spread evenly over
+the processes, (r + S/P·c) / (r + c).
 """
 
 from __future__ import annotations
@@ -63,6 +69,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--processes", type=int, default=1,
                         help="worker processes sharing the seeds, one stack each")
+    parser.add_argument("--cost-model", action="store_true",
+                        help="also split a run's time into a stacked seed's cost and the rest (the docstring)")
     args = parser.parse_args(argv)
     if min(args.seeds, args.episodes, args.repeats, args.processes) < 1:
         parser.error("--seeds, --episodes, --repeats and --processes must be >= 1")
@@ -78,7 +86,11 @@ def main(argv: list[str] | None = None) -> None:
     config = envs.make_config(**env_kwargs)
     timesteps = args.episodes * config.max_steps * config.n_uavs
     stacks = seed_stacks(list(range(args.seeds)), args.processes)
-    lone_times, stacked_times = [], []
+    largest = max(len(stack) for stack in stacks)
+    if args.cost_model and largest < 2:
+        parser.error(f"--cost-model needs a stack of at least 2 seeds: --seeds {args.seeds} over --processes "
+                     f"{args.processes} gives stacks of 1")
+    lone_times, stacked_times, model_times = [], [], []
     for _ in range(args.repeats):
         start = time.perf_counter()
         lone = ALGOS[args.algo](policy, envs.make_vec_env(n_envs=n_envs, seed=0, **env_kwargs), seed=0, **params)
@@ -93,6 +105,8 @@ def main(argv: list[str] | None = None) -> None:
                 outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
                                          [args.episodes] * len(stacks)))
         stacked_times.append(max(elapsed for elapsed, _ in outcomes))
+        if args.cost_model:
+            model_times.append(train_stack(args.algo, list(range(largest)), args.episodes)[0])
     stacked_state = next(state for _, state in outcomes if state is not None)
     lone_state = lone.policy.state_dict()
     same = all(th.equal(lone_state[name], stacked_state[name]) for name in lone_state)
@@ -105,6 +119,15 @@ def main(argv: list[str] | None = None) -> None:
           f"({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
           f"{args.seeds} lone runs)")
     print(f"stacked seed 0 equals its lone run bit for bit: {same}")
+    if args.cost_model:
+        per_seed = (min(model_times) - lone_time) / (largest - 1)
+        rest = lone_time - per_seed
+        print(f"a stack of {largest} in this process: {min(model_times):.1f} s; a seed added to a stack costs "
+              f"{per_seed:.2f} s, the rest of a run {rest:.2f} s")
+        even = (rest + args.seeds / args.processes * per_seed) / lone_time
+        print(f"at best, stacks of {largest}: {(rest + largest * per_seed) / lone_time:.2f} x one seed; the "
+              f"{args.seeds} seeds spread evenly over {args.processes} process"
+              f"{'es' if args.processes > 1 else ''}: {even:.2f} x")
 
 
 if __name__ == "__main__":

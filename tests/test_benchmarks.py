@@ -140,9 +140,21 @@ def test_bench_env_learned_row_alone():
 
 
 def test_bench_stacked_runs_in_two_processes():
-    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "16", "--processes", "2")
+    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "16", "--processes", "2", "--cost-model")
+    lines = result.stdout.strip().splitlines()
     assert "3 seeds stacked (2 + 1 in 2 processes)" in result.stdout
-    assert result.stdout.strip().splitlines()[-1] == "stacked seed 0 equals its lone run bit for bit: True"
+    assert lines[-3] == "stacked seed 0 equals its lone run bit for bit: True"
+    assert re.fullmatch(r"a stack of 2 in this process: [0-9.]+ s; a seed added to a stack costs -?[0-9.]+ s, "
+                        r"the rest of a run -?[0-9.]+ s", lines[-2]), lines[-2]
+    assert re.fullmatch(r"at best, stacks of 2: -?[0-9.]+ x one seed; the 3 seeds spread evenly over 2 "
+                        r"processes: -?[0-9.]+ x", lines[-1]), lines[-1]
+
+
+def test_bench_stacked_cost_model_needs_a_stack_of_two():
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_stacked.py"), "--seeds", "2",
+                             "--processes", "2", "--cost-model"], capture_output=True, text=True, timeout=120,
+                            cwd=ROOT)
+    assert result.returncode == 2 and "--cost-model needs a stack of at least 2 seeds" in result.stderr
 
 
 def test_bench_engines_end_to_end():
