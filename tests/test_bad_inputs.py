@@ -361,6 +361,8 @@ COMMAND_CASES = [
     (["evaluate", "--rescore", "{tmp}/nothing"], "no scores.json"),
     (["compare", "--out", "{tmp}/plain.txt"], "--out {tmp}/plain.txt"),
     (["compare", "--n-uavs", "0", "--out", "{tmp}/c"], "--n-uavs 0"),
+    (["compare", "--params", "seed:3", "--out", "{tmp}/c"], "--params ['seed']: not a hyperparameter"),
+    (["compare", "--params", "_init_setup_model:0", "--out", "{tmp}/c"], "--params ['_init_setup_model']"),
     (["plot", "{tmp}/nothing"], "{tmp}/nothing"),
     (["plot", "{tmp}/nothing", "--window", "0"], "--window 0"),
     (["plot", "{tmp}/nothing", "--scenario", "moon"], "moon"),

@@ -443,7 +443,8 @@ def main(argv: list[str] | None = None) -> int:
                              f"{', '.join(learned_runs(archived=True))}")
     parser.add_argument("-params", "--params", nargs="+", action=CheckedStoreDict, default=None,
                         help="constructor overrides for every run, rl-zoo3's key:value form (e.g. "
-                             "exploration_final_eps:0.02); each run's name gets +key=value")
+                             "exploration_final_eps:0.02; not seed or verbose, which compare sets per run); each "
+                             "run's name gets +key=value")
     parser.add_argument("--out", type=str, default=None,
                         help="output folder (default results/<scenario> in the current folder); runs it already "
                              "holds are not retrained")
@@ -474,12 +475,14 @@ def main(argv: list[str] | None = None) -> int:
         jobs = [job for job in jobs if job[0] in args.runs]
     if args.params:
         from sb3_murppo import ALGOS as CLASSES
-        from sb3_murppo.zoo import constructor_arguments
+        from sb3_murppo.zoo import hyperparameter_names
 
         for name, algo, _, _ in jobs:
-            unknown = sorted(set(args.params) - (constructor_arguments(CLASSES[algo]) - {"self", "env"}))
+            allowed = hyperparameter_names(CLASSES[algo]) - {"seed", "verbose"}  # set by this command, per run
+            unknown = sorted(set(args.params) - allowed)
             if unknown:
-                parser.error(f"--params {unknown}: not a constructor argument of {algo} (run {name})")
+                parser.error(f"--params {unknown}: not a hyperparameter of {algo} (run {name}) that compare "
+                             f"leaves to you; allowed are {sorted(allowed)}")
         suffix = "+" + ",".join(f"{k}={v}" for k, v in sorted(args.params.items()))
         jobs = [(name + suffix, algo, {**overrides, **args.params}, key) for name, algo, overrides, key in jobs]
     # absolute: a Ray worker does not run in this folder
