@@ -47,6 +47,9 @@ from envs.world import NO_STEP, World
 RESET_OPTIONS = ("uav_positions", "source_position", "source_positions")
 
 
+NO_RENDER_MODE = "render() called without render_mode; pass render_mode='rgb_array' or 'human'"
+
+
 class WorldCopyView:
     """One copy of a :class:`envs.world.World` under the ParallelEnv's attribute names, read-only: the tables,
     positions, clock and infos of copy ``copy``. The ParallelEnv is this view of its own one-copy world; the
@@ -332,7 +335,7 @@ class RadiationSearchEnv(WorldCopyView, ParallelEnv):
     # -------------------------------------------------------------- render
     def render(self):
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array' or 'human'")
+            gymnasium.logger.warn(NO_RENDER_MODE)
             return None
         if self._renderer is None:
             from envs.rendering import Renderer

@@ -54,6 +54,7 @@ import math
 import time
 from typing import Any
 
+import gymnasium
 import numpy as np
 import supersuit as ss
 from pettingzoo.utils import BaseParallelWrapper
@@ -64,7 +65,7 @@ from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 from envs.arrays import to_numpy, world_namespace
 from envs.contract import action_nvec, check_seed
 from envs.infos import SlotInfo, SlotInfos, StepInfos
-from envs.radiation_search import RadiationSearchEnv, WorldCopyView
+from envs.radiation_search import NO_RENDER_MODE, RadiationSearchEnv, WorldCopyView
 from envs.world import World
 
 BACKENDS = ("batched", "supersuit")
@@ -305,6 +306,10 @@ class _CopyView(WorldCopyView):
     def trajectories(self) -> list[list[tuple[float, float]]]:
         return self._venv.trajectories(self._copy)
 
+    def render(self):
+        """This copy's frame, as its ParallelEnv's ``render()`` gives it (``env_method("render")``)."""
+        return self._venv.render_copy(self._copy)
+
 
 class BatchedVecEnv(_SlotLayout, VecEnv):
     """SB3 ``VecEnv`` over ``n_envs`` copies × ``m`` UAVs on one batched :class:`envs.world.World`.
@@ -337,8 +342,10 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         """The actions' common high where the move and scan branches have as many actions, else 0."""
         self._init_slots()
         self._actions: np.ndarray | None = None
-        self._trajectories: list[list[tuple[float, float]]] | None = [] if render_mode is not None else None
+        # per copy, per UAV: the cells it flew through, kept only with a render mode (the renderer draws them)
+        self._trajectories: list[list[list[tuple[float, float]]]] | None = [] if render_mode is not None else None
         self._renderer = None
+        self._copy_renderers: dict = {}  # env_method("render"): one renderer per copy drawn
 
     def _slot_infos(self, copies: np.ndarray | None = None) -> SlotInfos:
         """One self-filling info dict per slot of ``copies`` (default: all), copy-major."""
@@ -390,8 +397,7 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
                 dict.__setitem__(info, "terminal_observation", terminal_observation)
                 dict.__setitem__(info, "TimeLimit.truncated", True)
             self.world.reset(finished)
-            if finished[0] == 0:
-                self._restart_trajectories()
+            self._restart_trajectories(finished)
             observations = to_numpy(self.world.observations()).reshape(self.num_envs, -1)
             reset_infos = self._slot_infos(finished)
             if len(finished) == self.n_copies:  # every copy restarted (as copies reset together do, T steps apart)
@@ -403,22 +409,30 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         return observations, to_numpy(result.rewards).reshape(-1).astype(np.float32), dones, infos
 
     # ------------------------------------------------------------ attributes
-    def _restart_trajectories(self) -> None:
-        """Copy 0's trajectories from its start cells; kept only with a render mode (the renderer draws them)."""
-        if self._trajectories is not None:
-            self._trajectories = [[point] for point in zip(self.world.x[0].tolist(), self.world.y[0].tolist())]
+    def _restart_trajectories(self, copies: np.ndarray | None = None) -> None:
+        """The trajectories of ``copies`` (None: all) from their start cells, with a render mode."""
+        if self._trajectories is None:
+            return
+        x, y = to_numpy(self.world.x).tolist(), to_numpy(self.world.y).tolist()
+        if copies is None or len(self._trajectories) != self.n_copies:
+            copies = range(self.n_copies)
+            self._trajectories = [[] for _ in copies]
+        for copy in copies:
+            self._trajectories[copy] = [[point] for point in zip(x[copy], y[copy])]
 
     def _extend_trajectories(self) -> None:
         if self._trajectories is not None:
-            for trajectory, point in zip(self._trajectories, zip(self.world.x[0].tolist(), self.world.y[0].tolist())):
-                trajectory.append(point)
+            x, y = to_numpy(self.world.x).tolist(), to_numpy(self.world.y).tolist()
+            for copy_trajectories, copy_x, copy_y in zip(self._trajectories, x, y):
+                for trajectory, point in zip(copy_trajectories, zip(copy_x, copy_y)):
+                    trajectory.append(point)
 
     def trajectories(self, copy: int) -> list[list[tuple[float, float]]]:
-        """Copy 0's trajectories (kept with a render mode, for the renderer); no other copy keeps them."""
-        if copy != 0 or self._trajectories is None:
-            raise AttributeError(f"trajectories of copy {copy} are not kept: the batched backend keeps copy 0's, "
-                                 "and only with a render_mode (make_vec_env(..., render_mode='rgb_array'))")
-        return self._trajectories
+        """Copy ``copy``'s trajectories, per UAV (kept with a render mode, for the renderer)."""
+        if self._trajectories is None:
+            raise AttributeError(f"trajectories of copy {copy} are not kept: the batched backend keeps them only "
+                                 "with a render_mode (make_vec_env(..., render_mode='rgb_array'))")
+        return self._trajectories[copy]
 
     def copy_view(self, copy: int) -> _CopyView:
         """Read-only ParallelEnv-style attributes of copy ``copy`` (``uav_positions``, ``source_position``, ...)."""
@@ -452,13 +466,30 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
             self._renderer = Renderer(self.copy_view(0), interactive=self.render_mode == "human")
         return self._renderer.draw()
 
+    def render_copy(self, copy: int):
+        """Copy ``copy``'s frame as its ParallelEnv's ``render()`` gives it: an (H, W, 3) array with
+        ``render_mode="rgb_array"``, None with ``"human"`` (drawn in a window), and None with gymnasium's
+        warning without a render mode, as each env of the SuperSuit backend does."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(NO_RENDER_MODE)
+            return None
+        renderer = self._copy_renderers.get(copy)
+        if renderer is None:
+            from envs.rendering import Renderer
+
+            renderer = self._copy_renderers[copy] = Renderer(self.copy_view(copy),
+                                                             interactive=self.render_mode == "human")
+        frame = renderer.draw()
+        return frame if self.render_mode == "rgb_array" else None
+
     def get_images(self):
         return [self.render()]
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        for renderer in [self._renderer, *self._copy_renderers.values()]:
+            if renderer is not None:
+                renderer.close()
+        self._renderer, self._copy_renderers = None, {}
 
 
 class _StackBatchedVecEnv(BatchedVecEnv):

@@ -114,6 +114,31 @@ def test_render_mode_attribute_and_frame(backend):
     assert frame.ndim == 3
 
 
+def test_env_method_render_draws_each_slots_copy_as_the_supersuit_backend_does():
+    """``env_method("render")``: every slot's copy drawn, the same frames on both backends after the same
+    steps; without a render mode, None for every slot (and gymnasium's warning)."""
+    frames = {}
+    for backend in ("supersuit", "batched"):
+        venv = envs.make_vec_env(n_envs=2, seed=3, render_mode="rgb_array", backend=backend, **TINY)
+        venv.reset()
+        frames[backend] = []
+        for step in range(13):  # past the end of the first episodes (T = 10): the trajectories start again
+            venv.step(np.ones((6, 2), dtype=np.int64))
+            if step in (2, 12):
+                frames[backend] += venv.env_method("render", indices=[0, 4])
+        venv.close()
+    assert len(frames["batched"]) == 4
+    for supersuit_frame, batched_frame in zip(frames["supersuit"], frames["batched"]):
+        assert supersuit_frame.ndim == 3 and np.array_equal(supersuit_frame, batched_frame)
+    assert not np.array_equal(frames["batched"][0], frames["batched"][1])  # slots 0 and 4: copies 0 and 1
+    for backend in ("supersuit", "batched"):
+        venv = envs.make_vec_env(n_envs=1, seed=0, backend=backend, **TINY)
+        venv.reset()
+        with pytest.warns(UserWarning, match="render_mode"):
+            assert venv.env_method("render") == [None, None, None]
+        venv.close()
+
+
 @BACKENDS
 def test_bad_vec_actions(backend):
     venv = envs.make_vec_env(n_envs=1, seed=0, backend=backend, **TINY)
