@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from tests.conftest import ROOT, load_script
+from tests.test_bad_inputs import assert_refused, checksums
 
 
 def _compare_folder(folder: Path) -> None:
@@ -51,3 +52,39 @@ def test_committed_results_are_slim():
     assert not list(results.rglob("curves.csv")) and not list(results.rglob("runs/*.json"))
     size = sum(p.stat().st_size for p in (ROOT / "docs").rglob("*") if p.is_file())
     assert size <= 25e6, f"docs/ holds {size / 1e6:.1f} MB"
+
+
+def _titled(folder: Path, title: str) -> Path:
+    _compare_folder(folder)
+    (folder / "results.md").write_text(title + "\n\nCommand: ...\n")
+    return folder
+
+
+def test_plot_takes_the_folders_scenario_from_its_results_md(tmp_path, monkeypatch):
+    from sb3_murppo.scripts.compare import RESULTS_TITLE, results_scenario
+
+    plot = load_script("plot")
+    hard = _titled(tmp_path / "hard", RESULTS_TITLE.format(scenario="hard", m=4))
+    older = _titled(tmp_path / "older", "# Comparison on the `easy` scenario")  # titles before the team size
+    untitled = tmp_path / "untitled"
+    _compare_folder(untitled)
+    assert [results_scenario(f) for f in (hard, older, untitled)] == ["hard", "easy", None]
+    drawn = []
+    monkeypatch.setattr(plot, "make_figures", lambda folder, scenario, **kwargs: drawn.append(scenario) or [])
+    for arguments in ([str(hard)], [str(hard), "--scenario", "hard"], [str(untitled)]):
+        assert plot.main(arguments) == 0
+    assert drawn == ["hard", "hard", "paper"]
+
+
+def test_plot_refuses_a_scenario_the_folder_did_not_train_on(tmp_path, capsys):
+    from sb3_murppo.scripts.compare import RESULTS_TITLE
+
+    plot = load_script("plot")
+    hard = _titled(tmp_path / "hard", RESULTS_TITLE.format(scenario="hard", m=3))
+    paper = _titled(tmp_path / "paper", RESULTS_TITLE.format(scenario="paper", m=3))
+    before = checksums(tmp_path)
+    assert_refused(plot.main, [str(hard), "--scenario", "paper"],
+                   f"--scenario paper: the runs in {hard} trained on hard (its results.md); allowed is hard", capsys)
+    assert_refused(plot.main, [str(paper), "--add", str(hard)],
+                   "--add: the folders' runs trained on different scenarios (hard, paper)", capsys)
+    assert checksums(tmp_path) == before

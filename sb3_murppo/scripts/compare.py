@@ -53,6 +53,7 @@ import csv
 import json
 import math
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -285,6 +286,24 @@ def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[
     return learned, references
 
 
+RESULTS_TITLE = "# Comparison on the `{scenario}` scenario, m = {m} UAVs"
+"""The first line of a compare folder's ``results.md``: where ``plot`` reads the folder's scenario."""
+
+
+def results_scenario(folder: Path) -> str | None:
+    """The scenario a compare output folder's runs trained on, from its ``results.md`` title (None without)."""
+    path = Path(folder) / "results.md"
+    if not path.is_file():
+        return None
+    with open(path, encoding="utf-8") as f:
+        title = f.readline().rstrip("\n")
+    scenario_part, team_part = RESULTS_TITLE.split(", m = ")  # older folders' titles end before the team size
+    pattern = (re.escape(scenario_part).replace(re.escape("{scenario}"), "(?P<scenario>[^`]+)")
+               + "(?:" + re.escape(", m = " + team_part).replace(re.escape("{m}"), "[0-9]+") + ")?")
+    match = re.fullmatch(pattern, title)
+    return match["scenario"] if match else None
+
+
 def write_outputs(out: Path, results: list[dict], finals: list[dict], references: list[dict], scenario: str,
                   seeds: int, eval_episodes: int, command: str, elapsed: float, failed: list[str] = ()) -> None:
     from sb3_murppo.evaluation.intervals import mean_confidence_interval, paired_difference
@@ -329,7 +348,7 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
     def final(run: str, mode: str, key: str) -> list:
         return [e[key] for e in finals if e["run"] == run and e["mode"] == mode and e[key] is not None]
 
-    lines = [f"# Comparison on the `{scenario}` scenario, m = {m} UAVs", "",
+    lines = [RESULTS_TITLE.format(scenario=scenario, m=m), "",
              f"Command: `{command}`  ", f"{seeds} seeds per run; final evaluation on {eval_episodes} fixed episodes "
              f"of the evaluation protocol's `{scenario}` cell (seeds {EPISODE_SEED}.."
              f"{EPISODE_SEED + eval_episodes - 1}) at ε = 0; wall time {elapsed / 60:.1f} min. "

@@ -7,7 +7,8 @@ Reads ``curves.csv`` (or ``curves.csv.gz``), ``kl.csv`` and ``final_eval.csv`` (
 Figure 5-style snapshot, or ``--snapshot``); writes the PNGs next to them. ``--add`` draws the
 runs of other output folders of the same scenario into Figure 7 too (a run name may appear in
 one folder only). Curves are moving averages over ``--window`` episodes; bands are 95 %
-confidence intervals over seeds.
+confidence intervals over seeds. The scenario (the titles, the snapshot's city) is the one named in
+the folder's ``results.md``; ``--scenario`` may only repeat it (a folder without one: paper by default).
 """
 
 from __future__ import annotations
@@ -195,8 +196,9 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 def main(argv: list[str] | None = None) -> int:
     parser = command_parser(__doc__)
     parser.add_argument("folder", type=str)
-    parser.add_argument("--scenario", default="paper", choices=SCENARIOS,
-                        help="the preset the runs trained on (titles; the snapshot's env)")
+    parser.add_argument("--scenario", default=None, choices=SCENARIOS,
+                        help="the preset the runs trained on (titles; the snapshot's env); default: the one in "
+                             "the folder's results.md, else paper")
     parser.add_argument("--window", type=int, default=20, help="episodes of the moving averages (default: 20)")
     parser.add_argument("--add", nargs="+", default=[], metavar="FOLDER",
                         help="other sb3-murppo compare output folders whose runs Figure 7 draws too")
@@ -208,10 +210,22 @@ def main(argv: list[str] | None = None) -> int:
     for folder in [args.folder, *args.add]:
         if not has_csv(Path(folder) / "curves.csv"):
             parser.error(f"{folder}: no curves.csv there (give a sb3-murppo compare output folder)")
+    from sb3_murppo.scripts.compare import results_scenario
+
+    trained_on = {folder: results_scenario(Path(folder)) for folder in [args.folder, *args.add]}
+    for folder, scenario in trained_on.items():
+        if scenario is not None and args.scenario is not None and scenario != args.scenario:
+            parser.error(f"--scenario {args.scenario}: the runs in {folder} trained on {scenario} (its results.md); "
+                         f"allowed is {scenario}, or leaving --scenario out")
+    known = sorted({scenario for scenario in trained_on.values() if scenario is not None})
+    if len(known) > 1:
+        parser.error(f"--add: the folders' runs trained on different scenarios ({', '.join(known)}); Figure 7 "
+                     "compares runs of one scenario")
+    scenario = args.scenario or (known[0] if known else "paper")
     if args.snapshot is not None and not Path(args.snapshot).is_file():
         parser.error(f"--snapshot {args.snapshot}: no such model file")
     try:
-        written = make_figures(Path(args.folder), scenario=args.scenario, window=args.window, snapshot=args.snapshot,
+        written = make_figures(Path(args.folder), scenario=scenario, window=args.window, snapshot=args.snapshot,
                                add=tuple(Path(f) for f in args.add), snapshot_mode=args.snapshot_mode)
     except ValueError as error:
         parser.error(str(error))
