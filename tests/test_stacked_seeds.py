@@ -228,6 +228,10 @@ def test_split_models_are_ordinary_model_files(tmp_path):
     (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, warm_start={"episodes": 2}), "warm_start"),
     (lambda: StackedSeeds(MURPPO, [0, 0], env_kwargs=TINY_ENV), "seeds=[0, 0] is invalid"),
     (lambda: StackedSeeds(MURPPO, [], env_kwargs=TINY_ENV), "seeds=[] is invalid"),
+    (lambda: StackedSeeds(MURPPO, [0, 2**32], env_kwargs=TINY_ENV), "seeds=[0, 4294967296] is invalid: distinct "
+     "integers in [0, 2**32)"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], n_envs=-1, env_kwargs=TINY_ENV), "n_envs=-1 is invalid"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], n_envs=1.5, env_kwargs=TINY_ENV), "n_envs=1.5 is invalid"),
     (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, seed=3), "seed is set by the stack"),
     (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, policy_kwargs={"optimizer_class": th.optim.SGD}),
      "optimizer_class=SGD cannot stack seeds"),

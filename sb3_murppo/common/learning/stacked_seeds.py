@@ -215,6 +215,10 @@ class StackedSeeds:
             if name in hyperparams:
                 raise ValueError(f"{name} is set by the stack: each run's comes from its seed and env_kwargs")
         check_stackable(algorithm, policy, hyperparams)
+        if any(isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and not 0 <= seed < 2**32
+               for seed in seeds):
+            # each run's model seeds numpy's global generator (SB3's set_random_seed), which takes [0, 2**32)
+            raise ValueError(f"seeds={list(seeds)!r} is invalid: distinct integers in [0, 2**32), one per run")
         env_kwargs = dict(env_kwargs or {})
         self.env = StackedSeedsVecEnv(seeds, n_envs=n_envs, **env_kwargs)
         self.seeds = self.env.seeds
