@@ -72,8 +72,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cost-model", action="store_true",
                         help="also split a run's time into a stacked seed's cost and the rest (the docstring)")
     args = parser.parse_args(argv)
-    if min(args.seeds, args.episodes, args.repeats, args.processes) < 1:
-        parser.error("--seeds, --episodes, --repeats and --processes must be >= 1")
+    for flag in ("seeds", "episodes", "repeats", "processes"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag} {getattr(args, flag)}: an integer >= 1")
     import envs
     from sb3_murppo import ALGOS
     from sb3_murppo.scripts.compare import seed_stacks

@@ -150,6 +150,13 @@ def test_bench_stacked_runs_in_two_processes():
                         r"processes: -?[0-9.]+ x", lines[-1]), lines[-1]
 
 
+@pytest.mark.parametrize("flag", ["--seeds", "--episodes", "--repeats", "--processes"])
+def test_bench_stacked_names_a_count_below_one(flag):
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_stacked.py"), flag, "0"],
+                            capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 2 and f"{flag} 0: an integer >= 1" in result.stderr
+
+
 def test_bench_stacked_cost_model_needs_a_stack_of_two():
     result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_stacked.py"), "--seeds", "2",
                              "--processes", "2", "--cost-model"], capture_output=True, text=True, timeout=120,
