@@ -350,8 +350,7 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         self._actions: np.ndarray | None = None
         # per copy, per UAV: the cells it flew through, kept only with a render mode (the renderer draws them)
         self._trajectories: list[list[list[tuple[float, float]]]] | None = [] if render_mode is not None else None
-        self._renderer = None
-        self._copy_renderers: dict = {}  # env_method("render"): one renderer per copy drawn
+        self._renderers: dict = {}  # copy → its renderer: render() draws copy 0, env_method("render") any copy
 
     def _slot_infos(self, copies: np.ndarray | None = None) -> SlotInfos:
         """One self-filling info dict per slot of ``copies`` (default: all), copy-major."""
@@ -462,15 +461,20 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
+    def _copy_renderer(self, copy: int):
+        """The renderer of copy ``copy``, made on its first frame (there is one only with a render mode)."""
+        renderer = self._renderers.get(copy)
+        if renderer is None:
+            from envs.rendering import Renderer
+
+            renderer = self._renderers[copy] = Renderer(self.copy_view(copy), interactive=self.render_mode == "human")
+        return renderer
+
     def render(self, mode: str | None = None):
         """Copy 0's frame (``render_mode`` is fixed at construction, as in PettingZoo)."""
         if self.render_mode is None:
             return None
-        if self._renderer is None:
-            from envs.rendering import Renderer
-
-            self._renderer = Renderer(self.copy_view(0), interactive=self.render_mode == "human")
-        return self._renderer.draw()
+        return self._copy_renderer(0).draw()
 
     def render_copy(self, copy: int):
         """Copy ``copy``'s frame as its ParallelEnv's ``render()`` gives it: an (H, W, 3) array with
@@ -479,23 +483,16 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         if self.render_mode is None:
             gymnasium.logger.warn(NO_RENDER_MODE)
             return None
-        renderer = self._copy_renderers.get(copy)
-        if renderer is None:
-            from envs.rendering import Renderer
-
-            renderer = self._copy_renderers[copy] = Renderer(self.copy_view(copy),
-                                                             interactive=self.render_mode == "human")
-        frame = renderer.draw()
+        frame = self._copy_renderer(copy).draw()
         return frame if self.render_mode == "rgb_array" else None
 
     def get_images(self):
         return [self.render()]
 
     def close(self) -> None:
-        for renderer in [self._renderer, *self._copy_renderers.values()]:
-            if renderer is not None:
-                renderer.close()
-        self._renderer, self._copy_renderers = None, {}
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers = {}
 
 
 class _StackBatchedVecEnv(BatchedVecEnv):
