@@ -145,6 +145,13 @@ def hyperparameter_names(cls: type) -> set[str]:
     return {name for name in constructor_arguments(cls) - {"self", "env"} if not name.startswith("_")}
 
 
+def override_names(cls: type) -> set[str]:
+    """The hyperparameters of ``cls`` that a command's overrides (``compare --params``, ``probe_learning
+    --params``) may set: :func:`hyperparameter_names` less ``seed`` and ``verbose``, which such a command sets
+    for each run itself."""
+    return hyperparameter_names(cls) - {"seed", "verbose"}
+
+
 _LINEAR_SCHEDULE = re.compile(r"lin_[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 

@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo import ALGOS
     from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
-    from sb3_murppo.zoo import algorithm_hyperparams, hyperparameter_names
+    from sb3_murppo.zoo import algorithm_hyperparams, override_names
 
     th.set_num_threads(1)
     if args.algo not in ALGOS:
@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs = {**params.pop("env_kwargs", {}), "scenario": args.scenario, **env_override}
         n_envs = params.pop("n_envs", 1)
         params.pop("n_timesteps", None)
-        allowed = hyperparameter_names(ALGOS[args.algo]) - {"seed", "verbose"}  # set by this command
+        allowed = override_names(ALGOS[args.algo])
         unknown = sorted(set(params) - allowed)
         if unknown:
             raise ValueError(f"--params: unknown hyperparameter(s) {unknown} for --algo {args.algo}: allowed are "

@@ -494,10 +494,10 @@ def main(argv: list[str] | None = None) -> int:
         jobs = [job for job in jobs if job[0] in args.runs]
     if args.params:
         from sb3_murppo import ALGOS as CLASSES
-        from sb3_murppo.zoo import hyperparameter_names
+        from sb3_murppo.zoo import override_names
 
         for name, algo, _, _ in jobs:
-            allowed = hyperparameter_names(CLASSES[algo]) - {"seed", "verbose"}  # set by this command, per run
+            allowed = override_names(CLASSES[algo])
             unknown = sorted(set(args.params) - allowed)
             if unknown:
                 parser.error(f"--params {unknown}: not a hyperparameter of {algo} (run {name}) that compare "
