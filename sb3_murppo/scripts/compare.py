@@ -288,6 +288,8 @@ def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[
 
 RESULTS_TITLE = "# Comparison on the `{scenario}` scenario, m = {m} UAVs"
 """The first line of a compare folder's ``results.md``: where ``plot`` reads the folder's scenario."""
+_RESULTS_TITLE_READ = re.compile(r"# Comparison on the `(?P<scenario>[^`]+)` scenario(, m = [0-9]+ UAVs)?")
+"""``RESULTS_TITLE`` read back; older folders' titles end before the team size."""
 
 
 def results_scenario(folder: Path) -> str | None:
@@ -297,10 +299,7 @@ def results_scenario(folder: Path) -> str | None:
         return None
     with open(path, encoding="utf-8") as f:
         title = f.readline().rstrip("\n")
-    scenario_part, team_part = RESULTS_TITLE.split(", m = ")  # older folders' titles end before the team size
-    pattern = (re.escape(scenario_part).replace(re.escape("{scenario}"), "(?P<scenario>[^`]+)")
-               + "(?:" + re.escape(", m = " + team_part).replace(re.escape("{m}"), "[0-9]+") + ")?")
-    match = re.fullmatch(pattern, title)
+    match = _RESULTS_TITLE_READ.fullmatch(title)
     return match["scenario"] if match else None
 
 
