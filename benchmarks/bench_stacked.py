@@ -13,6 +13,10 @@ for the lone run, whose minimum over repeats is one that had them already). Prin
 both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), and whether the
 stacked seed 0 ended with the lone run's parameters bit for bit.
 
+The stacks raise glibc's heap thresholds in their processes (``StackedSeeds(keep_freed_memory=True)``, the
+default: ``sb3_murppo.common.learning.heap``), and the lone run's process gets the same settings.
+``--system-heap`` leaves the allocator alone on both sides (``keep_freed_memory=False``).
+
 ``--cost-model`` also trains, in this process after each lone run, one stack as large as the largest of
 the split (k seeds), and splits a run's time into what a seed added to a stack costs, c = (stack − lone)
 / (k − 1), and the rest, r = lone − c. From them it prints the ratio the split can reach at best, with
@@ -41,7 +45,8 @@ def warm_up() -> None:
     th.optim.Adam([th.zeros(1, requires_grad=True)])
 
 
-def train_stack(algo: str, seeds: list[int], episodes: int) -> tuple[float, dict | None]:
+def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True
+                ) -> tuple[float, dict | None]:
     """One stack of the learned configuration: its wall time (models built and trained) and, if it holds
     seed 0, that seed's final parameters."""
     import envs
@@ -55,7 +60,8 @@ def train_stack(algo: str, seeds: list[int], episodes: int) -> tuple[float, dict
     params.pop("n_timesteps", None)
     config = envs.make_config(**env_kwargs)
     start = time.perf_counter()
-    stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy, **params)
+    stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy,
+                         keep_freed_memory=keep_freed_memory, **params)
     models = stack.learn(episodes * config.max_steps * config.n_uavs).split()
     elapsed = time.perf_counter() - start
     return elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None)
@@ -71,16 +77,23 @@ def main(argv: list[str] | None = None) -> None:
                         help="worker processes sharing the seeds, one stack each")
     parser.add_argument("--cost-model", action="store_true",
                         help="also split a run's time into a stacked seed's cost and the rest (the docstring)")
+    parser.add_argument("--system-heap", action="store_true",
+                        help="leave glibc's heap thresholds as they are, for the lone run and the stacks")
     args = parser.parse_args(argv)
     for flag in ("seeds", "episodes", "repeats", "processes"):
         if getattr(args, flag) < 1:
             parser.error(f"--{flag} {getattr(args, flag)}: an integer >= 1")
     import envs
     from sb3_murppo import ALGOS
+    from sb3_murppo.common.learning import heap
     from sb3_murppo.scripts.compare import seed_stacks
     from sb3_murppo.zoo import algorithm_hyperparams
 
     th.set_num_threads(1)
+    # The stacks raise glibc's heap thresholds in their processes (StackedSeeds' keep_freed_memory); the lone
+    # run gets the same process settings, so that only the stacking differs.
+    if not args.system_heap:
+        heap.keep_freed_memory()
     params = algorithm_hyperparams(args.algo, learned=True)
     env_kwargs, n_envs, policy = params.pop("env_kwargs", {}), params.pop("n_envs", 1), params.pop("policy")
     params.pop("n_timesteps", None)
@@ -98,16 +111,16 @@ def main(argv: list[str] | None = None) -> None:
         lone.learn(timesteps)
         lone_times.append(time.perf_counter() - start)
         if args.processes == 1:
-            outcomes = [train_stack(args.algo, stacks[0], args.episodes)]
+            outcomes = [train_stack(args.algo, stacks[0], args.episodes, not args.system_heap)]
         else:
             context = multiprocessing.get_context("spawn")
             with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context,
                                                         initializer=warm_up) as pool:
                 outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
-                                         [args.episodes] * len(stacks)))
+                                         [args.episodes] * len(stacks), [not args.system_heap] * len(stacks)))
         stacked_times.append(max(elapsed for elapsed, _ in outcomes))
         if args.cost_model:
-            model_times.append(train_stack(args.algo, list(range(largest)), args.episodes)[0])
+            model_times.append(train_stack(args.algo, list(range(largest)), args.episodes, not args.system_heap)[0])
     stacked_state = next(state for _, state in outcomes if state is not None)
     lone_state = lone.policy.state_dict()
     same = all(th.equal(lone_state[name], stacked_state[name]) for name in lone_state)
@@ -120,6 +133,8 @@ def main(argv: list[str] | None = None) -> None:
           f"({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
           f"{args.seeds} lone runs)")
     print(f"stacked seed 0 equals its lone run bit for bit: {same}")
+    print(f"glibc's heap thresholds: {'as the system set them' if args.system_heap else 'raised'} "
+          "(sb3_murppo.common.learning.heap)")
     if args.cost_model:
         per_seed = (min(model_times) - lone_time) / (largest - 1)
         rest = lone_time - per_seed

@@ -236,6 +236,8 @@ def test_split_models_are_ordinary_model_files(tmp_path):
     (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, policy_kwargs={"optimizer_class": th.optim.SGD}),
      "optimizer_class=SGD cannot stack seeds"),
     (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV).learn(0), "total_timesteps=0 is invalid"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, keep_freed_memory="yes"),
+     "keep_freed_memory='yes' is invalid: True or False"),
 ])
 def test_what_cannot_stack_is_refused_in_one_line(make, field):
     with pytest.raises(ValueError) as error:
@@ -280,3 +282,15 @@ def test_compare_stack_seeds_writes_the_seed_by_seed_results(tmp_path):
     # the records are interchangeable: the seed-by-seed folder needs no training with --stack-seeds
     again = compare(tmp_path / "lone", "--stack-seeds")
     assert "Reusing 9 finished run(s)" in again.stdout
+
+
+@pytest.mark.parametrize("keep", [True, False])
+def test_a_stack_raises_the_heap_thresholds_when_it_trains_unless_told_not_to(monkeypatch, keep):
+    from sb3_murppo.common.learning import heap
+
+    calls = []
+    monkeypatch.setattr(heap, "keep_freed_memory", lambda: calls.append("raised") or True)
+    stack = StackedSeeds(IPPO, [0, 1], n_envs=2, env_kwargs=TINY_ENV, keep_freed_memory=keep, **TINY)
+    assert calls == []  # building the stack changes nothing in the process
+    stack.learn(40)
+    assert calls == (["raised"] if keep else [])

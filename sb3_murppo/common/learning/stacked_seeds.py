@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from sb3_murppo.common.learning import heap
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
 from sb3_murppo.common.networks.per_uav import BatchedLinear
 
@@ -84,18 +85,22 @@ class RunSlicedAdam(th.optim.Adam):
         self._sliced: dict[int, tuple[list[tuple[th.Tensor, int]], list[list[th.Tensor]]]] = {}
 
     def _run_slices(self, group: int, params: list[th.Tensor]) -> list[list[th.Tensor]]:
-        """Every run's rows of a group's parameters and of their two moment tensors, in ``adam``'s list order
-        (run-major). They are views, so they are made again only when a tensor they view is another one or
-        holds other memory (another parameter list, state that ``load_state_dict`` replaced, a parameter
-        moved); taking them every step cost about a third of the step."""
+        """Every run's rows of a group's parameters and of their two moment tensors, and every run's step
+        counts, in ``adam``'s list order (run-major). The rows are views; the first run's step counts are the
+        state's own tensors and the other runs' are copies of them, which ``adam`` advances with them (every
+        run takes every step). They are made again only when a tensor they stand for is another one or holds
+        other memory (another parameter list, state that ``load_state_dict`` replaced, a parameter moved):
+        taking them every step cost about a third of the step."""
         bases = [(tensor, tensor.data_ptr()) for p in params
-                 for tensor in (p, self.state[p]["exp_avg"], self.state[p]["exp_avg_sq"])]
+                 for tensor in (p, self.state[p]["exp_avg"], self.state[p]["exp_avg_sq"], self.state[p]["step"])]
         cached = self._sliced.get(group)
         if cached is None or len(cached[0]) != len(bases) or any(
                 a is not b or a_memory != b_memory for (a, a_memory), (b, b_memory) in zip(cached[0], bases)):
             tensors = [tensor for tensor, _ in bases]
-            cached = self._sliced[group] = (bases, [[tensor[rows] for rows in self.rows for tensor in tensors[kind::3]]
-                                                     for kind in range(3)])
+            steps = tensors[3::4]
+            cached = self._sliced[group] = (bases, [
+                *([tensor[rows] for rows in self.rows for tensor in tensors[kind::4]] for kind in range(3)),
+                steps + [step.clone() for _ in self.rows[1:] for step in steps]])
         return cached[1]
 
     @th.no_grad()
@@ -114,18 +119,14 @@ class RunSlicedAdam(th.optim.Adam):
                     state["step"] = th.zeros((), dtype=th.float32, device=p.device if group["fused"] else "cpu")
                     state["exp_avg"] = th.zeros_like(p, memory_format=th.preserve_format)
                     state["exp_avg_sq"] = th.zeros_like(p, memory_format=th.preserve_format)
-            steps = [self.state[p]["step"] for p in params]
             # One call for every run's slices: the fused and foreach kernels take each tensor of the list on
             # its own, so a slice is stepped as the lone run's tensor is, whatever else is in the list.
-            run_params, run_exp_avgs, run_exp_avg_sqs = self._run_slices(index, params)
-            run_steps = [step.clone() for _ in self.rows for step in steps]  # adam advances them: each run once
+            run_params, run_exp_avgs, run_exp_avg_sqs, run_steps = self._run_slices(index, params)
             adam(run_params, [p.grad[rows] for rows in self.rows for p in params], run_exp_avgs, run_exp_avg_sqs,
                  [], run_steps,
                  foreach=group["foreach"], fused=group["fused"], amsgrad=False, beta1=group["betas"][0],
                  beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"],
                  maximize=group["maximize"])
-            for step, advanced in zip(steps, run_steps):  # every run advanced the same count
-                step.copy_(advanced)
         return None
 
 
@@ -201,6 +202,9 @@ class StackedSeeds:
     :param n_envs: env copies per run, as ``make_vec_env``'s.
     :param env_kwargs: the env's options, as ``make_vec_env``'s.
     :param policy: the policy, as the algorithm takes it.
+    :param keep_freed_memory: raise glibc's heap thresholds for the process when training starts
+        (:mod:`sb3_murppo.common.learning.heap`): a stack's activations then reuse the heap instead of
+        fresh pages on every minibatch. The floats are the same; False leaves the allocator alone.
     :param hyperparams: the algorithm's constructor arguments (no ``env``, ``seed`` or ``n_uavs``).
 
     ``learn(total_timesteps)`` trains every run for ``total_timesteps`` of its own (what its lone
@@ -208,13 +212,16 @@ class StackedSeeds:
     """
 
     def __init__(self, algorithm: type, seeds: list[int], n_envs: int = 1, env_kwargs: dict[str, Any] | None = None,
-                 policy: Any = "MlpPolicy", **hyperparams: Any):
+                 policy: Any = "MlpPolicy", keep_freed_memory: bool = True, **hyperparams: Any):
         from envs.vec_env import StackedSeedsVecEnv, make_vec_env
 
         for name in ("env", "seed", "n_uavs"):
             if name in hyperparams:
                 raise ValueError(f"{name} is set by the stack: each run's comes from its seed and env_kwargs")
         check_stackable(algorithm, policy, hyperparams)
+        if not isinstance(keep_freed_memory, bool):
+            raise ValueError(f"keep_freed_memory={keep_freed_memory!r} is invalid: True or False")
+        self.keep_freed_memory = keep_freed_memory
         if any(isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and not 0 <= seed < 2**32
                for seed in seeds):
             # each run's model seeds numpy's global generator (SB3's set_random_seed), which takes [0, 2**32)
@@ -256,6 +263,8 @@ class StackedSeeds:
         if isinstance(total_timesteps, bool) or not isinstance(total_timesteps, (int, np.integer)) or (
                 total_timesteps < 1):
             raise ValueError(f"total_timesteps={total_timesteps!r} is invalid: an integer >= 1")
+        if self.keep_freed_memory:
+            heap.keep_freed_memory()
         self.model.learn(int(total_timesteps) * len(self.seeds), callback=callback, log_interval=log_interval,
                          progress_bar=progress_bar)
         return self
