@@ -8,10 +8,11 @@ for seed 0 alone, then seeds 0..S-1 stacked (``sb3_murppo.common.learning.stacke
 thread, in one run, repeated ``--repeats`` times (the minimum of each is kept). With ``--processes P`` the
 seeds are split into P stacks of consecutive seeds trained at once in P worker processes, as
 ``sb3-murppo compare --stack-seeds --workers P`` does; the stacked time is then the slowest worker's
-(building its models and training; the process start and its one-time imports are left out, as they are
-for the lone run, whose minimum over repeats is one that had them already). Prints
-both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), and whether the
-stacked seed 0 ended with the lone run's parameters bit for bit.
+(building its models and training; the process start and its one-time imports are left out, on both
+sides). Prints both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), whether
+the stacked seed 0 ended with the lone run's parameters bit for bit, each repeat's ratio against the lone
+run just before it (and their median: on a shared machine whose speed drifts for minutes, the two minima
+may come from different spells), and the minor page faults of the lone run and of the slowest stack.
 
 The stacks raise glibc's heap thresholds in their processes (``StackedSeeds(keep_freed_memory=True)``, the
 default: ``sb3_murppo.common.learning.heap``), and the lone run's process gets the same settings.
@@ -28,6 +29,8 @@ from __future__ import annotations
 
 import concurrent.futures
 import multiprocessing
+import resource
+import statistics
 import time
 
 import torch as th
@@ -36,19 +39,24 @@ from sb3_murppo.scripts.help import command_parser
 
 
 def warm_up() -> None:
-    """A worker's one-time costs, paid before its clock starts as the lone run's are (its first repeat
-    pays them): the imports, and the first optimizer's (``torch.optim`` imports ``torch._dynamo`` then,
-    about a second)."""
+    """A process's one-time costs, paid before its clock starts (the workers' and the lone run's process's):
+    the imports, and the first optimizer's (``torch.optim`` imports ``torch._dynamo`` then, about a
+    second)."""
     import envs  # noqa: F401
     import sb3_murppo  # noqa: F401
 
     th.optim.Adam([th.zeros(1, requires_grad=True)])
 
 
+def minor_page_faults() -> int:
+    """The process's minor page faults so far (pages the kernel handed it, zeroed, on first touch)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
 def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True
-                ) -> tuple[float, dict | None]:
-    """One stack of the learned configuration: its wall time (models built and trained) and, if it holds
-    seed 0, that seed's final parameters."""
+                ) -> tuple[float, dict | None, int]:
+    """One stack of the learned configuration: its wall time (models built and trained), that seed 0's
+    final parameters if it holds seed 0, and the minor page faults while it trained."""
     import envs
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
@@ -59,12 +67,12 @@ def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: b
     env_kwargs, n_envs, policy = params.pop("env_kwargs", {}), params.pop("n_envs", 1), params.pop("policy")
     params.pop("n_timesteps", None)
     config = envs.make_config(**env_kwargs)
-    start = time.perf_counter()
+    start, faults = time.perf_counter(), minor_page_faults()
     stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy,
                          keep_freed_memory=keep_freed_memory, **params)
     models = stack.learn(episodes * config.max_steps * config.n_uavs).split()
-    elapsed = time.perf_counter() - start
-    return elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None)
+    elapsed, faults = time.perf_counter() - start, minor_page_faults() - faults
+    return elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None), faults
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -104,12 +112,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.cost_model and largest < 2:
         parser.error(f"--cost-model needs a stack of at least 2 seeds: --seeds {args.seeds} over --processes "
                      f"{args.processes} gives stacks of 1")
-    lone_times, stacked_times, model_times = [], [], []
+    warm_up()  # the lone run's one-time costs out of its first repeat, as the workers' are out of theirs
+    lone_times, stacked_times, model_times, lone_faults, stacked_faults = [], [], [], [], []
     for _ in range(args.repeats):
-        start = time.perf_counter()
+        start, faults = time.perf_counter(), minor_page_faults()
         lone = ALGOS[args.algo](policy, envs.make_vec_env(n_envs=n_envs, seed=0, **env_kwargs), seed=0, **params)
         lone.learn(timesteps)
         lone_times.append(time.perf_counter() - start)
+        lone_faults.append(minor_page_faults() - faults)
         if args.processes == 1:
             outcomes = [train_stack(args.algo, stacks[0], args.episodes, not args.system_heap)]
         else:
@@ -118,10 +128,11 @@ def main(argv: list[str] | None = None) -> None:
                                                         initializer=warm_up) as pool:
                 outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
                                          [args.episodes] * len(stacks), [not args.system_heap] * len(stacks)))
-        stacked_times.append(max(elapsed for elapsed, _ in outcomes))
+        stacked_times.append(max(elapsed for elapsed, _, _ in outcomes))
+        stacked_faults.append(max(outcomes)[2])  # the slowest stack's
         if args.cost_model:
             model_times.append(train_stack(args.algo, list(range(largest)), args.episodes, not args.system_heap)[0])
-    stacked_state = next(state for _, state in outcomes if state is not None)
+    stacked_state = next(state for _, state, _ in outcomes if state is not None)
     lone_state = lone.policy.state_dict()
     same = all(th.equal(lone_state[name], stacked_state[name]) for name in lone_state)
     lone_time, stacked_time = min(lone_times), min(stacked_times)
@@ -133,6 +144,12 @@ def main(argv: list[str] | None = None) -> None:
           f"({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
           f"{args.seeds} lone runs)")
     print(f"stacked seed 0 equals its lone run bit for bit: {same}")
+    if args.repeats > 1:  # each stack against the lone run just before it, for a machine whose speed drifts
+        ratios = [stacked / lone for lone, stacked in zip(lone_times, stacked_times)]
+        print(f"each repeat's ratio: {', '.join(f'{ratio:.2f}' for ratio in ratios)} (median "
+              f"{statistics.median(ratios):.2f})")
+    print(f"minor page faults while training (fewest over repeats): lone run {min(lone_faults)}, the stack of "
+          f"the slowest worker {min(stacked_faults)}")
     print(f"glibc's heap thresholds: {'as the system set them' if args.system_heap else 'raised'} "
           "(sb3_murppo.common.learning.heap)")
     if args.cost_model:

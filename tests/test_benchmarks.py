@@ -140,14 +140,26 @@ def test_bench_env_learned_row_alone():
 
 
 def test_bench_stacked_runs_in_two_processes():
-    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "16", "--processes", "2", "--cost-model")
+    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "16", "--processes", "2", "--repeats", "2",
+                       "--cost-model")
     lines = result.stdout.strip().splitlines()
     assert "3 seeds stacked (2 + 1 in 2 processes)" in result.stdout
-    assert lines[-3] == "stacked seed 0 equals its lone run bit for bit: True"
+    assert "stacked seed 0 equals its lone run bit for bit: True" in lines
+    assert any(re.fullmatch(r"each repeat's ratio: [0-9.]+, [0-9.]+ \(median [0-9.]+\)", line) for line in lines)
+    assert any(re.fullmatch(r"minor page faults while training \(fewest over repeats\): lone run [0-9]+, the stack "
+                            r"of the slowest worker [0-9]+", line) for line in lines)
+    assert "glibc's heap thresholds: raised (sb3_murppo.common.learning.heap)" in lines
     assert re.fullmatch(r"a stack of 2 in this process: [0-9.]+ s; a seed added to a stack costs -?[0-9.]+ s, "
                         r"the rest of a run -?[0-9.]+ s", lines[-2]), lines[-2]
     assert re.fullmatch(r"at best, stacks of 2: -?[0-9.]+ x one seed; the 3 seeds spread evenly over 2 "
                         r"processes: -?[0-9.]+ x", lines[-1]), lines[-1]
+
+
+def test_bench_stacked_can_leave_the_heap_as_the_system_set_it():
+    result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "4", "--system-heap")
+    lines = result.stdout.strip().splitlines()
+    assert "stacked seed 0 equals its lone run bit for bit: True" in lines
+    assert lines[-1] == "glibc's heap thresholds: as the system set them (sb3_murppo.common.learning.heap)"
 
 
 @pytest.mark.parametrize("flag", ["--seeds", "--episodes", "--repeats", "--processes"])
