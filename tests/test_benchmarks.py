@@ -140,12 +140,10 @@ def test_bench_env_learned_row_alone():
 
 
 def test_bench_stacked_runs_in_two_processes():
-    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "16", "--processes", "2", "--repeats", "2",
-                       "--cost-model")
+    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "4", "--processes", "2", "--cost-model")
     lines = result.stdout.strip().splitlines()
     assert "3 seeds stacked (2 + 1 in 2 processes)" in result.stdout
     assert "stacked seed 0 equals its lone run bit for bit: True" in lines
-    assert any(re.fullmatch(r"each repeat's ratio: [0-9.]+, [0-9.]+ \(median [0-9.]+\)", line) for line in lines)
     assert any(re.fullmatch(r"minor page faults while training \(fewest over repeats\): lone run [0-9]+, the stack "
                             r"of the slowest worker [0-9]+", line) for line in lines)
     assert "glibc's heap thresholds: raised (sb3_murppo.common.learning.heap)" in lines
@@ -155,10 +153,11 @@ def test_bench_stacked_runs_in_two_processes():
                         r"processes: -?[0-9.]+ x", lines[-1]), lines[-1]
 
 
-def test_bench_stacked_can_leave_the_heap_as_the_system_set_it():
-    result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "4", "--system-heap")
+def test_bench_stacked_prints_each_repeats_ratio_and_can_leave_the_heap_as_the_system_set_it():
+    result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "1", "--repeats", "2", "--system-heap")
     lines = result.stdout.strip().splitlines()
     assert "stacked seed 0 equals its lone run bit for bit: True" in lines
+    assert any(re.fullmatch(r"each repeat's ratio: [0-9.]+, [0-9.]+ \(median [0-9.]+\)", line) for line in lines)
     assert lines[-1] == "glibc's heap thresholds: as the system set them (sb3_murppo.common.learning.heap)"
 
 
