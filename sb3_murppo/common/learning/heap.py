@@ -4,12 +4,12 @@ A stack's activations are a few hundred kB to a few MB each. glibc's ``malloc`` 
 at the top of its heap as soon as more than its trim threshold is free (at most twice the largest block
 freed so far), so after every minibatch's backward pass the heap shrinks, and the next forward pass takes
 fresh pages from the kernel: a page fault and a zeroed page per 4 kB. A stack of 3 seeds of the learned
-configuration took about 350 000 such faults in 200 episodes; a lone run takes about 5 000, since its
+configuration took about 220 000 such faults in 200 episodes, a lone run about 1 400, since its
 activations stay under the trim threshold (docs/benchmarks.md, "Seeds stacked").
 
 :func:`keep_freed_memory` raises the thresholds through ``mallopt`` (glibc's own interface for them, the
 same settings as its ``MALLOC_*_`` environment variables, which must be set before the process starts):
-the process then keeps up to ``trim_threshold`` of freed memory for its next allocations. The floats are
+the process then keeps up to ``TRIM_THRESHOLD`` (256 MiB) of freed memory for its next allocations. The floats are
 the same either way (torch aligns every tensor to 64 bytes itself). It is a setting of the whole process
 and lasts until the process ends; glibc gives no way to read or restore the earlier values.
 """
