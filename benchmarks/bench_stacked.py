@@ -128,8 +128,9 @@ def main(argv: list[str] | None = None) -> None:
                                                         initializer=warm_up) as pool:
                 outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
                                          [args.episodes] * len(stacks), [not args.system_heap] * len(stacks)))
-        stacked_times.append(max(elapsed for elapsed, _, _ in outcomes))
-        stacked_faults.append(max(outcomes)[2])  # the slowest stack's
+        slowest_elapsed, _, slowest_faults = max(outcomes, key=lambda outcome: outcome[0])
+        stacked_times.append(slowest_elapsed)
+        stacked_faults.append(slowest_faults)
         if args.cost_model:
             model_times.append(train_stack(args.algo, list(range(largest)), args.episodes, not args.system_heap)[0])
     stacked_state = next(state for _, state, _ in outcomes if state is not None)

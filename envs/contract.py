@@ -25,6 +25,14 @@ def is_team_size(n_uavs: object) -> bool:
     return isinstance(n_uavs, (int, np.integer)) and not isinstance(n_uavs, bool) and n_uavs >= 1
 
 
+def check_positive_int(value: object, name: str) -> int:
+    """``value`` as an int, or a ``ValueError`` naming ``name``: an integer >= 1 (a bool is not). Counts of the
+    env's side (copies) and of the algorithms' (timesteps, epochs) alike."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
+    return int(value)
+
+
 def check_seed(seed: object, name: str = "seed") -> int | None:
     """A seed as an int (None stays None), or a ``ValueError`` naming ``name``: an integer >= 0, as
     ``gymnasium.utils.seeding.np_random`` and ``numpy.random.SeedSequence`` need."""

@@ -63,7 +63,7 @@ from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
 from envs.arrays import to_numpy, world_namespace
-from envs.contract import action_nvec, check_seed
+from envs.contract import action_nvec, check_positive_int, check_seed
 from envs.infos import SlotInfo, SlotInfos, StepInfos
 from envs.radiation_search import NO_RENDER_MODE, RadiationSearchEnv, WorldCopyView
 from envs.world import World
@@ -89,13 +89,6 @@ def check_actions(actions: np.ndarray, num_envs: int, n_copies: int, n_uavs: int
     return actions
 
 
-def check_n_envs(n_envs: object, name: str = "n_envs") -> int:
-    """A count of env copies, or a ``ValueError`` naming ``name``: an integer >= 1."""
-    if not isinstance(n_envs, (int, np.integer)) or isinstance(n_envs, bool) or n_envs < 1:
-        raise ValueError(f"{name}={n_envs!r} is invalid: an integer >= 1")
-    return int(n_envs)
-
-
 class _SlotLayout:
     """What both backends share: the ``slot = copy * m + agent`` indices and the seeding of the copies."""
 
@@ -105,7 +98,7 @@ class _SlotLayout:
 
     def _probe(self, n_envs: int, render_mode: str | None, env_kwargs: dict[str, Any]) -> RadiationSearchEnv:
         """One env built from the arguments (which validates them, once) and the team's attributes read off it."""
-        n_envs = check_n_envs(n_envs)
+        n_envs = check_positive_int(n_envs, "n_envs")
         probe = RadiationSearchEnv(render_mode=render_mode, **env_kwargs)
         self.config = probe.config
         self.n_uavs = probe.config.n_uavs
@@ -532,7 +525,7 @@ class StackedSeedsVecEnv(VecEnvWrapper):
         if len(set(seeds)) != len(seeds):
             raise ValueError(f"seeds={seeds!r} is invalid: the seeds must be distinct (each is one run)")
         self.seeds = [int(s) for s in seeds]
-        n_envs = check_n_envs(n_envs)  # copies per run, before the stack multiplies them
+        n_envs = check_positive_int(n_envs, "n_envs")  # copies per run, before the stack multiplies them
         world = _StackBatchedVecEnv(self.seeds, n_envs, **env_kwargs)
         super().__init__(SlotVecMonitor(world) if monitor else world)
         self.stack_size = len(seeds)

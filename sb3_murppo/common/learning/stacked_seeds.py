@@ -30,6 +30,7 @@ import torch as th
 
 from sb3_murppo.common.learning import heap
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
+from sb3_murppo.common.learning.validation import check_positive_int
 from sb3_murppo.common.networks.per_uav import BatchedLinear
 
 
@@ -260,9 +261,7 @@ class StackedSeeds:
     def learn(self, total_timesteps: int, callback=None, log_interval: int = 1, progress_bar: bool = False
               ) -> StackedSeeds:
         """Train every run for ``total_timesteps`` (its own timesteps, as its lone ``learn`` counts them)."""
-        if isinstance(total_timesteps, bool) or not isinstance(total_timesteps, (int, np.integer)) or (
-                total_timesteps < 1):
-            raise ValueError(f"total_timesteps={total_timesteps!r} is invalid: an integer >= 1")
+        check_positive_int(total_timesteps, "total_timesteps")
         if self.keep_freed_memory:
             heap.keep_freed_memory()
         self.model.learn(int(total_timesteps) * len(self.seeds), callback=callback, log_interval=log_interval,

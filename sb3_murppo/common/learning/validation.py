@@ -13,7 +13,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import FloatSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from envs.contract import check_team_size
+from envs.contract import check_positive_int, check_team_size  # noqa: F401 (check_positive_int: re-exported)
 
 
 def as_schedule(value: float | Schedule, name: str) -> Schedule:
@@ -70,12 +70,6 @@ def check_hyperparameters(**values: Any) -> None:
             if not (number and math.isfinite(sample) and (low <= sample if low_allowed else low < sample)
                     and sample <= high):
                 raise ValueError(f"{name}={value!r} is invalid: {allowed}")
-
-
-def check_positive_int(value: Any, name: str) -> None:
-    """``name`` must be an integer >= 1 (a bool is not)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
 
 
 def thread_count_error(num_threads: Any) -> str | None:
