@@ -307,6 +307,34 @@ def test_per_uav_gradient_clipping_matches_torch_clip_on_each_uav():
     assert all(th.equal(p.grad[1], before) for p, before in zip(parameters, unclipped_uav_1))
 
 
+def test_per_uav_clipping_takes_each_slice_norm_on_its_own_where_a_row_wise_norm_rounds_otherwise(monkeypatch):
+    """A row-wise norm that rounds otherwise than a slice's own norm (here: by a factor) is found by the
+    shape's probe, and the clip falls back to the slices' own norms: still torch's clip on each UAV."""
+    from sb3_murppo.common.networks import per_uav
+
+    real_row_norms = per_uav._row_norms
+    monkeypatch.setattr(per_uav, "_ROW_NORMS_ARE_EXACT", {})
+    gradient = th.randn(3, 4, 5)
+    assert per_uav.row_norms_are_exact(gradient)  # torch's own row-wise norm, on this machine
+    monkeypatch.setattr(per_uav, "_ROW_NORMS_ARE_EXACT", {})
+    monkeypatch.setattr(per_uav, "_row_norms", lambda g: real_row_norms(g) * 1.001)
+    assert not per_uav.row_norms_are_exact(gradient)
+    model = tiny_model()
+    terms = model.loss_terms(fixed_batch(), 0.2)
+    model.policy.optimizer.zero_grad()
+    (terms["loss"] * 50.0).sum().backward()
+    parameters = list(model.policy.parameters())
+    own = [[th.nn.Parameter(p[agent].detach().clone()) for p in parameters] for agent in range(3)]
+    for agent, copies in enumerate(own):
+        for own_parameter, p in zip(copies, parameters):
+            own_parameter.grad = p.grad[agent].clone()
+    norms = per_uav.clip_grad_norm_per_agent(parameters, 0.5)
+    for agent, copies in enumerate(own):
+        assert th.equal(norms[agent], th.nn.utils.clip_grad_norm_(copies, 0.5))
+        for own_parameter, p in zip(copies, parameters):
+            assert th.equal(p.grad[agent], own_parameter.grad)
+
+
 def test_uav0_update_independent_of_other_uavs_samples():
     big = tiny_model(make_identity_env(n_uavs=3, n_copies=2), seed=5)
     small = tiny_model(make_identity_env(n_uavs=1, n_copies=2), seed=5)

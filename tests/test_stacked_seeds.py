@@ -63,6 +63,30 @@ def test_every_adam_kernel_steps_a_stacked_seed_as_its_lone_run(optimizer_kwargs
         assert_same_run(lone_run(IPPO, seed, 240, **kwargs), stacked)
 
 
+def assert_adam_steps_each_run_as_its_own(optimizer, lone_optimizers, stacked, lone, rows, generator, steps,
+                                          reload_at=None) -> None:
+    """Step the stack's optimizer and each run's lone optimizer on the same random gradients: after every
+    step, each run's rows of the stacked tensors and of their moments are its lone tensors'."""
+    for step in range(steps):
+        if step == reload_at:
+            optimizer.load_state_dict(copy.deepcopy(optimizer.state_dict()))  # new moment tensors
+        gradients = [th.randn(tensor.shape, generator=generator) for tensor in stacked]
+        for tensor, gradient in zip(stacked, gradients):
+            tensor.grad = gradient.clone()
+        for run, part in zip(lone, rows):
+            for tensor, gradient in zip(run, gradients):
+                tensor.grad = gradient[part].clone()
+        optimizer.step()
+        for lone_optimizer in lone_optimizers:
+            lone_optimizer.step()
+        for run, part, lone_optimizer in zip(lone, rows, lone_optimizers):
+            for stacked_tensor, lone_tensor in zip(stacked, run):
+                assert th.equal(stacked_tensor.detach()[part], lone_tensor.detach()), (step, stacked_tensor.shape)
+                for moment in ("exp_avg", "exp_avg_sq"):
+                    assert th.equal(optimizer.state[stacked_tensor][moment][part],
+                                    lone_optimizer.state[lone_tensor][moment]), (step, moment)
+
+
 def test_the_stacks_adam_steps_each_runs_rows_as_that_runs_own_adam_after_its_state_is_reloaded():
     """Its views of the runs' rows are kept between steps: after ``load_state_dict`` (new moment tensors) and
     with two parameter groups, each run's rows must still move as a lone Adam moves that run's tensors."""
@@ -74,24 +98,45 @@ def test_the_stacks_adam_steps_each_runs_rows_as_that_runs_own_adam_after_its_st
     optimizer = RunSlicedAdam([{"params": stacked[:2]}, {"params": stacked[2:], "lr": 3e-2}], rows, **settings)
     lone_optimizers = [th.optim.Adam([{"params": run[:2]}, {"params": run[2:], "lr": 3e-2}], **settings)
                        for run in lone]
-    for step in range(4):
-        if step == 2:
-            optimizer.load_state_dict(copy.deepcopy(optimizer.state_dict()))  # new moment tensors
-        gradients = [th.randn(shape, generator=generator) for shape in shapes]
-        for tensor, gradient in zip(stacked, gradients):
-            tensor.grad = gradient.clone()
-        for run, part in zip(lone, rows):
-            for tensor, gradient in zip(run, gradients):
-                tensor.grad = gradient[part].clone()
-        optimizer.step()
-        for lone_optimizer in lone_optimizers:
-            lone_optimizer.step()
-        for run, part, lone_optimizer in zip(lone, rows, lone_optimizers):
-            for stacked_tensor, lone_tensor in zip(stacked, run):
-                assert th.equal(stacked_tensor.detach()[part], lone_tensor.detach()), step
-                for moment in ("exp_avg", "exp_avg_sq"):
-                    assert th.equal(optimizer.state[stacked_tensor][moment][part],
-                                    lone_optimizer.state[lone_tensor][moment]), (step, moment)
+    assert_adam_steps_each_run_as_its_own(optimizer, lone_optimizers, stacked, lone, rows, generator, 4, reload_at=2)
+
+
+def test_the_stacks_adam_steps_a_whole_tensor_only_where_that_is_each_runs_own_step(monkeypatch):
+    """An Adam kernel that rounds a tensor of more than 20 elements otherwise than a smaller one: the probe
+    finds the shapes where a whole stacked tensor would not step a run's rows as that run's own tensor, the
+    stack slices those and steps the others whole, and every run's rows still move as its lone Adam moves
+    them (the lone optimizers take the same kernel)."""
+    import torch.optim.adam as torch_adam
+
+    from sb3_murppo.common.learning import stacked_seeds
+
+    real_adam = torch_adam.adam
+
+    def rounding_by_size(params, *args, **kwargs):
+        real_adam(params, *args, **kwargs)
+        with th.no_grad():
+            for tensor in params:
+                if tensor.numel() > 20:
+                    tensor.mul_(1.001)
+
+    monkeypatch.setattr(stacked_seeds, "_WHOLE_STEP_IS_EXACT", {})
+    monkeypatch.setattr(torch_adam, "adam", rounding_by_size)
+    generator = th.Generator().manual_seed(1)
+    # whole numbers of 16-element lane blocks per run, where torch's own fused kernel steps the whole as the rows
+    shapes, rows = [(6, 4, 8), (6, 1, 8), (6, 1, 1)], [slice(0, 2), slice(2, 6)]
+    settings = {"lr": 1e-2, "eps": 1e-5, "fused": True}
+    group = {**th.optim.Adam([th.zeros(1, requires_grad=True)], **settings).param_groups[0]}
+    # (6, 4, 8): 64 and 128 elements per run, over 20 as the whole is; (6, 1, 8): 16 and 32; (6, 1, 1): all under
+    assert [stacked_seeds.whole_step_is_exact(th.zeros(shape), rows, group) for shape in shapes] == [True, False,
+                                                                                                     True]
+    stacked = [th.randn(shape, generator=generator).requires_grad_() for shape in shapes]
+    lone = [[tensor[part].detach().clone().requires_grad_() for tensor in stacked] for part in rows]
+    optimizer = RunSlicedAdam([{"params": stacked}], rows, **settings)
+    lone_optimizers = [th.optim.Adam(run, **settings) for run in lone]
+    assert_adam_steps_each_run_as_its_own(optimizer, lone_optimizers, stacked, lone, rows, generator, 3)
+    _, _, whole, sliced = optimizer._sliced[0]
+    assert [tuple(p.shape) for p in whole] == [(6, 4, 8), (6, 1, 1)] and [tuple(p.shape) for p in sliced] == [
+        (6, 1, 8)]
 
 
 def test_the_relative_frames_and_scan_memory_stack_too():

@@ -69,6 +69,53 @@ class StackedEpisodeStats:
             logger.record(key, float(np.mean(run_values)))
 
 
+_WHOLE_STEP_IS_EXACT: dict[tuple, bool] = {}
+
+
+def _adam_kernel_settings(group: dict[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of torch's ``adam`` function for a parameter group of ``torch.optim.Adam``."""
+    return {"foreach": group["foreach"], "fused": group["fused"], "amsgrad": False, "beta1": group["betas"][0],
+            "beta2": group["betas"][1], "lr": group["lr"], "weight_decay": group["weight_decay"],
+            "eps": group["eps"], "maximize": group["maximize"]}
+
+
+def whole_step_is_exact(parameter: th.Tensor, rows: list[slice], group: dict[str, Any]) -> bool:
+    """Whether one Adam step of a whole stacked tensor gives every run's rows the floats of that run's rows
+    stepped as their own tensor, for this shape, layout and kernel on this machine (tried once, then kept).
+
+    Adam's kernels take vector lanes over a tensor's elements and finish the tail one by one, which round
+    differently: a run's rows are stepped as the lone run's tensor only where every element falls in the
+    same kind of lane both ways (a run's rows a whole number of lane blocks, mostly; a (S·m, 1, 1) bias not).
+    The lanes are set by positions, never by the numbers, so random numbers of the same shape and strides
+    answer for every step of that shape; they come from a generator of their own, so no run's draws move.
+    """
+    key = (tuple(parameter.shape), parameter.stride(), parameter.dtype, parameter.device,
+           tuple((part.start, part.stop) for part in rows), group["fused"], group["foreach"], group["maximize"],
+           group["weight_decay"] != 0)
+    exact = _WHOLE_STEP_IS_EXACT.get(key)
+    if exact is None:
+        from torch.optim.adam import adam
+
+        generator = th.Generator(device=parameter.device).manual_seed(0)
+
+        def draw() -> th.Tensor:
+            return th.empty_strided(parameter.shape, parameter.stride(), dtype=parameter.dtype,
+                                    device=parameter.device).normal_(generator=generator)
+
+        start = [draw(), draw(), draw(), draw().abs()]  # parameter, gradient, first and second moments
+        step_device = parameter.device if group["fused"] else "cpu"
+        whole = [tensor.clone() for tensor in start]
+        by_rows = [tensor.clone() for tensor in start]
+        settings = _adam_kernel_settings(group)
+        adam([whole[0]], [whole[1]], [whole[2]], [whole[3]], [], [th.full((), 3.0, device=step_device)],
+             **settings)
+        adam([by_rows[0][part] for part in rows], [by_rows[1][part] for part in rows],
+             [by_rows[2][part] for part in rows], [by_rows[3][part] for part in rows], [],
+             [th.full((), 3.0, device=step_device) for _ in rows], **settings)
+        exact = _WHOLE_STEP_IS_EXACT[key] = all(th.equal(whole[kind], by_rows[kind]) for kind in (0, 2, 3))
+    return exact
+
+
 class RunSlicedAdam(th.optim.Adam):
     """Adam whose step updates each run's rows of a stacked parameter as their own tensors.
 
@@ -76,33 +123,45 @@ class RunSlicedAdam(th.optim.Adam):
     and finish the tail one by one, and the two paths round differently in the last bit: a (S·m, 1, 1)
     bias would not be updated as its lone (m, 1, 1) is. So each run's rows (contiguous, the leading
     dimension) go through torch's own ``adam`` function as the lone run's tensors do, with the lone
-    run's step count; state and ``state_dict`` are ``torch.optim.Adam``'s (:meth:`StackedSeeds.split`
-    slices them back).
+    run's step count, except where stepping the whole stacked tensor gives every run's rows the same
+    floats (:func:`whole_step_is_exact`: most of a policy's tensors), which is one tensor for the kernel
+    instead of S. State and ``state_dict`` are ``torch.optim.Adam``'s (:meth:`StackedSeeds.split` slices
+    them back).
     """
 
     def __init__(self, params, rows: list[slice], **kwargs: Any):
         super().__init__(params, **kwargs)
         self.rows = rows
-        self._sliced: dict[int, tuple[list[tuple[th.Tensor, int]], list[list[th.Tensor]]]] = {}
+        self._sliced: dict[int, tuple[list[tuple[th.Tensor, int]], list[list[th.Tensor]], list[th.Tensor],
+                                      list[th.Tensor]]] = {}
 
-    def _run_slices(self, group: int, params: list[th.Tensor]) -> list[list[th.Tensor]]:
-        """Every run's rows of a group's parameters and of their two moment tensors, and every run's step
-        counts, in ``adam``'s list order (run-major). The rows are views; the first run's step counts are the
-        state's own tensors and the other runs' are copies of them, which ``adam`` advances with them (every
-        run takes every step). They are made again only when a tensor they stand for is another one or holds
-        other memory (another parameter list, state that ``load_state_dict`` replaced, a parameter moved):
-        taking them every step cost about a third of the step."""
+    def _run_slices(self, index: int, group: dict[str, Any], params: list[th.Tensor]
+                    ) -> tuple[list[list[th.Tensor]], list[th.Tensor], list[th.Tensor]]:
+        """A group's parameters, their two moment tensors and their step counts in ``adam``'s lists: first the
+        tensors stepped whole, then every run's rows of the others (run-major), with the parameters whose
+        gradients go the same ways. The rows are views; a parameter's own step count stands for the whole
+        tensor or for the first run's rows, and the other runs' rows have copies of it, which ``adam``
+        advances with it (every run takes every step). They are made again only when a tensor they stand
+        for is another one or holds other memory (another parameter list, state that ``load_state_dict``
+        replaced, a parameter moved): taking them every step cost about a third of the step."""
         bases = [(tensor, tensor.data_ptr()) for p in params
                  for tensor in (p, self.state[p]["exp_avg"], self.state[p]["exp_avg_sq"], self.state[p]["step"])]
-        cached = self._sliced.get(group)
+        cached = self._sliced.get(index)
         if cached is None or len(cached[0]) != len(bases) or any(
                 a is not b or a_memory != b_memory for (a, a_memory), (b, b_memory) in zip(cached[0], bases)):
-            tensors = [tensor for tensor, _ in bases]
-            steps = tensors[3::4]
-            cached = self._sliced[group] = (bases, [
-                *([tensor[rows] for rows in self.rows for tensor in tensors[kind::4]] for kind in range(3)),
-                steps + [step.clone() for _ in self.rows[1:] for step in steps]])
-        return cached[1]
+            whole = [p for p in params if whole_step_is_exact(p, self.rows, group)]
+            sliced = [p for p in params if not any(p is q for q in whole)]
+
+            def tensors(p: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+                return p, self.state[p]["exp_avg"], self.state[p]["exp_avg_sq"]
+
+            lists = [[tensors(p)[kind] for p in whole]
+                     + [tensors(p)[kind][rows] for rows in self.rows for p in sliced] for kind in range(3)]
+            lists.append([self.state[p]["step"] for p in whole + sliced]
+                         + [self.state[p]["step"].clone() for _ in self.rows[1:] for p in sliced])
+            cached = self._sliced[index] = (bases, lists, whole, sliced)
+        _, lists, whole, sliced = cached
+        return lists, whole, sliced
 
     @th.no_grad()
     def step(self, closure=None):
@@ -120,14 +179,12 @@ class RunSlicedAdam(th.optim.Adam):
                     state["step"] = th.zeros((), dtype=th.float32, device=p.device if group["fused"] else "cpu")
                     state["exp_avg"] = th.zeros_like(p, memory_format=th.preserve_format)
                     state["exp_avg_sq"] = th.zeros_like(p, memory_format=th.preserve_format)
-            # One call for every run's slices: the fused and foreach kernels take each tensor of the list on
-            # its own, so a slice is stepped as the lone run's tensor is, whatever else is in the list.
-            run_params, run_exp_avgs, run_exp_avg_sqs, run_steps = self._run_slices(index, params)
-            adam(run_params, [p.grad[rows] for rows in self.rows for p in params], run_exp_avgs, run_exp_avg_sqs,
-                 [], run_steps,
-                 foreach=group["foreach"], fused=group["fused"], amsgrad=False, beta1=group["betas"][0],
-                 beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"],
-                 maximize=group["maximize"])
+            # One call for every tensor and run's slices: the fused and foreach kernels take each tensor of the
+            # list on its own, so a slice is stepped as the lone run's tensor is, whatever else is in the list.
+            (run_params, run_exp_avgs, run_exp_avg_sqs, run_steps), whole, sliced = self._run_slices(
+                index, group, params)
+            gradients = [p.grad for p in whole] + [p.grad[rows] for rows in self.rows for p in sliced]
+            adam(run_params, gradients, run_exp_avgs, run_exp_avg_sqs, [], run_steps, **_adam_kernel_settings(group))
         return None
 
 

@@ -135,24 +135,58 @@ class BatchedTrunk(nn.Module):
         return self.layers(x)
 
 
+_ROW_NORMS_ARE_EXACT: dict[tuple, bool] = {}
+
+
+def _slice_norms(gradient: th.Tensor) -> th.Tensor:
+    """The 2-norm of each UAV's slice of ``gradient``, slice by slice: ``torch._foreach_norm``, the kernel
+    ``torch.nn.utils.get_total_norm`` uses on a UAV's own tensors."""
+    return th.stack(th._foreach_norm(list(gradient.unbind(0)), 2.0))
+
+
+def _row_norms(gradient: th.Tensor) -> th.Tensor:
+    """The 2-norm of each UAV's slice of ``gradient``, in one row-wise reduction."""
+    return th.linalg.vector_norm(gradient.reshape(gradient.shape[0], -1), 2.0, dim=1)
+
+
+def row_norms_are_exact(gradient: th.Tensor) -> bool:
+    """Whether one row-wise norm gives every UAV's slice of ``gradient`` the floats of that slice's own norm
+    (:func:`_slice_norms`), for this shape and layout on this machine (tried once per shape, then kept).
+
+    A reduction's order is set by the tensor's shape and layout, never by its numbers, so random numbers of
+    the same shape and strides answer for every gradient of that shape (as :func:`one_product_is_exact`
+    answers for a product). The numbers come from a generator of their own, so no run's draws move.
+    """
+    key = (tuple(gradient.shape), gradient.stride(), gradient.dtype, gradient.device)
+    exact = _ROW_NORMS_ARE_EXACT.get(key)
+    if exact is None:
+        generator = th.Generator(device=gradient.device).manual_seed(0)
+        probe = th.empty_strided(gradient.shape, gradient.stride(), dtype=gradient.dtype,
+                                 device=gradient.device).normal_(generator=generator)
+        exact = _ROW_NORMS_ARE_EXACT[key] = th.equal(_row_norms(probe), _slice_norms(probe))
+    return exact
+
+
 def clip_grad_norm_per_agent(parameters: list[nn.Parameter], max_norm: float) -> th.Tensor:
     """``torch.nn.utils.clip_grad_norm_`` applied to each UAV's own parameters separately.
 
     Each parameter's leading dimension is the agent. UAV i's norm is computed the way
     ``torch.nn.utils.get_total_norm`` does it (the 2-norm of the per-tensor 2-norms of its own
     gradient slices), so it is bit-identical whatever the team size: a single norm over a
-    whole (m, ·) row would be a long reduction whose rounding depends on m. The per-slice
-    norms of all UAVs come from one ``torch._foreach_norm`` call (the kernel ``get_total_norm``
-    uses), the per-UAV totals from one row-wise norm of the short (m, n_tensors) table, and
-    the clip is one broadcast multiply per parameter, ``g · min(max_norm / (norm + 1e-6), 1)``
-    as in ``clip_grads_with_norm_``. Returns the per-UAV norms before clipping.
+    whole (m, ·) row would be a long reduction whose rounding depends on m. Each tensor's slice norms
+    come from one row-wise norm where it gives each slice the floats of ``torch._foreach_norm`` (the kernel
+    ``get_total_norm`` uses; :func:`row_norms_are_exact`), else from ``_foreach_norm`` over the slices; the
+    per-UAV totals from one row-wise norm of the short (m, n_tensors) table, and the clip is one broadcast
+    multiply per parameter, ``g · min(max_norm / (norm + 1e-6), 1)`` as in ``clip_grads_with_norm_``.
+    Returns the per-UAV norms before clipping.
     """
     grads = [p.grad for p in parameters if p.grad is not None]
     if not grads:
         return th.zeros(0)
     n_uavs = grads[0].shape[0]
-    slice_norms = th._foreach_norm([g[agent] for agent in range(n_uavs) for g in grads], 2.0)
-    norms = th.linalg.vector_norm(th.stack(slice_norms).view(n_uavs, len(grads)), 2.0, dim=1)
+    # one row-wise reduction per tensor (22 for a MURPPO policy) instead of one call per UAV and tensor (22·m)
+    slice_norms = th.stack([_row_norms(g) if row_norms_are_exact(g) else _slice_norms(g) for g in grads], dim=1)
+    norms = th.linalg.vector_norm(slice_norms, 2.0, dim=1)
     clip_coef = th.clamp(max_norm / (norms + 1e-6), max=1.0)
     with th.no_grad():
         for g in grads:
