@@ -138,12 +138,13 @@ class RunSlicedAdam(th.optim.Adam):
     def _run_slices(self, index: int, group: dict[str, Any], params: list[th.Tensor]
                     ) -> tuple[list[list[th.Tensor]], list[th.Tensor], list[th.Tensor]]:
         """A group's parameters, their two moment tensors and their step counts in ``adam``'s lists: first the
-        tensors stepped whole, then every run's rows of the others (run-major), with the parameters whose
-        gradients go the same ways. The rows are views; a parameter's own step count stands for the whole
-        tensor or for the first run's rows, and the other runs' rows have copies of it, which ``adam``
-        advances with it (every run takes every step). They are made again only when a tensor they stand
-        for is another one or holds other memory (another parameter list, state that ``load_state_dict``
-        replaced, a parameter moved): taking them every step cost about a third of the step."""
+        tensors stepped whole, then every run's rows of the others (run-major), and those two lists of
+        parameters (``step`` lists their gradients in the same order). The rows are views; a parameter's own
+        step count stands for the whole tensor or for the first run's rows, and the other runs' rows have
+        copies of it, which ``adam`` advances with it (every run takes every step). They are made again only
+        when a tensor they stand for is another one or holds other memory (another parameter list, state
+        that ``load_state_dict`` replaced, a parameter moved): taking them every step cost about a third of
+        the step."""
         bases = [(tensor, tensor.data_ptr()) for p in params
                  for tensor in (p, self.state[p]["exp_avg"], self.state[p]["exp_avg_sq"], self.state[p]["step"])]
         cached = self._sliced.get(index)
