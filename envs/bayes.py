@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.ndimage import convolve1d, gaussian_filter
 from scipy.special import ndtr
 
 from envs.config import check_distance
@@ -207,6 +206,10 @@ class BayesPolicy:
         speed = self.config.source_speed
         if speed <= 0:
             return
+        # imported here, not with the module: scipy.ndimage costs about 0.2 s to import, which every command and
+        # worker process would pay at start-up (envs imports this module), with or without a walking source
+        from scipy.ndimage import convolve1d, gaussian_filter
+
         variance = speed ** 2 / 2.0  # per axis: v² E[cos² θ] for a uniform heading θ
         p = variance / self.cell_size ** 2
         grid = self.posterior.reshape(self.shape)
