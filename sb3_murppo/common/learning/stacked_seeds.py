@@ -31,7 +31,7 @@ import torch as th
 from sb3_murppo.common.learning import heap
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
 from sb3_murppo.common.learning.validation import check_positive_int
-from sb3_murppo.common.networks.per_uav import BatchedLinear
+from sb3_murppo.common.networks.per_uav import BatchedLinear, probe_draws
 
 
 class StackedEpisodeStats:
@@ -87,7 +87,7 @@ def whole_step_is_exact(parameter: th.Tensor, rows: list[slice], group: dict[str
     differently: a run's rows are stepped as the lone run's tensor only where every element falls in the
     same kind of lane both ways (a run's rows a whole number of lane blocks, mostly; a (S·m, 1, 1) bias not).
     The lanes are set by positions, never by the numbers, so random numbers of the same shape and strides
-    answer for every step of that shape; they come from a generator of their own, so no run's draws move.
+    (:func:`~sb3_murppo.common.networks.per_uav.probe_draws`) answer for every step of that shape.
     """
     key = (tuple(parameter.shape), parameter.stride(), parameter.dtype, parameter.device,
            tuple((part.start, part.stop) for part in rows), group["fused"], group["foreach"], group["maximize"],
@@ -96,13 +96,9 @@ def whole_step_is_exact(parameter: th.Tensor, rows: list[slice], group: dict[str
     if exact is None:
         from torch.optim.adam import adam
 
-        generator = th.Generator(device=parameter.device).manual_seed(0)
-
-        def draw() -> th.Tensor:
-            return th.empty_strided(parameter.shape, parameter.stride(), dtype=parameter.dtype,
-                                    device=parameter.device).normal_(generator=generator)
-
-        start = [draw(), draw(), draw(), draw().abs()]  # parameter, gradient, first and second moments
+        draw = probe_draws(parameter.device)
+        # parameter, gradient, first and second moments
+        start = [draw(parameter), draw(parameter), draw(parameter), draw(parameter).abs()]
         step_device = parameter.device if group["fused"] else "cpu"
         whole = [tensor.clone() for tensor in start]
         by_rows = [tensor.clone() for tensor in start]
@@ -150,8 +146,9 @@ class RunSlicedAdam(th.optim.Adam):
         cached = self._sliced.get(index)
         if cached is None or len(cached[0]) != len(bases) or any(
                 a is not b or a_memory != b_memory for (a, a_memory), (b, b_memory) in zip(cached[0], bases)):
-            whole = [p for p in params if whole_step_is_exact(p, self.rows, group)]
-            sliced = [p for p in params if not any(p is q for q in whole)]
+            whole, sliced = [], []
+            for p in params:
+                (whole if whole_step_is_exact(p, self.rows, group) else sliced).append(p)
 
             def tensors(p: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
                 return p, self.state[p]["exp_avg"], self.state[p]["exp_avg_sq"]

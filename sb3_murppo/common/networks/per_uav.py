@@ -11,6 +11,7 @@ training ``m`` networks independently.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch as th
 from torch import nn
@@ -23,6 +24,19 @@ def product_by_runs(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes:
                                                         weight.split(run_sizes))])
 
 
+def probe_draws(device: th.device | str) -> Callable[[th.Tensor], th.Tensor]:
+    """A probe's random numbers: each call gives standard normal numbers in a tensor of its argument's shape,
+    strides, dtype and device (a kernel is picked by the layout, so the probe must have the layout of the
+    tensors it answers for), from a generator of the probe's own, so no run's draws move."""
+    generator = th.Generator(device=device).manual_seed(0)
+
+    def draw(like: th.Tensor) -> th.Tensor:
+        return th.empty_strided(like.shape, like.stride(), dtype=like.dtype, device=like.device).normal_(
+            generator=generator)
+
+    return draw
+
+
 _ONE_PRODUCT_IS_EXACT: dict[tuple, bool] = {}
 
 
@@ -33,19 +47,13 @@ def one_product_is_exact(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_s
     A BLAS library chooses its kernel by the call's shape, the batch count included (MKL on an AVX2
     machine does for an output of 9 columns and a few rows), never by the numbers, and two kernels
     round differently. So a product of random numbers of the same shape and strides, taken both ways
-    with the same output gradient, answers for every product of that shape. The numbers come from a
-    generator of its own, so no run's draws move.
+    with the same output gradient, answers for every product of that shape (:func:`probe_draws`).
     """
     key = (tuple(bias.shape), bias.stride(), tuple(x.shape), x.stride(), tuple(weight.shape), weight.stride(),
            run_sizes, x.dtype, x.device)
     exact = _ONE_PRODUCT_IS_EXACT.get(key)
     if exact is None:
-        generator = th.Generator(device=x.device).manual_seed(0)
-
-        def draw(like: th.Tensor) -> th.Tensor:
-            return th.empty_strided(like.shape, like.stride(), dtype=like.dtype, device=like.device).normal_(
-                generator=generator)
-
+        draw = probe_draws(x.device)
         inputs = (draw(bias), draw(x), draw(weight))
         output_gradient = None
         results = []
@@ -154,15 +162,13 @@ def row_norms_are_exact(gradient: th.Tensor) -> bool:
     (:func:`_slice_norms`), for this shape and layout on this machine (tried once per shape, then kept).
 
     A reduction's order is set by the tensor's shape and layout, never by its numbers, so random numbers of
-    the same shape and strides answer for every gradient of that shape (as :func:`one_product_is_exact`
-    answers for a product). The numbers come from a generator of their own, so no run's draws move.
+    the same shape and strides (:func:`probe_draws`) answer for every gradient of that shape, as
+    :func:`one_product_is_exact` answers for a product.
     """
     key = (tuple(gradient.shape), gradient.stride(), gradient.dtype, gradient.device)
     exact = _ROW_NORMS_ARE_EXACT.get(key)
     if exact is None:
-        generator = th.Generator(device=gradient.device).manual_seed(0)
-        probe = th.empty_strided(gradient.shape, gradient.stride(), dtype=gradient.dtype,
-                                 device=gradient.device).normal_(generator=generator)
+        probe = probe_draws(gradient.device)(gradient)
         exact = _ROW_NORMS_ARE_EXACT[key] = th.equal(_row_norms(probe), _slice_norms(probe))
     return exact
 
