@@ -267,7 +267,8 @@ class RadiationSearchConfig:
         need(self.degenerate_condition > 1, "degenerate_condition", "a condition number > 1")
         need(len(self.block_size) == 2 and 1 <= self.block_size[0] <= self.block_size[1]
              <= min(self.map_width, self.map_height), "block_size",
-             "(min_side, max_side) with 1 <= min_side <= max_side <= the map's shorter side")
+             "(min_side, max_side) with 1 <= min_side <= max_side <= the map's shorter side, here "
+             f"min(map_width={self.map_width}, map_height={self.map_height}) = {min(self.map_width, self.map_height)}")
         need(self.scenario in SCENARIOS, "scenario", f"one of {SCENARIOS}")
         need(len(self.key_areas) >= 1, "key_areas", "at least one (x_min, y_min, x_max, y_max) area")
         for area in self.key_areas:
@@ -287,6 +288,10 @@ class RadiationSearchConfig:
         need(0.0 <= self.team_coverage < 1.0, "team_coverage", "a decay in [0, 1) (0 = off)")
         if self.reward_d_max is not None:
             need(self.reward_d_max > self.reward_d_min, "reward_d_max", "a distance > reward_d_min")
+        else:  # R(d)'s span d_max^m − d_min^m (docs/model.md §7.1) must be positive
+            need(self.reward_d_min < self.reward_distance_max, "reward_d_min",
+                 f"a distance >= 0 m below d_max^m, here the first key area's diagonal "
+                 f"{self.reward_distance_max:g} m (or set reward_d_max above it)")
         if self.obstacle_mask is not None:
             need(Path(self.obstacle_mask).is_file(), "obstacle_mask", "the path of an existing .npy or .png file")
 
@@ -408,6 +413,10 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
         raise ValueError(f"unknown RadiationSearchConfig field(s) {unknown}: allowed fields are {sorted(names)}")
     map_width = overrides.get("map_width", RadiationSearchConfig.map_width)
     map_height = overrides.get("map_height", RadiationSearchConfig.map_height)
+    if not all(isinstance(side, (int, float, np.integer, np.floating)) and not isinstance(side, bool)
+               and math.isfinite(side) for side in (map_width, map_height)):
+        # the preset's areas are laid out on the default map; validate() then refuses the side by name
+        map_width, map_height = RadiationSearchConfig.map_width, RadiationSearchConfig.map_height
     values: dict[str, Any] = _preset(scenario, map_width, map_height)
     if "n_sources" in overrides and isinstance(overrides["n_sources"], int):
         for name in ("source_powers_dbm", "source_frequencies_hz"):  # a preset's bands: its first n_sources

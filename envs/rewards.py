@@ -20,10 +20,13 @@ REWARD_COMPONENTS = ("perception", "first_perception", "localization", "no_detec
 
 
 def perception_reward(distance_estimate, config: RadiationSearchConfig):
-    """R(d) = r_p (1 − exp(−3 (1 − (d − d_min) / (d_max^m − d_min)))) at the estimated distance (§7.1)."""
+    """R(d) = r_p (1 − exp(−3 (1 − (d − d_min) / (d_max^m − d_min)))) at the estimated distance (§7.1), with d
+    taken at most d_max^m: R falls to 0 there, and past it the formula's exponential would turn a far detection
+    into a penalty without bound (a d_max beyond the key area's diagonal, or ranging with n < 2)."""
     xp = namespace(distance_estimate)
-    d_min, d_span = config.reward_d_min, config.reward_distance_max - config.reward_d_min
-    return config.r_perception * (1.0 - xp.exp(-3.0 * (1.0 - (xp.subtract(distance_estimate, d_min)) / d_span)))
+    d_min, d_max = config.reward_d_min, config.reward_distance_max
+    distance = xp.minimum(distance_estimate, d_max)
+    return config.r_perception * (1.0 - xp.exp(-3.0 * (1.0 - (xp.subtract(distance, d_min)) / (d_max - d_min))))
 
 
 def _summed_over_bands(values: np.ndarray) -> np.ndarray:

@@ -10,9 +10,11 @@ may be added.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -305,6 +307,13 @@ LIBRARY_CASES = [
      "track_sensing_table='yes'"),
     ("config: a map too big to hold", lambda: envs.make_config(map_width=10**7, map_height=10**7), "map_width"),
     ("config: n_sectors 12", lambda: envs.make_config(n_sectors=12), "n_sectors=12"),
+    # audit round 4: the map's sides before the preset lays its areas out on them, and R(d)'s span
+    ("config: map_width a word", lambda: envs.make_config(map_width="wide"), "map_width='wide'"),
+    ("config: map_height None", lambda: envs.make_config(scenario="hard", map_height=None), "map_height=None"),
+    ("config: a map narrower than its city blocks", lambda: envs.make_config(map_width=10),
+     "min(map_width=10, map_height=1000) = 10"),
+    ("config: reward_d_min past the key area's diagonal", lambda: envs.make_config(reward_d_min=300.0),
+     "reward_d_min=300.0"),
     ("config: max_steps 1.5", lambda: envs.make_config(max_steps=1.5), "max_steps=1.5"),
     ("reset: uav_positions a word", lambda: _reset({"uav_positions": "abc"}), "uav_positions='abc'"),
     ("reset: uav points of 3", lambda: _reset({"uav_positions": [(1, 2, 3)] * 3}), "a point (x, y)"),
@@ -572,7 +581,7 @@ def test_a_failed_final_save_keeps_the_run_folder(tmp_path, monkeypatch, capsys)
     assert (tmp_path / "murppo" / "RadiationSearch-v0_1" / "monitor.csv").is_file()
 
 
-NUMERIC_FIELDS = [f.name for f in __import__("dataclasses").fields(envs.RadiationSearchConfig)
+NUMERIC_FIELDS = [f.name for f in dataclasses.fields(envs.RadiationSearchConfig)
                   if f.type in ("float", "int", "float | None")]
 
 
@@ -584,6 +593,47 @@ def test_every_config_number_must_be_finite(name, value):
         envs.make_config(**{name: value})
     message = str(error.value)
     assert f"RadiationSearchConfig.{name}=" in message and "\n" not in message, message
+
+
+CONFIG_PROBE_VALUES = [0, -1, 1, 2, 0.5, -0.5, 10**9, float("nan"), float("inf"), float("-inf"), "abc", None, True,
+                       (1, 2), [], {}]
+"""Values of every kind and size, given to every config field in turn."""
+
+
+@pytest.mark.parametrize("name", [f.name for f in dataclasses.fields(envs.RadiationSearchConfig)
+                                  if f.name != "extra"])
+def test_every_config_field_refuses_by_name_or_steps_finite_episodes(name):
+    """Each field, given each probe value, is refused in one line that names it, or makes an env whose
+    episode steps with finite rewards, perception rewards in their range and observations inside the
+    observation space (no TypeError from deep in the world, no silent overflow)."""
+    refused = accepted = 0
+    for value in CONFIG_PROBE_VALUES:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", RuntimeWarning)  # an overflow is not an answer
+                warnings.filterwarnings("ignore", "n_uavs=", UserWarning)
+                env = envs.RadiationSearchEnv(**{name: value})
+                observations, _ = env.reset(seed=0)
+                for agent in env.agents:
+                    env.action_space(agent).seed(0)
+                for _ in range(3):
+                    actions = {agent: env.action_space(agent).sample() for agent in env.agents}
+                    observations, rewards, _, _, infos = env.step(actions)
+                    assert all(np.isfinite(reward) for reward in rewards.values()), (name, value, rewards)
+                    # R(d̂) in [0, r_p] per emitter (docs/model.md §7.1), however far ranging reads
+                    most = env.config.r_perception * env.config.n_sources
+                    assert all(0.0 <= info["components"]["perception"] <= most for info in infos.values()), (
+                        name, value, infos)
+                    assert all(env.observation_space(agent).contains(obs) for agent, obs in observations.items()), (
+                        name, value, observations)
+                    if not env.agents:
+                        break
+            accepted += 1
+        except ValueError as error:
+            message = str(error)
+            assert name in message and "\n" not in message, (name, value, message)
+            refused += 1
+    assert refused >= 1 and refused + accepted == len(CONFIG_PROBE_VALUES)
 
 
 @pytest.mark.parametrize("flag", ["--num-threads 0", "--num-threads -2"])

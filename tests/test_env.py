@@ -308,6 +308,28 @@ def test_reward_components_by_hand():
     assert reward_total(terms).tolist() == [sum(first.values()), sum(lost.values())]
 
 
+@pytest.mark.parametrize("overrides", [{"path_loss_exponent": 0.5}, {"path_loss_exponent": 1.5}, {"d_max": 1000.0}],
+                         ids=["n=0.5", "n=1.5", "d_max=1000"])
+def test_perception_reward_stays_in_its_range_where_ranging_reads_past_the_key_area(overrides):
+    """R(d̂) is taken at d̂ <= d_max^m (docs/model.md §7.1): a detection ranged past the key area's diagonal
+    earns 0 for its distance, where the bare formula would give a penalty growing as exp(d̂) (−1e3 at
+    d̂ = 1000 m, an overflow at n = 0.5)."""
+    from envs.rewards import perception_reward
+
+    config = envs.make_config(**overrides)
+    far = np.array([config.reward_distance_max, 2.0 * config.reward_distance_max, 1e12])
+    assert perception_reward(far, config).tolist() == [0.0, 0.0, 0.0]
+    near = np.array([config.reward_d_min, 0.5 * config.reward_distance_max])
+    assert np.all(perception_reward(near, config) > 0.0)
+    env = envs.RadiationSearchEnv(**overrides)
+    env.reset(seed=3)
+    for agent in env.agents:
+        env.action_space(agent).seed(3)
+    lowest = config.p_no_detection + config.p_lost_track + config.p_collision  # every penalty at once, R >= 0
+    while env.agents:
+        _, rewards, _, _, _ = env.step({agent: env.action_space(agent).sample() for agent in env.agents})
+        assert all(math.isfinite(r) and r >= lowest - 1e-12 for r in rewards.values()), rewards
+
 def test_uav_observation_scaling():
     from envs.contract import NOT_DETECTING, OBS_SIZE, scan_feature
     from envs.observation import uav_observations
