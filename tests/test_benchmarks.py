@@ -175,6 +175,22 @@ def test_bench_stacked_cost_model_needs_a_stack_of_two():
     assert result.returncode == 2 and "--cost-model needs a stack of at least 2 seeds" in result.stderr
 
 
+def test_stacked_equality_compares_every_drawn_seed_with_its_lone_run():
+    result = benchmark("stacked_equality", "--cases", "2", "--seed", "3")
+    assert re.fullmatch(r"[0-9]+ stacked seeds in 2 configurations \(--seed 3, 2 torch threads\) compared with "
+                        r"their lone runs: 0 not bit-equal \([0-9]+ s\)", result.stdout.strip()), result.stdout
+    assert "case 2/2 done" in result.stderr
+
+
+@pytest.mark.parametrize("arguments, expected", [(["--cases", "0"], "--cases 0: an integer >= 1"),
+                                                 (["--threads", "0"], "--threads 0: an integer >= 1"),
+                                                 (["--seed", "-1"], "--seed -1: an integer >= 0")])
+def test_stacked_equality_names_a_bad_count(arguments, expected):
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "stacked_equality.py"), *arguments],
+                            capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 2 and expected in result.stderr, result.stderr
+
+
 def test_bench_engines_end_to_end():
     pytest.importorskip("ray", reason='needs pip install "sb3-murppo[distributed]"')
     result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_engines.py"), "--seeds", "1",

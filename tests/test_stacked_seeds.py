@@ -51,6 +51,82 @@ def test_a_stacked_seed_is_its_lone_run_bit_for_bit(algorithm, scenario):
         assert_same_run(lone_run(algorithm, seed, timesteps, {"scenario": scenario}), stacked)
 
 
+@pytest.mark.parametrize("env_kwargs, hyperparams, seeds", [
+    ({"scenario": "paper", "n_uavs": 2, "city_seed": 12345}, {}, [3, 8]),
+    ({"scenario": "multi", "n_uavs": 1, "city_seed": 0}, {"batch_size": 10}, [946, 852]),
+], ids=["team-of-2", "team-of-1-minibatch-10"])
+def test_a_stacked_seed_is_its_lone_run_in_team_and_minibatch_sizes_the_other_tests_leave_out(env_kwargs, hyperparams,
+                                                                                              seeds):
+    """Two stacks a sweep over team sizes, scenarios and minibatch sizes found apart from their lone runs in
+    the last bit: a (4, 1, 9) bias whose whole-tensor Adam step a single probe set passed by chance, and a
+    run's (1, 10, 9) gradient that MKL multiplied otherwise 360 bytes into the stack's gradient than in a
+    tensor of its own (per_uav.PROBE_ROUNDS, per_uav.product_by_runs)."""
+    models = train_stacked_seeds(IPPO, seeds, 80, n_envs=2, env_kwargs={**TINY_ENV, **env_kwargs},
+                                 **{**TINY, **hyperparams})
+    for seed, stacked in zip(seeds, models):
+        assert_same_run(lone_run(IPPO, seed, 80, env_kwargs, **hyperparams), stacked)
+
+
+def test_a_product_by_runs_gives_each_run_the_floats_of_its_own_tensors():
+    """Forward and backward, each run's rows of ``product_by_runs`` are the lone product of that run's rows
+    copied into tensors of their own, though the stack's rows start at offsets a new tensor's data never has
+    (a (2, 10, 9) output: run 1's gradient 360 bytes in, which MKL multiplies otherwise with two threads)."""
+    threads = th.get_num_threads()
+    th.set_num_threads(2)  # a library user's default on two cores; the tests run with one (conftest)
+    try:
+        check_products_by_runs()
+    finally:
+        th.set_num_threads(threads)
+
+
+def check_products_by_runs() -> None:
+    from sb3_murppo.common.networks.per_uav import product_by_runs
+
+    generator = th.Generator().manual_seed(0)
+    for batch, inputs, outputs in [(10, 64, 9), (20, 64, 9), (7, 24, 64), (10, 9, 64)]:
+        tensors = [th.randn(shape, generator=generator) for shape in ((2, 1, outputs), (2, batch, inputs),
+                                                                       (2, inputs, outputs))]
+        output_gradient = th.randn(2, batch, outputs, generator=generator)
+        stacked = [tensor.clone().requires_grad_() for tensor in tensors]
+        product = product_by_runs(*stacked, (1, 1))
+        product.backward(output_gradient)
+        for run in range(2):
+            lone = [tensor[run:run + 1].clone().requires_grad_() for tensor in tensors]
+            lone_product = th.baddbmm(*lone)
+            lone_product.backward(output_gradient[run:run + 1].clone())
+            assert th.equal(product[run:run + 1], lone_product), (batch, inputs, outputs, run)
+            for stacked_leaf, lone_leaf in zip(stacked, lone):
+                assert th.equal(stacked_leaf.grad[run:run + 1], lone_leaf.grad), (batch, inputs, outputs, run)
+
+
+def test_the_adam_probe_tries_sets_enough_to_find_a_kernel_that_parts_only_for_some_numbers(monkeypatch):
+    """A kernel that rounds a whole stacked tensor otherwise only where its gradient's first number is above 1
+    (one set of random numbers in six): one set can miss it, the probe's PROBE_ROUNDS sets do not."""
+    import torch.optim.adam as torch_adam
+
+    from sb3_murppo.common.learning import stacked_seeds
+    from sb3_murppo.common.networks import per_uav
+
+    real_adam = torch_adam.adam
+
+    def rounding_for_some_numbers(params, grads, *args, **kwargs):
+        real_adam(params, grads, *args, **kwargs)
+        with th.no_grad():
+            for tensor, gradient in zip(params, grads):
+                if tensor.shape[0] == 6 and gradient.flatten()[0] > 1.0:
+                    tensor.mul_(1.001)
+
+    monkeypatch.setattr(torch_adam, "adam", rounding_for_some_numbers)
+    rows, settings = [slice(0, 3), slice(3, 6)], {"lr": 1e-2, "eps": 1e-5, "fused": True}
+    group = {**th.optim.Adam([th.zeros(1, requires_grad=True)], **settings).param_groups[0]}
+    monkeypatch.setattr(stacked_seeds, "_WHOLE_STEP_IS_EXACT", {})
+    assert stacked_seeds.whole_step_is_exact(th.zeros(6, 1, 8), rows, group) is False
+    monkeypatch.setattr(stacked_seeds, "_WHOLE_STEP_IS_EXACT", {})
+    monkeypatch.setattr(stacked_seeds, "PROBE_ROUNDS", 1)
+    monkeypatch.setattr(per_uav, "PROBE_ROUNDS", 1)
+    assert stacked_seeds.whole_step_is_exact(th.zeros(6, 1, 8), rows, group) is True  # the first set misses it
+
+
 @pytest.mark.parametrize("optimizer_kwargs", [{"fused": False, "foreach": True}, {"fused": False, "foreach": False}],
                          ids=["foreach", "one-tensor-at-a-time"])
 def test_every_adam_kernel_steps_a_stacked_seed_as_its_lone_run(optimizer_kwargs):

@@ -31,7 +31,7 @@ import torch as th
 from sb3_murppo.common.learning import heap
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
 from sb3_murppo.common.learning.validation import check_positive_int
-from sb3_murppo.common.networks.per_uav import BatchedLinear, probe_draws
+from sb3_murppo.common.networks.per_uav import PROBE_ROUNDS, BatchedLinear, layout, probe_agrees
 
 
 class StackedEpisodeStats:
@@ -87,28 +87,34 @@ def whole_step_is_exact(parameter: th.Tensor, rows: list[slice], group: dict[str
     differently: a run's rows are stepped as the lone run's tensor only where every element falls in the
     same kind of lane both ways (a run's rows a whole number of lane blocks, mostly; a (S·m, 1, 1) bias not).
     The lanes are set by positions, never by the numbers, so random numbers of the same shape and strides
-    (:func:`~sb3_murppo.common.networks.per_uav.probe_draws`) answer for every step of that shape.
+    answer for every step of that shape; but the two paths part only for some numbers (about one set in four
+    at such an element), so the probe tries :data:`~sb3_murppo.common.networks.per_uav.PROBE_ROUNDS` sets,
+    each at its own step count (:func:`~sb3_murppo.common.networks.per_uav.probe_agrees`).
     """
-    key = (tuple(parameter.shape), parameter.stride(), parameter.dtype, parameter.device,
-           tuple((part.start, part.stop) for part in rows), group["fused"], group["foreach"], group["maximize"],
-           group["weight_decay"] != 0)
+    key = (layout(parameter), tuple((part.start, part.stop) for part in rows), group["fused"], group["foreach"],
+           group["maximize"], group["weight_decay"] != 0)
     exact = _WHOLE_STEP_IS_EXACT.get(key)
     if exact is None:
         from torch.optim.adam import adam
 
-        draw = probe_draws(parameter.device)
-        # parameter, gradient, first and second moments
-        start = [draw(parameter), draw(parameter), draw(parameter), draw(parameter).abs()]
         step_device = parameter.device if group["fused"] else "cpu"
-        whole = [tensor.clone() for tensor in start]
-        by_rows = [tensor.clone() for tensor in start]
         settings = _adam_kernel_settings(group)
-        adam([whole[0]], [whole[1]], [whole[2]], [whole[3]], [], [th.full((), 3.0, device=step_device)],
-             **settings)
-        adam([by_rows[0][part] for part in rows], [by_rows[1][part] for part in rows],
-             [by_rows[2][part] for part in rows], [by_rows[3][part] for part in rows], [],
-             [th.full((), 3.0, device=step_device) for _ in rows], **settings)
-        exact = _WHOLE_STEP_IS_EXACT[key] = all(th.equal(whole[kind], by_rows[kind]) for kind in (0, 2, 3))
+        rounds = iter(range(1, PROBE_ROUNDS + 1))  # each set at its own step count (Adam's bias correction)
+
+        def agrees(draw) -> bool:
+            # parameter, gradient, first and second moments
+            start = [draw(parameter), draw(parameter), draw(parameter), draw(parameter).abs()]
+            step = float(next(rounds))
+            whole = [tensor.clone() for tensor in start]
+            lone = [[tensor[part].clone() for part in rows] for tensor in start]  # each run's own tensors
+            adam([whole[0]], [whole[1]], [whole[2]], [whole[3]], [], [th.full((), step, device=step_device)],
+                 **settings)
+            adam(lone[0], lone[1], lone[2], lone[3], [], [th.full((), step, device=step_device) for _ in rows],
+                 **settings)
+            return all(th.equal(whole[kind][part], run_tensor) for kind in (0, 2, 3)
+                       for part, run_tensor in zip(rows, lone[kind]))
+
+        exact = _WHOLE_STEP_IS_EXACT[key] = probe_agrees(parameter.device, agrees)
     return exact
 
 

@@ -17,24 +17,85 @@ import torch as th
 from torch import nn
 from torch.nn import functional as F
 
+ALLOCATION_ALIGNMENT = 64
+"""Bytes to which torch's CPU allocator aligns a new tensor's data (c10's ``gAlignment``)."""
+
+
+def _as_allocated(tensor: th.Tensor) -> th.Tensor:
+    """``tensor``, or a copy of it in memory of its own where its data does not start as a new tensor's would.
+
+    MKL's products round by where the operands lie, not only by their shape: a (1, 10, 9) gradient 360 bytes
+    into its storage gives other floats than the same numbers in a new tensor (AMD EPYC, torch 2.13). A run's
+    rows of a stacked tensor start at such offsets, where its lone run's tensors are new ones."""
+    if tensor.data_ptr() % ALLOCATION_ALIGNMENT == 0:
+        return tensor
+    return tensor.clone()
+
+
+class _RunsJoined(th.autograd.Function):
+    """``torch.cat`` of the runs' products whose backward hands each run its gradient in memory of its own
+    (:func:`_as_allocated`), as its lone run's product gets it, instead of views into the stack's gradient."""
+
+    @staticmethod
+    def forward(ctx, *parts: th.Tensor) -> th.Tensor:
+        ctx.sizes = [part.shape[0] for part in parts]
+        return th.cat(parts)
+
+    @staticmethod
+    def backward(ctx, gradient: th.Tensor) -> tuple[th.Tensor, ...]:
+        return tuple(_as_allocated(part) for part in gradient.split(ctx.sizes))
+
 
 def product_by_runs(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes: tuple[int, ...]) -> th.Tensor:
-    """``baddbmm(bias, x, weight)`` taken run by run: one product per block of ``run_sizes`` rows."""
-    return th.cat([th.baddbmm(*parts) for parts in zip(bias.split(run_sizes), x.split(run_sizes),
-                                                        weight.split(run_sizes))])
+    """``baddbmm(bias, x, weight)`` taken run by run: one product per block of ``run_sizes`` rows, each on
+    operands and (backward) a gradient that start where a new tensor's data would (:func:`_as_allocated`)."""
+    return _RunsJoined.apply(*[th.baddbmm(*(_as_allocated(part) for part in parts))
+                               for parts in zip(bias.split(run_sizes), x.split(run_sizes), weight.split(run_sizes))])
+
+
+def layout(tensor: th.Tensor) -> tuple:
+    """What picks a kernel for ``tensor`` and how it rounds, besides its numbers: shape, strides, dtype,
+    device and where its data starts against the allocator's alignment (:data:`ALLOCATION_ALIGNMENT`)."""
+    return (tuple(tensor.shape), tensor.stride(), tensor.dtype, tensor.device,
+            tensor.data_ptr() % ALLOCATION_ALIGNMENT)
 
 
 def probe_draws(device: th.device | str) -> Callable[[th.Tensor], th.Tensor]:
-    """A probe's random numbers: each call gives standard normal numbers in a tensor of its argument's shape,
-    strides, dtype and device (a kernel is picked by the layout, so the probe must have the layout of the
-    tensors it answers for), from a generator of the probe's own, so no run's draws move."""
+    """A probe's random numbers: each call gives standard normal numbers in a tensor of its argument's
+    :func:`layout` (a kernel is picked by the layout, so the probe must have the layout of the tensors it
+    answers for, its data as far from an aligned start), from a generator of the probe's own, so no run's
+    draws move."""
     generator = th.Generator(device=device).manual_seed(0)
 
     def draw(like: th.Tensor) -> th.Tensor:
-        return th.empty_strided(like.shape, like.stride(), dtype=like.dtype, device=like.device).normal_(
-            generator=generator)
+        offset = like.data_ptr() % ALLOCATION_ALIGNMENT // like.element_size()
+        span = 1 + sum((size - 1) * stride for size, stride in zip(like.shape, like.stride())) if like.numel() else 0
+        storage = th.empty(offset + span, dtype=like.dtype, device=like.device).normal_(generator=generator)
+        return storage.as_strided(like.shape, like.stride(), offset)
 
     return draw
+
+
+PROBE_ROUNDS = 64
+"""How many sets of random numbers a probe of an elementwise kernel or a reduction tries. A kernel is picked
+by the shape and layout, never by the numbers, but two kernels that round differently give different floats
+only for some numbers: at an element that Adam's fused kernel steps in a vector lane one way and in its
+tail the other, about one set in four differs (AMD EPYC, a (4, 1, 9) bias), so a single set passed such a
+shape by chance. 64 sets leave a chance of about 1e-8 for such an element."""
+
+PRODUCT_PROBE_ROUNDS = 2
+"""The sets a product's probe tries. Two product kernels part at nearly every output element, each a sum of
+many terms (50 sets of 50 in the closest case seen, a (1, 10, 9) gradient that MKL multiplies otherwise at an
+offset), and a set costs a whole forward and backward pass of the product (64 sets: about 5 s for the
+learned configuration's stack of 3)."""
+
+
+def probe_agrees(device: th.device | str, agrees: Callable[[Callable[[th.Tensor], th.Tensor]], bool],
+                 rounds: int | None = None) -> bool:
+    """Whether ``agrees(draw)`` holds for each of ``rounds`` (:data:`PROBE_ROUNDS`) sets of :func:`probe_draws`
+    numbers."""
+    draw = probe_draws(device)
+    return all(agrees(draw) for _ in range(PROBE_ROUNDS if rounds is None else rounds))
 
 
 _ONE_PRODUCT_IS_EXACT: dict[tuple, bool] = {}
@@ -46,27 +107,28 @@ def one_product_is_exact(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_s
 
     A BLAS library chooses its kernel by the call's shape, the batch count included (MKL on an AVX2
     machine does for an output of 9 columns and a few rows), never by the numbers, and two kernels
-    round differently. So a product of random numbers of the same shape and strides, taken both ways
-    with the same output gradient, answers for every product of that shape (:func:`probe_draws`).
+    round differently. So products of random numbers of the same shape and strides, taken both ways
+    with the same output gradient (:func:`probe_agrees`: :data:`PRODUCT_PROBE_ROUNDS` sets), answer for every
+    product of that shape.
     """
-    key = (tuple(bias.shape), bias.stride(), tuple(x.shape), x.stride(), tuple(weight.shape), weight.stride(),
-           run_sizes, x.dtype, x.device)
+    key = (layout(bias), layout(x), layout(weight), run_sizes)
     exact = _ONE_PRODUCT_IS_EXACT.get(key)
     if exact is None:
-        draw = probe_draws(x.device)
-        inputs = (draw(bias), draw(x), draw(weight))
-        output_gradient = None
-        results = []
-        with th.enable_grad():
-            for product in (th.baddbmm, lambda *parts: product_by_runs(*parts, run_sizes)):
-                leaves = [tensor.detach().clone().requires_grad_() for tensor in inputs]
-                output = product(*leaves)
-                if output_gradient is None:
-                    output_gradient = draw(output)
-                output.backward(output_gradient)
-                results.append([output.detach(), *(leaf.grad for leaf in leaves)])
-        exact = all(th.equal(one, by_runs) for one, by_runs in zip(*results))
-        _ONE_PRODUCT_IS_EXACT[key] = exact
+        def agrees(draw: Callable[[th.Tensor], th.Tensor]) -> bool:
+            inputs = (draw(bias), draw(x), draw(weight))
+            output_gradient = None
+            results = []
+            with th.enable_grad():
+                for product in (th.baddbmm, lambda *parts: product_by_runs(*parts, run_sizes)):
+                    leaves = [tensor.detach().clone().requires_grad_() for tensor in inputs]
+                    output = product(*leaves)
+                    if output_gradient is None:
+                        output_gradient = draw(output)
+                    output.backward(output_gradient)
+                    results.append([output.detach(), *(leaf.grad for leaf in leaves)])
+            return all(th.equal(one, by_runs) for one, by_runs in zip(*results))
+
+        exact = _ONE_PRODUCT_IS_EXACT[key] = probe_agrees(x.device, agrees, PRODUCT_PROBE_ROUNDS)
     return exact
 
 
@@ -162,14 +224,17 @@ def row_norms_are_exact(gradient: th.Tensor) -> bool:
     (:func:`_slice_norms`), for this shape and layout on this machine (tried once per shape, then kept).
 
     A reduction's order is set by the tensor's shape and layout, never by its numbers, so random numbers of
-    the same shape and strides (:func:`probe_draws`) answer for every gradient of that shape, as
-    :func:`one_product_is_exact` answers for a product.
+    the same shape and strides (:func:`probe_agrees`) answer for every gradient of that shape, as they answer
+    for a product in :func:`one_product_is_exact`.
     """
-    key = (tuple(gradient.shape), gradient.stride(), gradient.dtype, gradient.device)
+    key = layout(gradient)
     exact = _ROW_NORMS_ARE_EXACT.get(key)
     if exact is None:
-        probe = probe_draws(gradient.device)(gradient)
-        exact = _ROW_NORMS_ARE_EXACT[key] = th.equal(_row_norms(probe), _slice_norms(probe))
+        def agrees(draw: Callable[[th.Tensor], th.Tensor]) -> bool:
+            probe = draw(gradient)
+            return th.equal(_row_norms(probe), _slice_norms(probe))
+
+        exact = _ROW_NORMS_ARE_EXACT[key] = probe_agrees(gradient.device, agrees)
     return exact
 
 
