@@ -99,6 +99,26 @@ def check_products_by_runs() -> None:
                 assert th.equal(stacked_leaf.grad[run:run + 1], lone_leaf.grad), (batch, inputs, outputs, run)
 
 
+def test_a_products_probe_answers_for_one_thread_count_and_one_alignment(monkeypatch):
+    """MKL splits a product by torch's thread count and rounds by where its operands start: a probe's answer
+    is kept for the layout it was found on, and asked again for another."""
+    from sb3_murppo.common.networks import per_uav
+
+    monkeypatch.setattr(per_uav, "_ONE_PRODUCT_IS_EXACT", {})
+    threads = th.get_num_threads()
+    bias, x, weight = th.zeros(4, 1, 9), th.zeros(4, 10, 64), th.zeros(4, 64, 9)
+    try:
+        for count in (1, 2):
+            th.set_num_threads(count)
+            per_uav.one_product_is_exact(bias, x, weight, (2, 2))
+    finally:
+        th.set_num_threads(threads)
+    shifted = th.zeros(4 * 10 * 64 + 1)[1:].view(4, 10, 64)  # 4 bytes past an aligned start
+    per_uav.one_product_is_exact(bias, shifted, weight, (2, 2))
+    keys = list(per_uav._ONE_PRODUCT_IS_EXACT)
+    assert len(keys) == 3 and {key[1][-1] for key in keys} == {1, 2} and {key[1][-2] for key in keys} == {0, 4}
+
+
 def test_the_adam_probe_tries_sets_enough_to_find_a_kernel_that_parts_only_for_some_numbers(monkeypatch):
     """A kernel that rounds a whole stacked tensor otherwise only where its gradient's first number is above 1
     (one set of random numbers in six): one set can miss it, the probe's PROBE_ROUNDS sets do not."""

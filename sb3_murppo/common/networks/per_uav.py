@@ -55,9 +55,10 @@ def product_by_runs(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, run_sizes:
 
 def layout(tensor: th.Tensor) -> tuple:
     """What picks a kernel for ``tensor`` and how it rounds, besides its numbers: shape, strides, dtype,
-    device and where its data starts against the allocator's alignment (:data:`ALLOCATION_ALIGNMENT`)."""
+    device, where its data starts against the allocator's alignment (:data:`ALLOCATION_ALIGNMENT`) and torch's
+    thread count (MKL splits a product by it)."""
     return (tuple(tensor.shape), tensor.stride(), tensor.dtype, tensor.device,
-            tensor.data_ptr() % ALLOCATION_ALIGNMENT)
+            tensor.data_ptr() % ALLOCATION_ALIGNMENT, th.get_num_threads())
 
 
 def probe_draws(device: th.device | str) -> Callable[[th.Tensor], th.Tensor]:
