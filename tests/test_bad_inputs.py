@@ -636,6 +636,53 @@ def test_every_config_field_refuses_by_name_or_steps_finite_episodes(name):
     assert refused >= 1 and refused + accepted == len(CONFIG_PROBE_VALUES)
 
 
+ALGORITHM_ARGUMENTS_LEFT_OUT = ("self", "policy", "env", "seed", "device", "tensorboard_log", "verbose",
+                                "_init_setup_model")
+"""Constructor arguments the audit below leaves to SB3 (device, logging) or to the test (the seed)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["murppo", "ippo", "mappo", "maa2c"])
+def test_every_algorithm_argument_refuses_by_name_or_trains(algo):
+    """Each constructor argument, given each probe value, is refused in one line that names it, or makes a
+    model that trains one update to finite parameters: no TypeError or assertion from SB3, no truth value
+    taken from a string. (10⁹ rollout steps or epochs are left out: a real request whose cost is its size.)"""
+    import inspect
+
+    import torch as th
+
+    from sb3_murppo import ALGOS
+
+    algorithm = ALGOS[algo]
+    signature = inspect.signature(algorithm.__init__)
+    names = [name for name, parameter in signature.parameters.items()
+             if name not in ALGORITHM_ARGUMENTS_LEFT_OUT and parameter.kind is not parameter.VAR_KEYWORD]
+    base = {"n_steps": 10} if algo == "maa2c" else {"n_steps": 10, "batch_size": 10, "n_epochs": 1}
+    refused = 0
+    for name in names:
+        for value in CONFIG_PROBE_VALUES:
+            if name in ("n_steps", "n_epochs") and value == 10**9:
+                continue
+            env = envs.make_vec_env(n_envs=1, seed=0, **{**TINY_ENV, "max_steps": 10})
+            try:
+                model = algorithm("MlpPolicy", env, seed=0, **{**base, name: value})
+            except ValueError as error:
+                message = str(error)
+                assert name in message and "\n" not in message, (name, value, message)
+                refused += 1
+                continue
+            default = signature.parameters[name].default
+            # a switch takes True or False only, and a number neither a word, a container nor None
+            assert not isinstance(default, bool) or isinstance(value, bool), (name, value, "taken as a switch")
+            none_allowed = "None" in str(signature.parameters[name].annotation)  # a default's stand-in
+            assert isinstance(default, bool) or not isinstance(default, (int, float)) or not isinstance(
+                value, (str, tuple, list, dict)) and (value is not None or none_allowed), (name, value,
+                                                                                            "taken as a number")
+            model.learn(20)
+            assert all(th.isfinite(p).all() for p in model.policy.parameters()), (name, value)
+    assert refused > len(names)
+
+
 @pytest.mark.parametrize("flag", ["--num-threads 0", "--num-threads -2"])
 @pytest.mark.parametrize("script", ["evaluate", "compare"])
 def test_batch_commands_check_their_thread_count(script, flag, capsys):

@@ -18,7 +18,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_murppo.common.centralized.algorithm import CentralizedCriticMixin
 from sb3_murppo.common.centralized.batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.centralized.policies import SharedActorCentralCriticPolicy
-from sb3_murppo.common.learning.validation import as_schedule, check_hyperparameters, check_positive_int
+from sb3_murppo.common.learning import validation
 
 
 class MAA2C(CentralizedCriticMixin, A2C):
@@ -56,11 +56,15 @@ class MAA2C(CentralizedCriticMixin, A2C):
                  tensorboard_log: str | None = None, policy_kwargs: dict[str, Any] | None = None,
                  verbose: int = 0, seed: int | None = None, device: th.device | str = "auto",
                  _init_setup_model: bool = True):
-        check_positive_int(n_steps, "n_steps")
-        check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
-                              gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm)
+        validation.check_positive_int(n_steps, "n_steps")
+        validation.check_hyperparameters(
+            learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma, gae_lambda=gae_lambda,
+            ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm, rms_prop_eps=rms_prop_eps)
+        validation.check_flags(use_rms_prop=use_rms_prop, normalize_advantage=normalize_advantage,
+                               value_normalization=value_normalization, agent_id_input=agent_id_input)
+        validation.check_sb3_arguments(policy_kwargs, stats_window_size)
         self._init_team(env, n_uavs, critic_learning_rate, value_normalization, agent_id_input)
-        super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
+        super().__init__(policy, env, learning_rate=validation.as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps, gamma=gamma,
                          gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
                          rms_prop_eps=rms_prop_eps, use_rms_prop=use_rms_prop,

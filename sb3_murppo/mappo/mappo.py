@@ -15,8 +15,8 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_murppo.common.centralized.algorithm import CentralizedCriticMixin
 from sb3_murppo.common.centralized.batches import per_agent_mean, team_minibatches
 from sb3_murppo.common.centralized.policies import SharedActorCentralCriticPolicy
+from sb3_murppo.common.learning import validation
 from sb3_murppo.common.learning.losses import clipped_surrogate
-from sb3_murppo.common.learning.validation import as_schedule, check_hyperparameters, check_positive_int
 
 
 class MAPPO(CentralizedCriticMixin, PPO):
@@ -56,15 +56,17 @@ class MAPPO(CentralizedCriticMixin, PPO):
                  stats_window_size: int = 100, tensorboard_log: str | None = None,
                  policy_kwargs: dict[str, Any] | None = None, verbose: int = 0, seed: int | None = None,
                  device: th.device | str = "auto", _init_setup_model: bool = True):
-        if not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= 1 (team-steps per minibatch)")
-        check_positive_int(n_steps, "n_steps")
-        check_positive_int(n_epochs, "n_epochs")
-        check_hyperparameters(learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma,
-                              gae_lambda=gae_lambda, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
-                              clip_range=clip_range)
+        validation.check_flags(value_normalization=value_normalization, agent_id_input=agent_id_input,
+                               normalize_advantage=normalize_advantage)
+        validation.check_batch_size(batch_size, normalize_advantage, "team-steps per minibatch")
+        validation.check_sb3_arguments(policy_kwargs, stats_window_size)
+        validation.check_positive_int(n_steps, "n_steps")
+        validation.check_positive_int(n_epochs, "n_epochs")
+        validation.check_hyperparameters(
+            learning_rate=learning_rate, critic_learning_rate=critic_learning_rate, gamma=gamma, gae_lambda=gae_lambda,
+            ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm, clip_range=clip_range)
         self._init_team(env, n_uavs, critic_learning_rate, value_normalization, agent_id_input)
-        super().__init__(policy, env, learning_rate=as_schedule(learning_rate, "learning_rate")
+        super().__init__(policy, env, learning_rate=validation.as_schedule(learning_rate, "learning_rate")
                          if isinstance(learning_rate, str) else learning_rate, n_steps=n_steps,
                          batch_size=batch_size, n_epochs=n_epochs, gamma=gamma, gae_lambda=gae_lambda,
                          clip_range=clip_range, normalize_advantage=normalize_advantage, ent_coef=ent_coef,

@@ -22,8 +22,11 @@ from sb3_murppo.common.learning.losses import clipped_surrogate, masked_agent_me
 from sb3_murppo.common.learning.multi_agent import MultiAgentMixin
 from sb3_murppo.common.learning.validation import (
     as_schedule,
+    check_batch_size,
+    check_flags,
     check_hyperparameters,
     check_positive_int,
+    check_sb3_arguments,
     infer_n_uavs,
 )
 from sb3_murppo.common.networks.per_uav import clip_grad_norm_per_agent
@@ -153,13 +156,16 @@ class MURPPO(MultiAgentMixin, PPO):
         if target_kl is not None:
             raise ValueError(f"target_kl={target_kl!r} is not supported: per-UAV early stopping would couple the "
                              "UAVs' updates; allowed is None")
-        if not 0.0 <= exploration_final_eps <= exploration_initial_eps <= 1.0:
+        check_hyperparameters(exploration_initial_eps=exploration_initial_eps,
+                              exploration_final_eps=exploration_final_eps, exploration_decay=exploration_decay)
+        if not exploration_final_eps <= exploration_initial_eps:
             raise ValueError(f"exploration_initial_eps={exploration_initial_eps!r}, exploration_final_eps="
                              f"{exploration_final_eps!r} are invalid: need 0 <= final <= initial <= 1")
-        if not 0.0 < exploration_decay <= 1.0:
-            raise ValueError(f"exploration_decay={exploration_decay!r} is invalid: a factor in (0, 1]")
-        if not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= 1 (samples per UAV)")
+        check_flags(normalize_advantage=normalize_advantage, separate_clip=separate_clip,
+                    epsilon_greedy=epsilon_greedy, detection_hold=detection_hold,
+                    epsilon_breaks_hold=epsilon_breaks_hold)
+        check_batch_size(batch_size, normalize_advantage, "samples per UAV")
+        check_sb3_arguments(policy_kwargs, stats_window_size)
         if actor_samples not in ACTOR_SAMPLES:
             raise ValueError(f"actor_samples={actor_samples!r} is invalid: allowed are {ACTOR_SAMPLES}")
         check_positive_int(n_steps, "n_steps")

@@ -43,6 +43,10 @@ _RANGES: dict[str, tuple[float, float, bool, str]] = {
     "clip_range": (0.0, 1.0, False, "a clip range in (0, 1], or a schedule of one"),
     "clip_range_vf": (0.0, math.inf, False, "None (no value clipping, the paper's), a finite clip range > 0 of the "
                       "value, or a schedule of one"),
+    "exploration_initial_eps": (0.0, 1.0, True, "a probability in [0, 1]"),
+    "exploration_final_eps": (0.0, 1.0, True, "a probability in [0, 1]"),
+    "exploration_decay": (0.0, 1.0, False, "a factor in (0, 1]"),
+    "rms_prop_eps": (0.0, math.inf, False, "a finite epsilon > 0 (RMSprop's)"),
 }
 _NONE_ALLOWED = ("critic_learning_rate", "clip_range_vf")
 """The hyperparameters whose ``None`` means a default (the actor's rate; no value clipping)."""
@@ -58,8 +62,10 @@ def check_hyperparameters(**values: Any) -> None:
     :func:`as_schedule`, which names it, and any other string is refused here."""
     for name, value in values.items():
         low, high, low_included, allowed = _RANGES[name]
-        if value is None and name in _NONE_ALLOWED or isinstance(value, str) and name in _SCHEDULES:
+        if value is None and name in _NONE_ALLOWED:
             continue
+        if isinstance(value, str) and name in _SCHEDULES:
+            as_schedule(value, name)  # refuses it by name: rl-zoo3's strings are read where YAML is read
         try:  # (value, whether the range's low end is allowed): a schedule may end on it (rl-zoo3's lin_<x>
             # decays to 0 at progress 0, which the last update never reaches)
             samples = [(value(1.0), low_included), (value(0.0), True)] if callable(value) else [(value, low_included)]
@@ -70,6 +76,31 @@ def check_hyperparameters(**values: Any) -> None:
             if not (number and math.isfinite(sample) and (low <= sample if low_allowed else low < sample)
                     and sample <= high):
                 raise ValueError(f"{name}={value!r} is invalid: {allowed}")
+
+
+def check_flags(**flags: Any) -> None:
+    """Each named switch True or False (numpy's bool too): a string, a number or None would be taken by its
+    truth value without a word."""
+    for name, value in flags.items():
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{name}={value!r} is invalid: True or False")
+
+
+def check_batch_size(batch_size: Any, normalize_advantage: bool, unit: str) -> None:
+    """A minibatch of ``batch_size`` ``unit``: an integer >= 1, >= 2 with ``normalize_advantage`` (SB3's PPO
+    normalizes a minibatch's advantages by their spread, and asserts it)."""
+    smallest = 2 if normalize_advantage else 1
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < smallest:
+        raise ValueError(f"batch_size={batch_size!r} is invalid: an integer >= {smallest} ({unit}"
+                         + (", with normalize_advantage=True)" if normalize_advantage else ")"))
+
+
+def check_sb3_arguments(policy_kwargs: Any, stats_window_size: Any) -> None:
+    """The constructor arguments SB3's algorithms take without a check: ``policy_kwargs`` None or a dict, and
+    ``stats_window_size`` an integer >= 1 (0 would keep no episode, None every one)."""
+    if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
+        raise ValueError(f"policy_kwargs={policy_kwargs!r} is invalid: None or a dict of the policy's arguments")
+    check_positive_int(stats_window_size, "stats_window_size")
 
 
 def thread_count_error(num_threads: Any) -> str | None:
