@@ -262,6 +262,26 @@ def _tiny_model(**kwargs):
     return MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20, **kwargs)
 
 
+def _stack(**kwargs):
+    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
+
+    return StackedSeeds(MURPPO, **{"seeds": [0, 1], "n_envs": 1, "env_kwargs": TINY_ENV, "n_steps": 20,
+                                   "batch_size": 20, **kwargs})
+
+
+def _episodes(**kwargs):
+    from sb3_murppo.evaluation.episodes import model_episodes
+
+    return model_episodes(_tiny_model(), envs.make_config(**TINY_ENV), **{"seeds": [1, 2], **kwargs})
+
+
+def _evaluate_team(**kwargs):
+    from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
+
+    env = envs.RadiationSearchEnv(**TINY_ENV)
+    return evaluate_team(env, model_policy(_tiny_model(), env), 2, **kwargs)
+
+
 LIBRARY_CASES = [
     ("vec env: world_device not a device", lambda: envs.make_vec_env(world_device="gpu0"), "world_device"),
     ("vec env: world_device with supersuit",
@@ -307,6 +327,15 @@ LIBRARY_CASES = [
      "track_sensing_table='yes'"),
     ("config: a map too big to hold", lambda: envs.make_config(map_width=10**7, map_height=10**7), "map_width"),
     ("config: n_sectors 12", lambda: envs.make_config(n_sectors=12), "n_sectors=12"),
+    # audit round 6: the library's entry points for stacks and evaluation
+    ("stack: seeds a number", lambda: _stack(seeds=3), "seeds=3"),
+    ("stack: env_kwargs a number", lambda: _stack(env_kwargs=5), "env_kwargs=5"),
+    ("episodes: seeds a number", lambda: _episodes(seeds=5), "seeds=5"),
+    ("episodes: a negative seed", lambda: _episodes(seeds=[1, -1]), "seeds[1]=-1"),
+    ("episodes: a word for a seed", lambda: _episodes(seeds=["abc"]), "seeds[0]='abc'"),
+    ("episodes: max_batch 0", lambda: _episodes(max_batch=0), "max_batch=0"),
+    ("episodes: deterministic a word", lambda: _episodes(deterministic="yes"), "deterministic='yes'"),
+    ("evaluate_team: seed a word", lambda: _evaluate_team(seed="abc"), "seed='abc'"),
     # audit round 4: the map's sides before the preset lays its areas out on them, and R(d)'s span
     ("config: map_width a word", lambda: envs.make_config(map_width="wide"), "map_width='wide'"),
     ("config: map_height None", lambda: envs.make_config(scenario="hard", map_height=None), "map_height=None"),

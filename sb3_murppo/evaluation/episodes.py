@@ -33,7 +33,7 @@ import numpy as np
 import torch as th
 
 from envs.config import RadiationSearchConfig
-from envs.contract import ACTION_NVEC
+from envs.contract import ACTION_NVEC, check_positive_int, check_seed
 from envs.infos import StepInfos
 from envs.radiation_search import RadiationSearchEnv
 from envs.world import World
@@ -156,9 +156,14 @@ def model_episodes(model, config: RadiationSearchConfig, seeds: Sequence[int | N
     to its episodes for the same seeds. ``max_batch`` bounds the copies stepped together.
     """
     _check_model(model, config)
-    seeds = list(seeds)
+    if isinstance(seeds, (str, bytes, dict)) or not isinstance(seeds, (Sequence, np.ndarray, range)):
+        raise ValueError(f"seeds={seeds!r} is invalid: a list of episode seeds (integers >= 0, or None)")
+    seeds = [check_seed(seed, f"seeds[{k}]") for k, seed in enumerate(seeds)]
     if not seeds:
         raise ValueError("seeds is empty: evaluate at least one episode")
+    check_positive_int(max_batch, "max_batch")
+    if not isinstance(deterministic, (bool, np.bool_)):
+        raise ValueError(f"deterministic={deterministic!r} is invalid: True (greedy) or False (sampled)")
     m, steps = config.n_uavs, config.max_steps
     agents = [f"uav_{i}" for i in range(m)]
     bar = None
@@ -237,6 +242,7 @@ def evaluate_team(env: RadiationSearchEnv, policy: Policy, n_episodes: int, seed
     episode's fields as soon as it is done, so a caller interrupted midway still has those."""
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
         raise ValueError(f"n_episodes={n_episodes!r} is invalid: an integer >= 1")
+    seed = check_seed(seed)
     seeds = [None if seed is None else seed + k for k in range(n_episodes)]
     episodes = finished if finished is not None else []
     bar = None
@@ -257,11 +263,4 @@ def evaluate_team(env: RadiationSearchEnv, policy: Policy, n_episodes: int, seed
                 bar.update(1)
     if bar is not None:
         bar.close()
-    return summarize_episodes(episodes, list(env.possible_agents))
-    iterator = seeds
-    if progress:
-        from tqdm.auto import tqdm
-
-        iterator = tqdm(seeds, desc="episodes", unit="ep")
-    episodes = [run_episode(env, policy, seed=s, frames=frames) for s in iterator]
     return summarize_episodes(episodes, list(env.possible_agents))

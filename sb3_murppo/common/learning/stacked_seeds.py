@@ -284,10 +284,15 @@ class StackedSeeds:
         if not isinstance(keep_freed_memory, bool):
             raise ValueError(f"keep_freed_memory={keep_freed_memory!r} is invalid: True or False")
         self.keep_freed_memory = keep_freed_memory
+        # each run's model seeds numpy's global generator (SB3's set_random_seed), which takes [0, 2**32)
+        seeds_allowed = "distinct integers in [0, 2**32), one per run, in a list"
+        if not isinstance(seeds, (list, tuple, range, np.ndarray)):
+            raise ValueError(f"seeds={seeds!r} is invalid: {seeds_allowed}")
         if any(isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and not 0 <= seed < 2**32
                for seed in seeds):
-            # each run's model seeds numpy's global generator (SB3's set_random_seed), which takes [0, 2**32)
-            raise ValueError(f"seeds={list(seeds)!r} is invalid: distinct integers in [0, 2**32), one per run")
+            raise ValueError(f"seeds={list(seeds)!r} is invalid: {seeds_allowed}")
+        if env_kwargs is not None and not isinstance(env_kwargs, dict):
+            raise ValueError(f"env_kwargs={env_kwargs!r} is invalid: None or a dict of the env's options")
         env_kwargs = dict(env_kwargs or {})
         self.env = StackedSeedsVecEnv(seeds, n_envs=n_envs, **env_kwargs)
         self.seeds = self.env.seeds
