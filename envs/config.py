@@ -413,11 +413,11 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
         raise ValueError(f"unknown RadiationSearchConfig field(s) {unknown}: allowed fields are {sorted(names)}")
     map_width = overrides.get("map_width", RadiationSearchConfig.map_width)
     map_height = overrides.get("map_height", RadiationSearchConfig.map_height)
-    if not all(isinstance(side, (int, float, np.integer, np.floating)) and not isinstance(side, bool)
-               and math.isfinite(side) for side in (map_width, map_height)):
-        # the preset's areas are laid out on the default map; validate() then refuses the side by name
-        map_width, map_height = RadiationSearchConfig.map_width, RadiationSearchConfig.map_height
-    values: dict[str, Any] = _preset(scenario, map_width, map_height)
+    try:
+        values: dict[str, Any] = _preset(scenario, map_width, map_height)
+    except TypeError:  # a side that is not a number: the preset's areas on the default map, and validate()
+        # refuses the side by name
+        values = _preset(scenario, RadiationSearchConfig.map_width, RadiationSearchConfig.map_height)
     if "n_sources" in overrides and isinstance(overrides["n_sources"], int):
         for name in ("source_powers_dbm", "source_frequencies_hz"):  # a preset's bands: its first n_sources
             if name in values and name not in overrides and overrides["n_sources"] <= len(values[name]):

@@ -37,6 +37,7 @@ from envs.contract import ACTION_NVEC, check_positive_int, check_seed
 from envs.infos import StepInfos
 from envs.radiation_search import RadiationSearchEnv
 from envs.world import World
+from sb3_murppo.common.learning.validation import check_flags
 
 Policy = Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]
 EPISODE_FIELDS = ("localization_rate", "localized", "first_localization_step", "localization_error",
@@ -162,8 +163,7 @@ def model_episodes(model, config: RadiationSearchConfig, seeds: Sequence[int | N
     if not seeds:
         raise ValueError("seeds is empty: evaluate at least one episode")
     check_positive_int(max_batch, "max_batch")
-    if not isinstance(deterministic, (bool, np.bool_)):
-        raise ValueError(f"deterministic={deterministic!r} is invalid: True (greedy) or False (sampled)")
+    check_flags(deterministic=deterministic)
     m, steps = config.n_uavs, config.max_steps
     agents = [f"uav_{i}" for i in range(m)]
     bar = None
