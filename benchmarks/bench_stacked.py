@@ -53,14 +53,12 @@ def minor_page_faults() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
-def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True, hand_over=None
-                ) -> tuple[float, dict | None, int, list[int]]:
-    """One stack of the learned configuration: its wall time (models built and trained, and with
-    ``hand_over`` the runs other workers handed over trained too), seed 0's final parameters if this worker
-    trained it to the end, the minor page faults while it trained, and the seeds it trained to the end."""
+def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True
+                ) -> tuple[float, dict | None, int]:
+    """One stack of the learned configuration: its wall time (models built and trained), that seed 0's
+    final parameters if it holds seed 0, and the minor page faults while it trained."""
     import envs
     from sb3_murppo import ALGOS
-    from sb3_murppo.common.learning.hand_over import train_sharing_workers
     from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
     from sb3_murppo.zoo import algorithm_hyperparams
 
@@ -72,10 +70,9 @@ def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: b
     start, faults = time.perf_counter(), minor_page_faults()
     stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy,
                          keep_freed_memory=keep_freed_memory, **params)
-    trained = train_sharing_workers(stack, episodes * config.max_steps * config.n_uavs, hand_over)
+    models = stack.learn(episodes * config.max_steps * config.n_uavs).split()
     elapsed, faults = time.perf_counter() - start, minor_page_faults() - faults
-    models = {seed: model for part in trained for seed, model in zip(part.seeds, part.split())}
-    return elapsed, (models[0].policy.state_dict() if 0 in models else None), faults, sorted(models)
+    return elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None), faults
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -88,9 +85,6 @@ def main(argv: list[str] | None = None) -> None:
                         help="worker processes sharing the seeds, one stack each")
     parser.add_argument("--cost-model", action="store_true",
                         help="also split a run's time into a stacked seed's cost and the rest (the docstring)")
-    parser.add_argument("--no-hand-over", action="store_true",
-                        help="with --processes > 1: a worker whose stack finished stays idle (by default it trains "
-                             "runs the slower stacks hand over, sb3_murppo.common.learning.hand_over)")
     parser.add_argument("--system-heap", action="store_true",
                         help="leave glibc's heap thresholds as they are, for the lone run and the stacks")
     args = parser.parse_args(argv)
@@ -100,7 +94,6 @@ def main(argv: list[str] | None = None) -> None:
     import envs
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning import heap
-    from sb3_murppo.common.learning.hand_over import WorkerHandOver
     from sb3_murppo.scripts.compare import seed_stacks
     from sb3_murppo.zoo import algorithm_hyperparams
 
@@ -131,24 +124,16 @@ def main(argv: list[str] | None = None) -> None:
             outcomes = [train_stack(args.algo, stacks[0], args.episodes, not args.system_heap)]
         else:
             context = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context, initializer=warm_up
-                                                        ) as pool, multiprocessing.Manager() as shared:
-                # the workers start together (their imports paid in warm_up), so no stack finishes before
-                # another registered for the hand-over
-                list(pool.map(time.sleep, [0.5] * args.processes))
-                hand_over = None if args.no_hand_over else WorkerHandOver(shared)
+            with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context,
+                                                        initializer=warm_up) as pool:
                 outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
-                                         [args.episodes] * len(stacks), [not args.system_heap] * len(stacks),
-                                         [hand_over] * len(stacks)))
-        trained = sorted(seed for outcome in outcomes for seed in outcome[3])
-        if trained != list(range(args.seeds)):
-            raise RuntimeError(f"the workers trained seeds {trained} to the end, not 0..{args.seeds - 1}")
-        slowest_elapsed, _, slowest_faults, _ = max(outcomes, key=lambda outcome: outcome[0])
+                                         [args.episodes] * len(stacks), [not args.system_heap] * len(stacks)))
+        slowest_elapsed, _, slowest_faults = max(outcomes, key=lambda outcome: outcome[0])
         stacked_times.append(slowest_elapsed)
         stacked_faults.append(slowest_faults)
         if args.cost_model:
             model_times.append(train_stack(args.algo, list(range(largest)), args.episodes, not args.system_heap)[0])
-    stacked_state = next(state for _, state, _, _ in outcomes if state is not None)
+    stacked_state = next(state for _, state, _ in outcomes if state is not None)
     lone_state = lone.policy.state_dict()
     same = all(th.equal(lone_state[name], stacked_state[name]) for name in lone_state)
     lone_time, stacked_time = min(lone_times), min(stacked_times)
@@ -160,10 +145,6 @@ def main(argv: list[str] | None = None) -> None:
           f"({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
           f"{args.seeds} lone runs)")
     print(f"stacked seed 0 equals its lone run bit for bit: {same}")
-    if args.processes > 1:
-        finished = "; ".join(",".join(map(str, outcome[3])) for outcome in outcomes)
-        print(f"seeds each worker trained to the end (last repeat): {finished} "
-              f"({'no hand-over' if args.no_hand_over else 'runs handed to idle workers'})")
     if args.repeats > 1:  # each stack against the lone run just before it, for a machine whose speed drifts
         ratios = [stacked / lone for lone, stacked in zip(lone_times, stacked_times)]
         print(f"each repeat's ratio: {', '.join(f'{ratio:.2f}' for ratio in ratios)} (median "

@@ -325,8 +325,6 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
     :param env_kwargs: ``scenario=``, ``config=`` and config fields, as for :class:`RadiationSearchEnv`.
     """
 
-    world_class: type[World] = World
-
     def __init__(self, n_envs: int = 1, render_mode: str | None = None, world_device: str | None = None,
                  **env_kwargs: Any):
         world_namespace(world_device, field="world_device")
@@ -335,7 +333,7 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
                              "renderer draws the numpy world; allowed is render_mode=None")
         probe = self._probe(n_envs, render_mode, env_kwargs)
         self.render_mode = render_mode
-        self.world = self.world_class(probe.config, n_envs, device=world_device)
+        self.world = World(probe.config, n_envs, device=world_device)
         super().__init__(n_envs * self.n_uavs, probe.observation_space(self.possible_agents[0]),
                          probe.action_space(self.possible_agents[0]))
         self._high = np.array(action_nvec(probe.config.n_sectors))
@@ -490,48 +488,13 @@ class BatchedVecEnv(_SlotLayout, VecEnv):
         self._renderers = {}
 
 
-class _ResetRecordingWorld(World):
-    """A world that keeps, for every copy, its generator's state just before the copy's last reset.
-
-    A copy's episode is a function of that state alone: ``reset`` draws the episode's start from the
-    generator and sets every array of the copy's state (the step's memos are pure functions of their inputs,
-    ``envs.geometry.TrilaterationMemo``). So another world whose copy is given that state and reset is in the
-    same state as this copy, bit for bit: that is how a seed stack hands some of its runs to another process
-    at an episode boundary (:meth:`StackedSeedsVecEnv.restart`)."""
-
-    def __init__(self, *args: Any, **kwargs: Any):
-        super().__init__(*args, **kwargs)
-        self.reset_states: list[dict | None] = [None] * self.n_copies
-
-    def reset(self, copies=None, source_positions=None, uav_positions=None) -> None:
-        for copy in (range(self.n_copies) if copies is None else np.asarray(copies).tolist()):
-            self.reset_states[copy] = self.rngs[copy].bit_generator.state
-        super().reset(copies, source_positions, uav_positions)
-
-
 class _StackBatchedVecEnv(BatchedVecEnv):
     """The batched world of a seed stack: world copy ``c·S + s`` is copy ``c`` of seed ``seeds[s]``'s run."""
-
-    world_class = _ResetRecordingWorld
 
     def __init__(self, seeds: list[int], n_envs: int, **env_kwargs: Any):
         self.run_seeds = seeds
         self.run_copies = n_envs
         super().__init__(n_envs=len(seeds) * n_envs, **env_kwargs)
-
-    def restart(self, reset_states: list[dict]) -> np.ndarray:
-        """Every copy's episode started again from ``reset_states`` (one generator state per world copy, as
-        :class:`_ResetRecordingWorld` keeps them): the observations of the new episodes."""
-        if len(reset_states) != self.n_copies:
-            raise ValueError(f"reset_states has {len(reset_states)} states for {self.n_copies} copies")
-        if not self._was_reset:
-            self.reset()  # the first reset seeds the copies; the states given replace what it drew from
-        for rng, state in zip(self.world.rngs, reset_states):
-            rng.bit_generator.state = state
-        self.world.reset()
-        self._restart_trajectories()
-        self.reset_infos = self._slot_infos()
-        return to_numpy(self.world.observations()).reshape(self.num_envs, -1)
 
     def copy_seeds(self, seed: int | None) -> list[int]:
         """The stack's own seeds, whatever ``seed`` says: copy c of every run seeded as in its lone run."""
@@ -563,7 +526,7 @@ class StackedSeedsVecEnv(VecEnvWrapper):
             raise ValueError(f"seeds={seeds!r} is invalid: the seeds must be distinct (each is one run)")
         self.seeds = [int(s) for s in seeds]
         n_envs = check_positive_int(n_envs, "n_envs")  # copies per run, before the stack multiplies them
-        world = self.world_env = _StackBatchedVecEnv(self.seeds, n_envs, **env_kwargs)
+        world = _StackBatchedVecEnv(self.seeds, n_envs, **env_kwargs)
         super().__init__(SlotVecMonitor(world) if monitor else world)
         self.stack_size = len(seeds)
         self.team_size = world.n_uavs
@@ -582,19 +545,6 @@ class StackedSeedsVecEnv(VecEnvWrapper):
 
     def step_wait(self):
         return self.venv.step_wait()
-
-    def reset_states(self, runs: range) -> list[dict]:
-        """The generator states before the last reset of runs ``runs``' copies (consecutive runs), in the
-        order of a stack of those runs: what :meth:`restart` takes."""
-        world, stack = self.world_env.world, self.stack_size
-        return [world.reset_states[copy * stack + run] for copy in range(self.n_copies) for run in runs]
-
-    def restart(self, reset_states: list[dict]) -> np.ndarray:
-        """This stack's episodes started from ``reset_states`` (:meth:`reset_states` of a stack whose runs were
-        these seeds, taken at an episode boundary), as a reset does: the observations. The copies' episodes
-        are then those of the stack the states came from, bit for bit."""
-        self.venv.reset()  # seeds the copies, and the monitor's counters start again as at any reset
-        return self.world_env.restart(reset_states)
 
 
 class SlotVecMonitor(VecMonitor):

@@ -435,34 +435,3 @@ def test_a_stack_raises_the_heap_thresholds_when_it_trains_unless_told_not_to(mo
     assert calls == []  # building the stack changes nothing in the process
     stack.learn(40)
     assert calls == (["raised"] if keep else [])
-
-
-class _HandOverAt:
-    """Hands ``count`` runs over once, at the first episode boundary past ``timesteps`` per run (pickled,
-    as between processes)."""
-
-    def __init__(self, timesteps: int, count: int):
-        self.timesteps, self.count, self.parts = timesteps, count, []
-
-    def runs_wanted(self, stack) -> int:
-        done = stack.model.num_timesteps // len(stack.seeds)
-        return self.count if done >= self.timesteps and not self.parts else 0
-
-    def send(self, part) -> None:
-        import pickle
-
-        self.parts.append(pickle.loads(pickle.dumps(part)))
-
-
-@pytest.mark.parametrize("algorithm, scenario, count", [(MURPPO, "paper", 1), (IPPO, "hard", 2)],
-                         ids=["murppo-paper-one-run", "ippo-hard-two-runs"])
-def test_runs_handed_over_mid_run_go_on_as_their_lone_runs(algorithm, scenario, count):
-    seeds, timesteps = [0, 1, 2], 600
-    env_kwargs = {**TINY_ENV, "scenario": scenario}
-    hand_over = _HandOverAt(240, count)
-    stack = StackedSeeds(algorithm, seeds, n_envs=2, env_kwargs=env_kwargs, **TINY)
-    stack.learn(timesteps, hand_over=hand_over)
-    assert stack.seeds == seeds[:3 - count] and [part.seeds for part in hand_over.parts] == [seeds[3 - count:]]
-    resumed = StackedSeeds.resume(hand_over.parts[0]).learn(timesteps)
-    for seed, model in zip(seeds, stack.split() + resumed.split()):
-        assert_same_run(lone_run(algorithm, seed, timesteps, {"scenario": scenario}), model)

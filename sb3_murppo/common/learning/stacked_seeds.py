@@ -23,10 +23,7 @@ runs are not S·m independent networks. Their seeds train one by one.
 
 from __future__ import annotations
 
-from collections import deque
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -228,21 +225,6 @@ class StackedSeedsMixin:
         self._minibatch_rngs = [np.random.default_rng([seed, agent]) for seed in self.env.seeds
                                 for agent in range(team)]
 
-    part_request: Callable[[], int] | None = None
-    """Asked at each episode boundary between two iterations: how many of the stack's last runs to hand over
-    there (0: none); :meth:`StackedSeeds.learn` sets it from its ``hand_over``."""
-    runs_to_part: int = 0
-
-    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
-        """SB3's rollout, unless the stack hands runs over here: then it stops training before the rollout
-        (SB3's loop ends as when a callback stops it), at an iteration's end that is every copy's episode end."""
-        if (self.part_request is not None and self.num_timesteps > self._num_timesteps_at_start
-                and np.all(self._last_episode_starts)):
-            self.runs_to_part = int(self.part_request())
-            if self.runs_to_part:
-                return False
-        return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
-
     def _setup_team_stats(self) -> None:
         self._team_stats = StackedEpisodeStats(self.env.run_index, self.env.stack_size, self.env.team_size,
                                                window=self._stats_window_size)
@@ -272,49 +254,6 @@ def check_stackable(algorithm: type, policy: Any, hyperparams: dict[str, Any]) -
     if hyperparams.get("warm_start") is not None:
         raise ValueError("warm_start cannot stack seeds: the warm start clones a team of m; allowed is "
                          "warm_start=None")
-
-
-@dataclass
-class StackPart:
-    """Some consecutive runs of a stack at an episode boundary between two iterations: everything their
-    training goes on from (picklable, for another process). :meth:`StackedSeeds.resume` builds a stack of
-    them that trains on as they would have in the stack they left, bit for bit."""
-
-    arguments: dict[str, Any]
-    """The stack's constructor arguments (algorithm, n_envs, env_kwargs, policy, keep_freed_memory and the
-    algorithm's hyperparameters); ``seeds`` are the part's."""
-    seeds: list[int]
-    total_timesteps: int
-    """Each run's ``total_timesteps``, as its lone ``learn`` is given it."""
-    num_timesteps: int
-    """Each run's timesteps so far."""
-    n_updates: int
-    exploration_rate: float
-    policy_state: dict[str, th.Tensor]
-    optimizer_state: dict[str, Any]
-    generator_states: list[th.Tensor]
-    minibatch_rngs: list[np.random.Generator]
-    team_stats: list[TeamEpisodeStats]
-    reset_states: list[dict]
-    """Each copy's generator state before its episode began (``envs.vec_env.StackedSeedsVecEnv.restart``)."""
-    last_obs: np.ndarray
-    """The observations the runs' next rollout starts from: the rebuilt copies must give these."""
-    ep_info_buffer: list[dict]
-    ep_success_buffer: list[bool]
-    left_from: list[int]
-    """The seeds of the stack the part left, in its order (a run's UAV ``a`` was its agent ``index·m + a``)."""
-    carried: dict[int, Any] = field(default_factory=dict)
-    """What the caller sends along with each seed (its logged rows, its time so far): ``HandOver.send``'s."""
-
-
-class HandOver(Protocol):
-    """Where a training stack hands some of its runs (:meth:`StackedSeeds.learn`'s ``hand_over``)."""
-
-    def runs_wanted(self, stack: StackedSeeds) -> int:
-        """How many of ``stack``'s last runs to hand over at this episode boundary (0: none; at most S − 1)."""
-
-    def send(self, part: StackPart) -> None:
-        """Take the runs handed over: another process trains them on (:meth:`StackedSeeds.resume`)."""
 
 
 class StackedSeeds:
@@ -355,10 +294,6 @@ class StackedSeeds:
         if env_kwargs is not None and not isinstance(env_kwargs, dict):
             raise ValueError(f"env_kwargs={env_kwargs!r} is invalid: None or a dict of the env's options")
         env_kwargs = dict(env_kwargs or {})
-        self.arguments = {"algorithm": algorithm, "n_envs": n_envs, "env_kwargs": env_kwargs, "policy": policy,
-                          "keep_freed_memory": keep_freed_memory, **hyperparams}
-        self.total_timesteps: int | None = None
-        """Each run's ``total_timesteps`` once :meth:`learn` started (a resumed stack's, from its part)."""
         self.env = StackedSeedsVecEnv(seeds, n_envs=n_envs, **env_kwargs)
         self.seeds = self.env.seeds
         self.models, generators = [], []
@@ -389,107 +324,15 @@ class StackedSeeds:
         return (stacked[self.env.run_rows[run]] if self._per_uav(stacked, lone) else stacked).clone()
 
     # ------------------------------------------------------------ training
-    def learn(self, total_timesteps: int, callback=None, log_interval: int = 1, progress_bar: bool = False,
-              hand_over: HandOver | None = None) -> StackedSeeds:
-        """Train every run for ``total_timesteps`` (its own timesteps, as its lone ``learn`` counts them).
-
-        With ``hand_over``, the stack asks it at every episode boundary between two iterations how many of its
-        last runs to give away (:class:`HandOver`); those runs leave the stack there as a :class:`StackPart`
-        that ``hand_over.send`` takes, and this stack trains the others on. A stack made by :meth:`resume`
-        goes on to its part's ``total_timesteps`` (the argument must be that number)."""
+    def learn(self, total_timesteps: int, callback=None, log_interval: int = 1, progress_bar: bool = False
+              ) -> StackedSeeds:
+        """Train every run for ``total_timesteps`` (its own timesteps, as its lone ``learn`` counts them)."""
         check_positive_int(total_timesteps, "total_timesteps")
-        if self.total_timesteps is not None and total_timesteps != self.total_timesteps:
-            raise ValueError(f"total_timesteps={total_timesteps} is invalid for a stack that trained already: "
-                             f"its runs go on to {self.total_timesteps}")
         if self.keep_freed_memory:
             heap.keep_freed_memory()
-        started, self.total_timesteps = self.total_timesteps is not None, int(total_timesteps)
-        while True:
-            runs = len(self.seeds)
-            self.model.part_request = None if hand_over is None else (lambda: min(hand_over.runs_wanted(self),
-                                                                                  len(self.seeds) - 1))
-            self.model.runs_to_part = 0
-            # SB3 counts a continued learn's total from the timesteps done (reset_num_timesteps=False)
-            self.model.learn(self.total_timesteps * runs - (self.model.num_timesteps if started else 0),
-                             callback=callback, log_interval=log_interval, reset_num_timesteps=not started,
-                             progress_bar=progress_bar)
-            started = True
-            if not self.model.runs_to_part:
-                return self
-            hand_over.send(self.part_off(self.model.runs_to_part))
-
-    def part(self, runs: range) -> StackPart:
-        """Runs ``runs`` (consecutive indices into ``seeds``) as they stand, at an episode boundary between
-        two iterations (after :meth:`learn` stopped to hand them over)."""
-        model, team = self.model, self.env.team_size
-        if not np.all(model._last_episode_starts):
-            raise RuntimeError("a stack parts only at an episode boundary between two iterations")
-        rows = slice(runs.start * team, runs.stop * team)
-        lone_state = self.models[0].policy.state_dict()
-
-        def rows_of(stacked: th.Tensor, lone: th.Tensor) -> th.Tensor:
-            return (stacked[rows] if self._per_uav(stacked, lone) else stacked).clone()
-
-        lone_parameters = [p for group in self.models[0].policy.optimizer.param_groups for p in group["params"]]
-        optimizer = model.policy.optimizer.state_dict()
-        optimizer["state"] = {index: {key: rows_of(value, lone_parameters[index]) for key, value in state.items()}
-                              for index, state in optimizer["state"].items()}
-        slots = np.isin(self.env.run_index, list(runs))
-        n_runs = len(self.seeds)
-        return StackPart(
-            arguments=self.arguments, seeds=[self.seeds[run] for run in runs], total_timesteps=self.total_timesteps,
-            num_timesteps=model.num_timesteps // n_runs, n_updates=model._n_updates,
-            exploration_rate=model.exploration_rate,
-            policy_state={name: rows_of(tensor, lone_state[name])
-                          for name, tensor in model.policy.state_dict().items()},
-            optimizer_state=optimizer, generator_states=[model.run_generators[run].get_state() for run in runs],
-            minibatch_rngs=model._minibatch_rngs[rows], team_stats=model._team_stats.runs[runs.start:runs.stop],
-            reset_states=self.env.reset_states(runs), last_obs=np.array(model._last_obs[slots]),
-            ep_info_buffer=list(model.ep_info_buffer), ep_success_buffer=list(model.ep_success_buffer),
-            left_from=list(self.seeds))
-
-    def part_off(self, count: int) -> StackPart:
-        """The last ``count`` runs handed over (:meth:`part`); this stack goes on with the others (their lone
-        models kept, for :meth:`split`)."""
-        runs = len(self.seeds)
-        if not 1 <= count < runs:
-            raise ValueError(f"count={count} is invalid for a stack of {runs} runs: 1 <= count < {runs}")
-        given, kept = self.part(range(runs - count, runs)), self.part(range(runs - count))
-        stack = type(self).resume(kept)
-        stack.models = self.models[:runs - count]
-        if self.model._custom_logger:
-            stack.model.set_logger(self.model.logger)
-        self.__dict__ = stack.__dict__  # this object is now the kept runs' stack
-        return given
-
-    @classmethod
-    def resume(cls, part: StackPart) -> StackedSeeds:
-        """A stack of ``part``'s runs, which ``learn(part.total_timesteps)`` trains on from where they were
-        handed over, as they would have gone on in the stack they left (bit for bit)."""
-        stack = cls(**{**part.arguments, "seeds": part.seeds})
-        stack._load(part)
-        return stack
-
-    def _load(self, part: StackPart) -> None:
-        model, n_runs = self.model, len(self.seeds)
-        observations = self.env.restart(part.reset_states)
-        if not np.array_equal(observations, part.last_obs):
-            raise RuntimeError(f"seeds {part.seeds}: the copies rebuilt from their generator states do not "
-                               "observe what the stack they left observed; the runs cannot go on elsewhere")
-        model.policy.load_state_dict(part.policy_state)
-        model.policy.optimizer.load_state_dict(part.optimizer_state)
-        for generator, state in zip(model.run_generators, part.generator_states, strict=True):
-            generator.set_state(state)
-        model._minibatch_rngs = list(part.minibatch_rngs)
-        model._team_stats.runs = list(part.team_stats)
-        model.num_timesteps = part.num_timesteps * n_runs
-        model._n_updates = part.n_updates
-        model.exploration_rate = part.exploration_rate
-        model._last_obs = observations
-        model._last_episode_starts = np.ones(self.env.num_envs, dtype=bool)
-        model.ep_info_buffer = deque(part.ep_info_buffer, maxlen=model._stats_window_size)
-        model.ep_success_buffer = deque(part.ep_success_buffer, maxlen=model._stats_window_size)
-        self.total_timesteps = part.total_timesteps
+        self.model.learn(int(total_timesteps) * len(self.seeds), callback=callback, log_interval=log_interval,
+                         progress_bar=progress_bar)
+        return self
 
     def split(self) -> list:
         """The S runs as ordinary models (the lone models, given the stack's parameters, optimizer state,
