@@ -2,7 +2,7 @@
 
     python benchmarks/bench_env.py [--scenario paper] [--steps 30000] [--episodes 20] [--copies 256]
                                    [--learn-episodes 200] [--learn-backends batched supersuit] [--skip-rates]
-                                   [--world-device cuda] [--step-parts] [--freeze-gc]
+                                   [--world-device cuda] [--step-parts] [--freeze-gc] [--sensing-table]
 
 All rows are measured in this one run on this machine, so their ratios compare like with like (random
 actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing table off as in training):
@@ -14,6 +14,9 @@ actions, fixed seed, episodes of T = 100 steps with automatic resets, sensing ta
   with 8 and ``--copies`` copies, each with its ratio to the ParallelEnv;
 * with ``--world-device``, the batched world with its state on that torch device beside the numpy world, with
   8, ``--copies`` and 16 × ``--copies`` copies: through the vec env, and ``World.step`` alone (no infos);
+* with ``--sensing-table``, the ParallelEnv and the 8-copy batched vec env again with the sensing table on
+  (``track_sensing_table=True``, the ParallelEnv's default, for pictures), each against the same ParallelEnv
+  with it off;
 * with ``--step-parts``, the microseconds per step of each part of a ``--copies``-copy batched step (the move and
   the safety rule, the beam test, the readings, the rewards, the estimates and the trilateration, the
   observations, the resets, the vec env around them), timers put around the world's functions for the run;
@@ -41,8 +44,8 @@ import envs
 from sb3_murppo.scripts.help import command_parser
 
 
-def bench_parallel(scenario: str, agent_steps: int) -> float:
-    env = envs.parallel_env(scenario=scenario, track_sensing_table=False)
+def bench_parallel(scenario: str, agent_steps: int, track_sensing_table: bool = False) -> float:
+    env = envs.parallel_env(scenario=scenario, track_sensing_table=track_sensing_table)
     rng = np.random.default_rng(0)
     m = env.config.n_uavs
     actions = [{a: rng.integers(0, 9, size=2) for a in env.possible_agents} for _ in range(100)]
@@ -58,9 +61,10 @@ def bench_parallel(scenario: str, agent_steps: int) -> float:
     return done / (time.perf_counter() - start)
 
 
-def bench_vec(scenario: str, backend: str, n_envs: int, agent_steps: int, world_device: str | None = None) -> float:
-    venv = envs.make_vec_env(n_envs=n_envs, seed=0, scenario=scenario, track_sensing_table=False, backend=backend,
-                             world_device=world_device)
+def bench_vec(scenario: str, backend: str, n_envs: int, agent_steps: int, world_device: str | None = None,
+              track_sensing_table: bool = False) -> float:
+    venv = envs.make_vec_env(n_envs=n_envs, seed=0, scenario=scenario, track_sensing_table=track_sensing_table,
+                             backend=backend, world_device=world_device)
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 9, size=(100, venv.num_envs, 2))
     venv.reset()
@@ -236,6 +240,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--step-parts", action="store_true",
                         help="also time the parts of a --copies-copy batched step (the move, the readings, the "
                              "rewards, the trilateration, ...) over --episodes episodes")
+    parser.add_argument("--sensing-table", action="store_true",
+                        help="also the ParallelEnv and make_vec_env(8) with the sensing table on (the ParallelEnv's "
+                             "default)")
     parser.add_argument("--freeze-gc", action="store_true",
                         help="gc.freeze() before the rows: the objects of the imports (torch, SB3) leave the garbage "
                              "collector's full passes")
@@ -266,6 +273,10 @@ def main(argv: list[str] | None = None) -> None:
 
         print(f"{'what':<42}{'agent-steps/s':>14}{'x ParallelEnv':>15}{'full gc passes':>17}")
         row("ParallelEnv (1 copy)", bench_parallel, args.scenario, args.steps)
+        if args.sensing_table:
+            row("ParallelEnv (1 copy), sensing table on", bench_parallel, args.scenario, args.steps, True)
+            row("make_vec_env(8), sensing table on", bench_vec, args.scenario, "batched", 8,
+                row_steps(8, args.episodes), track_sensing_table=True)
         for backend in envs.BACKENDS:
             for n_envs in (8, args.copies):
                 steps = row_steps(n_envs, args.episodes if backend == "batched" else 1)

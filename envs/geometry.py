@@ -79,7 +79,9 @@ class SectorMasks:
     """Precomputed boolean masks of the ``n_sectors`` scan sectors on a (2R+1)² window of cells.
 
     Offsets are measured between cell centres; ``window(...)`` clips the window at the map
-    edges so updating the sensing table is two slices and one ``np.maximum`` (no loops).
+    edges so updating the sensing table is two slices and one ``np.maximum`` (no loops), and
+    ``sector_window(...)`` clips it to a sector's bounding box too: a sector of 8 covers a quarter or
+    a fifth of the window, and the cells outside its box are outside its mask.
     """
 
     def __init__(self, radius: float, half_angle: float, n_sectors: int = N_HEADINGS):
@@ -94,12 +96,28 @@ class SectorMasks:
         for k, heading in enumerate(scan_angles(n_sectors)):
             diff = np.abs((bearing - heading + np.pi) % TWO_PI - np.pi)
             self.masks[k] = inside & ((diff <= half_angle + 1e-9) | (self.distance == 0))
+        self.boxes: list[tuple[int, int, int, int]] = []
+        """Per sector, the window rows and columns its mask covers: (first row, row end, first col, col end)."""
+        for mask in self.masks:
+            rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+            self.boxes.append((int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1))
 
     def window(self, col: int, row: int, width: int, height: int):
         """Slices (map_rows, map_cols, mask_rows, mask_cols) of the window centred on a cell."""
         r = self.radius
         r0, r1 = max(row - r, 0), min(row + r + 1, height)
         c0, c1 = max(col - r, 0), min(col + r + 1, width)
+        return (slice(r0, r1), slice(c0, c1),
+                slice(r0 - (row - r), r1 - (row - r)), slice(c0 - (col - r), c1 - (col - r)))
+
+    def sector_window(self, sector: int, col: int, row: int, width: int, height: int):
+        """:meth:`window`'s slices, clipped to sector ``sector``'s bounding box as well as to the map."""
+        r = self.radius
+        box_r0, box_r1, box_c0, box_c1 = self.boxes[sector]
+        r0, r1 = max(row - r + box_r0, 0), min(row - r + box_r1, height)
+        c0, c1 = max(col - r + box_c0, 0), min(col - r + box_c1, width)
+        if r1 <= r0 or c1 <= c0:  # the box lies off the map: nothing of the sector to update
+            r1, c1 = r0, c0
         return (slice(r0, r1), slice(c0, c1),
                 slice(r0 - (row - r), r1 - (row - r)), slice(c0 - (col - r), c1 - (col - r)))
 

@@ -567,8 +567,8 @@ class World:
         sectors = self._sectors
         for copy, i in zip(*np.nonzero(self.scan)):
             scan = int(self.scan[copy, i])
-            rows, cols, mrows, mcols = sectors.window(int(self.x[copy, i]), int(self.y[copy, i]), cfg.map_width,
-                                                      cfg.map_height)
+            rows, cols, mrows, mcols = sectors.sector_window(scan - 1, int(self.x[copy, i]), int(self.y[copy, i]),
+                                                             cfg.map_width, cfg.map_height)
             view = self.sensing_tables[copy][rows, cols]
             np.maximum(view, self._sector_u8[scan - 1][mrows, mcols], out=view)
             for band in np.flatnonzero(detected[copy, i]):

@@ -98,6 +98,15 @@ def test_bench_env_runs():
     assert "wall time batched / supersuit:" in result.stdout
 
 
+def test_bench_env_steps_the_sensing_table_on():
+    result = benchmark("bench_env", "--steps", "300", "--episodes", "1", "--copies", "8", "--learn-episodes", "0",
+                       "--sensing-table")
+    rows = {line[:42].strip(): float(line[42:56].replace(",", "")) for line in result.stdout.splitlines()
+            if "sensing table on" in line[:42]}
+    assert set(rows) == {"ParallelEnv (1 copy), sensing table on", "make_vec_env(8), sensing table on"}
+    assert all(rate > 0 for rate in rows.values())
+
+
 def test_bench_env_times_the_parts_of_a_step():
     """``--step-parts`` prints every part of the batched step with its time."""
     result = benchmark("bench_env", "--skip-rates", "--learn-episodes", "0", "--step-parts", "--copies", "8",

@@ -459,6 +459,51 @@ def test_sensing_table_marks_sector_and_arc():
     assert off.sensing_table.max() == 0
 
 
+def _sensing_tables_by_whole_windows(world, detected: np.ndarray) -> np.ndarray:
+    """The sensing-table update over each scanning UAV's whole (2R+1)² window (docs/model.md §3), as the
+    world did before it clipped the window to the sector's box: the reference the clipped update must equal."""
+    tables, sectors, cfg = world.sensing_tables.copy(), world._sectors, world.config
+    for copy, i in zip(*np.nonzero(world.scan)):
+        scan = int(world.scan[copy, i])
+        rows, cols, mrows, mcols = sectors.window(int(world.x[copy, i]), int(world.y[copy, i]), cfg.map_width,
+                                                  cfg.map_height)
+        view = tables[copy][rows, cols]
+        np.maximum(view, sectors.masks[scan - 1][mrows, mcols].astype(np.uint8), out=view)
+        for band in np.flatnonzero(detected[copy, i]):
+            arc = np.abs(sectors.distance[mrows, mcols] - world.distance_estimate[copy, i, band]) <= cfg.arc_halfwidth
+            view[arc & sectors.masks[scan - 1][mrows, mcols]] = 5
+    return tables
+
+
+@pytest.mark.parametrize("env_kwargs", [
+    {"scenario": "paper"}, {"scenario": "multi"}, {"scenario": "easy", "n_sectors": 16},
+    {"scenario": "hard", "n_sectors": 4, "arc_halfwidth": 0.5},
+], ids=["paper", "multi-bands", "16-sectors", "4-sectors-thin-arcs"])
+def test_the_sensing_table_update_clipped_to_each_sectors_box_is_the_whole_windows_update(env_kwargs):
+    """Each scanning UAV's sector and arcs, on copies whose UAVs sit anywhere, map corners included, with every
+    heading, detection and range (the update clips the window to the sector's bounding box)."""
+    from envs.world import World
+
+    config = envs.make_config(**env_kwargs)
+    world = World(config, n_copies=6)
+    world.seed(list(range(6)))
+    world.reset()
+    rng = np.random.default_rng(7)
+    n, m, k = world.n_copies, world.n_uavs, world.n_sources
+    for _ in range(20):
+        world.x = rng.uniform(0, config.map_width, (n, m))
+        world.y = rng.uniform(0, config.map_height, (n, m))
+        world.x[0] = rng.choice([0.2, config.map_width - 0.2], m)  # copy 0's UAVs in the map's corners
+        world.y[0] = rng.choice([0.2, config.map_height - 0.2], m)
+        world.scan = rng.integers(0, config.n_sectors + 1, (n, m))
+        world.distance_estimate = rng.uniform(0, config.d_max, (n, m, k))
+        detected = rng.random((n, m, k)) < 0.5
+        expected = _sensing_tables_by_whole_windows(world, detected)
+        world._update_sensing_tables(detected)
+        np.testing.assert_array_equal(world.sensing_tables, expected)
+    assert set(np.unique(world.sensing_tables)) == {0, 1, 5}
+
+
 # ------------------------------------------------------------- configuration
 @pytest.mark.parametrize("kwargs, field", [
     ({"n_uavs": 0}, "n_uavs"),
