@@ -444,6 +444,27 @@ def test_reward_localization_bonus_to_every_uav():
     assert rewards["uav_3"] == pytest.approx(0.5 - 0.2)
 
 
+@pytest.mark.parametrize("scenario", ["paper", "multi"])
+def test_a_steps_infos_read_after_the_next_steps_and_a_reset_are_that_steps(scenario):
+    """The ParallelEnv's infos are read from its world's arrays without copies, which the world replaces at
+    its next step or reset instead of writing into them (envs.world.REPLACED_STATE)."""
+    import copy
+
+    env = envs.parallel_env(scenario=scenario, max_steps=5, source_speed=1.0)
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    kept, read_at_once = [], []
+    for _ in range(12):
+        if not env.agents:
+            env.reset()
+        _, _, _, _, infos = env.step({a: rng.integers(0, 9, size=2) for a in env.agents})
+        kept.append(infos)
+        read_at_once.append(copy.deepcopy(dict(infos)))
+    env.reset(seed=4)
+    for infos, expected in zip(kept, read_at_once):
+        assert {agent: dict(info) for agent, info in infos.items()} == expected
+
+
 # --------------------------------------------------------------- sensing table
 def test_sensing_table_marks_sector_and_arc():
     env = envs.parallel_env(scenario="easy")
