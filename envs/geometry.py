@@ -104,20 +104,19 @@ class SectorMasks:
 
     def window(self, col: int, row: int, width: int, height: int):
         """Slices (map_rows, map_cols, mask_rows, mask_cols) of the window centred on a cell."""
-        r = self.radius
-        r0, r1 = max(row - r, 0), min(row + r + 1, height)
-        c0, c1 = max(col - r, 0), min(col + r + 1, width)
-        return (slice(r0, r1), slice(c0, c1),
-                slice(r0 - (row - r), r1 - (row - r)), slice(c0 - (col - r), c1 - (col - r)))
+        side = 2 * self.radius + 1
+        return self._clipped((0, side, 0, side), col, row, width, height)
 
     def sector_window(self, sector: int, col: int, row: int, width: int, height: int):
-        """:meth:`window`'s slices, clipped to sector ``sector``'s bounding box as well as to the map."""
+        """:meth:`window`'s slices, clipped to sector ``sector``'s bounding box as well as to the map (the box
+        holds the centre cell, which every sector does, so it is never off the map)."""
+        return self._clipped(self.boxes[sector], col, row, width, height)
+
+    def _clipped(self, box: tuple[int, int, int, int], col: int, row: int, width: int, height: int):
         r = self.radius
-        box_r0, box_r1, box_c0, box_c1 = self.boxes[sector]
+        box_r0, box_r1, box_c0, box_c1 = box
         r0, r1 = max(row - r + box_r0, 0), min(row - r + box_r1, height)
         c0, c1 = max(col - r + box_c0, 0), min(col - r + box_c1, width)
-        if r1 <= r0 or c1 <= c0:  # the box lies off the map: nothing of the sector to update
-            r1, c1 = r0, c0
         return (slice(r0, r1), slice(c0, c1),
                 slice(r0 - (row - r), r1 - (row - r)), slice(c0 - (col - r), c1 - (col - r)))
 

@@ -92,6 +92,8 @@ class StepInfos:
             world = _HostArrays(world)
         self.max_steps = world.config.max_steps
         self.n_uavs = world.config.n_uavs
+        if copies is not None and len(copies) == world.x.shape[0] and (np.diff(copies) == 1).all() and copies[0] == 0:
+            copies = None  # every copy in order (a one-copy ParallelEnv, a reset of all copies): no fancy copies
         self.n_copies = world.x.shape[0] if copies is None else len(copies)
         self._n_sources = world.n_sources
         # the world replaces these arrays at its next step or reset, never writing into them

@@ -125,8 +125,6 @@ class WorldCopyView:
         return self.world.observations()[self._copy].reshape(-1)
 
     def _infos(self) -> dict[str, dict[str, Any]]:
-        if self.world.n_copies == 1:  # the ParallelEnv's own world: its arrays are this copy's (no fancy copies)
-            return StepInfos(self.world).copy_infos(0, self.possible_agents)
         return StepInfos(self.world, np.array([self._copy])).copy_infos(0, self.possible_agents)
 
 
