@@ -624,6 +624,18 @@ def test_every_config_number_must_be_finite(name, value):
     assert f"RadiationSearchConfig.{name}=" in message and "\n" not in message, message
 
 
+def test_numpy_scalars_are_config_values_like_pythons():
+    """A sweep's numpy scalars (``np.int64`` from ``np.arange``, ``np.float32``, ``np.bool_``) give the config
+    that the same Python values give, held as Python's types; a numpy float is still no integer."""
+    numpy_values = {"max_steps": np.int64(40), "n_uavs": np.int32(4), "city_seed": np.uint8(3),
+                    "d_max": np.float32(150.5), "track_sensing_table": np.bool_(False)}
+    config = envs.make_config(**numpy_values)
+    assert config == envs.make_config(**{name: value.item() for name, value in numpy_values.items()})
+    assert all(type(getattr(config, name)) is type(value.item()) for name, value in numpy_values.items())
+    with pytest.raises(ValueError, match=r"^RadiationSearchConfig.max_steps=5.0 is invalid: an integer >= 1$"):
+        envs.make_config(max_steps=np.float64(5))
+
+
 CONFIG_PROBE_VALUES = [0, -1, 1, 2, 0.5, -0.5, 10**9, float("nan"), float("inf"), float("-inf"), "abc", None, True,
                        (1, 2), [], {}]
 """Values of every kind and size, given to every config field in turn."""

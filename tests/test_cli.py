@@ -303,3 +303,18 @@ def test_cuda_without_a_gpu_warns_and_trains_on_cpu(tmp_path):
     result = run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f",
                     str(tmp_path), "--eval-freq", "-1", "--verbose", "0", "--device", "cuda")
     assert "--device cuda: no CUDA GPU is available; training on the CPU" in result.stderr
+
+
+def test_the_commands_help_and_plot_start_without_torch():
+    """``sb3-murppo --help`` and ``sb3-murppo plot`` import neither torch nor an algorithm (the package's names
+    are imported when first used), and ``from sb3_murppo import ALGOS`` still gives the four classes."""
+    probe = ("import sys, contextlib, io\n"
+             "from sb3_murppo.scripts import cli, plot\n"
+             "with contextlib.redirect_stdout(io.StringIO()):\n"
+             "    assert cli.main(['--help']) == 0\n"
+             "assert 'torch' not in sys.modules, 'torch imported'\n"
+             "from sb3_murppo import ALGOS, MURPPO\n"
+             "assert ALGOS['murppo'] is MURPPO and sorted(ALGOS) == ['ippo', 'maa2c', 'mappo', 'murppo']\n")
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                            env=ENV)
+    assert result.returncode == 0, result.stderr[-3000:]

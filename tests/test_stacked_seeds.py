@@ -425,7 +425,7 @@ def test_compare_stack_seeds_writes_the_seed_by_seed_results(tmp_path):
     assert "Reusing 9 finished run(s)" in again.stdout
 
 
-@pytest.mark.parametrize("keep", [True, False])
+@pytest.mark.parametrize("keep", [True, False, np.False_], ids=["True", "False", "numpy-False"])
 def test_a_stack_raises_the_heap_thresholds_when_it_trains_unless_told_not_to(monkeypatch, keep):
     from sb3_murppo.common.learning import heap
 

@@ -30,7 +30,7 @@ import torch as th
 
 from sb3_murppo.common.learning import heap
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
-from sb3_murppo.common.learning.validation import check_positive_int
+from sb3_murppo.common.learning.validation import check_flags, check_positive_int
 from sb3_murppo.common.networks.per_uav import PROBE_ROUNDS, BatchedLinear, layout, probe_agrees
 
 
@@ -281,9 +281,8 @@ class StackedSeeds:
             if name in hyperparams:
                 raise ValueError(f"{name} is set by the stack: each run's comes from its seed and env_kwargs")
         check_stackable(algorithm, policy, hyperparams)
-        if not isinstance(keep_freed_memory, bool):
-            raise ValueError(f"keep_freed_memory={keep_freed_memory!r} is invalid: True or False")
-        self.keep_freed_memory = keep_freed_memory
+        check_flags(keep_freed_memory=keep_freed_memory)  # the one switch check (numpy's bool too)
+        self.keep_freed_memory = bool(keep_freed_memory)
         # each run's model seeds numpy's global generator (SB3's set_random_seed), which takes [0, 2**32)
         seeds_allowed = "distinct integers in [0, 2**32), one per run, in a list"
         if not isinstance(seeds, (list, tuple, range, np.ndarray)):
