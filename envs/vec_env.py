@@ -606,7 +606,8 @@ def check_world_device(world_device: str | None, backend: str) -> None:
 
 
 def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, monitor: bool = True,
-                 backend: str = "batched", world_device: str | None = None, **env_kwargs: Any) -> VecEnv:
+                 backend: str = "batched", world_device: str | None = None, env_kwargs: dict[str, Any] | None = None,
+                 **config_fields: Any) -> VecEnv:
     """SB3 ``VecEnv`` with ``n_envs × m`` per-UAV slots, ``slot = copy * m + agent``.
 
     :param n_envs: copies of the environment.
@@ -617,9 +618,19 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
     :param backend: ``"batched"`` (one array world, the default) or ``"supersuit"`` (the reference adapter).
     :param world_device: with ``backend="batched"``, a torch device for the world's state (``"cuda"``, ``"cpu"``;
         the same episodes as the numpy world to float rounding); ``None``, the default, keeps it in numpy.
-    :param env_kwargs: ``scenario=``, ``render_mode=`` and any :class:`RadiationSearchConfig` field.
+    :param env_kwargs: the env's keyword arguments as a dict, as SB3's ``make_vec_env`` takes them.
+    :param config_fields: the same as keyword arguments: ``scenario=``, ``render_mode=`` and any
+        :class:`RadiationSearchConfig` field (a field given both ways is refused).
     :returns: the vector env; ``venv.agent_index``, ``venv.copy_index``, ``venv.n_uavs`` describe the slots.
     """
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise ValueError(f"env_kwargs={env_kwargs!r} is invalid: a dict of the env's keyword arguments (scenario=, "
+                         "render_mode= and RadiationSearchConfig fields), or None")
+    given_twice = sorted(set(env_kwargs or {}) & set(config_fields))
+    if given_twice:
+        raise ValueError(f"make_vec_env: {given_twice} given both in env_kwargs and as keyword arguments: "
+                         "give each once")
+    env_kwargs = {**(env_kwargs or {}), **config_fields}
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is invalid: allowed are {list(BACKENDS)}")
     check_world_device(world_device, backend)

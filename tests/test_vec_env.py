@@ -37,6 +37,23 @@ def test_slots_and_agent_index(backend):
 
 
 @BACKENDS
+def test_env_kwargs_as_a_dict_as_sb3_takes_them(backend):
+    """``make_vec_env(env_kwargs={...})``, SB3's form, is the same env as the fields given as keyword arguments;
+    a field given both ways, or env_kwargs that is not a dict, is refused by name before any env is built."""
+    as_dict = envs.make_vec_env(n_envs=2, seed=3, backend=backend, env_kwargs={**TINY, "n_uavs": 4})
+    as_keywords = envs.make_vec_env(n_envs=2, seed=3, backend=backend, n_uavs=4, **TINY)
+    split = envs.make_vec_env(n_envs=2, seed=3, backend=backend, env_kwargs={"n_uavs": 4}, **TINY)
+    traces = [run(venv, 12) for venv in (as_dict, as_keywords, split)]
+    assert as_dict.num_envs == 8
+    np.testing.assert_array_equal(traces[0], traces[1])
+    np.testing.assert_array_equal(traces[0], traces[2])
+    with pytest.raises(ValueError, match=r"\['n_uavs'\] given both in env_kwargs and as keyword arguments"):
+        envs.make_vec_env(n_envs=2, backend=backend, env_kwargs={"n_uavs": 4}, n_uavs=5)
+    with pytest.raises(ValueError, match="^env_kwargs='easy' is invalid: a dict"):
+        envs.make_vec_env(n_envs=2, backend=backend, env_kwargs="easy")
+
+
+@BACKENDS
 def test_sb3_seed_call_works(backend):
     venv = envs.make_vec_env(n_envs=1, backend=backend, **TINY)
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0)  # calls env.seed()

@@ -471,8 +471,10 @@ def main(argv: list[str] | None = None) -> int:
                              "to its lone run; the other runs train seed by seed)")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.episodes < 1 or args.eval_episodes < 1 or args.workers < 1:
-        parser.error("--seeds, --episodes, --eval-episodes and --workers must be >= 1")
+    for flag in ("--seeds", "--episodes", "--eval-episodes", "--workers"):
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if value < 1:
+            parser.error(f"{flag} {value}: an integer >= 1")
     check_engine_arguments(parser, args)
     if args.n_uavs is not None:
         from envs.contract import TEAM_SIZE_ALLOWED, is_team_size
