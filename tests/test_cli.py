@@ -159,7 +159,7 @@ def test_enjoy_reference_policies(tmp_path):
         "uav_0", "uav_1", "uav_2"}
 
 
-def test_enjoy_record_gif(tmp_path):
+def test_enjoy_records_a_gif_and_an_mp4(tmp_path):
     run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
            "--eval-freq", "-1", "--verbose", "0")
     gif = tmp_path / "replay.gif"
@@ -176,6 +176,11 @@ def test_enjoy_record_gif(tmp_path):
     result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "2", "--record", str(gif),
                  "--record-episodes", "3")
     assert result.returncode == 2 and "--record-episodes 3: an integer from 1 to --n-episodes (2)" in result.stderr
+    video = tmp_path / "replay.mp4"  # ffmpeg picks its format by the name's suffix
+    run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "1", "--record", str(video),
+           "--env-kwargs", "max_steps:10")
+    assert iio.imread(video, index=None).shape[0] == 11
+    assert [path.name for path in tmp_path.iterdir() if path.name.startswith(".")] == []  # no partial file left
 
 
 def test_training_prints_one_line_per_log_interval(tmp_path):

@@ -49,10 +49,11 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
 
     The replace is atomic on one file system, so ``path`` is either the old file or the new one, never
     a partial one (a full disk, an exception, an interruption); the temporary file is always removed.
+    The temporary file keeps ``path``'s suffix, for writers that pick the format by it (ffmpeg's ``.mp4``).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    partial = path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
     with signals_deferred():
         try:
             write(partial)
