@@ -634,6 +634,32 @@ def test_render_rgb_array_frame():
     env.close()
 
 
+def test_a_recorded_gif_and_mp4_hold_the_rendered_frames(tmp_path):
+    """enjoy.py's recording: every frame, in order, close to the rendered one (a GIF's 256-colour palette,
+    an MP4's lossy codec), and the GIF loops at the env's frame rate."""
+    import imageio.v3 as iio
+    from PIL import Image
+
+    from sb3_murppo.scripts.enjoy import write_recording
+
+    env = envs.parallel_env(render_mode="rgb_array", max_steps=6)
+    env.reset(seed=0)
+    frames = [env.render()]
+    while env.agents:
+        env.step({agent: np.array([3, 2]) for agent in env.agents})
+        frames.append(env.render())
+    env.close()
+    for suffix, tolerance in ((".gif", 2.0), (".mp4", 2.0)):  # measured: about 1.1 and 0.5
+        path = write_recording(tmp_path / f"replay{suffix}", frames, env.metadata["render_fps"])
+        written = iio.imread(path, index=None)[..., :3].astype(np.float64)
+        assert written.shape[0] == len(frames) == 7
+        errors = np.abs(written - np.stack(frames)).mean(axis=(1, 2, 3))  # mean error per frame, 0-255 scale
+        assert errors.max() < tolerance, (suffix, errors)
+    with Image.open(tmp_path / "replay.gif") as gif:
+        assert gif.info["loop"] == 0 and gif.info["duration"] == 1000 / env.metadata["render_fps"]
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["replay.gif", "replay.mp4"]  # no partial file
+
+
 def test_trilateration_stays_bounded_with_noisy_near_collinear_ranges():
     rng = np.random.default_rng(0)
     source = np.array([500.0, 500.0])
