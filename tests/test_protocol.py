@@ -249,7 +249,7 @@ def test_rescoring_a_slimmed_folder_twice_keeps_its_form_and_its_command(smoke, 
         assert f"re-scored from the episodes of `{played}`" in (folder / "summary.md").read_text()
 
 
-def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
+def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path, monkeypatch):
     import envs
     from sb3_murppo import MURPPO
     from tests.conftest import TINY_ENV, load_script
@@ -260,6 +260,11 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path):
     MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20).save(path)
     assert protocol.parse_policy(str(path)).paths == (str(path),)  # the whole text is one path
     assert protocol.parse_policy(f"mine={path}").paths == (str(path),)
+    monkeypatch.chdir(folder)  # a folder that holds a model: "mine=" names no path, not this folder
+    with pytest.raises(ValueError, match=r"^POLICY 'mine=': no model path given \(NAME=PATH\[,PATH...\]\)$"):
+        protocol.parse_policy("mine=")
+    with pytest.raises(ValueError, match="is given twice: give each run once$"):  # one run, counted twice
+        protocol.parse_policy("mine=murppo.zip,./murppo.zip")
     only_five = [protocol.Cell("easy", 0.0, 0.0, 5, 0)]
     no_cell = r"\(n_uavs, n_sectors, n_sources\)=\[\(3, 8, 1\)\], and no cell of the grid has them"
     with pytest.raises(ValueError, match=no_cell + r" \(the grid's: \[\(5, 8, 1\)\]\); pick a grid with "

@@ -173,10 +173,14 @@ def parse_policy(text: str) -> PolicySpec:
         return PolicySpec(Path(text).parent.name if Path(text).is_file() else Path(text).name,
                           (str(model_file(text)),))
     name, _, rest = text.partition("=") if "=" in text else ("", "", text)
-    parts = [rest] if Path(rest).exists() else [p for p in rest.split(",") if p]
+    parts = [rest] if rest and Path(rest).exists() else [p for p in rest.split(",") if p]  # "" is no path (not ".")
     paths = tuple(str(model_file(p)) for p in parts)
     if not paths:
-        raise ValueError(f"POLICY {text!r}: no model path given")
+        raise ValueError(f"POLICY {text!r}: no model path given (NAME=PATH[,PATH...])")
+    resolved = [Path(path).resolve() for path in paths]
+    twice = sorted({str(path) for path in paths if resolved.count(Path(path).resolve()) > 1})
+    if twice:  # one run counted twice would narrow the intervals over runs with no new information
+        raise ValueError(f"POLICY {text!r}: the model {twice[0]} is given twice: give each run once")
     return PolicySpec(name or Path(paths[0]).parent.name or Path(paths[0]).stem, paths)
 
 
