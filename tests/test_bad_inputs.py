@@ -393,6 +393,8 @@ COMMAND_CASES = [
     (["evaluate", "sweep", "--episodes", "-1", "--out", "{tmp}/e"], "--episodes -1"),
     (["evaluate", "sweep", "--grid", "bogus", "--out", "{tmp}/e"], "'bogus'"),
     (["evaluate", "sweep", "--out", "{tmp}/plain.txt"], "--out {tmp}/plain.txt"),
+    (["evaluate", "sweep", "--out", ""], "--out is required"),
+    (["evaluate", "a=", "--out", "{tmp}/e"], "POLICY 'a=': no model path given"),
     (["evaluate", "{tmp}/plain.txt", "--out", "{tmp}/e"], "POLICY {tmp}/plain.txt"),
     (["evaluate", "--rescore", "{tmp}/shapeless"], "a mapping"),
     (["evaluate", "--rescore", "{tmp}/garbled"], "not a readable scores file"),

@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         return rescore(parser, args, protocol)
     if not args.policies:
         parser.error("give at least one POLICY (or --rescore FOLDER)")
-    if args.out is None:
+    if not args.out:  # "" as unset, as --rescore reads it (not the current folder)
         parser.error("--out is required: the folder for scores.json, summary.md and the figures")
     if args.episodes < 1:
         parser.error(f"--episodes {args.episodes}: an integer >= 1")
