@@ -375,7 +375,7 @@ def _normalise(name: str, value: Any) -> Any:
     """Turn YAML/CLI forms (lists) into the dataclass's tuple forms, and numpy scalars (a sweep's ``np.int64``)
     into Python's, so that every field holds what YAML and JSON write; a value of the wrong form is refused by
     name."""
-    if isinstance(value, np.generic) and not isinstance(value, (np.str_, np.bytes_)):
+    if isinstance(value, np.generic):
         value = value.item()  # np.int64 -> int, np.float32 -> float, np.bool_ -> bool; validate() checks the type
     if name not in NORMALISED_FORMS:
         if name in ("source_powers_dbm", "source_frequencies_hz") and isinstance(value, list):

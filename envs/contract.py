@@ -43,6 +43,14 @@ def check_seed(seed: object, name: str = "seed") -> int | None:
     return int(seed)
 
 
+def check_env_kwargs(env_kwargs: object) -> dict:
+    """The env's keyword arguments given as one dict (SB3's ``env_kwargs``), copied; None is no arguments."""
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise ValueError(f"env_kwargs={env_kwargs!r} is invalid: a dict of the env's keyword arguments (scenario=, "
+                         "render_mode= and RadiationSearchConfig fields), or None")
+    return dict(env_kwargs or {})
+
+
 def check_team_size(n_uavs: object) -> int:
     """``n_uavs`` as an int, or a ``ValueError`` naming it and what is allowed."""
     if not is_team_size(n_uavs):

@@ -63,7 +63,7 @@ from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
 from envs.arrays import to_numpy, world_namespace
-from envs.contract import action_nvec, check_positive_int, check_seed
+from envs.contract import action_nvec, check_env_kwargs, check_positive_int, check_seed
 from envs.infos import SlotInfo, SlotInfos, StepInfos
 from envs.radiation_search import NO_RENDER_MODE, RadiationSearchEnv, WorldCopyView
 from envs.world import World
@@ -623,14 +623,12 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, num_cpus: int = 0, mo
         :class:`RadiationSearchConfig` field (a field given both ways is refused).
     :returns: the vector env; ``venv.agent_index``, ``venv.copy_index``, ``venv.n_uavs`` describe the slots.
     """
-    if env_kwargs is not None and not isinstance(env_kwargs, dict):
-        raise ValueError(f"env_kwargs={env_kwargs!r} is invalid: a dict of the env's keyword arguments (scenario=, "
-                         "render_mode= and RadiationSearchConfig fields), or None")
-    given_twice = sorted(set(env_kwargs or {}) & set(config_fields))
+    env_kwargs = check_env_kwargs(env_kwargs)
+    given_twice = sorted(set(env_kwargs) & set(config_fields))
     if given_twice:
         raise ValueError(f"make_vec_env: {given_twice} given both in env_kwargs and as keyword arguments: "
                          "give each once")
-    env_kwargs = {**(env_kwargs or {}), **config_fields}
+    env_kwargs.update(config_fields)
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is invalid: allowed are {list(BACKENDS)}")
     check_world_device(world_device, backend)

@@ -26,7 +26,7 @@ _EXPORTS = {
 ALGO_NAMES = {"murppo": "MURPPO", "ippo": "IPPO", "mappo": "MAPPO", "maa2c": "MAA2C"}
 """rl-zoo3's ``--algo`` names and their classes' names (``ALGOS`` maps the names to the classes)."""
 
-__all__ = ["ALGOS", "IPPO", "MAA2C", "MAPPO", "MURPPO", "DualBranchPolicy", "RecurrentDualBranchPolicy", "__version__"]
+__all__ = ["ALGOS", *_EXPORTS, "__version__"]
 
 
 def __getattr__(name: str) -> Any:

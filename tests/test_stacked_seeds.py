@@ -379,6 +379,7 @@ def test_split_models_are_ordinary_model_files(tmp_path):
     (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV).learn(0), "total_timesteps=0 is invalid"),
     (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs=TINY_ENV, keep_freed_memory="yes"),
      "keep_freed_memory='yes' is invalid: True or False"),
+    (lambda: StackedSeeds(MURPPO, [0, 1], env_kwargs="easy"), "env_kwargs='easy' is invalid: a dict"),
 ])
 def test_what_cannot_stack_is_refused_in_one_line(make, field):
     with pytest.raises(ValueError) as error:

@@ -178,9 +178,9 @@ def parse_policy(text: str) -> PolicySpec:
     if not paths:
         raise ValueError(f"POLICY {text!r}: no model path given (NAME=PATH[,PATH...])")
     resolved = [Path(path).resolve() for path in paths]
-    twice = sorted({str(path) for path in paths if resolved.count(Path(path).resolve()) > 1})
-    if twice:  # one run counted twice would narrow the intervals over runs with no new information
-        raise ValueError(f"POLICY {text!r}: the model {twice[0]} is given twice: give each run once")
+    twice = next((path for path, file in zip(paths, resolved) if resolved.count(file) > 1), None)
+    if twice is not None:  # one run counted twice would narrow the intervals over runs with no new information
+        raise ValueError(f"POLICY {text!r}: the model {twice} is given twice: give each run once")
     return PolicySpec(name or Path(paths[0]).parent.name or Path(paths[0]).stem, paths)
 
 

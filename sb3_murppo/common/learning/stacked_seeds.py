@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from envs.contract import check_env_kwargs
 from sb3_murppo.common.learning import heap
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
 from sb3_murppo.common.learning.validation import check_flags, check_positive_int
@@ -290,9 +291,7 @@ class StackedSeeds:
         if any(isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and not 0 <= seed < 2**32
                for seed in seeds):
             raise ValueError(f"seeds={list(seeds)!r} is invalid: {seeds_allowed}")
-        if env_kwargs is not None and not isinstance(env_kwargs, dict):
-            raise ValueError(f"env_kwargs={env_kwargs!r} is invalid: None or a dict of the env's options")
-        env_kwargs = dict(env_kwargs or {})
+        env_kwargs = check_env_kwargs(env_kwargs)
         self.env = StackedSeedsVecEnv(seeds, n_envs=n_envs, **env_kwargs)
         self.seeds = self.env.seeds
         self.models, generators = [], []
