@@ -401,6 +401,7 @@ COMMAND_CASES = [
     (["evaluate", "--rescore", "{tmp}/nothing"], "no scores.json"),
     (["compare", "--out", "{tmp}/plain.txt"], "--out {tmp}/plain.txt"),
     (["compare", "--n-uavs", "0", "--out", "{tmp}/c"], "--n-uavs 0"),
+    (["compare", "--n-uavs", "2", "--out", "{tmp}/c"], "--n-uavs 2: a team of fewer than 3 UAVs never localizes"),
     (["compare", "--seeds", "0", "--out", "{tmp}/c"], "--seeds 0: an integer >= 1"),
     (["compare", "--eval-episodes", "-2", "--out", "{tmp}/c"], "--eval-episodes -2: an integer >= 1"),
     (["compare", "--workers", "0", "--out", "{tmp}/c"], "--workers 0: an integer >= 1"),

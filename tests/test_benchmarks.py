@@ -30,6 +30,53 @@ def test_confidence_interval_by_hand():
     assert diff == pytest.approx(0.2) and half == pytest.approx(12.706204736174707 * 0.1414213562 / math.sqrt(2))
 
 
+def test_an_interval_is_written_without_nan():
+    from sb3_murppo.evaluation.intervals import format_interval
+
+    assert format_interval(0.4, 0.05) == "0.400 ± 0.050"
+    assert format_interval(0.2, math.nan, sign="+") == "+0.200"  # one value: no half-width
+    assert format_interval(math.nan, math.nan) == "–"  # no value
+    assert format_interval(12.25, 1.5, digits=1) == "12.2 ± 1.5"
+
+
+def test_reference_rates_of_one_episode_print_no_interval(capsys):
+    from sb3_murppo.experiments import reference_rates
+
+    reference_rates.main(["--episodes", "1", "--scenarios", "easy", "--policies", "random", "oracle", "--markdown"])
+    table = capsys.readouterr().out
+    assert "| easy | 8 | oracle | 1.000 | 1/1 | 0.00 |" in table
+    assert "| easy | 8 | random | 0.000 | 0/1 | – |" in table and "nan" not in table
+
+
+def test_compare_table_of_one_seed_and_of_a_cell_without_a_scale(tmp_path):
+    """One seed has no interval over seeds, and a cell whose oracle is no better than random has no normalized
+    score: the table shows the value alone and a dash, never "nan"; a run whose training episodes never ended
+    has a dash for its training rate."""
+    from sb3_murppo.scripts import compare as compare_script
+
+    def run(name: str, history: list[dict]) -> dict:
+        return {"run": name, "algo": name, "seed": 0, "history": history, "kl": [], "n_uavs": 3,
+                "train_seconds": 1.234, "model": f"{name}.zip", "episodes": 2, "exploration": "none"}
+
+    def final(name: str, mode: str, rate: float, normalized) -> dict:
+        return {"run": name, "seed": 0, "mode": mode, "localization_rate": rate, "normalized_score": normalized,
+                "localization_error": None, "team_reward": -1.0}
+
+    history = [{"episode": i, "localization_rate": 0.2, "team_reward": 1.0} for i in range(2)]
+    results = [run("murppo", history), run("ippo", [])]
+    finals = [final(name, mode, 0.25, 0.5) for name in ("murppo", "ippo") for mode in ("greedy", "sampled")]
+    references = [{**final(name, "policy", 0.0, None), "rates": [0.0, 0.0]} for name in ("random", "sweep", "oracle")]
+    compare_script.write_outputs(tmp_path, results, finals, references, "paper", seeds=1, eval_episodes=2,
+                                 command="compare", elapsed=1.0)
+    table = (tmp_path / "results.md").read_text()
+    assert "nan" not in table
+    assert "1 seed per run" in table and "One seed: its values, without an interval over seeds." in table
+    assert "| murppo | none | 2 | 0.200 | 0.250 | 0.250 | 0.500 | 0.500 | – | 0.0 | 1.2 |" in table
+    assert "| ippo | none | 2 | – | 0.250 |" in table
+    assert "| oracle (reference policy; CI over episodes) | – | – | – | 0.000 ± 0.000 | – | – |" in table
+    assert "| ippo | – | +0.000 |" in table  # paired: no training rate to pair; one seed, no interval
+
+
 def test_compare_end_to_end(tmp_path):
     out = tmp_path / "cmp"
     # a team of 4, not the preset's 3: every table, curve and the snapshot follow --n-uavs

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import stats
 
@@ -26,3 +28,13 @@ def mean_confidence_interval(values: np.ndarray, confidence: float = 0.95) -> tu
 def paired_difference(a: np.ndarray, b: np.ndarray, confidence: float = 0.95) -> tuple[float, float]:
     """Mean and CI half-width of ``a − b`` for paired samples (same seeds)."""
     return mean_confidence_interval(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), confidence)
+
+
+def format_interval(mean: float, half: float, sign: str = "", digits: int = 3) -> str:
+    """``mean ± half`` for a table; the mean alone where there is no half-width (one value), and a dash where
+    there is no mean (no value)."""
+    if math.isnan(mean):
+        return "–"
+    if math.isnan(half):
+        return f"{mean:{sign}.{digits}f}"
+    return f"{mean:{sign}.{digits}f} ± {half:.{digits}f}"

@@ -280,6 +280,13 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int, bool, int]) -> li
     return rows
 
 
+def normalized(rates, floor, ceiling):
+    """The normalized score (rate − random) / (oracle − random): 0 is the random floor, 1 the oracle ceiling
+    (docs/results.md, "The evaluation protocol"); ``floor`` and ``ceiling`` are their mean rates on the
+    same episodes."""
+    return (rates - floor) / (ceiling - floor)
+
+
 @dataclass
 class Evaluation:
     """Everything one protocol run measured: ``rows[cell][label][run] = episodes``, labels ``policy/mode``."""
@@ -306,7 +313,7 @@ class Evaluation:
         episodes; cells where the oracle is no better than random (no scale) are left out and listed."""
         usable = self.scored_cells(label)
         floor, ceiling = self._scale(usable)
-        return (self.rate_matrix(label, usable) - floor) / (ceiling - floor), usable
+        return normalized(self.rate_matrix(label, usable), floor, ceiling), usable
 
     def run_score_matrix(self, label: str) -> tuple[np.ndarray, list[str]]:
         """Each run's normalized score per cell, shape (runs, cells): the run's mean rate over the cell's
@@ -316,7 +323,15 @@ class Evaluation:
         rates = np.array([[np.mean([e["localization_rate"] for e in self.rows[name][label][run]]) for name in usable]
                           for run in runs]).reshape(len(runs), len(usable))
         floor, ceiling = self._scale(usable)
-        return (rates - floor) / (ceiling - floor), usable
+        return normalized(rates, floor, ceiling), usable
+
+    def normalized_rate(self, cell: str, rate: float) -> float | None:
+        """One mean rate on ``cell``'s episodes as a normalized score; None where the cell has no scale (its
+        oracle no better than random)."""
+        if cell not in self.scored_cells("oracle/policy"):
+            return None
+        floor, ceiling = self._scale([cell])
+        return float(normalized(rate, floor[0], ceiling[0]))
 
     def _scale(self, cells: list[str]) -> tuple[np.ndarray, np.ndarray]:
         """The normalization's floor and ceiling per cell: random's and oracle's mean rates on its episodes."""

@@ -19,8 +19,13 @@ import numpy as np
 import envs
 from envs.reference_policies import POLICIES, make_reference_policy
 from sb3_murppo.evaluation.episodes import evaluate_team
-from sb3_murppo.evaluation.intervals import mean_confidence_interval
+from sb3_murppo.evaluation.intervals import format_interval, mean_confidence_interval
 from sb3_murppo.scripts.help import command_parser, run_command
+
+
+def error_text(error: float | None) -> str:
+    """The mean trilateration error in metres, or a dash where no step was localized."""
+    return "–" if error is None else f"{error:.2f}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -57,13 +62,12 @@ def main(argv: list[str] | None = None) -> None:
               "| mean error (m) |")
         print("|---|---|---|---|---|---|")
         for scenario, n_sectors, name, mean, half, localized, error in rows:
-            err = "–" if error is None else f"{error:.2f}"
-            print(f"| {scenario} | {n_sectors} | {name} | {mean:.3f} ± {half:.3f} | {localized}/{args.episodes} | "
-                  f"{err} |")
+            print(f"| {scenario} | {n_sectors} | {name} | {format_interval(mean, half)} | "
+                  f"{localized}/{args.episodes} | {error_text(error)} |")
     else:
         for scenario, n_sectors, name, mean, half, localized, error in rows:
-            print(f"{scenario:<6} {n_sectors:>2} sectors {name:<7} rate {mean:.3f} ± {half:.3f}  "
-                  f"localized {localized}/{args.episodes}  error {error}")
+            print(f"{scenario:<6} {n_sectors:>2} sectors {name:<7} rate {format_interval(mean, half)}  "
+                  f"localized {localized}/{args.episodes}  error {error_text(error)} m")
 
 
 if __name__ == "__main__":

@@ -262,13 +262,11 @@ def episodes_to_half(rates: np.ndarray, final: float, window: int = 50) -> float
 def final_rows(evaluation, cell, results: list[dict]) -> tuple[list[dict], list[dict]]:
     """Per (run, seed, mode) and per reference policy: rate, normalized score, error, team reward."""
     per = evaluation.rows[cell.name]
-    floor = np.mean([e["localization_rate"] for e in per["random/policy"][0]])
-    ceiling = np.mean([e["localization_rate"] for e in per["oracle/policy"][0]])
 
     def row(episodes: list[dict]) -> dict:
         rate = float(np.mean([e["localization_rate"] for e in episodes]))
         errors = [e["localization_error"] for e in episodes if e["localization_error"] is not None]
-        return {"localization_rate": rate, "normalized_score": (rate - floor) / (ceiling - floor),
+        return {"localization_rate": rate, "normalized_score": evaluation.normalized_rate(cell.name, rate),
                 "localization_error": float(np.mean(errors)) if errors else None,
                 "team_reward": float(np.mean([e["team_reward"] for e in episodes])),
                 "rates": [e["localization_rate"] for e in episodes]}
@@ -305,6 +303,7 @@ def results_scenario(folder: Path) -> str | None:
 
 def write_outputs(out: Path, results: list[dict], finals: list[dict], references: list[dict], scenario: str,
                   seeds: int, eval_episodes: int, command: str, elapsed: float, failed: list[str] = ()) -> None:
+    from sb3_murppo.evaluation.intervals import format_interval as interval
     from sb3_murppo.evaluation.intervals import mean_confidence_interval, paired_difference
     from sb3_murppo.evaluation.protocol import EPISODE_SEED
 
@@ -333,25 +332,26 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
             w.writerow([e["run"], e["seed"], e["mode"], e["localization_rate"], e["normalized_score"],
                         e["localization_error"], e["team_reward"]])
 
-    def fmt(values) -> str:
-        mean, half = mean_confidence_interval(np.asarray(values, dtype=np.float64))
-        if math.isnan(mean):
-            return "–"
-        return f"{mean:.3f}" if math.isnan(half) else f"{mean:.3f} ± {half:.3f}"
+    def fmt(values, digits: int = 3) -> str:
+        return interval(*mean_confidence_interval(np.asarray(values, dtype=np.float64)), digits=digits)
 
     runs = list(dict.fromkeys(r["run"] for r in results))
     per_run = {run: sorted((r for r in results if r["run"] == run), key=lambda r: r["seed"]) for run in runs}
-    last = {run: [np.mean([h["localization_rate"] for h in r["history"][-LAST_EPISODES:]]) for r in rs]
+    last = {run: [np.mean([h["localization_rate"] for h in r["history"][-LAST_EPISODES:]]) if r["history"]
+                  else math.nan for r in rs]  # nan: no training episode ended, shown as a dash
             for run, rs in per_run.items()}
 
     def final(run: str, mode: str, key: str) -> list:
         return [e[key] for e in finals if e["run"] == run and e["mode"] == mode and e[key] is not None]
 
     lines = [RESULTS_TITLE.format(scenario=scenario, m=m), "",
-             f"Command: `{command}`  ", f"{seeds} seeds per run; final evaluation on {eval_episodes} fixed episodes "
+             f"Command: `{command}`  ",
+             f"{seeds} seed{'s' if seeds != 1 else ''} per run; final evaluation on {eval_episodes} fixed episodes "
              f"of the evaluation protocol's `{scenario}` cell (seeds {EPISODE_SEED}.."
              f"{EPISODE_SEED + eval_episodes - 1}) at ε = 0; wall time {elapsed / 60:.1f} min. "
-             "Mean ± 95 % CI over seeds (t distribution). Every rate is the fraction of steps localized; "
+             + ("Mean ± 95 % CI over seeds (t distribution). " if seeds > 1 else
+                "One seed: its values, without an interval over seeds. ")
+             + "Every rate is the fraction of steps localized; "
              "the training rate is measured with the run's own exploration "
              "(column ε) in force; normalized = (rate − random) / (oracle − random) on the evaluation episodes.", "",
              f"| run | ε in training | training episodes | training rate, last {LAST_EPISODES} episodes | "
@@ -366,13 +366,14 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
                      f"{fmt(final(run, 'sampled', 'localization_rate'))} | "
                      f"{fmt(final(run, 'greedy', 'normalized_score'))} | "
                      f"{fmt(final(run, 'sampled', 'normalized_score'))} | "
-                     f"{fmt(final(run, 'greedy', 'localization_error'))} | {fmt(halves)} | "
-                     f"{fmt([r['train_seconds'] for r in rs])} |")
+                     f"{fmt(final(run, 'greedy', 'localization_error'))} | {fmt(halves, digits=1)} | "
+                     f"{fmt([r['train_seconds'] for r in rs], digits=1)} |")
     for e in references:
         mean, half = mean_confidence_interval(np.array(e["rates"]))
         err = "–" if e["localization_error"] is None else f"{e['localization_error']:.1f}"
-        lines.append(f"| {e['run']} (reference policy; CI over episodes) | – | – | – | {mean:.3f} ± {half:.3f} | – | "
-                     f"{e['normalized_score']:.3f} | – | {err} | – | – |")
+        normalized = "–" if e["normalized_score"] is None else f"{e['normalized_score']:.3f}"
+        lines.append(f"| {e['run']} (reference policy; CI over episodes) | – | – | – | {interval(mean, half)} | – | "
+                     f"{normalized} | – | {err} | – | – |")
     warm = [(run, rs[0]["warm_start"]) for run, rs in per_run.items() if rs[0].get("warm_start")]
     if warm:
         lines += ["", "Warm starts (behaviour cloning, first seed): " + "; ".join(
@@ -388,7 +389,7 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
             d_last = paired_difference(last["murppo"], last[run])
             d_eval = paired_difference(final("murppo", "greedy", "localization_rate"),
                                        final(run, "greedy", "localization_rate"))
-            lines.append(f"| {run} | {d_last[0]:+.3f} ± {d_last[1]:.3f} | {d_eval[0]:+.3f} ± {d_eval[1]:.3f} |")
+            lines.append(f"| {run} | {interval(*d_last, sign='+')} | {interval(*d_eval, sign='+')} |")
     if failed:
         lines += ["", f"Missing ({len(failed)} run(s) failed after a retry; rerun the same command to train them):", "",
                   *[f"- {failure}" for failure in failed]]
@@ -477,10 +478,15 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"{flag} {value}: an integer >= 1")
     check_engine_arguments(parser, args)
     if args.n_uavs is not None:
+        import envs
         from envs.contract import TEAM_SIZE_ALLOWED, is_team_size
 
         if not is_team_size(args.n_uavs):
             parser.error(f"--n-uavs {args.n_uavs}: {TEAM_SIZE_ALLOWED}")
+        least = envs.make_config(scenario=args.scenario).min_detecting
+        if args.n_uavs < least:  # every rate would be 0, and the normalized scores undefined
+            parser.error(f"--n-uavs {args.n_uavs}: a team of fewer than {least} UAVs never localizes (eq. 16 needs "
+                         f"{least} detecting at once); allowed is an integer >= {least}")
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]
