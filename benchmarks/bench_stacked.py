@@ -1,7 +1,7 @@
 """What stacking seeds costs: S seeds of a learned configuration in one process against one seed alone.
 
     python benchmarks/bench_stacked.py [--algo murppo] [--seeds 5] [--episodes 200] [--repeats 1]
-        [--processes 1] [--cost-model]
+        [--processes 1] [--cost-model] [--phases]
 
 Trains ``hyperparams/learned/<algo>.yml`` (its env, its copies) for ``--episodes`` training episodes: once
 for seed 0 alone, then seeds 0..S-1 stacked (``sb3_murppo.common.learning.stacked_seeds``), one torch
@@ -17,6 +17,10 @@ may come from different spells), and the minor page faults of the lone run and o
 The stacks raise glibc's heap thresholds in their processes (``StackedSeeds(keep_freed_memory=True)``, the
 default: ``sb3_murppo.common.learning.heap``), and the lone run's process gets the same settings.
 ``--system-heap`` leaves the allocator alone on both sides (``keep_freed_memory=False``).
+
+``--phases`` also prints how the runs trained in this process (the lone run, the one-process stack, the cost
+model's stack) split their time between the rollout (``collect_rollouts``) and the update (``train``, with the
+logging after it), timed by an SB3 callback at each rollout's start and end (the minimum over repeats).
 
 ``--cost-model`` also trains, in this process after each lone run, one stack as large as the largest of
 the split (k seeds), and splits a run's time into what a seed added to a stack costs, c = (stack − lone)
@@ -34,6 +38,7 @@ import statistics
 import time
 
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_murppo.scripts.help import command_parser
 
@@ -53,10 +58,42 @@ def minor_page_faults() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
-def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True
-                ) -> tuple[float, dict | None, int]:
+class PhaseTimer(BaseCallback):
+    """Seconds of a ``learn`` in the rollout (each ``collect_rollouts``) and in the update (from a rollout's end
+    to the next one's start or the end of training: ``train`` and the logging after it)."""
+
+    def __init__(self):
+        super().__init__()
+        self.rollout = self.update = 0.0
+        self._rollout_start: float | None = None
+        self._rollout_end: float | None = None
+
+    def _on_rollout_start(self) -> None:
+        self._rollout_start = time.perf_counter()
+        if self._rollout_end is not None:
+            self.update += self._rollout_start - self._rollout_end
+
+    def _on_rollout_end(self) -> None:
+        self._rollout_end = time.perf_counter()
+        self.rollout += self._rollout_end - self._rollout_start
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        if self._rollout_end is not None and self._rollout_start is not None \
+                and self._rollout_end >= self._rollout_start:
+            self.update += time.perf_counter() - self._rollout_end
+
+    def phases(self) -> tuple[float, float]:
+        return self.rollout, self.update
+
+
+def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True, phases: bool = False
+                ) -> tuple[float, dict | None, int, tuple[float, float] | None]:
     """One stack of the learned configuration: its wall time (models built and trained), that seed 0's
-    final parameters if it holds seed 0, and the minor page faults while it trained."""
+    final parameters if it holds seed 0, the minor page faults while it trained, and with ``phases`` its
+    seconds in the rollout and in the update (:class:`PhaseTimer`)."""
     import envs
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
@@ -70,9 +107,11 @@ def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: b
     start, faults = time.perf_counter(), minor_page_faults()
     stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy,
                          keep_freed_memory=keep_freed_memory, **params)
-    models = stack.learn(episodes * config.max_steps * config.n_uavs).split()
+    timer = PhaseTimer() if phases else None
+    models = stack.learn(episodes * config.max_steps * config.n_uavs, callback=timer).split()
     elapsed, faults = time.perf_counter() - start, minor_page_faults() - faults
-    return elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None), faults
+    return (elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None), faults,
+            timer.phases() if timer else None)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -85,6 +124,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="worker processes sharing the seeds, one stack each")
     parser.add_argument("--cost-model", action="store_true",
                         help="also split a run's time into a stacked seed's cost and the rest (the docstring)")
+    parser.add_argument("--phases", action="store_true",
+                        help="also print the rollout's and the update's seconds of the runs in this process")
     parser.add_argument("--system-heap", action="store_true",
                         help="leave glibc's heap thresholds as they are, for the lone run and the stacks")
     args = parser.parse_args(argv)
@@ -114,26 +155,36 @@ def main(argv: list[str] | None = None) -> None:
                      f"{args.processes} gives stacks of 1")
     warm_up()  # the lone run's one-time costs out of its first repeat, as the workers' are out of theirs
     lone_times, stacked_times, model_times, lone_faults, stacked_faults = [], [], [], [], []
+    split: dict[str, list[tuple[float, float]]] = {}  # --phases: (rollout, update) seconds per run of this process
     for _ in range(args.repeats):
         start, faults = time.perf_counter(), minor_page_faults()
         lone = ALGOS[args.algo](policy, envs.make_vec_env(n_envs=n_envs, seed=0, **env_kwargs), seed=0, **params)
-        lone.learn(timesteps)
+        timer = PhaseTimer() if args.phases else None
+        lone.learn(timesteps, callback=timer)
         lone_times.append(time.perf_counter() - start)
         lone_faults.append(minor_page_faults() - faults)
+        if timer:
+            split.setdefault("one seed alone", []).append(timer.phases())
         if args.processes == 1:
-            outcomes = [train_stack(args.algo, stacks[0], args.episodes, not args.system_heap)]
+            outcomes = [train_stack(args.algo, stacks[0], args.episodes, not args.system_heap, args.phases)]
+            if args.phases:
+                split.setdefault(f"a stack of {len(stacks[0])}", []).append(outcomes[0][3])
         else:
             context = multiprocessing.get_context("spawn")
             with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context,
                                                         initializer=warm_up) as pool:
                 outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
                                          [args.episodes] * len(stacks), [not args.system_heap] * len(stacks)))
-        slowest_elapsed, _, slowest_faults = max(outcomes, key=lambda outcome: outcome[0])
+        slowest_elapsed, _, slowest_faults, _ = max(outcomes, key=lambda outcome: outcome[0])
         stacked_times.append(slowest_elapsed)
         stacked_faults.append(slowest_faults)
         if args.cost_model:
-            model_times.append(train_stack(args.algo, list(range(largest)), args.episodes, not args.system_heap)[0])
-    stacked_state = next(state for _, state, _ in outcomes if state is not None)
+            elapsed, _, _, phases = train_stack(args.algo, list(range(largest)), args.episodes, not args.system_heap,
+                                                args.phases)
+            model_times.append(elapsed)
+            if args.phases:
+                split.setdefault(f"a stack of {largest} (the cost model's)", []).append(phases)
+    stacked_state = next(state for _, state, _, _ in outcomes if state is not None)
     lone_state = lone.policy.state_dict()
     same = all(th.equal(lone_state[name], stacked_state[name]) for name in lone_state)
     lone_time, stacked_time = min(lone_times), min(stacked_times)
@@ -153,6 +204,12 @@ def main(argv: list[str] | None = None) -> None:
           f"the slowest worker {min(stacked_faults)}")
     print(f"glibc's heap thresholds: {'as the system set them' if args.system_heap else 'raised'} "
           "(sb3_murppo.common.learning.heap)")
+    if split:
+        alone_update = min(update for _, update in split["one seed alone"])
+        for name, runs in split.items():
+            rollout, update = min(rollout for rollout, _ in runs), min(update for _, update in runs)
+            print(f"{name}, in this process: rollout {rollout:.1f} s, update {update:.1f} s "
+                  f"({update / alone_update:.2f} x the lone run's update)")
     if args.cost_model:
         per_seed = (min(model_times) - lone_time) / (largest - 1)
         rest = lone_time - per_seed

@@ -209,6 +209,16 @@ def test_bench_stacked_runs_in_two_processes():
                         r"processes: -?[0-9.]+ x", lines[-1]), lines[-1]
 
 
+def test_bench_stacked_splits_the_runs_of_its_process_into_rollout_and_update():
+    result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "2", "--phases", "--cost-model")
+    phases = re.compile(r"(?P<run>.+), in this process: rollout (?P<rollout>[0-9.]+) s, update (?P<update>[0-9.]+) s "
+                        r"\((?P<ratio>[0-9.]+) x the lone run's update\)")
+    rows = {match["run"]: match for match in map(phases.fullmatch, result.stdout.splitlines()) if match}
+    assert list(rows) == ["one seed alone", "a stack of 2", "a stack of 2 (the cost model's)"], result.stdout
+    assert rows["one seed alone"]["ratio"] == "1.00"  # the lone run's update against itself
+    assert all(float(row["rollout"]) > 0 and float(row["update"]) > 0 for row in rows.values())
+
+
 def test_bench_stacked_prints_each_repeats_ratio_and_can_leave_the_heap_as_the_system_set_it():
     result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "1", "--repeats", "2", "--system-heap")
     lines = result.stdout.strip().splitlines()
