@@ -61,7 +61,8 @@ class RadiationSearchConfig:
     obstacle_density: float = 0.12
     """Fraction of the map covered by procedural city blocks (ignored when ``obstacle_mask`` is set)."""
     obstacle_mask: str | None = None
-    """Path of a ``.npy`` bool array or a PNG (dark pixels = obstacle), shape (Y, X), indexed [y, x]."""
+    """Path of a ``.npy`` array (non-zero = obstacle) or a PNG (pixels darker than half the image's full scale =
+    obstacle: :func:`load_obstacle_mask`), shape (Y, X), indexed [y, x]."""
     city_seed: int = 0
     """Seed of the procedural city: the city is a fixed place, the same in every episode."""
     block_size: tuple[int, int] = (20, 80)
@@ -439,25 +440,45 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
 
 
 def load_obstacle_mask(path: str, shape: tuple[int, int]) -> np.ndarray:
-    """Read a user obstacle mask: ``.npy`` (non-zero = obstacle) or PNG (dark = obstacle)."""
+    """Read a user obstacle mask: ``.npy`` (non-zero = obstacle) or PNG (dark = obstacle).
+
+    A PNG's brightness is taken on its own scale: 1-bit (black = obstacle), 8- or 16-bit grey, grey with alpha
+    (the grey), palette, RGB or RGBA (the mean of R, G and B); a pixel is dark below half the full scale.
+    The alpha channel is not read."""
     suffix = Path(path).suffix.lower()
+    field = f"RadiationSearchConfig.obstacle_mask={str(path)!r}"
     if suffix == ".npy":
-        mask = np.load(path, allow_pickle=False).astype(bool)
+        try:
+            mask = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:  # not an .npy file, or an object array (pickled)
+            raise ValueError(f"{field} is invalid: not a readable .npy array of numbers or bools "
+                             f"({first_line(error)})") from None
+        if not (mask.dtype == bool or np.issubdtype(mask.dtype, np.number)):
+            raise ValueError(f"{field} is invalid: an .npy array of numbers or bools, not of {mask.dtype}")
+        mask = mask.astype(bool)
     elif suffix == ".png":
         import imageio.v3 as iio
 
-        image = np.asarray(iio.imread(path), dtype=np.float32)
-        if image.ndim == 3:
-            image = image[..., :3].mean(axis=-1)
-        mask = image < 128.0
+        try:
+            image = np.asarray(iio.imread(path))
+        except (OSError, ValueError, SyntaxError) as error:  # no backend reads it; Pillow: a broken PNG
+            raise ValueError(f"{field} is invalid: not a readable PNG image ({first_line(error)})") from None
+        full_scale = 1.0 if image.dtype == bool else float(np.iinfo(image.dtype).max)
+        brightness = image.astype(np.float64) / full_scale
+        if brightness.ndim == 3:  # grey + alpha: the grey; RGB(A): the mean of the colours
+            brightness = brightness[..., 0] if brightness.shape[-1] == 2 else brightness[..., :3].mean(axis=-1)
+        mask = brightness < 0.5
     else:
-        raise ValueError(f"RadiationSearchConfig.obstacle_mask={path!r} is invalid: a .npy or .png file")
+        raise ValueError(f"{field} is invalid: a .npy or .png file")
     if mask.shape != shape:
-        raise ValueError(
-            f"RadiationSearchConfig.obstacle_mask={path!r} has shape {mask.shape}: "
-            f"the allowed shape is (map_height, map_width) = {shape}"
-        )
+        raise ValueError(f"{field} has shape {mask.shape}: the allowed shape is (map_height, map_width) = {shape}")
     return mask
+
+
+def first_line(error: BaseException) -> str:
+    """An exception as one line: its type and the first line of its message."""
+    lines = str(error).splitlines()
+    return f"{type(error).__name__}: {lines[0] if lines else ''}".rstrip(": ")
 
 
 def check_distance(owner: str, name: str, value: Any, allow_zero: bool = False, optional: bool = False) -> None:

@@ -1,6 +1,7 @@
 """Environment tests: PettingZoo API, hand-computed physics, rewards, errors, pictures."""
 
 import math
+import re
 import warnings
 
 import numpy as np
@@ -556,6 +557,25 @@ def test_mask_of_wrong_shape_and_too_many_uavs(tmp_path):
                           obstacle_density=0.0)
 
 
+def test_an_unreadable_mask_file_is_refused_naming_the_field(tmp_path):
+    import imageio.v3 as iio
+
+    (tmp_path / "text.png").write_text("not an image")
+    iio.imwrite(tmp_path / "whole.png", np.full((200, 200), 255, dtype=np.uint8))
+    (tmp_path / "truncated.png").write_bytes((tmp_path / "whole.png").read_bytes()[:60])
+    np.save(tmp_path / "objects.npy", np.array([{"a": 1}], dtype=object))
+    np.save(tmp_path / "words.npy", np.array(["a", "b"]))
+    (tmp_path / "text.npy").write_text("not an array")
+    for name, reason in (("text.png", "not a readable PNG image"), ("truncated.png", "not a readable PNG image"),
+                         ("objects.npy", "not a readable .npy array"),
+                         ("words.npy", "an .npy array of numbers or bools, not of <U1"),
+                         ("text.npy", "not a readable .npy array")):
+        with pytest.raises(ValueError, match=f"obstacle_mask='{re.escape(str(tmp_path / name))}' is invalid: {reason}"
+                           ) as caught:
+            envs.parallel_env(obstacle_mask=str(tmp_path / name))
+        assert "\n" not in str(caught.value)  # one line
+
+
 def test_png_mask(tmp_path):
     import imageio.v3 as iio
 
@@ -566,6 +586,34 @@ def test_png_mask(tmp_path):
     env = envs.parallel_env(**SMALL, key_areas=[(100, 100, 150, 150)], patrol_zone=(100, 100, 150, 150),
                             obstacle_mask=str(path))
     assert env.obstacles.sum() == 400 and env.obstacles[15, 15]
+
+
+@pytest.mark.parametrize("mode", ["1", "L", "I;16", "LA", "P", "RGB", "RGBA"])
+def test_a_png_mask_is_read_on_its_own_scale(mode, tmp_path):
+    """Black is an obstacle and white is free in every PNG kind a paint program writes: a 1-bit PNG's black
+    (False) and a 16-bit grey's dark values too, not only 8-bit ones; grey + alpha reads the grey."""
+    from PIL import Image
+
+    from envs.config import load_obstacle_mask
+
+    grey = np.full((200, 200), 255, dtype=np.uint8)
+    grey[10:30, 10:30] = 0  # the obstacle
+    grey[50:60, 50:60] = 100  # dark grey: an obstacle
+    grey[70:80, 70:80] = 160  # light grey: free
+    image = Image.fromarray(grey)
+    if mode == "I;16":
+        image = Image.fromarray(grey.astype(np.uint16) * 257)
+    elif mode == "LA":
+        image = Image.merge("LA", [image, Image.fromarray(np.full_like(grey, 255))])
+    elif mode != "L":
+        image = image.convert(mode)
+    path = tmp_path / "city.png"
+    image.save(path)
+    mask = load_obstacle_mask(str(path), (200, 200))
+    expected = grey < 128
+    if mode == "1":  # one bit: Pillow's conversion dithers the greys, so only black and white are sure
+        expected, mask = expected[:40], mask[:40]
+    assert np.array_equal(mask, expected)
 
 
 def test_small_team_warns_once():
