@@ -266,10 +266,12 @@ class RadiationSearchConfig:
         need(isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 0, "gauss_newton_steps",
              "an integer >= 0")
         need(self.degenerate_condition > 1, "degenerate_condition", "a condition number > 1")
+        draws_blocks = self.obstacle_mask is None and self.obstacle_density > 0  # else block_size is not read
         need(len(self.block_size) == 2 and 1 <= self.block_size[0] <= self.block_size[1]
-             <= min(self.map_width, self.map_height), "block_size",
+             and (not draws_blocks or self.block_size[1] <= min(self.map_width, self.map_height)), "block_size",
              "(min_side, max_side) with 1 <= min_side <= max_side <= the map's shorter side, here "
-             f"min(map_width={self.map_width}, map_height={self.map_height}) = {min(self.map_width, self.map_height)}")
+             f"min(map_width={self.map_width}, map_height={self.map_height}) = {min(self.map_width, self.map_height)}"
+             " (or obstacle_density=0: no blocks)")
         need(self.scenario in SCENARIOS, "scenario", f"one of {SCENARIOS}")
         need(len(self.key_areas) >= 1, "key_areas", "at least one (x_min, y_min, x_max, y_max) area")
         for area in self.key_areas:

@@ -547,6 +547,18 @@ def test_bad_config_raises_naming_field(kwargs, field):
         envs.parallel_env(**kwargs)
 
 
+def test_a_small_map_without_blocks_keeps_the_default_block_size():
+    """block_size is read only where blocks are drawn: a 60 m map with obstacle_density=0 (or a mask) takes the
+    default (20, 80); with blocks to draw, the bound is the map's shorter side."""
+    small = dict(map_width=60, map_height=60, key_areas=[(20, 20, 40, 40)], patrol_zone=(10, 10, 50, 50), d_max=50.0)
+    env = envs.parallel_env(**small, obstacle_density=0.0)
+    env.reset(seed=0)
+    assert env.config.block_size == (20, 80) and not env.obstacles.any()
+    with pytest.raises(ValueError, match=r"block_size=\(20, 80\) is invalid: .* = 60 \(or obstacle_density=0"):
+        envs.make_config(**small, obstacle_density=0.12)
+    assert envs.parallel_env(**small, obstacle_density=0.12, block_size=(5, 20)).obstacles.any()
+
+
 def test_mask_of_wrong_shape_and_too_many_uavs(tmp_path):
     path = tmp_path / "mask.npy"
     np.save(path, np.zeros((10, 10), dtype=bool))
