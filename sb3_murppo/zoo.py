@@ -442,7 +442,16 @@ class TeamExperimentManager(ExperimentManager):
                              "process, and the plugin's algorithms are on-policy; allowed are other SB3 callbacks")
         if isinstance(hyperparams.get("policy_kwargs"), str):
             policy_kwargs_from_string(hyperparams["policy_kwargs"])  # a clear error before rl-zoo3's eval
-        processed, *rest = super()._preprocess_hyperparams(hyperparams)
+        try:
+            processed, *rest = super()._preprocess_hyperparams(hyperparams)
+        except (ImportError, AttributeError, TypeError, AssertionError) as error:
+            # rl-zoo3 imports and builds the named callback (or wrapper) here: a name it cannot import, or a
+            # callback missing an argument, reaches the user as one line naming the key
+            key = "callback" if "callback" in hyperparams else "hyperparameters"
+            value = f"={hyperparams[key]!r}" if key in hyperparams else ""
+            message = (str(error).splitlines() or [""])[0]
+            raise ValueError(f"{key}{value} could not be built ({type(error).__name__}: {message}); a callback is "
+                             "a class path, or {class path: {argument: value}} for its arguments") from None
         allowed = hyperparameter_names(ALGOS[self.algo])
         unknown = sorted(set(processed) - allowed)
         if unknown:
@@ -460,17 +469,26 @@ class TeamExperimentManager(ExperimentManager):
         the run's counters continued (``reset_num_timesteps=False``: timesteps, ε and schedules go on)."""
         continuing = bool(self.trained_agent)
         self.target_timesteps = (model.num_timesteps if continuing else 0) + self.n_timesteps
+        self.interrupted = False
+        learn = functools.partial(type(model).learn, model, **({"reset_num_timesteps": False} if continuing else {}))
+
+        def learn_noting_interrupts(*args, **kwargs):
+            # rl-zoo3's learn swallows KeyboardInterrupt to save the model: note it here, so that a run a
+            # callback ended early (StopTrainingOnMaxEpisodes, ...) is not reported as interrupted
+            try:
+                return learn(*args, **kwargs)
+            except KeyboardInterrupt:
+                self.interrupted = True
+                raise
 
         previous_handler = sigterm_as_interrupt()
-        if continuing:
-            model.learn = functools.partial(type(model).learn, model, reset_num_timesteps=False)
+        model.learn = learn_noting_interrupts
         try:
             super().learn(model)
         finally:
             if previous_handler is not None:
                 signal.signal(signal.SIGTERM, previous_handler)
             model.__dict__.pop("learn", None)
-        self.interrupted = model.num_timesteps < self.target_timesteps
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env):
         """rl-zoo3's ``-i`` load, safe unless ``--trust-model`` (``sb3_murppo.common.model_files.model_file``)."""

@@ -63,6 +63,9 @@ BAD_YAML = {  # -conf files that rl-zoo3 alone would answer with a traceback or 
     "env_wrapper": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  env_wrapper: gymnasium.wrappers.TimeLimit\n",
     "parallel_callback": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n"
                          "  callback: rl_zoo3.callbacks.ParallelTrainCallback\n",
+    "callback_missing_argument": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n"
+                                 "  callback: stable_baselines3.common.callbacks.StopTrainingOnMaxEpisodes\n",
+    "callback_unknown": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  callback: no_such_module.Callback\n",
 }
 
 
@@ -162,6 +165,10 @@ CLI_CASES = [
     ("train", ["-conf", "{logs}/frame_stack.yml"], "frame_stack=4 is not supported"),
     ("train", ["-conf", "{logs}/env_wrapper.yml"], "env_wrapper='gymnasium.wrappers.TimeLimit' is not supported"),
     ("train", ["-conf", "{logs}/parallel_callback.yml"], "the plugin's algorithms are on-policy"),
+    ("train", ["-conf", "{logs}/callback_missing_argument.yml"],
+     "callback='stable_baselines3.common.callbacks.StopTrainingOnMaxEpisodes' could not be built (TypeError: "),
+    ("train", ["-conf", "{logs}/callback_unknown.yml"],
+     "callback='no_such_module.Callback' could not be built (ModuleNotFoundError: "),
     ("train", ["-params", "clip_range:lin_0.0"], "clip_range=SimpleLinearSchedule(initial_value=0.0)"),
     ("train", ["-params", "ent_coef:lin_0.01"], "ent_coef='lin_0.01'"),
     ("train", ["--trial-id", "3"], "--trial-id 3: needs --storage and --study-name"),

@@ -262,6 +262,21 @@ def test_trial_id_retrains_a_stored_trial(trial, learning_rate, n_epochs, tmp_pa
     assert result.returncode == 2 and "--trial-id 7" in result.stderr.strip().splitlines()[-1]
 
 
+def test_a_callback_that_stops_training_is_a_finished_run_not_an_interrupted_one(tmp_path):
+    """rl-zoo3's YAML callback with its arguments: StopTrainingOnMaxEpisodes ends the run early; train.py says so,
+    saves the model and exits 0 (an interrupt exits 130)."""
+    config = tmp_path / "stop.yml"
+    config.write_text("default:\n  policy: MlpPolicy\n  n_timesteps: 60000\n  n_steps: 20\n  callback:\n"
+                      "    - stable_baselines3.common.callbacks.StopTrainingOnMaxEpisodes:\n        max_episodes: 2\n")
+    result = run_ok("train.py", "--algo", "murppo", "-conf", str(config), "--env-kwargs", "max_steps:20", "--seed",
+                    "0", "-f", str(tmp_path), "--eval-freq", "-1", "--verbose", "0")
+    assert "a callback stopped training." in result.stdout and "interrupted" not in result.stderr
+    from sb3_murppo import MURPPO
+
+    model = MURPPO.load(tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip")
+    assert 0 < model.num_timesteps < 60000
+
+
 def test_sigterm_saves_like_ctrl_c_and_exits_non_zero(tmp_path):
     process = subprocess.Popen([sys.executable, str(ROOT / "train.py"), "--algo", "murppo", "--scenario", "easy",
                                 "-n", "30000000", "--seed", "0", "-f", str(tmp_path), "--eval-freq", "-1",

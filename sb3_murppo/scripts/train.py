@@ -241,7 +241,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train.py: interrupted at {model.num_timesteps} of {manager.target_timesteps} timesteps, "
               f"saved to {path}", file=sys.stderr)
         return 130
-    print(f"Finished {model.num_timesteps} timesteps.")
+    if model.num_timesteps < manager.target_timesteps:  # a callback's _on_step returned False
+        print(f"Finished {model.num_timesteps} of {manager.target_timesteps} timesteps: a callback stopped "
+              "training.")
+    else:
+        print(f"Finished {model.num_timesteps} timesteps.")
     print_summary(manager, model, time.perf_counter() - start)
     return 0
 

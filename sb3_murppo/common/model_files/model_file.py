@@ -353,7 +353,9 @@ class ModelFilesMixin:
     observation_kwargs: dict[str, Any] | None
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_team_stats", "critic_lr_schedule"]
+        # "learn": an instance attribute only where a caller wraps the method while it runs (sb3_murppo.zoo's
+        # manager does, and a checkpoint is saved from inside it); it is never the model's state
+        return [*super()._excluded_save_params(), "_team_stats", "critic_lr_schedule", "learn"]
 
     def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude=None, include=None) -> None:
         """SB3's ``save``, atomic for a path: written to a temporary file in the same folder, then moved
