@@ -40,7 +40,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCa
 from torch import nn
 
 import envs
-from envs.config import OBSERVATION_FIELDS
+from envs.config import OBSERVATION_FIELDS, first_line
 from envs.vec_env import check_world_device
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import sigterm_as_interrupt
@@ -449,8 +449,7 @@ class TeamExperimentManager(ExperimentManager):
             # callback missing an argument, reaches the user as one line naming the key
             key = "callback" if "callback" in hyperparams else "hyperparameters"
             value = f"={hyperparams[key]!r}" if key in hyperparams else ""
-            message = (str(error).splitlines() or [""])[0]
-            raise ValueError(f"{key}{value} could not be built ({type(error).__name__}: {message}); a callback is "
+            raise ValueError(f"{key}{value} could not be built ({first_line(error)}); a callback is "
                              "a class path, or {class path: {argument: value}} for its arguments") from None
         allowed = hyperparameter_names(ALGOS[self.algo])
         unknown = sorted(set(processed) - allowed)

@@ -21,6 +21,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import obs_as_tensor, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
+from envs.config import first_line
 from envs.contract import band_hold_of
 from envs.rewards import key_area_centres
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
@@ -94,6 +95,16 @@ class MultiAgentMixin(ModelFilesMixin):
                              "vec env of envs.make_vec_env (it has a config) to read them from")
         self.policy_kwargs["key_area_centres"] = key_area_centres(config.key_areas)
         self.policy_kwargs.setdefault("map_size", (float(config.map_width), float(config.map_height)))
+
+    def _setup_model(self) -> None:
+        """The algorithm's set-up, with a rollout buffer too large for this machine's memory refused by the fields
+        that size it (numpy's ``MemoryError`` names only an array's shape)."""
+        try:
+            super()._setup_model()
+        except MemoryError as error:
+            raise ValueError(f"n_steps={self.n_steps} is invalid with {self.n_envs} slots: the rollout buffer does not "
+                             f"fit in memory ({first_line(error)}); allowed is a smaller n_steps or fewer copies"
+                             ) from None
 
     def learn(self, total_timesteps: int, *args, **kwargs):
         """SB3's ``learn``, with ``total_timesteps`` checked first (SB3 takes a negative one silently), and the
