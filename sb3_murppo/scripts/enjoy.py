@@ -1,9 +1,10 @@
 """Watch and score a trained team (or a reference policy): ``python enjoy.py --algo murppo``.
 
 The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenario``,
-``--record PATH.gif|.mp4`` and ``--json PATH``. ``--algo random|sweep|oracle`` runs the
+``--record PATH.gif|.mp4`` and ``--json PATH``. ``--algo random|sweep|bayes|oracle`` runs the
 reference policies (docs/model.md §8) with no model, so the floor and the ceiling come from the
-same command. rl-zoo3's own ``enjoy()`` steps one slot at a time and breaks on
+same command; the flags that pick or drive a model (``--stochastic``, ``--load-best``, ``--exp-id``, ...)
+are refused with them. rl-zoo3's own ``enjoy()`` steps one slot at a time and breaks on
 multi-agent dones, so this script has its own loop (:func:`sb3_murppo.evaluation.episodes.evaluate_team`);
 it reuses rl-zoo3's ``get_model_path`` and the run's saved ``config.yml`` (its ``env_kwargs``).
 
@@ -138,6 +139,17 @@ def main(argv: list[str] | None = None) -> int:
         return fail(problem)
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
+    if args.exp_id < -1:
+        return fail(f"--exp-id {args.exp_id}: 0 (the latest run), a run number >= 1, or -1 (a model with no run id)")
+    if args.algo in REFERENCE:  # flags that choose or drive a trained model: refused, not ignored
+        model_flags = {"--stochastic": args.stochastic, "--load-best": args.load_best,
+                       "--load-checkpoint": args.load_checkpoint is not None,
+                       "--load-last-checkpoint": args.load_last_checkpoint, "--exp-id": args.exp_id != 0,
+                       "--trust-model": args.trust_model}
+        given = [flag for flag, set_ in model_flags.items() if set_]
+        if given:
+            return fail(f"{given[0]}: --algo {args.algo} is a reference policy, which plays by its own rule; the "
+                        f"flag is for a trained model (--algo {'|'.join(ALGOS)})")
     for flag, target in (("--record", args.record), ("--json", args.json)):
         if target is not None and Path(target).is_dir():
             return fail(f"{flag} {target}: a folder; give a file path")
