@@ -165,6 +165,7 @@ CLI_CASES = [
     ("train", ["-conf", "{logs}/frame_stack.yml"], "frame_stack=4 is not supported"),
     ("train", ["-conf", "{logs}/env_wrapper.yml"], "env_wrapper='gymnasium.wrappers.TimeLimit' is not supported"),
     ("train", ["-conf", "{logs}/parallel_callback.yml"], "the plugin's algorithms are on-policy"),
+    ("train", ["-f", "/proc/no-such-folder"], "-f/--log-folder /proc/no-such-folder: cannot write there"),
     ("train", ["-conf", "{logs}/callback_missing_argument.yml"],
      "callback='stable_baselines3.common.callbacks.StopTrainingOnMaxEpisodes' could not be built (TypeError: "),
     ("train", ["-conf", "{logs}/callback_unknown.yml"],

@@ -25,6 +25,7 @@ from stable_baselines3.common.utils import set_random_seed
 import envs
 from envs.arrays import world_namespace
 from sb3_murppo import ALGOS
+from sb3_murppo.common.files import ensure_writable
 from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict, storage_error
@@ -150,10 +151,18 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--log-interval {args.log_interval}: an integer >= 1 (rollouts between logs), or -1 for the default"
     if problem := thread_count_error(args.num_threads):
         return problem
+    if problem := torch_device_error(args.device):
+        return problem
     for flag, folder in (("-f/--log-folder", args.log_folder), ("-tb/--tensorboard-log", args.tensorboard_log)):
-        if folder and _blocked_by_a_file(Path(folder)):
+        if not folder:
+            continue
+        if _blocked_by_a_file(Path(folder)):
             return f"{flag} {folder}: a file is in the way (the path or a folder above it is a file)"
-    return torch_device_error(args.device)
+        try:  # the last check, since it makes the folder (training would)
+            ensure_writable(folder)
+        except OSError as error:
+            return f"{flag} {folder}: cannot write there ({error.strerror or error})"
+    return None
 
 
 def _blocked_by_a_file(path: Path) -> bool:
