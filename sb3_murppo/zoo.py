@@ -35,7 +35,7 @@ import optuna
 import rl_zoo3
 from rl_zoo3 import hyperparams_opt
 from rl_zoo3.exp_manager import ExperimentManager
-from rl_zoo3.utils import SimpleLinearSchedule, StoreDict
+from rl_zoo3.utils import SimpleLinearSchedule, StoreDict, get_callback_list
 from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
 from torch import nn
 
@@ -442,15 +442,14 @@ class TeamExperimentManager(ExperimentManager):
                              "process, and the plugin's algorithms are on-policy; allowed are other SB3 callbacks")
         if isinstance(hyperparams.get("policy_kwargs"), str):
             policy_kwargs_from_string(hyperparams["policy_kwargs"])  # a clear error before rl-zoo3's eval
-        try:
-            processed, *rest = super()._preprocess_hyperparams(hyperparams)
-        except (ImportError, AttributeError, TypeError, AssertionError) as error:
-            # rl-zoo3 imports and builds the named callback (or wrapper) here: a name it cannot import, or a
-            # callback missing an argument, reaches the user as one line naming the key
-            key = "callback" if "callback" in hyperparams else "hyperparameters"
-            value = f"={hyperparams[key]!r}" if key in hyperparams else ""
-            raise ValueError(f"{key}{value} could not be built ({first_line(error)}); a callback is "
-                             "a class path, or {class path: {argument: value}} for its arguments") from None
+        if hyperparams.get("callback") is not None:
+            try:  # rl-zoo3's own reading of the key, tried first: its errors would be tracebacks
+                get_callback_list({"callback": hyperparams["callback"]})
+            except (ImportError, AttributeError, TypeError, AssertionError) as error:
+                raise ValueError(f"callback={hyperparams['callback']!r} could not be built ({first_line(error)}); "
+                                 "a callback is a class path, or {class path: {argument: value}} for its "
+                                 "arguments") from None
+        processed, *rest = super()._preprocess_hyperparams(hyperparams)
         allowed = hyperparameter_names(ALGOS[self.algo])
         unknown = sorted(set(processed) - allowed)
         if unknown:
