@@ -350,14 +350,20 @@ class TeamExperimentManager(ExperimentManager):
         if not isinstance(section.get("env_kwargs", {}) or {}, dict):
             raise ValueError(f"-conf {path}: env_kwargs must be a mapping of config fields (e.g. scenario: hard), "
                              f"got {type(section['env_kwargs']).__name__}")
-        copies = _number_or_itself(section.get("n_envs", 1))
-        if isinstance(copies, bool) or not isinstance(copies, int) or copies < 1:
-            raise ValueError(f"-conf {path}: n_envs={section.get('n_envs')!r} is invalid: an integer >= 1 (copies of "
-                             "the env)")
-        steps = _number_or_itself(section["n_timesteps"])
-        if isinstance(steps, bool) or not isinstance(steps, (int, float)) or not math.isfinite(steps) or steps < 1:
-            raise ValueError(f"-conf {path}: n_timesteps={section.get('n_timesteps')!r} is invalid: a number of "
-                             "timesteps >= 1")
+
+    def _check_counts(self, hyperparams: dict[str, Any]) -> None:
+        """``n_envs`` and ``n_timesteps`` of the merged hyperparameters (the YAML's, or ``-params``' that override
+        them), named by where they came from."""
+        for key, allowed in (("n_envs", "an integer >= 1 (copies of the env)"),
+                             ("n_timesteps", "a number of timesteps >= 1")):
+            if key not in hyperparams:
+                continue
+            value = _number_or_itself(hyperparams[key])
+            whole = key == "n_envs"
+            if isinstance(value, bool) or not isinstance(value, int if whole else (int, float)) or (
+                    not whole and not math.isfinite(value)) or value < 1:
+                where = "-params" if key in (self.custom_hyperparams or {}) else f"-conf {self.config}:"
+                raise ValueError(f"{where} {key}={hyperparams[key]!r} is invalid: {allowed}")
 
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         self._check_config_file()
@@ -367,6 +373,7 @@ class TeamExperimentManager(ExperimentManager):
         # --scenario easy run would show scenario: paper); the merged values are printed below instead
         with contextlib.redirect_stdout(io.StringIO()):
             hyperparams, saved = super().read_hyperparameters()
+        self._check_counts(hyperparams)
         if self.trial_id is not None and self.trial_id == 0 and self.storage and self.study_name:
             # rl-zoo3 tests the trial id for truth, so trial 0 would be ignored
             hyperparams.update({**self.load_trial(self.storage, self.study_name, 0), **(self.custom_hyperparams or {})})

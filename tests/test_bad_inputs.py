@@ -154,6 +154,7 @@ CLI_CASES = [
     ("train", ["-params", "policy_kwargs:'dict(band_hold=(3,3))'"], "band_hold=(3, 3)"),
     ("train", ["-params", "policy_kwargs:'dict(net_arch=[-1])'"], "net_arch="),
     ("train", ["-conf", "{logs}/no_copies.yml"], "n_envs=0"),
+    ("train", ["-params", "n_envs:0"], "-params n_envs=0 is invalid: an integer >= 1 (copies of the env)"),
     ("train", ["-conf", "{logs}/no_emitter.yml"], "n_sources=0"),
     ("train", ["-conf", "{logs}/zero_layer.yml"], "net_arch="),
     ("train", ["--seed", "-3"], "--seed -3"),
