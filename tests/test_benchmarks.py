@@ -196,8 +196,12 @@ def test_bench_env_learned_row_alone():
 
 
 def test_bench_stacked_runs_in_two_processes():
-    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "4", "--processes", "2", "--cost-model")
+    result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "4", "--processes", "2", "--cost-model",
+                       "--phases")
     lines = result.stdout.strip().splitlines()
+    # the runs of this process with --phases: the lone run and the cost model's stack (the workers' are not)
+    assert [line.split(", in this process")[0] for line in lines if ", in this process: rollout" in line] == [
+        "one seed alone", "a stack of 2 (the cost model's)"]
     assert "3 seeds stacked (2 + 1 in 2 processes)" in result.stdout
     assert "stacked seed 0 equals its lone run bit for bit: True" in lines
     assert any(re.fullmatch(r"minor page faults while training \(fewest over repeats\): lone run [0-9]+, the stack "
@@ -210,11 +214,11 @@ def test_bench_stacked_runs_in_two_processes():
 
 
 def test_bench_stacked_splits_the_runs_of_its_process_into_rollout_and_update():
-    result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "2", "--phases", "--cost-model")
+    result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "1", "--phases")
     phases = re.compile(r"(?P<run>.+), in this process: rollout (?P<rollout>[0-9.]+) s, update (?P<update>[0-9.]+) s "
                         r"\((?P<ratio>[0-9.]+) x the lone run's update\)")
     rows = {match["run"]: match for match in map(phases.fullmatch, result.stdout.splitlines()) if match}
-    assert list(rows) == ["one seed alone", "a stack of 2", "a stack of 2 (the cost model's)"], result.stdout
+    assert list(rows) == ["one seed alone", "a stack of 2"], result.stdout
     assert rows["one seed alone"]["ratio"] == "1.00"  # the lone run's update against itself
     assert all(float(row["rollout"]) > 0 and float(row["update"]) > 0 for row in rows.values())
 
