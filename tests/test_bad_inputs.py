@@ -425,6 +425,11 @@ COMMAND_CASES = [
     (["compare", "--params", "_init_setup_model:0", "--out", "{tmp}/c"], "--params ['_init_setup_model']"),
     (["plot", "{tmp}/nothing"], "{tmp}/nothing"),
     (["plot", "{tmp}/nothing", "--window", "0"], "--window 0"),
+    (["plot", "{tmp}/empty_curves"], "{tmp}/empty_curves/curves.csv holds no rows"),
+    (["plot", "{tmp}/header_only"], "{tmp}/header_only/curves.csv holds no rows"),
+    (["plot", "{tmp}/torn_row"], "{tmp}/torn_row/curves.csv line 3: seed='' is not a number"),
+    (["plot", "{tmp}/foreign_table"], "{tmp}/foreign_table/curves.csv has no column(s) ['seed', 'episode',"),
+    (["plot", "{tmp}/bad_kl"], "{tmp}/bad_kl/kl.csv line 2: approx_kl_uav_0='big' is not a number"),
     (["plot", "{tmp}/nothing", "--scenario", "moon"], "moon"),
     (["bogus"], "subcommand 'bogus'"),
 ]
@@ -439,6 +444,17 @@ def test_commands_refuse_bad_input(arguments, expected, tmp_path, capsys):
     (tmp_path / "shapeless" / "scores.json").write_text('{"RadiationSearch-v0": 1}')
     (tmp_path / "garbled").mkdir()
     (tmp_path / "garbled" / "scores.json").write_text("not json")
+    header = "run,algo,seed,episode,localization_rate,team_reward,reward_uav_0\n"
+    row = "murppo,murppo,0,0,0.5,1.0,0.3\n"
+    for name, curves, kl in (("empty_curves", "", None), ("header_only", header, None),
+                             ("torn_row", header + row + "murppo,murppo,,1,0.5,1.0,0.3\n", None),
+                             ("foreign_table", "run,score\nmurppo,3\n", None),
+                             ("bad_kl", header + row, "run,algo,seed,update,timesteps,approx_kl_uav_0\n"
+                                                      "murppo,murppo,0,0,100,big\n")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "curves.csv").write_text(curves)
+        if kl is not None:
+            (tmp_path / name / "kl.csv").write_text(kl)
     before = checksums(tmp_path)
     arguments = [a.replace("{tmp}", str(tmp_path)) for a in arguments]
     assert_refused(cli.main, arguments, expected.replace("{tmp}", str(tmp_path)), capsys)

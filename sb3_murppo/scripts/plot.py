@@ -45,6 +45,35 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+CURVE_COLUMNS = ("run", "seed", "episode", "localization_rate", "team_reward")
+"""The columns ``curves.csv`` must have (``sb3-murppo compare`` writes them, and ``reward_uav_<i>`` per UAV)."""
+
+
+def read_table(path: Path, required: tuple[str, ...], numbers: tuple[str, ...] = (), number_prefix: str | None = None,
+               blanks: bool = False) -> list[dict]:
+    """The rows of a results CSV, checked: at least one row, the ``required`` columns, and a number in each of
+    ``numbers`` and of the columns starting with ``number_prefix`` (an empty cell too where ``blanks``); else a
+    one-line ``ValueError`` naming the file, the line and the column."""
+    rows = read_csv(path)
+    shown = _stored(path)
+    if not rows:
+        raise ValueError(f"{shown} holds no rows (an sb3-murppo compare run writes one per episode)")
+    missing = [column for column in required if column not in rows[0]]
+    if missing:
+        raise ValueError(f"{shown} has no column(s) {missing}: not an sb3-murppo compare table")
+    columns = [*numbers, *(key for key in rows[0] if number_prefix and key.startswith(number_prefix))]
+    for line, row in enumerate(rows, start=2):  # line 1 is the header
+        for column in columns:
+            value = row.get(column)
+            if blanks and value == "":
+                continue
+            try:
+                float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"{shown} line {line}: {column}={value!r} is not a number") from None
+    return rows
+
+
 def has_csv(path: Path) -> bool:
     return _stored(path).is_file()
 
@@ -98,14 +127,21 @@ def save_figure(fig, path: Path, written: list[Path]) -> None:
     written.append(path)
 
 
+def read_curves(folder: Path) -> list[dict]:
+    """A compare folder's training curves, checked (:func:`read_table`)."""
+    return read_table(folder / "curves.csv", CURVE_COLUMNS, CURVE_COLUMNS[1:], "reward_uav_")
+
+
 def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str = "paper",
                  window: int = 20, snapshot: str | Path | None = None, add: tuple[Path, ...] = (),
                  snapshot_mode: str = "sampled") -> list[Path]:
     folder = Path(folder)
-    curves = read_csv(folder / "curves.csv")
+    curves = read_curves(folder)  # every table read and checked before the first figure is drawn
+    kl = (read_table(folder / "kl.csv", ("run", "seed", "update"), ("seed", "update"), "approx_kl_uav_", blanks=True)
+          if has_csv(folder / "kl.csv") else [])
     added = []
     for other in add:
-        rows = read_csv(Path(other) / "curves.csv")
+        rows = read_curves(Path(other))
         clash = sorted({r["run"] for r in rows} & {r["run"] for r in curves + added})
         if clash:
             raise ValueError(f"--add {other}: runs {clash} are already drawn from another folder")
@@ -113,7 +149,7 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     written = []
     n_uavs = len([k for k in curves[0] if k.startswith("reward_uav_")])
     if oracle_rate is None and (folder / "final_eval.csv").is_file():
-        for row in read_csv(folder / "final_eval.csv"):
+        for row in read_table(folder / "final_eval.csv", ("run", "localization_rate"), ("localization_rate",)):
             if row["run"] == "oracle":
                 oracle_rate = float(row["localization_rate"])
     runs = list(dict.fromkeys(row["run"] for row in curves))
@@ -150,7 +186,6 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     save_figure(fig, folder / "figure7_localization_rate.png", written)
 
     # Figure 8: KL per UAV (MURPPO).
-    kl = read_csv(folder / "kl.csv") if has_csv(folder / "kl.csv") else []
     if kl:
         fig, axes = per_uav_panels(n_uavs, 0, 3.2, "update", sharey=True)
         for i in range(n_uavs):
