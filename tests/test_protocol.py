@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -184,6 +185,37 @@ def test_evaluate_rescore_writes_the_outputs_again(smoke, tmp_path, capsys):
     assert "Command: `sb3-murppo evaluate --rescore" in (tmp_path / "summary.md").read_text()
     with pytest.raises(SystemExit):
         load_script("evaluate").main(["--rescore", str(tmp_path / "nothing")])
+
+
+def _edited_scores(out, tmp_path, edit) -> str:
+    """The smoke evaluation's scores.json, edited by ``edit(cells)``, in a folder of its own."""
+    data = json.loads((out / "scores.json").read_text())
+    edit(data[protocol.ENV_NAME])
+    folder = tmp_path / "edited"
+    folder.mkdir(exist_ok=True)
+    (folder / "scores.json").write_text(json.dumps(data))
+    return str(folder)
+
+
+def _metrics(cells, cell_index=0, label="sweep/policy"):
+    return cells[list(cells)[cell_index]][label]["run_1"]["absolute_metrics"]
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda cells: cells[list(cells)[0]].pop("oracle/policy"), "has no oracle/policy (the normalization's floor"),
+    (lambda cells: _metrics(cells).__setitem__("localization_rate", [1.5, 0.5, 0.5]),
+     "sweep/policy/run_1 has a localization_rate outside [0, 1]"),
+    (lambda cells: [_metrics(cells).__setitem__(key, value[:2]) for key, value in list(_metrics(cells).items())],
+     "the runs hold different numbers of episodes ([2, 3])"),
+    (lambda cells: _metrics(cells).__setitem__("team_reward", [0.0]), "has metric lists of lengths [1, 3]"),
+    (lambda cells: cells[list(cells)[1]]["sweep/policy"].__setitem__(
+        "run_2", cells[list(cells)[1]]["sweep/policy"]["run_1"]), "sweep/policy has runs [1, 2] in cell"),
+])
+def test_rescore_refuses_scores_edited_out_of_shape(smoke, tmp_path, edit, expected):
+    """A scores file edited or joined by hand: a one-line error naming what the aggregates cannot use."""
+    _, _, out = smoke
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        protocol.read_scores(_edited_scores(out, tmp_path, edit))
 
 
 def test_the_figures_leave_matplotlib_settings_as_they_were(smoke, tmp_path):

@@ -554,6 +554,12 @@ def read_scores(path: str | Path) -> Evaluation:
                 errors = iter(metrics.get("localization_error", []))
                 # scores written before the emitters axis hold one emitter: its rate is the localization rate
                 emitter_rates = metrics.get("emitter_localization_rate", metrics["localization_rate"])
+                lengths = {len(series) for series in (metrics["localization_rate"], metrics["localized"],
+                                                      metrics["first_localization_step"], metrics["collisions"],
+                                                      metrics["team_reward"], emitter_rates)}
+                if len(lengths) > 1:
+                    raise ValueError(f"{path}: {cell.name}/{label}/{run_name} has metric lists of lengths "
+                                     f"{sorted(lengths)}: one value per episode in each")
                 rows[cell.name].setdefault(label, {})[int(run_name.split("_")[1]) - 1] = [
                     {"localization_rate": rate, "localized": bool(localized),
                      "first_localization_step": int(first) if localized else None,
@@ -562,7 +568,34 @@ def read_scores(path: str | Path) -> Evaluation:
                     for rate, localized, first, collisions, reward, emitter_rate in zip(
                         metrics["localization_rate"], metrics["localized"], metrics["first_localization_step"],
                         metrics["collisions"], metrics["team_reward"], emitter_rates)]
+    check_scores_layout(rows, path)
     return Evaluation(cells, episodes, max_steps, rows)
+
+
+def check_scores_layout(rows: dict[str, dict[str, dict[int, list[dict]]]], path: Path) -> None:
+    """What the aggregates need of scores read back, beyond marl-eval's layout: the normalization's floor and
+    ceiling (``random/policy``, ``oracle/policy``) in every cell, the same runs of a policy in every cell that
+    has it, the same episodes in every run, and rates that are fractions of steps. One line names the first
+    breach (a file edited or joined by hand)."""
+    counts = {len(episodes) for labels in rows.values() for runs in labels.values() for episodes in runs.values()}
+    if len(counts) > 1:
+        raise ValueError(f"{path}: the runs hold different numbers of episodes ({sorted(counts)}); every policy "
+                         "plays the same episodes of a cell")
+    runs_of: dict[str, tuple[str, list[int]]] = {}
+    for cell, labels in rows.items():
+        for reference in ("random/policy", "oracle/policy"):
+            if reference not in labels:
+                raise ValueError(f"{path}: cell {cell!r} has no {reference} (the normalization's floor and "
+                                 "ceiling are scored in every cell)")
+        for label, runs in labels.items():
+            first = runs_of.setdefault(label, (cell, sorted(runs)))
+            if sorted(runs) != first[1]:
+                raise ValueError(f"{path}: {label} has runs {[r + 1 for r in sorted(runs)]} in cell {cell!r} but "
+                                 f"{[r + 1 for r in first[1]]} in cell {first[0]!r}")
+            for run, episodes in runs.items():
+                if not all(0.0 <= e["localization_rate"] <= 1.0 for e in episodes):
+                    raise ValueError(f"{path}: {cell}/{label}/run_{run + 1} has a localization_rate outside [0, 1] "
+                                     "(a fraction of the episode's steps)")
 
 
 def validate_marl_eval(data: dict[str, Any]) -> None:
