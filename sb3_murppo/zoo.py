@@ -354,16 +354,15 @@ class TeamExperimentManager(ExperimentManager):
     def _check_counts(self, hyperparams: dict[str, Any]) -> None:
         """``n_envs`` and ``n_timesteps`` of the merged hyperparameters (the YAML's, or ``-params``' that override
         them), named by where they came from."""
-        for key, allowed in (("n_envs", "an integer >= 1 (copies of the env)"),
-                             ("n_timesteps", "a number of timesteps >= 1")):
+        for key, kinds, allowed in (("n_envs", int, "an integer >= 1 (copies of the env)"),
+                                    ("n_timesteps", (int, float), "a number of timesteps >= 1")):
             if key not in hyperparams:
                 continue
             value = _number_or_itself(hyperparams[key])
-            whole = key == "n_envs"
-            if isinstance(value, bool) or not isinstance(value, int if whole else (int, float)) or (
-                    not whole and not math.isfinite(value)) or value < 1:
-                where = "-params" if key in (self.custom_hyperparams or {}) else f"-conf {self.config}:"
-                raise ValueError(f"{where} {key}={hyperparams[key]!r} is invalid: {allowed}")
+            if isinstance(value, kinds) and not isinstance(value, bool) and math.isfinite(value) and value >= 1:
+                continue
+            where = "-params" if key in (self.custom_hyperparams or {}) else f"-conf {self.config}:"
+            raise ValueError(f"{where} {key}={hyperparams[key]!r} is invalid: {allowed}")
 
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         self._check_config_file()
