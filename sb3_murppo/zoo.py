@@ -448,20 +448,25 @@ class TeamExperimentManager(ExperimentManager):
                              "process, and the plugin's algorithms are on-policy; allowed are other SB3 callbacks")
         if isinstance(hyperparams.get("policy_kwargs"), str):
             policy_kwargs_from_string(hyperparams["policy_kwargs"])  # a clear error before rl-zoo3's eval
-        if hyperparams.get("callback") is not None:
-            try:  # rl-zoo3's own reading of the key, tried first: its errors would be tracebacks
-                get_callback_list({"callback": hyperparams["callback"]})
+        # The YAML callbacks are built here, once, by rl-zoo3's own reader (its errors would be tracebacks in
+        # rl-zoo3's preprocessing, which is then left none to build: a constructor's side effects run once)
+        callback_spec, callbacks = hyperparams.pop("callback", None), []
+        if callback_spec is not None:
+            try:
+                callbacks = get_callback_list({"callback": callback_spec})
             except (ImportError, AttributeError, TypeError, AssertionError) as error:
-                raise ValueError(f"callback={hyperparams['callback']!r} could not be built ({first_line(error)}); "
+                raise ValueError(f"callback={callback_spec!r} could not be built ({first_line(error)}); "
                                  "a callback is a class path, or {class path: {argument: value}} for its "
                                  "arguments") from None
-        processed, *rest = super()._preprocess_hyperparams(hyperparams)
+        processed, env_wrapper, zoo_callbacks, vec_env_wrapper = super()._preprocess_hyperparams(hyperparams)
+        if callback_spec is not None:
+            self.specified_callbacks = callback_spec  # what rl-zoo3 keeps of the key (its Optuna trials read it)
         allowed = hyperparameter_names(ALGOS[self.algo])
         unknown = sorted(set(processed) - allowed)
         if unknown:
             raise ValueError(f"unknown hyperparameter(s) {unknown} for --algo {self.algo}: allowed are "
                              f"{sorted(allowed | {'n_envs', 'n_timesteps', 'env_kwargs'})}")
-        return (processed, *rest)
+        return processed, env_wrapper, zoo_callbacks + callbacks, vec_env_wrapper
 
     @property
     def n_uavs(self) -> int:

@@ -614,6 +614,31 @@ def test_runs_started_together_claim_distinct_folders(tmp_path):
     assert Path(first.save_path).is_dir() and Path(second.save_path).is_dir()
 
 
+def test_a_yaml_callback_is_built_once_and_trains(tmp_path, monkeypatch):
+    """The callback check builds the YAML's callbacks with rl-zoo3's reader and hands those to training: a
+    constructor runs once (its side effects, a file or a connection it opens, with it)."""
+    (tmp_path / "counted_callback.py").write_text(
+        "from stable_baselines3.common.callbacks import BaseCallback\n"
+        "BUILT = []\n"
+        "class CountedCallback(BaseCallback):\n"
+        "    def __init__(self, tag):\n"
+        "        super().__init__()\n"
+        "        BUILT.append(self)\n"
+        "        self.tag = tag\n"
+        "    def _on_step(self):\n"
+        "        return True\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    config = tmp_path / "counted.yml"
+    config.write_text("default:\n  policy: MlpPolicy\n  n_timesteps: 240\n  n_steps: 20\n  callback:\n"
+                      "    - counted_callback.CountedCallback:\n        tag: once\n")
+    code = train.main(["--algo", "murppo", "-conf", str(config), "--env-kwargs", "max_steps:20", "--seed", "0",
+                       "-f", str(tmp_path / "logs"), "--eval-freq", "-1", "--verbose", "0"])
+    import counted_callback
+
+    assert code == 0 and len(counted_callback.BUILT) == 1
+    assert counted_callback.BUILT[0].tag == "once" and counted_callback.BUILT[0].n_calls > 0
+
+
 def test_a_signal_during_a_save_waits_for_the_save(tmp_path):
     import os
     import signal
