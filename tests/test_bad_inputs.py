@@ -506,6 +506,25 @@ def test_library_refuses_bad_input(name, call, expected):
     assert expected in message and "\n" not in message, message
 
 
+def test_a_recurrent_buffer_past_memory_is_refused_by_its_fields(monkeypatch):
+    """MURPPO's recurrent actor takes a second rollout buffer, with the GRU states, after SB3's: where only that
+    one does not fit, the refusal names n_steps as for the first (numpy's MemoryError names a shape)."""
+    from sb3_murppo.common.learning.buffers import DualBranchRolloutBuffer
+
+    allocate = DualBranchRolloutBuffer.__init__
+
+    def recurrent_past_memory(self, *args, memory_size: int = 0, **kwargs):
+        if memory_size:
+            raise MemoryError("Unable to allocate 9.00 TiB for an array with shape (10, 3, 64) and data type float32")
+        allocate(self, *args, memory_size=memory_size, **kwargs)
+
+    monkeypatch.setattr(DualBranchRolloutBuffer, "__init__", recurrent_past_memory)
+    with pytest.raises(ValueError) as error:
+        MURPPO("MlpGruPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20)
+    assert str(error.value).startswith("n_steps=20 is invalid with 3 slots: the rollout buffer does not fit in "
+                                       "memory (MemoryError: Unable to allocate 9.00 TiB")
+
+
 def test_bare_linear_schedules_on_the_command_line_train(tmp_path):
     """``-params learning_rate:lin_3e-4 clip_range:lin_0.2`` (unquoted, as the README writes it) are rl-zoo3's
     linear schedules; the clip range's may end at 0, where the last update never reaches."""

@@ -98,9 +98,16 @@ class MultiAgentMixin(ModelFilesMixin):
 
     def _setup_model(self) -> None:
         """The algorithm's set-up, with a rollout buffer too large for this machine's memory refused by the fields
-        that size it (numpy's ``MemoryError`` names only an array's shape)."""
-        try:
+        that size it (:meth:`_buffer_fitting_memory`)."""
+        with self._buffer_fitting_memory():
             super()._setup_model()
+
+    @contextlib.contextmanager
+    def _buffer_fitting_memory(self):
+        """A rollout buffer's allocation inside, refused by the fields that size it where it does not fit in
+        memory (numpy's ``MemoryError`` names only an array's shape)."""
+        try:
+            yield
         except MemoryError as error:
             raise ValueError(f"n_steps={self.n_steps} is invalid with {self.n_envs} slots: the rollout buffer does not "
                              f"fit in memory ({first_line(error)}); allowed is a smaller n_steps or fewer copies"
