@@ -33,6 +33,7 @@ MAX_MAP_CELLS = 10 ** 8
 """The most cells a map may have (map_width × map_height): the tables are arrays of the map's size."""
 
 _warned_small_team = False
+_warned_one_beam_for_every_emitter = False
 
 
 def centred_square(map_width: float, map_height: float, side: float) -> Area:
@@ -411,7 +412,7 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
     :param overrides: any field of :class:`RadiationSearchConfig`.
     :raises ValueError: for an unknown scenario or field, or an invalid value.
     """
-    global _warned_small_team
+    global _warned_small_team, _warned_one_beam_for_every_emitter
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario={scenario!r} is unknown: allowed scenarios are {SCENARIOS}")
     names = {f.name for f in dataclasses.fields(RadiationSearchConfig)} - {"extra", "scenario"}
@@ -436,6 +437,16 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
         warnings.warn(
             f"n_uavs={config.n_uavs} < {config.min_detecting}: localization needs |V_M| >= "
             f"{config.min_detecting} detecting UAVs (eq. 16), so I(t) is always 0 with this team",
+            stacklevel=2,
+        )
+    elif (config.n_sources > 1 and config.n_uavs == config.min_detecting
+          and not _warned_one_beam_for_every_emitter):
+        _warned_one_beam_for_every_emitter = True
+        warnings.warn(
+            f"n_uavs={config.n_uavs} with n_sources={config.n_sources}: I(t) needs every emitter detected by "
+            f">= {config.min_detecting} UAVs at once (docs/model.md §11), so each of the {config.n_uavs} UAVs must "
+            f"hear all {config.n_sources} emitters in its one beam at the same step, which is rare; "
+            "emitter_localization_rate scores each emitter alone, and more UAVs give the team room",
             stacklevel=2,
         )
     return config

@@ -637,6 +637,24 @@ def test_small_team_warns_once():
     assert sum("localization needs" in str(w.message) for w in caught) == 1
 
 
+def test_a_team_of_min_detecting_with_several_emitters_warns_once():
+    """m = 3 with 2 emitters: I(t) needs all three UAVs to hear both emitters in one beam at once (docs/model.md
+    §11); the oracle localizes in no episode of 20 (m = 4: 3 of 20). m = 4 and the multi preset do not warn."""
+    config_module._warned_one_beam_for_every_emitter = False
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        envs.make_config(n_uavs=4, n_sources=2)
+        envs.make_config("multi")
+        assert not any("in its one beam" in str(w.message) for w in caught)
+        envs.make_config(n_sources=2)
+        envs.make_config(n_sources=3)
+    messages = [str(w.message) for w in caught if "in its one beam" in str(w.message)]
+    assert messages == ["n_uavs=3 with n_sources=2: I(t) needs every emitter detected by >= 3 UAVs at once "
+                        "(docs/model.md §11), so each of the 3 UAVs must hear all 2 emitters in its one beam at "
+                        "the same step, which is rare; emitter_localization_rate scores each emitter alone, and "
+                        "more UAVs give the team room"]
+
+
 def test_presets_and_overrides():
     easy = envs.make_config("easy")
     assert easy.obstacle_density == 0.0 and easy.patrol_zone == easy.key_areas[0]
