@@ -448,8 +448,8 @@ class TeamExperimentManager(ExperimentManager):
                              "process, and the plugin's algorithms are on-policy; allowed are other SB3 callbacks")
         if isinstance(hyperparams.get("policy_kwargs"), str):
             policy_kwargs_from_string(hyperparams["policy_kwargs"])  # a clear error before rl-zoo3's eval
-        # The YAML callbacks are built here, once, by rl-zoo3's own reader (its errors would be tracebacks in
-        # rl-zoo3's preprocessing, which is then left none to build: a constructor's side effects run once)
+        # The YAML's callbacks are built once, here, with rl-zoo3's own reader, so that a bad entry is one line
+        # (in rl-zoo3's preprocessing it is a traceback); rl-zoo3 gets the hyperparameters without the key
         callback_spec, callbacks = hyperparams.pop("callback", None), []
         if callback_spec is not None:
             try:

@@ -242,7 +242,7 @@ class MURPPO(MultiAgentMixin, PPO):
             raise ValueError("warm_start is invalid with the recurrent policy (MlpGruPolicy): behaviour cloning "
                              "fits a feedforward actor; allowed is warm_start=None")
         self.rollout_buffer_kwargs["memory_size"] = self.policy.memory_size
-        self.rollout_buffer = None  # the feedforward buffer's memory back before the recurrent one is taken
+        self.rollout_buffer = None  # the feedforward buffer let go before the recurrent one is allocated
         with self._buffer_fitting_memory():
             self.rollout_buffer = self.rollout_buffer_class(self.n_steps, self.observation_space, self.action_space,
                                                             device=self.device, gamma=self.gamma,
