@@ -648,7 +648,8 @@ def test_a_yaml_callback_is_built_once_and_trains(tmp_path, monkeypatch):
         "        return True\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     config = tmp_path / "counted.yml"
-    config.write_text("default:\n  policy: MlpPolicy\n  n_timesteps: 240\n  n_steps: 20\n  callback:\n"
+    config.write_text("default:\n  policy: MlpPolicy\n  n_timesteps: 240\n  n_steps: 20\n  batch_size: 60\n"
+                      "  callback:\n"
                       "    - counted_callback.CountedCallback:\n        tag: once\n")
     code = train.main(["--algo", "murppo", "-conf", str(config), "--env-kwargs", "max_steps:20", "--seed", "0",
                        "-f", str(tmp_path / "logs"), "--eval-freq", "-1", "--verbose", "0"])
