@@ -32,8 +32,8 @@ MAX_SOURCES = 8
 MAX_MAP_CELLS = 10 ** 8
 """The most cells a map may have (map_width × map_height): the tables are arrays of the map's size."""
 
-_warned_small_team = False
-_warned_one_beam_for_every_emitter = False
+_warned_team_sizes: set[str] = set()
+"""The team-size warnings of :func:`make_config` given so far in this process (each is given once)."""
 
 
 def centred_square(map_width: float, map_height: float, side: float) -> Area:
@@ -412,7 +412,6 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
     :param overrides: any field of :class:`RadiationSearchConfig`.
     :raises ValueError: for an unknown scenario or field, or an invalid value.
     """
-    global _warned_small_team, _warned_one_beam_for_every_emitter
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario={scenario!r} is unknown: allowed scenarios are {SCENARIOS}")
     names = {f.name for f in dataclasses.fields(RadiationSearchConfig)} - {"extra", "scenario"}
@@ -432,24 +431,23 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
                 values[name] = values[name][:overrides["n_sources"]]
     values.update({k: _normalise(k, v) for k, v in overrides.items()})
     config = RadiationSearchConfig(scenario=scenario, **values)  # validated in __post_init__
-    if config.n_uavs < config.min_detecting and not _warned_small_team:
-        _warned_small_team = True
-        warnings.warn(
-            f"n_uavs={config.n_uavs} < {config.min_detecting}: localization needs |V_M| >= "
-            f"{config.min_detecting} detecting UAVs (eq. 16), so I(t) is always 0 with this team",
-            stacklevel=2,
-        )
-    elif (config.n_sources > 1 and config.n_uavs == config.min_detecting
-          and not _warned_one_beam_for_every_emitter):
-        _warned_one_beam_for_every_emitter = True
-        warnings.warn(
-            f"n_uavs={config.n_uavs} with n_sources={config.n_sources}: I(t) needs every emitter detected by "
-            f">= {config.min_detecting} UAVs at once (docs/model.md §11), so each of the {config.n_uavs} UAVs must "
-            f"hear all {config.n_sources} emitters in its one beam at the same step, which is rare; "
-            "emitter_localization_rate scores each emitter alone, and more UAVs give the team room",
-            stacklevel=2,
-        )
+    if config.n_uavs < config.min_detecting:
+        _warn_once("small team", f"n_uavs={config.n_uavs} < {config.min_detecting}: localization needs |V_M| >= "
+                   f"{config.min_detecting} detecting UAVs (eq. 16), so I(t) is always 0 with this team")
+    elif config.n_sources > 1 and config.n_uavs == config.min_detecting:
+        _warn_once("one beam for every emitter",
+                   f"n_uavs={config.n_uavs} with n_sources={config.n_sources}: I(t) needs every emitter detected by "
+                   f">= {config.min_detecting} UAVs at once (docs/model.md §11), so each of the {config.n_uavs} UAVs "
+                   f"must hear all {config.n_sources} emitters in its one beam at the same step, which is rare; "
+                   "emitter_localization_rate scores each emitter alone, and more UAVs give the team room")
     return config
+
+
+def _warn_once(kind: str, message: str) -> None:
+    """A team-size warning of :func:`make_config`, given the first time its kind comes up in this process."""
+    if kind not in _warned_team_sizes:
+        _warned_team_sizes.add(kind)
+        warnings.warn(message, stacklevel=3)  # at make_config's caller
 
 
 def load_obstacle_mask(path: str, shape: tuple[int, int]) -> np.ndarray:

@@ -629,7 +629,7 @@ def test_a_png_mask_is_read_on_its_own_scale(mode, tmp_path):
 
 
 def test_small_team_warns_once():
-    config_module._warned_small_team = False
+    config_module._warned_team_sizes.discard("small team")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         envs.parallel_env(n_uavs=2)
@@ -640,7 +640,7 @@ def test_small_team_warns_once():
 def test_a_team_of_min_detecting_with_several_emitters_warns_once():
     """m = 3 with 2 emitters: I(t) needs all three UAVs to hear both emitters in one beam at once (docs/model.md
     §11); the oracle localizes in no episode of 20 (m = 4: 3 of 20). m = 4 and the multi preset do not warn."""
-    config_module._warned_one_beam_for_every_emitter = False
+    config_module._warned_team_sizes.discard("one beam for every emitter")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         envs.make_config(n_uavs=4, n_sources=2)
