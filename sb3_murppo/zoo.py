@@ -26,6 +26,7 @@ import pprint
 import re
 import signal
 import socket
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -383,7 +384,11 @@ class TeamExperimentManager(ExperimentManager):
         saved["env_kwargs"] = merged
         # --eval-env-kwargs override the training env's settings field by field (rl-zoo3 replaces them whole)
         self.eval_env_kwargs = {**merged, **(self._eval_env_kwargs_args or {})}
-        evaluated = envs.make_config(**self.eval_env_kwargs)
+        # the evaluation env's warnings (a team too small for its emitters) are held back until the checks
+        # below pass: a refused command prints its one-line error alone
+        with warnings.catch_warnings(record=True) as held_back:
+            warnings.simplefilter("always")
+            evaluated = envs.make_config(**self.eval_env_kwargs)
         trained = envs.make_config(**merged)
         if evaluated.n_uavs != trained.n_uavs:
             raise ValueError(f"--eval-env-kwargs n_uavs:{evaluated.n_uavs} cannot evaluate a team trained with "
@@ -393,6 +398,8 @@ class TeamExperimentManager(ExperimentManager):
                 raise ValueError(f"--eval-env-kwargs {name}:{getattr(evaluated, name)!r} cannot evaluate a team "
                                  f"trained with {name}={getattr(trained, name)!r}: a model acts on the observations "
                                  "and actions it was trained with")
+        for warning in held_back:
+            warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
         self.env_kwargs = merged
         if self.verbose > 0:
             print(f"Hyperparameters from {self.config}" + (", with the command line's overrides" if cli or

@@ -234,6 +234,26 @@ def assert_refused(main, arguments: list[str], expected: str, capsys) -> None:
     assert "Traceback" not in "\n".join(err)
 
 
+def test_a_refused_eval_env_prints_its_error_without_the_eval_envs_warning(saved_run, tmp_path, capsys):
+    """The evaluation env's team-size warning waits for the checks: a refused command shows only its error, and
+    an accepted one still gets the warning."""
+    from envs import config as config_module
+
+    for kind in ("small team", "one beam for every emitter"):
+        config_module._warned_team_sizes.discard(kind)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert_refused(train.main, ["-f", str(saved_run), "--verbose", "0", "--eval-env-kwargs", "n_sources:3"],
+                       "--eval-env-kwargs n_sources:3", capsys)
+    assert not [w for w in caught if "n_sources=3" in str(w.message)]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert train.main(["-f", str(tmp_path), "--verbose", "0", "--scenario", "easy", "-n", "60", "--seed", "0",
+                           "--eval-freq", "-1", "--env-kwargs", "max_steps:20",
+                           "--eval-env-kwargs", "min_detecting:4"]) == 0
+    assert [w for w in caught if "n_uavs=3 < 4" in str(w.message)]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("arguments, expected", [
     (["train.py", "-n", "0"], "-n/--n-timesteps 0"),
