@@ -430,7 +430,18 @@ def make_config(scenario: str = "paper", **overrides: Any) -> RadiationSearchCon
             if name in values and name not in overrides and overrides["n_sources"] <= len(values[name]):
                 values[name] = values[name][:overrides["n_sources"]]
     values.update({k: _normalise(k, v) for k, v in overrides.items()})
-    config = RadiationSearchConfig(scenario=scenario, **values)  # validated in __post_init__
+    try:
+        config = RadiationSearchConfig(scenario=scenario, **values)  # validated in __post_init__
+    except ValueError as error:
+        # a preset's areas are squares of fixed sides centred on the map (docs/model.md §5): on a smaller map
+        # the message also says where the area came from and what to give instead
+        name = next((name for name in ("key_areas", "patrol_zone") if name not in overrides
+                     and str(error).startswith(f"RadiationSearchConfig.{name}=")), None)
+        if name is None:
+            raise
+        x_min, _, x_max, _ = values[name][0] if name == "key_areas" else values[name]
+        raise ValueError(f"{error} (the {scenario!r} preset's {name}: a {x_max - x_min:g} m square centred on "
+                         f"the map; set {name} yourself on a map under {x_max - x_min:g} m a side)") from None
     if config.n_uavs < config.min_detecting:
         _warn_once("small team", f"n_uavs={config.n_uavs} < {config.min_detecting}: localization needs |V_M| >= "
                    f"{config.min_detecting} detecting UAVs (eq. 16), so I(t) is always 0 with this team")
