@@ -67,7 +67,15 @@ def hyperparams_block(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"{where}: not valid YAML ({problem})") from None
     block = content.get(envs.ENV_ID, content.get("default")) if isinstance(content, dict) else None
     if not isinstance(block, dict):
-        found = "an empty file" if content is None else f"a {type(content).__name__}"
+        if content is None:
+            found = "an empty file"
+        elif isinstance(content, dict) and (envs.ENV_ID in content or "default" in content):
+            name = envs.ENV_ID if envs.ENV_ID in content else "default"
+            found = f"'{name}': {content[name]!r}"
+        elif isinstance(content, dict) and content:
+            found = f"the sections {sorted(map(str, content))}"
+        else:
+            found = f"a {type(content).__name__}"
         raise ValueError(f"{path}: expected a mapping with a '{envs.ENV_ID}' or 'default' section of "
                          f"hyperparameters, got {found}")
     return dict(block)

@@ -17,6 +17,7 @@ import torch as th
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HumanOutputFormat, Logger
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import obs_as_tensor, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
@@ -96,9 +97,19 @@ class MultiAgentMixin(ModelFilesMixin):
         self.policy_kwargs["key_area_centres"] = key_area_centres(config.key_areas)
         self.policy_kwargs.setdefault("map_size", (float(config.map_width), float(config.map_height)))
 
+    def _get_policy_from_name(self, policy_name: str) -> type[BasePolicy]:
+        """SB3's lookup of a policy by name, an unknown name refused naming the algorithm's names."""
+        if policy_name not in self.policy_aliases:
+            raise ValueError(f"policy={policy_name!r} is unknown for {type(self).__name__}: allowed are "
+                             f"{sorted(self.policy_aliases)} or a policy class")
+        return self.policy_aliases[policy_name]
+
     def _setup_model(self) -> None:
         """The algorithm's set-up, with a rollout buffer too large for this machine's memory refused by the fields
         that size it (:meth:`_buffer_fitting_memory`)."""
+        if not (isinstance(self.policy_class, type) and issubclass(self.policy_class, BasePolicy)):
+            raise ValueError(f"policy={self.policy_class!r} is invalid: one of {sorted(self.policy_aliases)} or a "
+                             "policy class")
         with self._buffer_fitting_memory():
             super()._setup_model()
 
