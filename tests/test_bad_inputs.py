@@ -852,7 +852,7 @@ def test_batch_commands_check_their_thread_count(script, flag, capsys):
 
 
 @pytest.mark.parametrize("recurrent", [False, True], ids=["feedforward", "recurrent"])
-def test_predict_refuses_a_non_finite_observation(recurrent):
+def test_predict_refuses_a_non_finite_or_unscaled_observation(recurrent):
     venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
     kwargs = {"policy_kwargs": {"memory_size": 4}, "sequence_length": 10} if recurrent else {}
     for model in (MURPPO("MlpGruPolicy" if recurrent else "MlpPolicy", venv, n_steps=20, batch_size=20, **kwargs),
@@ -863,8 +863,18 @@ def test_predict_refuses_a_non_finite_observation(recurrent):
         obs[1, 2] = np.nan
         with pytest.raises(ValueError, match=r"non-finite value at index \[1, 2\]"):
             model.predict(obs, deterministic=True)
+        obs[1, 2] = 512.0  # a field left unscaled (metres)
+        with pytest.raises(ValueError, match=r"holds 512 at index \[1, 2\], outside the observation space's \[0, 1\]"):
+            model.predict(obs, deterministic=True)
+        obs[1, 2] = -0.25
+        with pytest.raises(ValueError, match=r"holds -0.25 at index \[1, 2\]"):
+            model.predict(obs, deterministic=True)
+        obs[1, 2] = 1.0  # the bound itself is inside
+        model.predict(obs, deterministic=True)
+        with pytest.raises(ValueError, match=r"holds 2 at index \[4\]"):
+            model.predict(np.where(np.arange(obs.shape[1]) == 4, 2.0, obs[0]).astype(np.float32))
         obs[1, 2] = 0.5
-        model.predict(obs, deterministic=True)  # finite again: it acts
+        model.predict(obs, deterministic=True)  # finite and inside again: it acts
 
 
 def test_an_experiment_stops_on_ctrl_c_with_one_line(capsys):

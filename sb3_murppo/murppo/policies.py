@@ -52,7 +52,7 @@ from sb3_murppo.common.networks.policy_parts import (
     TwoGroupPolicyMixin,
     check_action_space,
     check_band_hold,
-    check_finite_observation,
+    check_observation_values,
     default_optimizer_kwargs,
     normalize_net_arch,
 )
@@ -411,7 +411,7 @@ class RecurrentDualBranchPolicy(DualBranchPolicy):
         """SB3's ``predict``, reading and returning the GRU state (slot order, (copies·m, memory_size)) as
         ``state``, as sb3-contrib's ``RecurrentPPO`` does: ``state=None`` or ``episode_start`` True for a slot
         start that slot's episode afresh."""
-        check_finite_observation(observation)
+        check_observation_values(observation, self.observation_space)
         self.set_training_mode(False)
         obs_tensor, vectorized_env = self.obs_to_tensor(observation)
         slots = obs_tensor.shape[0]

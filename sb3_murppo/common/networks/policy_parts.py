@@ -132,14 +132,25 @@ class RelativeFramesMixin:
                                      scan_logits.shape[-1] - 1)
 
 
-def check_finite_observation(observation: Any) -> None:
-    """A ``ValueError`` where an observation to act on holds NaN or an infinity: the networks would turn it
-    into an arbitrary action without any sign of it (a broken sensor feed, say)."""
+def check_observation_values(observation: Any, space: spaces.Space) -> None:
+    """A ``ValueError`` where an observation to act on holds NaN, an infinity or a value outside the observation
+    space's bounds (every field is scaled to [0, 1], docs/model.md §6): the networks would turn it into an
+    arbitrary action without any sign of it (a broken sensor feed, a field left in metres). A batch whose shape
+    is not the space's is left to SB3's shape check."""
     values = np.asarray(observation.cpu() if isinstance(observation, th.Tensor) else observation, dtype=np.float64)
     if not np.isfinite(values).all():
         bad = np.argwhere(~np.isfinite(values))[0].tolist()
         raise ValueError(f"the observation holds a non-finite value at index {bad}: every observation field is a "
                          "finite number in [0, 1] (docs/model.md §6)")
+    if not isinstance(space, spaces.Box) or values.shape[values.ndim - len(space.shape):] != space.shape:
+        return
+    outside = (values < space.low) | (values > space.high)
+    if outside.any():
+        bad = np.argwhere(outside)[0].tolist()
+        field = bad[values.ndim - len(space.shape):]
+        raise ValueError(f"the observation holds {values[tuple(bad)]:g} at index {bad}, outside the observation "
+                         f"space's [{space.low[tuple(field)]:g}, {space.high[tuple(field)]:g}]: every observation "
+                         "field is scaled to [0, 1] as the env does (docs/model.md §6)")
 
 
 class TwoGroupPolicyMixin:
@@ -147,11 +158,12 @@ class TwoGroupPolicyMixin:
 
     The policy defines ``actor_trunk``, ``move_branch``, ``scan_branch``, ``critic_trunk``
     and ``value_head``; the algorithm sets each group's rate from its own schedule
-    (actor α and critic β, Table 3) before every update. ``predict`` refuses non-finite observations.
+    (actor α and critic β, Table 3) before every update. ``predict`` refuses observations that are not finite or
+    lie outside the observation space.
     """
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
-        check_finite_observation(observation)
+        check_observation_values(observation, self.observation_space)
         return super().predict(observation, state, episode_start, deterministic)
 
     def actor_parameters(self) -> list[nn.Parameter]:
