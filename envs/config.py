@@ -497,6 +497,12 @@ def load_obstacle_mask(path: str, shape: tuple[int, int]) -> np.ndarray:
     return mask
 
 
+def message_line(error: BaseException) -> str:
+    """The first line of an exception's message, or its type's name where the message is empty."""
+    lines = str(error).strip().splitlines()
+    return lines[0] if lines else type(error).__name__
+
+
 def first_line(error: BaseException) -> str:
     """An exception as one line: its type and the first line of its message."""
     lines = str(error).splitlines()

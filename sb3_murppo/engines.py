@@ -28,6 +28,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
 
+from envs.config import message_line
 from sb3_murppo.common.learning.validation import thread_count_error
 
 ENGINES = ("local", "ray")
@@ -175,7 +176,7 @@ def _run_ray(tasks: Sequence[Task], workers: int, address: str | None, num_gpus:
                 ray.init(address=address, log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as error:  # no cluster there, or not Ray's
                 raise EngineError(f"--address {address}: could not join a Ray cluster there "
-                                  f"({str(error).strip().splitlines()[0]}); start one with `ray start --head`, or "
+                                  f"({message_line(error)}); start one with `ray start --head`, or "
                                   "leave --address and RAY_ADDRESS out for a local Ray instance") from None
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)

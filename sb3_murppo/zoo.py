@@ -41,7 +41,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCa
 from torch import nn
 
 import envs
-from envs.config import OBSERVATION_FIELDS, first_line
+from envs.config import OBSERVATION_FIELDS, first_line, message_line
 from envs.vec_env import check_world_device
 from sb3_murppo import ALGOS
 from sb3_murppo.common.files import sigterm_as_interrupt
@@ -63,7 +63,7 @@ def hyperparams_block(path: str | Path) -> dict[str, Any]:
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
-        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        problem = getattr(error, "problem", None) or message_line(error)
         raise ValueError(f"{where}: not valid YAML ({problem})") from None
     block = content.get(envs.ENV_ID, content.get("default")) if isinstance(content, dict) else None
     if not isinstance(block, dict):
@@ -279,7 +279,7 @@ def storage_error(storage: str) -> str | None:
     try:
         make_url(storage).get_dialect().import_dbapi()
     except Exception as error:  # a string SQLAlchemy cannot parse, or a driver that is not installed
-        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        reason = message_line(error)
         return (f"--storage {storage}: a journal file (*.log) or an RDB URL whose driver is installed "
                 f"(sqlite:///study.db, postgresql://...); {type(error).__name__}: {reason}")
     return None

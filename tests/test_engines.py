@@ -79,12 +79,17 @@ def test_engine_arguments_are_checked():
         check_engine("ray", num_gpus=-1)
 
 
-def test_a_ray_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_folder(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("message, reason", [
+    ("Failed to connect to Ray cluster at 10.255.255.1:6379", "(Failed to connect to Ray cluster at"),
+    ("", "(ConnectionError)"),  # an error without a message: named by its type
+])
+def test_a_ray_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_folder(message, reason, tmp_path, monkeypatch,
+                                                                              capsys):
     ray = pytest.importorskip("ray", reason='the ray engine needs pip install "sb3-murppo[distributed]"')
     from sb3_murppo.scripts import cli
 
     def refuse(*args, **kwargs):  # what ray.init says where nothing listens (after its connect timeout)
-        raise ConnectionError("Failed to connect to Ray cluster at 10.255.255.1:6379")
+        raise ConnectionError(message)
 
     monkeypatch.setattr(ray, "init", refuse)
     monkeypatch.setattr(ray, "is_initialized", lambda: False)
@@ -94,6 +99,7 @@ def test_a_ray_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_folder(tm
         assert cli.main([*command, "--engine", "ray", "--address", "10.255.255.1:6379", "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert "--address 10.255.255.1:6379: could not join a Ray cluster there" in err[-1], err
+        assert reason in err[-1], err
         assert not out.exists()
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from envs.config import message_line
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED as EVAL_SEED
 from sb3_murppo.scripts.help import command_parser, run_command
 
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.save:
             ensure_writable(Path(args.save).resolve().parent)
     except (ValueError, TypeError, FileNotFoundError) as error:
-        parser.error(str(error).splitlines()[0])
+        parser.error(message_line(error))
     except OSError as error:
         parser.error(f"--save {args.save}: its folder cannot be written ({error.strerror})")
     eval_env = envs.RadiationSearchEnv(**{**env_kwargs, "track_sensing_table": False})

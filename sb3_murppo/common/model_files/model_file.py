@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
+from envs.config import message_line
 from sb3_murppo.common.files import atomic_write
 
 # The modules that held the plugin's saved classes in files of sb3-murppo <= 0.1.0, before sb3_murppo.common
@@ -313,7 +314,7 @@ def read_run_config(path: str | pathlib.Path) -> dict[str, Any]:
     try:
         data = yaml.load(pathlib.Path(path).read_text(), Loader=RunConfigLoader)
     except yaml.YAMLError as error:
-        problem = str(error).splitlines()[0]
+        problem = message_line(error)
         raise RunConfigError(f"{path} is not a readable run config ({problem}); a run folder's config.yml "
                              "holds rl-zoo3's hyperparameters and env_kwargs") from None
     if data is not None and not isinstance(data, dict):
