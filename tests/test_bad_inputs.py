@@ -605,6 +605,25 @@ def test_loading_and_exporting_refuse_what_does_not_fit(saved_run, tmp_path):
     assert checksums(logs) == before
 
 
+def test_an_exported_file_refuses_observations_predict_refuses(saved_run, tmp_path):
+    """The deployed TorchScript file checks what ``predict`` checks: the width, finiteness and the [0, 1] bounds."""
+    import torch as th
+
+    model = MURPPO.load(model_path(saved_run))
+    actor = th.jit.load(str(model.export_uav_policies(tmp_path / "deploy")[0]))
+    width = model.observation_space.shape[0]
+    observation = th.full((width,), 0.5)
+    assert actor(observation).shape == (2,) and actor(observation.expand(4, width)).shape == (4, 2)
+    assert actor(th.zeros(width)).shape == actor(th.ones(width)).shape == (2,)  # the bounds themselves are inside
+    for bad, expected in [(th.full((width - 1,), 0.5), rf"an observation of {width} floats.*got shape \[{width - 1}\]"),
+                          (th.full((2, 3, width), 0.5), r"got shape \[2, 3, "),
+                          (th.where(th.arange(width) == 2, 512.0, observation), r"bounds, \[0, 1\]"),
+                          (th.where(th.arange(width) == 2, -0.25, observation), r"bounds, \[0, 1\]"),
+                          (th.where(th.arange(width) == 2, float("nan"), observation), "a finite number")]:
+        with pytest.raises(th.jit.Error, match=expected):
+            actor(bad)
+
+
 def test_a_failed_save_leaves_the_old_model_loadable(saved_run, tmp_path, monkeypatch):
     """A full disk simulated by a failing zip writer: the old file survives whole, and no partial file stays."""
     target = tmp_path / "model.zip"

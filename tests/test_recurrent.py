@@ -172,6 +172,8 @@ def test_save_load_and_export_carry_the_memory(tmp_path):
         for slot in np.flatnonzero(dones):
             memories[slot] = modules[slot % 3].initial_memory()
         state[dones] = 0.0
+    with pytest.raises(th.jit.Error, match=r"bounds, \[0, 1\]"):  # what predict refuses, the file refuses
+        modules[0](th.full((obs.shape[1],), 2.0), modules[0].initial_memory())
 
 
 @pytest.mark.parametrize("kwargs, field", [

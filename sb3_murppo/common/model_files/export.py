@@ -4,7 +4,8 @@ Each file maps a local observation (9 floats, 17 with the scan memory, docs/mode
 PyTorch (no SB3, no gymnasium): ``torch.jit.load(path)(obs)``. The greedy action of each
 branch is taken, then the detection hold rule if the model uses it (docs/model.md §9). A recurrent
 actor's file (docs/model.md §9.7) carries its GRU state in and out: ``actions, memory = module(obs, memory)``,
-from ``memory = module.initial_memory()`` at each episode's start.
+from ``memory = module.initial_memory()`` at each episode's start. A file refuses what the policy's ``predict``
+refuses: an observation of another width, or a value that is not finite or lies outside [0, 1].
 """
 
 from __future__ import annotations
@@ -23,13 +24,24 @@ from sb3_murppo.common.networks.per_uav import BatchedLayerNorm, BatchedLinear
 
 
 class UAVActor(nn.Module):
-    """One UAV's actor as ordinary layers: obs (n,) or (B, n) → int64 actions (2,) or (B, 2), n = 9 or 17."""
+    """One UAV's actor as ordinary layers: obs (n,) or (B, n) → int64 actions (2,) or (B, 2), n = 9 or 17.
+
+    It refuses what the policy's ``predict`` refuses: an observation of another width, or a value that is not
+    finite or lies outside the observation space's bounds (every field is scaled to [0, 1], docs/model.md §6),
+    which the networks would turn into an arbitrary action."""
 
     def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool,
                  id_features: th.Tensor | None = None, relative_scan: bool = False,
                  move_frame: tuple[th.Tensor, th.Tensor] | None = None,
-                 band_hold: tuple[th.Tensor, th.Tensor, float] | None = None):
+                 band_hold: tuple[th.Tensor, th.Tensor, float] | None = None,
+                 observation_bounds: tuple[th.Tensor, th.Tensor] | None = None):
         super().__init__()
+        # the observation space's bounds, per float (the policy's Box): what check_observation reads
+        if observation_bounds is None:
+            raise ValueError("UAVActor needs the observation space's bounds (observation_bounds=(low, high))")
+        self.register_buffer("observation_low", observation_bounds[0].float().clone())
+        self.register_buffer("observation_high", observation_bounds[1].float().clone())
+        self.observation_size = int(observation_bounds[0].numel())
         # A shared actor with agent-id input reads [obs, one-hot id]: the id is fixed per file.
         self.register_buffer("id_features", th.zeros(0) if id_features is None else id_features.float().clone())
         self.trunk = trunk
@@ -48,7 +60,19 @@ class UAVActor(nn.Module):
         self.register_buffer("hold_team_fields", empty.clone() if band_hold is None else band_hold[1].clone())
         self.hold_team_at_most = 1.0 if band_hold is None else float(band_hold[2])
 
+    def check_observation(self, x: th.Tensor) -> None:
+        """An error naming the expected width, or the bounds, where ``x`` ((n,) or (B, n)) does not fit the model."""
+        if x.dim() not in (1, 2) or x.shape[-1] != self.observation_size:
+            raise ValueError("an observation of " + str(self.observation_size) + " floats, or a batch (B, "
+                             + str(self.observation_size) + ") of them (manifest.json names them), got shape "
+                             + str(x.shape))
+        if not bool(th.isfinite(x).all()) or bool((x < self.observation_low).any()) or bool(
+                (x > self.observation_high).any()):
+            raise ValueError("every observation float must be a finite number in the observation space's bounds, "
+                             "[0, 1]: each field is scaled as the env does (docs/model.md §6)")
+
     def forward(self, obs: th.Tensor) -> th.Tensor:
+        self.check_observation(obs)
         single = obs.dim() == 1
         x = obs.float().unsqueeze(0) if single else obs.float()
         actions = self.act(x, self.trunk(self.inputs(x)))
@@ -93,9 +117,11 @@ class UAVActor(nn.Module):
         band_hold = None
         if getattr(policy, "band_hold", None) is not None:
             band_hold = (policy.hold_distance_fields.cpu(), policy.hold_team_fields.cpu(), policy.hold_team_at_most)
+        space = policy.observation_space
         return cls(nn.Sequential(*layers), linear(policy.move_branch, index), linear(policy.scan_branch, index),
                    detection_hold, ids, relative_scan=getattr(policy, "relative_scan", False),
-                   move_frame=move_frame, band_hold=band_hold).cpu().eval()
+                   move_frame=move_frame, band_hold=band_hold,
+                   observation_bounds=(th.as_tensor(space.low), th.as_tensor(space.high))).cpu().eval()
 
 
 class RecurrentUAVActor(UAVActor):
@@ -108,7 +134,8 @@ class RecurrentUAVActor(UAVActor):
         super().__init__(actor.trunk, actor.move, actor.scan, actor.detection_hold, None, actor.relative_scan,
                          (actor.move_frame_centres, actor.move_frame_size) if actor.relative_move else None,
                          (actor.hold_distance_fields, actor.hold_team_fields, actor.hold_team_at_most)
-                         if actor.hold_distance_fields.numel() else None)
+                         if actor.hold_distance_fields.numel() else None,
+                         (actor.observation_low, actor.observation_high))
         self.id_features = actor.id_features
         self.cell = cell
         self.memory_size = cell.hidden_size
@@ -118,6 +145,7 @@ class RecurrentUAVActor(UAVActor):
         return th.zeros(self.memory_size)
 
     def forward(self, obs: th.Tensor, memory: th.Tensor) -> tuple[th.Tensor, th.Tensor]:  # type: ignore[override]
+        self.check_observation(obs)
         single = obs.dim() == 1
         x = obs.float().unsqueeze(0) if single else obs.float()
         state = memory.float().unsqueeze(0) if single else memory.float()
