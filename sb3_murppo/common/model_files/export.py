@@ -33,12 +33,10 @@ class UAVActor(nn.Module):
     def __init__(self, trunk: nn.Sequential, move: nn.Linear, scan: nn.Linear, detection_hold: bool,
                  id_features: th.Tensor | None = None, relative_scan: bool = False,
                  move_frame: tuple[th.Tensor, th.Tensor] | None = None,
-                 band_hold: tuple[th.Tensor, th.Tensor, float] | None = None,
-                 observation_bounds: tuple[th.Tensor, th.Tensor] | None = None):
+                 band_hold: tuple[th.Tensor, th.Tensor, float] | None = None, *,
+                 observation_bounds: tuple[th.Tensor, th.Tensor]):
         super().__init__()
         # the observation space's bounds, per float (the policy's Box): what check_observation reads
-        if observation_bounds is None:
-            raise ValueError("UAVActor needs the observation space's bounds (observation_bounds=(low, high))")
         self.register_buffer("observation_low", observation_bounds[0].float().clone())
         self.register_buffer("observation_high", observation_bounds[1].float().clone())
         self.observation_size = int(observation_bounds[0].numel())
@@ -135,7 +133,7 @@ class RecurrentUAVActor(UAVActor):
                          (actor.move_frame_centres, actor.move_frame_size) if actor.relative_move else None,
                          (actor.hold_distance_fields, actor.hold_team_fields, actor.hold_team_at_most)
                          if actor.hold_distance_fields.numel() else None,
-                         (actor.observation_low, actor.observation_high))
+                         observation_bounds=(actor.observation_low, actor.observation_high))
         self.id_features = actor.id_features
         self.cell = cell
         self.memory_size = cell.hidden_size
