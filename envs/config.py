@@ -31,6 +31,42 @@ MAX_SOURCES = 8
 """The most emitters ``n_sources`` allows (docs/model.md §11)."""
 MAX_MAP_CELLS = 10 ** 8
 """The most cells a map may have (map_width × map_height): the tables are arrays of the map's size."""
+NUMBER_FIELDS_ALLOWED: dict[str, str] = {
+    "map_width": "a positive integer",
+    "map_height": "a positive integer",
+    "obstacle_density": "a fraction in [0, 1)",
+    "city_seed": "an integer >= 0",
+    "n_uavs": TEAM_SIZE_ALLOWED,
+    "transmit_power_dbm": "a finite power in dBm",
+    "frequency_hz": "a positive frequency in Hz",
+    "n_sources": f"an integer in 1..{MAX_SOURCES}",
+    "path_loss_exponent": "a positive number",
+    "d_max": "a distance in (1, the map's diagonal] m",
+    "shadowing_sigma_db": "a standard deviation >= 0 dB",
+    "nlos_db_per_cell": "an attenuation >= 0 dB per cell",
+    "speed": "a positive distance per step, at most d_max",
+    "n_sectors": f"one of {SECTOR_COUNTS}",
+    "beam_half_angle": "an angle in (0, π], or None (π / n_sectors)",
+    "safe_distance": "a distance >= 0 m",
+    "arc_halfwidth": "a distance >= 0 m",
+    "max_steps": "an integer >= 1",
+    "source_speed": "a speed >= 0 m/step, at most d_max",
+    "min_detecting": "an integer >= 3 (trilateration needs three ranges)",
+    "gauss_newton_steps": "an integer >= 0",
+    "degenerate_condition": "a condition number > 1",
+    **dict.fromkeys(("r_perception", "r_first_perception", "r_localization"),
+                    "a reward >= 0 (docs/model.md §7, Table 3)"),
+    **dict.fromkeys(("p_no_detection", "p_lost_track", "p_collision"), "a penalty <= 0 (docs/model.md §7, Table 3)"),
+    "reward_d_min": "a distance >= 0 m",
+    "reward_d_max": "a distance > reward_d_min, or None (the first key area's diagonal)",
+    "approach_shaping": "a coefficient >= 0 (0 = off)",
+    "shaping_gamma": "a discount in [0, 1]",
+    "scan_memory": "a decay in [0, 1) (0 = off)",
+    "team_coverage": "a decay in [0, 1) (0 = off)",
+}
+"""What each number field of :class:`RadiationSearchConfig` allows, in the words of its one-line error: the
+value's type check and its range check in ``validate`` both give this text (a range that depends on other
+fields adds their values here)."""
 
 _warned_team_sizes: set[str] = set()
 """The team-size warnings of :func:`make_config` given so far in this process (each is given once)."""
@@ -218,6 +254,8 @@ class RadiationSearchConfig:
             if not cond:
                 raise ValueError(f"RadiationSearchConfig.{name}={getattr(self, name)!r} is invalid: {allowed}")
 
+        allowed = NUMBER_FIELDS_ALLOWED
+
         # Numbers first, so that the range checks below compare numbers (a string from YAML or the command
         # line would otherwise fail with a TypeError that names no field).
         # Every number must be finite too: an inf range or a NaN power would make a team that never detects,
@@ -226,47 +264,47 @@ class RadiationSearchConfig:
             value = getattr(self, f.name)
             if f.type in ("float", "int", "float | None") and not (value is None and f.type == "float | None"):
                 need(isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool),
-                     f.name, "an integer" if f.type == "int" else "a number")
-                need(math.isfinite(value), f.name, "a finite number")
+                     f.name, allowed[f.name])
+                need(math.isfinite(value), f.name, f"{allowed[f.name]} (finite)")
 
-        need(isinstance(self.map_width, int) and self.map_width > 0, "map_width", "a positive integer")
-        need(isinstance(self.map_height, int) and self.map_height > 0, "map_height", "a positive integer")
+        need(isinstance(self.map_width, int) and self.map_width > 0, "map_width", allowed["map_width"])
+        need(isinstance(self.map_height, int) and self.map_height > 0, "map_height", allowed["map_height"])
         need(self.map_width * self.map_height <= MAX_MAP_CELLS, "map_width",
              f"a map of at most {MAX_MAP_CELLS:.0e} cells (map_width × map_height; map_height={self.map_height})")
         need(isinstance(self.track_sensing_table, (bool, np.bool_)), "track_sensing_table", "True or False")
         need(isinstance(self.team_bearing, (bool, np.bool_)), "team_bearing", "True or False")
         need(self.obstacle_mask is None or isinstance(self.obstacle_mask, (str, Path)), "obstacle_mask",
              "None or the path of a .npy or .png file")
-        need(is_team_size(self.n_uavs), "n_uavs", TEAM_SIZE_ALLOWED)
-        need(0.0 <= self.obstacle_density < 1.0, "obstacle_density", "a fraction in [0, 1)")
+        need(is_team_size(self.n_uavs), "n_uavs", allowed["n_uavs"])
+        need(0.0 <= self.obstacle_density < 1.0, "obstacle_density", allowed["obstacle_density"])
         diagonal = math.hypot(self.map_width, self.map_height)
-        need(1.0 < self.d_max <= diagonal, "d_max", f"a distance in (1, {diagonal:g}] m (the map's diagonal)")
-        need(self.frequency_hz > 0, "frequency_hz", "a positive frequency in Hz")
-        need(self.path_loss_exponent > 0, "path_loss_exponent", "a positive number")
-        need(self.shadowing_sigma_db >= 0, "shadowing_sigma_db", "a standard deviation >= 0 dB")
-        need(self.nlos_db_per_cell >= 0, "nlos_db_per_cell", "an attenuation >= 0 dB per cell")
-        need(0 < self.speed <= self.d_max, "speed", "a positive distance per step, at most d_max")
-        need(self.n_sectors in SECTOR_COUNTS, "n_sectors", f"one of {SECTOR_COUNTS}")
+        need(1.0 < self.d_max <= diagonal, "d_max", f"{allowed['d_max']}, here {diagonal:g} m")
+        need(self.frequency_hz > 0, "frequency_hz", allowed["frequency_hz"])
+        need(self.path_loss_exponent > 0, "path_loss_exponent", allowed["path_loss_exponent"])
+        need(self.shadowing_sigma_db >= 0, "shadowing_sigma_db", allowed["shadowing_sigma_db"])
+        need(self.nlos_db_per_cell >= 0, "nlos_db_per_cell", allowed["nlos_db_per_cell"])
+        need(0 < self.speed <= self.d_max, "speed", allowed["speed"])
+        need(self.n_sectors in SECTOR_COUNTS, "n_sectors", allowed["n_sectors"])
         need(isinstance(self.n_sources, int) and 1 <= self.n_sources <= MAX_SOURCES, "n_sources",
-             f"an integer in 1..{MAX_SOURCES}")
+             allowed["n_sources"])
         self._validate_bands(need)
         if self.beam_half_angle is not None:
-            need(0 < self.beam_half_angle <= math.pi, "beam_half_angle", "an angle in (0, π], or None (π / n_sectors)")
-        need(self.safe_distance >= 0, "safe_distance", "a distance >= 0 m")
-        need(self.arc_halfwidth >= 0, "arc_halfwidth", "a distance >= 0 m")
-        need(isinstance(self.max_steps, int) and self.max_steps >= 1, "max_steps", "an integer >= 1")
-        need(0 <= self.source_speed <= self.d_max, "source_speed", "a speed >= 0 m/step, at most d_max")
-        need(isinstance(self.city_seed, int) and self.city_seed >= 0, "city_seed", "an integer >= 0")
+            need(0 < self.beam_half_angle <= math.pi, "beam_half_angle", allowed["beam_half_angle"])
+        need(self.safe_distance >= 0, "safe_distance", allowed["safe_distance"])
+        need(self.arc_halfwidth >= 0, "arc_halfwidth", allowed["arc_halfwidth"])
+        need(isinstance(self.max_steps, int) and self.max_steps >= 1, "max_steps", allowed["max_steps"])
+        need(0 <= self.source_speed <= self.d_max, "source_speed", allowed["source_speed"])
+        need(isinstance(self.city_seed, int) and self.city_seed >= 0, "city_seed", allowed["city_seed"])
         for name in ("r_perception", "r_first_perception", "r_localization"):
-            need(getattr(self, name) >= 0, name, "a reward >= 0 (docs/model.md §7, Table 3)")
+            need(getattr(self, name) >= 0, name, allowed[name])
         for name in ("p_no_detection", "p_lost_track", "p_collision"):
-            need(getattr(self, name) <= 0, name, "a penalty <= 0 (docs/model.md §7, Table 3)")
-        need(self.reward_d_min >= 0, "reward_d_min", "a distance >= 0 m")
+            need(getattr(self, name) <= 0, name, allowed[name])
+        need(self.reward_d_min >= 0, "reward_d_min", allowed["reward_d_min"])
         need(isinstance(self.min_detecting, int) and self.min_detecting >= 3, "min_detecting",
-             "an integer >= 3 (trilateration needs three ranges)")
+             allowed["min_detecting"])
         need(isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 0, "gauss_newton_steps",
-             "an integer >= 0")
-        need(self.degenerate_condition > 1, "degenerate_condition", "a condition number > 1")
+             allowed["gauss_newton_steps"])
+        need(self.degenerate_condition > 1, "degenerate_condition", allowed["degenerate_condition"])
         draws_blocks = self.obstacle_mask is None and self.obstacle_density > 0  # else block_size is not read
         need(len(self.block_size) == 2 and 1 <= self.block_size[0] <= self.block_size[1]
              and (not draws_blocks or self.block_size[1] <= min(self.map_width, self.map_height)), "block_size",
@@ -286,12 +324,12 @@ class RadiationSearchConfig:
             need(self.safe_distance <= widest, "safe_distance",
                  f"a distance >= 0 m at which n_uavs={self.n_uavs} UAVs can start in the patrol zone: at most "
                  f"{widest:.4g} m here")
-        need(self.approach_shaping >= 0, "approach_shaping", "a coefficient >= 0 (0 = off)")
-        need(0.0 <= self.shaping_gamma <= 1.0, "shaping_gamma", "a discount in [0, 1]")
-        need(0.0 <= self.scan_memory < 1.0, "scan_memory", "a decay in [0, 1) (0 = off)")
-        need(0.0 <= self.team_coverage < 1.0, "team_coverage", "a decay in [0, 1) (0 = off)")
+        need(self.approach_shaping >= 0, "approach_shaping", allowed["approach_shaping"])
+        need(0.0 <= self.shaping_gamma <= 1.0, "shaping_gamma", allowed["shaping_gamma"])
+        need(0.0 <= self.scan_memory < 1.0, "scan_memory", allowed["scan_memory"])
+        need(0.0 <= self.team_coverage < 1.0, "team_coverage", allowed["team_coverage"])
         if self.reward_d_max is not None:
-            need(self.reward_d_max > self.reward_d_min, "reward_d_max", "a distance > reward_d_min")
+            need(self.reward_d_max > self.reward_d_min, "reward_d_max", allowed["reward_d_max"])
         else:  # R(d)'s span d_max^m − d_min^m (docs/model.md §7.1) must be positive
             need(self.reward_d_min < self.reward_distance_max, "reward_d_min",
                  f"a distance >= 0 m below d_max^m, here the first key area's diagonal "

@@ -759,6 +759,21 @@ def test_every_config_number_must_be_finite(name, value):
     assert f"RadiationSearchConfig.{name}=" in message and "\n" not in message, message
 
 
+@pytest.mark.parametrize("value", ["abc", True, None], ids=["word", "bool", "None"])
+def test_a_config_number_of_another_type_is_refused_with_its_range(value):
+    """A word, a switch or None for a number field is refused with the field's allowed range, the text its range
+    check gives (envs.config.NUMBER_FIELDS_ALLOWED), not only "a number"."""
+    from envs.config import NUMBER_FIELDS_ALLOWED
+
+    assert set(NUMBER_FIELDS_ALLOWED) == set(NUMERIC_FIELDS)
+    for name in NUMERIC_FIELDS:
+        if value is None and name in ("beam_half_angle", "reward_d_max"):
+            continue  # None is their default's stand-in
+        with pytest.raises(ValueError) as error:
+            envs.make_config(**{name: value})
+        assert str(error.value) == f"RadiationSearchConfig.{name}={value!r} is invalid: {NUMBER_FIELDS_ALLOWED[name]}"
+
+
 def test_numpy_scalars_are_config_values_like_pythons():
     """A sweep's numpy scalars (``np.int64`` from ``np.arange``, ``np.float32``, ``np.bool_``) give the config
     that the same Python values give, held as Python's types; a numpy float is still no integer."""
