@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import envs
 from sb3_murppo.evaluation.intervals import mean_confidence_interval, paired_difference
 
 pytestmark = pytest.mark.slow  # every test here runs a benchmark script end to end
@@ -305,3 +306,14 @@ def test_diagnose_prints_the_figures_of_each_policy():
     result = subprocess.run([sys.executable, "-m", "sb3_murppo.experiments.diagnose", "nonsense.zip"],
                             capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert result.returncode == 2 and "nonsense.zip" in result.stderr.strip().splitlines()[-1]
+
+
+def test_the_research_commands_take_every_preset():
+    """The experiments' --scenario choices are the env's presets (envs.SCENARIOS), multi included."""
+    from sb3_murppo.experiments import diagnose
+
+    for module in ("diagnose", "probe_learning"):
+        text = subprocess.run([sys.executable, "-m", f"sb3_murppo.experiments.{module}", "--help"],
+                              capture_output=True, text=True, timeout=300, cwd=ROOT).stdout
+        assert "{" + ",".join(envs.SCENARIOS) + "}" in text, (module, text)
+    assert diagnose.main(["sweep", "--scenario", "multi", "--episodes", "1"]) in (0, None)

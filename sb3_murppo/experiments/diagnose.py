@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+import envs
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED
 from sb3_murppo.scripts.help import command_parser, run_command
 
@@ -58,7 +59,7 @@ def diagnose(env, policy, episodes: int, seed: int) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = command_parser(__doc__)
     parser.add_argument("policies", nargs="+", metavar="POLICY")
-    parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
+    parser.add_argument("--scenario", default="paper", choices=list(envs.SCENARIOS))
     parser.add_argument("--episodes", type=int, default=60)
     parser.add_argument("--seed", type=int, default=EVALUATION_SEED, help="seed of the first episode")
     parser.add_argument("--mode", default="greedy", choices=["greedy", "sampled"], help="how a model acts")
@@ -69,7 +70,6 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--seed {args.seed}: an integer >= 0 (episode k is seeded seed + k)")
     import torch as th
 
-    import envs
     from envs.reference_policies import make_reference_policy
     from sb3_murppo.evaluation import protocol
     from sb3_murppo.evaluation.episodes import model_policy

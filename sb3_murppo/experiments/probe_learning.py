@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+import envs
 from envs.config import message_line
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED as EVAL_SEED
 from sb3_murppo.scripts.help import command_parser, run_command
@@ -31,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = command_parser(__doc__)
     parser.add_argument("--tag", default="run")
     parser.add_argument("--algo", default="murppo")
-    parser.add_argument("--scenario", default="paper", choices=["paper", "easy", "hard"])
+    parser.add_argument("--scenario", default="paper", choices=list(envs.SCENARIOS))
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--config", default=None, help="a hyperparameter YAML (default hyperparams/<algo>.yml)")
@@ -42,7 +43,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import torch as th
 
-    import envs
     from sb3_murppo import ALGOS
     from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
