@@ -5,6 +5,9 @@ from envs.contract import OBS_NAMES
 from envs.radiation_search import RadiationSearchEnv, env, parallel_env, raw_env
 
 ENV_ID = "RadiationSearch-v0"
+BACKENDS = ("batched", "supersuit")
+"""The vector env backends of :func:`make_vec_env`: the batched world (default) and the SuperSuit reference.
+Named here rather than in the SB3 view, so that a command's parser lists them without importing SB3."""
 
 
 def refuse_gym_make(**kwargs):
@@ -23,7 +26,7 @@ def _register_gym_id() -> None:
 
 
 _register_gym_id()
-_SB3_VIEW = ("BACKENDS", "BatchedVecEnv", "RadiationSearchVecEnv", "SlotVecMonitor", "StackedSeedsVecEnv",
+_SB3_VIEW = ("BatchedVecEnv", "RadiationSearchVecEnv", "SlotVecMonitor", "StackedSeedsVecEnv",
              "make_vec_env")
 
 

@@ -62,14 +62,12 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from supersuit.vector.concat_vec_env import ConcatVecEnv
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
+from envs import BACKENDS
 from envs.arrays import to_numpy, world_namespace
 from envs.contract import action_nvec, check_env_kwargs, check_positive_int, check_seed
 from envs.infos import SlotInfo, SlotInfos, StepInfos
 from envs.radiation_search import NO_RENDER_MODE, RadiationSearchEnv, WorldCopyView
 from envs.world import World
-
-BACKENDS = ("batched", "supersuit")
-"""The vector env backends of :func:`make_vec_env`: the batched world (default) and the SuperSuit reference."""
 
 
 def copy_seeds(seed: int | None, n_copies: int) -> list[int]:

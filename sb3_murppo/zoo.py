@@ -36,7 +36,7 @@ import optuna
 import rl_zoo3
 from rl_zoo3 import hyperparams_opt
 from rl_zoo3.exp_manager import ExperimentManager
-from rl_zoo3.utils import SimpleLinearSchedule, StoreDict, get_callback_list
+from rl_zoo3.utils import SimpleLinearSchedule, get_callback_list
 from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
 from torch import nn
 
@@ -49,6 +49,7 @@ from sb3_murppo.common.learning.training_output import CompactLogCallback
 from sb3_murppo.common.learning.validation import check_positive_int
 from sb3_murppo.evaluation.callback import TeamEvalCallback
 from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
+from sb3_murppo.zoo_arguments import LINEAR_SCHEDULE, OBJECTIVE_BATCHES, CheckedStoreDict
 
 
 def hyperparams_block(path: str | Path) -> dict[str, Any]:
@@ -161,7 +162,6 @@ def override_names(cls: type) -> set[str]:
     return hyperparameter_names(cls) - {"seed", "verbose"}
 
 
-_LINEAR_SCHEDULE = re.compile(r"lin_[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
@@ -183,30 +183,6 @@ _UNSUPPORTED_WRAPPING = {
     "monitor_kwargs": "the team's episodes are recorded by SlotVecMonitor, with the env's infos",
 }
 """rl-zoo3's hyperparameters that wrap the env, which this integration does not apply: each with why."""
-
-
-class CheckedStoreDict(StoreDict):
-    """rl-zoo3's ``key:value`` argparse action; a value that is not a Python expression, or a key given twice, is a
-    one-line usage error."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        keys = set()
-        quoted = []
-        for argument in values:
-            if ":" not in argument:
-                parser.error(f"{option_string} {argument}: expected key:value")
-            key, value = argument.split(":", 1)
-            if key in keys:  # StoreDict would keep the last one silently
-                parser.error(f"{option_string}: {key} is given twice; give each key once")
-            keys.add(key)
-            # a bare rl-zoo3 schedule (learning_rate:lin_3e-4) is the string it names: eval would read a name
-            quoted.append(f"{key}:{value!r}" if _LINEAR_SCHEDULE.fullmatch(value) else argument)
-        values = quoted
-        try:
-            super().__call__(parser, namespace, values, option_string)
-        except Exception as error:
-            parser.error(f"{option_string} {' '.join(values)}: each value must be a Python literal, e.g. 0.001, "
-                         f"'paper' or \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})")
 
 
 # ------------------------------------------------------------------ Optuna samplers
@@ -259,10 +235,6 @@ class TeamTrialEvalCallback(TeamEvalCallback):
                 self.is_pruned = True
                 return False
         return True
-
-
-OBJECTIVE_BATCHES = 3
-"""Evaluation batches (of ``--eval-episodes`` episodes) that a finished trial's objective averages."""
 
 
 def storage_error(storage: str) -> str | None:
@@ -427,7 +399,7 @@ class TeamExperimentManager(ExperimentManager):
         hyperparams = {key: _number_or_itself(value) for key, value in hyperparams.items()}
         for key in ("learning_rate", "clip_range", "clip_range_vf", "critic_learning_rate"):
             value = hyperparams.get(key)
-            if isinstance(value, str) and not _LINEAR_SCHEDULE.fullmatch(value):
+            if isinstance(value, str) and not LINEAR_SCHEDULE.fullmatch(value):
                 raise ValueError(f"{key}={value!r} is invalid: a number or 'lin_<number>' (a linear schedule)")
         hyperparams = ExperimentManager._preprocess_schedules(hyperparams)
         value = hyperparams.get("critic_learning_rate")

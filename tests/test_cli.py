@@ -326,13 +326,20 @@ def test_cuda_without_a_gpu_warns_and_trains_on_cpu(tmp_path):
 
 
 def test_the_commands_help_and_plot_start_without_torch():
-    """``sb3-murppo --help`` and ``sb3-murppo plot`` import neither torch nor an algorithm (the package's names
-    are imported when first used), and ``from sb3_murppo import ALGOS`` still gives the four classes."""
+    """``sb3-murppo --help``, ``train --help``, ``enjoy --help`` and ``sb3-murppo plot`` import neither torch nor
+    an algorithm, SB3, rl-zoo3 or Optuna (the package's names are imported when first used), and ``from
+    sb3_murppo import ALGOS`` still gives the four classes."""
     probe = ("import sys, contextlib, io\n"
              "from sb3_murppo.scripts import cli, plot\n"
              "with contextlib.redirect_stdout(io.StringIO()):\n"
              "    assert cli.main(['--help']) == 0\n"
-             "assert 'torch' not in sys.modules, 'torch imported'\n"
+             "    for command in ('train', 'enjoy'):\n"
+             "        try:\n"
+             "            cli.main([command, '--help'])\n"
+             "        except SystemExit as exit_:\n"
+             "            assert exit_.code == 0, exit_.code\n"
+             "heavy = [m for m in ('torch', 'stable_baselines3', 'rl_zoo3', 'optuna') if m in sys.modules]\n"
+             "assert not heavy, f'{heavy} imported'\n"
              "from sb3_murppo import ALGOS, MURPPO\n"
              "assert ALGOS['murppo'] is MURPPO and sorted(ALGOS) == ['ippo', 'maa2c', 'mappo', 'murppo']\n")
     result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, cwd=ROOT,

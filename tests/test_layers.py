@@ -15,7 +15,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 ALGORITHM_PACKAGES = ("sb3_murppo.murppo", "sb3_murppo.ippo", "sb3_murppo.mappo", "sb3_murppo.maa2c")
 SCRIPTS = ("sb3_murppo.scripts", "sb3_murppo.experiments", "benchmarks", "train", "enjoy")
-ABOVE_ALGORITHMS = ("sb3_murppo.evaluation", "sb3_murppo.zoo", "rl_zoo3", *SCRIPTS)
+ABOVE_ALGORITHMS = ("sb3_murppo.evaluation", "sb3_murppo.zoo", "sb3_murppo.zoo_arguments", "rl_zoo3", *SCRIPTS)
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -67,7 +67,8 @@ def test_algorithms_import_nothing_above_them():
     assert offending(algorithms, ABOVE_ALGORITHMS) == {}
 
 
-@pytest.mark.parametrize("module", ["sb3_murppo/zoo.py", "sb3_murppo/evaluation/protocol.py", "sb3_murppo/engines.py"])
+@pytest.mark.parametrize("module", ["sb3_murppo/zoo.py", "sb3_murppo/zoo_arguments.py",
+                                    "sb3_murppo/evaluation/protocol.py", "sb3_murppo/engines.py"])
 def test_integration_layers_import_no_scripts(module):
     assert offending([ROOT / module], SCRIPTS) == {}
 

@@ -21,24 +21,22 @@ import sys
 import zipfile
 from pathlib import Path
 
-from rl_zoo3.utils import get_model_path
-
 import envs
 from envs.reference_policies import POLICIES
-from sb3_murppo import ALGOS
+from sb3_murppo import ALGO_NAMES
 from sb3_murppo.common.files import ensure_writable
-from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
-from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
-from sb3_murppo.evaluation.protocol import model_env_kwargs
 from sb3_murppo.scripts.help import command_parser
-from sb3_murppo.zoo import CheckedStoreDict
+from sb3_murppo.zoo_arguments import CheckedStoreDict
+
+# torch, SB3 and rl-zoo3 are imported where a replay needs them: the parser alone (--help, a usage error)
+# answers without their few seconds of imports
 
 REFERENCE = tuple(POLICIES)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = command_parser(__doc__)
-    parser.add_argument("--algo", default="murppo", type=str, choices=[*ALGOS, *REFERENCE],
+    parser.add_argument("--algo", default="murppo", type=str, choices=[*ALGO_NAMES, *REFERENCE],
                         help="trained algorithm, or a reference policy")
     parser.add_argument("--env", type=str, default=envs.ENV_ID, choices=[envs.ENV_ID])
     parser.add_argument("-f", "--folder", type=str, default="logs", help="log folder")
@@ -127,6 +125,13 @@ def fail(message: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from rl_zoo3.utils import get_model_path
+
+    from sb3_murppo import ALGOS
+    from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
+    from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
+    from sb3_murppo.evaluation.protocol import model_env_kwargs
+
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
     if args.n_episodes < 1:

@@ -19,21 +19,21 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-import torch as th
-from stable_baselines3.common.utils import set_random_seed
 
 import envs
 from envs.arrays import world_namespace
-from sb3_murppo import ALGOS
+from sb3_murppo import ALGO_NAMES
 from sb3_murppo.common.files import ensure_writable
-from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
 from sb3_murppo.scripts.help import command_parser
-from sb3_murppo.zoo import OBJECTIVE_BATCHES, CheckedStoreDict, storage_error
+from sb3_murppo.zoo_arguments import OBJECTIVE_BATCHES, CheckedStoreDict
+
+# torch, SB3, rl-zoo3 and Optuna are imported where a run needs them: the parser alone (--help, a usage error)
+# answers without their few seconds of imports
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = command_parser(__doc__)
-    parser.add_argument("--algo", help="RL algorithm", default="murppo", type=str, choices=list(ALGOS))
+    parser.add_argument("--algo", help="RL algorithm", default="murppo", type=str, choices=list(ALGO_NAMES))
     parser.add_argument("--env", type=str, default=envs.ENV_ID, help="environment id", choices=[envs.ENV_ID])
     parser.add_argument("--scenario", type=str, default=None, choices=list(envs.SCENARIOS),
                         help="shortcut for --env-kwargs scenario:NAME")
@@ -103,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def check_arguments(args: argparse.Namespace) -> str | None:
     """The first bad flag as a one-line message naming it and what is allowed, or None (before any work)."""
+    from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
+    from sb3_murppo.zoo import storage_error
+
     if args.n_timesteps == 0 or args.n_timesteps < -1:
         return f"-n/--n-timesteps {args.n_timesteps}: a number of timesteps >= 1 (-1: the YAML's n_timesteps)"
     if args.eval_freq == 0 or args.eval_freq < -1:
@@ -172,6 +175,9 @@ def _blocked_by_a_file(path: Path) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    import torch as th
+    from stable_baselines3.common.utils import set_random_seed
+
     from sb3_murppo.zoo import TeamExperimentManager
 
     problem = check_arguments(args)

@@ -1,0 +1,46 @@
+"""The rl-zoo integration's command-line pieces that a parser needs before any work: light to import (numpy,
+torch, SB3, rl-zoo3 and Optuna stay out), so that ``train.py --help``, ``enjoy.py --help`` and argparse's usage
+errors answer at once. :mod:`sb3_murppo.zoo` re-exports them."""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+LINEAR_SCHEDULE = re.compile(r"lin_[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+"""rl-zoo3's linear schedule string, ``lin_<number>``."""
+
+OBJECTIVE_BATCHES = 3
+"""Evaluation batches (of ``--eval-episodes`` episodes) that a finished trial's objective averages."""
+
+
+class CheckedStoreDict(argparse.Action):
+    """rl-zoo3's ``key:value`` argparse action (``rl_zoo3.utils.StoreDict``); a value that is not a Python
+    expression, or a key given twice, is a one-line usage error.
+
+    rl-zoo3's action does the parsing, built when a value is given: its module imports SB3 and torch, which a
+    parser that only prints its help does not need."""
+
+    def __init__(self, option_strings, dest, nargs=None, **kwargs):
+        super().__init__(option_strings, dest, nargs=nargs, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from rl_zoo3.utils import StoreDict
+
+        keys = set()
+        quoted = []
+        for argument in values:
+            if ":" not in argument:
+                parser.error(f"{option_string} {argument}: expected key:value")
+            key, value = argument.split(":", 1)
+            if key in keys:  # StoreDict would keep the last one silently
+                parser.error(f"{option_string}: {key} is given twice; give each key once")
+            keys.add(key)
+            # a bare rl-zoo3 schedule (learning_rate:lin_3e-4) is the string it names: eval would read a name
+            quoted.append(f"{key}:{value!r}" if LINEAR_SCHEDULE.fullmatch(value) else argument)
+        values = quoted
+        try:
+            StoreDict(self.option_strings, self.dest, nargs=self.nargs)(parser, namespace, values, option_string)
+        except Exception as error:
+            parser.error(f"{option_string} {' '.join(values)}: each value must be a Python literal, e.g. 0.001, "
+                         f"'paper' or \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})")
