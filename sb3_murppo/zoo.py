@@ -359,7 +359,7 @@ class TeamExperimentManager(ExperimentManager):
             hyperparams.update({**self.load_trial(self.storage, self.study_name, 0), **(self.custom_hyperparams or {})})
             saved = type(saved)(sorted({**saved, **hyperparams}.items()))
         merged = {**(hyperparams.get("env_kwargs") or {}), **cli}
-        envs.make_config(**merged)  # an unknown scenario or field fails here, naming it
+        trained = envs.make_config(**merged)  # an unknown scenario or field fails here, naming it
         hyperparams["env_kwargs"] = merged
         saved["env_kwargs"] = merged
         # --eval-env-kwargs override the training env's settings field by field (rl-zoo3 replaces them whole)
@@ -369,7 +369,6 @@ class TeamExperimentManager(ExperimentManager):
         with warnings.catch_warnings(record=True) as held_back:
             warnings.simplefilter("always")
             evaluated = envs.make_config(**self.eval_env_kwargs)
-        trained = envs.make_config(**merged)
         if evaluated.n_uavs != trained.n_uavs:
             raise ValueError(f"--eval-env-kwargs n_uavs:{evaluated.n_uavs} cannot evaluate a team trained with "
                              f"n_uavs={trained.n_uavs}: a model acts for the team size it was trained with")

@@ -21,9 +21,6 @@ class CheckedStoreDict(argparse.Action):
     rl-zoo3's action does the parsing, built when a value is given: its module imports SB3 and torch, which a
     parser that only prints its help does not need."""
 
-    def __init__(self, option_strings, dest, nargs=None, **kwargs):
-        super().__init__(option_strings, dest, nargs=nargs, **kwargs)
-
     def __call__(self, parser, namespace, values, option_string=None):
         from rl_zoo3.utils import StoreDict
 
