@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from typing import Any
 
 from envs.config import message_line
-from sb3_murppo.common.learning.validation import thread_count_error
 
 ENGINES = ("local", "ray")
 RAY_INSTALL_HINT = 'the ray engine needs Ray: pip install "sb3-murppo[distributed]" (or pip install "ray[default]")'
@@ -88,6 +87,9 @@ def add_engine_arguments(parser) -> None:
 
 def check_engine_arguments(parser, args) -> None:
     """``parser.error`` (one line, exit 2) for engine flags that cannot work, before any work starts."""
+    # imported here: the validation module imports SB3 (and torch), which a parser printing its help does not need
+    from sb3_murppo.common.learning.validation import thread_count_error
+
     if problem := thread_count_error(args.num_threads):
         parser.error(problem)
     if args.address is not None and args.engine != "ray":

@@ -27,7 +27,6 @@ import re
 import signal
 import socket
 import warnings
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +48,7 @@ from sb3_murppo.common.learning.training_output import CompactLogCallback
 from sb3_murppo.common.learning.validation import check_positive_int
 from sb3_murppo.evaluation.callback import TeamEvalCallback
 from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
-from sb3_murppo.zoo_arguments import LINEAR_SCHEDULE, OBJECTIVE_BATCHES, CheckedStoreDict
+from sb3_murppo.zoo_arguments import LINEAR_SCHEDULE, OBJECTIVE_BATCHES, CheckedStoreDict, hyperparams_path
 
 
 def hyperparams_block(path: str | Path) -> dict[str, Any]:
@@ -104,27 +103,6 @@ def algorithm_hyperparams(algo_or_path: str | Path, learned: bool = False) -> di
     if isinstance(params.get("policy_kwargs"), str):
         params["policy_kwargs"] = policy_kwargs_from_string(params["policy_kwargs"])
     return params
-
-
-def hyperparams_path(algo: str, learned: bool = False) -> Path:
-    """The shipped ``hyperparams/<algo>.yml`` (the paper's setting) or ``hyperparams/learned/<algo>.yml``; a
-    name with a folder, ``archive/<algo>-<name>``, is ``hyperparams/archive/<algo>-<name>.yml`` either way.
-
-    Installed, they are package data (``sb3_murppo.hyperparams``); run from a source checkout
-    (``python train.py`` puts the checkout first on ``sys.path``), the top-level ``hyperparams/`` folder.
-    """
-    try:
-        folder = Path(str(resources.files("sb3_murppo.hyperparams")))
-    except ModuleNotFoundError:
-        folder = Path(__file__).resolve().parent.parent / "hyperparams"
-    if "/" in algo:
-        path = folder / f"{algo}.yml"
-    else:
-        path = folder / "learned" / f"{algo}.yml" if learned else folder / f"{algo}.yml"
-    if not path.is_file():
-        kind = "learned configuration" if learned else "hyperparameter file"
-        raise FileNotFoundError(f"no {kind} for --algo {algo} ({path})")
-    return path
 
 
 def register() -> None:

@@ -1,11 +1,14 @@
-"""The rl-zoo integration's command-line pieces that a parser needs before any work: light to import (numpy,
-torch, SB3, rl-zoo3 and Optuna stay out), so that ``train.py --help``, ``enjoy.py --help`` and argparse's usage
-errors answer at once. :mod:`sb3_murppo.zoo` re-exports them."""
+"""The rl-zoo integration's command-line pieces that a parser needs before any work (its key:value action, and
+where the shipped hyperparameter files are): light to import (numpy, torch, SB3, rl-zoo3 and Optuna stay out),
+so that ``train.py --help``, ``enjoy.py --help``, ``sb3-murppo compare --help`` and argparse's usage errors
+answer at once. :mod:`sb3_murppo.zoo` re-exports them."""
 
 from __future__ import annotations
 
 import argparse
 import re
+from importlib import resources
+from pathlib import Path
 
 LINEAR_SCHEDULE = re.compile(r"lin_[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 """rl-zoo3's linear schedule string, ``lin_<number>``."""
@@ -41,3 +44,24 @@ class CheckedStoreDict(argparse.Action):
         except Exception as error:
             parser.error(f"{option_string} {' '.join(values)}: each value must be a Python literal, e.g. 0.001, "
                          f"'paper' or \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})")
+
+
+def hyperparams_path(algo: str, learned: bool = False) -> Path:
+    """The shipped ``hyperparams/<algo>.yml`` (the paper's setting) or ``hyperparams/learned/<algo>.yml``; a
+    name with a folder, ``archive/<algo>-<name>``, is ``hyperparams/archive/<algo>-<name>.yml`` either way.
+
+    Installed, they are package data (``sb3_murppo.hyperparams``); run from a source checkout
+    (``python train.py`` puts the checkout first on ``sys.path``), the top-level ``hyperparams/`` folder.
+    """
+    try:
+        folder = Path(str(resources.files("sb3_murppo.hyperparams")))
+    except ModuleNotFoundError:
+        folder = Path(__file__).resolve().parent.parent / "hyperparams"
+    if "/" in algo:
+        path = folder / f"{algo}.yml"
+    else:
+        path = folder / "learned" / f"{algo}.yml" if learned else folder / f"{algo}.yml"
+    if not path.is_file():
+        kind = "learned configuration" if learned else "hyperparameter file"
+        raise FileNotFoundError(f"no {kind} for --algo {algo} ({path})")
+    return path

@@ -326,14 +326,14 @@ def test_cuda_without_a_gpu_warns_and_trains_on_cpu(tmp_path):
 
 
 def test_the_commands_help_and_plot_start_without_torch():
-    """``sb3-murppo --help``, ``train --help``, ``enjoy --help`` and ``sb3-murppo plot`` import neither torch nor
+    """``sb3-murppo --help``, the subcommands' ``--help`` and ``sb3-murppo plot`` import neither torch nor
     an algorithm, SB3, rl-zoo3 or Optuna (the package's names are imported when first used), and ``from
     sb3_murppo import ALGOS`` still gives the four classes."""
     probe = ("import sys, contextlib, io\n"
              "from sb3_murppo.scripts import cli, plot\n"
              "with contextlib.redirect_stdout(io.StringIO()):\n"
              "    assert cli.main(['--help']) == 0\n"
-             "    for command in ('train', 'enjoy'):\n"
+             "    for command in ('train', 'enjoy', 'evaluate', 'compare', 'plot'):\n"
              "        try:\n"
              "            cli.main([command, '--help'])\n"
              "        except SystemExit as exit_:\n"

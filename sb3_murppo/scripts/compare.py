@@ -77,8 +77,8 @@ def learned_runs(archived: bool = False) -> dict[str, tuple[str, str]]:
     ``hyperparams/learned/<algo>[-<name>].yml`` (``<algo>.yml`` runs as ``<algo>-learned``, ``<algo>-<name>.yml``
     as ``<algo>-<name>``), or with ``archived`` of every ``hyperparams/archive/<algo>-<name>.yml`` (as
     ``<algo>-<name>``; its key ``archive/<algo>-<name>``)."""
-    from sb3_murppo import ALGOS as CLASSES
-    from sb3_murppo.zoo import hyperparams_path
+    from sb3_murppo import ALGO_NAMES
+    from sb3_murppo.zoo_arguments import hyperparams_path
 
     folder = hyperparams_path("murppo", learned=True).parent
     if archived:
@@ -86,7 +86,7 @@ def learned_runs(archived: bool = False) -> dict[str, tuple[str, str]]:
     runs = {}
     for path in sorted(folder.glob("*.yml")):
         algo = path.stem.split("-")[0]
-        if algo in CLASSES:
+        if algo in ALGO_NAMES:
             key = f"archive/{path.stem}" if archived else path.stem
             runs[f"{algo}-learned" if path.stem == algo else path.stem] = (algo, key)
     return runs
@@ -439,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
     import envs
     from sb3_murppo.common.files import atomic_write
     from sb3_murppo.engines import EngineError, Task, add_engine_arguments, check_engine_arguments, run_tasks
-    from sb3_murppo.zoo import CheckedStoreDict, hyperparams_block, hyperparams_path
+    from sb3_murppo.zoo_arguments import CheckedStoreDict, hyperparams_path
 
     parser = command_parser(__doc__)
     parser.add_argument("--scenario", default="paper", choices=list(envs.SCENARIOS))
@@ -514,6 +514,8 @@ def main(argv: list[str] | None = None) -> int:
     # absolute: a Ray worker does not run in this folder
     out = Path(args.out or Path("results") / args.scenario).resolve()
     episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
+    from sb3_murppo.zoo import hyperparams_block  # after the parse: it imports rl-zoo3, SB3 and torch
+
     keys = []
     for run, algo, overrides, key in jobs:
         block = hyperparams_block(hyperparams_path(key or algo, learned=key is not None))  # once per run
