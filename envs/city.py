@@ -6,24 +6,7 @@ import warnings
 
 import numpy as np
 
-from envs.config import RadiationSearchConfig, load_obstacle_mask
-
-
-def key_area_mask(config: RadiationSearchConfig) -> np.ndarray:
-    """Bool (Y, X) mask of the cells whose centre lies in a key protection area."""
-    mask = np.zeros((config.map_height, config.map_width), dtype=bool)
-    for area in config.key_areas:
-        rows, cols = area_slices(area, config)
-        mask[rows, cols] = True
-    return mask
-
-
-def area_slices(area, config: RadiationSearchConfig) -> tuple[slice, slice]:
-    """Row and column slices of the cells whose centre lies inside ``area``."""
-    x0, y0, x1, y1 = area
-    c0, c1 = int(np.ceil(x0 - 0.5)), int(np.floor(x1 - 0.5)) + 1
-    r0, r1 = int(np.ceil(y0 - 0.5)), int(np.floor(y1 - 0.5)) + 1
-    return slice(max(r0, 0), min(r1, config.map_height)), slice(max(c0, 0), min(c1, config.map_width))
+from envs.config import RadiationSearchConfig, key_area_mask, load_obstacle_mask
 
 
 def generate_city(config: RadiationSearchConfig) -> np.ndarray:
@@ -32,8 +15,8 @@ def generate_city(config: RadiationSearchConfig) -> np.ndarray:
     Blocks are drawn with ``city_seed`` until ``obstacle_density`` of the map is covered;
     key areas are cleared afterwards so no obstacle lies inside one (docs/model.md §1). One slice
     assignment per block: a few hundred at most, run once per environment. A density the key areas leave
-    no room for is a ``ValueError``; one the draws give up on (100 000 blocks) is a warning naming the
-    density reached.
+    no room for is refused by the config (:meth:`RadiationSearchConfig.validate`); one the draws give up on
+    (100 000 blocks) is a warning naming the density reached.
     """
     shape = (config.map_height, config.map_width)
     if config.obstacle_mask is not None:
@@ -44,11 +27,6 @@ def generate_city(config: RadiationSearchConfig) -> np.ndarray:
             rng = np.random.default_rng(config.city_seed)
             target = config.obstacle_density * mask.size
             keep_out = key_area_mask(config)
-            room = mask.size - int(keep_out.sum())
-            if target > room:
-                raise ValueError(f"RadiationSearchConfig.obstacle_density={config.obstacle_density} is invalid for "
-                                 f"these key_areas: no obstacle lies in a key area, so at most {room / mask.size:.4g} "
-                                 "of the map can be covered")
             lo, hi = config.block_size
             covered = 0
             for _ in range(100_000):

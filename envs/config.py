@@ -319,6 +319,12 @@ class RadiationSearchConfig:
                  f"0 <= y_min < y_max <= {self.map_height}; got {area}")
         need(self._area_inside_map(self.patrol_zone), "patrol_zone",
              f"an area (x_min, y_min, x_max, y_max) inside the {self.map_width} x {self.map_height} map")
+        if draws_blocks:  # no block lies in a key area (docs/model.md §1), so the rest of the map is the room
+            cells = self.map_width * self.map_height
+            room = cells - int(key_area_mask(self).sum())
+            need(self.obstacle_density * cells <= room, "obstacle_density",
+                 f"{allowed['obstacle_density']} that leaves the key areas clear (no block lies in one): at most "
+                 f"{room / cells:.4g} here, where key_areas cover {1 - room / cells:.4g} of the map")
         if self.n_uavs >= 2:
             widest = self._widest_spacing()
             need(self.safe_distance <= widest, "safe_distance",
@@ -569,3 +575,20 @@ def complete_observation_kwargs(recorded: dict[str, Any] | None) -> dict[str, An
     """A model's recorded observation options with every field of :data:`OBSERVATION_FIELDS`: one it does not
     record (a field added later) had its default when it was saved. {} (nothing recorded) stays {}."""
     return {**observation_defaults(), **recorded} if recorded else {}
+
+
+def key_area_mask(config: RadiationSearchConfig) -> np.ndarray:
+    """Bool (Y, X) mask of the cells whose centre lies in a key protection area."""
+    mask = np.zeros((config.map_height, config.map_width), dtype=bool)
+    for area in config.key_areas:
+        rows, cols = area_slices(area, config)
+        mask[rows, cols] = True
+    return mask
+
+
+def area_slices(area, config: RadiationSearchConfig) -> tuple[slice, slice]:
+    """Row and column slices of the cells whose centre lies inside ``area``."""
+    x0, y0, x1, y1 = area
+    c0, c1 = int(np.ceil(x0 - 0.5)), int(np.floor(x1 - 0.5)) + 1
+    r0, r1 = int(np.ceil(y0 - 0.5)), int(np.floor(y1 - 0.5)) + 1
+    return slice(max(r0, 0), min(r1, config.map_height)), slice(max(c0, 0), min(c1, config.map_width))

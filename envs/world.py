@@ -37,8 +37,8 @@ from gymnasium.utils import seeding
 
 from envs.arrays import add_reduce, astype, filled, nonzero_1d, repeat, to_numpy, transposed, world_namespace
 from envs.arrays import copy as array_copy
-from envs.city import area_slices, generate_city
-from envs.config import RadiationSearchConfig
+from envs.city import generate_city
+from envs.config import RadiationSearchConfig, area_slices
 from envs.contract import OBS_SIZE
 from envs.geometry import (
     HEADING_COS,

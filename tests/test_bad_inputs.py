@@ -366,6 +366,14 @@ LIBRARY_CASES = [
      lambda: envs.make_config(scenario="hard", map_width=350, map_height=350),
      "the 'hard' preset's patrol_zone: a 400 m square"),
     ("config: patrol zone a word", lambda: envs.make_config(patrol_zone="centre"), "patrol_zone='centre'"),
+    ("config: a density the key areas leave no room for",
+     lambda: envs.make_config(scenario="easy", map_width=200, map_height=200, obstacle_density=0.3),
+     "obstacle_density=0.3 is invalid: a fraction in [0, 1) that leaves the key areas clear (no block lies in "
+     "one): at most 0 here, where key_areas cover 1 of the map"),
+    ("config: a density past the room the key areas leave",
+     lambda: envs.make_config(key_areas=[(0, 0, 1000, 900)], obstacle_density=0.12),
+     "obstacle_density=0.12 is invalid: a fraction in [0, 1) that leaves the key areas clear (no block lies in "
+     "one): at most 0.1 here"),
     ("config: block_size a word", lambda: envs.make_config(block_size="big"), "block_size='big'"),
     ("config: block_size floats", lambda: envs.make_config(block_size=(2.5, 7.5)), "block_size"),
     ("config: obstacle_mask a number", lambda: envs.make_config(obstacle_mask=123), "obstacle_mask=123"),

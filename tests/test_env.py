@@ -84,14 +84,17 @@ def test_tables_are_read_only_and_typed():
 
 
 def test_a_city_the_key_areas_leave_no_room_for():
-    """No obstacle lies in a key area (docs/model.md §1): a density past the room outside them is refused; one
-    whose blocks seldom fit there is built as far as the draws get, with a warning naming the density."""
+    """No obstacle lies in a key area (docs/model.md §1): a density past the room outside them is refused when the
+    config is made; one whose blocks seldom fit there is built as far as the draws get, with a warning naming
+    the density."""
     from envs.city import generate_city
 
     crowded = dict(map_width=100, map_height=100, patrol_zone=(0.0, 0.0, 100.0, 100.0), d_max=100.0,
                    block_size=(20, 30))
-    with pytest.raises(ValueError, match=r"obstacle_density=0.1 is invalid .* at most 0.05 of the map"):
-        generate_city(envs.make_config(**crowded, key_areas=[(0.0, 0.0, 100.0, 95.0)], obstacle_density=0.1))
+    with pytest.raises(ValueError, match=r"obstacle_density=0.1 is invalid: .* at most 0.05 here, where key_areas "
+                                         r"cover 0.95 of the map$"):
+        envs.make_config(**crowded, key_areas=[(0.0, 0.0, 100.0, 95.0)], obstacle_density=0.1)
+    envs.make_config(**crowded, key_areas=[(0.0, 0.0, 100.0, 95.0)], obstacle_density=0.05)  # the room itself
     with pytest.warns(UserWarning, match=r"obstacle_density=0.05: the city covers only 0 of the map"):
         city = generate_city(envs.make_config(**crowded, key_areas=[(0.0, 0.0, 100.0, 90.0)], obstacle_density=0.05))
     assert not city.any()  # 10 rows outside the key area: no block of 20 fits
