@@ -180,7 +180,7 @@ def test_compare_rejects_engine_flags_before_any_work(tmp_path):
     for args, message in ((["--engine", "spark"], "invalid choice: 'spark'"),
                           (["--address", "auto"], "--address: only the ray engine"),
                           (["--num-gpus", "1"], "--num-gpus: only the ray engine"),
-                          (["--n-uavs", "0"], "--n-uavs 0: an integer >= 1"),
+                          (["--n-uavs", "0"], "--n-uavs 0: allowed is an integer >= 3"),
                           (["--params", "lerning_rate:0.1"], "--params ['lerning_rate']: not a hyperparameter")):
         result = compare(*TINY_COMPARE, "--out", str(out), *args)
         assert result.returncode == 2 and message in result.stderr.strip().splitlines()[-1]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 
@@ -307,12 +308,64 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path, mo
     four = folder / "four.zip"
     MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, n_uavs=4), n_steps=20,
            batch_size=20).save(four)
-    with pytest.raises(ValueError, match=r"=\[\(4, 8, 1\)\].*no named grid has them"):
+    with pytest.raises(ValueError, match=r"=\[\(4, 8, 1\)\].*the grid's: \[\(3, 8, 1\), \(5, 8, 1\)\]\); give the "
+                                         r"team size: --n-uavs 4 with --grid emitters or full or presets or sectors "
+                                         r"or smoke$"):
         protocol.check_policies_fit([protocol.parse_policy(str(four))], "full")
     out = tmp_path / "never"
     with pytest.raises(SystemExit) as exit_:
         load_script("evaluate").main([str(four), "--grid", "smoke", "--episodes", "1", "--out", str(out)])
     assert exit_.value.code == 2 and not out.exists()
+
+
+def test_evaluate_n_uavs_plays_every_cell_of_the_grid_with_that_team(tmp_path, capsys):
+    """``--n-uavs M`` gives every cell of the grid a team of M (``full``'s team-size axis collapses into it): a
+    team trained at another size is scored on the grid's cells; a size that cannot localize, or that a cell's
+    config refuses, is a one-line usage error before --out is made."""
+    import envs
+    from sb3_murppo import MURPPO
+    from tests.conftest import TINY_ENV, load_script
+
+    smoke = protocol.grid_cells("smoke")
+    four = protocol.grid_cells("smoke", n_uavs=4)
+    assert [cell.n_uavs for cell in four] == [4] * len(smoke)
+    assert [dataclasses.replace(cell, n_uavs=3) for cell in four] == smoke
+    full = protocol.grid_cells("full")
+    assert len(protocol.grid_cells("full", n_uavs=4)) == len(full) // 2  # its 3 and 5 become one 4
+    assert [cell.n_uavs for cell in protocol.grid_cells("full", n_uavs=3)] == [3] * (len(full) // 2)
+    path = tmp_path / "four.zip"
+    MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV, n_uavs=4), n_steps=20,
+           batch_size=20).save(path)
+    evaluate = load_script("evaluate").main
+    out = tmp_path / "scores"
+    assert evaluate([f"four={path}", "--grid", "smoke", "--n-uavs", "4", "--episodes", "1", "--workers", "1",
+                     "--out", str(out), "--no-plots"]) == 0
+    scores = protocol.read_scores(out)
+    assert [cell.name for cell in scores.cells] == [cell.name for cell in four]
+    assert set(scores.rows[four[0].name]) == {"random/policy", "oracle/policy", "four/greedy", "four/sampled"}
+    capsys.readouterr()
+    # an --out holding the same policies at another team size holds another evaluation: refused, its scores kept
+    swept = tmp_path / "sweep"
+    assert evaluate(["sweep", "--grid", "smoke", "--n-uavs", "4", "--episodes", "1", "--workers", "1", "--out",
+                     str(swept), "--no-plots"]) == 0
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        evaluate(["sweep", "--grid", "smoke", "--episodes", "1", "--workers", "1", "--out", str(swept)])
+    assert "holds the scores of another evaluation (cells of another grid)" in capsys.readouterr().err
+    assert [cell.n_uavs for cell in protocol.read_scores(swept).cells] == [4] * len(smoke)
+    for n_uavs, message in (("2", "--n-uavs 2: a team of fewer than 3 UAVs never localizes (eq. 16 needs 3 "
+                                  "detecting at once); allowed is an integer >= 3"),
+                            ("0", "--n-uavs 0: allowed is an integer >= 3"),
+                            ("5", "its models act for (n_uavs, n_sectors, n_sources)=[(4, 8, 1)], and no cell of "
+                                  "the grid has them (the grid's: [(5, 8, 1)]); give the team size: --n-uavs 4 with --grid emitters")):
+        never = tmp_path / f"never{n_uavs}"
+        with pytest.raises(SystemExit) as exit_:
+            evaluate([f"four={path}", "--grid", "smoke", "--n-uavs", n_uavs, "--episodes", "1", "--out", str(never)])
+        error = capsys.readouterr().err.strip().splitlines()[-1]
+        assert exit_.value.code == 2 and message in error and not never.exists(), error
+    with pytest.raises(ValueError, match=r"^--n-uavs 200000: in cell paper,sigma=0,density=0.12,m=200000,city=0: "
+                                         r"RadiationSearchConfig.safe_distance=1.0 is invalid"):
+        protocol.grid_cells("smoke", n_uavs=200000)
 
 
 def test_the_sectors_grid_and_a_model_that_plays_only_its_own_sector_count(tmp_path):

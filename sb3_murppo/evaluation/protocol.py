@@ -114,7 +114,50 @@ EMITTERS_GRID = "emitters"
 GRID_NAMES = (*GRIDS, PRESET_GRID, SECTORS_GRID, EMITTERS_GRID)
 
 
-def grid_cells(grid: str) -> list[Cell]:
+def grid_cells(grid: str, n_uavs: int | None = None) -> list[Cell]:
+    """The cells of the named grid; with ``n_uavs``, each of them with a team of that size instead (a grid that
+    varies the team size, ``full``, then has each of its other cells once). A team size that cannot localize
+    in a cell, or that a cell's config refuses, is a one-line ``ValueError`` naming ``--n-uavs``."""
+    cells = _named_grid_cells(grid)
+    if n_uavs is None:
+        return cells
+    check_localizing_team(n_uavs, sorted({cell.scenario for cell in cells}))
+    cells = list(dict.fromkeys(dataclasses.replace(cell, n_uavs=int(n_uavs)) for cell in cells))
+    import envs
+
+    for cell in cells:  # the config's own checks (a team too large for the patrol zone), before any task
+        try:
+            envs.make_config(**cell.env_kwargs({}))
+        except ValueError as error:
+            raise ValueError(f"--n-uavs {n_uavs}: in cell {cell.name}: {error}") from None
+    return cells
+
+
+def _cells_with_team(grid: str, n_uavs: int) -> list[Cell]:
+    """:func:`grid_cells` of ``grid`` with ``n_uavs``, or none where that team size is refused there."""
+    try:
+        return grid_cells(grid, n_uavs)
+    except ValueError:
+        return []
+
+
+def check_localizing_team(n_uavs: Any, scenarios: list[str], flag: str = "--n-uavs") -> int:
+    """``n_uavs`` as an int, or a one-line ``ValueError`` naming ``flag``: not a team size, or a team too small
+    to localize in one of ``scenarios`` (eq. 16 needs ``min_detecting`` UAVs detecting at once: every rate
+    would be 0, and the normalized scores undefined)."""
+    import envs
+    from envs.contract import is_team_size
+
+    least = max(envs.make_config(scenario=scenario).min_detecting for scenario in scenarios)
+    if not is_team_size(n_uavs):
+        raise ValueError(f"{flag} {n_uavs!r}: allowed is an integer >= {least}")
+    if n_uavs < least:
+        raise ValueError(f"{flag} {n_uavs}: a team of fewer than {least} UAVs never localizes (eq. 16 needs "
+                         f"{least} detecting at once); allowed is an integer >= {least}")
+    return int(n_uavs)
+
+
+def _named_grid_cells(grid: str) -> list[Cell]:
     if grid == PRESET_GRID:
 
         return [dataclasses.replace(preset_cell(scenario), city=city) for scenario in PRESET_SCENARIOS
@@ -396,8 +439,15 @@ def check_policies_fit(policies: list[PolicySpec], cells: list[Cell] | str,
             sizes = sorted({shapes[path] for path in spec.paths})
             fitting = [name for name in sorted(GRID_NAMES)
                        if any(_plays(spec, cell, shapes) for cell in grid_cells(name))]
-            where = (f"pick a grid with them: --grid {' or '.join(fitting)}" if fitting else
-                     "no named grid has them: score it with enjoy.py, or pass protocol.evaluate cells of its size")
+            teams = sorted({n_uavs for n_uavs, _, _ in sizes})
+            with_team = [name for name in sorted(GRID_NAMES) if len(teams) == 1
+                         and any(_plays(spec, cell, shapes) for cell in _cells_with_team(name, teams[0]))]
+            if fitting:
+                where = f"pick a grid with them: --grid {' or '.join(fitting)}"
+            elif with_team:
+                where = f"give the team size: --n-uavs {teams[0]} with --grid {' or '.join(with_team)}"
+            else:
+                where = "no named grid has them: score it with enjoy.py, or pass protocol.evaluate cells of its size"
             raise ValueError(f"POLICY {spec.name}: its models act for (n_uavs, n_sectors, n_sources)={sizes}, and "
                              f"no cell of the grid has them (the grid's: {grid_sizes}); {where}")
 

@@ -478,15 +478,12 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"{flag} {value}: an integer >= 1")
     check_engine_arguments(parser, args)
     if args.n_uavs is not None:
-        import envs
-        from envs.contract import TEAM_SIZE_ALLOWED, is_team_size
+        from sb3_murppo.evaluation.protocol import check_localizing_team
 
-        if not is_team_size(args.n_uavs):
-            parser.error(f"--n-uavs {args.n_uavs}: {TEAM_SIZE_ALLOWED}")
-        least = envs.make_config(scenario=args.scenario).min_detecting
-        if args.n_uavs < least:  # every rate would be 0, and the normalized scores undefined
-            parser.error(f"--n-uavs {args.n_uavs}: a team of fewer than {least} UAVs never localizes (eq. 16 needs "
-                         f"{least} detecting at once); allowed is an integer >= {least}")
+        try:
+            check_localizing_team(args.n_uavs, [args.scenario])
+        except ValueError as error:
+            parser.error(str(error))
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]

@@ -1,7 +1,7 @@
 """Evaluate policies on the frozen test grid (sb3_murppo.evaluation.protocol): scores.json, summary.md, figures.
 
-    sb3-murppo evaluate POLICY [POLICY ...] --grid smoke|full|presets|sectors --episodes N --out DIR [--workers N]
-                                  [--engine local|ray [--address ADDRESS] [--num-gpus G]]
+    sb3-murppo evaluate POLICY [POLICY ...] --grid smoke|full|presets|sectors|emitters --episodes N --out DIR
+                                  [--n-uavs M] [--workers N] [--engine local|ray [--address ADDRESS] [--num-gpus G]]
 
 POLICY: ``random``, ``sweep``, ``oracle``, a model ``.zip``, a run folder, or ``NAME=PATH[,PATH...]``
 (several seeds' models as the runs of one policy). random and oracle always run: they are the
@@ -62,7 +62,8 @@ def other_evaluation(out: Path, run: dict, protocol) -> str | None:
         return f"policies {sorted(played)}"
     if finished.episodes != run["episodes"]:
         return f"{finished.episodes} episodes per cell"
-    if not {cell.name for cell in finished.cells} <= {cell.name for cell in protocol.grid_cells(run["grid"])}:
+    grid = {cell.name for cell in protocol.grid_cells(run["grid"], run["n_uavs"])}
+    if not {cell.name for cell in finished.cells} <= grid:
         return "cells of another grid"
     return None
 
@@ -81,6 +82,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="full: the whole grid; smoke: 4 paper cells; presets: each preset on 3 cities; "
                              "sectors: paper and hard with 4, 8, 16 and 32 scan sectors")
     parser.add_argument("--episodes", type=int, default=50, help="fixed episodes per cell")
+    parser.add_argument("--n-uavs", type=int, default=None, metavar="M",
+                        help="every cell of the grid with a team of M UAVs (default: the grid's own team sizes, "
+                             "3, and 5 in full; 6 in emitters): for teams trained at another size")
     parser.add_argument("--out", type=str, default=None, help="output folder (required; with --rescore: FOLDER)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes")
     add_engine_arguments(parser)
@@ -101,15 +105,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--workers {args.workers}: an integer >= 1")
     check_engine_arguments(parser, args)
     try:
+        cells = protocol.grid_cells(args.grid, args.n_uavs)
         policies = [protocol.parse_policy(p) for p in args.policies]
         for spec in policies:
             for path in spec.paths:
                 protocol.saved_algorithm(path)
         protocol.check_policy_names(policies)  # before the --out folder is made
-        protocol.check_policies_fit(policies, args.grid)
+        protocol.check_policies_fit(policies, cells)
     except ValueError as error:
         parser.error(str(error))
-    run = {"grid": args.grid, "episodes": args.episodes, "policies": {p.name: list(p.paths) for p in policies}}
+    run = {"grid": args.grid, "n_uavs": args.n_uavs, "episodes": args.episodes,
+           "policies": {p.name: list(p.paths) for p in policies}}
     other = other_evaluation(Path(args.out), run, protocol)
     if other is not None:
         parser.error(f"--out {args.out}: it holds the scores of another evaluation ({other}), which this one would "
@@ -128,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     if finished is not None:
         print(f"Resuming: {len(finished.cells)} cells finished by the interrupted run in {out} are kept")
     try:
-        evaluation = protocol.evaluate(policies, grid=args.grid, episodes=args.episodes, workers=args.workers,
+        evaluation = protocol.evaluate(policies, cells=cells, episodes=args.episodes, workers=args.workers,
                                        engine=args.engine, address=args.address, num_gpus=args.num_gpus,
                                        trust=args.trust_model, num_threads=args.num_threads, finished=finished)
     except EngineError as error:  # before any cell was played
