@@ -357,7 +357,8 @@ def test_evaluate_n_uavs_plays_every_cell_of_the_grid_with_that_team(tmp_path, c
                                   "detecting at once); allowed is an integer >= 3"),
                             ("0", "--n-uavs 0: allowed is an integer >= 3"),
                             ("5", "its models act for (n_uavs, n_sectors, n_sources)=[(4, 8, 1)], and no cell of "
-                                  "the grid has them (the grid's: [(5, 8, 1)]); give the team size: --n-uavs 4 with --grid emitters")):
+                                  "the grid has them (the grid's: [(5, 8, 1)]); give the team size: --n-uavs 4 with "
+                                  "--grid emitters")):
         never = tmp_path / f"never{n_uavs}"
         with pytest.raises(SystemExit) as exit_:
             evaluate([f"four={path}", "--grid", "smoke", "--n-uavs", n_uavs, "--episodes", "1", "--out", str(never)])
