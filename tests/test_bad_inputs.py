@@ -212,6 +212,10 @@ CLI_CASES = [
     ("enjoy", ["--algo", "sweep", "--env-kwargs", "n_uavs:0"], "n_uavs=0"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--env-kwargs", "n_uavs:5"], "n_uavs=3"),
     ("enjoy", ["--algo", "sweep", "--scenario", "moon"], "moon"),
+    ("enjoy", ["--algo", "sweep", "--export", "{logs}/deploy"], "--export: --algo sweep is a reference policy"),
+    ("enjoy", ["--algo", "murppo", "--stochastic", "--export", "{logs}/deploy"],
+     "--export and --stochastic: the exported files act greedily"),
+    ("enjoy", ["--algo", "murppo", "--export", "{logs}/plain.txt"], "plain.txt: a file; give a folder"),
 ]
 
 

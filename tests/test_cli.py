@@ -224,6 +224,21 @@ def test_enjoy_replays_a_scan_memory_model_and_refuses_an_env_without_it(tmp_pat
     assert result.returncode == 2 and "scan_memory" in result.stderr.strip().splitlines()[-1]
 
 
+def test_enjoy_export_writes_the_per_uav_files_and_plays_the_episodes_with_them(tmp_path):
+    """``enjoy.py --export DIR`` writes ``uav_<i>.pt`` and ``manifest.json`` and scores the episodes with those
+    files alone: the same metrics as the model's own replay."""
+    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--verbose", "0", "--env-kwargs", "scan_memory:0.9")
+    model = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "3")
+    deploy = tmp_path / "deploy"
+    exported = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "3", "--export",
+                          str(deploy))
+    assert sorted(p.name for p in deploy.iterdir()) == ["manifest.json", "uav_0.pt", "uav_1.pt", "uav_2.pt"]
+    assert exported.pop("exported") == str(deploy)
+    assert exported == model
+    assert json.loads((deploy / "manifest.json").read_text())["observation_size"] == 17  # the scan memory's
+
+
 def test_enjoy_replays_a_run_with_tuple_env_options_and_refuses_an_unreadable_config(tmp_path):
     # a tuple on the command line is dumped as !!python/tuple into the run's config.yml
     run_ok("train.py", "--algo", "murppo", "-n", "600", "--seed", "0", "-f", str(tmp_path), "--eval-freq", "-1",

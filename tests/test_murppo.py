@@ -633,6 +633,36 @@ def test_export_uav_policies_match_predict(tmp_path, policy_kwargs, env_kwargs):
                                               "n_sources": 1, "team_coverage": 0.0, "team_bearing": False}
 
 
+@pytest.mark.parametrize("algo, policy, policy_kwargs, env_kwargs", [
+    ("murppo", "MlpPolicy", {"relative_scan": True, "relative_move": True}, {"scan_memory": 0.9}),
+    ("murppo", "MlpGruPolicy", {"memory_size": 8}, {}),  # the GRU state carried by the team from step to step
+    ("mappo", "MlpPolicy", {}, {}),  # one shared actor: each file carries its UAV's id
+])
+def test_the_exported_files_alone_play_the_models_episodes(tmp_path, algo, policy, policy_kwargs, env_kwargs):
+    """A team of exported files (``ExportedTeam``: ``torch.jit.load`` of each ``uav_<i>.pt``, no model) scores
+    the same episodes as the model's greedy ``predict``, step for step."""
+    from sb3_murppo import ALGOS
+    from sb3_murppo.common.model_files.export import ExportedTeam
+    from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
+
+    venv = envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV, **env_kwargs)
+    extra = {"sequence_length": 8} if policy == "MlpGruPolicy" else {}
+    model = ALGOS[algo](policy, venv, n_steps=40, batch_size=40, n_epochs=2, seed=0, policy_kwargs=policy_kwargs,
+                        **extra)
+    model.learn(480)
+    model.export_uav_policies(tmp_path / "deploy")
+    env = envs.RadiationSearchEnv(**TINY_ENV, **env_kwargs)
+    team = ExportedTeam(tmp_path / "deploy", env.possible_agents)
+    assert team.recurrent is (policy == "MlpGruPolicy")
+    exported = evaluate_team(env, team, 4, seed=7)
+    expected = evaluate_team(env, model_policy(model, env), 4, seed=7, batched=False)
+    assert exported == expected
+    with pytest.raises(ValueError, match=r"files for a team of n_uavs=3 UAVs; the env has n_uavs=4$"):
+        ExportedTeam(tmp_path / "deploy", [f"uav_{i}" for i in range(4)])
+    with pytest.raises(ValueError, match=r"not a folder of exported UAV files \(its manifest.json cannot be read"):
+        ExportedTeam(tmp_path, env.possible_agents)
+
+
 def test_exported_file_runs_without_sb3(tmp_path):
     import subprocess
     import sys

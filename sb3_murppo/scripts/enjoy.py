@@ -1,12 +1,14 @@
 """Watch and score a trained team (or a reference policy): ``python enjoy.py --algo murppo``.
 
 The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenario``,
-``--record PATH.gif|.mp4`` and ``--json PATH``. ``--algo random|sweep|bayes|oracle`` runs the
-reference policies (docs/model.md §8) with no model, so the floor and the ceiling come from the
-same command; the flags that pick or drive a model (``--stochastic``, ``--load-best``, ``--exp-id``, ...)
-are refused with them. rl-zoo3's own ``enjoy()`` steps one slot at a time and breaks on
-multi-agent dones, so this script has its own loop (:func:`sb3_murppo.evaluation.episodes.evaluate_team`);
-it reuses rl-zoo3's ``get_model_path`` and the run's saved ``config.yml`` (its ``env_kwargs``).
+``--record PATH.gif|.mp4``, ``--json PATH`` and ``--export DIR`` (the model's per-UAV TorchScript files and
+their manifest, written to DIR; the episodes are then played by those files alone, as a deployment runs
+them). ``--algo random|sweep|bayes|oracle`` runs the reference policies (docs/model.md §8) with no model,
+so the floor and the ceiling come from the same command; the flags that pick or drive a model
+(``--stochastic``, ``--load-best``, ``--exp-id``, ``--export``, ...) are refused with them. rl-zoo3's
+own ``enjoy()`` steps one slot at a time and breaks on multi-agent dones, so this script has its own loop
+(:func:`sb3_murppo.evaluation.episodes.evaluate_team`); it reuses rl-zoo3's ``get_model_path`` and the
+run's saved ``config.yml`` (its ``env_kwargs``).
 
 Episode k is seeded ``--seed + k``, so two commands with the same seed score the same episodes.
 """
@@ -57,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--record-episodes", type=int, default=1,
                         help="how many of the scored episodes --record writes (rendering takes about 6 s each)")
     parser.add_argument("--json", type=str, default=None, help="write the metrics to this JSON file")
+    parser.add_argument("--export", type=str, default=None, metavar="DIR",
+                        help="write the model's per-UAV TorchScript files (uav_<i>.pt) and manifest.json to DIR, "
+                             "and play the episodes with those files alone (greedy, no SB3)")
     parser.add_argument("--device", type=str, default="cpu", help="PyTorch device")
     parser.add_argument("--trust-model", action="store_true", default=False,
                         help="let the load unpickle values it cannot rebuild safely (runs the code a file names: "
@@ -150,11 +155,21 @@ def main(argv: list[str] | None = None) -> int:
         model_flags = {"--stochastic": args.stochastic, "--load-best": args.load_best,
                        "--load-checkpoint": args.load_checkpoint is not None,
                        "--load-last-checkpoint": args.load_last_checkpoint, "--exp-id": args.exp_id != 0,
-                       "--trust-model": args.trust_model}
+                       "--trust-model": args.trust_model, "--export": args.export is not None}
         given = [flag for flag, set_ in model_flags.items() if set_]
         if given:
             return fail(f"{given[0]}: --algo {args.algo} is a reference policy, which plays by its own rule; the "
                         f"flag is for a trained model (--algo {'|'.join(ALGOS)})")
+    if args.export is not None and args.stochastic:
+        return fail("--export and --stochastic: the exported files act greedily (each branch's most likely "
+                    "action, then the detection hold); drop --stochastic")
+    if args.export is not None:
+        if Path(args.export).exists() and not Path(args.export).is_dir():
+            return fail(f"--export {args.export}: a file; give a folder (it is made if missing)")
+        try:
+            ensure_writable(args.export)
+        except OSError:
+            return fail(f"--export {args.export}: the folder cannot be written")
     for flag, target in (("--record", args.record), ("--json", args.json)):
         if target is not None and Path(target).is_dir():
             return fail(f"{flag} {target}: a folder; give a file path")
@@ -221,6 +236,13 @@ def main(argv: list[str] | None = None) -> int:
             return fail(str(error))
         policy = model_policy(model, env, deterministic=not args.stochastic)
         print(f"Loaded {model_path}")
+        if args.export is not None:
+            from sb3_murppo.common.model_files.export import ExportedTeam
+
+            files = model.export_uav_policies(args.export)
+            policy = ExportedTeam(args.export, env.possible_agents)
+            print(f"Exported {', '.join(path.name for path in files)} and manifest.json to {args.export}; the "
+                  "episodes are played by those files alone")
     elif args.algo == "random":
         policy = make_reference_policy("random", env, seed=args.seed)
     else:
@@ -235,6 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     frames: list = []
     finished: list = []  # each episode's fields as soon as it is done: an interrupt keeps them
     mode = "policy" if model is None else ("sampled" if args.stochastic else "greedy")
+    played_by = args.algo if args.export is None else f"{args.algo} (the exported files)"
     try:
         metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, progress=progress,
                                 batched=render_mode != "human",  # a window shows the episodes one by one
@@ -266,8 +289,9 @@ def main(argv: list[str] | None = None) -> int:
         write_recording(args.record, frames, env.metadata["render_fps"])
         print(f"Recorded {args.record_episodes} episode(s), {len(frames)} frames, to {args.record}")
     summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
-               "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0, **metrics}
-    print(f"{args.algo}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
+               "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0,
+               **({"exported": str(args.export)} if args.export is not None else {}), **metrics}
+    print(f"{played_by}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
           f"{mode} actions) over {args.n_episodes} episodes; team reward {metrics['team_reward']:.2f}; "
           f"localized in {metrics['episodes_localized']} of {args.n_episodes} episodes"
           + (f", mean error {metrics['localization_error']:.2f} m" if metrics["localization_error"] is not None

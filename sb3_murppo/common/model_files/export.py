@@ -11,8 +11,10 @@ refuses: an observation of another width, or a value that is not finite or lies 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import torch as th
 from torch import nn
 
@@ -221,3 +223,45 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
                    if getattr(policy, "relative_move", False) else {}), **(metadata or {})}
     atomic_write(folder / "manifest.json", lambda partial: partial.write_text(json.dumps(manifest, indent=2)))
     return paths
+
+
+class ExportedTeam:
+    """A team played by its exported files alone, as a deployment runs them: ``manifest.json`` and the
+    ``uav_<i>.pt`` files of :func:`export_uav_policies`, loaded with ``torch.jit.load`` (no SB3, no model zip).
+
+    ``observations dict -> actions dict`` for ``agents`` (the env's ``possible_agents``, UAV i's file for the i-th),
+    as :func:`sb3_murppo.evaluation.episodes.run_episode` calls a policy. A recurrent file's GRU state goes from
+    step to step, from ``initial_memory()`` at each episode's start (:meth:`reset`)."""
+
+    def __init__(self, folder: str | Path, agents: Sequence[str]):
+        folder = Path(folder)
+        try:
+            manifest = json.loads((folder / "manifest.json").read_text())
+            files = [folder / name for name in manifest["files"]]
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise ValueError(f"{folder}: not a folder of exported UAV files (its manifest.json cannot be read: "
+                             f"{type(error).__name__})") from None
+        if len(files) != len(agents):
+            raise ValueError(f"{folder}: files for a team of n_uavs={len(files)} UAVs; the env has "
+                             f"n_uavs={len(agents)}")
+        self.agents = list(agents)
+        self.modules = [th.jit.load(str(path)) for path in files]
+        self.recurrent = bool(manifest.get("recurrent_actor", False))
+        self.memory: list[th.Tensor] = []
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: every recurrent file's state back to its ``initial_memory()``."""
+        self.memory = [module.initial_memory() for module in self.modules] if self.recurrent else []
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        actions = {}
+        with th.no_grad():
+            for index, (agent, module) in enumerate(zip(self.agents, self.modules)):
+                observation = th.as_tensor(observations[agent])
+                if self.recurrent:
+                    action, self.memory[index] = module(observation, self.memory[index])
+                else:
+                    action = module(observation)
+                actions[agent] = action.numpy()
+        return actions
