@@ -661,6 +661,9 @@ def test_the_exported_files_alone_play_the_models_episodes(tmp_path, algo, polic
         ExportedTeam(tmp_path / "deploy", [f"uav_{i}" for i in range(4)])
     with pytest.raises(ValueError, match=r"not a folder of exported UAV files \(its manifest.json cannot be read"):
         ExportedTeam(tmp_path, env.possible_agents)
+    (tmp_path / "deploy" / "uav_1.pt").write_bytes(b"cut short")
+    with pytest.raises(ValueError, match=r"uav_1.pt: not a TorchScript file of export_uav_policies \("):
+        ExportedTeam(tmp_path / "deploy", env.possible_agents)
 
 
 def test_exported_file_runs_without_sb3(tmp_path):

@@ -18,7 +18,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from envs.config import complete_observation_kwargs
+from envs.config import complete_observation_kwargs, message_line
 from envs.contract import n_sectors_of, observation_names
 from sb3_murppo.common.files import atomic_write
 from sb3_murppo.common.networks.action_rules import absolute_frame_logits, apply_detection_hold
@@ -245,7 +245,13 @@ class ExportedTeam:
             raise ValueError(f"{folder}: files for a team of n_uavs={len(files)} UAVs; the env has "
                              f"n_uavs={len(agents)}")
         self.agents = list(agents)
-        self.modules = [th.jit.load(str(path)) for path in files]
+        self.modules = []
+        for path in files:
+            try:
+                self.modules.append(th.jit.load(str(path)))
+            except (OSError, RuntimeError, ValueError) as error:  # missing, cut short, or not TorchScript
+                raise ValueError(f"{path}: not a TorchScript file of export_uav_policies "
+                                 f"({type(error).__name__}: {message_line(error)})") from None
         self.recurrent = bool(manifest.get("recurrent_actor", False))
         self.memory: list[th.Tensor] = []
         self.reset()
