@@ -318,6 +318,21 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path, mo
     assert exit_.value.code == 2 and not out.exists()
 
 
+def test_an_algorithm_folder_given_as_a_run_folder_names_its_runs(tmp_path):
+    """``logs/murppo`` (the runs' parent) is not a run: the refusal names the run folders in it that hold models."""
+    algo = tmp_path / "murppo"
+    for run in ("RadiationSearch-v0_1", "RadiationSearch-v0_2"):
+        (algo / run).mkdir(parents=True)
+        (algo / run / "RadiationSearch-v0.zip").write_bytes(b"")
+    (algo / "RadiationSearch-v0_3").mkdir()  # a failed run's empty folder is not named
+    with pytest.raises(ValueError, match=r"^POLICY .*murppo: the run folder holds no model .zip; it holds run folders "
+                                         r"with models \(RadiationSearch-v0_1, RadiationSearch-v0_2\): give one of "
+                                         r"them, or several as NAME=PATH,PATH$"):
+        protocol.parse_policy(str(algo))
+    with pytest.raises(ValueError, match=r"RadiationSearch-v0_3: the run folder holds no model .zip$"):
+        protocol.parse_policy(str(algo / "RadiationSearch-v0_3"))
+
+
 def test_evaluate_n_uavs_plays_every_cell_of_the_grid_with_that_team(tmp_path, capsys):
     """``--n-uavs M`` gives every cell of the grid a team of M (``full``'s team-size axis collapses into it): a
     team trained at another size is scored on the grid's cells; a size that cannot localize, or that a cell's

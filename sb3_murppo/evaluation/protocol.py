@@ -200,7 +200,10 @@ def model_file(path: str) -> Path:
     if candidate.is_dir():
         found = sorted(candidate.glob(f"{ENV_NAME}.zip")) or sorted(candidate.glob("*.zip"))
         if not found:
-            raise ValueError(f"POLICY {path}: the run folder holds no model .zip")
+            runs = sorted(run.name for run in candidate.iterdir() if run.is_dir() and any(run.glob("*.zip")))
+            hint = (f"; it holds run folders with models ({', '.join(runs[:5])}{', ...' if len(runs) > 5 else ''}):"
+                    f" give one of them, or several as NAME=PATH,PATH" if runs else "")
+            raise ValueError(f"POLICY {path}: the run folder holds no model .zip{hint}")
         candidate = found[0]
     if candidate.suffix != ".zip" or not candidate.is_file():
         raise ValueError(f"POLICY {path}: not {'/'.join(REFERENCE_POLICIES)}, a model .zip or a run folder")
