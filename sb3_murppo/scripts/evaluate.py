@@ -19,6 +19,10 @@ from pathlib import Path
 
 from sb3_murppo.scripts.help import command_parser
 
+PLAYING_FLAGS = ("--grid", "--episodes", "--n-uavs", "--workers", "--engine", "--address", "--num-gpus",
+                 "--num-threads", "--trust-model")
+"""The flags that choose or drive the episodes, which ``--rescore`` (no episode played) refuses."""
+
 INTERRUPTED = "interrupted.json"
 """What an interrupted evaluation wrote beside its partial ``scores.json``: its grid, episodes, policies and
 finished cells, so that the same command resumes it."""
@@ -94,6 +98,14 @@ def main(argv: list[str] | None = None) -> int:
                              "names: only for files you trust)")
     args = parser.parse_args(argv)
     if args.rescore is not None:
+        arguments = sys.argv[1:] if argv is None else argv
+        playing = [flag for flag in PLAYING_FLAGS  # given (an abbreviation too: then its value is not the default)
+                   if flag in arguments or any(a.startswith(flag + "=") for a in arguments)
+                   or getattr(args, flag[2:].replace("-", "_")) != parser.get_default(flag[2:].replace("-", "_"))]
+        if args.policies or playing:  # refused, not ignored: the scores already hold their policies and grid
+            given = f"POLICY {args.policies[0]}" if args.policies else playing[0]
+            parser.error(f"{given}: --rescore plays no episode, it summarizes {args.rescore}'s scores again; "
+                         "drop it (or drop --rescore to play an evaluation)")
         return rescore(parser, args, protocol)
     if not args.policies:
         parser.error("give at least one POLICY (or --rescore FOLDER)")
