@@ -149,6 +149,13 @@ def main(argv: list[str] | None = None) -> int:
         return fail(problem)
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
+    picks = [flag for flag, given in (("--load-best", args.load_best),
+                                      ("--load-checkpoint", args.load_checkpoint is not None),
+                                      ("--load-last-checkpoint", args.load_last_checkpoint)) if given]
+    if len(picks) > 1:  # rl-zoo3's get_model_path would take the first silently
+        return fail(f"{' and '.join(picks)}: each picks the model file; choose one (none: the run's final model)")
+    if args.record is None and "--record-episodes" in (sys.argv[1:] if argv is None else argv):
+        return fail("--record-episodes: it counts the episodes --record writes; add --record PATH.gif|.mp4")
     if args.exp_id < -1:
         return fail(f"--exp-id {args.exp_id}: 0 (the latest run), a run number >= 1, or -1 (a model with no run id)")
     if args.algo in REFERENCE:  # flags that choose or drive a trained model: refused, not ignored
