@@ -192,6 +192,11 @@ CLI_CASES = [
     ("train", ["-optimize", "--n-evaluations", "0"], "--n-evaluations 0"),
     ("train", ["-optimize", "--n-startup-trials", "-1"], "--n-startup-trials -1"),
     ("train", ["-optimize", "--max-total-trials", "0"], "--max-total-trials 0"),
+    ("train", ["--n-trials", "3"], "--n-trials: it sets up the Optuna search, which runs only with -optimize"),
+    ("train", ["--sampler", "random"], "--sampler: it sets up the Optuna search"),
+    ("train", ["--optim-plots"], "--optim-plots: it sets up the Optuna search"),
+    ("train", ["--storage", "{logs}/s.log", "--study-name", "s"], "--storage: it sets up the Optuna search, which runs "
+     "only with -optimize; add -optimize, or drop it (--storage and --study-name also serve --trial-id)"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--device", "bogus"], "--device bogus"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--load-checkpoint", "7"], "it has no checkpoints"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--load-best"], "has no best_model.zip"),

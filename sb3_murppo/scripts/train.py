@@ -31,6 +31,11 @@ from sb3_murppo.zoo_arguments import OBJECTIVE_BATCHES, CheckedStoreDict
 # answers without their few seconds of imports
 
 
+SEARCH_FLAGS = ("--n-trials", "--max-total-trials", "--n-jobs", "--sampler", "--pruner", "--n-startup-trials",
+                "--n-evaluations", "--sampler-seed", "--objective-batches", "--optimization-log-path", "--optim-plots")
+"""The flags of the Optuna search (``-optimize``) alone: given without it, they are refused."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = command_parser(__doc__)
     parser.add_argument("--algo", help="RL algorithm", default="murppo", type=str, choices=list(ALGO_NAMES))
@@ -156,6 +161,16 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return problem
     if problem := torch_device_error(args.device):
         return problem
+    if not args.optimize_hyperparameters:  # the search's flags, refused rather than ignored without it
+        defaults = build_parser()
+        given = [flag for flag in SEARCH_FLAGS
+                 if getattr(args, flag[2:].replace("-", "_")) != defaults.get_default(flag[2:].replace("-", "_"))]
+        if args.trial_id is None:  # --trial-id reads a stored trial from these two
+            given += [flag for flag in ("--storage", "--study-name") if getattr(args, flag[2:].replace("-", "_"))]
+        if given:
+            return (f"{given[0]}: it sets up the Optuna search, which runs only with -optimize; add -optimize, or "
+                    "drop it" + (" (--storage and --study-name also serve --trial-id)"
+                                 if given[0] in ("--storage", "--study-name") else ""))
     for flag, folder in (("-f/--log-folder", args.log_folder), ("-tb/--tensorboard-log", args.tensorboard_log)):
         if not folder:
             continue
