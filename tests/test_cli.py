@@ -330,14 +330,17 @@ def test_continued_run_continues_its_counters_and_enjoy_skips_empty_runs(tmp_pat
     assert "RadiationSearch-v0_2" in result.stdout
 
 
-def test_cuda_without_a_gpu_warns_and_trains_on_cpu(tmp_path):
+def test_cuda_without_a_gpu_warns_and_trains_and_replays_on_cpu(tmp_path):
     import torch
 
     if torch.cuda.is_available():
         pytest.skip("this machine has a GPU")
     result = run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f",
                     str(tmp_path), "--eval-freq", "-1", "--verbose", "0", "--device", "cuda")
-    assert "--device cuda: no CUDA GPU is available; training on the CPU" in result.stderr
+    assert "train.py: warning: --device cuda: no CUDA GPU is available; running on the CPU" in result.stderr
+    replay = run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--no-render", "--n-episodes", "1",
+                    "--device", "cuda")
+    assert "enjoy.py: warning: --device cuda: no CUDA GPU is available; running on the CPU" in replay.stderr
 
 
 def test_the_commands_help_and_plot_start_without_torch():

@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     from rl_zoo3.utils import get_model_path
 
     from sb3_murppo import ALGOS
-    from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
+    from sb3_murppo.common.learning.validation import missing_cuda_warning, thread_count_error, torch_device_error
     from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
     from sb3_murppo.evaluation.protocol import model_env_kwargs
 
@@ -147,6 +147,9 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--record-episodes {args.record_episodes}: an integer from 1 to --n-episodes ({args.n_episodes})")
     if problem := thread_count_error(args.num_threads) or torch_device_error(args.device):
         return fail(problem)
+    if warning := missing_cuda_warning(args.device):
+        print(f"enjoy.py: warning: {warning}", file=sys.stderr)
+        args.device = "cpu"
     if args.deterministic and args.stochastic:
         return fail("--deterministic and --stochastic: choose one (greedy is the default)")
     picks = [flag for flag, given in (("--load-best", args.load_best),

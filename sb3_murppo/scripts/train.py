@@ -199,9 +199,10 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"train.py: error: {problem}", file=sys.stderr)
         return 2
-    if args.device.startswith("cuda") and not th.cuda.is_available():
-        print(f"train.py: warning: --device {args.device}: no CUDA GPU is available; training on the CPU",
-              file=sys.stderr)
+    from sb3_murppo.common.learning.validation import missing_cuda_warning
+
+    if warning := missing_cuda_warning(args.device):
+        print(f"train.py: warning: {warning}", file=sys.stderr)
         args.device = "cpu"
 
     env_kwargs = dict(args.env_kwargs or {})

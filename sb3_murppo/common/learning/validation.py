@@ -140,3 +140,13 @@ def infer_n_uavs(env: VecEnv | None, n_uavs: int | None) -> int | None:
         raise ValueError(f"the env has {env.num_envs} slots, not whole copies of a team of n_uavs={m}: "
                          "slots must be ordered copy * m + agent")
     return m
+
+
+def missing_cuda_warning(device: str, flag: str = "--device") -> str | None:
+    """A command line's warning for a CUDA ``device`` on a machine without a CUDA GPU, where the run goes on on
+    the CPU (SB3's ``get_device`` falls back to it without a word), or None."""
+    import torch as th
+
+    if device.startswith("cuda") and not th.cuda.is_available():
+        return f"{flag} {device}: no CUDA GPU is available; running on the CPU"
+    return None
