@@ -148,6 +148,8 @@ CLI_CASES = [
     ("train", ["--device", "bogus"], "--device bogus"),
     ("train", ["--num-threads", "0"], "--num-threads 0"),
     ("train", ["-i", "{logs}/corrupt.zip"], "corrupt.zip"),
+    ("train", ["--algo", "ippo", "-i", "{logs}/murppo/RadiationSearch-v0_1/RadiationSearch-v0.zip"],
+     "RadiationSearch-v0.zip: a MURPPO model; continue it with --algo murppo (--algo ippo trains IPPO models)"),
     # audit round 3: inputs the earlier rounds did not name
     ("train", ["--env-kwargs", "n_sources:0"], "n_sources=0"),
     ("train", ["--env-kwargs", "n_sources:2", "source_powers_dbm:[20]"], "source_powers_dbm=(20,)"),

@@ -124,6 +124,15 @@ def check_arguments(args: argparse.Namespace) -> str | None:
             return f"-i/--trained-agent {args.trained_agent}: must be a .zip model file"
         if not Path(args.trained_agent).is_file():
             return f"-i/--trained-agent {args.trained_agent}: no such model file"
+        from sb3_murppo.common.model_files.model_file import ModelFile
+
+        try:
+            saved = ModelFile(args.trained_agent).algorithm
+        except ValueError:
+            saved = None  # not a readable model: its load below says what is wrong, in one line
+        if saved is not None and saved != args.algo:
+            return (f"-i/--trained-agent {args.trained_agent}: a {saved.upper()} model; continue it with --algo "
+                    f"{saved} (--algo {args.algo} trains {ALGO_NAMES[args.algo]} models)")
     if args.conf_file is not None and not Path(args.conf_file).is_file():
         return f"-conf/--conf-file {args.conf_file}: no such YAML file"
     if args.n_trials < 1:
