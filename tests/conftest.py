@@ -14,6 +14,14 @@ os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY", tempfile.mkdtemp(prefix="s
 
 import numpy as np
 import torch as th
+from hypothesis import settings
+
+# Hypothesis profiles for the tests that take their example count from the profile (the others set their own):
+# "default" for every run, "audit" for a longer search of the same properties
+# (``python -m pytest tests/test_env_properties.py --hypothesis-profile audit``, docs/development.md).
+settings.register_profile("default", max_examples=8, deadline=None, database=None)
+settings.register_profile("audit", max_examples=120, deadline=None, database=None)
+settings.load_profile("default")
 
 # One torch thread, as every command of the package runs by default (--num-threads 1): torch's intra-op
 # threads split a batched product by its batch, so the bit-for-bit tests (a UAV's update whatever the team
