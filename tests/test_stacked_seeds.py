@@ -407,7 +407,9 @@ def test_compare_stack_seeds_writes_the_seed_by_seed_results(tmp_path):
         assert result.returncode == 0, result.stderr[-3000:]
         return result
 
-    compare(tmp_path / "stacked", "--stack-seeds")
+    stacking = compare(tmp_path / "stacked", "--stack-seeds")
+    assert ("--stack-seeds: stacking the seeds of ippo, murppo; mappo trains seed by seed (only feedforward MURPPO "
+            "and IPPO without a warm start stack)") in stacking.stdout
     compare(tmp_path / "lone")
     for run in ("murppo", "ippo", "mappo"):
         for seed in (0, 1, 2):

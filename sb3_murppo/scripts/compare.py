@@ -539,10 +539,18 @@ def main(argv: list[str] | None = None) -> int:
     for k in keys:
         if (k["run"], k["seed"]) not in done:
             by_run.setdefault(k["run"], []).append(k)
+    stacked = {run for run, group in by_run.items()  # a run's keys differ only in the seed
+               if args.stack_seeds and can_stack(group[0]["algo"], group[0]["overrides"], group[0]["learned_key"])}
+    if args.stack_seeds and by_run:
+        seed_by_seed = [run for run in by_run if run not in stacked]
+        print("--stack-seeds: " + (f"stacking the seeds of {', '.join(sorted(stacked))}" if stacked else
+                                   "no run here can be stacked") + (
+              f"; {', '.join(seed_by_seed)} {'trains' if len(seed_by_seed) == 1 else 'train'} seed by seed (only "
+              "feedforward MURPPO and IPPO without a warm start stack)" if seed_by_seed else ""))
     tasks, keys_of = [], {}  # keys_of: task name → the (run, seed) keys it trains
     for run, group in by_run.items():
-        k = group[0]  # a run's keys differ only in the seed
-        if args.stack_seeds and can_stack(k["algo"], k["overrides"], k["learned_key"]):
+        k = group[0]
+        if run in stacked:
             by_seed = {g["seed"]: g for g in group}
             for seeds in seed_stacks(list(by_seed), args.workers):
                 task = Task(f"train {run} seeds {','.join(map(str, seeds))} stacked", train_stack,
