@@ -134,9 +134,14 @@ def grid_cells(grid: str, n_uavs: int | None = None) -> list[Cell]:
 
 
 def _cells_with_team(grid: str, n_uavs: int) -> list[Cell]:
-    """:func:`grid_cells` of ``grid`` with ``n_uavs``, or none where that team size is refused there."""
+    """:func:`grid_cells` of ``grid`` with ``n_uavs``, or none where that team size is refused there (quietly:
+    it only finds the grids to name in a refusal, so the configs' team-size warnings are not the user's)."""
+    import warnings
+
     try:
-        return grid_cells(grid, n_uavs)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return grid_cells(grid, n_uavs)
     except ValueError:
         return []
 
