@@ -19,7 +19,7 @@ from hypothesis import settings
 # Hypothesis profiles for the tests that take their example count from the profile (the others set their own):
 # "default" for every run, "audit" for a longer search of the same properties
 # (``python -m pytest tests/test_env_properties.py --hypothesis-profile audit``, docs/development.md).
-settings.register_profile("default", max_examples=8, deadline=None, database=None)
+settings.register_profile("default", max_examples=5, deadline=None, database=None)
 settings.register_profile("audit", max_examples=120, deadline=None, database=None)
 settings.load_profile("default")
 

@@ -226,13 +226,16 @@ def test_enjoy_replays_a_scan_memory_model_and_refuses_an_env_without_it(tmp_pat
 
 def test_enjoy_export_writes_the_per_uav_files_and_plays_the_episodes_with_them(tmp_path):
     """``enjoy.py --export DIR`` writes ``uav_<i>.pt`` and ``manifest.json`` and scores the episodes with those
-    files alone: the same metrics as the model's own replay."""
-    run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
-           "--eval-freq", "-1", "--verbose", "0", "--env-kwargs", "scan_memory:0.9")
-    model = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "3")
+    files alone: the same metrics as the model's own replay (in-process: the scripts' ``main``)."""
+    from sb3_murppo.scripts import enjoy, train
+
+    assert train.main(["--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
+                       "--eval-freq", "-1", "--verbose", "0", "--env-kwargs", "scan_memory:0.9"]) == 0
+    replay = ["--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "3", "--no-render", "--json"]
+    assert enjoy.main([*replay, str(tmp_path / "model.json")]) == 0
     deploy = tmp_path / "deploy"
-    exported = enjoy_json(tmp_path, "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "3", "--export",
-                          str(deploy))
+    assert enjoy.main([*replay, str(tmp_path / "exported.json"), "--export", str(deploy)]) == 0
+    model, exported = (json.loads((tmp_path / name).read_text()) for name in ("model.json", "exported.json"))
     assert sorted(p.name for p in deploy.iterdir()) == ["manifest.json", "uav_0.pt", "uav_1.pt", "uav_2.pt"]
     assert exported.pop("exported") == str(deploy)
     assert exported == model

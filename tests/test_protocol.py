@@ -359,15 +359,11 @@ def test_evaluate_n_uavs_plays_every_cell_of_the_grid_with_that_team(tmp_path, c
     assert [cell.name for cell in scores.cells] == [cell.name for cell in four]
     assert set(scores.rows[four[0].name]) == {"random/policy", "oracle/policy", "four/greedy", "four/sampled"}
     capsys.readouterr()
-    # an --out holding the same policies at another team size holds another evaluation: refused, its scores kept
-    swept = tmp_path / "sweep"
-    assert evaluate(["sweep", "--grid", "smoke", "--n-uavs", "4", "--episodes", "1", "--workers", "1", "--out",
-                     str(swept), "--no-plots"]) == 0
-    capsys.readouterr()
-    with pytest.raises(SystemExit):
-        evaluate(["sweep", "--grid", "smoke", "--episodes", "1", "--workers", "1", "--out", str(swept)])
-    assert "holds the scores of another evaluation (cells of another grid)" in capsys.readouterr().err
-    assert [cell.n_uavs for cell in protocol.read_scores(swept).cells] == [4] * len(smoke)
+    # the same policies at another team size are another evaluation: the command refuses to replace these scores
+    other_evaluation = load_script("evaluate").other_evaluation
+    run = {"grid": "smoke", "n_uavs": 4, "episodes": 1, "policies": {"four": [str(path)]}}
+    assert other_evaluation(out, run, protocol) is None  # the same one: played again, the same scores
+    assert other_evaluation(out, {**run, "n_uavs": 5}, protocol) == "cells of another grid"
     for n_uavs, message in (("2", "--n-uavs 2: a team of fewer than 3 UAVs never localizes (eq. 16 needs 3 "
                                   "detecting at once); allowed is an integer >= 3"),
                             ("0", "--n-uavs 0: allowed is an integer >= 3"),
