@@ -318,6 +318,37 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path, mo
     assert exit_.value.code == 2 and not out.exists()
 
 
+def test_a_folder_of_exported_files_is_a_policy_that_scores_as_its_model_greedy(tmp_path):
+    """``enjoy.py --export``'s folder is a POLICY: its files alone play the cells, greedy only, with the same
+    episodes as the model's greedy mode; a policy mixing the two kinds, or an unreadable manifest, is refused."""
+    import envs
+    from sb3_murppo import MURPPO
+    from tests.conftest import TINY_ENV
+
+    model = MURPPO("MlpPolicy", envs.make_vec_env(n_envs=2, seed=0, **TINY_ENV, scan_memory=0.9), n_steps=20,
+                   batch_size=20, seed=0, policy_kwargs=dict(relative_scan=True, relative_move=True))
+    model.learn(240)
+    model.save(tmp_path / "model.zip")
+    model.export_uav_policies(tmp_path / "deploy")
+    deployed = protocol.parse_policy(str(tmp_path / "deploy"))
+    assert deployed.name == "deploy" and deployed.modes == ("greedy",)
+    assert protocol.saved_algorithm(deployed.paths[0]) == "murppo"
+    assert protocol.saved_cell_shape(deployed.paths[0]) == protocol.saved_cell_shape(str(tmp_path / "model.zip"))
+    assert protocol.model_env_kwargs(deployed.paths[0])["scan_memory"] == 0.9
+    cells = [protocol.Cell("easy", 0.0, 0.0, 3, 0), protocol.Cell("easy", 0.0, 0.12, 3, 1)]
+    evaluation = protocol.evaluate([protocol.parse_policy(f"model={tmp_path / 'model.zip'}"), deployed], episodes=2,
+                                   workers=1, progress=False, cells=cells)
+    for cell in cells:
+        rows = evaluation.rows[cell.name]
+        assert "deploy/sampled" not in rows
+        assert rows["deploy/greedy"] == rows["model/greedy"]
+    with pytest.raises(ValueError, match=r"model files and folders of exported files in one policy"):
+        protocol.parse_policy(f"both={tmp_path / 'model.zip'},{tmp_path / 'deploy'}")
+    (tmp_path / "deploy" / "manifest.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match=r"deploy: its manifest.json is not one export_uav_policies wrote"):
+        protocol.parse_policy(str(tmp_path / "deploy"))
+
+
 def test_an_algorithm_folder_given_as_a_run_folder_names_its_runs(tmp_path):
     """``logs/murppo`` (the runs' parent) is not a run: the refusal names the run folders in it that hold models."""
     algo = tmp_path / "murppo"

@@ -10,10 +10,11 @@ runs every policy on the same fixed episodes of every grid cell and writes
 
 A cell is one environment configuration: scenario preset × shadowing σ × obstacle density ×
 team size × city (the training city and two others). A POLICY is ``random``, ``sweep``,
-``bayes``, ``oracle``, a saved model (``.zip``) or a run folder (``logs/<algo>/<env>_<n>``); ``NAME=PATH[,PATH]``
-names a policy and groups several seeds' models as its runs. Learned policies are scored
-greedy and sampled (ε = 0 always: ε-greedy is a training-time rule). A model plays only the cells
-of its own team size; a cell none of the asked-for policies can play is skipped.
+``bayes``, ``oracle``, a saved model (``.zip``), a run folder (``logs/<algo>/<env>_<n>``) or a folder of
+exported per-UAV files (``enjoy.py --export``: its ``manifest.json`` and ``uav_<i>.pt``, played by those files
+alone); ``NAME=PATH[,PATH]`` names a policy and groups several seeds' models as its runs. Learned policies are
+scored greedy and sampled (ε = 0 always: ε-greedy is a training-time rule); exported files, greedy only. A
+model plays only the cells of its own team size; a cell none of the asked-for policies can play is skipped.
 
 Normalized score per cell: ``(rate − random's rate) / (oracle's rate − random's rate)`` on the same
 episodes, so 0 is the floor and 1 the ceiling by construction. A run's score in a cell is its mean over
@@ -196,12 +197,38 @@ class PolicySpec:
 
     @property
     def modes(self) -> tuple[str, ...]:
-        return ("greedy", "sampled") if self.learned else ("policy",)
+        if not self.learned:
+            return ("policy",)
+        # exported files act greedily (sb3_murppo.common.model_files.export); a policy's runs are of one kind
+        return ("greedy",) if exported_manifest(self.paths[0]) is not None else ("greedy", "sampled")
+
+
+EXPORT_MANIFEST = "manifest.json"
+"""The file that marks a folder of exported per-UAV files (``export_uav_policies``, ``enjoy.py --export``)."""
+
+
+def exported_manifest(path: str | Path) -> dict[str, Any] | None:
+    """The manifest of a folder of exported per-UAV files, or None for any other path; a manifest that cannot
+    be read is a one-line ``ValueError``."""
+    manifest = Path(path) / EXPORT_MANIFEST
+    if not (Path(path).is_dir() and manifest.is_file()):
+        return None
+    try:
+        content = json.loads(manifest.read_text())
+    except (OSError, ValueError) as error:
+        raise ValueError(f"POLICY {path}: its {EXPORT_MANIFEST} cannot be read ({type(error).__name__})") from None
+    if not isinstance(content, dict) or not {"n_uavs", "action_nvec", "files"} <= set(content):
+        raise ValueError(f"POLICY {path}: its {EXPORT_MANIFEST} is not one export_uav_policies wrote (it needs "
+                         "n_uavs, action_nvec and files)")
+    return content
 
 
 def model_file(path: str) -> Path:
-    """A model zip from a zip path or a run folder (its ``<env>.zip``); a clear error otherwise."""
+    """A model zip from a zip path or a run folder (its ``<env>.zip``), or a folder of exported files; a clear error
+    otherwise."""
     candidate = Path(path)
+    if exported_manifest(candidate) is not None:
+        return candidate
     if candidate.is_dir():
         found = sorted(candidate.glob(f"{ENV_NAME}.zip")) or sorted(candidate.glob("*.zip"))
         if not found:
@@ -211,7 +238,8 @@ def model_file(path: str) -> Path:
             raise ValueError(f"POLICY {path}: the run folder holds no model .zip{hint}")
         candidate = found[0]
     if candidate.suffix != ".zip" or not candidate.is_file():
-        raise ValueError(f"POLICY {path}: not {'/'.join(REFERENCE_POLICIES)}, a model .zip or a run folder")
+        raise ValueError(f"POLICY {path}: not {'/'.join(REFERENCE_POLICIES)}, a model .zip, a run folder or a folder "
+                         "of exported files")
     return candidate
 
 
@@ -232,7 +260,12 @@ def parse_policy(text: str) -> PolicySpec:
     twice = next((path for path, file in zip(paths, resolved) if resolved.count(file) > 1), None)
     if twice is not None:  # one run counted twice would narrow the intervals over runs with no new information
         raise ValueError(f"POLICY {text!r}: the model {twice} is given twice: give each run once")
-    return PolicySpec(name or Path(paths[0]).parent.name or Path(paths[0]).stem, paths)
+    exported = [exported_manifest(path) is not None for path in paths]
+    if any(exported) and not all(exported):  # greedy-only runs beside greedy-and-sampled ones
+        raise ValueError(f"POLICY {text!r}: model files and folders of exported files in one policy; give each kind "
+                         "as a policy of its own")
+    return PolicySpec(name or (Path(paths[0]).name if exported[0] else Path(paths[0]).parent.name)
+                      or Path(paths[0]).stem, paths)
 
 
 def model_env_kwargs(path: str) -> dict[str, Any]:
@@ -240,6 +273,8 @@ def model_env_kwargs(path: str) -> dict[str, Any]:
     observation options saved in the model file itself (``scan_memory``), which a bare model file carries too."""
     from sb3_murppo.common.model_files.model_file import read_run_config, saved_observation_kwargs
 
+    if (manifest := exported_manifest(path)) is not None:  # exported files carry their observation options
+        return dict(manifest.get("observation_kwargs") or {})
     kwargs = {}
     config = Path(path).parent / ENV_NAME / "config.yml"
     if config.is_file():
@@ -256,6 +291,12 @@ def saved_algorithm(path: str) -> str:
     from sb3_murppo import ALGOS
     from sb3_murppo.common.model_files.model_file import ModelFile
 
+    if (manifest := exported_manifest(path)) is not None:
+        name = str(manifest.get("algorithm", "")).lower()
+        if name not in ALGOS:
+            raise ValueError(f"POLICY {path}: its {EXPORT_MANIFEST} names no algorithm of this plugin "
+                             f"({manifest.get('algorithm')!r}); allowed are {sorted(ALGOS)}")
+        return name
     model_file = ModelFile(path)
     name = model_file.algorithm
     if name is None:  # saved before models recorded it: logs/<algo>/<env>_<n>/<file>.zip, else the policy class
@@ -276,8 +317,12 @@ def saved_cell_shape(path: str) -> tuple[int, int, int]:
     """(n_uavs, n_sectors, n_sources) a saved model acts with: the cells it can play (read from the zip once,
     without building the model; a file that records no observation options has their defaults)."""
     from envs.config import observation_defaults
+    from envs.contract import n_sectors_of
     from sb3_murppo.common.model_files.model_file import ModelFile
 
+    if (manifest := exported_manifest(path)) is not None:
+        options = {**observation_defaults(), **(manifest.get("observation_kwargs") or {})}
+        return int(manifest["n_uavs"]), n_sectors_of(manifest["action_nvec"]), int(options["n_sources"])
     model_file = ModelFile(path)
     if model_file.team_size is None:
         raise ValueError(f"POLICY {path}: not a model of this plugin (no n_uavs saved)")
@@ -319,6 +364,11 @@ def _episode_rows(task: tuple[Cell, str, str | None, str, int, bool, int]) -> li
     if path is None:
         policy = make_reference_policy(policy_name, env, **({"seed": 0} if policy_name == "random" else {}))
         rows = [run_episode(env, policy, seed=seed) for seed in seeds]
+    elif exported_manifest(path) is not None:  # the deployed team: its TorchScript files alone, greedy
+        from sb3_murppo.common.model_files.export import ExportedTeam
+
+        team = ExportedTeam(path, env.possible_agents)
+        rows = [run_episode(env, team, seed=seed) for seed in seeds]
     else:
         model = load_model(path, trust)
         if model.n_uavs != cell.n_uavs:
