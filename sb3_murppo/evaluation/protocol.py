@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import gzip
 import itertools
 import json
@@ -195,32 +196,31 @@ class PolicySpec:
     def learned(self) -> bool:
         return bool(self.paths)
 
-    @property
+    @functools.cached_property
     def modes(self) -> tuple[str, ...]:
+        """How the policy acts: its own rule, or a model's greedy and sampled modes; exported files act greedily
+        only (sb3_murppo.common.model_files.export), and a policy's runs are of one kind. Read once: the
+        evaluation asks for every cell."""
         if not self.learned:
             return ("policy",)
-        # exported files act greedily (sb3_murppo.common.model_files.export); a policy's runs are of one kind
         return ("greedy",) if exported_manifest(self.paths[0]) is not None else ("greedy", "sampled")
 
 
-EXPORT_MANIFEST = "manifest.json"
-"""The file that marks a folder of exported per-UAV files (``export_uav_policies``, ``enjoy.py --export``)."""
-
-
 def exported_manifest(path: str | Path) -> dict[str, Any] | None:
-    """The manifest of a folder of exported per-UAV files, or None for any other path; a manifest that cannot
-    be read is a one-line ``ValueError``."""
-    manifest = Path(path) / EXPORT_MANIFEST
-    if not (Path(path).is_dir() and manifest.is_file()):
+    """The manifest of a folder of exported per-UAV files (``enjoy.py --export``), or None for any other path;
+    one that cannot be read is a one-line ``ValueError``
+    (:func:`sb3_murppo.common.model_files.export.read_manifest`)."""
+    if not Path(path).is_dir():
+        return None
+    # imported for a folder only: the export module imports torch, which a model zip's checks do not need yet
+    from sb3_murppo.common.model_files.export import MANIFEST, read_manifest
+
+    if not (Path(path) / MANIFEST).is_file():
         return None
     try:
-        content = json.loads(manifest.read_text())
-    except (OSError, ValueError) as error:
-        raise ValueError(f"POLICY {path}: its {EXPORT_MANIFEST} cannot be read ({type(error).__name__})") from None
-    if not isinstance(content, dict) or not {"n_uavs", "action_nvec", "files"} <= set(content):
-        raise ValueError(f"POLICY {path}: its {EXPORT_MANIFEST} is not one export_uav_policies wrote (it needs "
-                         "n_uavs, action_nvec and files)")
-    return content
+        return read_manifest(path)
+    except ValueError as error:
+        raise ValueError(f"POLICY {error}") from None
 
 
 def model_file(path: str) -> Path:
@@ -294,7 +294,7 @@ def saved_algorithm(path: str) -> str:
     if (manifest := exported_manifest(path)) is not None:
         name = str(manifest.get("algorithm", "")).lower()
         if name not in ALGOS:
-            raise ValueError(f"POLICY {path}: its {EXPORT_MANIFEST} names no algorithm of this plugin "
+            raise ValueError(f"POLICY {path}: its manifest names no algorithm of this plugin "
                              f"({manifest.get('algorithm')!r}); allowed are {sorted(ALGOS)}")
         return name
     model_file = ModelFile(path)

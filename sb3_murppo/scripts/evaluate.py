@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, flags_set
 
 PLAYING_FLAGS = ("--grid", "--episodes", "--n-uavs", "--workers", "--engine", "--address", "--num-gpus",
                  "--num-threads", "--trust-model")
@@ -98,10 +98,7 @@ def main(argv: list[str] | None = None) -> int:
                              "names: only for files you trust)")
     args = parser.parse_args(argv)
     if args.rescore is not None:
-        arguments = sys.argv[1:] if argv is None else argv
-        playing = [flag for flag in PLAYING_FLAGS  # given (an abbreviation too: then its value is not the default)
-                   if flag in arguments or any(a.startswith(flag + "=") for a in arguments)
-                   or getattr(args, flag[2:].replace("-", "_")) != parser.get_default(flag[2:].replace("-", "_"))]
+        playing = flags_set(parser, args, PLAYING_FLAGS, sys.argv[1:] if argv is None else argv)
         if args.policies or playing:  # refused, not ignored: the scores already hold their policies and grid
             given = f"POLICY {args.policies[0]}" if args.policies else playing[0]
             parser.error(f"{given}: --rescore plays no episode, it summarizes {args.rescore}'s scores again; "

@@ -31,6 +31,21 @@ def command_parser(doc: str | None, **kwargs) -> argparse.ArgumentParser:
     return argparse.ArgumentParser(description=plain_text(doc), formatter_class=HelpFormatter, **kwargs)
 
 
+def flags_set(parser: argparse.ArgumentParser, args: argparse.Namespace, flags,
+              arguments: list[str] | None = None) -> list[str]:
+    """The ``flags`` (``--name`` each) that a command line set, in their order: a value other than the parser's
+    default (an abbreviated flag too), or, given the command's ``arguments``, the flag written out even with its
+    default value."""
+    def dest(flag: str) -> str:
+        return flag.lstrip("-").replace("-", "_")
+
+    def written(flag: str) -> bool:
+        return arguments is not None and (flag in arguments
+                                          or any(argument.startswith(flag + "=") for argument in arguments))
+
+    return [flag for flag in flags if getattr(args, dest(flag)) != parser.get_default(dest(flag)) or written(flag)]
+
+
 def run_command(main: Callable[[], int | None], name: str) -> int:
     """``main()``'s exit status; Ctrl-C or SIGTERM ends it with one line and status 130, not a traceback (for the
     experiments, which write nothing until they finish)."""

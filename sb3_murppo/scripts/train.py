@@ -24,7 +24,7 @@ import envs
 from envs.arrays import world_namespace
 from sb3_murppo import ALGO_NAMES
 from sb3_murppo.common.files import ensure_writable
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, flags_set
 from sb3_murppo.zoo_arguments import OBJECTIVE_BATCHES, CheckedStoreDict
 
 # torch, SB3, rl-zoo3 and Optuna are imported where a run needs them: the parser alone (--help, a usage error)
@@ -171,11 +171,9 @@ def check_arguments(args: argparse.Namespace) -> str | None:
     if problem := torch_device_error(args.device):
         return problem
     if not args.optimize_hyperparameters:  # the search's flags, refused rather than ignored without it
-        defaults = build_parser()
-        given = [flag for flag in SEARCH_FLAGS
-                 if getattr(args, flag[2:].replace("-", "_")) != defaults.get_default(flag[2:].replace("-", "_"))]
+        given = flags_set(build_parser(), args, SEARCH_FLAGS)  # a new parser for the defaults: only args come here
         if args.trial_id is None:  # --trial-id reads a stored trial from these two
-            given += [flag for flag in ("--storage", "--study-name") if getattr(args, flag[2:].replace("-", "_"))]
+            given += [flag for flag, value in (("--storage", args.storage), ("--study-name", args.study_name)) if value]
         if given:
             return (f"{given[0]}: it sets up the Optuna search, which runs only with -optimize; add -optimize, or "
                     "drop it" + (" (--storage and --study-name also serve --trial-id)"

@@ -24,6 +24,11 @@ from sb3_murppo.common.files import atomic_write
 from sb3_murppo.common.networks.action_rules import absolute_frame_logits, apply_detection_hold
 from sb3_murppo.common.networks.per_uav import BatchedLayerNorm, BatchedLinear
 
+MANIFEST = "manifest.json"
+"""The file of an export folder that describes its ``uav_<i>.pt`` files (:func:`export_uav_policies`)."""
+MANIFEST_KEYS = ("n_uavs", "action_nvec", "files")
+"""The manifest's keys that a reader of an export folder needs (every export writes them)."""
+
 
 class UAVActor(nn.Module):
     """One UAV's actor as ordinary layers: obs (n,) or (B, n) → int64 actions (2,) or (B, 2), n = 9 or 17.
@@ -221,8 +226,23 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
                               "module.initial_memory()"} if recurrent else {}),
                 **({"key_area_centres": policy.key_area_centres, "map_size": list(policy.map_size)}
                    if getattr(policy, "relative_move", False) else {}), **(metadata or {})}
-    atomic_write(folder / "manifest.json", lambda partial: partial.write_text(json.dumps(manifest, indent=2)))
+    atomic_write(folder / MANIFEST, lambda partial: partial.write_text(json.dumps(manifest, indent=2)))
     return paths
+
+
+def read_manifest(folder: str | Path) -> dict:
+    """The manifest of an export folder, or a one-line ``ValueError`` naming the folder: none there, not JSON, or
+    not one that :func:`export_uav_policies` wrote."""
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{folder}: not a folder of exported UAV files (its {MANIFEST} cannot be read: "
+                         f"{type(error).__name__})") from None
+    if not isinstance(manifest, dict) or not set(MANIFEST_KEYS) <= set(manifest):
+        raise ValueError(f"{folder}: its {MANIFEST} is not one export_uav_policies wrote (it needs "
+                         f"{', '.join(MANIFEST_KEYS[:-1])} and {MANIFEST_KEYS[-1]})")
+    return manifest
 
 
 class ExportedTeam:
@@ -235,12 +255,8 @@ class ExportedTeam:
 
     def __init__(self, folder: str | Path, agents: Sequence[str]):
         folder = Path(folder)
-        try:
-            manifest = json.loads((folder / "manifest.json").read_text())
-            files = [folder / name for name in manifest["files"]]
-        except (OSError, ValueError, KeyError, TypeError) as error:
-            raise ValueError(f"{folder}: not a folder of exported UAV files (its manifest.json cannot be read: "
-                             f"{type(error).__name__})") from None
+        manifest = read_manifest(folder)
+        files = [folder / name for name in manifest["files"]]
         if len(files) != len(agents):
             raise ValueError(f"{folder}: files for a team of n_uavs={len(files)} UAVs; the env has "
                              f"n_uavs={len(agents)}")
