@@ -128,3 +128,25 @@ def test_a_documented_command_line_parses(page, line, monkeypatch, capsys):
             module.main(arguments) if inspect.signature(module.main).parameters else module.main()
         except SystemExit as refused:
             pytest.fail(f"{page}: `{line}` is refused ({refused.code}): {capsys.readouterr().err.strip()}")
+
+
+def python_examples(page: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", page.read_text(), re.S)
+
+
+def test_the_readme_and_deployment_python_examples_run(tmp_path, monkeypatch):
+    """The README's library example, trained for one rollout instead of 1000 episodes, then docs/deployment.md's
+    "Running a file" on the file it exported, given one of the env's observations where it writes ``[...]``."""
+    (library,) = python_examples(ROOT / "README.md")
+    (running,) = python_examples(ROOT / "docs" / "deployment.md")
+    assert "1000 * 100 * 3" in library and "torch.tensor([...])" in running
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(library.replace("1000 * 100 * 3", "1 * 100 * 3"), "README.md", "exec"), namespace)
+    assert (tmp_path / "murppo_paper.zip").is_file() and (tmp_path / "deploy" / "uav_0.pt").is_file()
+    assert namespace["actions"].shape == (4 * 3, 2)
+    observations = namespace["venv"].reset()
+    played = namespace | {"observation": observations[0]}  # UAV 0 of copy 0 (slot = copy * m + agent)
+    exec(compile(running.replace("[...]", "observation"), "deployment.md", "exec"), played)
+    greedy, _ = namespace["model"].predict(observations, deterministic=True)
+    assert [played["move"], played["scan"]] == greedy[0].tolist()
