@@ -318,6 +318,26 @@ def test_a_model_that_plays_no_cell_and_paths_with_commas_or_equals(tmp_path, mo
     assert exit_.value.code == 2 and not out.exists()
 
 
+def test_a_policy_that_fits_no_cell_is_told_the_team_size_and_grids_that_fit_it():
+    """With ``--n-uavs`` given, the refusal names the team the models act for instead of grids that --n-uavs
+    would change again; with their own team given, the grids that have their sector count."""
+    team_of_3, sixteen_sectors = protocol.PolicySpec("mine", ("a.zip",)), protocol.PolicySpec("fine", ("b.zip",))
+    shapes = {"a.zip": (3, 8, 1), "b.zip": (3, 16, 1)}
+    refusals = [  # (cells, the --n-uavs they were given, the refusal's advice)
+        ([protocol.Cell("easy", 0.0, 0.0, 5, 0)], None, "pick a grid with them: --grid full or presets or sectors "
+                                                        "or smoke"),
+        (protocol.grid_cells("smoke", 5), 5, "they act for a team of 3, not the --n-uavs 5 given: give --n-uavs 3 "
+                                             "(with --grid emitters or full or presets or sectors or smoke)"),
+    ]
+    for cells, n_uavs, where in refusals:
+        with pytest.raises(ValueError, match=re.escape(f"; {where}") + "$"):
+            protocol.check_policies_fit([team_of_3], cells, shapes, n_uavs=n_uavs)
+    with pytest.raises(ValueError, match=re.escape("[(3, 8, 1)]); pick a grid with them: --grid sectors (with "
+                                                   "--n-uavs 3)") + "$"):
+        protocol.check_policies_fit([sixteen_sectors], protocol.grid_cells("smoke", 3), shapes, n_uavs=3)
+    protocol.check_policies_fit([team_of_3], protocol.grid_cells("smoke", 3), shapes, n_uavs=3)  # it fits: no error
+
+
 def test_a_folder_of_exported_files_is_a_policy_that_scores_as_its_model_greedy(tmp_path):
     """``enjoy.py --export``'s folder is a POLICY: its files alone play the cells, greedy only, with the same
     episodes as the model's greedy mode; a policy mixing the two kinds, or an unreadable manifest, is refused."""
@@ -399,8 +419,8 @@ def test_evaluate_n_uavs_plays_every_cell_of_the_grid_with_that_team(tmp_path, c
                                   "detecting at once); allowed is an integer >= 3"),
                             ("0", "--n-uavs 0: allowed is an integer >= 3"),
                             ("5", "its models act for (n_uavs, n_sectors, n_sources)=[(4, 8, 1)], and no cell of "
-                                  "the grid has them (the grid's: [(5, 8, 1)]); give the team size: --n-uavs 4 with "
-                                  "--grid emitters")):
+                                  "the grid has them (the grid's: [(5, 8, 1)]); they act for a team of 4, not the "
+                                  "--n-uavs 5 given: give --n-uavs 4 (with --grid emitters")):
         never = tmp_path / f"never{n_uavs}"
         with pytest.raises(SystemExit) as exit_:
             evaluate([f"four={path}", "--grid", "smoke", "--n-uavs", n_uavs, "--episodes", "1", "--out", str(never)])

@@ -484,10 +484,11 @@ def check_policy_names(policies: list[PolicySpec]) -> None:
 
 
 def check_policies_fit(policies: list[PolicySpec], cells: list[Cell] | str,
-                       shapes: dict[str, tuple[int, int, int]] | None = None) -> None:
+                       shapes: dict[str, tuple[int, int, int]] | None = None, n_uavs: int | None = None) -> None:
     """A one-line ``ValueError`` for a learned policy that no cell of ``cells`` (or of the grid of that name)
     can play: its models act for a team size, sector count or emitter count the grid does not have. The
-    message names the grids that have them, if any."""
+    message names the grids that have them, if any; ``n_uavs``, the team size the cells were given
+    (``evaluate --n-uavs``), is named when the models act for another one."""
     cells = grid_cells(cells) if isinstance(cells, str) else cells
     if shapes is None:
         shapes = {path: saved_cell_shape(path) for spec in policies for path in spec.paths}
@@ -497,15 +498,23 @@ def check_policies_fit(policies: list[PolicySpec], cells: list[Cell] | str,
             sizes = sorted({shapes[path] for path in spec.paths})
             fitting = [name for name in sorted(GRID_NAMES)
                        if any(_plays(spec, cell, shapes) for cell in grid_cells(name))]
-            teams = sorted({n_uavs for n_uavs, _, _ in sizes})
+            teams = sorted({team for team, _, _ in sizes})
             with_team = [name for name in sorted(GRID_NAMES) if len(teams) == 1
                          and any(_plays(spec, cell, shapes) for cell in _cells_with_team(name, teams[0]))]
-            if fitting:
+            nowhere = "no named grid has them: score it with enjoy.py, or pass protocol.evaluate cells of its size"
+            if n_uavs is not None and teams != [n_uavs] and (fitting or with_team):
+                given = f"they act for a team of {' and '.join(map(str, teams))}, not the --n-uavs {n_uavs} given"
+                where = (f"{given}: give --n-uavs {teams[0]} (with --grid {' or '.join(with_team)})" if with_team
+                         else f"{given}: leave --n-uavs out (with --grid {' or '.join(fitting)})")
+            elif n_uavs is not None:  # the team size is theirs (or nowhere fits): the grids that have the rest
+                where = (f"pick a grid with them: --grid {' or '.join(with_team)} (with --n-uavs {n_uavs})"
+                         if with_team else nowhere)
+            elif fitting:
                 where = f"pick a grid with them: --grid {' or '.join(fitting)}"
             elif with_team:
                 where = f"give the team size: --n-uavs {teams[0]} with --grid {' or '.join(with_team)}"
             else:
-                where = "no named grid has them: score it with enjoy.py, or pass protocol.evaluate cells of its size"
+                where = nowhere
             raise ValueError(f"POLICY {spec.name}: its models act for (n_uavs, n_sectors, n_sources)={sizes}, and "
                              f"no cell of the grid has them (the grid's: {grid_sizes}); {where}")
 

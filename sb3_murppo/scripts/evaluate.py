@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             for path in spec.paths:
                 protocol.saved_algorithm(path)
         protocol.check_policy_names(policies)  # before the --out folder is made
-        protocol.check_policies_fit(policies, cells)
+        protocol.check_policies_fit(policies, cells, n_uavs=args.n_uavs)
     except ValueError as error:
         parser.error(str(error))
     run = {"grid": args.grid, "n_uavs": args.n_uavs, "episodes": args.episodes,
