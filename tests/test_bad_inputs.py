@@ -39,6 +39,9 @@ def saved_run(tmp_path_factory):
     MAPPO("MlpPolicy", venv, n_steps=20, batch_size=20).save(logs / "mappo.zip")
     (logs / "corrupt.zip").write_bytes(b"not a zip at all")
     (logs / "plain.txt").write_text("a file, not a folder")
+    (logs / "five_uavs").mkdir()  # an earlier export of a team of 5: its files stay as they are
+    for agent in range(5):
+        (logs / "five_uavs" / f"uav_{agent}.pt").write_bytes(b"a file of another export")
     for name, text in BAD_YAML.items():
         (logs / f"{name}.yml").write_text(text)
     return logs
@@ -226,6 +229,8 @@ CLI_CASES = [
     ("enjoy", ["--algo", "murppo", "--stochastic", "--export", "{logs}/deploy"],
      "--export and --stochastic: the exported files act greedily"),
     ("enjoy", ["--algo", "murppo", "--export", "{logs}/plain.txt"], "plain.txt: a file; give a folder"),
+    ("enjoy", ["--algo", "murppo", "--export", "{logs}/five_uavs"], "five_uavs holds uav_3.pt and uav_4.pt, which a "
+     "team of 3 does not write (uav_0.pt..uav_2.pt): left there they would pass for part of this export"),
 ]
 
 
@@ -628,6 +633,8 @@ def test_loading_and_exporting_refuse_what_does_not_fit(saved_run, tmp_path):
     model = MURPPO.load(model_path(logs))
     with pytest.raises(ValueError, match="plain.txt is a file"):
         model.export_uav_policies(logs / "plain.txt")
+    with pytest.raises(ValueError, match="five_uavs holds uav_3.pt and uav_4.pt, which a team of 3 does not write"):
+        model.export_uav_policies(logs / "five_uavs")
     assert checksums(logs) == before
 
 

@@ -249,7 +249,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.export is not None:
             from sb3_murppo.common.model_files.export import ExportedTeam
 
-            files = model.export_uav_policies(args.export)
+            try:
+                files = model.export_uav_policies(args.export)
+            except ValueError as error:  # files of another export in the folder: refused, none written
+                return fail(f"--export {args.export}: {error}")
             policy = ExportedTeam(args.export, env.possible_agents)
             print(f"Exported {', '.join(path.name for path in files)} and manifest.json to {args.export}; the "
                   "episodes are played by those files alone")

@@ -188,6 +188,17 @@ def uav_actor(policy, agent: int) -> UAVActor:
     return UAVActor.from_policy(policy, agent, detection_hold=policy.detection_hold)
 
 
+def files_of_another_team(folder: str | Path, n_uavs: int) -> list[str]:
+    """The per-UAV files in ``folder`` (``uav_<i>.pt``) that an export of ``n_uavs`` UAVs would not replace: an
+    earlier export of a larger team's, in UAV order."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    own = {f"uav_{agent}.pt" for agent in range(n_uavs)}
+    found = [path.name for path in folder.glob("uav_*.pt") if path.name not in own]
+    return sorted(found, key=lambda name: (len(name), name))
+
+
 def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwargs: dict | None = None,
                         metadata: dict | None = None) -> list[Path]:
     """Write ``uav_<i>.pt`` (TorchScript) for each UAV and ``manifest.json`` into ``folder``.
@@ -197,6 +208,11 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"export folder {folder} is a file: give a folder (it is made if missing)")
+    others = files_of_another_team(folder, n_uavs)
+    if others:  # before any file is written: the folder is left as it was
+        raise ValueError(f"export folder {folder} holds {' and '.join(others)}, which a team of {n_uavs} does not "
+                         f"write (uav_0.pt..uav_{n_uavs - 1}.pt): left there they would pass for part of this "
+                         "export; give another folder, or remove them")
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for agent in range(n_uavs):
