@@ -76,6 +76,12 @@ def test_compare_table_of_one_seed_and_of_a_cell_without_a_scale(tmp_path):
     assert "| ippo | none | 2 | – | 0.250 |" in table
     assert "| oracle (reference policy; CI over episodes) | – | – | – | 0.000 ± 0.000 | – | – |" in table
     assert "| ippo | – | +0.000 |" in table  # paired: no training rate to pair; one seed, no interval
+    # runs of 2 episodes: the rate is over those 2, not "the last 300"
+    assert "training rate, last 2 episodes |" in table and "training rate over the last 2 episodes;" in table
+    results[0]["episodes"] = 3000
+    compare_script.write_outputs(tmp_path, results, finals, references, "paper", seeds=1, eval_episodes=2,
+                                 command="compare", elapsed=1.0)
+    assert "training rate, last 300 episodes |" in (tmp_path / "results.md").read_text()
 
 
 def test_compare_end_to_end(tmp_path):

@@ -341,6 +341,9 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
                   else math.nan for r in rs]  # nan: no training episode ended, shown as a dash
             for run, rs in per_run.items()}
 
+    # the window the training rate is read over: the last 300 episodes, or all of them in a shorter run
+    window = min(LAST_EPISODES, max((r["episodes"] for rs in per_run.values() for r in rs), default=LAST_EPISODES))
+
     def final(run: str, mode: str, key: str) -> list:
         return [e[key] for e in finals if e["run"] == run and e["mode"] == mode and e[key] is not None]
 
@@ -354,7 +357,7 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
              + "Every rate is the fraction of steps localized; "
              "the training rate is measured with the run's own exploration "
              "(column ε) in force; normalized = (rate − random) / (oracle − random) on the evaluation episodes.", "",
-             f"| run | ε in training | training episodes | training rate, last {LAST_EPISODES} episodes | "
+             f"| run | ε in training | training episodes | training rate, last {window} episodes | "
              "final greedy rate (ε = 0) | final sampled rate (ε = 0) | normalized, greedy | normalized, sampled | "
              "mean error (m), greedy | episodes to half the final rate | train time (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -380,7 +383,7 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
             f"{run}: move accuracy {w['accuracy_move']:.2f}, scan accuracy {w['accuracy_scan']:.2f}"
             for run, w in warm)]
     if "murppo" in per_run:
-        lines += ["", f"Paired by seed, MURPPO minus each run (training rate over the last {LAST_EPISODES} episodes; "
+        lines += ["", f"Paired by seed, MURPPO minus each run (training rate over the last {window} episodes; "
                   "final greedy evaluation):", "", "| run | Δ training rate | Δ final greedy rate |", "|---|---|---|"]
         base = per_run["murppo"]
         for run, rs in per_run.items():
