@@ -82,6 +82,9 @@ def test_compare_table_of_one_seed_and_of_a_cell_without_a_scale(tmp_path):
     compare_script.write_outputs(tmp_path, results, finals, references, "paper", seeds=1, eval_episodes=2,
                                  command="compare", elapsed=1.0)
     assert "training rate, last 300 episodes |" in (tmp_path / "results.md").read_text()
+    compare_script.write_outputs(tmp_path, results[:1], finals[:2], references, "paper", seeds=1, eval_episodes=2,
+                                 command="compare", elapsed=1.0)
+    assert "Paired by seed" not in (tmp_path / "results.md").read_text()  # MURPPO alone: nothing to pair it with
 
 
 def test_compare_end_to_end(tmp_path):

@@ -382,7 +382,8 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
         lines += ["", "Warm starts (behaviour cloning, first seed): " + "; ".join(
             f"{run}: move accuracy {w['accuracy_move']:.2f}, scan accuracy {w['accuracy_scan']:.2f}"
             for run, w in warm)]
-    if "murppo" in per_run:
+    if "murppo" in per_run and any(run != "murppo" and len(rs) == len(per_run["murppo"])
+                                   for run, rs in per_run.items()):  # a run to pair MURPPO with, seed by seed
         lines += ["", f"Paired by seed, MURPPO minus each run (training rate over the last {window} episodes; "
                   "final greedy evaluation):", "", "| run | Δ training rate | Δ final greedy rate |", "|---|---|---|"]
         base = per_run["murppo"]
