@@ -88,3 +88,17 @@ def test_plot_refuses_a_scenario_the_folder_did_not_train_on(tmp_path, capsys):
     assert_refused(plot.main, [str(paper), "--add", str(hard)],
                    "--add: the folders' runs trained on different scenarios (hard, paper)", capsys)
     assert checksums(tmp_path) == before
+
+
+def test_the_curves_moving_average_fits_a_short_run(capsys):
+    """A window as long as a run would leave one point of its curve: a quarter of the shortest run instead."""
+    plot = load_script("plot")
+
+    def episodes(run: str, n: int) -> list[dict]:
+        return [{"run": run, "seed": "0", "episode": str(i)} for i in range(n)]
+
+    assert plot.curve_window(20, episodes("murppo", 3000)) == 20 and capsys.readouterr().err == ""
+    assert plot.curve_window(20, episodes("murppo", 20) + episodes("ippo", 400)) == 5
+    assert ("a moving average over 20 episodes is over a quarter of the shortest run (20 episodes): the curves "
+            "average over 5") in capsys.readouterr().err
+    assert plot.curve_window(20, episodes("murppo", 2)) == 1

@@ -6,8 +6,8 @@
 Reads ``curves.csv`` (or ``curves.csv.gz``), ``kl.csv`` and ``final_eval.csv`` (and ``murppo_seed0.zip`` for the
 Figure 5-style snapshot, or ``--snapshot``); writes the PNGs next to them. ``--add`` draws the
 runs of other output folders of the same scenario into Figure 7 too (a run name may appear in
-one folder only). Curves are moving averages over ``--window`` episodes; bands are 95 %
-confidence intervals over seeds. The scenario (the titles, the snapshot's city) is the one named in
+one folder only). Curves are moving averages over ``--window`` episodes (over a quarter of the
+shortest run's, where that is fewer); bands are 95 % confidence intervals over seeds. The scenario (the titles, the snapshot's city) is the one named in
 the folder's ``results.md``; ``--scenario`` may only repeat it (a folder without one: paper by default).
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import csv
 import gzip
 import sys
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -83,6 +83,19 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
         return values
     kernel = np.ones(window) / window
     return np.convolve(values, kernel, mode="valid")
+
+
+def curve_window(window: int, rows: list[dict]) -> int:
+    """The moving average's window for the curves of ``rows``: ``window``, or a quarter of the shortest run's
+    episodes where ``window`` is longer (a window as long as a run would leave one point of it), said on
+    stderr."""
+    shortest = min(Counter((row["run"], row["seed"]) for row in rows).values())
+    if shortest >= 4 * window:
+        return window
+    fitted = max(1, shortest // 4)
+    print(f"plot: a moving average over {window} episodes is over a quarter of the shortest run ({shortest} "
+          f"episodes): the curves average over {fitted}", file=sys.stderr)
+    return fitted
 
 
 def by_run(rows: list[dict], key: str) -> dict[str, dict[int, np.ndarray]]:
@@ -153,6 +166,7 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
             if row["run"] == "oracle":
                 oracle_rate = float(row["localization_rate"])
     runs = list(dict.fromkeys(row["run"] for row in curves))
+    window = curve_window(window, curves + added)
 
     # Figure 6: reward per UAV and total, MURPPO (or the first run).
     focus = "murppo" if "murppo" in runs else runs[0]
