@@ -102,3 +102,5 @@ def test_the_curves_moving_average_fits_a_short_run(capsys):
     assert ("a moving average over 20 episodes is over a quarter of the shortest run (20 episodes): the curves "
             "average over 5") in capsys.readouterr().err
     assert plot.curve_window(20, episodes("murppo", 2)) == 1
+    assert plot.curve_window(5, episodes("murppo", 5), "updates") == 1  # Figure 8's KL, one row per update
+    assert "(5 updates): the curves average over 1" in capsys.readouterr().err

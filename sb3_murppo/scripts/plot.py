@@ -7,8 +7,9 @@ Reads ``curves.csv`` (or ``curves.csv.gz``), ``kl.csv`` and ``final_eval.csv`` (
 Figure 5-style snapshot, or ``--snapshot``); writes the PNGs next to them. ``--add`` draws the
 runs of other output folders of the same scenario into Figure 7 too (a run name may appear in
 one folder only). Curves are moving averages over ``--window`` episodes (over a quarter of the
-shortest run's, where that is fewer); bands are 95 % confidence intervals over seeds. The scenario (the titles, the snapshot's city) is the one named in
-the folder's ``results.md``; ``--scenario`` may only repeat it (a folder without one: paper by default).
+shortest run's, where that is fewer); bands are 95 % confidence intervals over seeds. The scenario
+(the titles, the snapshot's city) is the one named in the folder's ``results.md``; ``--scenario``
+may only repeat it (a folder without one: paper by default).
 """
 
 from __future__ import annotations
@@ -85,16 +86,16 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
     return np.convolve(values, kernel, mode="valid")
 
 
-def curve_window(window: int, rows: list[dict]) -> int:
-    """The moving average's window for the curves of ``rows``: ``window``, or a quarter of the shortest run's
-    episodes where ``window`` is longer (a window as long as a run would leave one point of it), said on
-    stderr."""
+def curve_window(window: int, rows: list[dict], unit: str = "episodes") -> int:
+    """The moving average's window for the curves of ``rows`` (one row per episode, or per update, of a run and
+    seed): ``window``, or a quarter of the shortest run's rows where ``window`` is longer (a window as long as
+    a run would leave one point of it), said on stderr."""
     shortest = min(Counter((row["run"], row["seed"]) for row in rows).values())
     if shortest >= 4 * window:
         return window
     fitted = max(1, shortest // 4)
-    print(f"plot: a moving average over {window} episodes is over a quarter of the shortest run ({shortest} "
-          f"episodes): the curves average over {fitted}", file=sys.stderr)
+    print(f"plot: a moving average over {window} {unit} is over a quarter of the shortest run ({shortest} "
+          f"{unit}): the curves average over {fitted}", file=sys.stderr)
     return fitted
 
 
@@ -115,7 +116,7 @@ def plot_curves(ax, per_seed: dict[int, np.ndarray], window: int, label: str, **
     mean = np.array([s[0] for s in stats])
     half = np.nan_to_num(np.array([s[1] for s in stats]))
     x = np.arange(n) + (window - 1 if n < max(len(v) for v in per_seed.values()) else 0)
-    line = ax.plot(x, mean, label=label, **style)[0]
+    line = ax.plot(x, mean, label=label, **({"marker": "o"} if n == 1 else {}), **style)[0]  # one point: a dot
     if len(curves) > 1:
         ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
 
@@ -200,12 +201,13 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
     save_figure(fig, folder / "figure7_localization_rate.png", written)
 
     # Figure 8: KL per UAV (MURPPO).
-    if kl:
+    if kl and any(row["run"] == focus for row in kl):
+        kl_window = curve_window(5, [row for row in kl if row["run"] == focus], "updates")
         fig, axes = per_uav_panels(n_uavs, 0, 3.2, "update", sharey=True)
         for i in range(n_uavs):
             per_seed = by_run([r for r in kl if r[f"approx_kl_uav_{i}"] not in ("", "nan")], f"approx_kl_uav_{i}")
             if focus in per_seed:
-                plot_curves(axes[i], per_seed[focus], 5, focus)
+                plot_curves(axes[i], per_seed[focus], kl_window, focus)
         axes[0].set_ylabel("approx. KL(π_old ‖ π_new)")
         fig.suptitle(f"Figure 8: {focus} KL divergence per update ({scenario})")
         save_figure(fig, folder / "figure8_kl.png", written)
