@@ -24,7 +24,8 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 # a command line starts with one of the package's programs
 PROGRAM = re.compile(r"(python (?:train|enjoy)\.py|python benchmarks/\w+\.py|sb3-murppo|python -m sb3_murppo[\w.]*)"
                      r"(?=\s|$)")
-PLACEHOLDER = re.compile(r"\$?\{?[A-Z][A-Z_]*\}?")  # N, S, LOGS, $S, ${B}: what the reader fills in
+# N, S, LOGS, $S, ${B}: what the reader fills in (a word of capitals, not the R of RadiationSearch)
+PLACEHOLDER = re.compile(r"(?<![A-Za-z0-9])\$?\{?[A-Z][A-Z_]*\}?(?![a-z0-9])")
 # placeholders a flag restricts to its choices (--scenario NAME, --algos ALGO); the others take "1"
 FILLED = {"NAME": "paper", "ALGO": "murppo"}
 
@@ -60,7 +61,9 @@ def filled_in(words: list[str]) -> list[str]:
         word = word.strip("[]").split("|")[0]
         if word in ("", "...", "…"):
             continue
-        arguments.append(PLACEHOLDER.sub(lambda match: FILLED.get(match.group(0).strip("${}"), "1"), word))
+        if not word.startswith("-"):  # a flag (-P, -optimize) is written as it is
+            word = PLACEHOLDER.sub(lambda match: FILLED.get(match.group(0).strip("${}"), "1"), word)
+        arguments.append(word)
     return arguments
 
 
@@ -102,6 +105,8 @@ def test_placeholders_and_optional_groups_are_filled_in():
     assert filled_in(shlex.split("--seed S [--threads T] --vec-env batched|supersuit ... -f ${L}_1")) == [
         "--seed", "1", "--threads", "1", "--vec-env", "batched", "-f", "1_1"]
     assert filled_in(["--scenario", "NAME"]) == ["--scenario", "paper"]
+    assert filled_in(["-P", "logs/murppo/RadiationSearch-v0_1", "MODEL.zip"]) == [
+        "-P", "logs/murppo/RadiationSearch-v0_1", "1.zip"]
     assert command_lines("Run `python train.py --algo murppo\n --seed 0` or\n```\npip install -e . && "
                          "sb3-murppo plot results \\\n --out x   # the figures\n```") == [
         "sb3-murppo plot results   --out x   # the figures", "python train.py --algo murppo --seed 0"]
