@@ -64,6 +64,8 @@ def test_scores_json_has_marl_eval_layout_and_outputs_exist(smoke):
     assert len(run["absolute_metrics"]["localization_rate"]) == 3
     for name in ("summary.md", "aggregates.json", "iqm.png", "performance_profile.png", "localization_curves.png"):
         assert (out / name).stat().st_size > 0, name
+    assert "4 cells (those the policies" in (out / "summary.md").read_text()
+    assert "3 fixed episodes each (seeds 500000..500002);" in (out / "summary.md").read_text()
     with pytest.raises(ValueError, match="run_<i>"):
         protocol.validate_marl_eval({"env": {"task": {"algo": {"seed0": {"step_1": {"step_count": 1}}}}}})
     with pytest.raises(ValueError, match="finite numbers"):
@@ -408,6 +410,7 @@ def test_evaluate_n_uavs_plays_every_cell_of_the_grid_with_that_team(tmp_path, c
                      "--out", str(out), "--no-plots"]) == 0
     scores = protocol.read_scores(out)
     assert [cell.name for cell in scores.cells] == [cell.name for cell in four]
+    assert "1 fixed episode each (seed 500000);" in (out / "summary.md").read_text()
     assert set(scores.rows[four[0].name]) == {"random/policy", "oracle/policy", "four/greedy", "four/sampled"}
     capsys.readouterr()
     # the same policies at another team size are another evaluation: the command refuses to replace these scores

@@ -782,10 +782,12 @@ def summary_markdown(evaluation: Evaluation, result: dict[str, Any], per_cell: d
     if command:
         lines.append(f"Command: `{command}`" + (f" ({elapsed / 60:.1f} min)" if elapsed is not None else ""))
         lines.append("")
-    lines += [f"{len(evaluation.cells)} cells (those the policies asked for can play: a model plays the cells of its "
-              f"own team size, sector count and emitter count), {evaluation.episodes} fixed episodes each (seeds "
-              f"{EPISODE_SEED}.."
-              f"{EPISODE_SEED + evaluation.episodes - 1}); ε = 0 for every policy; `greedy` = argmax actions, "
+    cells = f"{len(evaluation.cells)} cell{'s' if len(evaluation.cells) != 1 else ''}"
+    last_seed = EPISODE_SEED + evaluation.episodes - 1
+    episodes = (f"{evaluation.episodes} fixed episodes each (seeds {EPISODE_SEED}..{last_seed})"
+                if evaluation.episodes != 1 else f"1 fixed episode each (seed {EPISODE_SEED})")
+    lines += [f"{cells} (those the policies asked for can play: a model plays the cells of its own team size, sector "
+              f"count and emitter count), {episodes}; ε = 0 for every policy; `greedy` = argmax actions, "
               "`sampled` = actions drawn from the policy. Rates are the **fraction of steps localized** (I(t) = 1); "
               "\"localized episodes\" is the fraction of episodes localized at least once.", "",
               "## Aggregates over cells, over runs (normalized score: 0 = random, 1 = oracle; rliable, 95 % "
