@@ -474,7 +474,9 @@ COMMAND_CASES = [
     (["evaluate", "{tmp}/plain.txt", "--out", "{tmp}/e"], "POLICY {tmp}/plain.txt"),
     (["evaluate", "--rescore", "{tmp}/shapeless"], "a mapping"),
     (["evaluate", "--rescore", "{tmp}/garbled"], "not a readable scores file"),
-    (["evaluate", "--rescore", "{tmp}/nothing"], "no scores.json"),
+    (["evaluate", "--rescore", "{tmp}/nothing"], "--rescore {tmp}/nothing: no such scores file (a scores.json or "
+     "scores.json.gz, or the sb3-murppo evaluate --out folder that holds one)"),
+    (["evaluate", "--rescore", "{tmp}/e_folder"], "--rescore {tmp}/e_folder: no scores.json or scores.json.gz there"),
     (["evaluate", "--rescore", "{tmp}/nothing", "sweep"], "POLICY sweep: --rescore plays no episode"),
     (["evaluate", "--rescore", "{tmp}/nothing", "--grid", "full"], "--grid: --rescore plays no episode"),
     (["evaluate", "--rescore", "{tmp}/nothing", "--epis", "3"], "--episodes: --rescore plays no episode"),
@@ -504,6 +506,7 @@ def test_commands_refuse_bad_input(arguments, expected, tmp_path, capsys):
     from sb3_murppo.scripts import cli
 
     (tmp_path / "plain.txt").write_text("a file, not a folder")
+    (tmp_path / "e_folder").mkdir()  # a folder without scores
     (tmp_path / "shapeless").mkdir()
     (tmp_path / "shapeless" / "scores.json").write_text('{"RadiationSearch-v0": 1}')
     (tmp_path / "garbled").mkdir()

@@ -638,9 +638,14 @@ def read_scores(path: str | Path) -> Evaluation:
     wrote, so that its aggregates can be computed again without playing any episode."""
     path = Path(path)
     if path.is_dir():
-        path = path / "scores.json" if (path / "scores.json").is_file() else path / "scores.json.gz"
+        folder = path
+        path = folder / "scores.json" if (folder / "scores.json").is_file() else folder / "scores.json.gz"
+        if not path.is_file():
+            raise ValueError(f"{folder}: no scores.json or scores.json.gz there (an sb3-murppo evaluate --out "
+                             "folder)")
     if not path.is_file():
-        raise ValueError(f"{path}: no scores.json or scores.json.gz there (an sb3-murppo evaluate --out folder)")
+        raise ValueError(f"{path}: no such scores file (a scores.json or scores.json.gz, or the sb3-murppo evaluate "
+                         "--out folder that holds one)")
     try:
         data = json.loads(gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text())
     except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as error:

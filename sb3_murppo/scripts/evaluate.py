@@ -193,7 +193,8 @@ def rescore(parser, args, protocol) -> int:
         evaluation = protocol.read_scores(args.rescore)
         out = ensure_writable(args.out or args.rescore)
     except ValueError as error:
-        parser.error(f"--rescore {args.rescore}: {error}")
+        message = str(error).removeprefix(f"{args.rescore}: ")  # the library's message names the path first
+        parser.error(f"--rescore {args.rescore}: {message}")
     except OSError as error:
         parser.error(f"--out {args.out or args.rescore}: cannot write there ({error.strerror})")
     summary = Path(args.rescore) / "summary.md"
