@@ -229,6 +229,14 @@ CLI_CASES = [
     ("enjoy", ["--algo", "murppo", "--stochastic", "--export", "{logs}/deploy"],
      "--export and --stochastic: the exported files act greedily"),
     ("enjoy", ["--algo", "murppo", "--export", "{logs}/plain.txt"], "plain.txt: a file; give a folder"),
+    # --model names the file: "-f logs" (the default folder) keeps the table's "-f {logs}" out of it
+    ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--algo", "murppo"], "mappo.zip: a MAPPO model; give "
+     "--algo mappo (or leave --algo out: the file names its algorithm)"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/nothing.zip"], "nothing.zip: no such file (a model .zip"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/corrupt.zip"], "corrupt.zip: not a readable model file"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--load-best"], "--model and --load-best: --model names"),
+    ("enjoy", ["--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),
+    ("enjoy", ["-f", "logs", "--algo", "sweep", "--model", "{logs}/mappo.zip"], "--model: --algo sweep is a reference"),
     ("enjoy", ["--algo", "murppo", "--export", "{logs}/five_uavs"], "five_uavs holds uav_3.pt and uav_4.pt, which a "
      "team of 3 does not write (uav_0.pt..uav_2.pt): left there they would pass for part of this export"),
 ]

@@ -6,6 +6,7 @@ commands in docs/development.md ("CI regression runs") on the development machin
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -240,6 +241,31 @@ def test_enjoy_export_writes_the_per_uav_files_and_plays_the_episodes_with_them(
     assert exported.pop("exported") == str(deploy)
     assert exported == model
     assert json.loads((deploy / "manifest.json").read_text())["observation_size"] == 17  # the scan memory's
+    # the same run's file given by path, from outside the run folder's lookup: the same episodes and metrics
+    bare = tmp_path / "elsewhere" / "model.zip"
+    bare.parent.mkdir()
+    shutil.copy(tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip", bare)
+    assert enjoy.main(["--model", str(bare), "--scenario", "easy", "--n-episodes", "3", "--no-render", "--json",
+                       str(tmp_path / "bare.json")]) == 0
+    played = json.loads((tmp_path / "bare.json").read_text())
+    assert {key: played[key] for key in ("localization_rate", "team_reward", "n_episodes")} == {
+        key: model[key] for key in ("localization_rate", "team_reward", "n_episodes")}
+
+
+def test_enjoy_model_reads_the_algorithm_and_team_from_the_file(tmp_path, capsys):
+    """``enjoy.py --model PATH`` without ``--algo``: a MAPPO file of a team of 4 plays as MAPPO with 4 UAVs."""
+    import envs
+    from sb3_murppo import MAPPO
+    from sb3_murppo.scripts import enjoy
+    from tests.conftest import TINY_ENV
+
+    path = tmp_path / "mappo_four.zip"
+    MAPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **{**TINY_ENV, "n_uavs": 4}), n_steps=20,
+          batch_size=20).save(path)
+    assert enjoy.main(["--model", str(path), "--n-episodes", "1", "--no-render", "--json", str(tmp_path / "m.json")]
+                      ) == 0
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    assert metrics["algo"] == "mappo" and metrics["env_kwargs"]["n_uavs"] == 4
 
 
 def test_enjoy_replays_a_run_with_tuple_env_options_and_refuses_an_unreadable_config(tmp_path):

@@ -1,14 +1,15 @@
 """Watch and score a trained team (or a reference policy): ``python enjoy.py --algo murppo``.
 
-The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenario``,
-``--record PATH.gif|.mp4``, ``--json PATH`` and ``--export DIR`` (the model's per-UAV TorchScript files and
-their manifest, written to DIR; the episodes are then played by those files alone, as a deployment runs
-them). ``--algo random|sweep|bayes|oracle`` runs the reference policies (docs/model.md §8) with no model,
-so the floor and the ceiling come from the same command; the flags that pick or drive a model
-(``--stochastic``, ``--load-best``, ``--exp-id``, ``--export``, ...) are refused with them. rl-zoo3's
-own ``enjoy()`` steps one slot at a time and breaks on multi-agent dones, so this script has its own loop
-(:func:`sb3_murppo.evaluation.episodes.evaluate_team`); it reuses rl-zoo3's ``get_model_path`` and the
-run's saved ``config.yml`` (its ``env_kwargs``).
+The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenario``, ``--record
+PATH.gif|.mp4``, ``--json PATH``, ``--model PATH.zip`` (a model file instead of a run folder's: its algorithm
+and team size are read from it, its scenario is ``--scenario``'s) and ``--export DIR`` (the model's per-UAV
+TorchScript files and their manifest, written to DIR; the episodes are then played by those files alone, as a
+deployment runs them). ``--algo random|sweep|bayes|oracle`` runs the reference policies (docs/model.md §8)
+with no model, so the floor and the ceiling come from the same command; the flags that pick or drive a model
+(``--stochastic``, ``--load-best``, ``--exp-id``, ``--export``, ...) are refused with them. rl-zoo3's own
+``enjoy()`` steps one slot at a time and breaks on multi-agent dones, so this script has its own loop
+(:func:`sb3_murppo.evaluation.episodes.evaluate_team`); it reuses rl-zoo3's ``get_model_path`` and the run's
+saved ``config.yml`` (its ``env_kwargs``).
 
 Episode k is seeded ``--seed + k``, so two commands with the same seed score the same episodes.
 """
@@ -46,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--load-best", action="store_true", default=False, help="load best_model.zip")
     parser.add_argument("--load-checkpoint", type=int, default=None, help="load rl_model_<N>_steps.zip")
     parser.add_argument("--load-last-checkpoint", action="store_true", default=False)
+    parser.add_argument("--model", type=str, default=None, metavar="PATH.zip",
+                        help="replay this model file instead of a run folder's (compare's models/, the docs' "
+                             "results); its algorithm and team size are read from the file")
     parser.add_argument("--deterministic", action="store_true", default=False,
                         help="greedy actions (the default; kept for rl-zoo3 compatibility)")
     parser.add_argument("--stochastic", action="store_true", default=False, help="sample actions")
@@ -129,13 +133,16 @@ def fail(message: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    arguments = sys.argv[1:] if argv is None else argv
     from rl_zoo3.utils import get_model_path
 
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning.validation import missing_cuda_warning, thread_count_error, torch_device_error
     from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
-    from sb3_murppo.evaluation.protocol import model_env_kwargs
+    from sb3_murppo.evaluation.protocol import model_env_kwargs, saved_algorithm, saved_cell_shape
+    from sb3_murppo.scripts.help import flags_set
 
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
@@ -157,7 +164,13 @@ def main(argv: list[str] | None = None) -> int:
                                       ("--load-last-checkpoint", args.load_last_checkpoint)) if given]
     if len(picks) > 1:  # rl-zoo3's get_model_path would take the first silently
         return fail(f"{' and '.join(picks)}: each picks the model file; choose one (none: the run's final model)")
-    if args.record is None and "--record-episodes" in (sys.argv[1:] if argv is None else argv):
+    if args.model is not None:  # the file is the model: the run lookup's flags would pick another one
+        lookup = flags_set(parser, args, ("--folder", "--exp-id", "--load-best", "--load-checkpoint",
+                                          "--load-last-checkpoint"), arguments)
+        if lookup:
+            return fail(f"--model and {lookup[0]}: --model names the model file, {lookup[0]} picks one in a run "
+                        "folder; choose one")
+    if args.record is None and "--record-episodes" in arguments:
         return fail("--record-episodes: it counts the episodes --record writes; add --record PATH.gif|.mp4")
     if args.exp_id < -1:
         return fail(f"--exp-id {args.exp_id}: 0 (the latest run), a run number >= 1, or -1 (a model with no run id)")
@@ -165,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         model_flags = {"--stochastic": args.stochastic, "--load-best": args.load_best,
                        "--load-checkpoint": args.load_checkpoint is not None,
                        "--load-last-checkpoint": args.load_last_checkpoint, "--exp-id": args.exp_id != 0,
-                       "--trust-model": args.trust_model, "--export": args.export is not None}
+                       "--trust-model": args.trust_model, "--export": args.export is not None,
+                       "--model": args.model is not None}
         given = [flag for flag, set_ in model_flags.items() if set_]
         if given:
             return fail(f"{given[0]}: --algo {args.algo} is a reference policy, which plays by its own rule; the "
@@ -192,7 +206,24 @@ def main(argv: list[str] | None = None) -> int:
     env_kwargs: dict = {}
     model = None
     model_path = None
-    if args.algo not in REFERENCE:
+    if args.algo not in REFERENCE and args.model is not None:
+        if not Path(args.model).is_file():
+            return fail(f"--model {args.model}: no such file (a model .zip that train.py, compare or the library "
+                        "saved)")
+        try:
+            saved = saved_algorithm(args.model)
+            n_uavs = saved_cell_shape(args.model)[0]
+        except ValueError as error:
+            # the loader's message names the file first: named once here
+            return fail(f"--model {args.model}: "
+                        f"{str(error).removeprefix(f'{args.model}: ').removeprefix(f'{args.model} is ')}")
+        if saved != args.algo and flags_set(parser, args, ("--algo",), arguments):
+            return fail(f"--model {args.model}: a {saved.upper()} model; give --algo {saved} (or leave --algo out: "
+                        "the file names its algorithm)")
+        args.algo, model_path = saved, args.model
+        env_kwargs["n_uavs"] = n_uavs  # a bare file has no run config: its team is the one it acts for
+        env_kwargs.update(model_env_kwargs(model_path))
+    elif args.algo not in REFERENCE:
         if args.exp_id == 0:  # the latest run folder that holds a model (a failed run's empty folder is skipped)
             args.exp_id = latest_run_with_model(Path(args.folder) / args.algo, args.env)
             if args.exp_id > 0:
