@@ -233,6 +233,7 @@ CLI_CASES = [
     ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--algo", "murppo"], "mappo.zip: a MAPPO model; give "
      "--algo mappo (or leave --algo out: the file names its algorithm)"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/nothing.zip"], "nothing.zip: no such file (a model .zip"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/five_uavs"], "five_uavs: a folder; give a model .zip file"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/corrupt.zip"], "corrupt.zip: not a readable model file"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--load-best"], "--model and --load-best: --model names"),
     ("enjoy", ["--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),

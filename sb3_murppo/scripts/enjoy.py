@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.learning.validation import missing_cuda_warning, thread_count_error, torch_device_error
     from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
     from sb3_murppo.evaluation.protocol import model_env_kwargs, saved_algorithm, saved_cell_shape
-    from sb3_murppo.scripts.help import flags_set
+    from sb3_murppo.scripts.help import flags_set, naming_once
 
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
@@ -207,6 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     model = None
     model_path = None
     if args.algo not in REFERENCE and args.model is not None:
+        if Path(args.model).is_dir():
+            return fail(f"--model {args.model}: a folder; give a model .zip file (a run folder is -f with --exp-id, "
+                        "an export folder is scored by sb3-murppo evaluate)")
         if not Path(args.model).is_file():
             return fail(f"--model {args.model}: no such file (a model .zip that train.py, compare or the library "
                         "saved)")
@@ -214,9 +217,7 @@ def main(argv: list[str] | None = None) -> int:
             saved = saved_algorithm(args.model)
             n_uavs = saved_cell_shape(args.model)[0]
         except ValueError as error:
-            # the loader's message names the file first: named once here
-            return fail(f"--model {args.model}: "
-                        f"{str(error).removeprefix(f'{args.model}: ').removeprefix(f'{args.model} is ')}")
+            return fail(f"--model {args.model}: {naming_once(error, args.model)}")
         if saved != args.algo and flags_set(parser, args, ("--algo",), arguments):
             return fail(f"--model {args.model}: a {saved.upper()} model; give --algo {saved} (or leave --algo out: "
                         "the file names its algorithm)")

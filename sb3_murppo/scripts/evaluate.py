@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from sb3_murppo.scripts.help import command_parser, flags_set
+from sb3_murppo.scripts.help import command_parser, flags_set, naming_once
 
 PLAYING_FLAGS = ("--grid", "--episodes", "--n-uavs", "--workers", "--engine", "--address", "--num-gpus",
                  "--num-threads", "--trust-model")
@@ -193,8 +193,7 @@ def rescore(parser, args, protocol) -> int:
         evaluation = protocol.read_scores(args.rescore)
         out = ensure_writable(args.out or args.rescore)
     except ValueError as error:
-        message = str(error).removeprefix(f"{args.rescore}: ")  # the library's message names the path first
-        parser.error(f"--rescore {args.rescore}: {message}")
+        parser.error(f"--rescore {args.rescore}: {naming_once(error, args.rescore)}")
     except OSError as error:
         parser.error(f"--out {args.out or args.rescore}: cannot write there ({error.strerror})")
     summary = Path(args.rescore) / "summary.md"

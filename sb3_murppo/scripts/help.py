@@ -46,6 +46,12 @@ def flags_set(parser: argparse.ArgumentParser, args: argparse.Namespace, flags,
     return [flag for flag in flags if getattr(args, dest(flag)) != parser.get_default(dest(flag)) or written(flag)]
 
 
+def naming_once(error: Exception, path: object) -> str:
+    """A library error's message for a command line that names ``path`` itself: the message's own leading
+    ``PATH: `` or ``PATH is `` left out, so that the line names the path once."""
+    return str(error).removeprefix(f"{path}: ").removeprefix(f"{path} is ")
+
+
 def run_command(main: Callable[[], int | None], name: str) -> int:
     """``main()``'s exit status; Ctrl-C or SIGTERM ends it with one line and status 130, not a traceback (for the
     experiments, which write nothing until they finish)."""
