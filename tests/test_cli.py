@@ -241,11 +241,12 @@ def test_enjoy_export_writes_the_per_uav_files_and_plays_the_episodes_with_them(
     assert exported.pop("exported") == str(deploy)
     assert exported == model
     assert json.loads((deploy / "manifest.json").read_text())["observation_size"] == 17  # the scan memory's
-    # the same run's file given by path, from outside the run folder's lookup: the same episodes and metrics
+    # the same run's file given by path, outside its run folder: the file's own scenario (easy) and options, the
+    # same episodes and metrics
     bare = tmp_path / "elsewhere" / "model.zip"
     bare.parent.mkdir()
     shutil.copy(tmp_path / "murppo" / "RadiationSearch-v0_1" / "RadiationSearch-v0.zip", bare)
-    assert enjoy.main(["--model", str(bare), "--scenario", "easy", "--n-episodes", "3", "--no-render", "--json",
+    assert enjoy.main(["--model", str(bare), "--n-episodes", "3", "--no-render", "--json",
                        str(tmp_path / "bare.json")]) == 0
     played = json.loads((tmp_path / "bare.json").read_text())
     assert {key: played[key] for key in ("localization_rate", "team_reward", "n_episodes")} == {
@@ -266,6 +267,8 @@ def test_enjoy_model_reads_the_algorithm_and_team_from_the_file(tmp_path, capsys
                       ) == 0
     metrics = json.loads((tmp_path / "m.json").read_text())
     assert metrics["algo"] == "mappo" and metrics["env_kwargs"]["n_uavs"] == 4
+    assert metrics["env_kwargs"]["scenario"] == "easy"  # TINY_ENV's, recorded in the file
+    assert "does not record its scenario" not in capsys.readouterr().err
 
 
 def test_enjoy_replays_a_run_with_tuple_env_options_and_refuses_an_unreadable_config(tmp_path):

@@ -208,3 +208,18 @@ def test_a_file_saved_before_n_sectors_plays_as_an_eight_sector_model(tmp_path, 
     shutil.copy(path, run / "RadiationSearch-v0.zip")
     assert enjoy.main(["--algo", "murppo", "-f", str(tmp_path / "logs"), "--n-episodes", "2", "--no-render"]) == 0
     assert "murppo: mean localization rate" in capsys.readouterr().out
+
+
+def test_a_model_file_records_the_scenario_it_trained_on(tmp_path):
+    """``training_scenario`` is saved with the model (``enjoy.py --model`` replays on it); a committed file saved
+    before it was recorded reads None, and a continued run records the scenario it continued on."""
+    model = MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, scenario="hard", max_steps=20), n_steps=20,
+                   batch_size=20)
+    model.save(tmp_path / "hard.zip")
+    assert ModelFile(tmp_path / "hard.zip").scenario == "hard"
+    assert MURPPO.load(tmp_path / "hard.zip").training_scenario == "hard"
+    continued = MURPPO.load(tmp_path / "hard.zip", env=envs.make_vec_env(n_envs=1, seed=0, scenario="easy",
+                                                                          max_steps=20))
+    continued.save(tmp_path / "easy.zip")
+    assert ModelFile(tmp_path / "easy.zip").scenario == "easy"
+    assert ModelFile(COMMITTED[0]).scenario is None

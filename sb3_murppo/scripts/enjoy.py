@@ -1,13 +1,13 @@
 """Watch and score a trained team (or a reference policy): ``python enjoy.py --algo murppo``.
 
 The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenario``, ``--record
-PATH.gif|.mp4``, ``--json PATH``, ``--model PATH.zip`` (a model file instead of a run folder's: its algorithm
-and team size are read from it, its scenario is ``--scenario``'s) and ``--export DIR`` (the model's per-UAV
-TorchScript files and their manifest, written to DIR; the episodes are then played by those files alone, as a
-deployment runs them). ``--algo random|sweep|bayes|oracle`` runs the reference policies (docs/model.md §8)
-with no model, so the floor and the ceiling come from the same command; the flags that pick or drive a model
-(``--stochastic``, ``--load-best``, ``--exp-id``, ``--export``, ...) are refused with them. rl-zoo3's own
-``enjoy()`` steps one slot at a time and breaks on multi-agent dones, so this script has its own loop
+PATH.gif|.mp4``, ``--json PATH``, ``--model PATH.zip`` (a model file instead of a run folder's: its algorithm,
+team size and scenario are read from it) and ``--export DIR`` (the model's per-UAV TorchScript files and their
+manifest, written to DIR; the episodes are then played by those files alone, as a deployment runs them).
+``--algo random|sweep|bayes|oracle`` runs the reference policies (docs/model.md §8) with no model, so the
+floor and the ceiling come from the same command; the flags that pick or drive a model (``--stochastic``,
+``--load-best``, ``--exp-id``, ``--export``, ...) are refused with them. rl-zoo3's own ``enjoy()`` steps one
+slot at a time and breaks on multi-agent dones, so this script has its own loop
 (:func:`sb3_murppo.evaluation.episodes.evaluate_team`); it reuses rl-zoo3's ``get_model_path`` and the run's
 saved ``config.yml`` (its ``env_kwargs``).
 
@@ -49,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--load-last-checkpoint", action="store_true", default=False)
     parser.add_argument("--model", type=str, default=None, metavar="PATH.zip",
                         help="replay this model file instead of a run folder's (compare's models/, the docs' "
-                             "results); its algorithm and team size are read from the file")
+                             "results); its algorithm, team size and scenario are read from the file")
     parser.add_argument("--deterministic", action="store_true", default=False,
                         help="greedy actions (the default; kept for rl-zoo3 compatibility)")
     parser.add_argument("--stochastic", action="store_true", default=False, help="sample actions")
@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning.validation import missing_cuda_warning, thread_count_error, torch_device_error
-    from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
+    from sb3_murppo.common.model_files.model_file import ModelFile, RunConfigError, check_observation_shape
     from sb3_murppo.evaluation.protocol import model_env_kwargs, saved_algorithm, saved_cell_shape
     from sb3_murppo.scripts.help import flags_set, naming_once
 
@@ -223,6 +223,12 @@ def main(argv: list[str] | None = None) -> int:
                         "the file names its algorithm)")
         args.algo, model_path = saved, args.model
         env_kwargs["n_uavs"] = n_uavs  # a bare file has no run config: its team is the one it acts for
+        trained_on = ModelFile(model_path).scenario
+        if trained_on is not None:
+            env_kwargs["scenario"] = trained_on  # --scenario, read below, replays it on another
+        elif args.scenario is None:
+            print(f"enjoy.py: {model_path} does not record its scenario (saved before files did): replaying on "
+                  "paper; --scenario picks another", file=sys.stderr)
         env_kwargs.update(model_env_kwargs(model_path))
     elif args.algo not in REFERENCE:
         if args.exp_id == 0:  # the latest run folder that holds a model (a failed run's empty folder is skipped)

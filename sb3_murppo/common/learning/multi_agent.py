@@ -68,17 +68,19 @@ class MultiAgentMixin(ModelFilesMixin):
     n_uavs: int
     critic_learning_rate: float | str | Schedule | None = None
     observation_kwargs: dict[str, Any] | None = None
+    training_scenario: str | None = None  # the preset of the env it last trained on (saved: enjoy.py --model)
 
     def _resolve_team_size(self) -> None:
         """m from the env (or the saved value), passed to the policy; raises if neither is known.
 
-        Also records the algorithm's name and the env options that shape the observation (``scan_memory``),
-        both saved with the model: ``sb3_murppo.evaluation.protocol`` and ``enjoy.py`` read them to build a
-        matching env."""
+        Also records the algorithm's name, the env options that shape the observation (``scan_memory``) and
+        the env's scenario, all saved with the model: ``sb3_murppo.evaluation.protocol`` and ``enjoy.py`` read
+        them to build a matching env."""
         self.algorithm = type(self).__name__.lower()
         config = getattr(self.env, "config", None)
         if config is not None:
             self.observation_kwargs = config.observation_kwargs()
+            self.training_scenario = config.scenario
         if self.env is not None:
             self.n_uavs = infer_n_uavs(self.env, self.n_uavs)
         if self.n_uavs is None:

@@ -88,6 +88,14 @@ class ModelFile:
         return None if value is None else int(value)
 
     @property
+    def scenario(self) -> str | None:
+        """The preset of the env the model last trained on (files saved before it was recorded: None)."""
+        from envs.config import SCENARIOS
+
+        value = self.plain("training_scenario")
+        return value if value in SCENARIOS else None
+
+    @property
     def observation_kwargs(self) -> dict[str, Any]:
         """The env options that shaped the observations and actions (``scan_memory``, ``n_sectors``; a field the
         file does not record has its default, which it had when the file was saved); {} before any was recorded."""
