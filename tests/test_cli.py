@@ -6,6 +6,7 @@ commands in docs/development.md ("CI regression runs") on the development machin
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -268,7 +269,9 @@ def test_enjoy_model_reads_the_algorithm_and_team_from_the_file(tmp_path, capsys
     metrics = json.loads((tmp_path / "m.json").read_text())
     assert metrics["algo"] == "mappo" and metrics["env_kwargs"]["n_uavs"] == 4
     assert metrics["env_kwargs"]["scenario"] == "easy"  # TINY_ENV's, recorded in the file
-    assert "does not record its scenario" not in capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert "does not record its scenario" not in printed.err
+    assert "over 1 episode; team reward" in printed.out and re.search(r"localized in [01] of 1 episode\b", printed.out)
 
 
 def test_enjoy_replays_a_run_with_tuple_env_options_and_refuses_an_unreadable_config(tmp_path):

@@ -342,9 +342,10 @@ def main(argv: list[str] | None = None) -> int:
     summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
                "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0,
                **({"exported": str(args.export)} if args.export is not None else {}), **metrics}
+    episodes = f"{args.n_episodes} episode{'s' if args.n_episodes != 1 else ''}"
     print(f"{played_by}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
-          f"{mode} actions) over {args.n_episodes} episodes; team reward {metrics['team_reward']:.2f}; "
-          f"localized in {metrics['episodes_localized']} of {args.n_episodes} episodes"
+          f"{mode} actions) over {episodes}; team reward {metrics['team_reward']:.2f}; "
+          f"localized in {metrics['episodes_localized']} of {episodes}"
           + (f", mean error {metrics['localization_error']:.2f} m" if metrics["localization_error"] is not None
              else ""))
     if args.json:
