@@ -39,6 +39,7 @@ def saved_run(tmp_path_factory):
     MAPPO("MlpPolicy", venv, n_steps=20, batch_size=20).save(logs / "mappo.zip")
     (logs / "corrupt.zip").write_bytes(b"not a zip at all")
     (logs / "plain.txt").write_text("a file, not a folder")
+    MURPPO.load(model_path(logs)).export_uav_policies(logs / "exported")
     (logs / "five_uavs").mkdir()  # an earlier export of a team of 5: its files stay as they are
     for agent in range(5):
         (logs / "five_uavs" / f"uav_{agent}.pt").write_bytes(b"a file of another export")
@@ -233,7 +234,14 @@ CLI_CASES = [
     ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--algo", "murppo"], "mappo.zip: a MAPPO model; give "
      "--algo mappo (or leave --algo out: the file names its algorithm)"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/nothing.zip"], "nothing.zip: no such file (a model .zip"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/five_uavs"], "five_uavs: a folder; give a model .zip file"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/five_uavs"], "five_uavs: a folder without manifest.json; give a "
+     "model .zip file or a folder of exported files"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/exported", "--stochastic"], "exported and --stochastic: exported "
+     "files act greedily; drop --stochastic"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/exported", "--export", "{logs}/again"], "exported and --export: the "
+     "folder holds exported files already"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/exported", "--env-kwargs", "n_uavs:4"], "exported: files for a team "
+     "of n_uavs=3 UAVs; the env has n_uavs=4"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/corrupt.zip"], "corrupt.zip: not a readable model file"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--load-best"], "--model and --load-best: --model names"),
     ("enjoy", ["--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),

@@ -250,8 +250,14 @@ def test_enjoy_export_writes_the_per_uav_files_and_plays_the_episodes_with_them(
     assert enjoy.main(["--model", str(bare), "--n-episodes", "3", "--no-render", "--json",
                        str(tmp_path / "bare.json")]) == 0
     played = json.loads((tmp_path / "bare.json").read_text())
-    assert {key: played[key] for key in ("localization_rate", "team_reward", "n_episodes")} == {
-        key: model[key] for key in ("localization_rate", "team_reward", "n_episodes")}
+    metrics = ("localization_rate", "team_reward", "n_episodes", "episodes")
+    assert {key: played[key] for key in metrics} == {key: model[key] for key in metrics}
+    # the export folder given by --model: its files alone, on the scenario the manifest records, the same metrics
+    assert json.loads((deploy / "manifest.json").read_text())["training_scenario"] == "easy"
+    assert enjoy.main(["--model", str(deploy), "--n-episodes", "3", "--no-render", "--json",
+                       str(tmp_path / "folder.json")]) == 0
+    played = json.loads((tmp_path / "folder.json").read_text())
+    assert played["mode"] == "greedy" and {key: played[key] for key in metrics} == {key: model[key] for key in metrics}
 
 
 def test_enjoy_model_reads_the_algorithm_and_team_from_the_file(tmp_path, capsys):

@@ -1,13 +1,13 @@
 """Watch and score a trained team (or a reference policy): ``python enjoy.py --algo murppo``.
 
 The flags are rl-zoo3's (``rl_zoo3/enjoy.py``) plus ``--n-episodes``, ``--scenario``, ``--record
-PATH.gif|.mp4``, ``--json PATH``, ``--model PATH.zip`` (a model file instead of a run folder's: its algorithm,
-team size and scenario are read from it) and ``--export DIR`` (the model's per-UAV TorchScript files and their
-manifest, written to DIR; the episodes are then played by those files alone, as a deployment runs them).
-``--algo random|sweep|bayes|oracle`` runs the reference policies (docs/model.md §8) with no model, so the
-floor and the ceiling come from the same command; the flags that pick or drive a model (``--stochastic``,
-``--load-best``, ``--exp-id``, ``--export``, ...) are refused with them. rl-zoo3's own ``enjoy()`` steps one
-slot at a time and breaks on multi-agent dones, so this script has its own loop
+PATH.gif|.mp4``, ``--json PATH``, ``--model PATH`` (a model file or an export folder instead of a run
+folder's: its algorithm, team size and scenario are read from it) and ``--export DIR`` (the model's per-UAV
+TorchScript files and their manifest, written to DIR; the episodes are then played by those files alone, as a
+deployment runs them). ``--algo random|sweep|bayes|oracle`` runs the reference policies (docs/model.md §8)
+with no model, so the floor and the ceiling come from the same command; the flags that pick or drive a model
+(``--stochastic``, ``--load-best``, ``--exp-id``, ``--export``, ...) are refused with them. rl-zoo3's own
+``enjoy()`` steps one slot at a time and breaks on multi-agent dones, so this script has its own loop
 (:func:`sb3_murppo.evaluation.episodes.evaluate_team`); it reuses rl-zoo3's ``get_model_path`` and the run's
 saved ``config.yml`` (its ``env_kwargs``).
 
@@ -47,9 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--load-best", action="store_true", default=False, help="load best_model.zip")
     parser.add_argument("--load-checkpoint", type=int, default=None, help="load rl_model_<N>_steps.zip")
     parser.add_argument("--load-last-checkpoint", action="store_true", default=False)
-    parser.add_argument("--model", type=str, default=None, metavar="PATH.zip",
-                        help="replay this model file instead of a run folder's (compare's models/, the docs' "
-                             "results); its algorithm, team size and scenario are read from the file")
+    parser.add_argument("--model", type=str, default=None, metavar="PATH",
+                        help="replay this model .zip instead of a run folder's (compare's models/, the docs' "
+                             "results), or a folder of exported files (--export's, played by the files alone); "
+                             "its algorithm, team size and scenario are read from it")
     parser.add_argument("--deterministic", action="store_true", default=False,
                         help="greedy actions (the default; kept for rl-zoo3 compatibility)")
     parser.add_argument("--stochastic", action="store_true", default=False, help="sample actions")
@@ -140,8 +141,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning.validation import missing_cuda_warning, thread_count_error, torch_device_error
+    from sb3_murppo.common.model_files.export import MANIFEST, read_manifest
     from sb3_murppo.common.model_files.model_file import ModelFile, RunConfigError, check_observation_shape
-    from sb3_murppo.evaluation.protocol import model_env_kwargs, saved_algorithm, saved_cell_shape
+    from sb3_murppo.evaluation.protocol import exported_manifest, model_env_kwargs, saved_algorithm, saved_cell_shape
     from sb3_murppo.scripts.help import flags_set, naming_once
 
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
@@ -170,6 +172,17 @@ def main(argv: list[str] | None = None) -> int:
         if lookup:
             return fail(f"--model and {lookup[0]}: --model names the model file, {lookup[0]} picks one in a run "
                         "folder; choose one")
+        exported = Path(args.model).is_dir()
+        try:
+            if exported and exported_manifest(args.model) is None:
+                return fail(f"--model {args.model}: a folder without {MANIFEST}; give a model .zip file or a folder "
+                            "of exported files (enjoy.py --export; a run folder is -f with --exp-id)")
+        except ValueError as error:
+            return fail(f"--model {args.model}: {naming_once(str(error).removeprefix('POLICY '), args.model)}")
+        for flag, given, why in (("--stochastic", args.stochastic, "exported files act greedily"),
+                                 ("--export", args.export is not None, "the folder holds exported files already")):
+            if exported and given:
+                return fail(f"--model {args.model} and {flag}: {why}; drop {flag}")
     if args.record is None and "--record-episodes" in arguments:
         return fail("--record-episodes: it counts the episodes --record writes; add --record PATH.gif|.mp4")
     if args.exp_id < -1:
@@ -207,10 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     model = None
     model_path = None
     if args.algo not in REFERENCE and args.model is not None:
-        if Path(args.model).is_dir():
-            return fail(f"--model {args.model}: a folder; give a model .zip file (a run folder is -f with --exp-id, "
-                        "an export folder is scored by sb3-murppo evaluate)")
-        if not Path(args.model).is_file():
+        exported = Path(args.model).is_dir()
+        if not exported and not Path(args.model).is_file():
             return fail(f"--model {args.model}: no such file (a model .zip that train.py, compare or the library "
                         "saved)")
         try:
@@ -223,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
                         "the file names its algorithm)")
         args.algo, model_path = saved, args.model
         env_kwargs["n_uavs"] = n_uavs  # a bare file has no run config: its team is the one it acts for
-        trained_on = ModelFile(model_path).scenario
+        trained_on = (exported_manifest(model_path) or {}).get("training_scenario") if exported else \
+            ModelFile(model_path).scenario
         if trained_on is not None:
             env_kwargs["scenario"] = trained_on  # --scenario, read below, replays it on another
         elif args.scenario is None:
@@ -268,7 +280,21 @@ def main(argv: list[str] | None = None) -> int:
     from envs.reference_policies import make_reference_policy
     from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
 
-    if model_path is not None:
+    exported = model_path is not None and Path(model_path).is_dir()  # --model FOLDER: exported files alone
+    if exported:
+        from sb3_murppo.common.model_files.export import ExportedTeam
+
+        width, env_width = read_manifest(model_path)["observation_size"], env.observation_space(
+            env.possible_agents[0]).shape[0]
+        if width != env_width:
+            return fail(f"--model {model_path}: files for observations of {width} floats; the env's have {env_width}: "
+                        f"make the env with the manifest's observation_kwargs")
+        try:
+            policy = ExportedTeam(model_path, env.possible_agents)
+        except ValueError as error:
+            return fail(f"--model {model_path}: {naming_once(error, model_path)}")
+        print(f"Loaded the exported files of {model_path}")
+    elif model_path is not None:
         try:
             model = ALGOS[args.algo].load(model_path, device=args.device, trust=args.trust_model)
         except (ValueError, FileNotFoundError) as error:
@@ -307,8 +333,8 @@ def main(argv: list[str] | None = None) -> int:
     # rendering env with the same seeds, so the pictures are the first scored episodes
     frames: list = []
     finished: list = []  # each episode's fields as soon as it is done: an interrupt keeps them
-    mode = "policy" if model is None else ("sampled" if args.stochastic else "greedy")
-    played_by = args.algo if args.export is None else f"{args.algo} (the exported files)"
+    mode = "policy" if model is None and not exported else ("sampled" if args.stochastic else "greedy")
+    played_by = args.algo if args.export is None and not exported else f"{args.algo} (the exported files)"
     try:
         metrics = evaluate_team(env, policy, args.n_episodes, seed=args.seed, progress=progress,
                                 batched=render_mode != "human",  # a window shows the episodes one by one
@@ -316,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.record:
             from sb3_murppo.evaluation.episodes import run_episode
 
-            if model is None:  # a fresh reference policy: the random one draws its first episodes again
+            if model is None and not exported:  # a fresh reference policy: random draws its first episodes again
                 policy = make_reference_policy(args.algo, env,
                                                **({"seed": args.seed} if args.algo == "random" else {}))
             for k in range(args.record_episodes):

@@ -382,8 +382,9 @@ class ModelFilesMixin:
         ``manifest.json``."""
         from sb3_murppo.common.model_files.export import export_uav_policies
 
+        trained_on = {"training_scenario": self.training_scenario} if self.training_scenario else {}
         return export_uav_policies(self.policy, folder, self.n_uavs, observation_kwargs=self.observation_kwargs,
-                                   metadata={"algorithm": type(self).__name__})
+                                   metadata={"algorithm": type(self).__name__, **trained_on})
 
     def set_env(self, env, force_reset: bool = True) -> None:
         if getattr(env, "n_uavs", self.n_uavs) != self.n_uavs:
