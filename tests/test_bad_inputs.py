@@ -17,8 +17,10 @@ import sys
 import warnings
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3 import PPO
 
 import envs
 from envs.world import World
@@ -40,6 +42,7 @@ def saved_run(tmp_path_factory):
     (logs / "corrupt.zip").write_bytes(b"not a zip at all")
     (logs / "plain.txt").write_text("a file, not a folder")
     MURPPO.load(model_path(logs)).export_uav_policies(logs / "exported")
+    PPO("MlpPolicy", gym.make("CartPole-v1"), n_steps=16, batch_size=16).save(logs / "sb3_ppo.zip")  # SB3's own
     (logs / "five_uavs").mkdir()  # an earlier export of a team of 5: its files stay as they are
     for agent in range(5):
         (logs / "five_uavs" / f"uav_{agent}.pt").write_bytes(b"a file of another export")
@@ -243,6 +246,8 @@ CLI_CASES = [
     ("enjoy", ["-f", "logs", "--model", "{logs}/exported", "--env-kwargs", "n_uavs:4"], "exported: files for a team "
      "of n_uavs=3 UAVs; the env has n_uavs=4"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/corrupt.zip"], "corrupt.zip: not a readable model file"),
+    ("enjoy", ["-f", "logs", "--model", "{logs}/sb3_ppo.zip"], "sb3_ppo.zip: cannot tell which algorithm saved it; "
+     "allowed are"),
     ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--load-best"], "--model and --load-best: --model names"),
     ("enjoy", ["--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),
     ("enjoy", ["-f", "logs", "--algo", "sweep", "--model", "{logs}/mappo.zip"], "--model: --algo sweep is a reference"),

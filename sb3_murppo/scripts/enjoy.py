@@ -178,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
                 return fail(f"--model {args.model}: a folder without {MANIFEST}; give a model .zip file or a folder "
                             "of exported files (enjoy.py --export; a run folder is -f with --exp-id)")
         except ValueError as error:
-            return fail(f"--model {args.model}: {naming_once(str(error).removeprefix('POLICY '), args.model)}")
+            return fail(f"--model {args.model}: {naming_once(error, args.model)}")
         for flag, given, why in (("--stochastic", args.stochastic, "exported files act greedily"),
                                  ("--export", args.export is not None, "the folder holds exported files already")):
             if exported and given:

@@ -48,8 +48,8 @@ def flags_set(parser: argparse.ArgumentParser, args: argparse.Namespace, flags,
 
 def naming_once(error: Exception, path: object) -> str:
     """A library error's message for a command line that names ``path`` itself: the message's own leading
-    ``PATH: `` or ``PATH is `` left out, so that the line names the path once."""
-    return str(error).removeprefix(f"{path}: ").removeprefix(f"{path} is ")
+    ``PATH: `` or ``PATH is `` (after the protocol's ``POLICY``) left out, so that the line names the path once."""
+    return str(error).removeprefix("POLICY ").removeprefix(f"{path}: ").removeprefix(f"{path} is ")
 
 
 def run_command(main: Callable[[], int | None], name: str) -> int:
