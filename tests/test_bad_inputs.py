@@ -1012,3 +1012,18 @@ def test_sigterm_stops_an_optimization_with_its_report(tmp_path, capsys):
     finally:
         signal.signal(signal.SIGTERM, previous[0])
         signal.signal(signal.SIGINT, previous[1])
+
+
+def test_an_export_whose_manifest_cannot_be_written_writes_no_file(saved_run, tmp_path):
+    """The manifest's text is made before any file: a numpy option is written as a number, an object JSON
+    cannot hold is refused in one line with the folder left empty."""
+    import json
+
+    import numpy as np
+
+    model = MURPPO.load(model_path(saved_run))
+    model.export_uav_policies(tmp_path / "numpy", env_kwargs={"approach_shaping": np.float32(30.0)})
+    assert json.loads((tmp_path / "numpy" / "manifest.json").read_text())["env_kwargs"] == {"approach_shaping": 30.0}
+    with pytest.raises(ValueError, match="manifest.json cannot hold a value of type object"):
+        model.export_uav_policies(tmp_path / "object", env_kwargs={"approach_shaping": object()})
+    assert not (tmp_path / "object").exists()

@@ -253,7 +253,8 @@ def test_enjoy_export_writes_the_per_uav_files_and_plays_the_episodes_with_them(
     metrics = ("localization_rate", "team_reward", "n_episodes", "episodes")
     assert {key: played[key] for key in metrics} == {key: model[key] for key in metrics}
     # the export folder given by --model: its files alone, on the scenario the manifest records, the same metrics
-    assert json.loads((deploy / "manifest.json").read_text())["training_scenario"] == "easy"
+    manifest = json.loads((deploy / "manifest.json").read_text())
+    assert manifest["training_scenario"] == "easy" and manifest["env_kwargs"]["scan_memory"] == 0.9  # the replay's
     assert enjoy.main(["--model", str(deploy), "--n-episodes", "3", "--no-render", "--json",
                        str(tmp_path / "folder.json")]) == 0
     played = json.loads((tmp_path / "folder.json").read_text())

@@ -234,11 +234,13 @@ def main(argv: list[str] | None = None) -> int:
                         "the file names its algorithm)")
         args.algo, model_path = saved, args.model
         env_kwargs["n_uavs"] = n_uavs  # a bare file has no run config: its team is the one it acts for
-        trained_on = (exported_manifest(model_path) or {}).get("training_scenario") if exported else \
-            ModelFile(model_path).scenario
+        manifest = exported_manifest(model_path) if exported else None
+        if manifest is not None:  # the env its export was checked on (enjoy.py --export), reward options too
+            env_kwargs.update(manifest.get("env_kwargs") or {})
+        trained_on = manifest.get("training_scenario") if manifest is not None else ModelFile(model_path).scenario
         if trained_on is not None:
-            env_kwargs["scenario"] = trained_on  # --scenario, read below, replays it on another
-        elif args.scenario is None:
+            env_kwargs.setdefault("scenario", trained_on)  # --scenario, read below, replays it on another
+        elif "scenario" not in env_kwargs and args.scenario is None:
             print(f"enjoy.py: {model_path} does not record its scenario (saved before files did): replaying on "
                   "paper; --scenario picks another", file=sys.stderr)
         env_kwargs.update(model_env_kwargs(model_path))
@@ -314,7 +316,8 @@ def main(argv: list[str] | None = None) -> int:
             from sb3_murppo.common.model_files.export import ExportedTeam
 
             try:
-                files = model.export_uav_policies(args.export)
+                checked_on = {key: value for key, value in env_kwargs.items() if key != "track_sensing_table"}
+                files = model.export_uav_policies(args.export, env_kwargs=checked_on)
             except ValueError as error:  # files of another export in the folder: refused, none written
                 return fail(f"--export {args.export}: {error}")
             policy = ExportedTeam(args.export, env.possible_agents)

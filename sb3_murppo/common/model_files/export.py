@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -199,6 +200,14 @@ def files_of_another_team(folder: str | Path, n_uavs: int) -> list[str]:
     return sorted(found, key=lambda name: (len(name), name))
 
 
+def _plain(value: Any) -> Any:
+    """A numpy value of the manifest (an option read from an array) as JSON holds it."""
+    if isinstance(value, (np.generic, np.ndarray)):
+        return value.tolist()
+    raise ValueError(f"{MANIFEST} cannot hold a value of type {type(value).__name__}: give numbers, text, lists or "
+                     "dicts")
+
+
 def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwargs: dict | None = None,
                         metadata: dict | None = None) -> list[Path]:
     """Write ``uav_<i>.pt`` (TorchScript) for each UAV and ``manifest.json`` into ``folder``.
@@ -213,18 +222,11 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
         raise ValueError(f"export folder {folder} holds {' and '.join(others)}, which a team of {n_uavs} does not "
                          f"write (uav_0.pt..uav_{n_uavs - 1}.pt): left there they would pass for part of this "
                          "export; give another folder, or remove them")
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for agent in range(n_uavs):
-        module = th.jit.script(uav_actor(policy, agent))
-        path = folder / f"uav_{agent}.pt"
-        atomic_write(path, lambda partial, module=module: module.save(str(partial)))
-        paths.append(path)
     observation_kwargs = dict(observation_kwargs or {})
     recurrent = bool(getattr(policy, "recurrent_actor", False))
     nvec = [int(n) for n in policy.action_space.nvec]
     n_sectors = n_sectors_of(nvec)
-    manifest = {"n_uavs": n_uavs, "files": [p.name for p in paths],
+    manifest = {"n_uavs": n_uavs, "files": [f"uav_{agent}.pt" for agent in range(n_uavs)],
                 "observation_size": int(policy.observation_space.shape[0]),
                 "observation": list(observation_names(**{**complete_observation_kwargs(observation_kwargs),
                                                          "n_sectors": n_sectors})),
@@ -242,7 +244,16 @@ def export_uav_policies(policy, folder: str | Path, n_uavs: int, observation_kwa
                               "module.initial_memory()"} if recurrent else {}),
                 **({"key_area_centres": policy.key_area_centres, "map_size": list(policy.map_size)}
                    if getattr(policy, "relative_move", False) else {}), **(metadata or {})}
-    atomic_write(folder / MANIFEST, lambda partial: partial.write_text(json.dumps(manifest, indent=2)))
+    # the manifest's text before any file is written: a value JSON cannot hold leaves the folder as it was
+    text = json.dumps(manifest, indent=2, default=_plain)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for agent in range(n_uavs):
+        module = th.jit.script(uav_actor(policy, agent))
+        path = folder / f"uav_{agent}.pt"
+        atomic_write(path, lambda partial, module=module: module.save(str(partial)))
+        paths.append(path)
+    atomic_write(folder / MANIFEST, lambda partial: partial.write_text(text))
     return paths
 
 

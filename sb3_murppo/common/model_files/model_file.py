@@ -377,14 +377,17 @@ class ModelFilesMixin:
         atomic_write(target, lambda partial: super(ModelFilesMixin, self).save(partial, exclude=exclude,
                                                                                include=include))
 
-    def export_uav_policies(self, folder: str | pathlib.Path) -> list[pathlib.Path]:
+    def export_uav_policies(self, folder: str | pathlib.Path, env_kwargs: dict[str, Any] | None = None
+                            ) -> list[pathlib.Path]:
         """One TorchScript file per UAV, ``obs (9,) → (move, scan)`` (17 floats with the scan memory), plus
-        ``manifest.json``."""
+        ``manifest.json``. ``env_kwargs``, the options of the env the files were checked on (``enjoy.py
+        --export`` gives its replay's), go into the manifest, so that the folder's replay builds that env."""
         from sb3_murppo.common.model_files.export import export_uav_policies
 
         trained_on = {"training_scenario": self.training_scenario} if self.training_scenario else {}
+        checked_on = {"env_kwargs": dict(env_kwargs)} if env_kwargs is not None else {}
         return export_uav_policies(self.policy, folder, self.n_uavs, observation_kwargs=self.observation_kwargs,
-                                   metadata={"algorithm": type(self).__name__, **trained_on})
+                                   metadata={"algorithm": type(self).__name__, **trained_on, **checked_on})
 
     def set_env(self, env, force_reset: bool = True) -> None:
         if getattr(env, "n_uavs", self.n_uavs) != self.n_uavs:
