@@ -255,6 +255,10 @@ def test_enjoy_export_writes_the_per_uav_files_and_plays_the_episodes_with_them(
     # the export folder given by --model: its files alone, on the scenario the manifest records, the same metrics
     manifest = json.loads((deploy / "manifest.json").read_text())
     assert manifest["training_scenario"] == "easy" and manifest["env_kwargs"]["scan_memory"] == 0.9  # the replay's
+    from sb3_murppo.evaluation import protocol  # the folder's env, as the evaluation and enjoy.py build it
+
+    assert protocol.model_env_kwargs(str(deploy)) == {**manifest["env_kwargs"], **manifest["observation_kwargs"]}
+    assert protocol.saved_scenario(str(deploy)) == "easy" == protocol.saved_scenario(str(bare))
     assert enjoy.main(["--model", str(deploy), "--n-episodes", "3", "--no-render", "--json",
                        str(tmp_path / "folder.json")]) == 0
     played = json.loads((tmp_path / "folder.json").read_text())

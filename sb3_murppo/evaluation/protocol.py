@@ -270,16 +270,30 @@ def parse_policy(text: str) -> PolicySpec:
 
 def model_env_kwargs(path: str) -> dict[str, Any]:
     """The env kwargs the model was trained with: its run folder's ``config.yml`` (else {}), with the
-    observation options saved in the model file itself (``scan_memory``), which a bare model file carries too."""
+    observation options saved in the model file itself (``scan_memory``), which a bare model file carries too.
+    For a folder of exported files, the env its export was checked on (the manifest's ``env_kwargs``, which
+    ``enjoy.py --export`` writes) in the run folder's place."""
     from sb3_murppo.common.model_files.model_file import read_run_config, saved_observation_kwargs
 
     if (manifest := exported_manifest(path)) is not None:  # exported files carry their observation options
-        return dict(manifest.get("observation_kwargs") or {})
+        return {**(manifest.get("env_kwargs") or {}), **(manifest.get("observation_kwargs") or {})}
     kwargs = {}
     config = Path(path).parent / ENV_NAME / "config.yml"
     if config.is_file():
         kwargs = dict(read_run_config(config).get("env_kwargs") or {})
     return {**kwargs, **saved_observation_kwargs(path)}
+
+
+def saved_scenario(path: str) -> str | None:
+    """The preset a saved model (or the model of a folder of exported files) last trained on, or None where the
+    file was saved before it was recorded (:attr:`ModelFile.scenario`)."""
+    from envs.config import SCENARIOS
+    from sb3_murppo.common.model_files.model_file import ModelFile
+
+    if (manifest := exported_manifest(path)) is not None:
+        scenario = manifest.get("training_scenario")
+        return scenario if scenario in SCENARIOS else None
+    return ModelFile(path).scenario
 
 
 _MODELS: dict[tuple[str, bool], Any] = {}

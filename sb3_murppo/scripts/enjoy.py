@@ -137,13 +137,20 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     arguments = sys.argv[1:] if argv is None else argv
+    exported = args.model is not None and Path(args.model).is_dir()  # --model DIR: exported files alone
     from rl_zoo3.utils import get_model_path
 
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning.validation import missing_cuda_warning, thread_count_error, torch_device_error
     from sb3_murppo.common.model_files.export import MANIFEST, read_manifest
-    from sb3_murppo.common.model_files.model_file import ModelFile, RunConfigError, check_observation_shape
-    from sb3_murppo.evaluation.protocol import exported_manifest, model_env_kwargs, saved_algorithm, saved_cell_shape
+    from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
+    from sb3_murppo.evaluation.protocol import (
+        exported_manifest,
+        model_env_kwargs,
+        saved_algorithm,
+        saved_cell_shape,
+        saved_scenario,
+    )
     from sb3_murppo.scripts.help import flags_set, naming_once
 
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
@@ -172,7 +179,6 @@ def main(argv: list[str] | None = None) -> int:
         if lookup:
             return fail(f"--model and {lookup[0]}: --model names the model file, {lookup[0]} picks one in a run "
                         "folder; choose one")
-        exported = Path(args.model).is_dir()
         try:
             if exported and exported_manifest(args.model) is None:
                 return fail(f"--model {args.model}: a folder without {MANIFEST}; give a model .zip file or a folder "
@@ -220,7 +226,6 @@ def main(argv: list[str] | None = None) -> int:
     model = None
     model_path = None
     if args.algo not in REFERENCE and args.model is not None:
-        exported = Path(args.model).is_dir()
         if not exported and not Path(args.model).is_file():
             return fail(f"--model {args.model}: no such file (a model .zip that train.py, compare or the library "
                         "saved)")
@@ -234,16 +239,14 @@ def main(argv: list[str] | None = None) -> int:
                         "the file names its algorithm)")
         args.algo, model_path = saved, args.model
         env_kwargs["n_uavs"] = n_uavs  # a bare file has no run config: its team is the one it acts for
-        manifest = exported_manifest(model_path) if exported else None
-        if manifest is not None:  # the env its export was checked on (enjoy.py --export), reward options too
-            env_kwargs.update(manifest.get("env_kwargs") or {})
-        trained_on = manifest.get("training_scenario") if manifest is not None else ModelFile(model_path).scenario
+        # its run's config (or the env its export was checked on) and observation options, then its scenario
+        env_kwargs.update(model_env_kwargs(model_path))
+        trained_on = saved_scenario(model_path)
         if trained_on is not None:
             env_kwargs.setdefault("scenario", trained_on)  # --scenario, read below, replays it on another
         elif "scenario" not in env_kwargs and args.scenario is None:
             print(f"enjoy.py: {model_path} does not record its scenario (saved before files did): replaying on "
                   "paper; --scenario picks another", file=sys.stderr)
-        env_kwargs.update(model_env_kwargs(model_path))
     elif args.algo not in REFERENCE:
         if args.exp_id == 0:  # the latest run folder that holds a model (a failed run's empty folder is skipped)
             args.exp_id = latest_run_with_model(Path(args.folder) / args.algo, args.env)
@@ -282,7 +285,6 @@ def main(argv: list[str] | None = None) -> int:
     from envs.reference_policies import make_reference_policy
     from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
 
-    exported = model_path is not None and Path(model_path).is_dir()  # --model FOLDER: exported files alone
     if exported:
         from sb3_murppo.common.model_files.export import ExportedTeam
 
