@@ -233,24 +233,29 @@ CLI_CASES = [
     ("enjoy", ["--algo", "murppo", "--stochastic", "--export", "{logs}/deploy"],
      "--export and --stochastic: the exported files act greedily"),
     ("enjoy", ["--algo", "murppo", "--export", "{logs}/plain.txt"], "plain.txt: a file; give a folder"),
-    # --model names the file: "-f logs" (the default folder) keeps the table's "-f {logs}" out of it
-    ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--algo", "murppo"], "mappo.zip: a MAPPO model; give "
+    # --model names the file: the harness adds no "-f {logs}" to these
+    ("enjoy", ["--model", "{logs}/mappo.zip", "--algo", "murppo"], "mappo.zip: a MAPPO model; give "
      "--algo mappo (or leave --algo out: the file names its algorithm)"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/nothing.zip"], "nothing.zip: no such file (a model .zip"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/five_uavs"], "five_uavs: a folder without manifest.json; give a "
+    ("enjoy", ["--model", "{logs}/nothing.zip"], "nothing.zip: no such file (a model .zip"),
+    ("enjoy", ["--model", "{logs}/five_uavs"], "five_uavs: a folder without manifest.json; give a "
      "model .zip file or a folder of exported files"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/exported", "--stochastic"], "exported and --stochastic: exported "
+    ("enjoy", ["--model", "{logs}/exported", "--stochastic"], "exported and --stochastic: exported "
      "files act greedily; drop --stochastic"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/exported", "--export", "{logs}/again"], "exported and --export: the "
+    ("enjoy", ["--model", "{logs}/exported", "--export", "{logs}/again"], "exported and --export: the "
      "folder holds exported files already"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/exported", "--env-kwargs", "n_uavs:4"], "exported: files for a team "
+    ("enjoy", ["--model", "{logs}/exported", "--env-kwargs", "n_uavs:4"], "exported: files for a team "
      "of n_uavs=3 UAVs; the env has n_uavs=4"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/corrupt.zip"], "corrupt.zip: not a readable model file"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/sb3_ppo.zip"], "sb3_ppo.zip: cannot tell which algorithm saved it; "
+    ("enjoy", ["--model", "{logs}/corrupt.zip"], "corrupt.zip: not a readable model file"),
+    ("enjoy", ["--model", "{logs}/sb3_ppo.zip"], "sb3_ppo.zip: cannot tell which algorithm saved it; "
      "allowed are"),
-    ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip", "--load-best"], "--model and --load-best: --model names"),
-    ("enjoy", ["--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),
-    ("enjoy", ["-f", "logs", "--algo", "sweep", "--model", "{logs}/mappo.zip"], "--model: --algo sweep is a reference"),
+    ("enjoy", ["--model", "{logs}/mappo.zip", "--load-best"], "--model and --load-best: --model names"),
+    ("enjoy", ["-f", "{logs}", "--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),
+    # the run lookup's flags in every spelling, their default values too
+    ("enjoy", ["-f", "logs", "--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),
+    ("enjoy", ["-flogs", "--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model file"),
+    ("enjoy", ["--folder=logs", "--model", "{logs}/mappo.zip"], "--model and --folder: --model names the model"),
+    ("enjoy", ["--model", "{logs}/mappo.zip", "--exp-id", "0"], "--model and --exp-id: --model names the model"),
+    ("enjoy", ["--algo", "sweep", "--model", "{logs}/mappo.zip"], "--model: --algo sweep is a reference"),
     ("enjoy", ["--algo", "murppo", "--export", "{logs}/five_uavs"], "five_uavs holds uav_3.pt and uav_4.pt, which a "
      "team of 3 does not write (uav_0.pt..uav_2.pt): left there they would pass for part of this export"),
 ]
@@ -263,7 +268,7 @@ def test_cli_refuses_bad_input(script, arguments, expected, saved_run, capsys):
     arguments = [a.replace("{logs}", str(logs)) for a in arguments]
     main = {"train": train.main, "enjoy": enjoy.main}[script]
     defaults = ["-f", str(logs), "--verbose", "0"] if script == "train" else ["--no-render"]
-    if script == "enjoy" and "-f" not in arguments:
+    if script == "enjoy" and "-f" not in arguments and "--model" not in arguments:
         defaults += ["-f", str(logs)]
     assert_refused(main, [*defaults, *arguments], expected, capsys)
     assert checksums(logs) == before  # nothing saved was touched, no run folder added

@@ -8,7 +8,7 @@ import pytest
 
 from sb3_murppo.common.learning.training_output import CompactOutputFormat
 from sb3_murppo.scripts import enjoy, train
-from sb3_murppo.scripts.help import HelpFormatter, plain_text
+from sb3_murppo.scripts.help import HelpFormatter, flags_set, plain_text
 from tests.conftest import load_script
 
 PARSERS = {"train.py": train.build_parser, "enjoy.py": enjoy.build_parser}
@@ -73,6 +73,29 @@ def test_each_subcommand_runs_its_command_line(name, capsys, monkeypatch):
     assert done.value.code == 0
     text = capsys.readouterr().out
     assert text.startswith(f"usage: sb3-murppo {name} ") and "(default:" in text
+
+
+@pytest.mark.parametrize("arguments, expected", [
+    ([], []),
+    (["-f", "logs"], ["--folder"]),  # the default value, written: set
+    (["-flogs"], ["--folder"]),
+    (["--folder=logs"], ["--folder"]),
+    (["--fold", "logs"], ["--folder"]),  # an abbreviation argparse takes
+    (["--exp-id", "0", "-f", "other"], ["--folder", "--exp-id"]),  # in the order of the flags asked about
+    (["--model", "x.zip", "-f", "logs"], ["--folder"]),
+    (["--", "-f"], []),  # after "--", positional
+])
+def test_flags_set_sees_every_spelling_of_a_flag(arguments, expected):
+    """A flag counts as set when written in any form argparse accepts, even with its default value."""
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("-f", "--folder", default="logs")
+    parser.add_argument("--exp-id", type=int, default=0)
+    parser.add_argument("--model", nargs="?")
+    parser.add_argument("rest", nargs="*")
+    args = parser.parse_args(arguments)
+    assert flags_set(parser, args, ("--folder", "--exp-id"), arguments) == expected
 
 
 def test_plain_text_strips_roles_and_literals():

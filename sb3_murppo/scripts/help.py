@@ -35,15 +35,34 @@ def flags_set(parser: argparse.ArgumentParser, args: argparse.Namespace, flags,
               arguments: list[str] | None = None) -> list[str]:
     """The ``flags`` (``--name`` each) that a command line set, in their order: a value other than the parser's
     default (an abbreviated flag too), or, given the command's ``arguments``, the flag written out even with its
-    default value."""
+    default value, in any spelling argparse takes (its short form, ``-fVALUE``, ``--name=VALUE``, an
+    abbreviation where the parser allows them)."""
+    actions = {option: action for action in parser._actions for option in action.option_strings}
+    long_options = [option for option in actions if option.startswith("--")]
+
+    def action_written(argument: str) -> argparse.Action | None:
+        if not argument.startswith("-") or argument == "--":
+            return None
+        name = argument.split("=", 1)[0]
+        if name in actions:
+            return actions[name]
+        if name.startswith("--"):
+            prefixed = [option for option in long_options if option.startswith(name)]
+            return actions[prefixed[0]] if parser.allow_abbrev and len(prefixed) == 1 else None
+        return actions.get(argument[:2])  # a short flag with its value attached: -flogs
+
+    written = set()
+    for argument in arguments or ():
+        if argument == "--":  # what follows is positional
+            break
+        if (action := action_written(argument)) is not None:
+            written.add(action.dest)
+
     def dest(flag: str) -> str:
-        return flag.lstrip("-").replace("-", "_")
+        return actions[flag].dest if flag in actions else flag.lstrip("-").replace("-", "_")
 
-    def written(flag: str) -> bool:
-        return arguments is not None and (flag in arguments
-                                          or any(argument.startswith(flag + "=") for argument in arguments))
-
-    return [flag for flag in flags if getattr(args, dest(flag)) != parser.get_default(dest(flag)) or written(flag)]
+    return [flag for flag in flags
+            if getattr(args, dest(flag)) != parser.get_default(dest(flag)) or dest(flag) in written]
 
 
 def naming_once(error: Exception, path: object) -> str:
