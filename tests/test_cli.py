@@ -165,8 +165,9 @@ def test_enjoy_records_a_gif_and_an_mp4(tmp_path):
     run_ok("train.py", "--algo", "murppo", "--scenario", "easy", "-n", "600", "--seed", "0", "-f", str(tmp_path),
            "--eval-freq", "-1", "--verbose", "0")
     gif = tmp_path / "replay.gif"
-    run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "1", "--record", str(gif),
-           "--env-kwargs", "max_steps:10")
+    result = run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "1", "--record", str(gif),
+                    "--env-kwargs", "max_steps:10")
+    assert f"Recorded 1 episode, 11 frames, to {gif}" in result.stdout
     import imageio.v3 as iio
 
     frames = iio.imread(gif, index=None)
@@ -175,6 +176,7 @@ def test_enjoy_records_a_gif_and_an_mp4(tmp_path):
     result = run_ok("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "4", "--record", str(gif),
                     "--record-episodes", "2", "--env-kwargs", "max_steps:10")
     assert iio.imread(gif, index=None).shape[0] == 22 and "over 4 episodes" in result.stdout
+    assert f"Recorded 2 episodes, 22 frames, to {gif}" in result.stdout
     result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path), "--n-episodes", "2", "--record", str(gif),
                  "--record-episodes", "3")
     assert result.returncode == 2 and "--record-episodes 3: an integer from 1 to --n-episodes (2)" in result.stderr

@@ -163,7 +163,7 @@ def test_compare_keeps_partial_results_and_trains_only_the_missing_run(tmp_path,
 
     marker.unlink()  # the cause is gone: the rerun trains the missing run only
     assert compare_script.main([*TINY_COMPARE, "--out", str(out), "--no-plots"]) == 0
-    assert "Reusing 3 finished run(s)" in capsys.readouterr().out
+    assert "Reusing 3 finished runs" in capsys.readouterr().out
     now = {p.name: p.stat().st_mtime_ns for p in (out / "models").glob("*.zip")}
     assert {name: now[name] for name in kept} == kept and "mappo_seed1.zip" in now
     assert "Missing" not in (out / "results.md").read_text()

@@ -8,7 +8,7 @@ import pytest
 
 from sb3_murppo.common.learning.training_output import CompactOutputFormat
 from sb3_murppo.scripts import enjoy, train
-from sb3_murppo.scripts.help import HelpFormatter, flags_set, plain_text
+from sb3_murppo.scripts.help import HelpFormatter, counted, flags_set, plain_text
 from tests.conftest import load_script
 
 PARSERS = {"train.py": train.build_parser, "enjoy.py": enjoy.build_parser}
@@ -96,6 +96,11 @@ def test_flags_set_sees_every_spelling_of_a_flag(arguments, expected):
     parser.add_argument("rest", nargs="*")
     args = parser.parse_args(arguments)
     assert flags_set(parser, args, ("--folder", "--exp-id"), arguments) == expected
+
+
+def test_counted_puts_the_noun_in_the_plural_unless_one():
+    assert [counted(n, "run") for n in (0, 1, 2)] == ["0 runs", "1 run", "2 runs"]
+    assert counted(1, "finished run") == "1 finished run"
 
 
 def test_plain_text_strips_roles_and_literals():

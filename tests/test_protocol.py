@@ -182,7 +182,7 @@ def test_evaluate_rescore_writes_the_outputs_again(smoke, tmp_path, capsys):
 
     evaluation, result, out = smoke
     assert load_script("evaluate").main(["--rescore", str(out), "--out", str(tmp_path)]) == 0
-    assert "over 1 run(s)" in capsys.readouterr().out
+    assert "over 1 run\n" in capsys.readouterr().out
     again = json.loads((tmp_path / "aggregates.json").read_text())
     assert again["aggregates"] == result["aggregates"] and again["unit"] == "run"
     assert "Command: `sb3-murppo evaluate --rescore" in (tmp_path / "summary.md").read_text()

@@ -425,7 +425,7 @@ def test_compare_stack_seeds_writes_the_seed_by_seed_results(tmp_path):
     assert (tmp_path / "stacked" / "final_eval.csv").read_text() == (tmp_path / "lone" / "final_eval.csv").read_text()
     # the records are interchangeable: the seed-by-seed folder needs no training with --stack-seeds
     again = compare(tmp_path / "lone", "--stack-seeds")
-    assert "Reusing 9 finished run(s)" in again.stdout
+    assert "Reusing 9 finished runs" in again.stdout
 
 
 @pytest.mark.parametrize("keep", [True, False, np.False_], ids=["True", "False", "numpy-False"])

@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, counted
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 ABLATIONS = {
@@ -395,7 +395,8 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
                                        final(run, "greedy", "localization_rate"))
             lines.append(f"| {run} | {interval(*d_last, sign='+')} | {interval(*d_eval, sign='+')} |")
     if failed:
-        lines += ["", f"Missing ({len(failed)} run(s) failed after a retry; rerun the same command to train them):", "",
+        lines += ["", f"Missing ({counted(len(failed), 'run')} failed after a retry; rerun the same command to train "
+                  "them):", "",
                   *[f"- {failure}" for failure in failed]]
     (out / "results.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
@@ -538,7 +539,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     results = list(done.values())
     if done:
-        print(f"Reusing {len(done)} finished run(s) in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
+        print(f"Reusing {counted(len(done), 'finished run')} in {out}: " + ", ".join(f"{r} seed {s}" for r, s in done))
     by_run: dict[str, list[dict]] = {}  # the (run, seed) keys still to train, run by run
     for k in keys:
         if (k["run"], k["seed"]) not in done:
@@ -600,8 +601,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sb3-murppo compare: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"sb3-murppo compare: interrupted; the workers are stopped. The {len(results)} run(s) that finished are "
-              f"kept in {out}/runs: the same command trains only the missing ones", file=sys.stderr)
+        print(f"sb3-murppo compare: interrupted; the workers are stopped. The {counted(len(results), 'run')} that "
+              f"finished {'is' if len(results) == 1 else 'are'} kept in {out}/runs: the same command trains only the "
+              "missing ones", file=sys.stderr)
         return 130
     if not results:
         print("sb3-murppo compare: error: no run finished", file=sys.stderr)
@@ -620,8 +622,8 @@ def main(argv: list[str] | None = None) -> int:
         snapshot = next((r["model"] for r in results if r["run"] == "murppo" and r["seed"] == 0), None)
         make_figures(out, oracle_rate=oracle, scenario=args.scenario, snapshot=snapshot)
     if failed:
-        print(f"sb3-murppo compare: {len(failed)} run(s) failed; the results of the others are in {out}; rerun the "
-              "same command to train only the missing runs", file=sys.stderr)
+        print(f"sb3-murppo compare: {counted(len(failed), 'run')} failed; the results of the others are in {out}; "
+              "rerun the same command to train only the missing runs", file=sys.stderr)
         return 1
     return 0
 

@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         saved_cell_shape,
         saved_scenario,
     )
-    from sb3_murppo.scripts.help import flags_set, naming_once
+    from sb3_murppo.scripts.help import counted, flags_set, naming_once
 
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
@@ -369,11 +369,11 @@ def main(argv: list[str] | None = None) -> int:
     env.close()
     if args.record:
         write_recording(args.record, frames, env.metadata["render_fps"])
-        print(f"Recorded {args.record_episodes} episode(s), {len(frames)} frames, to {args.record}")
+        print(f"Recorded {counted(args.record_episodes, 'episode')}, {len(frames)} frames, to {args.record}")
     summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
                "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0,
                **({"exported": str(args.export)} if args.export is not None else {}), **metrics}
-    episodes = f"{args.n_episodes} episode{'s' if args.n_episodes != 1 else ''}"
+    episodes = counted(args.n_episodes, "episode")
     print(f"{played_by}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
           f"{mode} actions) over {episodes}; team reward {metrics['team_reward']:.2f}; "
           f"localized in {metrics['episodes_localized']} of {episodes}"

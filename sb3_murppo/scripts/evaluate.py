@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from sb3_murppo.scripts.help import command_parser, flags_set, naming_once
+from sb3_murppo.scripts.help import command_parser, counted, flags_set, naming_once
 
 PLAYING_FLAGS = ("--grid", "--episodes", "--n-uavs", "--workers", "--engine", "--address", "--num-gpus",
                  "--num-threads", "--trust-model")
@@ -179,7 +179,7 @@ def print_aggregates(result: dict) -> None:
     for label, values in result["aggregates"].items():
         iqm = values["iqm"]
         print(f"{label}: IQM normalized score {iqm['point']:.3f} [{iqm['ci'][0]:.3f}, {iqm['ci'][1]:.3f}] "
-              f"over {result['runs'][label]} run(s)")
+              f"over {counted(result['runs'][label], 'run')}")
 
 
 def rescore(parser, args, protocol) -> int:
