@@ -222,6 +222,7 @@ CLI_CASES = [
     ("enjoy", ["--load-best", "--load-checkpoint", "7"], "--load-best and --load-checkpoint: each picks the model"),
     ("enjoy", ["--load-checkpoint", "7", "--load-last-checkpoint"], "--load-checkpoint and --load-last-checkpoint"),
     ("enjoy", ["--algo", "sweep", "--record-episodes", "2", "--n-episodes", "3"], "--record-episodes: it counts"),
+    ("enjoy", ["--algo", "sweep", "--record-episodes=1"], "--record-episodes: it counts"),  # its default, written
     ("enjoy", ["--algo", "sweep", "--record", "replay.avi"], "replay.avi"),
     ("enjoy", ["--algo", "sweep", "--record", "{logs}/plain.txt/replay.gif"], "plain.txt"),
     ("enjoy", ["--algo", "sweep", "--json", "{logs}/plain.txt/metrics.json"], "plain.txt"),

@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                                  ("--export", args.export is not None, "the folder holds exported files already")):
             if exported and given:
                 return fail(f"--model {args.model} and {flag}: {why}; drop {flag}")
-    if args.record is None and "--record-episodes" in arguments:
+    if args.record is None and flags_set(parser, args, ("--record-episodes",), arguments):
         return fail("--record-episodes: it counts the episodes --record writes; add --record PATH.gif|.mp4")
     if args.exp_id < -1:
         return fail(f"--exp-id {args.exp_id}: 0 (the latest run), a run number >= 1, or -1 (a model with no run id)")
