@@ -620,6 +620,36 @@ def test_a_recurrent_buffer_past_memory_is_refused_by_its_fields(monkeypatch):
                                        "memory (MemoryError: Unable to allocate 9.00 TiB")
 
 
+def test_a_buffer_larger_than_the_memory_available_is_refused_before_any_step(monkeypatch):
+    """Linux hands out a large allocation on first touch, so a rollout buffer past the machine's memory is
+    allocated without a MemoryError and the process would be killed as the rollout fills it: it is weighed
+    against the memory available first, and refused by the fields that size it."""
+    from sb3_murppo.common.learning import multi_agent
+
+    venv = envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV)
+    model = MURPPO("MlpPolicy", venv, n_steps=20, batch_size=20)  # fits
+    needed = multi_agent.array_bytes(model.rollout_buffer)
+    assert needed > 0
+    monkeypatch.setattr(multi_agent, "available_memory_bytes", lambda: needed - 1)
+    with pytest.raises(ValueError) as error:
+        MURPPO("MlpPolicy", venv, n_steps=20, batch_size=20)
+    message = str(error.value)
+    assert message.startswith("n_steps=20 is invalid with 3 slots: the rollout buffer needs ") and (
+        "GiB of memory this machine has available; allowed is a smaller n_steps or fewer copies (n_envs)") in message
+    monkeypatch.setattr(multi_agent, "available_memory_bytes", lambda: None)  # unknown: no refusal on a guess
+    MURPPO("MlpPolicy", venv, n_steps=20, batch_size=20)
+
+
+def test_available_memory_is_read_from_the_system():
+    from sb3_murppo.common.learning.multi_agent import available_memory_bytes
+
+    available = available_memory_bytes()
+    if sys.platform.startswith("linux"):  # /proc/meminfo: a number of bytes; elsewhere None (no check)
+        assert isinstance(available, int) and available > 2**20
+    else:
+        assert available is None or available > 0
+
+
 def test_bare_linear_schedules_on_the_command_line_train(tmp_path):
     """``-params learning_rate:lin_3e-4 clip_range:lin_0.2`` (unquoted, as the README writes it) are rl-zoo3's
     linear schedules; the clip range's may end at 0, where the last update never reaches."""

@@ -51,6 +51,25 @@ def objects_before_frozen():
         gc.unfreeze()
 
 
+def available_memory_bytes() -> int | None:
+    """The memory the kernel can give this process without swapping (Linux's ``MemAvailable``), or None where
+    ``/proc/meminfo`` cannot tell. (The standard library has no portable call for it; psutil is not a
+    dependency for one number.)"""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024  # the file counts kB
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def array_bytes(holder: object) -> int:
+    """The bytes of the numpy arrays an object holds as attributes (a rollout buffer's fields)."""
+    return sum(value.nbytes for value in vars(holder).values() if isinstance(value, np.ndarray))
+
+
 class NonFiniteTrainingError(RuntimeError):
     """An update produced a parameter that is not finite; the model holds the parameters from before it."""
 
@@ -118,13 +137,23 @@ class MultiAgentMixin(ModelFilesMixin):
     @contextlib.contextmanager
     def _buffer_fitting_memory(self):
         """A rollout buffer's allocation inside, refused by the fields that size it where it does not fit in
-        memory (numpy's ``MemoryError`` names only an array's shape)."""
+        memory: numpy's ``MemoryError`` names only an array's shape, and where the system hands out memory on
+        first touch (Linux's overcommit) an allocation larger than the machine's memory succeeds and the process
+        is killed later, as the rollout fills the buffer. So the buffer's arrays are also weighed against the
+        memory available (:func:`available_memory_bytes`) before any step is taken."""
+        allowed = "allowed is a smaller n_steps or fewer copies (n_envs)"
         try:
             yield
         except MemoryError as error:
             raise ValueError(f"n_steps={self.n_steps} is invalid with {self.n_envs} slots: the rollout buffer does not "
-                             f"fit in memory ({first_line(error)}); allowed is a smaller n_steps or fewer copies"
-                             ) from None
+                             f"fit in memory ({first_line(error)}); {allowed}") from None
+        buffer = getattr(self, "rollout_buffer", None)
+        needed, available = (array_bytes(buffer) if buffer is not None else 0), available_memory_bytes()
+        if available is not None and needed > available:
+            self.rollout_buffer = None  # let the lazily allocated arrays go before the error travels up
+            raise ValueError(f"n_steps={self.n_steps} is invalid with {self.n_envs} slots: the rollout buffer needs "
+                             f"{needed / 2**30:.1f} GiB, more than the {available / 2**30:.1f} GiB of memory this "
+                             f"machine has available; {allowed}")
 
     def learn(self, total_timesteps: int, *args, **kwargs):
         """SB3's ``learn``, with ``total_timesteps`` checked first (SB3 takes a negative one silently), and the
