@@ -221,3 +221,31 @@ def test_evaluate_stops_within_seconds_and_leaves_no_worker(tmp_path, signal_nam
     time.sleep(0.5)
     left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
     assert left == [], f"workers left running: {left}"
+
+
+@pytest.mark.parametrize("spelling", [["--episodes", "2"], ["--episodes=2"], ["--epis", "2"]])
+def test_compare_episodes_given_in_any_spelling_shorten_the_learned_runs(spelling, tmp_path, monkeypatch, capsys):
+    """A learned configuration trains its own length unless ``--episodes`` is given, in whichever spelling
+    argparse takes (``--episodes=2`` was taken for the flag's absence)."""
+    planned = []
+
+    def plan_only(tasks, **_):
+        planned.extend(tasks)
+        yield from ()  # a generator, as run_tasks is: none of the tasks runs
+
+    monkeypatch.setattr("sb3_murppo.engines.run_tasks", plan_only)  # compare imports it when it runs
+    compare_script.main(["--learned", "--runs", "murppo-learned", "--seeds", "1", *spelling, "--out",
+                         str(tmp_path / "out"), "--no-plots"])
+    (task,) = planned
+    assert task.name == "train murppo-learned seed 0" and task.args[5] == 2  # train_one's episodes
+
+
+def test_compare_refuses_a_run_named_twice(tmp_path, capsys):
+    for flags, message in ((["--algos", "murppo", "ippo", "murppo"], "--algos murppo ippo murppo: murppo given "
+                                                                     "more than once; give each once"),
+                           (["--learned", "--runs", "murppo-learned", "murppo-learned"], "--runs murppo-learned "
+                                                                                        "murppo-learned: murppo")):
+        with pytest.raises(SystemExit):
+            compare_script.main([*flags, "--out", str(tmp_path / "never")])
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "never").exists()

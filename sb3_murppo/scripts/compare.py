@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_murppo.scripts.help import command_parser, counted
+from sb3_murppo.scripts.help import command_parser, counted, flags_set
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 ABLATIONS = {
@@ -489,6 +489,10 @@ def main(argv: list[str] | None = None) -> int:
             check_localizing_team(args.n_uavs, [args.scenario])
         except ValueError as error:
             parser.error(str(error))
+    for flag, names in (("--algos", args.algos), ("--runs", args.runs or [])):
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            parser.error(f"{flag} {' '.join(names)}: {', '.join(repeated)} given more than once; give each once")
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]
@@ -515,7 +519,7 @@ def main(argv: list[str] | None = None) -> int:
         jobs = [(name + suffix, algo, {**overrides, **args.params}, key) for name, algo, overrides, key in jobs]
     # absolute: a Ray worker does not run in this folder
     out = Path(args.out or Path("results") / args.scenario).resolve()
-    episodes_given = argv is not None and "--episodes" in argv or argv is None and "--episodes" in sys.argv
+    episodes_given = bool(flags_set(parser, args, ("--episodes",), sys.argv[1:] if argv is None else argv))
     from sb3_murppo.zoo import hyperparams_block  # after the parse: it imports rl-zoo3, SB3 and torch
 
     keys = []
