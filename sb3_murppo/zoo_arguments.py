@@ -19,7 +19,8 @@ OBJECTIVE_BATCHES = 3
 
 class CheckedStoreDict(argparse.Action):
     """rl-zoo3's ``key:value`` argparse action (``rl_zoo3.utils.StoreDict``); a value that is not a Python
-    expression, or a key given twice, is a one-line usage error.
+    expression, a key given twice, or the flag itself given twice (whose second list would replace the first)
+    is a one-line usage error.
 
     rl-zoo3's action does the parsing, built when a value is given: its module imports SB3 and torch, which a
     parser that only prints its help does not need."""
@@ -27,6 +28,9 @@ class CheckedStoreDict(argparse.Action):
     def __call__(self, parser, namespace, values, option_string=None):
         from rl_zoo3.utils import StoreDict
 
+        if getattr(namespace, self.dest, self.default) is not self.default:  # argparse set the default first
+            parser.error(f"{option_string} is given twice, and the second would replace the first; give all its "
+                         f"key:value pairs after one {option_string}")
         keys = set()
         quoted = []
         for argument in values:

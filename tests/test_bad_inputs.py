@@ -223,6 +223,12 @@ CLI_CASES = [
     ("enjoy", ["--load-checkpoint", "7", "--load-last-checkpoint"], "--load-checkpoint and --load-last-checkpoint"),
     ("enjoy", ["--algo", "sweep", "--record-episodes", "2", "--n-episodes", "3"], "--record-episodes: it counts"),
     ("enjoy", ["--algo", "sweep", "--record-episodes=1"], "--record-episodes: it counts"),  # its default, written
+    # a key:value flag given twice: the second list would replace the first
+    ("train", ["--env-kwargs", "n_uavs:5", "--env-kwargs", "max_steps:20"], "--env-kwargs is given twice, and the "
+     "second would replace the first; give all its key:value pairs after one --env-kwargs"),
+    ("train", ["-params", "n_epochs:2", "--hyperparams", "gamma:0.5"], "--hyperparams is given twice"),
+    ("enjoy", ["--algo", "sweep", "--env-kwargs", "max_steps:20", "--env-kwargs", "n_uavs:4"], "--env-kwargs is "
+     "given twice"),
     ("enjoy", ["--algo", "sweep", "--record", "replay.avi"], "replay.avi"),
     ("enjoy", ["--algo", "sweep", "--record", "{logs}/plain.txt/replay.gif"], "plain.txt"),
     ("enjoy", ["--algo", "sweep", "--json", "{logs}/plain.txt/metrics.json"], "plain.txt"),
@@ -516,6 +522,7 @@ COMMAND_CASES = [
     (["compare", "--eval-episodes", "-2", "--out", "{tmp}/c"], "--eval-episodes -2: an integer >= 1"),
     (["compare", "--workers", "0", "--out", "{tmp}/c"], "--workers 0: an integer >= 1"),
     (["compare", "--params", "seed:3", "--out", "{tmp}/c"], "--params ['seed']: not a hyperparameter"),
+    (["compare", "--params", "n_epochs:2", "--params", "gamma:0.5", "--out", "{tmp}/c"], "--params is given twice"),
     (["compare", "--params", "_init_setup_model:0", "--out", "{tmp}/c"], "--params ['_init_setup_model']"),
     (["plot", "{tmp}/nothing"], "{tmp}/nothing"),
     (["plot", "{tmp}/nothing", "--window", "0"], "--window 0"),
