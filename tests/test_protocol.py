@@ -386,6 +386,31 @@ def test_an_algorithm_folder_given_as_a_run_folder_names_its_runs(tmp_path):
         protocol.parse_policy(str(algo / "RadiationSearch-v0_3"))
 
 
+def test_a_folder_of_several_models_and_no_final_one_is_not_guessed(tmp_path):
+    """A folder with the run's final model plays that; one with a single model file plays it; one with several
+    and no final model (compare's models/) is refused, naming them, instead of playing the first by name."""
+    models = tmp_path / "models"
+    models.mkdir()
+    for name in ("murppo_seed0.zip", "murppo_seed1.zip", "ippo_seed0.zip"):
+        (models / name).write_bytes(b"")
+    with pytest.raises(ValueError, match=r"^POLICY .*models: a folder of 3 model files and no RadiationSearch-v0.zip "
+                                         r"\(ippo_seed0.zip, murppo_seed0.zip, murppo_seed1.zip\): give the file, or "
+                                         r"several runs of one policy as NAME=PATH,PATH$"):
+        protocol.parse_policy(str(models))
+    (models / "RadiationSearch-v0.zip").write_bytes(b"")
+    assert protocol.model_file(str(models)) == models / "RadiationSearch-v0.zip"
+    single = tmp_path / "single"
+    single.mkdir()
+    (single / "best_model.zip").write_bytes(b"")
+    assert protocol.model_file(str(single)) == single / "best_model.zip"
+
+
+def test_a_policy_with_an_empty_name_is_refused(tmp_path):
+    (tmp_path / "model.zip").write_bytes(b"")
+    with pytest.raises(ValueError, match=r"an empty NAME before '='; give NAME=PATH\[,PATH...\], or the PATH alone$"):
+        protocol.parse_policy(f"={tmp_path / 'model.zip'}")
+
+
 def test_evaluate_n_uavs_plays_every_cell_of_the_grid_with_that_team(tmp_path, capsys):
     """``--n-uavs M`` gives every cell of the grid a team of M (``full``'s team-size axis collapses into it): a
     team trained at another size is scored on the grid's cells; a size that cannot localize, or that a cell's

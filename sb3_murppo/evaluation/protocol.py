@@ -231,6 +231,10 @@ def model_file(path: str) -> Path:
         return candidate
     if candidate.is_dir():
         found = sorted(candidate.glob(f"{ENV_NAME}.zip")) or sorted(candidate.glob("*.zip"))
+        if len(found) > 1:  # no final model, several others (compare's models/, a run's checkpoints): no guess
+            names = ", ".join(file.name for file in found[:5]) + (", ..." if len(found) > 5 else "")
+            raise ValueError(f"POLICY {path}: a folder of {len(found)} model files and no {ENV_NAME}.zip ({names}): "
+                             "give the file, or several runs of one policy as NAME=PATH,PATH")
         if not found:
             runs = sorted(run.name for run in candidate.iterdir() if run.is_dir() and any(run.glob("*.zip")))
             hint = (f"; it holds run folders with models ({', '.join(runs[:5])}{', ...' if len(runs) > 5 else ''}):"
@@ -252,6 +256,8 @@ def parse_policy(text: str) -> PolicySpec:
         return PolicySpec(Path(text).parent.name if Path(text).is_file() else Path(text).name,
                           (str(model_file(text)),))
     name, _, rest = text.partition("=") if "=" in text else ("", "", text)
+    if "=" in text and not name:
+        raise ValueError(f"POLICY {text!r}: an empty NAME before '='; give NAME=PATH[,PATH...], or the PATH alone")
     parts = [rest] if rest and Path(rest).exists() else [p for p in rest.split(",") if p]  # "" is no path (not ".")
     paths = tuple(str(model_file(p)) for p in parts)
     if not paths:
