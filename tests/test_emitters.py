@@ -5,6 +5,7 @@ preset, ``bayes`` and ``oracle`` with several emitters, and the evaluation's ``e
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -319,3 +320,17 @@ def test_a_multi_policy_holds_by_band_and_its_exported_actors_do_too(tmp_path):
         actor = th.jit.load(str(path))
         slots = obs.reshape(2, 6, -1)[:, i]
         np.testing.assert_array_equal(actor(th.as_tensor(slots)).numpy(), actions.reshape(2, 6, 2)[:, i])
+
+
+def test_enjoy_reports_the_rate_per_emitter_with_several(capsys):
+    """With several emitters a step counts when every one is localized; the replay's line also gives the
+    emitters' mean rate (an oracle that finds them one at a time is not a team that finds none)."""
+    from tests.conftest import load_script
+
+    enjoy = load_script("enjoy")
+    assert enjoy.main(["--algo", "oracle", "--n-episodes", "1", "--no-render", "--env-kwargs", "n_uavs:4",
+                       "n_sources:2", "max_steps:30"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert re.search(r"over 1 episode; per emitter \d\.\d{3} \(the 2 emitters' mean\); team reward", line), line
+    assert enjoy.main(["--algo", "oracle", "--n-episodes", "1", "--no-render", "--env-kwargs", "max_steps:30"]) == 0
+    assert "per emitter" not in capsys.readouterr().out

@@ -374,8 +374,12 @@ def main(argv: list[str] | None = None) -> int:
                "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0,
                **({"exported": str(args.export)} if args.export is not None else {}), **metrics}
     episodes = counted(args.n_episodes, "episode")
+    # several emitters (docs/model.md §11): a step counts when every emitter is localized at once; the rate per
+    # emitter tells a team that finds them one at a time from one that finds none
+    per_emitter = (f"; per emitter {metrics['emitter_localization_rate']:.3f} (the {env.config.n_sources} emitters' "
+                   "mean)" if env.config.n_sources > 1 else "")
     print(f"{played_by}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
-          f"{mode} actions) over {episodes}; team reward {metrics['team_reward']:.2f}; "
+          f"{mode} actions) over {episodes}{per_emitter}; team reward {metrics['team_reward']:.2f}; "
           f"localized in {metrics['episodes_localized']} of {episodes}"
           + (f", mean error {metrics['localization_error']:.2f} m" if metrics["localization_error"] is not None
              else ""))
