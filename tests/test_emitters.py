@@ -334,3 +334,13 @@ def test_enjoy_reports_the_rate_per_emitter_with_several(capsys):
     assert re.search(r"over 1 episode; per emitter \d\.\d{3} \(the 2 emitters' mean\); team reward", line), line
     assert enjoy.main(["--algo", "oracle", "--n-episodes", "1", "--no-render", "--env-kwargs", "max_steps:30"]) == 0
     assert "per emitter" not in capsys.readouterr().out
+
+
+def test_training_summary_reports_the_rate_per_emitter_with_several(tmp_path, capsys):
+    from tests.conftest import load_script
+
+    train = load_script("train")
+    assert train.main(["-f", str(tmp_path), "--verbose", "0", "-n", "240", "--seed", "0", "--eval-freq", "-1",
+                       "--eval-episodes", "2", "--env-kwargs", "n_uavs:4", "n_sources:2", "max_steps:20"]) == 0
+    line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("Evaluation localization"))
+    assert re.search(r"as enjoy.py replays it\); per emitter \d\.\d{3} \(the 2 emitters' mean\)$", line), line

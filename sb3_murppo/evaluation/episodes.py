@@ -227,6 +227,15 @@ def summarize_episodes(episodes: list[dict[str, Any]], agents: list[str]) -> dic
     }
 
 
+def per_emitter_note(summary: dict[str, Any], n_sources: int) -> str:
+    """With several emitters, the phrase that gives a summary's rate per emitter beside its localization rate
+    (docs/model.md §11: a step counts only when every emitter is localized at once, so a team that finds them
+    one at a time reads 0 without it); "" with one emitter."""
+    if n_sources <= 1:
+        return ""
+    return f"; per emitter {summary['emitter_localization_rate']:.3f} (the {n_sources} emitters' mean)"
+
+
 EPISODE_CHUNK = 128
 """Episodes a model plays at once in :func:`evaluate_team` (an interrupt loses at most one chunk's)."""
 

@@ -283,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--env-kwargs/--scenario: {error}")
 
     from envs.reference_policies import make_reference_policy
-    from sb3_murppo.evaluation.episodes import evaluate_team, model_policy
+    from sb3_murppo.evaluation.episodes import evaluate_team, model_policy, per_emitter_note
 
     if exported:
         from sb3_murppo.common.model_files.export import ExportedTeam
@@ -374,10 +374,7 @@ def main(argv: list[str] | None = None) -> int:
                "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0,
                **({"exported": str(args.export)} if args.export is not None else {}), **metrics}
     episodes = counted(args.n_episodes, "episode")
-    # several emitters (docs/model.md §11): a step counts when every emitter is localized at once; the rate per
-    # emitter tells a team that finds them one at a time from one that finds none
-    per_emitter = (f"; per emitter {metrics['emitter_localization_rate']:.3f} (the {env.config.n_sources} emitters' "
-                   "mean)" if env.config.n_sources > 1 else "")
+    per_emitter = per_emitter_note(metrics, env.config.n_sources)
     print(f"{played_by}: mean localization rate {metrics['localization_rate']:.3f} (fraction of steps, ε = 0, "
           f"{mode} actions) over {episodes}{per_emitter}; team reward {metrics['team_reward']:.2f}; "
           f"localized in {metrics['episodes_localized']} of {episodes}"

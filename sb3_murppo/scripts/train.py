@@ -353,7 +353,7 @@ def discard_empty_run(manager, created: list[Path]) -> None:
 def print_summary(manager, model, seconds: float) -> None:
     """Where the model went, its training rate (with the ε in force) and its evaluation rate (ε = 0)."""
     from sb3_murppo.evaluation.callback import TeamEvalCallback
-    from sb3_murppo.evaluation.episodes import EVALUATION_SEED, evaluate_team, model_policy
+    from sb3_murppo.evaluation.episodes import EVALUATION_SEED, evaluate_team, model_policy, per_emitter_note
 
     stats = model.team_stats
     epsilon = getattr(model, "exploration_rate", 0.0) if getattr(model, "epsilon_greedy", False) else 0.0
@@ -369,8 +369,9 @@ def print_summary(manager, model, seconds: float) -> None:
         metrics = evaluate_team(env, model_policy(model, env, deterministic=True), episodes, seed=EVALUATION_SEED)
     print(f"Saved the model to {manager.save_path}/{manager.env_name}.zip")
     print(f"Training localization rate: {training}")
+    n_sources = (model.observation_kwargs or {}).get("n_sources", 1)
     print(f"Evaluation localization rate: {metrics['localization_rate']:.3f} (fraction of steps, {episodes} episodes, "
-          f"ε = 0, greedy actions, as enjoy.py replays it)")
+          f"ε = 0, greedy actions, as enjoy.py replays it){per_emitter_note(metrics, n_sources)}")
     if stats.localization_rates and metrics["localization_rate"] < np.mean(stats.localization_rates) - 0.2:
         print("Note: the greedy team scores well below the sampled training rate. That is usual for a short run: "
               "greedy actions repeat one choice where the policy is still unsure. Train longer, or replay with "
