@@ -20,7 +20,7 @@ import warnings
 import numpy as np
 import torch as th
 
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, counted
 
 TEAM_SIZES = (1, 2, 3, 4, 6, 8)
 SCENARIOS = ("paper", "hard", "multi", "easy")
@@ -82,8 +82,9 @@ def main(argv: list[str] | None = None) -> int:
                 apart += 1
                 print(f"case {number}: seed {seed} of {case} differs in {names}")
         print(f"case {number}/{args.cases} done ({compared} seeds compared, {apart} apart)", file=sys.stderr)
-    print(f"{compared} stacked seeds in {args.cases} configurations (--seed {args.seed}, {args.threads} torch "
-          f"threads) compared with their lone runs: {apart} not bit-equal ({time.perf_counter() - start:.0f} s)")
+    print(f"{compared} stacked seeds in {counted(args.cases, 'configuration')} (--seed {args.seed}, "
+          f"{counted(args.threads, 'torch thread')}) compared with their lone runs: {apart} not bit-equal "
+          f"({time.perf_counter() - start:.0f} s)")
     return 1 if apart else 0
 
 
