@@ -37,6 +37,7 @@ def flags_set(parser: argparse.ArgumentParser, args: argparse.Namespace, flags,
     default (an abbreviated flag too), or, given the command's ``arguments``, the flag written out even with its
     default value, in any spelling argparse takes (its short form, ``-fVALUE``, ``--name=VALUE``, an
     abbreviation where the parser allows them)."""
+    # argparse lists a parser's actions only in _actions (no public accessor); its own parse reads them there
     actions = {option: action for action in parser._actions for option in action.option_strings}
     long_options = [option for option in actions if option.startswith("--")]
 
