@@ -20,7 +20,8 @@ import warnings
 import numpy as np
 import torch as th
 
-from sb3_murppo.scripts.help import command_parser, counted
+from envs.config import counted
+from sb3_murppo.scripts.help import command_parser
 
 TEAM_SIZES = (1, 2, 3, 4, 6, 8)
 SCENARIOS = ("paper", "hard", "multi", "easy")

@@ -547,6 +547,12 @@ def message_line(error: BaseException) -> str:
     return lines[0] if lines else type(error).__name__
 
 
+def counted(number: int, noun: str) -> str:
+    """``number`` and ``noun``, the noun in the plural (an s added) unless the number is 1: "1 run", "3 runs"
+    (every message and report of the package counts this way)."""
+    return f"{number} {noun}{'' if number == 1 else 's'}"
+
+
 def first_line(error: BaseException) -> str:
     """An exception as one line: its type and the first line of its message."""
     lines = str(error).splitlines()

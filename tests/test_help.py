@@ -6,9 +6,10 @@ import sys
 
 import pytest
 
+from envs.config import counted
 from sb3_murppo.common.learning.training_output import CompactOutputFormat
 from sb3_murppo.scripts import enjoy, train
-from sb3_murppo.scripts.help import HelpFormatter, counted, flags_set, plain_text
+from sb3_murppo.scripts.help import HelpFormatter, flags_set, plain_text
 from tests.conftest import load_script
 
 PARSERS = {"train.py": train.build_parser, "enjoy.py": enjoy.build_parser}

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.config import counted
 from envs.reference_policies import POLICIES
 from sb3_murppo.evaluation.aggregates import BOOTSTRAP_REPS, aggregate, cell_statistics
 
@@ -807,7 +808,7 @@ def summary_markdown(evaluation: Evaluation, result: dict[str, Any], per_cell: d
     if command:
         lines.append(f"Command: `{command}`" + (f" ({elapsed / 60:.1f} min)" if elapsed is not None else ""))
         lines.append("")
-    cells = f"{len(evaluation.cells)} cell{'s' if len(evaluation.cells) != 1 else ''}"
+    cells = counted(len(evaluation.cells), "cell")
     last_seed = EPISODE_SEED + evaluation.episodes - 1
     episodes = (f"{evaluation.episodes} fixed episodes each (seeds {EPISODE_SEED}..{last_seed})"
                 if evaluation.episodes != 1 else f"1 fixed episode each (seed {EPISODE_SEED})")

@@ -60,7 +60,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_murppo.scripts.help import command_parser, counted, flags_set
+from envs.config import counted
+from sb3_murppo.scripts.help import command_parser, flags_set
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 ABLATIONS = {

@@ -25,6 +25,7 @@ import zipfile
 from pathlib import Path
 
 import envs
+from envs.config import counted
 from envs.reference_policies import POLICIES
 from sb3_murppo import ALGO_NAMES
 from sb3_murppo.common.files import ensure_writable
@@ -151,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         saved_cell_shape,
         saved_scenario,
     )
-    from sb3_murppo.scripts.help import counted, flags_set, naming_once
+    from sb3_murppo.scripts.help import flags_set, naming_once
 
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")

@@ -17,7 +17,8 @@ import sys
 import time
 from pathlib import Path
 
-from sb3_murppo.scripts.help import command_parser, counted, flags_set, naming_once
+from envs.config import counted
+from sb3_murppo.scripts.help import command_parser, flags_set, naming_once
 
 PLAYING_FLAGS = ("--grid", "--episodes", "--n-uavs", "--workers", "--engine", "--address", "--num-gpus",
                  "--num-threads", "--trust-model")

@@ -66,11 +66,6 @@ def flags_set(parser: argparse.ArgumentParser, args: argparse.Namespace, flags,
             if getattr(args, dest(flag)) != parser.get_default(dest(flag)) or dest(flag) in written]
 
 
-def counted(number: int, noun: str) -> str:
-    """``number`` and ``noun``, the noun in the plural (an s added) unless the number is 1: "1 run", "3 runs"."""
-    return f"{number} {noun}{'' if number == 1 else 's'}"
-
-
 def naming_once(error: Exception, path: object) -> str:
     """A library error's message for a command line that names ``path`` itself: the message's own leading
     ``PATH: `` or ``PATH is `` (after the protocol's ``POLICY``) left out, so that the line names the path once."""
