@@ -17,6 +17,32 @@ OBJECTIVE_BATCHES = 3
 """Evaluation batches (of ``--eval-episodes`` episodes) that a finished trial's objective averages."""
 
 
+def refuse_a_second_use(parser: argparse.ArgumentParser, namespace: argparse.Namespace, action: argparse.Action,
+                        option_string: str | None, what: str) -> None:
+    """A usage error where ``action``'s flag was given before on this command line: argparse's store actions
+    keep the last list, so the first would be dropped without a word. (argparse sets every default before
+    the first flag is read, so a value that is not the default object came from an earlier use.)"""
+    if getattr(namespace, action.dest, action.default) is not action.default:
+        parser.error(f"{option_string} is given twice, and the second would replace the first; give all its "
+                     f"{what} after one {option_string}")
+
+
+class ListOnce(argparse.Action):
+    """A list flag or positional (``nargs="+"``) whose values are each given once and the flag once: a value
+    repeated (``--algos murppo ippo murppo``) or the flag repeated (``--policies sweep --policies oracle``,
+    which argparse's store would shorten to the second list) is a one-line usage error."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        refuse_a_second_use(parser, namespace, self, option_string, "values")
+        values = list(values)
+        repeated = [value for index, value in enumerate(values) if value in values[:index]]
+        if repeated:
+            given, twice = " ".join(map(str, values)), ", ".join(map(str, dict.fromkeys(repeated)))
+            parser.error(f"{option_string or self.metavar or self.dest} {given}: {twice} given more than once; "
+                         "give each once")
+        setattr(namespace, self.dest, values)
+
+
 class CheckedStoreDict(argparse.Action):
     """rl-zoo3's ``key:value`` argparse action (``rl_zoo3.utils.StoreDict``); a value that is not a Python
     expression, a key given twice, or the flag itself given twice (whose second list would replace the first)
@@ -28,9 +54,7 @@ class CheckedStoreDict(argparse.Action):
     def __call__(self, parser, namespace, values, option_string=None):
         from rl_zoo3.utils import StoreDict
 
-        if getattr(namespace, self.dest, self.default) is not self.default:  # argparse set the default first
-            parser.error(f"{option_string} is given twice, and the second would replace the first; give all its "
-                         f"key:value pairs after one {option_string}")
+        refuse_a_second_use(parser, namespace, self, option_string, "key:value pairs")
         keys = set()
         quoted = []
         for argument in values:

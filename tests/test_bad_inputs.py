@@ -523,6 +523,8 @@ COMMAND_CASES = [
     (["compare", "--workers", "0", "--out", "{tmp}/c"], "--workers 0: an integer >= 1"),
     (["compare", "--params", "seed:3", "--out", "{tmp}/c"], "--params ['seed']: not a hyperparameter"),
     (["compare", "--params", "n_epochs:2", "--params", "gamma:0.5", "--out", "{tmp}/c"], "--params is given twice"),
+    (["compare", "--algos", "murppo", "--algos", "ippo", "--out", "{tmp}/c"], "--algos is given twice"),
+    (["plot", "{tmp}/nothing", "--add", "{tmp}/a", "{tmp}/a"], "--add {tmp}/a {tmp}/a: {tmp}/a given more than once"),
     (["compare", "--params", "_init_setup_model:0", "--out", "{tmp}/c"], "--params ['_init_setup_model']"),
     (["plot", "{tmp}/nothing"], "{tmp}/nothing"),
     (["plot", "{tmp}/nothing", "--window", "0"], "--window 0"),
@@ -587,6 +589,14 @@ EXPERIMENT_CASES = [  # the research commands of sb3_murppo.experiments, each be
     ("probe_learning", ["--env", "{'n_uavs': 0}"], "n_uavs=0"),
     ("probe_learning", ["--save", "{tmp}/plain.txt/model.zip"], "its folder cannot be written"),
     ("diagnose", ["sweep", "--seed", "-1"], "--seed -1"),
+    # a list given twice, or a value twice in it: argparse would keep the second list, or repeat the work
+    ("diagnose", ["sweep", "oracle", "sweep"], "POLICY sweep oracle sweep: sweep given more than once; give each "
+     "once"),
+    ("reference_rates", ["--policies", "sweep", "--policies", "oracle"], "--policies is given twice, and the second "
+     "would replace the first; give all its values after one --policies"),
+    ("reference_rates", ["--scenarios", "paper", "hard", "paper"], "--scenarios paper hard paper: paper given more "
+     "than once"),
+    ("reference_rates", ["--n-sectors", "8", "8"], "--n-sectors 8 8: 8 given more than once"),
 ]
 
 

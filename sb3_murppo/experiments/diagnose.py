@@ -23,6 +23,7 @@ import numpy as np
 import envs
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED
 from sb3_murppo.scripts.help import command_parser, run_command
+from sb3_murppo.zoo_arguments import ListOnce
 
 
 def diagnose(env, policy, episodes: int, seed: int) -> dict[str, float]:
@@ -58,7 +59,7 @@ def diagnose(env, policy, episodes: int, seed: int) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = command_parser(__doc__)
-    parser.add_argument("policies", nargs="+", metavar="POLICY")
+    parser.add_argument("policies", nargs="+", action=ListOnce, metavar="POLICY")
     parser.add_argument("--scenario", default="paper", choices=list(envs.SCENARIOS))
     parser.add_argument("--episodes", type=int, default=60)
     parser.add_argument("--seed", type=int, default=EVALUATION_SEED, help="seed of the first episode")

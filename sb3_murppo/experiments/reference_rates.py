@@ -21,6 +21,7 @@ from envs.reference_policies import POLICIES, make_reference_policy
 from sb3_murppo.evaluation.episodes import evaluate_team
 from sb3_murppo.evaluation.intervals import format_interval, mean_confidence_interval
 from sb3_murppo.scripts.help import command_parser, run_command
+from sb3_murppo.zoo_arguments import ListOnce
 
 
 def error_text(error: float | None) -> str:
@@ -31,10 +32,11 @@ def error_text(error: float | None) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__)
     parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--scenarios", nargs="+", default=list(envs.SCENARIOS), choices=list(envs.SCENARIOS))
-    parser.add_argument("--n-sectors", nargs="+", type=int, default=[8], metavar="N",
+    parser.add_argument("--scenarios", nargs="+", action=ListOnce, default=list(envs.SCENARIOS),
+                        choices=list(envs.SCENARIOS))
+    parser.add_argument("--n-sectors", nargs="+", action=ListOnce, type=int, default=[8], metavar="N",
                         help="scanner sector counts (the config's n_sectors), one row block each")
-    parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
+    parser.add_argument("--policies", nargs="+", action=ListOnce, default=list(POLICIES), choices=list(POLICIES))
     parser.add_argument("--bayes-own-readings", action="store_true",
                         help="also bayes-own: a posterior per UAV from its own readings only")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")

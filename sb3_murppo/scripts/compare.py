@@ -445,7 +445,7 @@ def main(argv: list[str] | None = None) -> int:
     import envs
     from sb3_murppo.common.files import atomic_write
     from sb3_murppo.engines import EngineError, Task, add_engine_arguments, check_engine_arguments, run_tasks
-    from sb3_murppo.zoo_arguments import CheckedStoreDict, hyperparams_path
+    from sb3_murppo.zoo_arguments import CheckedStoreDict, ListOnce, hyperparams_path
 
     parser = command_parser(__doc__)
     parser.add_argument("--scenario", default="paper", choices=list(envs.SCENARIOS))
@@ -457,12 +457,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="local processes (engine local), CPUs of the local Ray instance (engine ray, no address)")
     add_engine_arguments(parser)
-    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
+    parser.add_argument("--algos", nargs="+", action=ListOnce, default=list(ALGOS), choices=list(ALGOS))
     parser.add_argument("--ablation", action="store_true", help="also MURPPO with each ingredient off")
     parser.add_argument("--learned", action="store_true", help="also the learned configurations")
     parser.add_argument("--archived", action="store_true",
                         help="also the superseded configurations of hyperparams/archive/ that the docs report")
-    parser.add_argument("--runs", nargs="+", default=None, metavar="RUN",
+    parser.add_argument("--runs", nargs="+", action=ListOnce, default=None, metavar="RUN",
                         help="only these runs, by name: the --algos names, with --ablation "
                              f"{', '.join(ABLATIONS)}, with --learned {', '.join(learned_runs())}, with --archived "
                              f"{', '.join(learned_runs(archived=True))}")
@@ -490,10 +490,6 @@ def main(argv: list[str] | None = None) -> int:
             check_localizing_team(args.n_uavs, [args.scenario])
         except ValueError as error:
             parser.error(str(error))
-    for flag, names in (("--algos", args.algos), ("--runs", args.runs or [])):
-        repeated = sorted({name for name in names if names.count(name) > 1})
-        if repeated:
-            parser.error(f"{flag} {' '.join(names)}: {', '.join(repeated)} given more than once; give each once")
     jobs = [(algo, algo, {}, None) for algo in args.algos]
     if args.ablation:
         jobs += [(name, algo, overrides, None) for name, (algo, overrides) in ABLATIONS.items()]

@@ -28,6 +28,7 @@ import numpy as np
 
 from envs.config import SCENARIOS
 from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.zoo_arguments import ListOnce
 
 EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
 
@@ -251,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="the preset the runs trained on (titles; the snapshot's env); default: the one in "
                              "the folder's results.md, else paper")
     parser.add_argument("--window", type=int, default=20, help="episodes of the moving averages (default: 20)")
-    parser.add_argument("--add", nargs="+", default=[], metavar="FOLDER",
+    parser.add_argument("--add", nargs="+", action=ListOnce, default=[], metavar="FOLDER",
                         help="other sb3-murppo compare output folders whose runs Figure 7 draws too")
     parser.add_argument("--snapshot", default=None, help="the model of the Figure 5-style snapshot")
     parser.add_argument("--snapshot-mode", default="sampled", choices=["sampled", "greedy"])
