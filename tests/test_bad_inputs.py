@@ -512,6 +512,8 @@ COMMAND_CASES = [
      "scores.json.gz, or the sb3-murppo evaluate --out folder that holds one)"),
     (["evaluate", "--rescore", "{tmp}/e_folder"], "--rescore {tmp}/e_folder: no scores.json or scores.json.gz there"),
     (["evaluate", "--rescore", "{tmp}/nothing", "sweep"], "POLICY sweep: --rescore plays no episode"),
+    (["evaluate", "sweep", "oracle", "sweep", "--out", "{tmp}/e"], "POLICY sweep oracle sweep: sweep given more "
+     "than once; give each once"),
     (["evaluate", "--rescore", "{tmp}/nothing", "--grid", "full"], "--grid: --rescore plays no episode"),
     (["evaluate", "--rescore", "{tmp}/nothing", "--epis", "3"], "--episodes: --rescore plays no episode"),
     (["evaluate", "--rescore", "{tmp}/nothing", "--n-uavs", "4"], "--n-uavs: --rescore plays no episode"),

@@ -77,9 +77,11 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import ensure_writable
     from sb3_murppo.engines import EngineError, add_engine_arguments, check_engine_arguments
     from sb3_murppo.evaluation import protocol
+    from sb3_murppo.zoo_arguments import ListOnce
 
     parser = command_parser(__doc__)
-    parser.add_argument("policies", nargs="*", metavar="POLICY", help="the policies to evaluate (see above)")
+    parser.add_argument("policies", nargs="*", action=ListOnce, metavar="POLICY",
+                        help="the policies to evaluate (see above)")
     parser.add_argument("--rescore", metavar="FOLDER", default=None,
                         help="compute the aggregates, tables and figures again from FOLDER's scores.json(.gz), "
                              "playing no episode (POLICY and the grid flags are then not used)")
