@@ -294,12 +294,10 @@ def model_env_kwargs(path: str) -> dict[str, Any]:
 def saved_scenario(path: str) -> str | None:
     """The preset a saved model (or the model of a folder of exported files) last trained on, or None where the
     file was saved before it was recorded (:attr:`ModelFile.scenario`)."""
-    from envs.config import SCENARIOS
-    from sb3_murppo.common.model_files.model_file import ModelFile
+    from sb3_murppo.common.model_files.model_file import ModelFile, recorded_scenario
 
     if (manifest := exported_manifest(path)) is not None:
-        scenario = manifest.get("training_scenario")
-        return scenario if scenario in SCENARIOS else None
+        return recorded_scenario(manifest.get("training_scenario"))
     return ModelFile(path).scenario
 
 

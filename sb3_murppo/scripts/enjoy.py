@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from sb3_murppo import ALGOS
     from sb3_murppo.common.learning.validation import missing_cuda_warning, thread_count_error, torch_device_error
-    from sb3_murppo.common.model_files.export import MANIFEST, read_manifest
+    from sb3_murppo.common.model_files.export import MANIFEST, ExportedTeam, read_manifest
     from sb3_murppo.common.model_files.model_file import RunConfigError, check_observation_shape
     from sb3_murppo.evaluation.protocol import (
         exported_manifest,
@@ -287,8 +287,6 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.evaluation.episodes import evaluate_team, model_policy, per_emitter_note
 
     if exported:
-        from sb3_murppo.common.model_files.export import ExportedTeam
-
         width, env_width = read_manifest(model_path)["observation_size"], env.observation_space(
             env.possible_agents[0]).shape[0]
         if width != env_width:
@@ -316,15 +314,13 @@ def main(argv: list[str] | None = None) -> int:
         policy = model_policy(model, env, deterministic=not args.stochastic)
         print(f"Loaded {model_path}")
         if args.export is not None:
-            from sb3_murppo.common.model_files.export import ExportedTeam
-
             try:
                 checked_on = {key: value for key, value in env_kwargs.items() if key != "track_sensing_table"}
                 files = model.export_uav_policies(args.export, env_kwargs=checked_on)
             except ValueError as error:  # files of another export in the folder: refused, none written
                 return fail(f"--export {args.export}: {error}")
             policy = ExportedTeam(args.export, env.possible_agents)
-            print(f"Exported {', '.join(path.name for path in files)} and manifest.json to {args.export}; the "
+            print(f"Exported {', '.join(path.name for path in files)} and {MANIFEST} to {args.export}; the "
                   "episodes are played by those files alone")
     elif args.algo == "random":
         policy = make_reference_policy("random", env, seed=args.seed)

@@ -40,6 +40,14 @@ class UnsafeModelFile(ValueError):
     """A model file holds a value that only unpickling (which can run code) would read."""
 
 
+def recorded_scenario(value: Any) -> str | None:
+    """A model file's or an export manifest's ``training_scenario`` where it names a preset; None otherwise (a file
+    saved before it was recorded, or a preset this version does not have)."""
+    from envs.config import SCENARIOS
+
+    return value if value in SCENARIOS else None
+
+
 class ModelFile:
     """A model zip, opened once and read without unpickling: its JSON ``data`` and its file names.
 
@@ -90,10 +98,7 @@ class ModelFile:
     @property
     def scenario(self) -> str | None:
         """The preset of the env the model last trained on (files saved before it was recorded: None)."""
-        from envs.config import SCENARIOS
-
-        value = self.plain("training_scenario")
-        return value if value in SCENARIOS else None
+        return recorded_scenario(self.plain("training_scenario"))
 
     @property
     def observation_kwargs(self) -> dict[str, Any]:
