@@ -1,32 +1,37 @@
 """What stacking seeds costs: S seeds of a learned configuration in one process against one seed alone.
 
     python benchmarks/bench_stacked.py [--algo murppo] [--seeds 5] [--episodes 200] [--repeats 1]
-        [--processes 1] [--cost-model] [--phases]
+        [--processes 1] [--cost-model] [--phases] [--warm-lone]
 
 Trains ``hyperparams/learned/<algo>.yml`` (its env, its copies) for ``--episodes`` training episodes: once
 for seed 0 alone, then seeds 0..S-1 stacked (``sb3_murppo.common.learning.stacked_seeds``), one torch
 thread, in one run, repeated ``--repeats`` times (the minimum of each is kept). With ``--processes P`` the
 seeds are split into P stacks of consecutive seeds trained at once in P worker processes, as
-``sb3-murppo compare --stack-seeds --workers P`` does; the stacked time is then the slowest worker's
-(building its models and training; the process start and its one-time imports are left out, on both
-sides). Prints both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), whether
-the stacked seed 0 ended with the lone run's parameters bit for bit, each repeat's ratio against the lone
-run just before it (and their median: on a shared machine whose speed drifts for minutes, the two minima
-may come from different spells), and the minor page faults of the lone run and of the slowest stack.
+``sb3-murppo compare --stack-seeds --workers P`` does; the stacked time is then the slowest worker's.
+Prints both wall times, their ratio (the target: 5 seeds in at most 2 × one seed's time), whether the
+stacked seed 0 ended with the lone run's parameters bit for bit, each repeat's ratio against the lone run
+just before it (and their median: on a shared machine whose speed drifts for minutes, the two minima may
+come from different spells), and the minor page faults of the lone run and of the slowest stack.
+
+Every run is timed in a new process of its own, as ``train.py`` and ``compare``'s workers run it: the lone
+run, each stack and the cost model's stack. A process pays its imports and the first optimizer's one-time
+cost before its clock starts (:func:`warm_up`); the clock then covers building the models and training,
+first calls and fresh memory included, on both sides. (A second run in a process that has trained once
+is faster: ``--warm-lone`` also times one for the lone run, which is how the lone run was timed before.)
 
 The stacks raise glibc's heap thresholds in their processes (``StackedSeeds(keep_freed_memory=True)``, the
 default: ``sb3_murppo.common.learning.heap``), and the lone run's process gets the same settings.
 ``--system-heap`` leaves the allocator alone on both sides (``keep_freed_memory=False``).
 
-``--phases`` also prints how the runs trained in this process (the lone run, the one-process stack, the cost
-model's stack) split their time between the rollout (``collect_rollouts``) and the update (``train``, with the
-logging after it), timed by an SB3 callback at each rollout's start and end (the minimum over repeats).
+``--phases`` also prints how the lone run, the one-process stack and the cost model's stack split their time
+between the rollout (``collect_rollouts``) and the update (``train``, with the logging after it), timed by an
+SB3 callback at each rollout's start and end (the minimum over repeats).
 
-``--cost-model`` also trains, in this process after each lone run, one stack as large as the largest of
-the split (k seeds), and splits a run's time into what a seed added to a stack costs, c = (stack − lone)
-/ (k − 1), and the rest, r = lone − c. From them it prints the ratio the split can reach at best, with
-its workers not slowing each other, (r + k·c) / (r + c), and the ratio of the seeds spread evenly over
-the processes, (r + S/P·c) / (r + c).
+``--cost-model`` also trains, after each lone run, one stack as large as the largest of the split (k seeds)
+with the machine otherwise idle, and splits a run's time into what a seed added to a stack costs, c =
+(stack − lone) / (k − 1), and the rest, r = lone − c. From them it prints the ratio the split can reach at
+best, with its workers not slowing each other, (r + k·c) / (r + c), and the ratio of the seeds spread evenly
+over the processes, (r + S/P·c) / (r + c).
 """
 
 from __future__ import annotations
@@ -89,29 +94,74 @@ class PhaseTimer(BaseCallback):
         return self.rollout, self.update
 
 
-def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True, phases: bool = False
-                ) -> tuple[float, dict | None, int, tuple[float, float] | None]:
-    """One stack of the learned configuration: its wall time (models built and trained), that seed 0's
-    final parameters if it holds seed 0, the minor page faults while it trained, and with ``phases`` its
-    seconds in the rollout and in the update (:class:`PhaseTimer`)."""
+def _learned_setup(algo: str) -> tuple[dict, dict, int, str, int]:
+    """The learned configuration's algorithm arguments, env options, copies, policy and a run's timesteps per
+    training episode."""
     import envs
-    from sb3_murppo import ALGOS
-    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
     from sb3_murppo.zoo import algorithm_hyperparams
 
-    th.set_num_threads(1)
     params = algorithm_hyperparams(algo, learned=True)
     env_kwargs, n_envs, policy = params.pop("env_kwargs", {}), params.pop("n_envs", 1), params.pop("policy")
     params.pop("n_timesteps", None)
     config = envs.make_config(**env_kwargs)
+    return params, env_kwargs, n_envs, policy, config.max_steps * config.n_uavs
+
+
+def train_lone(algo: str, episodes: int, keep_freed_memory: bool = True, phases: bool = False, warm: bool = False
+               ) -> tuple[float, dict, int, tuple[float, float] | None, float | None]:
+    """Seed 0 alone in this process: its wall time (model built and trained), its final parameters, the minor
+    page faults while it trained, with ``phases`` its seconds in the rollout and in the update
+    (:class:`PhaseTimer`), and with ``warm`` the wall time of the same run again in this process."""
+    import envs
+    from sb3_murppo import ALGOS
+    from sb3_murppo.common.learning import heap
+
+    th.set_num_threads(1)
+    # the stacks raise glibc's heap thresholds in their processes (StackedSeeds' keep_freed_memory); the lone
+    # run's process gets the same settings, so that only the stacking differs
+    if keep_freed_memory:
+        heap.keep_freed_memory()
+    params, env_kwargs, n_envs, policy, timesteps_per_episode = _learned_setup(algo)
+
+    def run(timer: PhaseTimer | None):
+        start, faults = time.perf_counter(), minor_page_faults()
+        lone = ALGOS[algo](policy, envs.make_vec_env(n_envs=n_envs, seed=0, **env_kwargs), seed=0, **params)
+        lone.learn(episodes * timesteps_per_episode, callback=timer)
+        return time.perf_counter() - start, lone, minor_page_faults() - faults
+
+    timer = PhaseTimer() if phases else None
+    elapsed, lone, faults = run(timer)
+    warm_elapsed = run(None)[0] if warm else None
+    return elapsed, lone.policy.state_dict(), faults, (timer.phases() if timer else None), warm_elapsed
+
+
+def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: bool = True, phases: bool = False
+                ) -> tuple[float, dict | None, int, tuple[float, float] | None]:
+    """One stack of the learned configuration in this process: its wall time (models built and trained), that
+    seed 0's final parameters if it holds seed 0, the minor page faults while it trained, and with ``phases``
+    its seconds in the rollout and in the update (:class:`PhaseTimer`)."""
+    from sb3_murppo import ALGOS
+    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
+
+    th.set_num_threads(1)
+    params, env_kwargs, n_envs, policy, timesteps_per_episode = _learned_setup(algo)
     start, faults = time.perf_counter(), minor_page_faults()
     stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy,
                          keep_freed_memory=keep_freed_memory, **params)
     timer = PhaseTimer() if phases else None
-    models = stack.learn(episodes * config.max_steps * config.n_uavs, callback=timer).split()
+    models = stack.learn(episodes * timesteps_per_episode, callback=timer).split()
     elapsed, faults = time.perf_counter() - start, minor_page_faults() - faults
     return (elapsed, (models[seeds.index(0)].policy.state_dict() if 0 in seeds else None), faults,
             timer.phases() if timer else None)
+
+
+def in_new_processes(function, *argument_lists: list) -> list:
+    """``function`` over the argument lists, each call in a new worker process of its own, all at once (spawned,
+    so that nothing of this process's state is inherited; each pays its one-time costs in :func:`warm_up`)."""
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(len(argument_lists[0]), mp_context=context,
+                                                initializer=warm_up) as pool:
+        return list(pool.map(function, *argument_lists))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -125,72 +175,59 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cost-model", action="store_true",
                         help="also split a run's time into a stacked seed's cost and the rest (the docstring)")
     parser.add_argument("--phases", action="store_true",
-                        help="also print the rollout's and the update's seconds of the runs in this process")
+                        help="also print the rollout's and the update's seconds of the lone run and the "
+                             "one-process stacks")
+    parser.add_argument("--warm-lone", action="store_true",
+                        help="also time a second lone run in the lone run's process, after its first")
     parser.add_argument("--system-heap", action="store_true",
                         help="leave glibc's heap thresholds as they are, for the lone run and the stacks")
     args = parser.parse_args(argv)
     for flag in ("seeds", "episodes", "repeats", "processes"):
         if getattr(args, flag) < 1:
             parser.error(f"--{flag} {getattr(args, flag)}: an integer >= 1")
-    import envs
-    from sb3_murppo import ALGOS
-    from sb3_murppo.common.learning import heap
     from sb3_murppo.scripts.compare import seed_stacks
-    from sb3_murppo.zoo import algorithm_hyperparams
 
-    th.set_num_threads(1)
-    # The stacks raise glibc's heap thresholds in their processes (StackedSeeds' keep_freed_memory); the lone
-    # run gets the same process settings, so that only the stacking differs.
-    if not args.system_heap:
-        heap.keep_freed_memory()
-    params = algorithm_hyperparams(args.algo, learned=True)
-    env_kwargs, n_envs, policy = params.pop("env_kwargs", {}), params.pop("n_envs", 1), params.pop("policy")
-    params.pop("n_timesteps", None)
-    config = envs.make_config(**env_kwargs)
-    timesteps = args.episodes * config.max_steps * config.n_uavs
     stacks = seed_stacks(list(range(args.seeds)), args.processes)
     largest = max(len(stack) for stack in stacks)
     if args.cost_model and largest < 2:
         parser.error(f"--cost-model needs a stack of at least 2 seeds: --seeds {args.seeds} over --processes "
                      f"{args.processes} gives stacks of 1")
-    warm_up()  # the lone run's one-time costs out of its first repeat, as the workers' are out of theirs
-    lone_times, stacked_times, model_times, lone_faults, stacked_faults = [], [], [], [], []
-    split: dict[str, list[tuple[float, float]]] = {}  # --phases: (rollout, update) seconds per run of this process
+    keep_freed_memory = not args.system_heap
+    lone_times, warm_times, stacked_times, model_times, lone_faults, stacked_faults = [], [], [], [], [], []
+    split: dict[str, list[tuple[float, float]]] = {}  # --phases: (rollout, update) seconds per run
     for _ in range(args.repeats):
-        start, faults = time.perf_counter(), minor_page_faults()
-        lone = ALGOS[args.algo](policy, envs.make_vec_env(n_envs=n_envs, seed=0, **env_kwargs), seed=0, **params)
-        timer = PhaseTimer() if args.phases else None
-        lone.learn(timesteps, callback=timer)
-        lone_times.append(time.perf_counter() - start)
-        lone_faults.append(minor_page_faults() - faults)
-        if timer:
-            split.setdefault("one seed alone", []).append(timer.phases())
-        if args.processes == 1:
-            outcomes = [train_stack(args.algo, stacks[0], args.episodes, not args.system_heap, args.phases)]
-            if args.phases:
-                split.setdefault(f"a stack of {len(stacks[0])}", []).append(outcomes[0][3])
-        else:
-            context = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(args.processes, mp_context=context,
-                                                        initializer=warm_up) as pool:
-                outcomes = list(pool.map(train_stack, [args.algo] * len(stacks), stacks,
-                                         [args.episodes] * len(stacks), [not args.system_heap] * len(stacks)))
+        elapsed, lone_state, faults, phases, warm_elapsed = in_new_processes(
+            train_lone, [args.algo], [args.episodes], [keep_freed_memory], [args.phases], [args.warm_lone])[0]
+        lone_times.append(elapsed)
+        lone_faults.append(faults)
+        if warm_elapsed is not None:
+            warm_times.append(warm_elapsed)
+        if phases:
+            split.setdefault("one seed alone", []).append(phases)
+        outcomes = in_new_processes(train_stack, [args.algo] * len(stacks), stacks, [args.episodes] * len(stacks),
+                                    [keep_freed_memory] * len(stacks), [args.phases and len(stacks) == 1] * len(stacks))
+        if args.phases and len(stacks) == 1:
+            split.setdefault(f"a stack of {len(stacks[0])}", []).append(outcomes[0][3])
         slowest_elapsed, _, slowest_faults, _ = max(outcomes, key=lambda outcome: outcome[0])
         stacked_times.append(slowest_elapsed)
         stacked_faults.append(slowest_faults)
         if args.cost_model:
-            elapsed, _, _, phases = train_stack(args.algo, list(range(largest)), args.episodes, not args.system_heap,
-                                                args.phases)
+            elapsed, _, _, phases = in_new_processes(train_stack, [args.algo], [list(range(largest))],
+                                                     [args.episodes], [keep_freed_memory], [args.phases])[0]
             model_times.append(elapsed)
             if args.phases:
                 split.setdefault(f"a stack of {largest} (the cost model's)", []).append(phases)
     stacked_state = next(state for _, state, _, _ in outcomes if state is not None)
-    lone_state = lone.policy.state_dict()
     same = all(th.equal(lone_state[name], stacked_state[name]) for name in lone_state)
     lone_time, stacked_time = min(lone_times), min(stacked_times)
+    _, _, n_envs, _, timesteps_per_episode = _learned_setup(args.algo)
+    timesteps = args.episodes * timesteps_per_episode
     print(f"{args.algo}, hyperparams/learned/{args.algo}.yml, {n_envs} copies per seed, {args.episodes} episodes "
-          f"per seed ({timesteps} timesteps)")
+          f"per seed ({timesteps} timesteps), every run timed in a new process of its own")
     print(f"one seed alone:      {lone_time:7.1f} s")
+    if warm_times:
+        print(f"one seed alone again in the same process: {min(warm_times):.1f} s ({min(warm_times) / lone_time:.2f} "
+              f"x its first run; against it the stacks take {stacked_time / min(warm_times):.2f} x)")
     layout = f"{' + '.join(str(len(stack)) for stack in stacks)} in {args.processes} process"
     print(f"{args.seeds} seeds stacked ({layout}{'es' if args.processes > 1 else ''}): {stacked_time:7.1f} s   "
           f"({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
@@ -208,12 +245,12 @@ def main(argv: list[str] | None = None) -> None:
         alone_update = min(update for _, update in split["one seed alone"])
         for name, runs in split.items():
             rollout, update = min(rollout for rollout, _ in runs), min(update for _, update in runs)
-            print(f"{name}, in this process: rollout {rollout:.1f} s, update {update:.1f} s "
+            print(f"{name}: rollout {rollout:.1f} s, update {update:.1f} s "
                   f"({update / alone_update:.2f} x the lone run's update)")
     if args.cost_model:
         per_seed = (min(model_times) - lone_time) / (largest - 1)
         rest = lone_time - per_seed
-        print(f"a stack of {largest} in this process: {min(model_times):.1f} s; a seed added to a stack costs "
+        print(f"a stack of {largest} alone: {min(model_times):.1f} s; a seed added to a stack costs "
               f"{per_seed:.2f} s, the rest of a run {rest:.2f} s")
         even = (rest + args.seeds / args.processes * per_seed) / lone_time
         print(f"at best, stacks of {largest}: {(rest + largest * per_seed) / lone_time:.2f} x one seed; the "

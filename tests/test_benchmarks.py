@@ -207,30 +207,35 @@ def test_bench_env_learned_row_alone():
 
 def test_bench_stacked_runs_in_two_processes():
     result = benchmark("bench_stacked", "--seeds", "3", "--episodes", "4", "--processes", "2", "--cost-model",
-                       "--phases")
+                       "--phases", "--warm-lone")
     lines = result.stdout.strip().splitlines()
-    # the runs of this process with --phases: the lone run and the cost model's stack (the workers' are not)
-    assert [line.split(", in this process")[0] for line in lines if ", in this process: rollout" in line] == [
+    assert lines[0].endswith("every run timed in a new process of its own")
+    # the runs split into rollout and update with --phases: the lone run and the cost model's stack (the split's
+    # two stacks share the machine, so theirs are not)
+    assert [line.split(": rollout")[0] for line in lines if ": rollout " in line] == [
         "one seed alone", "a stack of 2 (the cost model's)"]
     assert "3 seeds stacked (2 + 1 in 2 processes)" in result.stdout
     assert "stacked seed 0 equals its lone run bit for bit: True" in lines
+    assert any(re.fullmatch(r"one seed alone again in the same process: [0-9.]+ s \([0-9.]+ x its first run; "
+                            r"against it the stacks take [0-9.]+ x\)", line) for line in lines), lines
     assert any(re.fullmatch(r"minor page faults while training \(fewest over repeats\): lone run [0-9]+, the stack "
                             r"of the slowest worker [0-9]+", line) for line in lines)
     assert "glibc's heap thresholds: raised (sb3_murppo.common.learning.heap)" in lines
-    assert re.fullmatch(r"a stack of 2 in this process: [0-9.]+ s; a seed added to a stack costs -?[0-9.]+ s, "
+    assert re.fullmatch(r"a stack of 2 alone: [0-9.]+ s; a seed added to a stack costs -?[0-9.]+ s, "
                         r"the rest of a run -?[0-9.]+ s", lines[-2]), lines[-2]
     assert re.fullmatch(r"at best, stacks of 2: -?[0-9.]+ x one seed; the 3 seeds spread evenly over 2 "
                         r"processes: -?[0-9.]+ x", lines[-1]), lines[-1]
 
 
-def test_bench_stacked_splits_the_runs_of_its_process_into_rollout_and_update():
+def test_bench_stacked_splits_the_lone_run_and_the_stack_into_rollout_and_update():
     result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "1", "--phases")
-    phases = re.compile(r"(?P<run>.+), in this process: rollout (?P<rollout>[0-9.]+) s, update (?P<update>[0-9.]+) s "
+    phases = re.compile(r"(?P<run>.+): rollout (?P<rollout>[0-9.]+) s, update (?P<update>[0-9.]+) s "
                         r"\((?P<ratio>[0-9.]+) x the lone run's update\)")
     rows = {match["run"]: match for match in map(phases.fullmatch, result.stdout.splitlines()) if match}
     assert list(rows) == ["one seed alone", "a stack of 2"], result.stdout
     assert rows["one seed alone"]["ratio"] == "1.00"  # the lone run's update against itself
     assert all(float(row["rollout"]) > 0 and float(row["update"]) > 0 for row in rows.values())
+    assert "one seed alone again" not in result.stdout  # only with --warm-lone
 
 
 def test_bench_stacked_prints_each_repeats_ratio_and_can_leave_the_heap_as_the_system_set_it():
