@@ -91,6 +91,10 @@ class DualBranchPolicy(BandHoldMixin, RelativeFramesMixin, TwoGroupPolicyMixin, 
     :param optimizer_kwargs: extra optimizer arguments (default for Adam: SB3's ``eps=1e-5``, fused).
     """
 
+    misplaced_arguments = {"recurrent_actor": "the recurrent actor is its own policy, policy='MlpGruPolicy' "
+                                              "(RecurrentDualBranchPolicy, with policy_kwargs memory_size)"}
+    """Arguments of another place that the policy names instead of taking (``policy_kwargs`` is refused by them)."""
+
     recurrent_actor: bool = False  # a class's fact: RecurrentDualBranchPolicy's actor has a GRU state
 
     def __init__(
@@ -116,10 +120,10 @@ class DualBranchPolicy(BandHoldMixin, RelativeFramesMixin, TwoGroupPolicyMixin, 
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"DualBranchPolicy needs a flat Box observation space, got {observation_space}")
         n_uavs = check_team_size(n_uavs)
-        if "recurrent_actor" in kwargs:
-            raise ValueError(f"policy_kwargs recurrent_actor={kwargs['recurrent_actor']!r} is invalid: the recurrent "
-                             "actor is its own policy, policy='MlpGruPolicy' (RecurrentDualBranchPolicy, with "
-                             "policy_kwargs memory_size)")
+        misplaced = sorted(set(kwargs) & set(self.misplaced_arguments))
+        if misplaced:
+            raise ValueError(f"policy_kwargs {misplaced[0]}={kwargs[misplaced[0]]!r} is invalid: "
+                             f"{self.misplaced_arguments[misplaced[0]]}")
         unsupported = sorted(k for k, v in kwargs.items() if k in ("use_sde", "share_features_extractor") and v)
         if unsupported:
             raise ValueError(f"DualBranchPolicy does not support {unsupported}: the actions are discrete and "

@@ -26,7 +26,7 @@ from envs.config import first_line
 from envs.contract import band_hold_of
 from envs.rewards import key_area_centres
 from sb3_murppo.common.learning.episode_stats import TeamEpisodeStats
-from sb3_murppo.common.learning.validation import as_schedule, check_positive_int, infer_n_uavs
+from sb3_murppo.common.learning.validation import as_schedule, check_policy_arguments, check_positive_int, infer_n_uavs
 from sb3_murppo.common.model_files.model_file import ModelFilesMixin
 
 
@@ -131,6 +131,7 @@ class MultiAgentMixin(ModelFilesMixin):
         if not (isinstance(self.policy_class, type) and issubclass(self.policy_class, BasePolicy)):
             raise ValueError(f"policy={self.policy_class!r} is invalid: one of {sorted(self.policy_aliases)} or a "
                              "policy class")
+        check_policy_arguments(self.policy_class, self.policy_kwargs)
         with self._buffer_fitting_memory():
             super()._setup_model()
 

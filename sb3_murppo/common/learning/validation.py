@@ -5,6 +5,7 @@ Each raises a one-line ``ValueError`` naming the argument and what is allowed, b
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
@@ -101,6 +102,47 @@ def check_sb3_arguments(policy_kwargs: Any, stats_window_size: Any) -> None:
     if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
         raise ValueError(f"policy_kwargs={policy_kwargs!r} is invalid: None or a dict of the policy's arguments")
     check_positive_int(stats_window_size, "stats_window_size")
+
+
+POLICY_ARGUMENTS_SET_BY_THE_ALGORITHM = ("observation_space", "action_space", "lr_schedule", "use_sde")
+"""The policy constructor's arguments that SB3's algorithms pass themselves (a ``policy_kwargs`` key of one of
+them would be a second value for it)."""
+
+
+def policy_arguments(policy_class: type) -> set[str] | None:
+    """The keyword arguments ``policy_class``'s constructor takes: its own and those its ``**kwargs`` hand on
+    along the class's bases, up to the first constructor without ``**kwargs`` (SB3's ``ActorCriticPolicy``);
+    None where every constructor hands on any keyword."""
+    names: set[str] = set()
+    for cls in policy_class.__mro__:
+        init = cls.__dict__.get("__init__")
+        if init is None:
+            continue
+        parameters = inspect.signature(init).parameters.values()
+        names |= {parameter.name for parameter in parameters if parameter.name != "self" and parameter.kind in (
+            inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)}
+        if not any(parameter.kind is inspect.Parameter.VAR_KEYWORD for parameter in parameters):
+            return names
+    return None
+
+
+def check_policy_arguments(policy_class: type, policy_kwargs: dict[str, Any]) -> None:
+    """Every key of ``policy_kwargs`` an argument ``policy_class`` takes (:func:`policy_arguments`) and not one
+    the algorithm passes itself: the policy's own ``TypeError`` comes as the model is built, after the run
+    folder and the envs are made, and names neither ``policy_kwargs`` nor what is allowed."""
+    taken = policy_arguments(policy_class)
+    name = getattr(policy_class, "__name__", repr(policy_class))
+    misplaced = getattr(policy_class, "misplaced_arguments", {})  # the policy's own pointer to where they belong
+    for key in policy_kwargs:
+        if key in misplaced:
+            raise ValueError(f"policy_kwargs {key}={policy_kwargs[key]!r} is invalid: {misplaced[key]}")
+        if key in POLICY_ARGUMENTS_SET_BY_THE_ALGORITHM:
+            raise ValueError(f"policy_kwargs {key}={policy_kwargs[key]!r} is invalid: the algorithm sets {key} itself; "
+                             "leave it out of policy_kwargs")
+        if taken is not None and key not in taken:
+            allowed = sorted(taken - set(POLICY_ARGUMENTS_SET_BY_THE_ALGORITHM))
+            raise ValueError(f"policy_kwargs {key}={policy_kwargs[key]!r} is invalid: {name} takes no argument "
+                             f"{key!r}; allowed are {allowed}")
 
 
 def thread_count_error(num_threads: Any) -> str | None:
