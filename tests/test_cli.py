@@ -200,6 +200,18 @@ def test_training_prints_one_line_per_log_interval(tmp_path):
     assert "| rollout/" in verbose and "timesteps 1," not in verbose
 
 
+def test_the_training_summary_counts_one_episode_in_the_singular(tmp_path, capsys):
+    from tests.conftest import load_script
+
+    train = load_script("train")
+    assert train.main(["-f", str(tmp_path), "--verbose", "0", "-n", "60", "--seed", "0", "--eval-freq", "-1",
+                       "--eval-episodes", "1", "--env-kwargs", "max_steps:20"]) == 0
+    out = capsys.readouterr().out
+    assert "(fraction of steps, 1 episode, ε = 0, greedy actions" in out, out
+    training = next(line for line in out.splitlines() if line.startswith("Training localization rate"))
+    assert re.search(r"mean of the last (1 training episode|[0-9]+ training episodes),", training), training
+
+
 def test_enjoy_missing_and_corrupt_model(tmp_path):
     result = run("enjoy.py", "--algo", "murppo", "-f", str(tmp_path / "nothing"), "--no-render")
     assert result.returncode == 2 and "no trained murppo model found" in result.stderr

@@ -100,7 +100,9 @@ def test_the_curves_moving_average_fits_a_short_run(capsys):
     assert plot.curve_window(20, episodes("murppo", 3000)) == 20 and capsys.readouterr().err == ""
     assert plot.curve_window(20, episodes("murppo", 20) + episodes("ippo", 400)) == 5
     assert ("a moving average over 20 episodes is over a quarter of the shortest run (20 episodes): the curves "
-            "average over 5") in capsys.readouterr().err
+            "average over 5 episodes") in capsys.readouterr().err
     assert plot.curve_window(20, episodes("murppo", 2)) == 1
-    assert plot.curve_window(5, episodes("murppo", 5), "updates") == 1  # Figure 8's KL, one row per update
-    assert "(5 updates): the curves average over 1" in capsys.readouterr().err
+    assert "(2 episodes): the curves average over 1 episode" in capsys.readouterr().err
+    assert plot.curve_window(5, episodes("murppo", 1), "update") == 1  # Figure 8's KL, one row per update
+    assert ("a moving average over 5 updates is over a quarter of the shortest run (1 update): the curves average "
+            "over 1 update") in capsys.readouterr().err

@@ -358,7 +358,7 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
              + "Every rate is the fraction of steps localized; "
              "the training rate is measured with the run's own exploration "
              "(column ε) in force; normalized = (rate − random) / (oracle − random) on the evaluation episodes.", "",
-             f"| run | ε in training | training episodes | training rate, last {window} episodes | "
+             f"| run | ε in training | training episodes | training rate, last {counted(window, 'episode')} | "
              "final greedy rate (ε = 0) | final sampled rate (ε = 0) | normalized, greedy | normalized, sampled | "
              "mean error (m), greedy | episodes to half the final rate | train time (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -385,8 +385,9 @@ def write_outputs(out: Path, results: list[dict], finals: list[dict], references
             for run, w in warm)]
     if "murppo" in per_run and any(run != "murppo" and len(rs) == len(per_run["murppo"])
                                    for run, rs in per_run.items()):  # a run to pair MURPPO with, seed by seed
-        lines += ["", f"Paired by seed, MURPPO minus each run (training rate over the last {window} episodes; "
-                  "final greedy evaluation):", "", "| run | Δ training rate | Δ final greedy rate |", "|---|---|---|"]
+        lines += ["", "Paired by seed, MURPPO minus each run (training rate over the last "
+                  f"{counted(window, 'episode')}; final greedy evaluation):", "",
+                  "| run | Δ training rate | Δ final greedy rate |", "|---|---|---|"]
         base = per_run["murppo"]
         for run, rs in per_run.items():
             if run == "murppo" or len(rs) != len(base):

@@ -66,7 +66,7 @@ def other_evaluation(out: Path, run: dict, protocol) -> str | None:
     if played - {"random", "oracle"} != set(run["policies"]) - {"random", "oracle"}:
         return f"policies {sorted(played)}"
     if finished.episodes != run["episodes"]:
-        return f"{finished.episodes} episodes per cell"
+        return f"{counted(finished.episodes, 'episode')} per cell"
     grid = {cell.name for cell in protocol.grid_cells(run["grid"], run["n_uavs"])}
     if not {cell.name for cell in finished.cells} <= grid:
         return "cells of another grid"
@@ -144,7 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     command = "sb3-murppo evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
     finished = resumable(out, protocol)
     if finished is not None:
-        print(f"Resuming: {len(finished.cells)} cells finished by the interrupted run in {out} are kept")
+        print(f"Resuming: {counted(len(finished.cells), 'cell')} finished by the interrupted run in {out} "
+              f"{'is' if len(finished.cells) == 1 else 'are'} kept")
     try:
         evaluation = protocol.evaluate(policies, cells=cells, episodes=args.episodes, workers=args.workers,
                                        engine=args.engine, address=args.address, num_gpus=args.num_gpus,
@@ -208,7 +209,7 @@ def rescore(parser, args, protocol) -> int:
         f"`, re-scored from the episodes of `{original.group(1)}" if original else "")
     result = protocol.write_outputs(evaluation, out, command=command, plots=not args.no_plots)
     print_aggregates(result)
-    print(f"Re-scored {len(evaluation.cells)} cells into {out} in {time.perf_counter() - start:.1f} s")
+    print(f"Re-scored {counted(len(evaluation.cells), 'cell')} into {out} in {time.perf_counter() - start:.1f} s")
     return 0
 
 

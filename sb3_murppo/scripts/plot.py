@@ -26,7 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from envs.config import SCENARIOS
+from envs.config import SCENARIOS, counted
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo_arguments import ListOnce
 
@@ -87,16 +87,16 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
     return np.convolve(values, kernel, mode="valid")
 
 
-def curve_window(window: int, rows: list[dict], unit: str = "episodes") -> int:
-    """The moving average's window for the curves of ``rows`` (one row per episode, or per update, of a run and
-    seed): ``window``, or a quarter of the shortest run's rows where ``window`` is longer (a window as long as
-    a run would leave one point of it), said on stderr."""
+def curve_window(window: int, rows: list[dict], unit: str = "episode") -> int:
+    """The moving average's window for the curves of ``rows`` (one row per ``unit``, an episode or an update, of
+    a run and seed): ``window``, or a quarter of the shortest run's rows where ``window`` is longer (a window as
+    long as a run would leave one point of it), said on stderr."""
     shortest = min(Counter((row["run"], row["seed"]) for row in rows).values())
     if shortest >= 4 * window:
         return window
     fitted = max(1, shortest // 4)
-    print(f"plot: a moving average over {window} {unit} is over a quarter of the shortest run ({shortest} "
-          f"{unit}): the curves average over {fitted}", file=sys.stderr)
+    print(f"plot: a moving average over {counted(window, unit)} is over a quarter of the shortest run "
+          f"({counted(shortest, unit)}): the curves average over {counted(fitted, unit)}", file=sys.stderr)
     return fitted
 
 
@@ -203,7 +203,7 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
 
     # Figure 8: KL per UAV (MURPPO).
     if kl and any(row["run"] == focus for row in kl):
-        kl_window = curve_window(5, [row for row in kl if row["run"] == focus], "updates")
+        kl_window = curve_window(5, [row for row in kl if row["run"] == focus], "update")
         fig, axes = per_uav_panels(n_uavs, 0, 3.2, "update", sharey=True)
         for i in range(n_uavs):
             per_seed = by_run([r for r in kl if r[f"approx_kl_uav_{i}"] not in ("", "nan")], f"approx_kl_uav_{i}")

@@ -22,6 +22,7 @@ import numpy as np
 
 import envs
 from envs.arrays import world_namespace
+from envs.config import counted
 from sb3_murppo import ALGO_NAMES
 from sb3_murppo.common.files import ensure_writable
 from sb3_murppo.scripts.help import command_parser, flags_set
@@ -358,7 +359,8 @@ def print_summary(manager, model, seconds: float) -> None:
     stats = model.team_stats
     epsilon = getattr(model, "exploration_rate", 0.0) if getattr(model, "epsilon_greedy", False) else 0.0
     training = (f"{np.mean(stats.localization_rates):.3f} (fraction of steps, mean of the last "
-                f"{len(stats.localization_rates)} training episodes, ε = {epsilon:.3g} at the end, sampled actions)"
+                f"{counted(len(stats.localization_rates), 'training episode')}, ε = {epsilon:.3g} at the end, "
+                "sampled actions)"
                 if stats.localization_rates else "no training episode finished")
     evaluations = [c for c in manager.callbacks if isinstance(c, TeamEvalCallback) and c.last_metrics is not None]
     if evaluations:
@@ -370,8 +372,9 @@ def print_summary(manager, model, seconds: float) -> None:
     print(f"Saved the model to {manager.save_path}/{manager.env_name}.zip")
     print(f"Training localization rate: {training}")
     n_sources = (model.observation_kwargs or {}).get("n_sources", 1)
-    print(f"Evaluation localization rate: {metrics['localization_rate']:.3f} (fraction of steps, {episodes} episodes, "
-          f"ε = 0, greedy actions, as enjoy.py replays it){per_emitter_note(metrics, n_sources)}")
+    print(f"Evaluation localization rate: {metrics['localization_rate']:.3f} (fraction of steps, "
+          f"{counted(episodes, 'episode')}, ε = 0, greedy actions, as enjoy.py replays it)"
+          f"{per_emitter_note(metrics, n_sources)}")
     if stats.localization_rates and metrics["localization_rate"] < np.mean(stats.localization_rates) - 0.2:
         print("Note: the greedy team scores well below the sampled training rate. That is usual for a short run: "
               "greedy actions repeat one choice where the policy is still unsure. Train longer, or replay with "
