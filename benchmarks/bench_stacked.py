@@ -17,7 +17,7 @@ Every run is timed in a new process of its own, as ``train.py`` and ``compare``'
 run, each stack and the cost model's stack. A process pays its imports and the first optimizer's one-time
 cost before its clock starts (:func:`warm_up`); the clock then covers building the models and training,
 first calls and fresh memory included, on both sides. (A second run in a process that has trained once
-is faster: ``--warm-lone`` also times one for the lone run, which is how the lone run was timed before.)
+can be faster: ``--warm-lone`` also times one for the lone run, which is how the lone run was timed before.)
 
 The stacks raise glibc's heap thresholds in their processes (``StackedSeeds(keep_freed_memory=True)``, the
 default: ``sb3_murppo.common.learning.heap``), and the lone run's process gets the same settings.
@@ -45,6 +45,7 @@ import time
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from envs.config import counted
 from sb3_murppo.scripts.help import command_parser
 
 
@@ -229,9 +230,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"one seed alone again in the same process: {min(warm_times):.1f} s ({min(warm_times) / lone_time:.2f} "
               f"x its first run; against it the stacks take {stacked_time / min(warm_times):.2f} x)")
     layout = f"{' + '.join(str(len(stack)) for stack in stacks)} in {args.processes} process"
-    print(f"{args.seeds} seeds stacked ({layout}{'es' if args.processes > 1 else ''}): {stacked_time:7.1f} s   "
-          f"({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
-          f"{args.seeds} lone runs)")
+    print(f"{counted(args.seeds, 'seed')} stacked ({layout}{'es' if args.processes > 1 else ''}): {stacked_time:7.1f} s"
+          f"   ({stacked_time / lone_time:.2f} x one seed, {stacked_time / (args.seeds * lone_time):.2f} x "
+          f"{counted(args.seeds, 'lone run')})")
     print(f"stacked seed 0 equals its lone run bit for bit: {same}")
     if args.repeats > 1:  # each stack against the lone run just before it, for a machine whose speed drifts
         ratios = [stacked / lone for lone, stacked in zip(lone_times, stacked_times)]
