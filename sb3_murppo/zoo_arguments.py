@@ -70,8 +70,12 @@ class CheckedStoreDict(argparse.Action):
         try:
             StoreDict(self.option_strings, self.dest, nargs=self.nargs)(parser, namespace, values, option_string)
         except Exception as error:
+            # a bare word (scenario:hard) is read as a name: say how a string is written
+            bare = [argument.split(":", 1) for argument in values
+                    if isinstance(error, NameError) and argument.split(":", 1)[1] == error.name]
+            hint = f"; a string is quoted: {bare[0][0]}:\"'{bare[0][1]}'\"" if bare else ""
             parser.error(f"{option_string} {' '.join(values)}: each value must be a Python literal, e.g. 0.001, "
-                         f"'paper' or \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error})")
+                         f"'paper' or \"dict(net_arch=[64, 64])\" ({type(error).__name__}: {error}){hint}")
 
 
 def hyperparams_path(algo: str, learned: bool = False) -> Path:

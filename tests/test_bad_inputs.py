@@ -204,6 +204,7 @@ CLI_CASES = [
     ("train", ["--algo", "mappo", "-params", "policy_kwargs:'dict(memory_size=8)'"],
      "SharedActorCentralCriticPolicy takes no argument 'memory_size'"),
     ("train", ["-params", "policy_kwargs:'dict(use_sde=False)'"], "the algorithm sets use_sde itself"),
+    ("train", ["--env-kwargs", "n_uavs:4", "scenario:hard"], "a string is quoted: scenario:\"'hard'\""),
     ("train", ["-optimize", "--n-evaluations", "0"], "--n-evaluations 0"),
     ("train", ["-optimize", "--n-startup-trials", "-1"], "--n-startup-trials -1"),
     ("train", ["-optimize", "--max-total-trials", "0"], "--max-total-trials 0"),

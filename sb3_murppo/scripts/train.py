@@ -57,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-params", "--hyperparams", type=str, nargs="+", action=CheckedStoreDict,
                         help="overwrite hyperparameters (e.g. learning_rate:0.001 n_epochs:4)")
     parser.add_argument("--env-kwargs", type=str, nargs="+", action=CheckedStoreDict,
-                        help="environment config fields (e.g. scenario:hard n_uavs:5)")
+                        help="environment config fields, Python literals "
+                             "(e.g. n_uavs:5 city_seed:7 scenario:\"'hard'\")")
     parser.add_argument("--eval-env-kwargs", type=str, nargs="+", action=CheckedStoreDict,
                         help="config fields of the evaluation env (default: --env-kwargs)")
     parser.add_argument("-tb", "--tensorboard-log", help="TensorBoard log dir", default="", type=str)
