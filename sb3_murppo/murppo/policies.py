@@ -93,7 +93,8 @@ class DualBranchPolicy(BandHoldMixin, RelativeFramesMixin, TwoGroupPolicyMixin, 
 
     misplaced_arguments = {"recurrent_actor": "the recurrent actor is its own policy, policy='MlpGruPolicy' "
                                               "(RecurrentDualBranchPolicy, with policy_kwargs memory_size)"}
-    """Arguments of another place that the policy names instead of taking (``policy_kwargs`` is refused by them)."""
+    """Arguments this policy does not take because they belong elsewhere, each with where: a ``policy_kwargs`` key
+    among them is refused with that pointer (here and in ``validation.check_policy_arguments``)."""
 
     recurrent_actor: bool = False  # a class's fact: RecurrentDualBranchPolicy's actor has a GRU state
 
