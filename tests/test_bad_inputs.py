@@ -357,8 +357,8 @@ def _step(action):
     env.step({agent: action for agent in env.agents})
 
 
-def _tiny_model(**kwargs):
-    return MURPPO("MlpPolicy", envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20, **kwargs)
+def _tiny_model(policy="MlpPolicy", **kwargs):
+    return MURPPO(policy, envs.make_vec_env(n_envs=1, seed=0, **TINY_ENV), n_steps=20, batch_size=20, **kwargs)
 
 
 def _stack(**kwargs):
@@ -632,6 +632,30 @@ def test_library_refuses_bad_input(name, call, expected):
         call()
     message = str(error.value)
     assert expected in message and "\n" not in message, message
+
+
+def test_a_policy_subclass_of_a_users_own_takes_its_own_keywords():
+    """A user's policy class that reads its own keyword out of ``**kwargs`` is not refused by the policy_kwargs
+    check (no signature shows that keyword); one with an explicit signature is checked against it."""
+    from sb3_murppo.murppo.policies import DualBranchPolicy
+
+    class ReadsItsKeyword(DualBranchPolicy):
+        def __init__(self, *args, **kwargs):
+            self.width_note = kwargs.pop("width_note")
+            super().__init__(*args, **kwargs)
+
+    class NamesItsKeywords(DualBranchPolicy):
+        def __init__(self, observation_space, action_space, lr_schedule, n_uavs=1, detection_hold=True,
+                     use_sde=False, width_note=None):  # use_sde: SB3's algorithms pass it to every policy
+            super().__init__(observation_space, action_space, lr_schedule, n_uavs=n_uavs,
+                             detection_hold=detection_hold)
+
+    model = _tiny_model(policy=ReadsItsKeyword, policy_kwargs={"width_note": "wide"})
+    assert model.policy.width_note == "wide"
+    _tiny_model(policy=NamesItsKeywords, policy_kwargs={"width_note": "wide"})
+    with pytest.raises(ValueError, match="NamesItsKeywords takes no argument 'net_arch'; allowed are") as error:
+        _tiny_model(policy=NamesItsKeywords, policy_kwargs={"net_arch": [8]})
+    assert "\n" not in str(error.value)
 
 
 def test_a_recurrent_buffer_past_memory_is_refused_by_its_fields(monkeypatch):

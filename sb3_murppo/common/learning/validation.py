@@ -109,10 +109,15 @@ POLICY_ARGUMENTS_SET_BY_THE_ALGORITHM = ("observation_space", "action_space", "l
 them would be a second value for it)."""
 
 
+_KNOWN_PACKAGES = ("sb3_murppo.", "stable_baselines3.")
+"""The packages whose constructors hand their ``**kwargs`` on untouched (a user's class may take some out)."""
+
+
 def policy_arguments(policy_class: type) -> set[str] | None:
     """The keyword arguments ``policy_class``'s constructor takes: its own and those its ``**kwargs`` hand on
-    along the class's bases, up to the first constructor without ``**kwargs`` (SB3's ``ActorCriticPolicy``);
-    None where every constructor hands on any keyword."""
+    along the class's bases, up to the first constructor without ``**kwargs`` (SB3's ``ActorCriticPolicy``).
+    None where that cannot be told: a class of another package takes ``**kwargs`` (it may read keys out of
+    them, which no signature shows), or every constructor hands on any keyword."""
     names: set[str] = set()
     for cls in policy_class.__mro__:
         init = cls.__dict__.get("__init__")
@@ -123,6 +128,8 @@ def policy_arguments(policy_class: type) -> set[str] | None:
             inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)}
         if not any(parameter.kind is inspect.Parameter.VAR_KEYWORD for parameter in parameters):
             return names
+        if not cls.__module__.startswith(_KNOWN_PACKAGES):
+            return None
     return None
 
 
