@@ -10,7 +10,8 @@ or on which worker ran a task; only timings do.
 * ``ray``: one Ray task per :class:`Task`, declaring one CPU (and ``num_gpus``); ``address`` (or the
   ``RAY_ADDRESS`` variable) joins a running cluster, ``ray start --head`` style; without either a local
   Ray instance with ``workers`` CPUs is started and shut down at the end. Where the caller already
-  called ``ray.init`` (a notebook, a test), that instance is used and left running. Ray is an optional
+  called ``ray.init`` (a notebook, a test, or :func:`engine_session`, which ``compare`` holds around its
+  training runs and its evaluation), that instance is used and left running. Ray is an optional
   dependency: ``pip install "sb3-murppo[distributed]"``.
 
 We write no scheduler: retries are the engines' own (Ray's ``max_retries`` and ``retry_exceptions``;
@@ -20,6 +21,7 @@ for the pool, a resubmission, on a fresh pool where a worker process died). A ta
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import traceback
@@ -166,23 +168,51 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
             process.kill()  # SIGKILL: the workers inherit the command's SIGTERM handler, which they would catch
 
 
+def _start_ray(workers: int, address: str | None) -> bool:
+    """Join the cluster at ``address`` (or ``RAY_ADDRESS``), or start a local instance with ``workers`` CPUs,
+    unless Ray is running in this process already; whether it was started here (and so is to be shut down)."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    address = address or os.environ.get("RAY_ADDRESS")
+    if address:
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as error:  # no cluster there, or not Ray's
+            raise EngineError(f"--address {address}: could not join a Ray cluster there "
+                              f"({message_line(error)}); start one with `ray start --head`, or "
+                              "leave --address and RAY_ADDRESS out for a local Ray instance") from None
+    else:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    return True
+
+
+@contextlib.contextmanager
+def engine_session(engine: str, workers: int | None = None, address: str | None = None) -> Iterator[None]:
+    """One engine for several batches of tasks (``compare``'s training runs, then its final evaluation): with
+    ``engine="ray"`` the cluster is joined, or a local instance started, once for the block, and every
+    :func:`run_tasks` call inside uses it (a local start and shutdown cost about 7 s on the 2-core machine, and
+    its workers' imports are paid once); an instance started here is shut down at the end. The local pool needs
+    nothing. Raises :class:`EngineError` where the cluster cannot be joined, before any task runs."""
+    if engine != "ray":
+        yield
+        return
+    import ray
+
+    started = _start_ray(workers or os.cpu_count() or 1, address)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def _run_ray(tasks: Sequence[Task], workers: int, address: str | None, num_gpus: float,
              retries: int) -> Iterator[Outcome]:
     import ray
 
-    started = False
-    if not ray.is_initialized():
-        address = address or os.environ.get("RAY_ADDRESS")
-        if address:
-            try:
-                ray.init(address=address, log_to_driver=False)
-            except (ConnectionError, RuntimeError, ValueError) as error:  # no cluster there, or not Ray's
-                raise EngineError(f"--address {address}: could not join a Ray cluster there "
-                                  f"({message_line(error)}); start one with `ray start --head`, or "
-                                  "leave --address and RAY_ADDRESS out for a local Ray instance") from None
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        started = True
+    started = _start_ray(workers, address)
     _ship_by_value({task.function for task in tasks})
     try:
         # max_retries: a lost task (its worker or node died); retry_exceptions: a task that raised.

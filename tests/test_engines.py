@@ -70,6 +70,32 @@ def test_engines_run_retry_and_report_by_name(engine, tmp_path, request):
     assert done["lost once"].ok and done["lost once"].result == "survived"
 
 
+def test_an_engine_session_starts_ray_once_for_several_batches(monkeypatch):
+    """compare's training runs and its final evaluation share one Ray instance: started on entering the session,
+    used (not started again, not shut down) by the batches inside, shut down on leaving it."""
+    ray = pytest.importorskip("ray", reason='the ray engine needs pip install "sb3-murppo[distributed]"')
+    from sb3_murppo import engines
+
+    state = {"up": False, "inits": 0, "shutdowns": 0}
+
+    def init(*args, **kwargs):
+        state.update(up=True, inits=state["inits"] + 1)
+
+    def shutdown():
+        state.update(up=False, shutdowns=state["shutdowns"] + 1)
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: state["up"])
+    monkeypatch.setattr(ray, "init", init)
+    monkeypatch.setattr(ray, "shutdown", shutdown)
+    with engines.engine_session("ray", workers=2):
+        assert state == {"up": True, "inits": 1, "shutdowns": 0}
+        assert engines._start_ray(2, None) is False  # what each batch's run_tasks does inside the session
+    assert state == {"up": False, "inits": 1, "shutdowns": 1}
+    with engines.engine_session("local", workers=2):  # the local pool needs no session
+        pass
+    assert state["inits"] == 1
+
+
 def test_engine_arguments_are_checked():
     with pytest.raises(ValueError, match="--engine 'dask': allowed values are local, ray"):
         check_engine("dask")

@@ -445,7 +445,14 @@ def finished_runs(out: Path, keys: list[dict]) -> dict[tuple[str, int], dict]:
 def main(argv: list[str] | None = None) -> int:
     import envs
     from sb3_murppo.common.files import atomic_write
-    from sb3_murppo.engines import EngineError, Task, add_engine_arguments, check_engine_arguments, run_tasks
+    from sb3_murppo.engines import (
+        EngineError,
+        Task,
+        add_engine_arguments,
+        check_engine_arguments,
+        engine_session,
+        run_tasks,
+    )
     from sb3_murppo.zoo_arguments import CheckedStoreDict, ListOnce, hyperparams_path
 
     parser = command_parser(__doc__)
@@ -576,44 +583,54 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import sigterm_as_interrupt
 
     sigterm_as_interrupt()
-    outcomes = run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,
-                         num_gpus=args.num_gpus, desc="runs")
-    try:
-        with contextlib.closing(outcomes):  # an interrupt stops the workers (sb3_murppo.engines)
-            for outcome in outcomes:
-                finished = outcome.result if isinstance(outcome.result, list) else [outcome.result]  # a stack: S
-                lost = [r["model"] for r in finished if outcome.ok and not Path(r["model"]).exists()]
-                if lost:
-                    outcome.error = (f"its model {lost[0]} is not on this machine: with a multi-node "
-                                     "Ray cluster, --out must be a folder that every node mounts")
-                if not outcome.ok:
-                    failed.append(f"{outcome.task.name}: {outcome.error}")
-                    print(f"sb3-murppo compare: {outcome.task.name} failed after a retry: {outcome.error}",
-                          file=sys.stderr)
-                    continue
-                for key, result in zip(keys_of[outcome.task.name], map(as_json, finished)):
-                    record = {"key": as_json(key),
-                              "result": {**result, "model": f"models/{Path(result['model']).name}"}}  # --out can move
-                    atomic_write(run_record(out, result["run"], result["seed"]),
-                                 lambda path, record=record: path.write_text(json.dumps(record)))
-                    results.append(result)
-    except EngineError as error:  # before any run was trained
+
+    def engine_error(error: EngineError) -> int:  # the cluster cannot be joined: before any run was trained
         if created and not any(Path(out).iterdir()):
             Path(out).rmdir()
         print(f"sb3-murppo compare: error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"sb3-murppo compare: interrupted; the workers are stopped. The {counted(len(results), 'run')} that "
-              f"finished {'is' if len(results) == 1 else 'are'} kept in {out}/runs: the same command trains only the "
-              "missing ones", file=sys.stderr)
-        return 130
-    if not results:
-        print("sb3-murppo compare: error: no run finished", file=sys.stderr)
-        return 1
-    order = {run: i for i, (run, *_) in enumerate(jobs)}
-    results.sort(key=lambda r: (order[r["run"]], r["seed"]))
-    evaluation, cell = final_evaluation(results, args.scenario, args.eval_episodes, args.workers, args.engine,
-                                        args.address, args.num_gpus, args.num_threads)
+
+    session = contextlib.ExitStack()  # Ray joined or started once, for the training runs and the evaluation
+    try:
+        session.enter_context(engine_session(args.engine, args.workers, args.address))
+    except EngineError as error:
+        return engine_error(error)
+    with session:
+        outcomes = run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,
+                             num_gpus=args.num_gpus, desc="runs")
+        try:
+            with contextlib.closing(outcomes):  # an interrupt stops the workers (sb3_murppo.engines)
+                for outcome in outcomes:
+                    finished = outcome.result if isinstance(outcome.result, list) else [outcome.result]  # a stack: S
+                    lost = [r["model"] for r in finished if outcome.ok and not Path(r["model"]).exists()]
+                    if lost:
+                        outcome.error = (f"its model {lost[0]} is not on this machine: with a multi-node "
+                                         "Ray cluster, --out must be a folder that every node mounts")
+                    if not outcome.ok:
+                        failed.append(f"{outcome.task.name}: {outcome.error}")
+                        print(f"sb3-murppo compare: {outcome.task.name} failed after a retry: {outcome.error}",
+                              file=sys.stderr)
+                        continue
+                    for key, result in zip(keys_of[outcome.task.name], map(as_json, finished)):
+                        record = {"key": as_json(key),  # the model relative to --out, which can move
+                                  "result": {**result, "model": f"models/{Path(result['model']).name}"}}
+                        atomic_write(run_record(out, result["run"], result["seed"]),
+                                     lambda path, record=record: path.write_text(json.dumps(record)))
+                        results.append(result)
+        except EngineError as error:  # before any run was trained
+            return engine_error(error)
+        except KeyboardInterrupt:
+            print(f"sb3-murppo compare: interrupted; the workers are stopped. The {counted(len(results), 'run')} "
+                  f"that finished {'is' if len(results) == 1 else 'are'} kept in {out}/runs: the same command trains "
+                  "only the missing ones", file=sys.stderr)
+            return 130
+        if not results:
+            print("sb3-murppo compare: error: no run finished", file=sys.stderr)
+            return 1
+        order = {run: i for i, (run, *_) in enumerate(jobs)}
+        results.sort(key=lambda r: (order[r["run"]], r["seed"]))
+        evaluation, cell = final_evaluation(results, args.scenario, args.eval_episodes, args.workers, args.engine,
+                                            args.address, args.num_gpus, args.num_threads)
     finals, references = final_rows(evaluation, cell, results)
     write_outputs(out, results, finals, references, args.scenario, args.seeds, args.eval_episodes, command,
                   time.perf_counter() - start, failed)
