@@ -55,6 +55,7 @@ from sb3_murppo.common.networks.policy_parts import (
     check_observation_values,
     default_optimizer_kwargs,
     normalize_net_arch,
+    refuse_misplaced_arguments,
 )
 
 
@@ -94,7 +95,7 @@ class DualBranchPolicy(BandHoldMixin, RelativeFramesMixin, TwoGroupPolicyMixin, 
     misplaced_arguments = {"recurrent_actor": "the recurrent actor is its own policy, policy='MlpGruPolicy' "
                                               "(RecurrentDualBranchPolicy, with policy_kwargs memory_size)"}
     """Arguments this policy does not take because they belong elsewhere, each with where: a ``policy_kwargs`` key
-    among them is refused with that pointer (here and in ``validation.check_policy_arguments``)."""
+    among them is refused with that pointer (``policy_parts.refuse_misplaced_arguments``)."""
 
     recurrent_actor: bool = False  # a class's fact: RecurrentDualBranchPolicy's actor has a GRU state
 
@@ -121,10 +122,7 @@ class DualBranchPolicy(BandHoldMixin, RelativeFramesMixin, TwoGroupPolicyMixin, 
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"DualBranchPolicy needs a flat Box observation space, got {observation_space}")
         n_uavs = check_team_size(n_uavs)
-        misplaced = sorted(set(kwargs) & set(self.misplaced_arguments))
-        if misplaced:
-            raise ValueError(f"policy_kwargs {misplaced[0]}={kwargs[misplaced[0]]!r} is invalid: "
-                             f"{self.misplaced_arguments[misplaced[0]]}")
+        refuse_misplaced_arguments(type(self), kwargs)
         unsupported = sorted(k for k, v in kwargs.items() if k in ("use_sde", "share_features_extractor") and v)
         if unsupported:
             raise ValueError(f"DualBranchPolicy does not support {unsupported}: the actions are discrete and "

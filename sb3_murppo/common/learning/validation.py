@@ -15,6 +15,7 @@ from stable_baselines3.common.utils import FloatSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.contract import check_positive_int, check_team_size  # noqa: F401 (check_positive_int: re-exported)
+from sb3_murppo.common.networks.policy_parts import refuse_misplaced_arguments
 
 
 def as_schedule(value: float | Schedule, name: str) -> Schedule:
@@ -139,10 +140,8 @@ def check_policy_arguments(policy_class: type, policy_kwargs: dict[str, Any]) ->
     folder and the envs are made, and names neither ``policy_kwargs`` nor what is allowed."""
     taken = policy_arguments(policy_class)
     name = getattr(policy_class, "__name__", repr(policy_class))
-    misplaced = getattr(policy_class, "misplaced_arguments", {})  # the policy's own pointer to where they belong
+    refuse_misplaced_arguments(policy_class, policy_kwargs)  # the policy's own pointer to where they belong
     for key in policy_kwargs:
-        if key in misplaced:
-            raise ValueError(f"policy_kwargs {key}={policy_kwargs[key]!r} is invalid: {misplaced[key]}")
         if key in POLICY_ARGUMENTS_SET_BY_THE_ALGORITHM:
             raise ValueError(f"policy_kwargs {key}={policy_kwargs[key]!r} is invalid: the algorithm sets {key} itself; "
                              "leave it out of policy_kwargs")

@@ -19,6 +19,16 @@ UNUSED_SB3_PARAMETERS = ("use_sde", "log_std_init", "squash_output", "full_std",
                          "share_features_extractor")
 
 
+def refuse_misplaced_arguments(policy_class: type, arguments: dict[str, Any]) -> None:
+    """A one-line ``ValueError`` for a keyword that ``policy_class`` names in its ``misplaced_arguments`` (an
+    argument that belongs elsewhere, with where), as the policy's constructor and the algorithm's check of
+    ``policy_kwargs`` (``validation.check_policy_arguments``) both refuse it."""
+    misplaced = getattr(policy_class, "misplaced_arguments", {})
+    for key in arguments:
+        if key in misplaced:
+            raise ValueError(f"policy_kwargs {key}={arguments[key]!r} is invalid: {misplaced[key]}")
+
+
 def normalize_net_arch(net_arch: list[int] | dict[str, list[int]] | None) -> dict[str, list[int]]:
     """``None`` → 64-64 for both; a list → the same sizes for actor and critic; a dict is checked."""
     if net_arch is None:
