@@ -583,19 +583,15 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_murppo.common.files import sigterm_as_interrupt
 
     sigterm_as_interrupt()
-
-    def engine_error(error: EngineError) -> int:  # the cluster cannot be joined: before any run was trained
+    session = contextlib.ExitStack()  # Ray joined or started once, for the training runs and the evaluation
+    try:
+        session.enter_context(engine_session(args.engine, args.workers, args.address))
+    except EngineError as error:  # the cluster cannot be joined: before any run was trained
         if created and not any(Path(out).iterdir()):
             Path(out).rmdir()
         print(f"sb3-murppo compare: error: {error}", file=sys.stderr)
         return 2
-
-    session = contextlib.ExitStack()  # Ray joined or started once, for the training runs and the evaluation
-    try:
-        session.enter_context(engine_session(args.engine, args.workers, args.address))
-    except EngineError as error:
-        return engine_error(error)
-    with session:
+    with session:  # run_tasks finds Ray running in it, so it starts nothing and cannot fail to join
         outcomes = run_tasks(tasks, engine=args.engine, workers=args.workers, address=args.address,
                              num_gpus=args.num_gpus, desc="runs")
         try:
@@ -617,8 +613,6 @@ def main(argv: list[str] | None = None) -> int:
                         atomic_write(run_record(out, result["run"], result["seed"]),
                                      lambda path, record=record: path.write_text(json.dumps(record)))
                         results.append(result)
-        except EngineError as error:  # before any run was trained
-            return engine_error(error)
         except KeyboardInterrupt:
             print(f"sb3-murppo compare: interrupted; the workers are stopped. The {counted(len(results), 'run')} "
                   f"that finished {'is' if len(results) == 1 else 'are'} kept in {out}/runs: the same command trains "
