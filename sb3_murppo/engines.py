@@ -102,6 +102,11 @@ def check_engine_arguments(parser, args) -> None:
         parser.error(str(error))
 
 
+def _worker_count(workers: int | None) -> int:
+    """``workers``, or this machine's CPU count where it is not given."""
+    return workers or os.cpu_count() or 1
+
+
 class EngineError(RuntimeError):
     """The engine could not start (a Ray cluster that cannot be joined): one line, before any task ran."""
 
@@ -115,7 +120,7 @@ def run_tasks(tasks: Sequence[Task], engine: str = "local", workers: int | None 
     check_engine(engine, num_gpus)
     if not tasks:  # nothing to run (every run already finished): start no pool and no Ray instance
         return
-    workers = workers or os.cpu_count() or 1
+    workers = _worker_count(workers)
     outcomes = (_run_local(tasks, workers, retries) if engine == "local"
                 else _run_ray(tasks, workers, address, num_gpus, retries))
     if progress and sys.stderr.isatty():
@@ -200,7 +205,7 @@ def engine_session(engine: str, workers: int | None = None, address: str | None 
         return
     import ray
 
-    started = _start_ray(workers or os.cpu_count() or 1, address)
+    started = _start_ray(_worker_count(workers), address)
     try:
         yield
     finally:
