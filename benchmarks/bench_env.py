@@ -35,12 +35,14 @@ row.
 from __future__ import annotations
 
 import gc
+import sys
 import time
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import envs
+from sb3_murppo.scripts.cpu_steal import run_reporting_steal
 from sb3_murppo.scripts.help import command_parser
 
 
@@ -304,4 +306,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_reporting_steal(main))

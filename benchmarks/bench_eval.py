@@ -17,6 +17,7 @@ episode's own stream, so the rates agree in law only).
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -26,6 +27,7 @@ import torch as th
 import envs
 from sb3_murppo.evaluation import protocol
 from sb3_murppo.evaluation.episodes import model_episodes
+from sb3_murppo.scripts.cpu_steal import run_reporting_steal
 from sb3_murppo.scripts.help import command_parser
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -82,4 +84,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_reporting_steal(main))

@@ -40,12 +40,14 @@ import concurrent.futures
 import multiprocessing
 import resource
 import statistics
+import sys
 import time
 
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from envs.config import counted
+from sb3_murppo.scripts.cpu_steal import run_reporting_steal
 from sb3_murppo.scripts.help import command_parser
 
 
@@ -260,4 +262,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_reporting_steal(main))

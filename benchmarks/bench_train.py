@@ -18,6 +18,7 @@ are noisy, so each method is measured ``--repeats`` times, the methods taking tu
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -29,6 +30,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 import envs
 from sb3_murppo import MURPPO
+from sb3_murppo.scripts.cpu_steal import run_reporting_steal
 from sb3_murppo.scripts.help import command_parser
 
 
@@ -191,4 +193,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_reporting_steal(main))

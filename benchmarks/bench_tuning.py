@@ -17,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from sb3_murppo.scripts.cpu_steal import run_reporting_steal
 from sb3_murppo.scripts.help import command_parser
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -66,4 +67,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_reporting_steal(main))

@@ -17,6 +17,14 @@ pytestmark = pytest.mark.slow  # every test here runs a benchmark script end to 
 ROOT = Path(__file__).resolve().parent.parent
 
 
+STEAL_LINE = re.compile(r"CPU steal during this run: [0-9.]+ % of the machine's time( \(the host ran other work.*\))?")
+
+
+def assert_steal_line_last(stdout: str) -> None:
+    """A benchmark's last line is its run's CPU steal (sb3_murppo.scripts.cpu_steal; Linux has /proc/stat)."""
+    assert STEAL_LINE.fullmatch(stdout.strip().splitlines()[-1]), stdout[-500:]
+
+
 def test_confidence_interval_by_hand():
     values = np.array([0.2, 0.4, 0.6])
     # mean 0.4; s = 0.2; sem = 0.2 / sqrt(3); t_{0.975, 2} = 4.302652729911275
@@ -135,13 +143,17 @@ def test_bench_train_end_to_end():
     assert result.returncode == 0, result.stderr[-3000:]
     assert "a/b =" in result.stdout and "a/c =" in result.stdout
     assert result.stdout.count("(a) MURPPO") == 2
+    assert_steal_line_last(result.stdout)
 
 
 def benchmark(name: str, *arguments: str) -> subprocess.CompletedProcess:
-    """``python benchmarks/<name>.py ARGUMENTS``, which must succeed."""
+    """``python benchmarks/<name>.py ARGUMENTS``, which must succeed; a timing benchmark (``bench_*``) ends with its
+    run's CPU steal."""
     result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), *arguments],
                             capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
+    if name.startswith("bench_"):
+        assert_steal_line_last(result.stdout)
     return result
 
 
@@ -201,8 +213,18 @@ def test_bench_env_refuses_a_row_of_nothing(flag):
 def test_bench_env_learned_row_alone():
     result = benchmark("bench_env", "--skip-rates", "--learn-backends", "batched", "--learn-episodes", "2")
     rows = result.stdout.strip().splitlines()
-    assert len(rows) == 2 and rows[0].startswith("trilateration problems in the batched run: ")
+    assert len(rows) == 3 and rows[0].startswith("trilateration problems in the batched run: ")
     assert rows[1].startswith("learned MURPPO, 2 episodes, batched") and "% of it, parameters " in rows[1]
+
+
+def test_bench_eval_plays_both_loops_in_both_modes():
+    result = benchmark("bench_eval", "--episodes", "2")
+    rows = {line.split()[0]: line.split()[1:] for line in result.stdout.splitlines()[2:-1]}
+    assert list(rows) == ["greedy", "sampled"], result.stdout
+    for loop_ms, batched_ms, ratio, loop_rate, batched_rate in rows.values():
+        assert float(loop_ms) > 0 and float(batched_ms) > 0 and ratio.endswith("x")
+        assert 0 <= float(loop_rate) <= 1 and 0 <= float(batched_rate) <= 1
+    assert rows["greedy"][3] == rows["greedy"][4]  # greedy, the two loops play the same episodes
 
 
 def test_bench_stacked_runs_in_two_processes():
@@ -222,9 +244,9 @@ def test_bench_stacked_runs_in_two_processes():
                             r"of the slowest worker [0-9]+", line) for line in lines)
     assert "glibc's heap thresholds: raised (sb3_murppo.common.learning.heap)" in lines
     assert re.fullmatch(r"a stack of 2 alone: [0-9.]+ s; a seed added to a stack costs -?[0-9.]+ s, "
-                        r"the rest of a run -?[0-9.]+ s", lines[-2]), lines[-2]
+                        r"the rest of a run -?[0-9.]+ s", lines[-3]), lines[-3]
     assert re.fullmatch(r"at best, stacks of 2: -?[0-9.]+ x one seed; the 3 seeds spread evenly over 2 "
-                        r"processes: -?[0-9.]+ x", lines[-1]), lines[-1]
+                        r"processes: -?[0-9.]+ x", lines[-2]), lines[-2]
 
 
 def test_bench_stacked_splits_the_lone_run_and_the_stack_into_rollout_and_update():
@@ -243,7 +265,7 @@ def test_bench_stacked_prints_each_repeats_ratio_and_can_leave_the_heap_as_the_s
     lines = result.stdout.strip().splitlines()
     assert "stacked seed 0 equals its lone run bit for bit: True" in lines
     assert any(re.fullmatch(r"each repeat's ratio: [0-9.]+, [0-9.]+ \(median [0-9.]+\)", line) for line in lines)
-    assert lines[-1] == "glibc's heap thresholds: as the system set them (sb3_murppo.common.learning.heap)"
+    assert lines[-2] == "glibc's heap thresholds: as the system set them (sb3_murppo.common.learning.heap)"
 
 
 @pytest.mark.parametrize("flag", ["--seeds", "--episodes", "--repeats", "--processes"])
@@ -284,6 +306,7 @@ def test_bench_engines_end_to_end():
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
     assert "local pool:" in result.stdout and "ray overhead:" in result.stdout
     assert "same results (curves.csv, kl.csv, final_eval.csv byte for byte): True" in result.stdout
+    assert_steal_line_last(result.stdout)
 
 
 def test_compare_params_override_every_run(tmp_path):
@@ -306,6 +329,7 @@ def test_bench_tuning_end_to_end():
     assert result.returncode == 0, result.stderr[-3000:]
     for line in ("in memory, 1 worker", "journal file, 1 worker", "journal file, 2 workers", "per trial"):
         assert line in result.stdout
+    assert_steal_line_last(result.stdout)
 
 
 def test_diagnose_prints_the_figures_of_each_policy():
