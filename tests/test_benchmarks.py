@@ -217,6 +217,22 @@ def test_bench_env_learned_row_alone():
     assert rows[1].startswith("learned MURPPO, 2 episodes, batched") and "% of it, parameters " in rows[1]
 
 
+def test_bench_env_target_runs_rounds_of_both_trees_in_new_processes(tmp_path):
+    # this checkout stands in for the first release's worktree: its bench_parallel names the sensing-table switch
+    # otherwise, which the benchmark reads from the function's signature
+    result = benchmark("bench_env_target", "--first-release", str(ROOT), "--rounds", "2", "--steps", "300",
+                       "--episodes", "1", "--copies", "8")
+    rounds = [line.split() for line in result.stdout.splitlines() if re.fullmatch(r" +[12] .*", line)]
+    assert [row[0] for row in rounds] == ["1", "2"], result.stdout
+    for _, scalar, batched, ratio, *_ in rounds:
+        scalar_rate, batched_rate = (float(rate.replace(",", "")) for rate in (scalar, batched))
+        assert scalar_rate > 0 and batched_rate > 0 and abs(float(ratio[:-1]) - batched_rate / scalar_rate) < 0.051
+    assert re.search(r"median ratio: [0-9.]+ x; target: none set for this scenario and copy count\n", result.stdout)
+    refused = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_env_target.py"), "--first-release",
+                              str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert refused.returncode == 2 and f"--first-release {tmp_path} is invalid: a checkout with" in refused.stderr
+
+
 def test_bench_eval_plays_both_loops_in_both_modes():
     result = benchmark("bench_eval", "--episodes", "2")
     rows = {line.split()[0]: line.split()[1:] for line in result.stdout.splitlines()[2:-1]}

@@ -26,8 +26,8 @@ def test_every_option_with_a_value_shows_its_default(name):
         assert "default" in (shown or ""), f"{name} {action.option_strings[0]} hides its default"
 
 
-@pytest.mark.parametrize("script", ["evaluate", "compare", "bench_env", "bench_eval", "bench_stacked", "plot",
-                                    "diagnose"])
+@pytest.mark.parametrize("script", ["evaluate", "compare", "bench_env", "bench_env_target", "bench_eval",
+                                    "bench_stacked", "plot", "diagnose"])
 def test_help_has_no_markup(script, capsys, monkeypatch):
     module = load_script(script)
     monkeypatch.setattr(sys, "argv", [f"{script}.py", "--help"])
