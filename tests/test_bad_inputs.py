@@ -153,6 +153,7 @@ CLI_CASES = [
     ("train", ["-tb", "{logs}/plain.txt"], "a file is in the way"),
     ("train", ["--log-interval", "0"], "--log-interval 0"),
     ("train", ["--device", "bogus"], "--device bogus"),
+    ("train", ["--device", "cpu:3"], "--device cpu:3: allowed are auto, cpu, cuda, cuda:<index> (the CPU takes no"),
     ("train", ["--num-threads", "0"], "--num-threads 0"),
     ("train", ["-i", "{logs}/corrupt.zip"], "corrupt.zip"),
     ("train", ["--algo", "ippo", "-i", "{logs}/murppo/RadiationSearch-v0_1/RadiationSearch-v0.zip"],
@@ -214,6 +215,7 @@ CLI_CASES = [
     ("train", ["--storage", "{logs}/s.log", "--study-name", "s"], "--storage: it sets up the Optuna search, which runs "
      "only with -optimize; add -optimize, or drop it (--storage and --study-name also serve --trial-id)"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--device", "bogus"], "--device bogus"),
+    ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--device", "cpu:0"], "--device cpu:0: allowed are auto"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--load-checkpoint", "7"], "it has no checkpoints"),
     ("enjoy", ["--algo", "murppo", "-f", "{logs}", "--load-best"], "has no best_model.zip"),
     ("enjoy", ["--algo", "sweep", "--env-kwargs", "safe_distance:400.0"], "could not place n_uavs=3 UAVs"),

@@ -165,10 +165,13 @@ def torch_device_error(device: str, flag: str = "--device") -> str | None:
         return None
     import torch as th
 
+    allowed = "allowed are auto, cpu, cuda, cuda:<index>"
     try:
-        th.device(device)
+        resolved = th.device(device)
     except (RuntimeError, ValueError):
-        return f"{flag} {device}: allowed are auto, cpu, cuda, cuda:<index>"
+        return f"{flag} {device}: {allowed}"
+    if resolved.type == "cpu" and resolved.index is not None:  # torch takes "cpu:3" and runs on every core
+        return f"{flag} {device}: {allowed} (the CPU takes no index: torch's threads use every core)"
     return None
 
 
