@@ -1,10 +1,10 @@
 """How much of a benchmark's time the host gave to other work: CPU steal, from Linux's ``/proc/stat``.
 
 On a virtual machine the hypervisor can run other guests on this machine's cores; the time a core was
-ready to run but held back is counted as *steal*. A timing taken while steal is high is slower by about
-that share, and unevenly so (one row of a table can lose a third and the next nothing), so a ratio of
-two timings from such a spell says little. The benchmarks print the share of steal over their run
-beside their figures (:func:`steal_line`), so that a reader can tell a quiet run from a crowded one.
+ready to run but held back is counted as *steal*. A timing taken while steal is high is slower, and
+unevenly so from one part of a run to the next, so a ratio of two timings from such a spell says little.
+The benchmarks print the share of steal over their run beside their figures (:func:`steal_line`), so that
+a reader can tell a quiet run from a crowded one.
 
 ``/proc/stat``'s first line sums every core's time in clock ticks: user, nice, system, idle, iowait, irq,
 softirq, steal, then guest and guest_nice (already inside user and nice, so left out of the total). Systems
@@ -66,7 +66,7 @@ def steal_line(meter: StealMeter) -> str:
         return "CPU steal during this run: not reported on this system (no /proc/stat)"
     line = f"CPU steal during this run: {100 * share:.1f} % of the machine's time"
     if share >= STEAL_WORTH_NAMING:
-        line += (" (the host ran other work on these cores: the timings are slower and uneven by about that much; "
+        line += (" (the host ran other work on these cores: the timings are slowed, unevenly; "
                  "compare ratios only with runs of little steal)")
     return line
 
