@@ -56,11 +56,22 @@ def world_namespace(device, field: str = "device") -> Any:
         resolved = torch.device(device)
     except (RuntimeError, TypeError, ValueError):
         raise ValueError(f"{field}={device!r} is invalid: not a torch device; {allowed}") from None
+    if cpu_with_index(resolved):
+        raise ValueError(f"{field}={device!r} is invalid: {CPU_TAKES_NO_INDEX}; {allowed}")
     try:
         torch.zeros(1, device=resolved)
     except (RuntimeError, AssertionError):
         raise ValueError(f"{field}={device!r} is invalid: this machine has no such device; {allowed}") from None
     return TorchNamespace.on(resolved)
+
+
+CPU_TAKES_NO_INDEX = "the CPU takes no index: torch's threads use every core"
+"""Why ``"cpu:3"`` is refused: torch takes the index and ignores it, so a run looks pinned to a core and is not."""
+
+
+def cpu_with_index(device) -> bool:
+    """Is this ``torch.device`` the CPU with an index (``cpu:0``, ``cpu:3``), which torch ignores?"""
+    return device.type == "cpu" and device.index is not None
 
 
 def to_numpy(value: Any) -> Any:

@@ -110,6 +110,7 @@ CLI_CASES = [
     ("train", ["--env-kwargs", "scenario:'moon'"], "moon"),
     ("train", ["--env-kwargs", "approach_shaping:-1.0"], "approach_shaping=-1.0"),
     ("train", ["--world-device", "tpu"], "--world-device tpu: not a torch device"),
+    ("train", ["--world-device", "cpu:3"], "--world-device cpu:3: the CPU takes no index"),
     ("train", ["--world-device", "cpu", "--vec-env", "supersuit"], "only with --vec-env batched"),
     ("train", ["-params", "lerning_rate:0.1"], "lerning_rate"),
     ("train", ["-params", "policy_kwargs:'dict(net_arch=[64'"], "policy_kwargs"),
@@ -385,6 +386,8 @@ def _evaluate_team(**kwargs):
 
 LIBRARY_CASES = [
     ("vec env: world_device not a device", lambda: envs.make_vec_env(world_device="gpu0"), "world_device"),
+    ("vec env: world_device the CPU with an index", lambda: envs.make_vec_env(world_device="cpu:0"),
+     "world_device='cpu:0' is invalid: the CPU takes no index"),
     ("vec env: world_device with supersuit",
      lambda: envs.make_vec_env(world_device="cpu", backend="supersuit"), "world_device='cpu'"),
     ("vec env: world_device with a render mode",

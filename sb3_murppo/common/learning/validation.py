@@ -14,6 +14,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import FloatSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
+from envs.arrays import CPU_TAKES_NO_INDEX, cpu_with_index
 from envs.contract import check_positive_int, check_team_size  # noqa: F401 (check_positive_int: re-exported)
 from sb3_murppo.common.networks.policy_parts import refuse_misplaced_arguments
 
@@ -170,8 +171,8 @@ def torch_device_error(device: str, flag: str = "--device") -> str | None:
         resolved = th.device(device)
     except (RuntimeError, ValueError):
         return f"{flag} {device}: {allowed}"
-    if resolved.type == "cpu" and resolved.index is not None:  # torch takes "cpu:3" and runs on every core
-        return f"{flag} {device}: {allowed} (the CPU takes no index: torch's threads use every core)"
+    if cpu_with_index(resolved):
+        return f"{flag} {device}: {allowed} ({CPU_TAKES_NO_INDEX})"
     return None
 
 
