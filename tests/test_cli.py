@@ -59,13 +59,19 @@ def test_regression_murppo_learns_on_easy(tmp_path):
 
 
 def test_regression_mappo_beats_random_on_easy(tmp_path):
+    """MAPPO's learning guard: its learned configuration (4 copies) trained on easy for 200 episodes against the
+    random policy on the same 20 episodes, greedy. An untrained MAPPO scores as random does (learning rates at 0:
+    0.000-0.010 on seeds 0-2), so a broken update cannot pass. Measured on the 2-core AVX-512 machine, seeds 0-2:
+    trained 0.772, 0.667, 0.585; random 0.0015 (docs/development.md, "CI regression runs"); asserted margin 0.3.
+    The paper's configuration learns too little in 200 episodes for a guard: 0.017-0.167 over seeds 0-3 there,
+    and its trained bits (so its score) differ from machine to machine.
+    """
     run_ok("train.py", "--algo", "mappo", "--scenario", "easy", "-n", "60000", "--seed", "0", "-f", str(tmp_path),
-           "--eval-freq", "-1", "--verbose", "0")
+           "--eval-freq", "-1", "--verbose", "0", "-conf", str(ROOT / "hyperparams" / "learned" / "mappo.yml"))
     learned = enjoy_json(tmp_path, "--algo", "mappo", "-f", str(tmp_path), "--n-episodes", "20", "--seed", "100")
     random = enjoy_json(tmp_path, "--algo", "random", "--scenario", "easy", "--n-episodes", "20", "--seed", "100")
-    # measured: learned 0.049 (greedy), random 0.002; an untrained MAPPO scores 0.002 too
-    assert learned["localization_rate"] > random["localization_rate"] + 0.02, (learned["localization_rate"],
-                                                                               random["localization_rate"])
+    assert learned["localization_rate"] > random["localization_rate"] + 0.3, (learned["localization_rate"],
+                                                                              random["localization_rate"])
 
 
 # ------------------------------------------------------------------- train.py
