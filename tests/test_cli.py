@@ -1,7 +1,8 @@
 """train.py and enjoy.py as a user runs them, in subprocesses (rl-zoo3's tests/test_train.py style).
 
 The two regression runs guard learning in CI; their thresholds were measured with the
-commands in docs/development.md ("CI regression runs") on the development machine (2 cores).
+commands in docs/development.md ("CI regression runs") on several seeds, so that a machine whose trained bits
+differ still clears them.
 """
 
 import json
@@ -41,15 +42,17 @@ def enjoy_json(tmp_path: Path, *args: str) -> dict:
 def test_regression_murppo_learns_on_easy(tmp_path):
     """A learning guard: the trained team against its own untrained policy on the same episodes.
 
-    Two train.py runs with the same seed and budget (easy, 200 episodes, the learned from-scratch
-    configuration with 4 copies): one learns, one has its learning rates at 0, so its networks stay
-    the untrained ones. Greedy actions (enjoy.py's default) on the same 20 episodes. A broken update
-    cannot pass: with learning disabled the two policies are the same and the margin is exactly 0.
-    Measured on the development machine: trained 0.932, learning disabled 0.371 (docs/development.md, "CI
-    regression runs"); asserted margin 0.3.
+    Two train.py runs with the same seed and budget (easy, 200 episodes, the learned configuration with 4
+    copies and minibatches of 100): one learns, one has its learning rates at 0, so its networks stay the
+    untrained ones. Greedy actions (enjoy.py's default) on the same 20 episodes. A broken update cannot pass:
+    with learning disabled the two policies are the same and the margin is exactly 0. Measured on the 2-core
+    AVX-512 machine: trained 0.934, 0.917, 0.502, 0.915, 0.917 on seeds 0-4, learning disabled 0.061, 0.045,
+    0.000 on seeds 0-2 (docs/development.md, "CI regression runs"); asserted margin 0.3. The archived
+    from-scratch configuration this test trained before cleared it on seed 0 only (0.932 against 0.371;
+    seeds 1 and 2: margins 0.15 and 0.11).
     """
     common = ("--algo", "murppo", "--scenario", "easy", "-n", "60000", "--seed", "0", "--eval-freq", "-1",
-              "--verbose", "0", "-conf", str(ROOT / "hyperparams" / "archive" / "murppo-scratch.yml"),
+              "--verbose", "0", "-conf", str(ROOT / "hyperparams" / "learned" / "murppo.yml"),
               "-params", "n_envs:4", "batch_size:100")
     run_ok("train.py", *common, "-f", str(tmp_path / "trained"))
     run_ok("train.py", *common, "learning_rate:0.0", "critic_learning_rate:0.0", "-f", str(tmp_path / "frozen"))
@@ -62,7 +65,8 @@ def test_regression_mappo_beats_random_on_easy(tmp_path):
     """MAPPO's learning guard: its learned configuration (4 copies) trained on easy for 200 episodes against the
     random policy on the same 20 episodes, greedy. An untrained MAPPO scores as random does (learning rates at 0:
     0.000-0.010 on seeds 0-2), so a broken update cannot pass. Measured on the 2-core AVX-512 machine, seeds 0-2:
-    trained 0.772, 0.667, 0.585; random 0.0015 (docs/development.md, "CI regression runs"); asserted margin 0.3.
+    trained 0.772, 0.667, 0.585 (seeds 3, 4: 0.864, 0.579); random 0.0015 (docs/development.md, "CI regression
+    runs"); asserted margin 0.3.
     The paper's configuration learns too little in 200 episodes for a guard: 0.017-0.167 over seeds 0-3 there,
     and its trained bits (so its score) differ from machine to machine.
     """
