@@ -48,10 +48,12 @@ def test_batched_gru_cell_is_torch_gru_cell_per_uav():
 
 def test_recurrent_actor_learns_a_cue_it_must_remember():
     """The context is shown on an episode's first step only (``memory_cue``): a feedforward actor is right
-    on at most (1 + 3 · ½) / 4 = 0.625 of the steps of 4-step episodes; the recurrent one must remember it."""
+    on at most (1 + 3 · ½) / 4 = 0.625 of the steps of 4-step episodes; the recurrent one must remember it.
+    Measured on the 2-core AVX-512 machine with these settings: 1.0 on each of seeds 1-12; with 4 epochs instead
+    of 8, 1.0, 1.0, 0.69 and 0.60 on seeds 1-4 (a run that has not found the cue yet)."""
     env = make_identity_env(n_uavs=3, n_copies=4, seed=1, memory_cue=True, episode_length=4)
     model = MURPPO("MlpGruPolicy", env, learning_rate=3e-3, critic_learning_rate=3e-3, n_steps=32, batch_size=64,
-                   n_epochs=4, exploration_decay=0.5, gamma=0.0, seed=1, sequence_length=8,
+                   n_epochs=8, exploration_decay=0.5, gamma=0.0, seed=1, sequence_length=8,
                    policy_kwargs=dict(net_arch=[32, 32], memory_size=16))
     model.learn(12_000)
     test_env = make_identity_env(n_uavs=3, n_copies=4, seed=2, memory_cue=True, episode_length=4)
