@@ -25,7 +25,7 @@ from pathlib import Path
 
 import envs
 from envs.config import counted
-from sb3_murppo.scripts.cpu_steal import StealMeter, run_reporting_steal
+from sb3_murppo.scripts.cpu_steal import StealMeter, run_reporting_steal, steal_percent
 from sb3_murppo.scripts.help import command_parser
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -88,9 +88,8 @@ def main(argv: list[str] | None = None) -> None:
         scalar = rate_in_new_process(first_release, SCALAR_RATE.format(scenario=args.scenario, steps=args.steps))
         batched = rate_in_new_process(ROOT, BATCHED_RATE.format(scenario=args.scenario, copies=args.copies,
                                                                 steps=batched_steps))
-        share = meter.share()
         ratios.append(batched / scalar)
-        steal = "n/a" if share is None else f"{100 * share:.1f} %"
+        steal = steal_percent(meter.share())
         print(f"{round_number:>5}{scalar:>14,.0f}{batched:>16,.0f}{ratios[-1]:>8.1f}x{steal:>11}", flush=True)
     median = statistics.median(ratios)
     target = TARGETS.get(args.scenario) if args.copies == 256 else None  # the targets are set for 256 copies

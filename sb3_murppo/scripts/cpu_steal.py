@@ -59,12 +59,17 @@ class StealMeter:
         return (now[1] - self.started[1]) / (now[0] - self.started[0])
 
 
+def steal_percent(share: float | None) -> str:
+    """A share of steal as the benchmarks print it (``3.1 %``), or ``n/a`` where it could not be read."""
+    return "n/a" if share is None else f"{100 * share:.1f} %"
+
+
 def steal_line(meter: StealMeter) -> str:
     """One line for a benchmark's output: the run's share of steal, and what it means for the figures."""
     share = meter.share()
     if share is None:
         return "CPU steal during this run: not reported on this system (no /proc/stat)"
-    line = f"CPU steal during this run: {100 * share:.1f} % of the machine's time"
+    line = f"CPU steal during this run: {steal_percent(share)} of the machine's time"
     if share >= STEAL_WORTH_NAMING:
         line += (" (the host ran other work on these cores: the timings are slowed, unevenly; "
                  "compare ratios only with runs of little steal)")
