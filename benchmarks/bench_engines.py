@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from sb3_murppo.scripts.cpu_steal import run_reporting_steal
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,9 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
-    for name in ("seeds", "episodes", "eval_episodes", "workers"):
-        if getattr(args, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} {getattr(args, name)}: an integer >= 1")
+    if problem := count_error(args, "--seeds", "--episodes", "--eval-episodes", "--workers"):
+        parser.error(problem)
     from sb3_murppo.engines import check_engine
 
     try:

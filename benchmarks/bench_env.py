@@ -43,7 +43,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import envs
 from sb3_murppo.scripts.cpu_steal import run_reporting_steal
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 
 def bench_parallel(scenario: str, agent_steps: int, track_sensing_table: bool = False) -> float:
@@ -249,9 +249,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="gc.freeze() before the rows: the objects of the imports (torch, SB3) leave the garbage "
                              "collector's full passes")
     args = parser.parse_args(argv)
-    for flag in ("steps", "episodes", "copies"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag} {getattr(args, flag)} is invalid: an integer >= 1")
+    if problem := count_error(args, "--steps", "--episodes", "--copies"):
+        parser.error(problem)
     if args.freeze_gc:
         gc.freeze()
     if not args.skip_rates:

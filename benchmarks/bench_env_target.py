@@ -26,7 +26,7 @@ from pathlib import Path
 import envs
 from envs.config import counted
 from sb3_murppo.scripts.cpu_steal import StealMeter, run_reporting_steal, steal_percent
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -69,9 +69,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="whole episodes of every batched copy per round")
     parser.add_argument("--copies", type=int, default=256)
     args = parser.parse_args(argv)
-    for flag in ("rounds", "steps", "episodes", "copies"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag} {getattr(args, flag)} is invalid: an integer >= 1")
+    if problem := count_error(args, "--rounds", "--steps", "--episodes", "--copies"):
+        parser.error(problem)
     first_release = args.first_release.resolve()
     if not (first_release / "benchmarks" / "bench_env.py").is_file() or not (first_release / "envs").is_dir():
         parser.error(f"--first-release {args.first_release} is invalid: a checkout with benchmarks/bench_env.py and "

@@ -28,7 +28,7 @@ import envs
 from sb3_murppo.evaluation import protocol
 from sb3_murppo.evaluation.episodes import model_episodes
 from sb3_murppo.scripts.cpu_steal import run_reporting_steal
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL = ROOT / "docs/results/paper-memory/models/murppo-learned_seed0.zip"
@@ -56,8 +56,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenario", default=None, choices=list(envs.SCENARIOS),
                         help="scenario preset (default: the model's own)")
     args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes {args.episodes} is invalid: an integer >= 1")
+    if problem := count_error(args, "--episodes"):
+        parser.error(problem)
     th.set_num_threads(1)
     th.distributions.Distribution.set_default_validate_args(False)  # as the protocol's workers
     model = protocol.load_model(args.model)

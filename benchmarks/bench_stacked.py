@@ -48,7 +48,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from envs.config import counted
 from sb3_murppo.scripts.cpu_steal import run_reporting_steal
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 
 def warm_up() -> None:
@@ -185,9 +185,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--system-heap", action="store_true",
                         help="leave glibc's heap thresholds as they are, for the lone run and the stacks")
     args = parser.parse_args(argv)
-    for flag in ("seeds", "episodes", "repeats", "processes"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag} {getattr(args, flag)}: an integer >= 1")
+    if problem := count_error(args, "--seeds", "--episodes", "--repeats", "--processes"):
+        parser.error(problem)
     from sb3_murppo.scripts.compare import seed_stacks
 
     stacks = seed_stacks(list(range(args.seeds)), args.processes)

@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env import VecEnv
 import envs
 from sb3_murppo import MURPPO
 from sb3_murppo.scripts.cpu_steal import run_reporting_steal
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 
 class RolloutTimer(BaseCallback):
@@ -159,11 +159,9 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=3, help="measurements per method; medians are printed")
     args = parser.parse_args()
-    for flag in ("copies", "n_steps", "n_epochs", "batch_size", "iterations", "repeats"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag.replace('_', '-')}={getattr(args, flag)} is invalid: an integer >= 1")
-    if any(m < 1 for m in args.teams):
-        parser.error(f"--teams {args.teams} is invalid: team sizes are integers >= 1")
+    if problem := count_error(args, "--copies", "--n-steps", "--n-epochs", "--batch-size", "--iterations", "--repeats",
+                              "--teams"):
+        parser.error(problem)
     th.set_num_threads(1)
     print(f"copies={args.copies} n_steps={args.n_steps} n_epochs={args.n_epochs} batch/UAV={args.batch_size} "
           f"iterations={args.iterations} repeats={args.repeats} (medians); one torch thread")

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from sb3_murppo.scripts.cpu_steal import run_reporting_steal
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -39,8 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.trials < 2 or args.trials % 2:
         parser.error(f"--trials {args.trials}: an even integer >= 2")
-    if args.timesteps < 1:
-        parser.error(f"--timesteps {args.timesteps}: an integer >= 1")
+    if problem := count_error(args, "--timesteps"):
+        parser.error(problem)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         times = {}

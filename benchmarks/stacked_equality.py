@@ -21,7 +21,7 @@ import numpy as np
 import torch as th
 
 from envs.config import counted
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 
 TEAM_SIZES = (1, 2, 3, 4, 6, 8)
 SCENARIOS = ("paper", "hard", "multi", "easy")
@@ -54,9 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="the generator that draws them")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (the CLI's default is 1)")
     args = parser.parse_args(argv)
-    for flag in ("cases", "threads"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag} {getattr(args, flag)}: an integer >= 1")
+    if problem := count_error(args, "--cases", "--threads"):
+        parser.error(problem)
     if args.seed < 0:
         parser.error(f"--seed {args.seed}: an integer >= 0")
     import envs

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.contract import SECTOR_COUNTS, TEAM_SIZE_ALLOWED, is_team_size, observation_names
+from envs.contract import POSITIVE_INT_ALLOWED, SECTOR_COUNTS, TEAM_SIZE_ALLOWED, is_team_size, observation_names
 
 # An area is (x_min, y_min, x_max, y_max) in metres.
 Area = tuple[float, float, float, float]
@@ -49,7 +49,7 @@ NUMBER_FIELDS_ALLOWED: dict[str, str] = {
     "beam_half_angle": "an angle in (0, π], or None (π / n_sectors)",
     "safe_distance": "a distance >= 0 m",
     "arc_halfwidth": "a distance >= 0 m",
-    "max_steps": "an integer >= 1",
+    "max_steps": POSITIVE_INT_ALLOWED,
     "source_speed": "a speed >= 0 m/step, at most d_max",
     "min_detecting": "an integer >= 3 (trilateration needs three ranges)",
     "gauss_newton_steps": "an integer >= 0",

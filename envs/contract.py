@@ -17,7 +17,10 @@ import math
 import numpy as np
 
 # --- The team (docs/model.md §2): m UAVs, one name everywhere: n_uavs ---
-TEAM_SIZE_ALLOWED = "an integer >= 1"
+POSITIVE_INT_ALLOWED = "an integer >= 1"
+"""What a count takes (copies, episodes, timesteps, epochs, seeds, workers): :func:`check_positive_int` says it for
+the library, ``sb3_murppo.scripts.help.count_error`` for the command lines' flags."""
+TEAM_SIZE_ALLOWED = POSITIVE_INT_ALLOWED
 
 
 def is_team_size(n_uavs: object) -> bool:
@@ -29,7 +32,7 @@ def check_positive_int(value: object, name: str) -> int:
     """``value`` as an int, or a ``ValueError`` naming ``name``: an integer >= 1 (a bool is not). Counts of the
     env's side (copies) and of the algorithms' (timesteps, epochs) alike."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name}={value!r} is invalid: an integer >= 1")
+        raise ValueError(f"{name}={value!r} is invalid: {POSITIVE_INT_ALLOWED}")
     return int(value)
 
 

@@ -39,7 +39,7 @@ from envs.arrays import add_reduce, astype, filled, nonzero_1d, repeat, to_numpy
 from envs.arrays import copy as array_copy
 from envs.city import generate_city
 from envs.config import RadiationSearchConfig, area_slices
-from envs.contract import OBS_SIZE
+from envs.contract import OBS_SIZE, check_positive_int
 from envs.geometry import (
     HEADING_COS,
     HEADING_SIN,
@@ -113,8 +113,7 @@ class World:
     """
 
     def __init__(self, config: RadiationSearchConfig, n_copies: int = 1, device: str | None = None):
-        if not isinstance(n_copies, (int, np.integer)) or isinstance(n_copies, bool) or n_copies < 1:
-            raise ValueError(f"n_copies={n_copies!r} is invalid: an integer >= 1")
+        check_positive_int(n_copies, "n_copies")
         self.xp = xp = world_namespace(device)
         """The array library of the state: ``numpy``, or torch on ``device`` (``envs.arrays``)."""
         self.device = device

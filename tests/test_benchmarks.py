@@ -207,7 +207,7 @@ def test_bench_env_with_the_collector_frozen():
 def test_bench_env_refuses_a_row_of_nothing(flag):
     result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_env.py"), flag, "0"],
                             capture_output=True, text=True, timeout=120, cwd=ROOT)
-    assert result.returncode == 2 and f"{flag} 0 is invalid: an integer >= 1" in result.stderr
+    assert result.returncode == 2 and f"{flag} 0: an integer >= 1" in result.stderr
 
 
 def test_bench_env_learned_row_alone():

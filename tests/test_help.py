@@ -128,3 +128,41 @@ def test_compact_output_is_one_line_per_dump(capsys):
     writer.write({"eval/localization_rate": 0.7}, {}, 4800)  # an evaluation's dump: its callback prints it
     assert capsys.readouterr().out == (
         "timesteps 4,800/9,600 | training rate 0.500 | ε 0.850 | 1,234 steps/s\n")
+
+
+def test_count_error_names_the_first_flag_that_is_not_a_count():
+    from argparse import Namespace
+
+    from sb3_murppo.scripts.help import count_error
+
+    args = Namespace(episodes=3, workers=0, seeds=-2, n_jobs=0, window=None, teams=[3, 0])
+    assert count_error(args, "--episodes", "--window") is None  # None: a flag left unset
+    assert count_error(args, "--episodes", "--workers", "--seeds") == "--workers 0: an integer >= 1"
+    assert count_error(args, "--n-jobs", hints={"--n-jobs": "parallel jobs"}) == \
+        "--n-jobs 0: an integer >= 1 (parallel jobs)"
+    assert count_error(args, "--teams") == "--teams 3 0: each an integer >= 1"
+    assert count_error(Namespace(teams=[3, 6]), "--teams") is None
+
+
+@pytest.mark.parametrize("script, arguments, expected", [
+    ("bench_train", ["--n-epochs", "0"], "--n-epochs 0: an integer >= 1"),
+    ("bench_train", ["--teams", "3", "0"], "--teams 3 0: each an integer >= 1"),
+    ("bench_eval", ["--episodes", "0"], "--episodes 0: an integer >= 1"),
+    ("bench_stacked", ["--repeats", "0"], "--repeats 0: an integer >= 1"),
+    ("bench_tuning", ["--timesteps", "0"], "--timesteps 0: an integer >= 1"),
+    ("bench_engines", ["--workers", "0"], "--workers 0: an integer >= 1"),
+    ("bench_env_target", ["--first-release", ".", "--rounds", "0"], "--rounds 0: an integer >= 1"),
+    ("stacked_equality", ["--cases", "-1"], "--cases -1: an integer >= 1"),
+    ("reference_rates", ["--episodes", "0"], "--episodes 0: an integer >= 1"),
+    ("diagnose", ["murppo=model.zip", "--episodes", "0"], "--episodes 0: an integer >= 1"),
+    ("evaluate", ["murppo=model.zip", "--out", "unused", "--workers", "0"], "--workers 0: an integer >= 1"),
+])
+def test_every_command_line_refuses_a_count_below_one_in_the_same_words(script, arguments, expected, capsys,
+                                                                        monkeypatch):
+    module = load_script(script)
+    monkeypatch.setattr(sys, "argv", [f"{script}.py", *arguments])
+    with pytest.raises(SystemExit) as done:
+        module.main()
+    assert done.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert error.endswith(f"error: {expected}")

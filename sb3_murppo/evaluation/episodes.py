@@ -249,8 +249,7 @@ def evaluate_team(env: RadiationSearchEnv, policy: Policy, n_episodes: int, seed
     an episode's result does not depend on its batch) unless ``frames`` are recorded or ``batched`` is
     False; any other policy, one after the other (:func:`run_episode`). ``finished``, a list, receives each
     episode's fields as soon as it is done, so a caller interrupted midway still has those."""
-    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
-        raise ValueError(f"n_episodes={n_episodes!r} is invalid: an integer >= 1")
+    check_positive_int(n_episodes, "n_episodes")
     seed = check_seed(seed)
     seeds = [None if seed is None else seed + k for k in range(n_episodes)]
     episodes = finished if finished is not None else []

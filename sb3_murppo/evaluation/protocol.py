@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from envs.config import counted
+from envs.contract import check_positive_int
 from envs.reference_policies import POLICIES
 from sb3_murppo.evaluation.aggregates import BOOTSTRAP_REPS, aggregate, cell_statistics
 
@@ -552,8 +553,7 @@ def evaluate(policies: list[PolicySpec], grid: str = "smoke", episodes: int = 50
     (the same policies, grid and episodes); its cells are kept and not played again. An interrupt raises
     :class:`EvaluationInterrupted` once the workers are stopped.
     """
-    if not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"--episodes {episodes!r} is invalid: an integer >= 1")
+    check_positive_int(episodes, "episodes")
     from sb3_murppo.engines import Task, run_tasks
 
     cells = grid_cells(grid) if cells is None else cells

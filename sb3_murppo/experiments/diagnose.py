@@ -22,7 +22,7 @@ import numpy as np
 
 import envs
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED
-from sb3_murppo.scripts.help import command_parser, run_command
+from sb3_murppo.scripts.help import command_parser, count_error, run_command
 from sb3_murppo.zoo_arguments import ListOnce
 
 
@@ -65,8 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=EVALUATION_SEED, help="seed of the first episode")
     parser.add_argument("--mode", default="greedy", choices=["greedy", "sampled"], help="how a model acts")
     args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes {args.episodes}: an integer >= 1")
+    if problem := count_error(args, "--episodes"):
+        parser.error(problem)
     if args.seed < 0:
         parser.error(f"--seed {args.seed}: an integer >= 0 (episode k is seeded seed + k)")
     import torch as th

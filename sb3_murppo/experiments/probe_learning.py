@@ -25,7 +25,7 @@ import numpy as np
 import envs
 from envs.config import message_line
 from sb3_murppo.evaluation.episodes import EVALUATION_SEED as EVAL_SEED
-from sb3_murppo.scripts.help import command_parser, run_command
+from sb3_murppo.scripts.help import command_parser, count_error, run_command
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,9 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     th.set_num_threads(1)
     if args.algo not in ALGOS:
         parser.error(f"--algo {args.algo}: allowed are {sorted(ALGOS)}")
-    for flag, value in (("--episodes", args.episodes), ("--eval", args.eval)):
-        if value < 1:
-            parser.error(f"{flag} {value}: an integer >= 1")
+    if problem := count_error(args, "--episodes", "--eval"):
+        parser.error(problem)
     if args.seed < 0:
         parser.error(f"--seed {args.seed}: an integer >= 0")
     if args.config is not None and not Path(args.config).is_file():

@@ -20,7 +20,7 @@ import envs
 from envs.reference_policies import POLICIES, make_reference_policy
 from sb3_murppo.evaluation.episodes import evaluate_team
 from sb3_murppo.evaluation.intervals import format_interval, mean_confidence_interval
-from sb3_murppo.scripts.help import command_parser, run_command
+from sb3_murppo.scripts.help import command_parser, count_error, run_command
 from sb3_murppo.zoo_arguments import ListOnce
 
 
@@ -41,8 +41,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="also bayes-own: a posterior per UAV from its own readings only")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
     args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes {args.episodes}: an integer >= 1")
+    if problem := count_error(args, "--episodes"):
+        parser.error(problem)
     rows = []
     for scenario in args.scenarios:
         for n_sectors in args.n_sectors:

@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from envs.config import counted
-from sb3_murppo.scripts.help import command_parser, flags_set
+from sb3_murppo.scripts.help import command_parser, count_error, flags_set
 
 ALGOS = ("murppo", "ippo", "mappo", "maa2c")
 ABLATIONS = {
@@ -486,10 +486,8 @@ def main(argv: list[str] | None = None) -> int:
                              "to its lone run; the other runs train seed by seed)")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
-    for flag in ("--seeds", "--episodes", "--eval-episodes", "--workers"):
-        value = getattr(args, flag[2:].replace("-", "_"))
-        if value < 1:
-            parser.error(f"{flag} {value}: an integer >= 1")
+    if problem := count_error(args, "--seeds", "--episodes", "--eval-episodes", "--workers"):
+        parser.error(problem)
     check_engine_arguments(parser, args)
     if args.n_uavs is not None:
         from sb3_murppo.evaluation.protocol import check_localizing_team

@@ -152,12 +152,12 @@ def main(argv: list[str] | None = None) -> int:
         saved_cell_shape,
         saved_scenario,
     )
-    from sb3_murppo.scripts.help import flags_set, naming_once
+    from sb3_murppo.scripts.help import count_error, flags_set, naming_once
 
     if args.record is not None and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
         return fail(f"--record {args.record}: the allowed suffixes are .gif and .mp4")
-    if args.n_episodes < 1:
-        return fail(f"--n-episodes {args.n_episodes}: an integer >= 1")
+    if problem := count_error(args, "--n-episodes"):
+        return fail(problem)
     if args.seed < 0:
         return fail(f"--seed {args.seed}: an integer >= 0 (episode k is seeded seed + k)")
     if not 1 <= args.record_episodes <= args.n_episodes:

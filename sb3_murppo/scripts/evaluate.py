@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from envs.config import counted
-from sb3_murppo.scripts.help import command_parser, flags_set, naming_once
+from sb3_murppo.scripts.help import command_parser, count_error, flags_set, naming_once
 
 PLAYING_FLAGS = ("--grid", "--episodes", "--n-uavs", "--workers", "--engine", "--address", "--num-gpus",
                  "--num-threads", "--trust-model")
@@ -111,10 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("give at least one POLICY (or --rescore FOLDER)")
     if not args.out:  # "" as unset, as --rescore reads it (not the current folder)
         parser.error("--out is required: the folder for scores.json, summary.md and the figures")
-    if args.episodes < 1:
-        parser.error(f"--episodes {args.episodes}: an integer >= 1")
-    if args.workers < 1:
-        parser.error(f"--workers {args.workers}: an integer >= 1")
+    if problem := count_error(args, "--episodes", "--workers"):
+        parser.error(problem)
     check_engine_arguments(parser, args)
     try:
         cells = protocol.grid_cells(args.grid, args.n_uavs)

@@ -7,6 +7,8 @@ import re
 import sys
 from collections.abc import Callable
 
+from envs.contract import POSITIVE_INT_ALLOWED
+
 _ROLE = re.compile(r":(?:func|class|meth|mod|attr|data|obj):`~?([^`]+)`")
 _LITERAL = re.compile(r"``([^`]+)``")
 
@@ -64,6 +66,22 @@ def flags_set(parser: argparse.ArgumentParser, args: argparse.Namespace, flags,
 
     return [flag for flag in flags
             if getattr(args, dest(flag)) != parser.get_default(dest(flag)) or dest(flag) in written]
+
+
+def count_error(args: argparse.Namespace, *flags: str, hints: dict[str, str] | None = None) -> str | None:
+    """The one-line error of the first of ``flags`` (``--name`` each) whose value is not a count, an integer >= 1
+    (``envs.contract.POSITIVE_INT_ALLOWED``), naming the flag, its value and what it takes, with the flag's hint
+    from ``hints`` after it; or None. A flag left unset (None) passes; a list (``nargs``) needs every item >= 1.
+    Every command line checks its counts (episodes, seeds, workers, trials, copies, ...) with it."""
+    for flag in flags:
+        value = getattr(args, flag.lstrip("-").replace("-", "_"))
+        if value is None or (min(value, default=1) if isinstance(value, list) else value) >= 1:
+            continue
+        shown = " ".join(map(str, value)) if isinstance(value, list) else value
+        allowed = f"each {POSITIVE_INT_ALLOWED}" if isinstance(value, list) else POSITIVE_INT_ALLOWED
+        hint = f" ({hints[flag]})" if hints and flag in hints else ""
+        return f"{flag} {shown}: {allowed}{hint}"
+    return None
 
 
 def naming_once(error: Exception, path: object) -> str:

@@ -27,7 +27,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from envs.config import SCENARIOS, counted
-from sb3_murppo.scripts.help import command_parser
+from sb3_murppo.scripts.help import command_parser, count_error
 from sb3_murppo.zoo_arguments import ListOnce
 
 EXTRA_COLORS = ("black", "magenta", "saddlebrown", "navy", "gold")
@@ -257,8 +257,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--snapshot", default=None, help="the model of the Figure 5-style snapshot")
     parser.add_argument("--snapshot-mode", default="sampled", choices=["sampled", "greedy"])
     args = parser.parse_args(argv)
-    if args.window < 1:
-        parser.error(f"--window {args.window}: an integer >= 1 (episodes)")
+    if problem := count_error(args, "--window", hints={"--window": "episodes"}):
+        parser.error(problem)
     for folder in [args.folder, *args.add]:
         if not has_csv(Path(folder) / "curves.csv"):
             parser.error(f"{folder}: no curves.csv there (give a sb3-murppo compare output folder)")

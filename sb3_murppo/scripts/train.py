@@ -111,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
 def check_arguments(args: argparse.Namespace) -> str | None:
     """The first bad flag as a one-line message naming it and what is allowed, or None (before any work)."""
     from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
+    from sb3_murppo.scripts.help import count_error
     from sb3_murppo.zoo import storage_error
 
     if args.n_timesteps == 0 or args.n_timesteps < -1:
@@ -119,8 +120,8 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         return f"--eval-freq {args.eval_freq}: a number of timesteps >= 1, or -1 for no evaluation"
     if args.save_freq == 0 or args.save_freq < -1:
         return f"--save-freq {args.save_freq}: a number of timesteps >= 1, or -1 for no checkpoints"
-    if args.eval_episodes < 1:
-        return f"--eval-episodes {args.eval_episodes}: an integer >= 1"
+    if problem := count_error(args, "--eval-episodes"):
+        return problem
     if args.trained_agent:
         if not args.trained_agent.endswith(".zip"):
             return f"-i/--trained-agent {args.trained_agent}: must be a .zip model file"
@@ -137,18 +138,14 @@ def check_arguments(args: argparse.Namespace) -> str | None:
                     f"{saved} (--algo {args.algo} trains {ALGO_NAMES[args.algo]} models)")
     if args.conf_file is not None and not Path(args.conf_file).is_file():
         return f"-conf/--conf-file {args.conf_file}: no such YAML file"
-    if args.n_trials < 1:
-        return f"--n-trials {args.n_trials}: an integer >= 1"
-    if args.objective_batches < 1:
-        return f"--objective-batches {args.objective_batches}: an integer >= 1"
-    if args.n_jobs < 1:
-        return f"--n-jobs {args.n_jobs}: an integer >= 1 (parallel Optuna jobs)"
+    if problem := count_error(args, "--n-trials", "--objective-batches", "--n-jobs", hints={
+            "--n-jobs": "parallel Optuna jobs"}):
+        return problem
     if args.n_startup_trials < 0:
         return f"--n-startup-trials {args.n_startup_trials}: an integer >= 0"
-    if args.n_evaluations is not None and args.n_evaluations < 1:
-        return f"--n-evaluations {args.n_evaluations}: an integer >= 1 (evaluations per trial)"
-    if args.max_total_trials is not None and args.max_total_trials < 1:
-        return f"--max-total-trials {args.max_total_trials}: an integer >= 1"
+    if problem := count_error(args, "--n-evaluations", "--max-total-trials", hints={
+            "--n-evaluations": "evaluations per trial"}):
+        return problem
     if args.storage is not None and args.study_name is None:
         return f"--storage {args.storage}: a shared study needs --study-name"
     if args.storage is not None and (problem := storage_error(args.storage)):

@@ -21,7 +21,7 @@ import numpy as np
 import torch as th
 
 from envs.config import RadiationSearchConfig
-from envs.contract import band_hold_of, holds
+from envs.contract import band_hold_of, check_positive_int, holds
 from envs.radiation_search import RadiationSearchEnv
 from envs.reference_policies import POLICIES, make_reference_policy
 
@@ -58,9 +58,7 @@ class WarmStart:
         if warm.teacher not in ("sweep", "oracle"):
             raise ValueError(f"warm_start teacher={warm.teacher!r} is invalid: allowed are 'sweep', 'oracle'")
         for name in ("episodes", "gradient_steps", "batch_size"):
-            number = getattr(warm, name)
-            if not isinstance(number, int) or number < 1:
-                raise ValueError(f"warm_start {name}={number!r} is invalid: an integer >= 1")
+            check_positive_int(getattr(warm, name), f"warm_start {name}")
         if not warm.learning_rate > 0:
             raise ValueError(f"warm_start learning_rate={warm.learning_rate!r} is invalid: a number > 0")
         return warm
