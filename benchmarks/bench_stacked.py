@@ -1,7 +1,7 @@
 """What stacking seeds costs: S seeds of a learned configuration in one process against one seed alone.
 
     python benchmarks/bench_stacked.py [--algo murppo] [--seeds 5] [--episodes 200] [--repeats 1]
-        [--processes 1] [--cost-model] [--phases] [--warm-lone]
+        [--processes 1] [--cost-model] [--phases] [--warm-lone] [--profile-update]
 
 Trains ``hyperparams/learned/<algo>.yml`` (its env, its copies) for ``--episodes`` training episodes: once
 for seed 0 alone, then seeds 0..S-1 stacked (``sb3_murppo.common.learning.stacked_seeds``), one torch
@@ -27,6 +27,12 @@ default: ``sb3_murppo.common.learning.heap``), and the lone run's process gets t
 between the rollout (``collect_rollouts``) and the update (``train``, with the logging after it), timed by an
 SB3 callback at each rollout's start and end (the minimum over repeats).
 
+``--profile-update`` also profiles updates (``model.train()``, three on one rollout, after one unprofiled)
+of seed 0 alone and of the S seeds stacked in one process, each in a new process, with ``torch.profiler``, and
+prints the kernels' self time side by side (the largest first), and what an elementwise kernel of the actor's
+first layer costs per float at the stack's size (``tanh``, which the learned configurations' layers apply,
+against ``exp`` and ``sigmoid``).
+
 ``--cost-model`` also trains, after each lone run, one stack as large as the largest of the split (k seeds)
 with the machine otherwise idle, and splits a run's time into what a seed added to a stack costs, c =
 (stack − lone) / (k − 1), and the rest, r = lone − c. From them it prints the ratio the split can reach at
@@ -37,6 +43,7 @@ over the processes, (r + S/P·c) / (r + c).
 from __future__ import annotations
 
 import concurrent.futures
+import math
 import multiprocessing
 import resource
 import statistics
@@ -158,6 +165,83 @@ def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: b
             timer.phases() if timer else None)
 
 
+PROFILED_UPDATES = 3
+"""``--profile-update``: the updates profiled in a row (the figures are their mean), after one unprofiled."""
+
+
+def profile_update(algo: str, seeds: list[int]) -> tuple[dict[str, float], float]:
+    """Self CPU milliseconds per kernel of an update (``model.train()``, torch.profiler; the mean of
+    :data:`PROFILED_UPDATES` on the same rollout) of seed 0 alone (``seeds`` [0]) or of ``seeds`` stacked, after
+    one rollout and one update unprofiled, and an update's whole self CPU milliseconds."""
+    from torch.profiler import ProfilerActivity, profile
+
+    from sb3_murppo import ALGOS
+    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
+
+    th.set_num_threads(1)
+    params, env_kwargs, n_envs, policy, timesteps_per_episode = _learned_setup(algo)
+    if len(seeds) == 1:
+        import envs
+
+        model = ALGOS[algo](policy, envs.make_vec_env(n_envs=n_envs, seed=seeds[0], **env_kwargs), seed=seeds[0],
+                            **params)
+        model.learn(n_envs * timesteps_per_episode)
+    else:
+        stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy, **params)
+        stack.learn(n_envs * timesteps_per_episode)
+        model = stack.model
+    with profile(activities=[ProfilerActivity.CPU]) as profiler:
+        for _ in range(PROFILED_UPDATES):
+            model.train()
+    kernels: dict[str, float] = {}
+    for event in profiler.key_averages():  # "Optimizer.step#Adam.step" and "...#RunSlicedAdam.step" as one row
+        name = event.key.split("#")[0]
+        kernels[name] = kernels.get(name, 0.0) + event.self_cpu_time_total / 1000 / PROFILED_UPDATES
+    return kernels, sum(kernels.values())
+
+
+def elementwise_costs(shape: tuple[int, ...], calls: int = 200) -> dict[str, float]:
+    """Microseconds of one call of torch's ``tanh``, ``exp`` and ``sigmoid`` on a tensor of ``shape`` (one
+    thread; the fastest of three rounds of ``calls``)."""
+    th.set_num_threads(1)
+    x = th.randn(*shape, generator=th.Generator().manual_seed(0))
+    costs = {}
+    for name, function in (("tanh", th.tanh), ("exp", th.exp), ("sigmoid", th.sigmoid)):
+        function(x)
+        rounds = []
+        for _ in range(3):
+            start = time.perf_counter()
+            for _ in range(calls):
+                function(x)
+            rounds.append((time.perf_counter() - start) / calls * 1e6)
+        costs[name] = min(rounds)
+    return costs
+
+
+def print_update_profile(algo: str, seeds: int) -> None:
+    """``--profile-update``: the kernels of an update of seed 0 alone and of ``seeds`` stacked, side by side, and
+    the elementwise kernels' cost per float at the stack's activation size."""
+    (lone, lone_total), (stacked, stacked_total) = in_new_processes(profile_update, [algo, algo],
+                                                                    [[0], list(range(seeds))])
+    print(f"an update (model.train(), torch.profiler self CPU, the mean of {PROFILED_UPDATES}): seed 0 alone "
+          f"{lone_total:.0f} ms, {counted(seeds, 'seed')} stacked {stacked_total:.0f} ms "
+          f"({stacked_total / lone_total:.2f} x)")
+    print(f"  {'kernel':<40} {'alone ms':>9} {'stacked ms':>11} {'x':>6}")
+    for name in sorted(stacked, key=stacked.get, reverse=True)[:10]:
+        alone = lone.get(name, 0.0)
+        ratio = f"{stacked[name] / alone:6.2f}" if alone else "     -"
+        print(f"  {name:<40} {alone:9.1f} {stacked[name]:11.1f} {ratio}")
+    params, env_kwargs, _, _, _ = _learned_setup(algo)
+    import envs
+
+    width = params.get("policy_kwargs", {}).get("net_arch", {}).get("pi", [64])[0]
+    shape = (seeds * envs.make_config(**env_kwargs).n_uavs, params.get("batch_size", 64), width)
+    costs = in_new_processes(elementwise_costs, [shape])[0]
+    floats = math.prod(shape)
+    print(f"  elementwise, one {tuple(shape)} tensor (the stack's first actor layer): " + ", ".join(
+        f"{name} {micros:.0f} us ({micros * 1000 / floats:.2f} ns a float)" for name, micros in costs.items()))
+
+
 def in_new_processes(function, *argument_lists: list) -> list:
     """``function`` over the argument lists, each call in a new worker process of its own, all at once (spawned,
     so that nothing of this process's state is inherited; each pays its one-time costs in :func:`warm_up`)."""
@@ -182,6 +266,9 @@ def main(argv: list[str] | None = None) -> None:
                              "one-process stacks")
     parser.add_argument("--warm-lone", action="store_true",
                         help="also time a second lone run in the lone run's process, after its first")
+    parser.add_argument("--profile-update", action="store_true",
+                        help="also profile updates of the lone run and of the stack in one process, kernel by "
+                             "kernel (torch.profiler)")
     parser.add_argument("--system-heap", action="store_true",
                         help="leave glibc's heap thresholds as they are, for the lone run and the stacks")
     args = parser.parse_args(argv)
@@ -249,6 +336,8 @@ def main(argv: list[str] | None = None) -> None:
             rollout, update = min(rollout for rollout, _ in runs), min(update for _, update in runs)
             print(f"{name}: rollout {rollout:.1f} s, update {update:.1f} s "
                   f"({update / alone_update:.2f} x the lone run's update)")
+    if args.profile_update:
+        print_update_profile(args.algo, args.seeds)
     if args.cost_model:
         per_seed = (min(model_times) - lone_time) / (largest - 1)
         rest = lone_time - per_seed

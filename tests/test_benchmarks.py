@@ -276,6 +276,22 @@ def test_bench_stacked_splits_the_lone_run_and_the_stack_into_rollout_and_update
     assert "one seed alone again" not in result.stdout  # only with --warm-lone
 
 
+def test_bench_stacked_profiles_an_update_alone_and_stacked_kernel_by_kernel():
+    result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "1", "--profile-update")
+    lines = result.stdout.splitlines()
+    start = next(index for index, line in enumerate(lines) if line.startswith("an update (model.train()"))
+    assert re.fullmatch(r"an update \(model\.train\(\), torch\.profiler self CPU, the mean of 3\): seed 0 alone "
+                        r"[0-9]+ ms, "
+                        r"2 seeds stacked [0-9]+ ms \([0-9.]+ x\)", lines[start]), lines[start]
+    kernels = {line.split()[0]: line.split()[1:] for line in lines[start + 2:start + 12]}
+    assert len(kernels) == 10 and "aten::tanh" in kernels  # the learned configurations' activation
+    alone, stacked, ratio = map(float, kernels["aten::tanh"])
+    assert 0 < alone < stacked and ratio == pytest.approx(stacked / alone, abs=0.01)
+    assert re.fullmatch(r"  elementwise, one \(6, 400, 64\) tensor \(the stack's first actor layer\): tanh [0-9]+ us "
+                        r"\([0-9.]+ ns a float\), exp [0-9]+ us \([0-9.]+ ns a float\), sigmoid [0-9]+ us "
+                        r"\([0-9.]+ ns a float\)", lines[start + 12]), lines[start + 12]
+
+
 def test_bench_stacked_prints_each_repeats_ratio_and_can_leave_the_heap_as_the_system_set_it():
     result = benchmark("bench_stacked", "--seeds", "2", "--episodes", "1", "--repeats", "2", "--system-heap")
     lines = result.stdout.strip().splitlines()
