@@ -28,10 +28,10 @@ between the rollout (``collect_rollouts``) and the update (``train``, with the l
 SB3 callback at each rollout's start and end (the minimum over repeats).
 
 ``--profile-update`` also profiles updates (``model.train()``, three on one rollout, after one unprofiled)
-of seed 0 alone and of the S seeds stacked in one process, each in a new process, with ``torch.profiler``, and
-prints the kernels' self time side by side (the largest first), and what an elementwise kernel of the actor's
-first layer costs per float at the stack's size (``tanh``, which the learned configurations' layers apply,
-against ``exp`` and ``sigmoid``).
+of seed 0 alone and of the S seeds stacked in one process, each in a new process of its own, one after the
+other, with ``torch.profiler``, and prints the kernels' self time side by side (the largest first), and what
+an elementwise kernel of the actor's first layer costs per float at the stack's size (``tanh``, which the
+learned configurations' layers apply, against ``exp`` and ``sigmoid``).
 
 ``--cost-model`` also trains, after each lone run, one stack as large as the largest of the split (k seeds)
 with the machine otherwise idle, and splits a run's time into what a seed added to a stack costs, c =
@@ -49,6 +49,7 @@ import resource
 import statistics
 import sys
 import time
+from typing import Any
 
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
@@ -117,25 +118,41 @@ def _learned_setup(algo: str) -> tuple[dict, dict, int, str, int]:
     return params, env_kwargs, n_envs, policy, config.max_steps * config.n_uavs
 
 
+def new_learner(algo: str, seeds: list[int], setup: tuple, stacked: bool, keep_freed_memory: bool = True
+                ) -> tuple[Any, Any]:
+    """The learned configuration built untrained from ``setup`` (:func:`_learned_setup`): seed ``seeds[0]`` alone,
+    or ``seeds`` stacked (``StackedSeeds``, a stack of one seed too). Returns what to call ``learn`` on and the
+    model whose ``train`` is one update. The stacks raise glibc's heap thresholds in their processes when they
+    start training (``keep_freed_memory``); the lone run's process gets the same settings, so that only the
+    stacking differs."""
+    import envs
+    from sb3_murppo import ALGOS
+    from sb3_murppo.common.learning import heap
+    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
+
+    params, env_kwargs, n_envs, policy, _ = setup
+    if stacked:
+        stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy,
+                             keep_freed_memory=keep_freed_memory, **params)
+        return stack, stack.model
+    if keep_freed_memory:
+        heap.keep_freed_memory()
+    lone = ALGOS[algo](policy, envs.make_vec_env(n_envs=n_envs, seed=seeds[0], **env_kwargs), seed=seeds[0], **params)
+    return lone, lone
+
+
 def train_lone(algo: str, episodes: int, keep_freed_memory: bool = True, phases: bool = False, warm: bool = False
                ) -> tuple[float, dict, int, tuple[float, float] | None, float | None]:
     """Seed 0 alone in this process: its wall time (model built and trained), its final parameters, the minor
     page faults while it trained, with ``phases`` its seconds in the rollout and in the update
     (:class:`PhaseTimer`), and with ``warm`` the wall time of the same run again in this process."""
-    import envs
-    from sb3_murppo import ALGOS
-    from sb3_murppo.common.learning import heap
-
     th.set_num_threads(1)
-    # the stacks raise glibc's heap thresholds in their processes (StackedSeeds' keep_freed_memory); the lone
-    # run's process gets the same settings, so that only the stacking differs
-    if keep_freed_memory:
-        heap.keep_freed_memory()
-    params, env_kwargs, n_envs, policy, timesteps_per_episode = _learned_setup(algo)
+    setup = _learned_setup(algo)
+    timesteps_per_episode = setup[-1]
 
     def run(timer: PhaseTimer | None):
         start, faults = time.perf_counter(), minor_page_faults()
-        lone = ALGOS[algo](policy, envs.make_vec_env(n_envs=n_envs, seed=0, **env_kwargs), seed=0, **params)
+        lone, _ = new_learner(algo, [0], setup, stacked=False, keep_freed_memory=keep_freed_memory)
         lone.learn(episodes * timesteps_per_episode, callback=timer)
         return time.perf_counter() - start, lone, minor_page_faults() - faults
 
@@ -150,14 +167,11 @@ def train_stack(algo: str, seeds: list[int], episodes: int, keep_freed_memory: b
     """One stack of the learned configuration in this process: its wall time (models built and trained), that
     seed 0's final parameters if it holds seed 0, the minor page faults while it trained, and with ``phases``
     its seconds in the rollout and in the update (:class:`PhaseTimer`)."""
-    from sb3_murppo import ALGOS
-    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
-
     th.set_num_threads(1)
-    params, env_kwargs, n_envs, policy, timesteps_per_episode = _learned_setup(algo)
+    setup = _learned_setup(algo)
+    timesteps_per_episode = setup[-1]
     start, faults = time.perf_counter(), minor_page_faults()
-    stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy,
-                         keep_freed_memory=keep_freed_memory, **params)
+    stack, _ = new_learner(algo, seeds, setup, stacked=True, keep_freed_memory=keep_freed_memory)
     timer = PhaseTimer() if phases else None
     models = stack.learn(episodes * timesteps_per_episode, callback=timer).split()
     elapsed, faults = time.perf_counter() - start, minor_page_faults() - faults
@@ -169,27 +183,17 @@ PROFILED_UPDATES = 3
 """``--profile-update``: the updates profiled in a row (the figures are their mean), after one unprofiled."""
 
 
-def profile_update(algo: str, seeds: list[int]) -> tuple[dict[str, float], float]:
+def profile_update(algo: str, seeds: list[int], stacked: bool) -> tuple[dict[str, float], float]:
     """Self CPU milliseconds per kernel of an update (``model.train()``, torch.profiler; the mean of
-    :data:`PROFILED_UPDATES` on the same rollout) of seed 0 alone (``seeds`` [0]) or of ``seeds`` stacked, after
-    one rollout and one update unprofiled, and an update's whole self CPU milliseconds."""
+    :data:`PROFILED_UPDATES` on the same rollout) of seed ``seeds[0]`` alone or of ``seeds`` stacked
+    (:func:`new_learner`), after one rollout and one update unprofiled, and an update's whole self CPU
+    milliseconds."""
     from torch.profiler import ProfilerActivity, profile
 
-    from sb3_murppo import ALGOS
-    from sb3_murppo.common.learning.stacked_seeds import StackedSeeds
-
     th.set_num_threads(1)
-    params, env_kwargs, n_envs, policy, timesteps_per_episode = _learned_setup(algo)
-    if len(seeds) == 1:
-        import envs
-
-        model = ALGOS[algo](policy, envs.make_vec_env(n_envs=n_envs, seed=seeds[0], **env_kwargs), seed=seeds[0],
-                            **params)
-        model.learn(n_envs * timesteps_per_episode)
-    else:
-        stack = StackedSeeds(ALGOS[algo], seeds, n_envs=n_envs, env_kwargs=env_kwargs, policy=policy, **params)
-        stack.learn(n_envs * timesteps_per_episode)
-        model = stack.model
+    setup = _learned_setup(algo)
+    learner, model = new_learner(algo, seeds, setup, stacked)
+    learner.learn(setup[2] * setup[-1])  # one rollout of every copy and its update
     with profile(activities=[ProfilerActivity.CPU]) as profiler:
         for _ in range(PROFILED_UPDATES):
             model.train()
@@ -220,9 +224,10 @@ def elementwise_costs(shape: tuple[int, ...], calls: int = 200) -> dict[str, flo
 
 def print_update_profile(algo: str, seeds: int) -> None:
     """``--profile-update``: the kernels of an update of seed 0 alone and of ``seeds`` stacked, side by side, and
-    the elementwise kernels' cost per float at the stack's activation size."""
-    (lone, lone_total), (stacked, stacked_total) = in_new_processes(profile_update, [algo, algo],
-                                                                    [[0], list(range(seeds))])
+    the elementwise kernels' cost per float at the stack's activation size. The two runs are profiled one after
+    the other, each with the machine to itself, as the benchmark times them."""
+    lone, lone_total = in_new_processes(profile_update, [algo], [[0]], [False])[0]
+    stacked, stacked_total = in_new_processes(profile_update, [algo], [list(range(seeds))], [True])[0]
     print(f"an update (model.train(), torch.profiler self CPU, the mean of {PROFILED_UPDATES}): seed 0 alone "
           f"{lone_total:.0f} ms, {counted(seeds, 'seed')} stacked {stacked_total:.0f} ms "
           f"({stacked_total / lone_total:.2f} x)")
