@@ -291,6 +291,40 @@ def test_cli_refuses_bad_input(script, arguments, expected, saved_run, capsys):
     assert checksums(logs) == before  # nothing saved was touched, no run folder added
 
 
+REFUSED_WITH_NEW_FOLDERS = [  # every output flag names a folder that does not exist yet, two levels deep
+    ("train", ["-f", "{new}/a/logs", "-tb", "{new}/b/tb", "--env-kwargs", "n_uavs:0"], "n_uavs=0 is invalid"),
+    ("train", ["-f", "{new}/a/logs", "-tb", "{new}/b/tb", "--scenario", "easy", "-n", "100", "--hyperparams",
+               "gamma:2"], "gamma=2 is invalid"),  # refused after the checks, by the model's own
+    ("enjoy", ["--record", "{new}/r/x.gif", "--json", "{new}/j/x.json", "--model", "{new}/missing.zip"],
+     "missing.zip: no such file"),
+    ("enjoy", ["--export", "{new}/e/exported", "-f", "{new}/no_logs"], "no trained murppo model found"),
+]
+
+
+@pytest.mark.parametrize("script, arguments, expected", REFUSED_WITH_NEW_FOLDERS,
+                         ids=[" ".join(c[1]) for c in REFUSED_WITH_NEW_FOLDERS])
+def test_a_refused_command_leaves_no_output_folder(script, arguments, expected, tmp_path, capsys):
+    new = tmp_path / "new"
+    main = {"train": train.main, "enjoy": enjoy.main}[script]
+    extra = ["--verbose", "0"] if script == "train" else ["--no-render"]
+    assert_refused(main, [a.replace("{new}", str(new)) for a in arguments] + extra, expected, capsys)
+    assert not new.exists()
+
+
+def test_the_write_check_leaves_no_folder_and_the_writers_make_them(tmp_path):
+    from sb3_murppo.common.files import atomic_write, check_writable, ensure_writable
+
+    folder = tmp_path / "a" / "b" / "c"
+    assert check_writable(folder) == folder and not (tmp_path / "a").exists()
+    (tmp_path / "file").write_text("in the way")
+    with pytest.raises(OSError):
+        check_writable(tmp_path / "file" / "sub")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+    atomic_write(folder / "x.json", lambda partial: partial.write_text("{}"))  # the writer makes the folders
+    assert (folder / "x.json").read_text() == "{}"
+    assert ensure_writable(tmp_path / "kept") == tmp_path / "kept" and (tmp_path / "kept").is_dir()
+
+
 def assert_refused(main, arguments: list[str], expected: str, capsys) -> None:
     """``main(arguments)`` exits non-zero with ``expected`` in its last stderr line and no traceback."""
     try:

@@ -121,12 +121,12 @@ def test_a_ray_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_folder(me
     monkeypatch.setattr(ray, "is_initialized", lambda: False)
     for command in (["evaluate", "sweep", "--grid", "smoke", "--episodes", "1"],
                     ["compare", *TINY_COMPARE]):
-        out = tmp_path / command[0]
+        out = tmp_path / command[0] / "results" / "out"  # two folders above it missing too
         assert cli.main([*command, "--engine", "ray", "--address", "10.255.255.1:6379", "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert "--address 10.255.255.1:6379: could not join a Ray cluster there" in err[-1], err
         assert reason in err[-1], err
-        assert not out.exists()
+        assert not (tmp_path / command[0]).exists()
 
 
 def compare(*args: str) -> subprocess.CompletedProcess:

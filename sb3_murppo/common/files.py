@@ -63,13 +63,46 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     return path
 
 
-def ensure_writable(folder: str | Path) -> Path:
-    """Make ``folder`` if missing and check that a file can be written there; ``OSError`` if not.
+def missing_folders(folder: str | Path) -> list[Path]:
+    """``folder`` and the folders above it that do not exist yet, deepest first: what making it would make."""
+    folder = Path(folder)
+    return [path for path in (folder, *folder.parents) if not path.exists()]
+
+
+def remove_empty(folders: list[Path]) -> None:
+    """Remove those of ``folders`` (deepest first, as :func:`missing_folders` lists them) that are empty: the
+    output folders a command made before it failed with nothing written."""
+    for folder in folders:
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
+
+
+def check_writable(folder: str | Path) -> Path:
+    """Check that a file can be written in ``folder``; ``OSError`` if not. Nothing is left behind: the folders
+    that had to be made for the test are removed again (deepest first), so that a command refused by a later
+    check leaves no empty output folder. The writers make them when they write (``atomic_write``, the exports,
+    rl-zoo3's run folders).
 
     For the scripts' output flags, checked before any work starts.
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=folder):
-        pass
+    missing = missing_folders(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder):
+            pass
+    finally:
+        for path in missing:
+            with contextlib.suppress(OSError):  # not empty: something else wrote there meanwhile
+                path.rmdir()
     return folder
+
+
+def ensure_writable(folder: str | Path) -> Path:
+    """Make ``folder`` if missing and check that a file can be written there; ``OSError`` if not.
+
+    For output folders whose command writes into them directly and removes them again if it fails before
+    writing anything (``evaluate --out``, ``compare --out``); :func:`check_writable` leaves no folder at all.
+    """
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    return check_writable(folder)

@@ -531,9 +531,9 @@ def main(argv: list[str] | None = None) -> int:
         episodes = None if key is not None and not episodes_given else args.episodes
         keys += [run_key(run, algo, overrides, seed, args.scenario, episodes, key, block, args.n_uavs)
                  for seed in range(args.seeds)]
-    from sb3_murppo.common.files import ensure_writable
+    from sb3_murppo.common.files import ensure_writable, missing_folders, remove_empty
 
-    created = not Path(out).exists()
+    created = missing_folders(out)  # removed again if nothing is written
     try:
         ensure_writable(out)
     except OSError as error:
@@ -585,8 +585,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         session.enter_context(engine_session(args.engine, args.workers, args.address))
     except EngineError as error:  # the cluster cannot be joined: before any run was trained
-        if created and not any(Path(out).iterdir()):
-            Path(out).rmdir()
+        remove_empty(created)
         print(f"sb3-murppo compare: error: {error}", file=sys.stderr)
         return 2
     with session:  # run_tasks finds Ray running in it, so it starts nothing and cannot fail to join

@@ -28,7 +28,7 @@ import envs
 from envs.config import counted
 from envs.reference_policies import POLICIES
 from sb3_murppo import ALGO_NAMES
-from sb3_murppo.common.files import ensure_writable
+from sb3_murppo.common.files import check_writable
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo_arguments import CheckedStoreDict
 
@@ -211,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         if Path(args.export).exists() and not Path(args.export).is_dir():
             return fail(f"--export {args.export}: a file; give a folder (it is made if missing)")
         try:
-            ensure_writable(args.export)
+            check_writable(args.export)
         except OSError:
             return fail(f"--export {args.export}: the folder cannot be written")
     for flag, target in (("--record", args.record), ("--json", args.json)):
@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         if target is not None:
             folder = Path(target).resolve().parent
             try:
-                ensure_writable(folder)
+                check_writable(folder)
             except OSError:
                 return fail(f"{flag} {target}: the folder {folder} cannot be written")
     env_kwargs: dict = {}

@@ -74,7 +74,7 @@ def other_evaluation(out: Path, run: dict, protocol) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sb3_murppo.common.files import ensure_writable
+    from sb3_murppo.common.files import ensure_writable, missing_folders, remove_empty
     from sb3_murppo.engines import EngineError, add_engine_arguments, check_engine_arguments
     from sb3_murppo.evaluation import protocol
     from sb3_murppo.zoo_arguments import ListOnce
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     if other is not None:
         parser.error(f"--out {args.out}: it holds the scores of another evaluation ({other}), which this one would "
                      f"replace; give another --out (--rescore {args.out} summarizes those again)")
-    created = not Path(args.out).exists()
+    created = missing_folders(args.out)  # removed again if nothing is written
     try:
         out = ensure_writable(args.out)
     except OSError as error:
@@ -149,8 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                                        engine=args.engine, address=args.address, num_gpus=args.num_gpus,
                                        trust=args.trust_model, num_threads=args.num_threads, finished=finished)
     except EngineError as error:  # before any cell was played
-        if created and not any(out.iterdir()):
-            out.rmdir()
+        remove_empty(created)
         print(f"sb3-murppo evaluate: error: {error}", file=sys.stderr)
         return 2
     except protocol.EvaluationInterrupted as interrupt:

@@ -24,7 +24,7 @@ import envs
 from envs.arrays import world_namespace
 from envs.config import counted
 from sb3_murppo import ALGO_NAMES
-from sb3_murppo.common.files import ensure_writable
+from sb3_murppo.common.files import check_writable, missing_folders, remove_empty
 from sb3_murppo.scripts.help import command_parser, flags_set
 from sb3_murppo.zoo_arguments import OBJECTIVE_BATCHES, CheckedStoreDict
 
@@ -183,7 +183,7 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         if _blocked_by_a_file(Path(folder)):
             return f"{flag} {folder}: a file is in the way (the path or a folder above it is a file)"
         try:  # the last check, since it makes the folder (training would)
-            ensure_writable(folder)
+            check_writable(folder)
         except OSError as error:
             return f"{flag} {folder}: cannot write there ({error.strerror or error})"
     return None
@@ -227,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     print("=" * 10, args.env, "=" * 10)
     print(f"Seed: {args.seed}")
     log_folder = Path(args.log_folder)
-    created = [path for path in (log_folder / args.algo, log_folder) if not path.exists()]  # removed if left empty
+    created = missing_folders(log_folder / args.algo)  # removed again if left empty
     manager = TeamExperimentManager(
         args, args.algo, args.env, args.log_folder, args.tensorboard_log, args.n_timesteps, args.eval_freq,
         args.eval_episodes, args.save_freq, args.hyperparams, env_kwargs or None, args.eval_env_kwargs,
@@ -344,9 +344,7 @@ def discard_empty_run(manager, created: list[Path]) -> None:
     folder = Path(manager.save_path)
     if folder.is_dir() and not any(folder.glob("*.zip")):
         shutil.rmtree(folder, ignore_errors=True)
-    for parent in created:  # deepest first
-        if parent.is_dir() and not any(parent.iterdir()):
-            parent.rmdir()
+    remove_empty(created)
 
 
 def print_summary(manager, model, seconds: float) -> None:
