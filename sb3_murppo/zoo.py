@@ -140,6 +140,12 @@ def override_names(cls: type) -> set[str]:
     return hyperparameter_names(cls) - {"seed", "verbose"}
 
 
+SET_BY_TRAIN_FLAGS = {"seed": "--seed", "verbose": "--verbose", "device": "--device",
+                      "tensorboard_log": "-tb/--tensorboard-log"}
+"""Constructor arguments that ``train.py`` passes from its own flags (as rl-zoo3 does), so that a YAML file or
+``--hyperparams`` giving one as well would reach the constructor twice."""
+
+
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
@@ -425,7 +431,11 @@ class TeamExperimentManager(ExperimentManager):
         processed, env_wrapper, zoo_callbacks, vec_env_wrapper = super()._preprocess_hyperparams(hyperparams)
         if callback_spec is not None:
             self.specified_callbacks = callback_spec  # what rl-zoo3 keeps of the key (its Optuna trials read it)
-        allowed = hyperparameter_names(ALGOS[self.algo])
+        for key, flag in SET_BY_TRAIN_FLAGS.items():
+            if key in processed:
+                raise ValueError(f"{key}={processed[key]!r} is not a hyperparameter here: train.py's {flag} sets it; "
+                                 "allowed is leaving it out of the YAML and --hyperparams")
+        allowed = hyperparameter_names(ALGOS[self.algo]) - set(SET_BY_TRAIN_FLAGS)
         unknown = sorted(set(processed) - allowed)
         if unknown:
             raise ValueError(f"unknown hyperparameter(s) {unknown} for --algo {self.algo}: allowed are "

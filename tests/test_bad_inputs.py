@@ -76,6 +76,7 @@ BAD_YAML = {  # -conf files that rl-zoo3 alone would answer with a traceback or 
     "callback_missing_argument": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n"
                                  "  callback: stable_baselines3.common.callbacks.StopTrainingOnMaxEpisodes\n",
     "callback_unknown": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  callback: no_such_module.Callback\n",
+    "seed_in_yaml": "default:\n  policy: MlpPolicy\n  n_timesteps: 600\n  seed: 5\n",  # a TypeError traceback
 }
 
 
@@ -190,6 +191,12 @@ CLI_CASES = [
      "callback='no_such_module.Callback' could not be built (ModuleNotFoundError: "),
     ("train", ["-params", "clip_range:lin_0.0"], "clip_range=SimpleLinearSchedule(initial_value=0.0)"),
     ("train", ["-params", "ent_coef:lin_0.01"], "ent_coef='lin_0.01'"),
+    # the constructor arguments that train.py passes from its own flags (twice: a TypeError traceback)
+    ("train", ["-conf", "{logs}/seed_in_yaml.yml"], "seed=5 is not a hyperparameter here: train.py's --seed sets it"),
+    ("train", ["-params", "device:'cpu'"], "device='cpu' is not a hyperparameter here: train.py's --device sets it"),
+    ("train", ["-params", "verbose:2"], "verbose=2 is not a hyperparameter here: train.py's --verbose sets it"),
+    ("train", ["-params", "tensorboard_log:'tb'"], "tensorboard_log='tb' is not a hyperparameter here: train.py's "
+     "-tb/--tensorboard-log sets it; allowed is leaving it out of the YAML and --hyperparams"),
     ("train", ["--trial-id", "3"], "--trial-id 3: needs --storage and --study-name"),
     ("train", ["-optimize", "--storage", "bogus://x", "--study-name", "s"], "--storage bogus://x: a journal file"),
     ("train", ["-optimize", "--storage", "{logs}", "--study-name", "s"], "Could not parse SQLAlchemy URL"),
@@ -572,6 +579,10 @@ COMMAND_CASES = [
     (["evaluate", "--rescore", "{tmp}/nothing", "--n-uavs", "4"], "--n-uavs: --rescore plays no episode"),
     (["compare", "--out", "{tmp}/plain.txt"], "--out {tmp}/plain.txt"),
     (["compare", "--n-uavs", "0", "--out", "{tmp}/c"], "--n-uavs 0"),
+    (["compare", "--params", "tensorboard_log:'tb'", "--out", "{tmp}/c"], "--params ['tensorboard_log']: not a "
+     "hyperparameter of murppo (run murppo) that compare leaves to you"),  # compare logs to its curves.csv
+    (["compare", "--params", "policy:'a/b'", "--out", "{tmp}/c"], "--params policy=a/b: compare names each run's "
+     "files by its overrides (<run>+policy=a/b), and a file name cannot hold '/'"),
     (["compare", "--n-uavs", "2", "--out", "{tmp}/c"], "--n-uavs 2: a team of fewer than 3 UAVs never localizes"),
     (["compare", "--seeds", "0", "--out", "{tmp}/c"], "--seeds 0: an integer >= 1"),
     (["compare", "--eval-episodes", "-2", "--out", "{tmp}/c"], "--eval-episodes -2: an integer >= 1"),

@@ -476,8 +476,9 @@ def main(argv: list[str] | None = None) -> int:
                              f"{', '.join(learned_runs(archived=True))}")
     parser.add_argument("-params", "--params", nargs="+", action=CheckedStoreDict, default=None,
                         help="constructor overrides for every run, rl-zoo3's key:value form (e.g. "
-                             "exploration_final_eps:0.02; not seed or verbose, which compare sets per run); each "
-                             "run's name gets +key=value")
+                             "exploration_final_eps:0.02; not seed or verbose, which compare sets per run, nor "
+                             "tensorboard_log: compare logs each run to its own curves.csv); each run's name gets "
+                             "+key=value")
     parser.add_argument("--out", type=str, default=None,
                         help="output folder (default results/<scenario> in the current folder); runs it already "
                              "holds are not retrained")
@@ -513,12 +514,16 @@ def main(argv: list[str] | None = None) -> int:
         from sb3_murppo.zoo import override_names
 
         for name, algo, _, _ in jobs:
-            allowed = override_names(CLASSES[algo])
+            # each run logs to compare's own writer (curves.csv), which would leave a tensorboard_log unused
+            allowed = override_names(CLASSES[algo]) - {"tensorboard_log"}
             unknown = sorted(set(args.params) - allowed)
             if unknown:
                 parser.error(f"--params {unknown}: not a hyperparameter of {algo} (run {name}) that compare "
                              f"leaves to you; allowed are {sorted(allowed)}")
         suffix = "+" + ",".join(f"{k}={v}" for k, v in sorted(args.params.items()))
+        if "/" in suffix or os.sep in suffix:
+            parser.error(f"--params {suffix[1:]}: compare names each run's files by its overrides "
+                         f"(<run>{suffix}), and a file name cannot hold '/'")
         jobs = [(name + suffix, algo, {**overrides, **args.params}, key) for name, algo, overrides, key in jobs]
     # absolute: a Ray worker does not run in this folder
     out = Path(args.out or Path("results") / args.scenario).resolve()
