@@ -930,6 +930,42 @@ def test_a_signal_during_a_save_waits_for_the_save(tmp_path):
     assert not list(tmp_path.glob(".*partial*"))
 
 
+def test_a_save_keeps_a_link_and_writes_a_pipe_in_place(tmp_path):
+    import os
+    import threading
+
+    from sb3_murppo.common.files import atomic_write
+
+    (tmp_path / "real.json").write_text("old")
+    (tmp_path / "link.json").symlink_to("real.json")
+    atomic_write(tmp_path / "link.json", lambda partial: partial.write_text("new"))
+    assert (tmp_path / "link.json").is_symlink() and (tmp_path / "real.json").read_text() == "new"
+    pipe = tmp_path / "pipe"  # as /dev/stdout in a shell pipeline: replacing it would leave a file there
+    os.mkfifo(pipe)
+    received = []
+    reader = threading.Thread(target=lambda: received.append(pipe.read_text()))
+    reader.start()
+    atomic_write(pipe, lambda target: target.write_text("streamed"))
+    reader.join(timeout=10)
+    assert received == ["streamed"] and not pipe.is_file()
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["link.json", "pipe", "real.json"]
+
+
+def test_enjoy_writes_its_json_to_a_pipe(saved_run, tmp_path):
+    import json
+    import os
+    import threading
+
+    pipe = tmp_path / "pipe"  # enjoy.py --json /dev/stdout | jq ...: the folder check looked at /proc/<pid>/fd
+    os.mkfifo(pipe)
+    received = []
+    reader = threading.Thread(target=lambda: received.append(pipe.read_text()))
+    reader.start()
+    assert enjoy.main(["-f", str(saved_run), "--no-render", "--n-episodes", "1", "--json", str(pipe)]) == 0
+    reader.join(timeout=10)
+    assert json.loads(received[0])["algo"] == "murppo" and not pipe.is_file()
+
+
 def test_a_failed_final_save_keeps_the_run_folder(tmp_path, monkeypatch, capsys):
     import errno
 

@@ -50,8 +50,18 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     The replace is atomic on one file system, so ``path`` is either the old file or the new one, never
     a partial one (a full disk, an exception, an interruption); the temporary file is always removed.
     The temporary file keeps ``path``'s suffix, for writers that pick the format by it (ffmpeg's ``.mp4``).
+    A symbolic link to a file is kept: the file it names is replaced. Something that is not a file (a device
+    or a pipe: ``/dev/stdout``, a FIFO) is written in place, as a stream; replacing it would put a file where
+    it was (``/dev/stdout`` itself, for a process that may do so).
     """
     path = Path(path)
+    if path.exists() and not path.is_file():  # follows links: /dev/stdout is a link to the process's stream
+        if path.is_dir():
+            raise IsADirectoryError(f"{path} is a folder")
+        write(path)
+        return path
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
     with signals_deferred():

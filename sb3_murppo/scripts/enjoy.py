@@ -217,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     for flag, target in (("--record", args.record), ("--json", args.json)):
         if target is not None and Path(target).is_dir():
             return fail(f"{flag} {target}: a folder; give a file path")
+        if target is not None and Path(target).exists() and not Path(target).is_file():
+            continue  # a stream (/dev/stdout, a FIFO): atomic_write writes it in place
         if target is not None:
             folder = Path(target).resolve().parent
             try:
