@@ -106,3 +106,16 @@ def test_the_curves_moving_average_fits_a_short_run(capsys):
     assert plot.curve_window(5, episodes("murppo", 1), "update") == 1  # Figure 8's KL, one row per update
     assert ("a moving average over 5 updates is over a quarter of the shortest run (1 update): the curves average "
             "over 1 update") in capsys.readouterr().err
+
+
+def test_plot_says_which_figures_it_leaves_out(tmp_path, capsys):
+    plot = load_script("plot")
+    folder = tmp_path / "paper"
+    _compare_folder(folder)  # curves and KL of MURPPO, no model file
+    written = plot.make_figures(folder)
+    assert [p.name for p in written] == ["figure6_rewards.png", "figure7_localization_rate.png", "figure8_kl.png"]
+    err = capsys.readouterr().err
+    assert "plot: Figure 5 left out: no MURPPO seed 0 model" in err and "Figure 8" not in err
+    (folder / "kl.csv").unlink()
+    assert [p.name for p in plot.make_figures(folder)] == ["figure6_rewards.png", "figure7_localization_rate.png"]
+    assert f"plot: Figure 8 left out: {folder / 'kl.csv'} is missing" in capsys.readouterr().err

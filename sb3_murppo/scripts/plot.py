@@ -4,7 +4,8 @@
         [--snapshot MODEL.zip] [--snapshot-mode sampled|greedy]
 
 Reads ``curves.csv`` (or ``curves.csv.gz``), ``kl.csv`` and ``final_eval.csv`` (and ``murppo_seed0.zip`` for the
-Figure 5-style snapshot, or ``--snapshot``); writes the PNGs next to them. ``--add`` draws the
+Figure 5-style snapshot, or ``--snapshot``); writes the PNGs next to them. Without ``kl.csv`` (Figure 8) or the
+model (Figure 5) that figure is left out, with a line on stderr that says so. ``--add`` draws the
 runs of other output folders of the same scenario into Figure 7 too (a run name may appear in
 one folder only). Curves are moving averages over ``--window`` episodes (over a quarter of the
 shortest run's, where that is fewer); bands are 95 % confidence intervals over seeds. The scenario
@@ -212,6 +213,9 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
         axes[0].set_ylabel("approx. KL(π_old ‖ π_new)")
         fig.suptitle(f"Figure 8: {focus} KL divergence per update ({scenario})")
         save_figure(fig, folder / "figure8_kl.png", written)
+    else:
+        print(f"plot: Figure 8 left out: {folder / 'kl.csv'} " + ("holds no rows of " + focus if kl else "is missing"),
+              file=sys.stderr)
 
     # Figure 5-style snapshot of the trained team.
     if snapshot is None:
@@ -242,6 +246,9 @@ def make_figures(folder: Path, oracle_rate: float | None = None, scenario: str =
         path = folder / "figure5_snapshot.png"
         iio.imwrite(path, best if best is not None else env.render())
         written.append(path)
+    else:
+        print(f"plot: Figure 5 left out: no MURPPO seed 0 model ({snapshot}); --snapshot MODEL.zip draws it",
+              file=sys.stderr)
     return written
 
 
