@@ -51,8 +51,8 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     a partial one (a full disk, an exception, an interruption); the temporary file is always removed.
     The temporary file keeps ``path``'s suffix, for writers that pick the format by it (ffmpeg's ``.mp4``).
     A symbolic link to a file is kept: the file it names is replaced. Something that is not a file (a device
-    or a pipe: ``/dev/stdout``, a FIFO) is written in place, as a stream; replacing it would put a file where
-    it was (``/dev/stdout`` itself, for a process that may do so).
+    or a pipe: ``/dev/stdout``, a FIFO) is written in place, as a stream: replacing it would put a regular file
+    in its place (for root, even at ``/dev/stdout``).
     """
     path = Path(path)
     if path.exists() and not path.is_file():  # follows links: /dev/stdout is a link to the process's stream
@@ -102,9 +102,7 @@ def check_writable(folder: str | Path) -> Path:
         with tempfile.NamedTemporaryFile(dir=folder):
             pass
     finally:
-        for path in missing:
-            with contextlib.suppress(OSError):  # not empty: something else wrote there meanwhile
-                path.rmdir()
+        remove_empty(missing)  # one that something else wrote into meanwhile is kept
     return folder
 
 

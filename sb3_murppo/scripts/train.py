@@ -182,7 +182,7 @@ def check_arguments(args: argparse.Namespace) -> str | None:
             continue
         if _blocked_by_a_file(Path(folder)):
             return f"{flag} {folder}: a file is in the way (the path or a folder above it is a file)"
-        try:  # the last check, since it makes the folder (training would)
+        try:  # the last check, since it writes a test file (in folders it makes and removes again)
             check_writable(folder)
         except OSError as error:
             return f"{flag} {folder}: cannot write there ({error.strerror or error})"
