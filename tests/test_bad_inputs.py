@@ -963,7 +963,7 @@ def test_enjoy_writes_its_json_to_a_pipe(saved_run, tmp_path):
     reader.start()
     assert enjoy.main(["-f", str(saved_run), "--no-render", "--n-episodes", "1", "--json", str(pipe)]) == 0
     reader.join(timeout=10)
-    assert json.loads(received[0])["algo"] == "murppo" and not pipe.is_file()
+    assert json.loads(received[0])["algo"] == "murppo" and received[0].endswith("}\n") and not pipe.is_file()
 
 
 def test_a_failed_final_save_keeps_the_run_folder(tmp_path, monkeypatch, capsys):

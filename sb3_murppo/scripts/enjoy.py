@@ -107,6 +107,15 @@ def _missing_saved_model(args: argparse.Namespace) -> str | None:
     return None
 
 
+def write_summary(path: str | Path, summary: dict) -> Path:
+    """``--json``: the replay's summary as indented JSON ending in a newline, written atomically (a stream such as
+    ``/dev/stdout`` in place)."""
+    from sb3_murppo.common.files import atomic_write
+
+    text = json.dumps(summary, indent=2, default=float) + "\n"
+    return atomic_write(path, lambda partial: partial.write_text(text))
+
+
 def write_recording(path: str | Path, frames: list, fps: float) -> Path:
     """The (H, W, 3) uint8 ``frames`` as a looping GIF or an MP4 (by ``path``'s suffix), written atomically: an
     interrupted or failed write leaves any earlier file whole, never a 0-byte one."""
@@ -355,13 +364,12 @@ def main(argv: list[str] | None = None) -> int:
         if not (args.json and finished):
             print("enjoy.py: interrupted before the episodes finished; nothing was written", file=sys.stderr)
             return 130
-        from sb3_murppo.common.files import atomic_write
         from sb3_murppo.evaluation.episodes import summarize_episodes
 
         summary = {"algo": args.algo, "model": model_path, "env_kwargs": env_kwargs, "seed": args.seed,
                    "deterministic": not args.stochastic, "mode": mode, "epsilon": 0.0, "interrupted": True,
                    "episodes_asked": args.n_episodes, **summarize_episodes(finished, list(env.possible_agents))}
-        atomic_write(args.json, lambda partial: partial.write_text(json.dumps(summary, indent=2, default=float)))
+        write_summary(args.json, summary)
         print(f"enjoy.py: interrupted; the {len(finished)} of {args.n_episodes} episodes that finished are in "
               f"{args.json} (\"interrupted\": true)", file=sys.stderr)
         return 130
@@ -380,9 +388,7 @@ def main(argv: list[str] | None = None) -> int:
           + (f", mean error {metrics['localization_error']:.2f} m" if metrics["localization_error"] is not None
              else ""))
     if args.json:
-        from sb3_murppo.common.files import atomic_write
-
-        atomic_write(args.json, lambda partial: partial.write_text(json.dumps(summary, indent=2, default=float)))
+        write_summary(args.json, summary)
     return 0
 
 
