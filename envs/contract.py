@@ -23,15 +23,20 @@ the library, ``sb3_murppo.scripts.help.count_error`` for the command lines' flag
 TEAM_SIZE_ALLOWED = POSITIVE_INT_ALLOWED
 
 
+def is_positive_int(value: object) -> bool:
+    """Whether ``value`` is a count, :data:`POSITIVE_INT_ALLOWED`: a Python or numpy integer >= 1 (a bool is not)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1
+
+
 def is_team_size(n_uavs: object) -> bool:
     """Whether ``n_uavs`` is a valid team size m (env config, vec env, algorithms and policies use this)."""
-    return isinstance(n_uavs, (int, np.integer)) and not isinstance(n_uavs, bool) and n_uavs >= 1
+    return is_positive_int(n_uavs)
 
 
 def check_positive_int(value: object, name: str) -> int:
     """``value`` as an int, or a ``ValueError`` naming ``name``: an integer >= 1 (a bool is not). Counts of the
     env's side (copies) and of the algorithms' (timesteps, epochs) alike."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_positive_int(value):
         raise ValueError(f"{name}={value!r} is invalid: {POSITIVE_INT_ALLOWED}")
     return int(value)
 

@@ -7,7 +7,7 @@ import re
 import sys
 from collections.abc import Callable
 
-from envs.contract import POSITIVE_INT_ALLOWED
+from envs.contract import POSITIVE_INT_ALLOWED, is_positive_int
 
 _ROLE = re.compile(r":(?:func|class|meth|mod|attr|data|obj):`~?([^`]+)`")
 _LITERAL = re.compile(r"``([^`]+)``")
@@ -75,7 +75,7 @@ def count_error(args: argparse.Namespace, *flags: str, hints: dict[str, str] | N
     Every command line checks its counts (episodes, seeds, workers, trials, copies, ...) with it."""
     for flag in flags:
         value = getattr(args, flag.lstrip("-").replace("-", "_"))
-        if value is None or (min(value, default=1) if isinstance(value, list) else value) >= 1:
+        if value is None or all(map(is_positive_int, value if isinstance(value, list) else [value])):
             continue
         shown = " ".join(map(str, value)) if isinstance(value, list) else value
         allowed = f"each {POSITIVE_INT_ALLOWED}" if isinstance(value, list) else POSITIVE_INT_ALLOWED

@@ -15,7 +15,7 @@ from stable_baselines3.common.utils import FloatSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.arrays import CPU_TAKES_NO_INDEX, cpu_with_index
-from envs.contract import POSITIVE_INT_ALLOWED, check_positive_int, check_team_size  # noqa: F401 (check_positive_int: re-exported)
+from envs.contract import POSITIVE_INT_ALLOWED, check_positive_int, check_team_size, is_positive_int  # noqa: F401 (check_positive_int: re-exported)
 from sb3_murppo.common.networks.policy_parts import refuse_misplaced_arguments
 
 
@@ -154,7 +154,7 @@ def check_policy_arguments(policy_class: type, policy_kwargs: dict[str, Any]) ->
 
 def thread_count_error(num_threads: Any) -> str | None:
     """The one-line error of a command line's ``--num-threads`` (torch threads per process), or None."""
-    if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 1:
+    if not is_positive_int(num_threads):
         return f"--num-threads {num_threads}: {POSITIVE_INT_ALLOWED}"
     return None
 
