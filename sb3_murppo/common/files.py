@@ -44,6 +44,14 @@ def sigterm_as_interrupt():
     return signal.signal(signal.SIGTERM, interrupt)
 
 
+def is_stream(path: str | Path) -> bool:
+    """Whether ``path`` exists as something other than a file or a folder: a device or a pipe (``/dev/stdout``, a
+    FIFO), which :func:`atomic_write` writes in place. Links are followed: ``/dev/stdout`` is a link to the
+    process's stream."""
+    path = Path(path)
+    return path.exists() and not path.is_file() and not path.is_dir()
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """``write(partial)`` into a temporary file beside ``path``, then ``os.replace`` it over ``path``.
 
@@ -55,9 +63,9 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     in its place (for root, even at ``/dev/stdout``).
     """
     path = Path(path)
-    if path.exists() and not path.is_file():  # follows links: /dev/stdout is a link to the process's stream
-        if path.is_dir():
-            raise IsADirectoryError(f"{path} is a folder")
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a folder")
+    if is_stream(path):
         write(path)
         return path
     if path.is_symlink():

@@ -28,7 +28,7 @@ import envs
 from envs.config import counted
 from envs.reference_policies import POLICIES
 from sb3_murppo import ALGO_NAMES
-from sb3_murppo.common.files import check_writable
+from sb3_murppo.common.files import check_writable, is_stream
 from sb3_murppo.scripts.help import command_parser
 from sb3_murppo.zoo_arguments import CheckedStoreDict
 
@@ -224,16 +224,15 @@ def main(argv: list[str] | None = None) -> int:
         except OSError:
             return fail(f"--export {args.export}: the folder cannot be written")
     for flag, target in (("--record", args.record), ("--json", args.json)):
-        if target is not None and Path(target).is_dir():
+        if target is None or is_stream(target):  # a stream (/dev/stdout, a FIFO) is written in place
+            continue
+        if Path(target).is_dir():
             return fail(f"{flag} {target}: a folder; give a file path")
-        if target is not None and Path(target).exists() and not Path(target).is_file():
-            continue  # a stream (/dev/stdout, a FIFO): atomic_write writes it in place
-        if target is not None:
-            folder = Path(target).resolve().parent
-            try:
-                check_writable(folder)
-            except OSError:
-                return fail(f"{flag} {target}: the folder {folder} cannot be written")
+        folder = Path(target).resolve().parent
+        try:
+            check_writable(folder)
+        except OSError:
+            return fail(f"{flag} {target}: the folder {folder} cannot be written")
     env_kwargs: dict = {}
     model = None
     model_path = None

@@ -25,7 +25,7 @@ from envs.arrays import world_namespace
 from envs.config import counted
 from sb3_murppo import ALGO_NAMES
 from sb3_murppo.common.files import check_writable, missing_folders, remove_empty
-from sb3_murppo.scripts.help import command_parser, flags_set
+from sb3_murppo.scripts.help import command_parser, count_error, flags_set
 from sb3_murppo.zoo_arguments import OBJECTIVE_BATCHES, CheckedStoreDict
 
 # torch, SB3, rl-zoo3 and Optuna are imported where a run needs them: the parser alone (--help, a usage error)
@@ -111,7 +111,6 @@ def build_parser() -> argparse.ArgumentParser:
 def check_arguments(args: argparse.Namespace) -> str | None:
     """The first bad flag as a one-line message naming it and what is allowed, or None (before any work)."""
     from sb3_murppo.common.learning.validation import thread_count_error, torch_device_error
-    from sb3_murppo.scripts.help import count_error
     from sb3_murppo.zoo import storage_error
 
     if args.n_timesteps == 0 or args.n_timesteps < -1:
